@@ -59,22 +59,37 @@ CUTOFF = 1e-6
 EXACT_CUTOFF = 1e-9
 """The cutoff of ``exact=True`` (1e-7 left 2.4e-4 next to a 1e4 x sun; 1e-9 costs ~30% more taps)."""
 
-BLOCK_LOBE_RATIO = 1.0
-"""Largest pyramid texel width, in units of the lobe's angular standard deviation 1 / sqrt(e).
+BLOCK_LOBE_RATIO = 0.8
+"""Largest block width along either face axis, in units of the lobe's angular standard deviation
+1 / sqrt(e) (the blocks are equal-angle, see block_edges)."""
 
-0.71 while suns stayed in the pyramid. With bright texels split off, 1.2 still passed the tests
-but broke the 0.75% maximum at level 2 of a 256-face rooitou_park chain (1.3%, bench/bench_prefilter.py
-with 120 samples per level); 1.0 keeps every level within 0.69% at 256 and 512, for ~1.5x the taps
-of 1.2 at 256."""
+MIN_BLOCKS = 32
+"""Blocks per face side are never fewer than this (wide lobes: the expansion (2) of a block is
+only good while the lobe is smooth across it)."""
 
-MIN_PYRAMID_SIZE = 32
-"""A level never reads a pyramid level with fewer texels per face side (or the source if smaller)."""
+SOURCE_BLOCK_TEXELS = 1.5
+"""A level is filtered from the source texels themselves when its blocks would be narrower than
+this many source texels at the face centre."""
+
+UNITS_PER_BLOCK = 4
+"""Blocks are cut from the coarsest power-of-two pyramid level whose texels ("units") are at most
+1 / UNITS_PER_BLOCK of a block wide at the face centre (the source when none is)."""
+
+INTERPOLATE_SIGMA_TEXELS = 4.0
+"""Levels whose lobe is at least this many output texels wide (1 / sqrt(e) against the texel
+angle 2 / n at the face centre) are evaluated on a grid of half the resolution and interpolated."""
+
+INTERPOLATE_POINTS = 6
+"""Points of the (tensor-product Lagrange) interpolation along each axis."""
 
 BRIGHT_RATIO = 32.0
 """Source texels of luminance above BRIGHT_RATIO x the median luminance are split (see _split_bright)."""
 
 BRIGHT_MAX_FRACTION = 1.0 / 128.0
 """At most this fraction of the source texels becomes bright point taps (the threshold rises if needed)."""
+
+BRIGHT_CELL = 16
+"""Bright point taps are grouped in cells of this many source texels per side (see _split_bright)."""
 
 RESIDUAL_MAX_CUTOFF = 1e-5
 """Largest cutoff of the clamped rest: a uniform sky loses that fraction of the lobe's energy."""
@@ -90,9 +105,9 @@ class LevelPlan:
     """How one output level is filtered.
 
     size : output face size; exponent : lobe exponent e; cos_cut : cos of the cutoff angle of the
-    pyramid taps; bright_cos_cut : of the bright point taps (CUTOFF);
-    k_min, k_max : the finest and coarsest pyramid levels its taps may come from (0 = source);
-    max_width : largest local pyramid texel width allowed, BLOCK_LOBE_RATIO / sqrt(e) radians;
+    block taps; bright_cos_cut : of the bright point taps (CUTOFF);
+    blocks : blocks per face side (0: the source texels themselves are the taps);
+    unit_level : the pyramid level (0 = source) the blocks are cut from;
     wide : the lobe needs the x^(1/8) form of the fast log; moments : taps use the moment
     expansion (not exact: then every tap is a source texel); copy : level 0 kept as the source.
     """
@@ -100,13 +115,13 @@ class LevelPlan:
     size: int
     exponent: float
     cos_cut: float
-    k_min: int
-    k_max: int
-    max_width: float
+    blocks: int
+    unit_level: int
     wide: bool
     moments: bool
     copy: bool = False
     bright_cos_cut: float = 1.0
+    interpolate: bool = False
 
 
 def pyramid_sizes(source_size: int) -> list[int]:
@@ -117,31 +132,45 @@ def pyramid_sizes(source_size: int) -> list[int]:
     return sizes
 
 
-def pyramid_level_range(source_size: int, exponent: float, exact: bool = False) -> tuple[int, int]:
-    """(k_min, k_max): the pyramid levels a level of lobe exponent ``exponent`` may read.
+def block_edges(blocks: int) -> np.ndarray:
+    """Boundaries (blocks + 1,) float64 in face coordinates of equal-angle blocks: tan(-pi/4 + b pi / (2 blocks)).
 
-    k_min is the coarsest level whose texel width 2^(k+1) / N at a face centre (the widest
-    texels) is at most BLOCK_LOBE_RATIO / sqrt(e); the kernel moves up to k_max on faces where
-    the lobe lands on narrower texels (width / sqrt(1 + s^2 + t^2)). k_max is the coarsest level
-    with at least MIN_PYRAMID_SIZE texels per side (or the source, if smaller). exact: (0, 0).
+    Along a face axis the angle a block subtends, at most atan(s1) - atan(s0) (on the face's
+    middle row; less towards its corners), is then pi / (2 blocks) everywhere, where a regular grid's
+    texels shrink threefold in angle from the centre to the border.
+    """
+    edges = np.tan(-0.25 * math.pi + np.arange(blocks + 1) * (0.5 * math.pi / blocks))
+    edges[0], edges[-1] = -1.0, 1.0
+    return edges
+
+
+def block_plan(source_size: int, exponent: float, exact: bool = False) -> tuple[int, int]:
+    """(blocks, unit_level) of a level of lobe exponent ``exponent`` filtered from an N-face source.
+
+    blocks : the fewest equal-angle blocks per face side whose angle pi / (2 blocks) is at most
+    BLOCK_LOBE_RATIO / sqrt(e), and at least MIN_BLOCKS; 0 (the source texels themselves) when
+    exact or when the blocks would be narrower than SOURCE_BLOCK_TEXELS texels at the face centre.
+    unit_level : the coarsest pyramid level k whose texels 2^(k+1) / N are at most
+    1 / UNITS_PER_BLOCK of a block's width at the face centre, about pi / (2 blocks).
     """
     if exact:
         return 0, 0
-    sizes = pyramid_sizes(source_size)
-    floor_size = min(MIN_PYRAMID_SIZE, source_size)
-    k_max = max(k for k, n in enumerate(sizes) if n >= floor_size)
-    limit = BLOCK_LOBE_RATIO / math.sqrt(exponent)
-    k_min = 0
-    while k_min < k_max and 2.0 ** (k_min + 2) / source_size <= limit:
-        k_min += 1
-    return k_min, k_max
+    n = int(source_size)
+    blocks = max(math.ceil(0.5 * math.pi * math.sqrt(exponent) / BLOCK_LOBE_RATIO), MIN_BLOCKS)
+    width = 2.0 * math.tan(0.25 * math.pi / blocks)  # the narrowest block, in face coordinates
+    if width < SOURCE_BLOCK_TEXELS * 2.0 / n:
+        return 0, 0
+    k = 0
+    while 2.0 ** (k + 2) / n * UNITS_PER_BLOCK <= width:
+        k += 1
+    return blocks, k
 
 
 def plan_chain(source_size: int, exponents, sizes, keep_base: bool = False,
                exact: bool = False, cutoff: float | None = None) -> list[LevelPlan]:
     """The :class:`LevelPlan` of every level (see :func:`prefilter_chain` for the arguments).
 
-    cutoff : the pyramid taps' cutoff (default CUTOFF, or EXACT_CUTOFF when exact); bright point
+    cutoff : the block taps' cutoff (default CUTOFF, or EXACT_CUTOFF when exact); bright point
     taps always use CUTOFF (EXACT_CUTOFF when exact).
     """
     from .kernels.prefilter import FAST_LOG_MAX_Y
@@ -153,11 +182,12 @@ def plan_chain(source_size: int, exponents, sizes, keep_base: bool = False,
         e = float(e)
         cos_cut = cutoff ** (1.0 / e)
         bright_cos_cut = bright_cutoff ** (1.0 / e)
-        k_min, k_max = pyramid_level_range(source_size, e, exact)
+        blocks, unit_level = block_plan(source_size, e, exact)
         wide = (1.0 - min(cos_cut, bright_cos_cut)) > FAST_LOG_MAX_Y
-        plans.append(LevelPlan(size=int(n), exponent=e, cos_cut=cos_cut, k_min=k_min, k_max=k_max,
-                               max_width=BLOCK_LOBE_RATIO / math.sqrt(e), wide=wide,
-                               moments=not exact, copy=bool(keep_base and m == 0), bright_cos_cut=bright_cos_cut))
+        interpolate = (not exact) and n >= 4 * INTERPOLATE_POINTS and (1.0 / math.sqrt(e)) / (2.0 / n) >= INTERPOLATE_SIGMA_TEXELS
+        plans.append(LevelPlan(size=int(n), exponent=e, cos_cut=cos_cut, blocks=blocks, unit_level=unit_level,
+                               wide=wide, moments=not exact, copy=bool(keep_base and m == 0),
+                               bright_cos_cut=bright_cos_cut, interpolate=interpolate))
     return plans
 
 
@@ -186,40 +216,80 @@ def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = Fa
 
     n = faces.shape[1]
     if exact:
-        rest, bright, bright_rows, cutoff = faces, _no_bright(n, kernels), np.zeros(6 * n + 1, np.int64), None
+        rest, (bright, cells, cell_starts), cutoff = faces, _no_bright(kernels), None
     else:
-        rest, bright, bright_rows, cutoff = _split_bright(faces, kernels)
+        rest, bright, cells, cell_starts, cutoff = _split_bright(faces, kernels)
     plans = plan_chain(n, exponents, sizes, keep_base, exact, cutoff)
     previous = numba.get_num_threads()
     if threads is not None:
         numba.set_num_threads(threads)
     try:
-        filtered = [p for p in plans if not p.copy]
-        levels = sorted({k for p in filtered for k in range(p.k_min, p.k_max + 1)})
-        taps, offsets, level_sizes = _build_pyramid(rest, levels, kernels)
+        tap_sets = _TapSets(rest, kernels)
+        no_bright = _no_bright(kernels)
         chain = []
         for plan in plans:
             if plan.copy:
                 chain.append(faces.copy())
                 visited = 0
             else:
-                out, tile_taps = kernels.filter_level(
-                    taps, offsets, level_sizes, n, cubemap.FACE_AXES, plan.size, plan.exponent, plan.cos_cut,
-                    plan.k_min, plan.k_max, plan.max_width, plan.wide, plan.moments, bright, bright_rows,
-                    plan.bright_cos_cut)
+                taps, edges, margin = tap_sets.get(plan.blocks, plan.unit_level)
+                size = plan.size
+                args = (plan.exponent, plan.cos_cut, plan.wide, plan.moments)
+                if plan.interpolate:
+                    apron = INTERPOLATE_POINTS // 2
+                    coarse, tile_taps = kernels.filter_level(
+                        taps, edges, margin, cubemap.FACE_AXES, (size + 1) // 2 + 2 * apron,
+                        1.0 / size - 1.0 - apron * 4.0 / size, 4.0 / size, *args, *no_bright, plan.bright_cos_cut)
+                    out = _interpolate(coarse, size, apron, kernels)
+                    visited = int(tile_taps.sum()) * kernels.LANES
+                    if len(cells):
+                        sun, tile_taps = kernels.filter_level(
+                            no_bright[0], np.zeros(1), 0.0, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size,
+                            *args, bright, cells, cell_starts, plan.bright_cos_cut)
+                        out += sun
+                        visited += int(tile_taps.sum()) * kernels.LANES
+                else:
+                    out, tile_taps = kernels.filter_level(
+                        taps, edges, margin, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size, *args,
+                        bright, cells, cell_starts, plan.bright_cos_cut)
+                    visited = int(tile_taps.sum()) * kernels.LANES
                 chain.append(out)
-                visited = int(tile_taps.sum()) * kernels.LANES
             if stats is not None:
-                stats.append(dict(size=plan.size, exponent=plan.exponent, k_min=plan.k_min, k_max=plan.k_max,
-                                  taps=visited))
+                stats.append(dict(size=plan.size, exponent=plan.exponent, blocks=plan.blocks,
+                                  unit_level=plan.unit_level, taps=visited))
         return chain
     finally:
         if threads is not None:
             numba.set_num_threads(previous)
 
 
-def _no_bright(n, kernels):
-    return np.zeros((1, kernels.TAP_FIELDS), dtype=np.float32)
+def _midpoint_weights(points: int) -> np.ndarray:
+    """Lagrange weights (points,) float64 of the midpoint of ``points`` equally spaced samples."""
+    xs = np.arange(-points + 1, points, 2) / 2.0
+    weights = np.ones(points)
+    for a in range(points):
+        for b in range(points):
+            if b != a:
+                weights[a] *= -xs[b] / (xs[a] - xs[b])
+    return weights
+
+
+def _interpolate(coarse: np.ndarray, size: int, apron: int, kernels) -> np.ndarray:
+    """A level (6, size, size, 3) float32 from its values at every other texel.
+
+    coarse (6, m, m, 3) float32, m = ceil(size / 2) + 2 apron: the level at texels (2q, 2p) for
+    q, p = -apron .. ceil(size / 2) - 1 + apron (face coordinates extended beyond the face, where
+    they are directions on the neighbouring faces). Even texels are copied, odd ones are the
+    2 apron-point Lagrange interpolation along each axis in turn (separable). The level is the
+    lobe convolution of the clamped rest, smooth at the texel scale when the lobe is at least
+    INTERPOLATE_SIGMA_TEXELS wide (the bright taps, sharper, are added exactly afterwards).
+    """
+    return kernels.interpolate_level(coarse, size, apron, _midpoint_weights(2 * apron))
+
+
+def _no_bright(kernels):
+    """(bright, cells, cell_starts) of no bright taps."""
+    return np.zeros((1, kernels.TAP_FIELDS), dtype=np.float32), np.zeros((0, 4)), np.zeros(1, np.int64)
 
 
 def _split_bright(faces: np.ndarray, kernels):
@@ -227,76 +297,121 @@ def _split_bright(faces: np.ndarray, kernels):
 
     Texels of luminance Y above T = BRIGHT_RATIO x the median luminance (raised so that at most
     BRIGHT_MAX_FRACTION of the texels exceed it) are scaled by T / Y in the rest, which feeds the
-    pyramid; the difference (source - rest, per channel, times the texel's solid angle) becomes a
+    blocks; the difference (source - rest, per channel, times the texel's solid angle) becomes a
     point tap at the texel centre, cut at CUTOFF like the old single sum. The rest's luminance is
     at most T, so its taps may be cut at the larger
     C = max(CUTOFF, min(RESIDUAL_MAX_CUTOFF, CUTOFF Y_max / T, RESIDUAL_DROP Y_median / T)):
     a dropped rest tap then weighs at most C T <= CUTOFF Y_max (the old bound for any dropped tap)
     and <= RESIDUAL_DROP Y_median per unit lobe peak, and a uniform rest loses the fraction C of
-    the lobe's energy.
+    the lobe's energy. The point taps are grouped in cells of BRIGHT_CELL x BRIGHT_CELL source
+    texels, each with a bounding cone, so that a tile finds the few that reach it.
 
-    Returns (rest (6, N, N, 3) float32, bright (B, TAP_FIELDS) float32 sorted by face, row,
-    column, bright_rows (6 N + 1,) int64 row starts, cutoff of the rest).
+    Returns (rest (6, N, N, 3) float32, bright (B, TAP_FIELDS) float32 ordered by cell, then face,
+    row, column, cells (C, 4) float64 (unit axis, radius in radians), cell_starts (C + 1,) int64,
+    cutoff of the rest).
     """
     n = faces.shape[1]
-    luma = faces.astype(np.float64) @ cubemap.LUMINANCE_WEIGHTS  # (6, N, N)
-    flat = luma.reshape(-1)
+    flat = (faces.reshape(-1, 3) @ cubemap.LUMINANCE_WEIGHTS.astype(np.float32)).astype(np.float64)
     y_max = float(flat.max())
-    median = max(float(np.median(flat)), 0.0)
-    threshold = BRIGHT_RATIO * median
     cap = int(BRIGHT_MAX_FRACTION * flat.size)
+    # the median and, if needed, the (cap + 1)-th largest luminance, from one partition
+    middle = (flat.size - 1) // 2
+    kth = [middle, flat.size - cap - 1] if flat.size > 1 else [0]
+    part = np.partition(flat, sorted(set(kth)))
+    median = max(float(part[middle]) if flat.size % 2 else 0.5 * float(part[middle] + np.min(part[middle + 1:])), 0.0)
+    threshold = BRIGHT_RATIO * median
     if int(np.count_nonzero(flat > threshold)) > cap:
-        threshold = max(float(np.partition(flat, flat.size - cap - 1)[flat.size - cap - 1]), 0.0)
+        threshold = max(float(part[flat.size - cap - 1]), 0.0)
     index = np.flatnonzero(flat > threshold)
     if len(index) == 0 or y_max <= threshold:
-        return faces, _no_bright(n, kernels), np.zeros(6 * n + 1, np.int64), CUTOFF
-    scale = np.ones_like(flat)
-    scale[index] = threshold / flat[index]
-    rest = (faces.reshape(-1, 3) * scale[:, None]).astype(np.float32)
-    omega = np.broadcast_to(cubemap.texel_solid_angles(n), (6, n, n)).reshape(-1)
+        return (faces,) + _no_bright(kernels) + (CUTOFF,)
+    rest = faces.reshape(-1, 3).copy()
+    rest[index] *= (threshold / flat[index]).astype(np.float32)[:, None]
+    face, j, i = np.unravel_index(index, (6, n, n))
+    omega = cubemap.texel_solid_angles(n)[j, i]
     excess = faces.reshape(-1, 3)[index].astype(np.float64) - rest[index].astype(np.float64)
+    s = 2.0 * (i + 0.5) / n - 1.0
+    t = 2.0 * (j + 0.5) / n - 1.0
+    axes = cubemap.FACE_AXES[face]
+    d = axes[:, 0] + s[:, None] * axes[:, 1] + t[:, None] * axes[:, 2]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    per_side = (n + BRIGHT_CELL - 1) // BRIGHT_CELL
+    cell = (face * per_side + j // BRIGHT_CELL) * per_side + i // BRIGHT_CELL
+    order = np.argsort(cell, kind="stable")
     bright = np.zeros((len(index), kernels.TAP_FIELDS), dtype=np.float32)
-    bright[:, 0:3] = excess * omega[index, None]
-    bright[:, 3:6] = cubemap.texel_directions(n).reshape(-1, 3)[index]
-    bright_rows = np.searchsorted(index // n, np.arange(6 * n + 1)).astype(np.int64)
+    bright[:, 0:3] = (excess * omega[:, None])[order]
+    bright[:, 3:6] = d[order]
+    keys, starts = np.unique(cell[order], return_index=True)
+    cell_starts = np.append(starts, len(index)).astype(np.int64)
+    cells = np.zeros((len(keys), 4))
+    for c in range(len(keys)):
+        members = d[order][cell_starts[c]:cell_starts[c + 1]]
+        axis = members.sum(axis=0)
+        axis /= np.linalg.norm(axis)
+        cells[c, 0:3] = axis
+        cells[c, 3] = float(np.arccos(np.clip(members @ axis, -1.0, 1.0)).max()) + 1e-6
     cutoff = CUTOFF
     if threshold > 0.0:
         cutoff = max(CUTOFF, min(RESIDUAL_MAX_CUTOFF, CUTOFF * y_max / threshold, RESIDUAL_DROP * median / threshold))
-    return rest.reshape(faces.shape), bright, bright_rows, cutoff
+    return rest.reshape(faces.shape), bright, cells, cell_starts, cutoff
 
 
-def _build_pyramid(faces: np.ndarray, levels: list[int], kernels):
-    """Tap records of the requested pyramid levels, packed: (taps (T, TAP_FIELDS) float32,
-    offsets (K,) int64, sizes (K,) int64), level k's records starting at offsets[k]."""
-    n = faces.shape[1]
-    all_sizes = np.array(pyramid_sizes(n), dtype=np.int64)
-    offsets = np.zeros(len(all_sizes), dtype=np.int64)
-    total = 0
-    for k in levels:
-        offsets[k] = total
-        total += 6 * int(all_sizes[k]) ** 2
-    taps = np.empty((max(total, 1), kernels.TAP_FIELDS), dtype=np.float32)
-    if not levels:
-        return taps, offsets, all_sizes
+class _TapSets:
+    """The tap records a chain reads, built on demand: the source texels (blocks = 0) or the
+    equal-angle blocks of a level, cut from the raw sums of a power-of-two pyramid level.
 
-    def block(k):
-        return taps[offsets[k]:offsets[k] + 6 * int(all_sizes[k]) ** 2]
+    get(blocks, unit_level) -> (taps (6 B^2, TAP_FIELDS) float32, edges (B + 1,) float64, margin):
+    the records of B x B blocks per face (B = N for the source), their boundaries in face
+    coordinates and how far (face coordinates) a record's mean may lie outside its block: half a
+    source texel for blocks cut from the source, a unit for blocks cut from pyramid level k >= 1
+    (a unit straddling a boundary has texels up to a unit beyond it).
+    """
 
-    omega = cubemap.texel_solid_angles(n)
-    if 0 in levels:
-        kernels.taps_from_source(faces, cubemap.FACE_AXES, omega, block(0))
-    top = max(levels)
-    if top > 0:
+    def __init__(self, faces: np.ndarray, kernels):
+        self.faces = faces
+        self.kernels = kernels
+        self.n = faces.shape[1]
+        self.omega = cubemap.texel_solid_angles(self.n)
         # luminance weight floor: black blocks fall back to solid-angle weights instead of 0 / 0
         mean_luma = float(cubemap.solid_angle_weighted_mean(faces) @ cubemap.LUMINANCE_WEIGHTS)
-        delta = 1e-6 * max(mean_luma, 0.0) + 1e-30
-        raw = kernels.source_raw_moments(faces, cubemap.FACE_AXES, omega, cubemap.LUMINANCE_WEIGHTS, delta)
-        for k in range(1, top + 1):
-            if k > 1:
-                raw = kernels.merge_raw_moments(raw)
-            if k in levels:
-                kernels.taps_from_raw(raw, block(k))
-    return taps, offsets, all_sizes
+        self.delta = 1e-6 * max(mean_luma, 0.0) + 1e-30
+        self.raw = {}  # pyramid level k >= 1 -> raw sums (6, n_k, n_k, RAW_FIELDS) float64
+
+    def _split(self, k: int, first: np.ndarray, share: np.ndarray, blocks: int) -> np.ndarray:
+        kernels = self.kernels
+        if k == 0:
+            return kernels.split_source(self.faces, cubemap.FACE_AXES, self.omega, cubemap.LUMINANCE_WEIGHTS,
+                                        self.delta, first, share, blocks)
+        return kernels.split_raw(self._pyramid(k), first, share, blocks)
+
+    def _pyramid(self, k: int) -> np.ndarray:
+        if k not in self.raw:
+            below = pyramid_sizes(self.n)[k - 1]
+            first = np.arange(below, dtype=np.int64) // 2
+            share = np.ones(below)
+            self.raw[k] = self._split(k - 1, first, share, (below + 1) // 2)
+        return self.raw[k]
+
+    def get(self, blocks: int, unit_level: int):
+        kernels = self.kernels
+        n = self.n
+        if blocks == 0:
+            taps = np.empty((6 * n * n, kernels.TAP_FIELDS), dtype=np.float32)
+            kernels.taps_from_source(self.faces, cubemap.FACE_AXES, self.omega, taps)
+            return taps, np.linspace(-1.0, 1.0, n + 1), 0.0
+        edges = block_edges(blocks)
+        units = pyramid_sizes(n)[unit_level]
+        bounds = np.minimum(-1.0 + np.arange(units + 1) * (2.0 ** (unit_level + 1) / n), 1.0)
+        first = np.clip(np.searchsorted(edges, bounds[:-1], side="right") - 1, 0, blocks - 1)
+        share = np.clip((np.minimum(bounds[1:], edges[first + 1]) - bounds[:-1]) / np.diff(bounds), 0.0, 1.0)
+        share[first == blocks - 1] = 1.0
+        if np.any(bounds[1:] > edges[np.minimum(first + 2, blocks)] + 1e-12):
+            raise AssertionError("a pyramid unit straddles more than two blocks")  # block_plan prevents it
+        raw = self._split(unit_level, first.astype(np.int64), share, blocks)
+        taps = np.empty((6 * blocks * blocks, kernels.TAP_FIELDS), dtype=np.float32)
+        kernels.taps_from_raw(raw, taps)
+        margin = 1.0 / n if unit_level == 0 else 2.0 ** (unit_level + 1) / n
+        return taps, edges, margin
 
 
 def _validate(faces, exponents, sizes, keep_base, threads):

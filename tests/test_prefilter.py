@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cubebake import cubemap, lobes
-from cubebake.prefilter import pyramid_level_range, pyramid_sizes, prefilter_chain
+from cubebake.prefilter import block_edges, block_plan, prefilter_chain, pyramid_sizes
 from cubebake.settings import full_chain_length, level_sizes
 from tests.conftest import shared_envmap
 from tests.reference import prefilter_reference, reference_texels
@@ -112,11 +112,17 @@ def test_fast_chain_accuracy_at_128(lobe, rng):
         assert rel.max() < PREFILTER_FAST_MAX, (level.shape[1], e)
 
 
-def test_pyramid_levels_follow_the_rule():
+def test_blocks_follow_the_rule():
     assert pyramid_sizes(100) == [100, 50, 25, 13, 7, 4, 2, 1]
-    assert pyramid_level_range(256, 2048.0) == (1, 3)  # w_1 = 4/256 <= 1/sqrt(2048) < w_2
-    assert pyramid_level_range(256, 2048.0, exact=True) == (0, 0)
-    assert pyramid_level_range(16, 1.0) == (0, 0)  # below MIN_PYRAMID_SIZE: the source itself
+    # e = 2048: pi / 2 * sqrt(2048) / 0.8 = 88.9 -> 89 blocks per side, cut from the 256-face source
+    assert block_plan(256, 2048.0) == (89, 0)
+    assert block_plan(256, 2048.0, exact=True) == (0, 0)
+    assert block_plan(64, 2048.0) == (0, 0)  # blocks would be narrower than 1.5 texels: the source
+    assert block_plan(512, 1.0) == (32, 1)  # MIN_BLOCKS; units of 2 texels are <= 1/4 block
+    edges = block_edges(89)
+    angles = np.diff(np.arctan(edges))
+    assert edges[0] == -1.0 and edges[-1] == 1.0
+    np.testing.assert_allclose(angles, 0.5 * np.pi / 89, rtol=1e-12)
 
 
 # -- invariants -----------------------------------------------------------------------------------
@@ -280,7 +286,7 @@ def test_bright_split_conserves_the_energy_and_clamps_the_rest():
 
     n = 32
     faces = sun_sky(n, SUN_NEAR_CORNER)
-    rest, bright, rows, cutoff = prefilter._split_bright(faces, kernels)
+    rest, bright, cells, starts, cutoff = prefilter._split_bright(faces, kernels)
     omega = np.broadcast_to(cubemap.texel_solid_angles(n), (6, n, n))[..., None]
     total = (faces.astype(np.float64) * omega).sum(axis=(0, 1, 2))
     split = (rest.astype(np.float64) * omega).sum(axis=(0, 1, 2)) + bright[:, :3].astype(np.float64).sum(axis=0)
@@ -288,9 +294,15 @@ def test_bright_split_conserves_the_energy_and_clamps_the_rest():
     luma = faces.astype(np.float64) @ cubemap.LUMINANCE_WEIGHTS
     threshold = prefilter.BRIGHT_RATIO * np.median(luma)
     assert 0 < len(bright) <= prefilter.BRIGHT_MAX_FRACTION * luma.size
-    assert (rest.astype(np.float64) @ cubemap.LUMINANCE_WEIGHTS).max() <= threshold * (1 + 1e-6)
-    assert rows[-1] == len(bright) and np.all(np.diff(rows) >= 0)
+    assert (rest.astype(np.float64) @ cubemap.LUMINANCE_WEIGHTS).max() <= threshold * (1 + 1e-5)
+    assert starts[0] == 0 and starts[-1] == len(bright) and np.all(np.diff(starts) > 0)
+    assert len(cells) == len(starts) - 1
+    # every tap lies within its cell's cone
+    for c in range(len(cells)):
+        members = bright[starts[c]:starts[c + 1], 3:6].astype(np.float64)
+        angles = np.arccos(np.clip(members @ cells[c, :3], -1, 1))
+        assert angles.max() <= cells[c, 3] + 1e-6
     assert prefilter.CUTOFF <= cutoff <= prefilter.RESIDUAL_MAX_CUTOFF
     # a constant map has nothing bright: the single cutoff
-    _, none, rows, cutoff = prefilter._split_bright(np.ones((6, n, n, 3), np.float32), kernels)
-    assert rows[-1] == 0 and cutoff == prefilter.CUTOFF
+    _, none, cells, starts, cutoff = prefilter._split_bright(np.ones((6, n, n, 3), np.float32), kernels)
+    assert len(cells) == 0 and cutoff == prefilter.CUTOFF

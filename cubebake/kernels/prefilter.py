@@ -88,7 +88,6 @@ SHARP_MAX_Y = 0.15
 """... and the plain Taylor polynomial of ln(1 - y) (no division) while 1 - cos_cut <= this."""
 
 _FACE_HALF_ANGLE = 0.9553166181245093  # acos(1 / sqrt 3): every direction of a face is this close to its axis
-_HALF_DIAGONAL = 0.7072  # > sqrt(2) / 2: a block's texels lie within this many spacings of its grid centre
 
 # lane buffer fields (each LANES wide): direction, R R^T products, three row accumulators
 _RX, _RY, _RZ, _PXX, _PYY, _PZZ, _PXY, _PXZ, _PYZ, _A0, _A1, _A2 = range(12)
@@ -98,81 +97,6 @@ FLUSH_TAPS = 32
 """The float32 lane sums go into the float64 tile sums after the first row that brings them to
 this many taps (and at the end): float32 sums of ~32 terms keep ~1e-6, a flush per short row
 cost ~10%."""
-
-
-@njit(**PARALLEL_JIT)
-def source_raw_moments(faces, face_axes, omega, luma, delta):
-    """Raw sums of 2 x 2 blocks of source texels (pyramid level 1): float64 (6, n1, n1, RAW_FIELDS).
-
-    faces (6, N, N, 3) float32; face_axes (6, 3, 3) float64 (cubemap.FACE_AXES); omega (N, N)
-    float64 sr; luma (3,) float64 luminance weights; delta > 0 weight floor so that W > 0.
-    Each block row is summed by one thread in a fixed order (deterministic).
-    """
-    n = faces.shape[1]
-    n1 = (n + 1) // 2
-    raw = np.zeros((6, n1, n1, RAW_FIELDS), dtype=np.float64)
-    for fj in prange(6 * n1):
-        f = fj // n1
-        bj = fj % n1
-        for j in range(2 * bj, min(2 * bj + 2, n)):
-            t = 2.0 * (j + 0.5) / n - 1.0
-            for i in range(n):
-                s = 2.0 * (i + 0.5) / n - 1.0
-                dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
-                dy = face_axes[f, 0, 1] + s * face_axes[f, 1, 1] + t * face_axes[f, 2, 1]
-                dz = face_axes[f, 0, 2] + s * face_axes[f, 1, 2] + t * face_axes[f, 2, 2]
-                r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-                dx *= r
-                dy *= r
-                dz *= r
-                o = omega[j, i]
-                l0 = np.float64(faces[f, j, i, 0]) * o
-                l1 = np.float64(faces[f, j, i, 1]) * o
-                l2 = np.float64(faces[f, j, i, 2]) * o
-                y = luma[0] * l0 + luma[1] * l1 + luma[2] * l2
-                w = max(y, 0.0) + delta * o
-                acc = raw[f, bj, i // 2]
-                acc[0] += w
-                acc[1] += l0
-                acc[2] += l1
-                acc[3] += l2
-                acc[4] += w * dx
-                acc[5] += w * dy
-                acc[6] += w * dz
-                acc[7] += w * dx * dx
-                acc[8] += w * dy * dy
-                acc[9] += w * dz * dz
-                acc[10] += w * dx * dy
-                acc[11] += w * dx * dz
-                acc[12] += w * dy * dz
-                acc[13] += l0 * dx
-                acc[14] += l0 * dy
-                acc[15] += l0 * dz
-                acc[16] += l1 * dx
-                acc[17] += l1 * dy
-                acc[18] += l1 * dz
-                acc[19] += l2 * dx
-                acc[20] += l2 * dy
-                acc[21] += l2 * dz
-    return raw
-
-
-@njit(**PARALLEL_JIT)
-def merge_raw_moments(raw):
-    """The next pyramid level: sums over 2 x 2 blocks (clipped at the border), float64."""
-    n = raw.shape[1]
-    n1 = (n + 1) // 2
-    out = np.zeros((6, n1, n1, RAW_FIELDS), dtype=np.float64)
-    for fj in prange(6 * n1):
-        f = fj // n1
-        bj = fj % n1
-        for j in range(2 * bj, min(2 * bj + 2, n)):
-            for i in range(n):
-                src = raw[f, j, i]
-                dst = out[f, bj, i // 2]
-                for c in range(RAW_FIELDS):
-                    dst[c] += src[c]
-    return out
 
 
 @njit(**PARALLEL_JIT)
@@ -236,6 +160,158 @@ def taps_from_source(faces, face_axes, omega, taps):
             tp[5] = dz * r
             for c in range(6, TAP_FIELDS):
                 tp[c] = 0.0
+
+
+@njit(**JIT)
+def _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, dst, weight):
+    """Store ``weight`` x the raw sums (RAW_FIELDS) of source texel (f, j, i) in dst."""
+    n = faces.shape[1]
+    t = 2.0 * (j + 0.5) / n - 1.0
+    s = 2.0 * (i + 0.5) / n - 1.0
+    dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
+    dy = face_axes[f, 0, 1] + s * face_axes[f, 1, 1] + t * face_axes[f, 2, 1]
+    dz = face_axes[f, 0, 2] + s * face_axes[f, 1, 2] + t * face_axes[f, 2, 2]
+    r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+    dx *= r
+    dy *= r
+    dz *= r
+    o = omega[j, i] * weight
+    l0 = np.float64(faces[f, j, i, 0]) * o
+    l1 = np.float64(faces[f, j, i, 1]) * o
+    l2 = np.float64(faces[f, j, i, 2]) * o
+    w = max(luma[0] * l0 + luma[1] * l1 + luma[2] * l2, 0.0) + delta * o
+    dst[0] = w
+    dst[1] = l0
+    dst[2] = l1
+    dst[3] = l2
+    dst[4] = w * dx
+    dst[5] = w * dy
+    dst[6] = w * dz
+    dst[7] = w * dx * dx
+    dst[8] = w * dy * dy
+    dst[9] = w * dz * dz
+    dst[10] = w * dx * dy
+    dst[11] = w * dx * dz
+    dst[12] = w * dy * dz
+    dst[13] = l0 * dx
+    dst[14] = l0 * dy
+    dst[15] = l0 * dz
+    dst[16] = l1 * dx
+    dst[17] = l1 * dy
+    dst[18] = l1 * dz
+    dst[19] = l2 * dx
+    dst[20] = l2 * dy
+    dst[21] = l2 * dz
+
+
+@njit(**PARALLEL_JIT)
+def split_source(faces, face_axes, omega, luma, delta, first, share, nb):
+    """Raw sums (6, nb, nb, RAW_FIELDS) float64 of nb x nb blocks of source texels.
+
+    A block is a rectangle of the face whose sides fall between texel boundaries: texel column i
+    gives the fraction share[i] of itself to block column first[i] and the rest to first[i] + 1
+    (the same along rows), so every texel's weights sum to 1 and the blocks' energies add up to
+    the source's exactly. Each texel is a point at its centre, as in the texel-centre rule.
+    faces (6, N, N, 3) float32; face_axes (6, 3, 3) float64; omega (N, N) float64 sr; luma (3,)
+    luminance weights; delta > 0 weight floor; first (N,) int64; share (N,) float64 in (0, 1].
+    Rows of blocks in parallel, each summed in a fixed order (deterministic).
+    """
+    n = faces.shape[1]
+    raw = np.zeros((6, nb, nb, RAW_FIELDS), dtype=np.float64)
+    for fb in prange(6 * nb):
+        f = fb // nb
+        bj = fb % nb
+        v = np.empty(RAW_FIELDS, dtype=np.float64)
+        for j in range(n):
+            if first[j] == bj:
+                wj = share[j]
+            elif first[j] + 1 == bj:
+                wj = 1.0 - share[j]
+            else:
+                continue
+            if wj <= 0.0:
+                continue
+            for i in range(n):
+                _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, v, wj)
+                dst = raw[f, bj, first[i]]
+                w = share[i]
+                for c in range(RAW_FIELDS):
+                    dst[c] += w * v[c]
+                if w < 1.0:
+                    dst = raw[f, bj, first[i] + 1]
+                    w = 1.0 - w
+                    for c in range(RAW_FIELDS):
+                        dst[c] += w * v[c]
+    return raw
+
+
+@njit(**PARALLEL_JIT)
+def split_raw(raw, first, share, nb):
+    """As split_source from the raw sums (6, n, n, RAW_FIELDS) of a pyramid level: unit i (a
+    block of that level) gives share[i] of its sums to block first[i] and the rest to first[i] + 1."""
+    n = raw.shape[1]
+    out = np.zeros((6, nb, nb, RAW_FIELDS), dtype=np.float64)
+    for fb in prange(6 * nb):
+        f = fb // nb
+        bj = fb % nb
+        for j in range(n):
+            if first[j] == bj:
+                wj = share[j]
+            elif first[j] + 1 == bj:
+                wj = 1.0 - share[j]
+            else:
+                continue
+            if wj <= 0.0:
+                continue
+            for i in range(n):
+                src = raw[f, j, i]
+                w = wj * share[i]
+                dst = out[f, bj, first[i]]
+                for c in range(RAW_FIELDS):
+                    dst[c] += w * src[c]
+                if share[i] < 1.0:
+                    w = wj * (1.0 - share[i])
+                    dst = out[f, bj, first[i] + 1]
+                    for c in range(RAW_FIELDS):
+                        dst[c] += w * src[c]
+    return out
+
+
+@njit(**PARALLEL_JIT)
+def interpolate_level(coarse, size, apron, weights):
+    """A level (6, size, size, 3) float32 from its values at every other texel (see
+    cubebake.prefilter._interpolate): coarse (6, m, m, 3) float32 at texels 2q - 2 apron of each
+    axis, q = 0 .. m - 1; weights (2 apron,) float64 of the midpoint. Even texels are copied, odd
+    ones interpolated along rows, then along columns (float64 sums, one row per thread)."""
+    m = coarse.shape[1]
+    points = weights.shape[0]
+    rows = np.empty((6, m, size, 3), dtype=np.float64)
+    for fq in prange(6 * m):
+        f = fq // m
+        q = fq % m
+        for i in range(size):
+            for c in range(3):
+                if i % 2 == 0:
+                    rows[f, q, i, c] = coarse[f, q, apron + i // 2, c]
+                else:
+                    v = 0.0
+                    for a in range(points):
+                        v += weights[a] * coarse[f, q, i // 2 + 1 + a, c]
+                    rows[f, q, i, c] = v
+    out = np.empty((6, size, size, 3), dtype=np.float32)
+    for fj in prange(6 * size):
+        f = fj // size
+        j = fj % size
+        for i in range(size):
+            for c in range(3):
+                if j % 2 == 0:
+                    out[f, j, i, c] = rows[f, apron + j // 2, i, c]
+                else:
+                    v = 0.0
+                    for a in range(points):
+                        v += weights[a] * rows[f, j // 2 + 1 + a, i, c]
+                    out[f, j, i, c] = v
+    return out
 
 
 @njit(inline="always", **LANE_JIT)
@@ -500,10 +576,70 @@ def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2):
         buf[_A2 * LANES + l] += e2 * base + slope * (rx * o2x + ry * o2y + rz * o2z)
 
 
+@njit(**JIT)
+def _block_range(edges, margin, lo, hi):
+    """Blocks b whose interval [edges[b] - margin, edges[b + 1] + margin] meets [lo, hi]: (first, last).
+
+    edges (B + 1,) float64 increasing block boundaries in face coordinates (binary search).
+    """
+    nb = edges.shape[0] - 1
+    a = 0
+    b = nb
+    while a < b:  # first block with edges[b + 1] + margin >= lo
+        mid = (a + b) // 2
+        if edges[mid + 1] + margin < lo:
+            a = mid + 1
+        else:
+            b = mid
+    first = a
+    a = -1
+    b = nb - 1
+    while a < b:  # last block with edges[b] - margin <= hi
+        mid = (a + b + 1) // 2
+        if edges[mid] - margin > hi:
+            b = mid - 1
+        else:
+            a = mid
+    return first, a
+
+
+@njit(**JIT)
+def _conic_s(a_c, a_u, a_v, kk, t, upper):
+    """The s root of the cone's boundary on row t of a face (the ellipse case, see the module
+    docstring): the larger root when ``upper``, else the smaller; the double root where the row
+    only touches the ellipse (the discriminant is clamped at 0)."""
+    big_a = a_c + t * a_v
+    lead = a_u * a_u - kk
+    half_b = big_a * a_u
+    c0 = big_a * big_a - kk * (1.0 + t * t)
+    sq = math.sqrt(max(half_b * half_b - lead * c0, 0.0))
+    r1 = (-half_b + sq) / lead
+    r2 = (-half_b - sq) / lead
+    return max(r1, r2) if upper else min(r1, r2)
+
+
+@njit(**JIT)
+def _band_range(a_c, a_u, a_v, kk, ta, tb, s_min, t_at_min, s_max, t_at_max):
+    """s-range of the cone's ellipse on a face over the band of rows t in [ta, tb] (inside the
+    ellipse's t-range). The ellipse is convex: its left boundary s_lo(t) is convex, so its minimum
+    over the band is the ellipse's own s_min where that point's row t_at_min lies in the band and
+    otherwise at an end of the band; likewise for the right boundary."""
+    if ta <= t_at_min <= tb:
+        lo = s_min
+    else:
+        lo = min(_conic_s(a_c, a_u, a_v, kk, ta, False), _conic_s(a_c, a_u, a_v, kk, tb, False))
+    if ta <= t_at_max <= tb:
+        hi = s_max
+    else:
+        hi = max(_conic_s(a_c, a_u, a_v, kk, ta, True), _conic_s(a_c, a_u, a_v, kk, tb, True))
+    return lo, hi
+
+
 @njit(**LANE_JIT)
-def _filter_tile(taps, offsets, level_sizes, source_size, face_axes, f, ti, tj, n, exponent, cos_cut,
-                 k_min, k_max, max_width, wide, moments, bright, bright_rows, cos_cut_bright, out, norm):
-    """Filter one TILE x TILE tile (face f, tile column ti, row tj) of an n x n output level.
+def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, exponent, cos_cut, wide, moments,
+                 bright, cells, cell_starts, cos_cut_bright, out, norm):
+    """Filter one TILE x TILE tile (face f, tile column ti, row tj) of an n x n grid of points
+    origin + (i, j) spacing in face coordinates (see filter_level).
 
     Returns the number of taps read (each evaluated on all LANES lanes), bright taps included.
     """
@@ -516,8 +652,8 @@ def _filter_tile(taps, offsets, level_sizes, source_size, face_axes, f, ti, tj, 
     for l in range(LANES):
         i = min(ti * TILE + l % TILE, n - 1)
         j = min(tj * TILE + l // TILE, n - 1)
-        s = 2.0 * (i + 0.5) / n - 1.0
-        t = 2.0 * (j + 0.5) / n - 1.0
+        s = origin + i * spacing
+        t = origin + j * spacing
         dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
         dy = face_axes[f, 0, 1] + s * face_axes[f, 1, 1] + t * face_axes[f, 2, 1]
         dz = face_axes[f, 0, 2] + s * face_axes[f, 1, 2] + t * face_axes[f, 2, 2]
@@ -550,6 +686,7 @@ def _filter_tile(taps, offsets, level_sizes, source_size, face_axes, f, ti, tj, 
         radius = max(radius, math.acos(min(max(c, -1.0), 1.0)))
     lobe_angle = math.acos(cos_cut) + radius + 1e-6
     cos_tile = math.cos(lobe_angle)
+    kk = cos_tile * cos_tile
     sharp = 1.0 - cos_cut <= SHARP_MAX_Y
 
     # without moments every tap is a point at its mean direction (see filter_level)
@@ -557,70 +694,51 @@ def _filter_tile(taps, offsets, level_sizes, source_size, face_axes, f, ti, tj, 
     z_scale = np.float32(exponent / 64.0)
     c2 = np.float32(0.5 * exponent * (exponent - 1.0)) if moments else np.float32(0.0)
     ycut = np.float32(1.0 - cos_cut)
+    nb = edges.shape[0] - 1
     visited = 0
     pending = 0
-    for g in range(6):
+    for g in range(6 if nb > 0 else 0):
+        base_index = g * nb * nb
+        j_lo = 0
+        j_hi = nb - 1
+        ellipse = False
+        s_min = 0.0
+        s_max = 0.0
+        t_lo = 0.0
+        t_hi = 0.0
+        t_at_min = 0.0
+        t_at_max = 0.0
         a_c = ax * face_axes[g, 0, 0] + ay * face_axes[g, 0, 1] + az * face_axes[g, 0, 2]
         a_u = ax * face_axes[g, 1, 0] + ay * face_axes[g, 1, 1] + az * face_axes[g, 1, 2]
         a_v = ax * face_axes[g, 2, 0] + ay * face_axes[g, 2, 1] + az * face_axes[g, 2, 2]
-        angle_c = math.acos(min(max(a_c, -1.0), 1.0))
-        # the pyramid level of this face: coarsest whose local texel width fits max_width there
-        k = k_min
-        spacing = 2.0 ** (k + 1) / source_size
-        half_angle = lobe_angle + _HALF_DIAGONAL * spacing
-        if angle_c - half_angle > _FACE_HALF_ANGLE + 1e-6:
-            continue  # the cone misses the face
-        ellipse = a_c > 0.0 and angle_c + half_angle < 0.5 * math.pi - 1e-9
-        if ellipse and k_max > k_min:
-            kk = math.cos(half_angle) ** 2
-            s_lo, s_hi = _ellipse_range(a_c, a_u, a_v, kk)
-            t_lo, t_hi = _ellipse_range(a_c, a_v, a_u, kk)
-            if s_lo > s_hi or t_lo > t_hi:
-                continue
-            # the footprint's point nearest the face centre has the widest texels: w / sqrt(1 + s^2 + t^2)
-            sn = min(max(0.0, s_lo), s_hi)
-            tn = min(max(0.0, t_lo), t_hi)
-            shrink = 1.0 / math.sqrt(1.0 + sn * sn + tn * tn)
-            while k < k_max and 2.0 ** (k + 2) / source_size * shrink <= max_width:
-                k += 1
-            spacing = 2.0 ** (k + 1) / source_size
-            half_angle = lobe_angle + _HALF_DIAGONAL * spacing * shrink
-            ellipse = angle_c + half_angle < 0.5 * math.pi - 1e-9
-        nk = level_sizes[k]
-        base_index = offsets[k] + g * nk * nk
-        full = half_angle >= 0.5 * math.pi - 1e-6
-        kk = math.cos(half_angle) ** 2
-        t_lo = -2.0
-        t_hi = 2.0
+        if not wide:
+            angle_c = math.acos(min(max(a_c, -1.0), 1.0))
+            if angle_c - lobe_angle > _FACE_HALF_ANGLE + 1e-6:
+                continue  # the cone misses the face (every tap mean lies on its face)
+            ellipse = a_c > 0.0 and angle_c + lobe_angle < 0.5 * math.pi - 1e-9
         if ellipse:
+            # the cone cuts an ellipse from the face plane: its t-range bounds the rows, and per
+            # band of rows its s-range over the band bounds the columns (tap means lie within
+            # ``margin`` of their block's rectangle)
             t_lo, t_hi = _ellipse_range(a_c, a_v, a_u, kk)
-            if t_lo > t_hi:
+            s_min, s_max = _ellipse_range(a_c, a_u, a_v, kk)
+            if t_lo > t_hi or s_min > s_max:
                 continue
-        j_lo, j_hi = _index_range(t_lo, t_hi, spacing, nk)
+            t_at_min = -(a_c + s_min * a_u) * a_v / (a_v * a_v - kk)
+            t_at_max = -(a_c + s_max * a_u) * a_v / (a_v * a_v - kk)
+            j_lo, j_hi = _block_range(edges, margin, t_lo, t_hi)
         for jj in range(j_lo, j_hi + 1):
-            t = -1.0 + (jj + 0.5) * spacing
-            s_lo = -2.0
-            s_hi = 2.0
-            if not full:
-                big_a = a_c + t * a_v
-                lead = a_u * a_u - kk
-                if lead < 0.0:
-                    half_b = big_a * a_u
-                    c0 = big_a * big_a - kk * (1.0 + t * t)
-                    disc = half_b * half_b - lead * c0
-                    if disc < 0.0:
-                        continue
-                    sq = math.sqrt(disc)
-                    r1 = (-half_b + sq) / lead
-                    r2 = (-half_b - sq) / lead
-                    if big_a + a_u * 0.5 * (r1 + r2) < 0.0:
-                        continue  # the other nappe of the double cone
-                    s_lo = min(r1, r2)
-                    s_hi = max(r1, r2)
-            i_lo, i_hi = _index_range(s_lo, s_hi, spacing, nk)
-            row_index = base_index + jj * nk
+            i_lo = 0
+            i_hi = nb - 1
+            if ellipse:
+                ta = max(edges[jj] - margin, t_lo)
+                tb = min(edges[jj + 1] + margin, t_hi)
+                if ta > tb:
+                    continue
+                s_lo, s_hi = _band_range(a_c, a_u, a_v, kk, ta, tb, s_min, t_at_min, s_max, t_at_max)
+                i_lo, i_hi = _block_range(edges, margin, s_lo, s_hi)
+            row_index = base_index + jj * nb
             if not wide:
-                # the bounds above are for grid centres and so allow for a block's half-diagonal;
                 # trim the row's ends to the taps whose mean lies in the tile's cone (a tap beyond
                 # it is below the cutoff on every lane, so the result is the same, bit for bit)
                 while i_lo <= i_hi and _outside(taps, row_index + i_lo, ax, ay, az, cos_tile):
@@ -644,9 +762,9 @@ def _filter_tile(taps, offsets, level_sizes, source_size, face_axes, f, ti, tj, 
                 _flush(buf, acc)
                 pending = 0
     _flush(buf, acc)
-    if bright_rows[6 * source_size] > 0:
-        visited += _bright_taps(bright, bright_rows, source_size, face_axes, ax, ay, az, radius, cos_cut_bright,
-                                z_scale, wide, buf, acc)
+    if cells.shape[0] > 0:
+        visited += _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut_bright, z_scale, wide,
+                                buf, acc)
     for l in range(LANES):
         i = ti * TILE + l % TILE
         j = tj * TILE + l // TILE
@@ -657,55 +775,36 @@ def _filter_tile(taps, offsets, level_sizes, source_size, face_axes, f, ti, tj, 
 
 
 @njit(**LANE_JIT)
-def _bright_taps(bright, bright_rows, source_size, face_axes, ax, ay, az, radius, cos_cut, z_scale, wide, buf,
-                 acc):
+def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut, z_scale, wide, buf, acc):
     """Add the bright point taps (exact source texels, see filter_level) to one tile's sums acc.
 
-    Row by row of the source grid inside the tile's cone (half-angle theta_cut + tile radius; the
-    points are texel centres, so no block margin), each row's taps in their fixed order, the
-    row's float32 lane sums flushed into acc (3, LANES) float64. Returns the taps read.
+    Cell by cell (a cell's taps lie within cells[c, 3] radians of its axis cells[c, 0:3]), the
+    cells that reach the tile's cone (half-angle theta_cut + tile radius) in their fixed order,
+    each tap whose direction lies in the cone, the float32 lane sums flushed into acc (3, LANES)
+    float64 every FLUSH_TAPS taps. Returns the taps read.
     """
-    n = source_size
     lobe_angle = math.acos(cos_cut) + radius + 1e-6
     cos_tile = math.cos(lobe_angle)
     ycut = np.float32(1.0 - cos_cut)
     sharp = 1.0 - cos_cut <= SHARP_MAX_Y
-    spacing = 2.0 / n
     visited = 0
     pending = 0
-    kk = math.cos(lobe_angle) ** 2
-    full = lobe_angle >= 0.5 * math.pi - 1e-6
     zero = np.float32(0.0)
-    for g in range(6):
-        if bright_rows[g * n] == bright_rows[(g + 1) * n]:
+    for c in range(cells.shape[0]):
+        reach = lobe_angle + cells[c, 3]
+        if reach < math.pi and ax * cells[c, 0] + ay * cells[c, 1] + az * cells[c, 2] < math.cos(reach):
             continue
-        a_c = ax * face_axes[g, 0, 0] + ay * face_axes[g, 0, 1] + az * face_axes[g, 0, 2]
-        a_u = ax * face_axes[g, 1, 0] + ay * face_axes[g, 1, 1] + az * face_axes[g, 1, 2]
-        a_v = ax * face_axes[g, 2, 0] + ay * face_axes[g, 2, 1] + az * face_axes[g, 2, 2]
-        angle_c = math.acos(min(max(a_c, -1.0), 1.0))
-        if angle_c - lobe_angle > _FACE_HALF_ANGLE + 1e-6:
-            continue
-        t_lo = -2.0
-        t_hi = 2.0
-        if (not full) and a_c > 0.0 and angle_c + lobe_angle < 0.5 * math.pi - 1e-9:
-            t_lo, t_hi = _ellipse_range(a_c, a_v, a_u, kk)
-            if t_lo > t_hi:
+        for b in range(cell_starts[c], cell_starts[c + 1]):
+            if _outside(bright, b, ax, ay, az, cos_tile):
                 continue
-        j_lo, j_hi = _index_range(t_lo - 1e-6, t_hi + 1e-6, spacing, n)
-        for jj in range(j_lo, j_hi + 1):
-            r0 = bright_rows[g * n + jj]
-            r1 = bright_rows[g * n + jj + 1]
-            for b in range(r0, r1):
-                if _outside(bright, b, ax, ay, az, cos_tile):
-                    continue
-                pending += 1
-                visited += 1
-                if wide:
-                    _wide_lanes(buf, bright, b, ycut, z_scale, zero, zero)
-                elif sharp:
-                    _sharp_lanes(buf, bright, b, ycut, z_scale, zero, zero)
-                else:
-                    _narrow_lanes(buf, bright, b, ycut, z_scale, zero, zero)
+            pending += 1
+            visited += 1
+            if wide:
+                _wide_lanes(buf, bright, b, ycut, z_scale, zero, zero)
+            elif sharp:
+                _sharp_lanes(buf, bright, b, ycut, z_scale, zero, zero)
+            else:
+                _narrow_lanes(buf, bright, b, ycut, z_scale, zero, zero)
             if pending >= FLUSH_TAPS:
                 _flush(buf, acc)
                 pending = 0
@@ -714,25 +813,33 @@ def _bright_taps(bright, bright_rows, source_size, face_axes, ax, ay, az, radius
 
 
 @njit(**PARALLEL_LANE_JIT)
-def filter_level(taps, offsets, level_sizes, source_size, face_axes, n, exponent, cos_cut, k_min, k_max,
-                 max_width, wide, moments, bright, bright_rows, cos_cut_bright):
-    """One output level (6, n, n, 3) float32 from the moment pyramid.
+def filter_level(taps, edges, margin, face_axes, n, origin, spacing, exponent, cos_cut, wide, moments, bright,
+                 cells, cell_starts, cos_cut_bright):
+    """The lobe convolution (1) at a grid of n x n directions per face from a set of blocks.
 
-    taps (T, TAP_FIELDS) float32: pyramid levels k_min .. k_max, level k's records of face g,
-    row j, column i at offsets[k] + (g n_k + j) n_k + i (offsets, level_sizes (K,) int64; other
-    entries unused); source_size N (level k has regular spacing 2^(k+1) / N in face coordinates);
-    exponent e > 0; cos_cut = cutoff ** (1 / e); max_width: the largest local pyramid texel width
-    (radians) a tap may have; wide selects the x^(1/8) form of the fast log (needed when
-    1 - cos_cut > FAST_LOG_MAX_Y); moments enables the first- and second-order terms of (2)
-    (they need e >= 2: h' and h'' are singular at the horizon x = 0 for smaller e).
-    bright (B, TAP_FIELDS) float32: point taps (energy, unit direction, zeros) of the source
-    texels' bright excess, sorted by face, row, column; bright_rows (6 N + 1,) int64: the taps of
-    source row (g, j) are bright[bright_rows[g N + j]:bright_rows[g N + j + 1]] (all zeros: none);
-    they are cut at cos_cut_bright (the pyramid, holding the clamped rest, at cos_cut). Each tile
-    is computed by one thread in a fixed order, so the result is bit-identical at any thread count.
+    Point (f, j, i) is the direction of c_f + s u_f + t v_f with s = origin + i spacing and
+    t = origin + j spacing (an output level of face size n: origin = 1 / n - 1, spacing = 2 / n;
+    points beyond the face, |s| > 1, are directions on its neighbours).
 
-    Returns (out, visited): visited (tiles,) int64 counts the taps each tile read (each one is
-    evaluated on all LANES lanes).
+    taps (6 B^2, TAP_FIELDS) float32: the tap records of B x B blocks per face, block (g, row j,
+    column i) at (g B + j) B + i; edges (B + 1,) float64: the blocks' boundaries in face
+    coordinates, the same along s and t and on every face (block i spans edges[i] .. edges[i+1]);
+    margin >= 0: every tap's mean direction lies within ``margin`` (face coordinates) of its
+    block's rectangle; exponent e > 0; cos_cut = cutoff ** (1 / e); wide selects the x^(1/8) form
+    of the fast log (needed when 1 - cos_cut > FAST_LOG_MAX_Y; every tap is then read, as a block
+    straddling the cone's edge may count); moments enables the first- and second-order terms of
+    (2) (they need e >= 2: h' and h'' are singular at the horizon x = 0 for smaller e).
+    bright (B', TAP_FIELDS) float32: point taps (energy, unit direction, zeros) of the bright
+    excess of source texels, grouped in cells: cell c holds bright[cell_starts[c]:cell_starts[c+1]]
+    (cell_starts (C + 1,) int64), all within cells[c, 3] radians of the unit axis cells[c, 0:3]
+    (cells (C, 4) float64; C = 0: none); they are cut at cos_cut_bright (the blocks, holding the
+    clamped rest, at cos_cut). Each tile is computed by
+    one thread in a fixed order, so the result is bit-identical at any thread count.
+
+    B = 0 (edges of length 1) reads no blocks, only the bright taps.
+
+    Returns (out (6, n, n, 3) float32, visited): visited (tiles,) int64 counts the taps each tile
+    read (each one is evaluated on all LANES lanes).
     """
     out = np.zeros((6, n, n, 3), dtype=np.float32)
     tiles = (n + TILE - 1) // TILE
@@ -741,7 +848,7 @@ def filter_level(taps, offsets, level_sizes, source_size, face_axes, n, exponent
     for idx in prange(6 * tiles * tiles):
         f = idx // (tiles * tiles)
         rem = idx % (tiles * tiles)
-        visited[idx] = _filter_tile(taps, offsets, level_sizes, source_size, face_axes, f, rem % tiles,
-                                    rem // tiles, n, exponent, cos_cut, k_min, k_max, max_width, wide,
-                                    moments, bright, bright_rows, cos_cut_bright, out, norm)
+        visited[idx] = _filter_tile(taps, edges, margin, face_axes, f, rem % tiles, rem // tiles, n, origin,
+                                    spacing, exponent, cos_cut, wide, moments, bright, cells, cell_starts,
+                                    cos_cut_bright, out, norm)
     return out, visited
