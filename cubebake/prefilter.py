@@ -63,7 +63,7 @@ BLOCK_LOBE_RATIO = 0.8
 """Largest block width along either face axis, in units of the lobe's angular standard deviation
 1 / sqrt(e) (the blocks are equal-angle, see block_edges)."""
 
-MIN_BLOCKS = 32
+MIN_BLOCKS = 24
 """Blocks per face side are never fewer than this (wide lobes: the expansion (2) of a block is
 only good while the lobe is smooth across it)."""
 
@@ -75,9 +75,12 @@ UNITS_PER_BLOCK = 4
 """Blocks are cut from the coarsest power-of-two pyramid level whose texels ("units") are at most
 1 / UNITS_PER_BLOCK of a block wide at the face centre (the source when none is)."""
 
-INTERPOLATE_SIGMA_TEXELS = 4.0
+INTERPOLATE_SIGMA_TEXELS = 2.6
 """Levels whose lobe is at least this many output texels wide (1 / sqrt(e) against the texel
 angle 2 / n at the face centre) are evaluated on a grid of half the resolution and interpolated."""
+
+INTERPOLATE_MIN_SIZE = 128
+"""... and whose face size is at least this (a 32-face level at 3 texels per lobe width lost 0.6%)."""
 
 INTERPOLATE_POINTS = 6
 """Points of the (tensor-product Lagrange) interpolation along each axis."""
@@ -184,7 +187,7 @@ def plan_chain(source_size: int, exponents, sizes, keep_base: bool = False,
         bright_cos_cut = bright_cutoff ** (1.0 / e)
         blocks, unit_level = block_plan(source_size, e, exact)
         wide = (1.0 - min(cos_cut, bright_cos_cut)) > FAST_LOG_MAX_Y
-        interpolate = (not exact) and n >= 4 * INTERPOLATE_POINTS and (1.0 / math.sqrt(e)) / (2.0 / n) >= INTERPOLATE_SIGMA_TEXELS
+        interpolate = (not exact) and n >= INTERPOLATE_MIN_SIZE and (1.0 / math.sqrt(e)) / (2.0 / n) >= INTERPOLATE_SIGMA_TEXELS
         plans.append(LevelPlan(size=int(n), exponent=e, cos_cut=cos_cut, blocks=blocks, unit_level=unit_level,
                                wide=wide, moments=not exact, copy=bool(keep_base and m == 0),
                                bright_cos_cut=bright_cos_cut, interpolate=interpolate))
@@ -289,7 +292,7 @@ def _interpolate(coarse: np.ndarray, size: int, apron: int, kernels) -> np.ndarr
 
 def _no_bright(kernels):
     """(bright, cells, cell_starts) of no bright taps."""
-    return np.zeros((1, kernels.TAP_FIELDS), dtype=np.float32), np.zeros((0, 4)), np.zeros(1, np.int64)
+    return np.zeros((1, kernels.TAP_FIELDS), dtype=np.float32), np.zeros((0, 6)), np.zeros(1, np.int64)
 
 
 def _split_bright(faces: np.ndarray, kernels):
@@ -307,7 +310,8 @@ def _split_bright(faces: np.ndarray, kernels):
     texels, each with a bounding cone, so that a tile finds the few that reach it.
 
     Returns (rest (6, N, N, 3) float32, bright (B, TAP_FIELDS) float32 ordered by cell, then face,
-    row, column, cells (C, 4) float64 (unit axis, radius in radians), cell_starts (C + 1,) int64,
+    row, column, cells (C, 6) float64 (unit axis, radius r in radians, cos r, sin r),
+    cell_starts (C + 1,) int64,
     cutoff of the rest).
     """
     n = faces.shape[1]
@@ -343,13 +347,15 @@ def _split_bright(faces: np.ndarray, kernels):
     bright[:, 3:6] = d[order]
     keys, starts = np.unique(cell[order], return_index=True)
     cell_starts = np.append(starts, len(index)).astype(np.int64)
-    cells = np.zeros((len(keys), 4))
+    cells = np.zeros((len(keys), 6))
     for c in range(len(keys)):
         members = d[order][cell_starts[c]:cell_starts[c + 1]]
         axis = members.sum(axis=0)
         axis /= np.linalg.norm(axis)
         cells[c, 0:3] = axis
         cells[c, 3] = float(np.arccos(np.clip(members @ axis, -1.0, 1.0)).max()) + 1e-6
+    cells[:, 4] = np.cos(cells[:, 3])
+    cells[:, 5] = np.sin(cells[:, 3])
     cutoff = CUTOFF
     if threshold > 0.0:
         cutoff = max(CUTOFF, min(RESIDUAL_MAX_CUTOFF, CUTOFF * y_max / threshold, RESIDUAL_DROP * median / threshold))
@@ -376,6 +382,7 @@ class _TapSets:
         mean_luma = float(cubemap.solid_angle_weighted_mean(faces) @ cubemap.LUMINANCE_WEIGHTS)
         self.delta = 1e-6 * max(mean_luma, 0.0) + 1e-30
         self.raw = {}  # pyramid level k >= 1 -> raw sums (6, n_k, n_k, RAW_FIELDS) float64
+        self.sets = {}  # (blocks, unit_level) -> the result of get
 
     def _split(self, k: int, first: np.ndarray, share: np.ndarray, blocks: int) -> np.ndarray:
         kernels = self.kernels
@@ -393,6 +400,12 @@ class _TapSets:
         return self.raw[k]
 
     def get(self, blocks: int, unit_level: int):
+        key = (blocks, unit_level)
+        if key not in self.sets:
+            self.sets[key] = self._build(blocks, unit_level)
+        return self.sets[key]
+
+    def _build(self, blocks: int, unit_level: int):
         kernels = self.kernels
         n = self.n
         if blocks == 0:

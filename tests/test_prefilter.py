@@ -118,7 +118,7 @@ def test_blocks_follow_the_rule():
     assert block_plan(256, 2048.0) == (89, 0)
     assert block_plan(256, 2048.0, exact=True) == (0, 0)
     assert block_plan(64, 2048.0) == (0, 0)  # blocks would be narrower than 1.5 texels: the source
-    assert block_plan(512, 1.0) == (32, 1)  # MIN_BLOCKS; units of 2 texels are <= 1/4 block
+    assert block_plan(512, 1.0) == (24, 2)  # MIN_BLOCKS; units of 4 texels (0.0156) are <= 1/4 block (0.0655)
     edges = block_edges(89)
     angles = np.diff(np.arctan(edges))
     assert edges[0] == -1.0 and edges[-1] == 1.0

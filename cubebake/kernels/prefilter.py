@@ -93,6 +93,17 @@ _FACE_HALF_ANGLE = 0.9553166181245093  # acos(1 / sqrt 3): every direction of a 
 _RX, _RY, _RZ, _PXX, _PYY, _PZZ, _PXY, _PXZ, _PYZ, _A0, _A1, _A2 = range(12)
 _LANE_FIELDS = 12
 
+SPREAD_QUADRATIC = 0.15
+"""Coefficient K of the spread factor 1 + q (1 + K q), q = e (e - 1) / 2 R^T Sigma R / x^2, of (2).
+
+For a sharp lobe x^e ~ exp(-e y) (y = 1 - x, linear in the direction), a block contributes
+exp(-e y0) E[exp(-e (Y - y0))]: the moment generating function of the block's spread of Y, whose
+expansion 1 + q + c4 q^2 + ... has c4 = 1/2 for a Gaussian spread, 3/10 for a uniform one (a
+square block seen along an axis) and less for a triangular one (along a diagonal); the second-order
+expansion (2) stops at 1 + q. Measured on rooitou_park at 256 faces (bench/bench_prefilter.py,
+blocks of 0.8 sigma), K = 0, 0.1, 0.15, 0.2, 0.3, 0.5 gave a worst-level RMS of 6.4, 3.5, 3.1,
+4.5, 8.3, 17 x 1e-4: photographed blocks are flatter than uniform on average."""
+
 FLUSH_TAPS = 32
 """The float32 lane sums go into the float64 tile sums after the first row that brings them to
 this many taps (and at the end): float32 sums of ~32 terms keep ~1e-6, a flush per short row
@@ -162,46 +173,35 @@ def taps_from_source(faces, face_axes, omega, taps):
                 tp[c] = 0.0
 
 
-@njit(**JIT)
-def _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, dst, weight):
-    """Store ``weight`` x the raw sums (RAW_FIELDS) of source texel (f, j, i) in dst."""
-    n = faces.shape[1]
-    t = 2.0 * (j + 0.5) / n - 1.0
-    s = 2.0 * (i + 0.5) / n - 1.0
-    dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
-    dy = face_axes[f, 0, 1] + s * face_axes[f, 1, 1] + t * face_axes[f, 2, 1]
-    dz = face_axes[f, 0, 2] + s * face_axes[f, 1, 2] + t * face_axes[f, 2, 2]
-    r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-    dx *= r
-    dy *= r
-    dz *= r
-    o = omega[j, i] * weight
-    l0 = np.float64(faces[f, j, i, 0]) * o
-    l1 = np.float64(faces[f, j, i, 1]) * o
-    l2 = np.float64(faces[f, j, i, 2]) * o
-    w = max(luma[0] * l0 + luma[1] * l1 + luma[2] * l2, 0.0) + delta * o
-    dst[0] = w
-    dst[1] = l0
-    dst[2] = l1
-    dst[3] = l2
-    dst[4] = w * dx
-    dst[5] = w * dy
-    dst[6] = w * dz
-    dst[7] = w * dx * dx
-    dst[8] = w * dy * dy
-    dst[9] = w * dz * dz
-    dst[10] = w * dx * dy
-    dst[11] = w * dx * dz
-    dst[12] = w * dy * dz
-    dst[13] = l0 * dx
-    dst[14] = l0 * dy
-    dst[15] = l0 * dz
-    dst[16] = l1 * dx
-    dst[17] = l1 * dy
-    dst[18] = l1 * dz
-    dst[19] = l2 * dx
-    dst[20] = l2 * dy
-    dst[21] = l2 * dz
+@njit(inline="always", **JIT)
+def _add_texel(dst, w, l0, l1, l2, y, dx, dy, dz):
+    """Add w x the raw sums (RAW_FIELDS) of one texel (energies l_c, weight y, direction d) to dst."""
+    y *= w
+    l0 *= w
+    l1 *= w
+    l2 *= w
+    dst[0] += y
+    dst[1] += l0
+    dst[2] += l1
+    dst[3] += l2
+    dst[4] += y * dx
+    dst[5] += y * dy
+    dst[6] += y * dz
+    dst[7] += y * dx * dx
+    dst[8] += y * dy * dy
+    dst[9] += y * dz * dz
+    dst[10] += y * dx * dy
+    dst[11] += y * dx * dz
+    dst[12] += y * dy * dz
+    dst[13] += l0 * dx
+    dst[14] += l0 * dy
+    dst[15] += l0 * dz
+    dst[16] += l1 * dx
+    dst[17] += l1 * dy
+    dst[18] += l1 * dz
+    dst[19] += l2 * dx
+    dst[20] += l2 * dy
+    dst[21] += l2 * dz
 
 
 @njit(**PARALLEL_JIT)
@@ -211,7 +211,8 @@ def split_source(faces, face_axes, omega, luma, delta, first, share, nb):
     A block is a rectangle of the face whose sides fall between texel boundaries: texel column i
     gives the fraction share[i] of itself to block column first[i] and the rest to first[i] + 1
     (the same along rows), so every texel's weights sum to 1 and the blocks' energies add up to
-    the source's exactly. Each texel is a point at its centre, as in the texel-centre rule.
+    the source's exactly. Each texel is a point at its centre, as in the texel-centre rule, with
+    the luminance weight max(Y, 0) + delta (times its solid angle).
     faces (6, N, N, 3) float32; face_axes (6, 3, 3) float64; omega (N, N) float64 sr; luma (3,)
     luminance weights; delta > 0 weight floor; first (N,) int64; share (N,) float64 in (0, 1].
     Rows of blocks in parallel, each summed in a fixed order (deterministic).
@@ -221,7 +222,15 @@ def split_source(faces, face_axes, omega, luma, delta, first, share, nb):
     for fb in prange(6 * nb):
         f = fb // nb
         bj = fb % nb
-        v = np.empty(RAW_FIELDS, dtype=np.float64)
+        cx = face_axes[f, 0, 0]
+        cy = face_axes[f, 0, 1]
+        cz = face_axes[f, 0, 2]
+        ux = face_axes[f, 1, 0]
+        uy = face_axes[f, 1, 1]
+        uz = face_axes[f, 1, 2]
+        vx = face_axes[f, 2, 0]
+        vy = face_axes[f, 2, 1]
+        vz = face_axes[f, 2, 2]
         for j in range(n):
             if first[j] == bj:
                 wj = share[j]
@@ -231,17 +240,25 @@ def split_source(faces, face_axes, omega, luma, delta, first, share, nb):
                 continue
             if wj <= 0.0:
                 continue
+            t = 2.0 * (j + 0.5) / n - 1.0
             for i in range(n):
-                _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, v, wj)
-                dst = raw[f, bj, first[i]]
+                s = 2.0 * (i + 0.5) / n - 1.0
+                dx = cx + s * ux + t * vx
+                dy = cy + s * uy + t * vy
+                dz = cz + s * uz + t * vz
+                r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+                dx *= r
+                dy *= r
+                dz *= r
+                o = omega[j, i] * wj
+                l0 = np.float64(faces[f, j, i, 0]) * o
+                l1 = np.float64(faces[f, j, i, 1]) * o
+                l2 = np.float64(faces[f, j, i, 2]) * o
+                y = max(luma[0] * l0 + luma[1] * l1 + luma[2] * l2, 0.0) + delta * o
                 w = share[i]
-                for c in range(RAW_FIELDS):
-                    dst[c] += w * v[c]
+                _add_texel(raw[f, bj, first[i]], w, l0, l1, l2, y, dx, dy, dz)
                 if w < 1.0:
-                    dst = raw[f, bj, first[i] + 1]
-                    w = 1.0 - w
-                    for c in range(RAW_FIELDS):
-                        dst[c] += w * v[c]
+                    _add_texel(raw[f, bj, first[i] + 1], 1.0 - w, l0, l1, l2, y, dx, dy, dz)
     return raw
 
 
@@ -412,7 +429,8 @@ def _narrow_lanes(buf, taps, index, ycut, z_scale, e32, c2):
         inv_x = one / (one - yc)
         qv = (sxx * buf[_PXX * LANES + l] + syy * buf[_PYY * LANES + l] + szz * buf[_PZZ * LANES + l]
               + sxy * buf[_PXY * LANES + l] + sxz * buf[_PXZ * LANES + l] + syz * buf[_PYZ * LANES + l])
-        base = p * max(one + c2 * qv * inv_x * inv_x, np.float32(0.0))
+        q = c2 * qv * inv_x * inv_x
+        base = p * (one + q * (one + np.float32(SPREAD_QUADRATIC) * q))
         slope = e32 * p * inv_x
         inside = y <= ycut
         base = base if inside else np.float32(0.0)
@@ -472,7 +490,8 @@ def _sharp_lanes(buf, taps, index, ycut, z_scale, e32, c2):
         inv_x = one / (one - yc)
         qv = (sxx * buf[_PXX * LANES + l] + syy * buf[_PYY * LANES + l] + szz * buf[_PZZ * LANES + l]
               + sxy * buf[_PXY * LANES + l] + sxz * buf[_PXZ * LANES + l] + syz * buf[_PYZ * LANES + l])
-        base = p * max(one + c2 * qv * inv_x * inv_x, np.float32(0.0))
+        q = c2 * qv * inv_x * inv_x
+        base = p * (one + q * (one + np.float32(SPREAD_QUADRATIC) * q))
         slope = e32 * p * inv_x
         inside = y <= ycut
         base = base if inside else np.float32(0.0)
@@ -637,15 +656,15 @@ def _band_range(a_c, a_u, a_v, kk, ta, tb, s_min, t_at_min, s_max, t_at_max):
 
 @njit(**LANE_JIT)
 def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, exponent, cos_cut, wide, moments,
-                 bright, cells, cell_starts, cos_cut_bright, out, norm):
+                 bright, cells, cell_starts, cos_cut_bright, out, norm, buf, acc, dirs):
     """Filter one TILE x TILE tile (face f, tile column ti, row tj) of an n x n grid of points
     origin + (i, j) spacing in face coordinates (see filter_level).
 
     Returns the number of taps read (each evaluated on all LANES lanes), bright taps included.
     """
-    buf = np.zeros(_LANE_FIELDS * LANES, dtype=np.float32)
-    acc = np.zeros((3, LANES), dtype=np.float64)
-    dirs = np.empty((LANES, 3), dtype=np.float64)
+    # scratch of the calling thread: buf (_LANE_FIELDS LANES,) float32 lane data and sums (the
+    # sums are zero between tiles: every _flush clears them), acc (3, LANES) float64, dirs (LANES, 3)
+    acc[:, :] = 0.0
     ax = 0.0
     ay = 0.0
     az = 0.0
@@ -680,10 +699,10 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
     ax *= r
     ay *= r
     az *= r
-    radius = 0.0
+    nearest = 1.0
     for l in range(LANES):
-        c = ax * dirs[l, 0] + ay * dirs[l, 1] + az * dirs[l, 2]
-        radius = max(radius, math.acos(min(max(c, -1.0), 1.0)))
+        nearest = min(nearest, ax * dirs[l, 0] + ay * dirs[l, 1] + az * dirs[l, 2])
+    radius = math.acos(max(nearest, -1.0))
     lobe_angle = math.acos(cos_cut) + radius + 1e-6
     cos_tile = math.cos(lobe_angle)
     kk = cos_tile * cos_tile
@@ -778,7 +797,8 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
 def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut, z_scale, wide, buf, acc):
     """Add the bright point taps (exact source texels, see filter_level) to one tile's sums acc.
 
-    Cell by cell (a cell's taps lie within cells[c, 3] radians of its axis cells[c, 0:3]), the
+    Cell by cell (a cell's taps lie within r = cells[c, 3] radians of its axis cells[c, 0:3];
+    cells[c, 4:6] = cos r, sin r), the
     cells that reach the tile's cone (half-angle theta_cut + tile radius) in their fixed order,
     each tap whose direction lies in the cone, the float32 lane sums flushed into acc (3, LANES)
     float64 every FLUSH_TAPS taps. Returns the taps read.
@@ -790,9 +810,12 @@ def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut, z_scal
     visited = 0
     pending = 0
     zero = np.float32(0.0)
+    cos_lobe = cos_tile
+    sin_lobe = math.sin(lobe_angle)
     for c in range(cells.shape[0]):
-        reach = lobe_angle + cells[c, 3]
-        if reach < math.pi and ax * cells[c, 0] + ay * cells[c, 1] + az * cells[c, 2] < math.cos(reach):
+        # skip the cell when the angle to its axis exceeds lobe_angle + r: cos(lobe_angle + r) > a . axis
+        if lobe_angle + cells[c, 3] < math.pi and (ax * cells[c, 0] + ay * cells[c, 1] + az * cells[c, 2]
+                                                   < cos_lobe * cells[c, 4] - sin_lobe * cells[c, 5]):
             continue
         for b in range(cell_starts[c], cell_starts[c + 1]):
             if _outside(bright, b, ax, ay, az, cos_tile):
@@ -810,6 +833,27 @@ def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut, z_scal
                 pending = 0
     _flush(buf, acc)
     return visited
+
+
+@njit(**JIT)
+def _bright_near(cells, face_axes, f, ti, tj, n, origin, spacing, reach):
+    """True when a bright cell may lie within ``reach`` radians of a lane of tile (f, ti, tj)."""
+    i = 0.5 * (ti * TILE + min(ti * TILE + TILE - 1, n - 1))
+    j = 0.5 * (tj * TILE + min(tj * TILE + TILE - 1, n - 1))
+    s = origin + i * spacing
+    t = origin + j * spacing
+    dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
+    dy = face_axes[f, 0, 1] + s * face_axes[f, 1, 1] + t * face_axes[f, 2, 1]
+    dz = face_axes[f, 0, 2] + s * face_axes[f, 1, 2] + t * face_axes[f, 2, 2]
+    r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+    cos_reach = math.cos(reach)
+    sin_reach = math.sin(reach)
+    for c in range(cells.shape[0]):
+        if reach + cells[c, 3] >= math.pi:
+            return True
+        if r * (dx * cells[c, 0] + dy * cells[c, 1] + dz * cells[c, 2]) >= cos_reach * cells[c, 4] - sin_reach * cells[c, 5]:
+            return True
+    return False
 
 
 @njit(**PARALLEL_LANE_JIT)
@@ -831,24 +875,33 @@ def filter_level(taps, edges, margin, face_axes, n, origin, spacing, exponent, c
     (2) (they need e >= 2: h' and h'' are singular at the horizon x = 0 for smaller e).
     bright (B', TAP_FIELDS) float32: point taps (energy, unit direction, zeros) of the bright
     excess of source texels, grouped in cells: cell c holds bright[cell_starts[c]:cell_starts[c+1]]
-    (cell_starts (C + 1,) int64), all within cells[c, 3] radians of the unit axis cells[c, 0:3]
-    (cells (C, 4) float64; C = 0: none); they are cut at cos_cut_bright (the blocks, holding the
+    (cell_starts (C + 1,) int64), all within r = cells[c, 3] radians of the unit axis cells[c, 0:3]
+    (cells (C, 6) float64, cells[c, 4:6] = cos r, sin r; C = 0: none); they are cut at cos_cut_bright (the blocks, holding the
     clamped rest, at cos_cut). Each tile is computed by
     one thread in a fixed order, so the result is bit-identical at any thread count.
 
     B = 0 (edges of length 1) reads no blocks, only the bright taps.
 
     Returns (out (6, n, n, 3) float32, visited): visited (tiles,) int64 counts the taps each tile
-    read (each one is evaluated on all LANES lanes).
+    read (each one is evaluated on all LANES lanes). A row of tiles is one parallel task.
     """
     out = np.zeros((6, n, n, 3), dtype=np.float32)
     tiles = (n + TILE - 1) // TILE
     visited = np.zeros(6 * tiles * tiles, dtype=np.int64)
     norm = (exponent + 1.0) / (2.0 * math.pi)
-    for idx in prange(6 * tiles * tiles):
-        f = idx // (tiles * tiles)
-        rem = idx % (tiles * tiles)
-        visited[idx] = _filter_tile(taps, edges, margin, face_axes, f, rem % tiles, rem // tiles, n, origin,
-                                    spacing, exponent, cos_cut, wide, moments, bright, cells, cell_starts,
-                                    cos_cut_bright, out, norm)
+    # a tile's lanes lie within the planar half-diagonal of the tile from its centre, and angles
+    # are at most face-coordinate distances: the bright cutoff angle plus that bounds their reach
+    reach = math.acos(cos_cut_bright) + math.sqrt(2.0) * 0.5 * (TILE - 1) * spacing + 1e-6
+    for row in prange(6 * tiles):
+        f = row // tiles
+        tj = row % tiles
+        buf = np.zeros(_LANE_FIELDS * LANES, dtype=np.float32)
+        acc = np.zeros((3, LANES), dtype=np.float64)
+        dirs = np.empty((LANES, 3), dtype=np.float64)
+        for ti in range(tiles):
+            if edges.shape[0] == 1 and not _bright_near(cells, face_axes, f, ti, tj, n, origin, spacing, reach):
+                continue  # a bright-only pass (no blocks) and no bright cell near this tile
+            visited[row * tiles + ti] = _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing,
+                                                     exponent, cos_cut, wide, moments, bright, cells, cell_starts,
+                                                     cos_cut_bright, out, norm, buf, acc, dirs)
     return out, visited
