@@ -33,7 +33,7 @@ keeps chromatic gradients right (without it a blue sky gradient was 5% off at bl
 Taps and bounds
 ---------------
 Taps with R . m below cos_cut = cutoff ** (1 / e) are dropped (the lobe is below ``cutoff`` of its
-peak there). Output texels are filtered in tiles of TILE x TILE neighbours (one SIMD lane each)
+peak there). Output texels are filtered in tiles of TILE_X x TILE_Y neighbours (one SIMD lane each)
 sharing one bounding cone: axis a (mean of the tile's directions), half-angle
 theta_cut + tile radius + half-diagonal of a pyramid texel. On each face c + s u + t v the cone
 (a . p)^2 >= k^2 |p|^2 (k = cos of the half-angle) is, row by row (fixed t), the quadratic
@@ -73,8 +73,9 @@ from ._config import JIT, PARALLEL_JIT
 LANE_JIT = dict(JIT, error_model="numpy")
 PARALLEL_LANE_JIT = dict(PARALLEL_JIT, error_model="numpy")
 
-TILE = 4
-LANES = TILE * TILE  # 16 float32 lanes: two AVX2 registers per quantity, fully unrolled
+TILE_X = 4
+TILE_Y = 4
+LANES = TILE_X * TILE_Y  # 16 float32 lanes: two AVX2 registers per quantity, fully unrolled (8 lanes: ~12% slower)
 TAP_FIELDS = 24
 """Tap record, float32: E0 E1 E2 | mx my mz | mu = 1 - |m|^2 | Sxx Syy Szz Sxy Sxz Syz |
 o0 (3) o1 (3) o2 (3) per-channel energy-weighted offsets sum L_c Omega (d - m) | 2 x pad."""
@@ -657,7 +658,7 @@ def _band_range(a_c, a_u, a_v, kk, ta, tb, s_min, t_at_min, s_max, t_at_max):
 @njit(**LANE_JIT)
 def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, exponent, cos_cut, wide, moments,
                  bright, cells, cell_starts, cos_cut_bright, out, norm, buf, acc, dirs):
-    """Filter one TILE x TILE tile (face f, tile column ti, row tj) of an n x n grid of points
+    """Filter one TILE_X x TILE_Y tile (face f, tile column ti, row tj) of an n x n grid of points
     origin + (i, j) spacing in face coordinates (see filter_level).
 
     Returns the number of taps read (each evaluated on all LANES lanes), bright taps included.
@@ -669,8 +670,8 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
     ay = 0.0
     az = 0.0
     for l in range(LANES):
-        i = min(ti * TILE + l % TILE, n - 1)
-        j = min(tj * TILE + l // TILE, n - 1)
+        i = min(ti * TILE_X + l % TILE_X, n - 1)
+        j = min(tj * TILE_Y + l // TILE_X, n - 1)
         s = origin + i * spacing
         t = origin + j * spacing
         dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
@@ -785,8 +786,8 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
         visited += _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut_bright, z_scale, wide,
                                 buf, acc)
     for l in range(LANES):
-        i = ti * TILE + l % TILE
-        j = tj * TILE + l // TILE
+        i = ti * TILE_X + l % TILE_X
+        j = tj * TILE_Y + l // TILE_X
         if i < n and j < n:
             for c in range(3):
                 out[f, j, i, c] = norm * acc[c, l]
@@ -838,8 +839,8 @@ def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut, z_scal
 @njit(**JIT)
 def _bright_near(cells, face_axes, f, ti, tj, n, origin, spacing, reach):
     """True when a bright cell may lie within ``reach`` radians of a lane of tile (f, ti, tj)."""
-    i = 0.5 * (ti * TILE + min(ti * TILE + TILE - 1, n - 1))
-    j = 0.5 * (tj * TILE + min(tj * TILE + TILE - 1, n - 1))
+    i = 0.5 * (ti * TILE_X + min(ti * TILE_X + TILE_X - 1, n - 1))
+    j = 0.5 * (tj * TILE_Y + min(tj * TILE_Y + TILE_Y - 1, n - 1))
     s = origin + i * spacing
     t = origin + j * spacing
     dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
@@ -886,22 +887,23 @@ def filter_level(taps, edges, margin, face_axes, n, origin, spacing, exponent, c
     read (each one is evaluated on all LANES lanes). A row of tiles is one parallel task.
     """
     out = np.zeros((6, n, n, 3), dtype=np.float32)
-    tiles = (n + TILE - 1) // TILE
-    visited = np.zeros(6 * tiles * tiles, dtype=np.int64)
+    tiles_x = (n + TILE_X - 1) // TILE_X
+    tiles_y = (n + TILE_Y - 1) // TILE_Y
+    visited = np.zeros(6 * tiles_y * tiles_x, dtype=np.int64)
     norm = (exponent + 1.0) / (2.0 * math.pi)
     # a tile's lanes lie within the planar half-diagonal of the tile from its centre, and angles
     # are at most face-coordinate distances: the bright cutoff angle plus that bounds their reach
-    reach = math.acos(cos_cut_bright) + math.sqrt(2.0) * 0.5 * (TILE - 1) * spacing + 1e-6
-    for row in prange(6 * tiles):
-        f = row // tiles
-        tj = row % tiles
+    reach = math.acos(cos_cut_bright) + 0.5 * math.hypot(TILE_X - 1, TILE_Y - 1) * spacing + 1e-6
+    for row in prange(6 * tiles_y):
+        f = row // tiles_y
+        tj = row % tiles_y
         buf = np.zeros(_LANE_FIELDS * LANES, dtype=np.float32)
         acc = np.zeros((3, LANES), dtype=np.float64)
         dirs = np.empty((LANES, 3), dtype=np.float64)
-        for ti in range(tiles):
+        for ti in range(tiles_x):
             if edges.shape[0] == 1 and not _bright_near(cells, face_axes, f, ti, tj, n, origin, spacing, reach):
                 continue  # a bright-only pass (no blocks) and no bright cell near this tile
-            visited[row * tiles + ti] = _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing,
+            visited[row * tiles_x + ti] = _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing,
                                                      exponent, cos_cut, wide, moments, bright, cells, cell_starts,
                                                      cos_cut_bright, out, norm, buf, acc, dirs)
     return out, visited
