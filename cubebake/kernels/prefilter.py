@@ -488,7 +488,8 @@ def _sharp_lanes(buf, taps, index, ycut, z_scale, e32, c2):
         p = p * p
         p = p * p
         p = p * p
-        inv_x = one / (one - yc)
+        # 1 / x = 1 / (1 - y) by its geometric series, no division (error y^8 / x < 3e-7 at y <= 0.15)
+        inv_x = one + yc * (one + yc * (one + yc * (one + yc * (one + yc * (one + yc * (one + yc))))))
         qv = (sxx * buf[_PXX * LANES + l] + syy * buf[_PYY * LANES + l] + szz * buf[_PZZ * LANES + l]
               + sxy * buf[_PXY * LANES + l] + sxz * buf[_PXZ * LANES + l] + syz * buf[_PYZ * LANES + l])
         q = c2 * qv * inv_x * inv_x
