@@ -75,9 +75,15 @@ UNITS_PER_BLOCK = 4
 """Blocks are cut from the coarsest power-of-two pyramid level whose texels ("units") are at most
 1 / UNITS_PER_BLOCK of a block wide at the face centre (the source when none is)."""
 
-INTERPOLATE_SIGMA_TEXELS = 2.6
-"""Levels whose lobe is at least this many output texels wide (1 / sqrt(e) against the texel
-angle 2 / n at the face centre) are evaluated on a grid of half the resolution and interpolated."""
+INTERPOLATE_SIGMA_TEXELS = 1.3
+"""Levels whose lobe is at least 2 x this many output texels wide (1 / sqrt(e) against the texel
+angle 2 / n at the face centre) are evaluated at every F-th texel and interpolated, F the largest
+power of two (up to INTERPOLATE_MAX_FACTOR) that leaves the lobe this many samples wide (measured
+on rooitou_park: 1.4 samples per lobe width, 6 points, added ~1e-4; 0.9 added 2.5%)."""
+
+INTERPOLATE_MAX_FACTOR = 2
+"""F = 4 at 1.4 samples per lobe width (a 256-face Blinn level 0) reached 0.7% where F = 2 at the
+same samples per lobe width (a 256-face Phong level 0) stayed at 0.15%; it is not used."""
 
 INTERPOLATE_MIN_SIZE = 128
 """... and whose face size is at least this (a 32-face level at 3 texels per lobe width lost 0.6%)."""
@@ -124,7 +130,7 @@ class LevelPlan:
     moments: bool
     copy: bool = False
     bright_cos_cut: float = 1.0
-    interpolate: bool = False
+    interpolate: int = 1
 
 
 def pyramid_sizes(source_size: int) -> list[int]:
@@ -187,7 +193,12 @@ def plan_chain(source_size: int, exponents, sizes, keep_base: bool = False,
         bright_cos_cut = bright_cutoff ** (1.0 / e)
         blocks, unit_level = block_plan(source_size, e, exact)
         wide = (1.0 - min(cos_cut, bright_cos_cut)) > FAST_LOG_MAX_Y
-        interpolate = (not exact) and n >= INTERPOLATE_MIN_SIZE and (1.0 / math.sqrt(e)) / (2.0 / n) >= INTERPOLATE_SIGMA_TEXELS
+        interpolate = 1
+        if not exact and n >= INTERPOLATE_MIN_SIZE:
+            lobe_texels = (1.0 / math.sqrt(e)) / (2.0 / n)
+            while (2 * interpolate <= INTERPOLATE_MAX_FACTOR
+                   and lobe_texels / (2 * interpolate) >= INTERPOLATE_SIGMA_TEXELS):
+                interpolate *= 2
         plans.append(LevelPlan(size=int(n), exponent=e, cos_cut=cos_cut, blocks=blocks, unit_level=unit_level,
                                wide=wide, moments=not exact, copy=bool(keep_base and m == 0),
                                bright_cos_cut=bright_cos_cut, interpolate=interpolate))
@@ -238,12 +249,14 @@ def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = Fa
                 taps, edges, margin = tap_sets.get(plan.blocks, plan.unit_level)
                 size = plan.size
                 args = (plan.exponent, plan.cos_cut, plan.wide, plan.moments)
-                if plan.interpolate:
+                factor = plan.interpolate
+                if factor > 1:
                     apron = INTERPOLATE_POINTS // 2
                     coarse, tile_taps = kernels.filter_level(
-                        taps, edges, margin, cubemap.FACE_AXES, (size + 1) // 2 + 2 * apron,
-                        1.0 / size - 1.0 - apron * 4.0 / size, 4.0 / size, *args, *no_bright, plan.bright_cos_cut)
-                    out = _interpolate(coarse, size, apron, kernels)
+                        taps, edges, margin, cubemap.FACE_AXES, -(-size // factor) + 2 * apron,
+                        1.0 / size - 1.0 - apron * factor * 2.0 / size, factor * 2.0 / size, *args, *no_bright,
+                        plan.bright_cos_cut)
+                    out = _interpolate(coarse, size, factor, apron, kernels)
                     visited = int(tile_taps.sum()) * kernels.LANES
                     if len(cells):
                         sun, tile_taps = kernels.filter_level(
@@ -266,28 +279,32 @@ def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = Fa
             numba.set_num_threads(previous)
 
 
-def _midpoint_weights(points: int) -> np.ndarray:
-    """Lagrange weights (points,) float64 of the midpoint of ``points`` equally spaced samples."""
-    xs = np.arange(-points + 1, points, 2) / 2.0
-    weights = np.ones(points)
-    for a in range(points):
-        for b in range(points):
-            if b != a:
-                weights[a] *= -xs[b] / (xs[a] - xs[b])
+def _lagrange_weights(points: int, factor: int) -> np.ndarray:
+    """Lagrange weights (factor - 1, points) float64: row r - 1 interpolates at offset r / factor
+    between the middle two of ``points`` equally spaced samples (at -points/2 + 1 .. points/2)."""
+    xs = np.arange(points) - (points // 2 - 1)
+    weights = np.ones((factor - 1, points))
+    for r in range(1, factor):
+        x = r / factor
+        for a in range(points):
+            for b in range(points):
+                if b != a:
+                    weights[r - 1, a] *= (x - xs[b]) / (xs[a] - xs[b])
     return weights
 
 
-def _interpolate(coarse: np.ndarray, size: int, apron: int, kernels) -> np.ndarray:
-    """A level (6, size, size, 3) float32 from its values at every other texel.
+def _interpolate(coarse: np.ndarray, size: int, factor: int, apron: int, kernels) -> np.ndarray:
+    """A level (6, size, size, 3) float32 from its values at every factor-th texel.
 
-    coarse (6, m, m, 3) float32, m = ceil(size / 2) + 2 apron: the level at texels (2q, 2p) for
-    q, p = -apron .. ceil(size / 2) - 1 + apron (face coordinates extended beyond the face, where
-    they are directions on the neighbouring faces). Even texels are copied, odd ones are the
-    2 apron-point Lagrange interpolation along each axis in turn (separable). The level is the
-    lobe convolution of the clamped rest, smooth at the texel scale when the lobe is at least
-    INTERPOLATE_SIGMA_TEXELS wide (the bright taps, sharper, are added exactly afterwards).
+    coarse (6, m, m, 3) float32, m = ceil(size / factor) + 2 apron: the level at texels
+    (factor q, factor p) for q, p = -apron .. ceil(size / factor) - 1 + apron (face coordinates
+    extended beyond the face, where they are directions on the neighbouring faces). Those texels
+    are copied, the others are the 2 apron-point Lagrange interpolation along each axis in turn
+    (separable). The level is the lobe convolution of the clamped rest, smooth at the texel scale
+    when the lobe is INTERPOLATE_SIGMA_TEXELS coarse samples wide (the bright taps, sharper, are
+    added exactly afterwards).
     """
-    return kernels.interpolate_level(coarse, size, apron, _midpoint_weights(2 * apron))
+    return kernels.interpolate_level(coarse, size, factor, apron, _lagrange_weights(2 * apron, factor))
 
 
 def _no_bright(kernels):

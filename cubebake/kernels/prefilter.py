@@ -296,38 +296,43 @@ def split_raw(raw, first, share, nb):
 
 
 @njit(**PARALLEL_JIT)
-def interpolate_level(coarse, size, apron, weights):
-    """A level (6, size, size, 3) float32 from its values at every other texel (see
-    cubebake.prefilter._interpolate): coarse (6, m, m, 3) float32 at texels 2q - 2 apron of each
-    axis, q = 0 .. m - 1; weights (2 apron,) float64 of the midpoint. Even texels are copied, odd
-    ones interpolated along rows, then along columns (float64 sums, one row per thread)."""
+def interpolate_level(coarse, size, factor, apron, weights):
+    """A level (6, size, size, 3) float32 from its values at every factor-th texel (see
+    cubebake.prefilter._interpolate): coarse (6, m, m, 3) float32 at texels factor (q - apron) of
+    each axis, q = 0 .. m - 1; weights (factor - 1, 2 apron) float64, row r - 1 for texel
+    factor q + r from coarse samples q - apron + 1 .. q + apron. Along rows, then along columns
+    (float64 sums, one row per thread)."""
     m = coarse.shape[1]
-    points = weights.shape[0]
+    points = weights.shape[1]
     rows = np.empty((6, m, size, 3), dtype=np.float64)
     for fq in prange(6 * m):
         f = fq // m
         q = fq % m
         for i in range(size):
+            base = i // factor
+            r = i - base * factor
             for c in range(3):
-                if i % 2 == 0:
-                    rows[f, q, i, c] = coarse[f, q, apron + i // 2, c]
+                if r == 0:
+                    rows[f, q, i, c] = coarse[f, q, apron + base, c]
                 else:
                     v = 0.0
                     for a in range(points):
-                        v += weights[a] * coarse[f, q, i // 2 + 1 + a, c]
+                        v += weights[r - 1, a] * coarse[f, q, base + 1 + a, c]
                     rows[f, q, i, c] = v
     out = np.empty((6, size, size, 3), dtype=np.float32)
     for fj in prange(6 * size):
         f = fj // size
         j = fj % size
+        base = j // factor
+        r = j - base * factor
         for i in range(size):
             for c in range(3):
-                if j % 2 == 0:
-                    out[f, j, i, c] = rows[f, apron + j // 2, i, c]
+                if r == 0:
+                    out[f, j, i, c] = rows[f, apron + base, i, c]
                 else:
                     v = 0.0
                     for a in range(points):
-                        v += weights[a] * rows[f, j // 2 + 1 + a, i, c]
+                        v += weights[r - 1, a] * rows[f, base + 1 + a, i, c]
                     out[f, j, i, c] = v
     return out
 
