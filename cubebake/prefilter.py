@@ -98,7 +98,12 @@ BRIGHT_MAX_FRACTION = 1.0 / 128.0
 """At most this fraction of the source texels becomes bright point taps (the threshold rises if needed)."""
 
 BRIGHT_CELL = 16
-"""Bright point taps are grouped in cells of this many source texels per side (see _split_bright)."""
+"""Bright taps are grouped in cells of this many source texels per side (see _bright_taps)."""
+
+BRIGHT_BLOCK_RATIO = 0.4
+"""Bright texels are merged in blocks at most this many lobe widths 1 / sqrt(e) wide (see
+bright_block_size): the moment expansion's error goes as the fourth power of the width, about
+1e-5 of the bright contribution here."""
 
 RESIDUAL_MAX_CUTOFF = 1e-5
 """Largest cutoff of the clamped rest: a uniform sky loses that fraction of the lobe's energy."""
@@ -230,9 +235,9 @@ def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = Fa
 
     n = faces.shape[1]
     if exact:
-        rest, (bright, cells, cell_starts), cutoff = faces, _no_bright(kernels), None
+        rest, bright, cutoff = faces, None, None
     else:
-        rest, bright, cells, cell_starts, cutoff = _split_bright(faces, kernels)
+        rest, bright, cutoff = _split_bright(faces)
     plans = plan_chain(n, exponents, sizes, keep_base, exact, cutoff)
     previous = numba.get_num_threads()
     if threads is not None:
@@ -240,6 +245,7 @@ def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = Fa
     try:
         tap_sets = _TapSets(rest, kernels)
         no_bright = _no_bright(kernels)
+        bright_sets = {}  # block size -> (records, cells, cell_starts)
         chain = []
         for plan in plans:
             if plan.copy:
@@ -248,6 +254,14 @@ def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = Fa
             else:
                 taps, edges, margin = tap_sets.get(plan.blocks, plan.unit_level)
                 size = plan.size
+                if bright is None:
+                    bright_taps = no_bright
+                else:
+                    # wide lobes (the band form of the expansion, at the horizon) keep point taps
+                    block = 1 if plan.wide else bright_block_size(n, plan.exponent)
+                    if block not in bright_sets:
+                        bright_sets[block] = _bright_taps(bright, block, kernels)
+                    bright_taps = bright_sets[block]
                 args = (plan.exponent, plan.cos_cut, plan.wide, plan.moments)
                 factor = plan.interpolate
                 if factor > 1:
@@ -258,16 +272,16 @@ def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = Fa
                         plan.bright_cos_cut)
                     out = _interpolate(coarse, size, factor, apron, kernels)
                     visited = int(tile_taps.sum()) * kernels.LANES
-                    if len(cells):
+                    if bright is not None:
                         sun, tile_taps = kernels.filter_level(
                             no_bright[0], np.zeros(1), 0.0, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size,
-                            *args, bright, cells, cell_starts, plan.bright_cos_cut)
+                            *args, *bright_taps, plan.bright_cos_cut)
                         out += sun
                         visited += int(tile_taps.sum()) * kernels.LANES
                 else:
                     out, tile_taps = kernels.filter_level(
                         taps, edges, margin, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size, *args,
-                        bright, cells, cell_starts, plan.bright_cos_cut)
+                        *bright_taps, plan.bright_cos_cut)
                     visited = int(tile_taps.sum()) * kernels.LANES
                 chain.append(out)
             if stats is not None:
@@ -312,24 +326,34 @@ def _no_bright(kernels):
     return np.zeros((1, kernels.TAP_FIELDS), dtype=np.float32), np.zeros((0, 6)), np.zeros(1, np.int64)
 
 
-def _split_bright(faces: np.ndarray, kernels):
-    """Split the source into a clamped rest and exact point taps of its bright excess.
+@dataclass(frozen=True)
+class BrightTexels:
+    """The bright excess of source texels (see _split_bright), B of them in face, row, column
+    order: face, row, column (B,) int64; energy (B, 3) float64 (excess radiance x solid angle);
+    direction (B, 3) float64 unit texel centres; n : the source face size."""
+
+    face: np.ndarray
+    row: np.ndarray
+    column: np.ndarray
+    energy: np.ndarray
+    direction: np.ndarray
+    n: int
+
+
+def _split_bright(faces: np.ndarray):
+    """Split the source into a clamped rest and the bright excess of its brightest texels.
 
     Texels of luminance Y above T = BRIGHT_RATIO x the median luminance (raised so that at most
     BRIGHT_MAX_FRACTION of the texels exceed it) are scaled by T / Y in the rest, which feeds the
-    blocks; the difference (source - rest, per channel, times the texel's solid angle) becomes a
-    point tap at the texel centre, cut at CUTOFF like the old single sum. The rest's luminance is
-    at most T, so its taps may be cut at the larger
-    C = max(CUTOFF, min(RESIDUAL_MAX_CUTOFF, CUTOFF Y_max / T, RESIDUAL_DROP Y_median / T)):
+    blocks; the difference (source - rest, per channel, times the texel's solid angle) is kept
+    apart (:class:`BrightTexels`) and filtered with the finer cutoff CUTOFF as point taps or
+    small blocks (:func:`_bright_taps`). The rest's luminance is at most T, so its taps may be
+    cut at the larger C = max(CUTOFF, min(RESIDUAL_MAX_CUTOFF, CUTOFF Y_max / T, RESIDUAL_DROP Y_median / T)):
     a dropped rest tap then weighs at most C T <= CUTOFF Y_max (the old bound for any dropped tap)
     and <= RESIDUAL_DROP Y_median per unit lobe peak, and a uniform rest loses the fraction C of
-    the lobe's energy. The point taps are grouped in cells of BRIGHT_CELL x BRIGHT_CELL source
-    texels, each with a bounding cone, so that a tile finds the few that reach it.
+    the lobe's energy.
 
-    Returns (rest (6, N, N, 3) float32, bright (B, TAP_FIELDS) float32 ordered by cell, then face,
-    row, column, cells (C, 6) float64 (unit axis, radius r in radians, cos r, sin r),
-    cell_starts (C + 1,) int64,
-    cutoff of the rest).
+    Returns (rest (6, N, N, 3) float32, BrightTexels or None, cutoff of the rest).
     """
     n = faces.shape[1]
     flat = (faces.reshape(-1, 3) @ cubemap.LUMINANCE_WEIGHTS.astype(np.float32)).astype(np.float64)
@@ -337,15 +361,15 @@ def _split_bright(faces: np.ndarray, kernels):
     cap = int(BRIGHT_MAX_FRACTION * flat.size)
     # the median and, if needed, the (cap + 1)-th largest luminance, from one partition
     middle = (flat.size - 1) // 2
-    kth = [middle, flat.size - cap - 1] if flat.size > 1 else [0]
-    part = np.partition(flat, sorted(set(kth)))
-    median = max(float(part[middle]) if flat.size % 2 else 0.5 * float(part[middle] + np.min(part[middle + 1:])), 0.0)
+    part = np.partition(flat, sorted({middle, max(flat.size - cap - 1, 0)}))
+    median = float(part[middle]) if flat.size % 2 else 0.5 * float(part[middle] + np.min(part[middle + 1:]))
+    median = max(median, 0.0)
     threshold = BRIGHT_RATIO * median
     if int(np.count_nonzero(flat > threshold)) > cap:
-        threshold = max(float(part[flat.size - cap - 1]), 0.0)
+        threshold = max(float(part[max(flat.size - cap - 1, 0)]), 0.0)
     index = np.flatnonzero(flat > threshold)
     if len(index) == 0 or y_max <= threshold:
-        return (faces,) + _no_bright(kernels) + (CUTOFF,)
+        return faces, None, CUTOFF
     rest = faces.reshape(-1, 3).copy()
     rest[index] *= (threshold / flat[index]).astype(np.float32)[:, None]
     face, j, i = np.unravel_index(index, (6, n, n))
@@ -356,27 +380,86 @@ def _split_bright(faces: np.ndarray, kernels):
     axes = cubemap.FACE_AXES[face]
     d = axes[:, 0] + s[:, None] * axes[:, 1] + t[:, None] * axes[:, 2]
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    per_side = (n + BRIGHT_CELL - 1) // BRIGHT_CELL
-    cell = (face * per_side + j // BRIGHT_CELL) * per_side + i // BRIGHT_CELL
+    cutoff = CUTOFF
+    if threshold > 0.0:
+        cutoff = max(CUTOFF, min(RESIDUAL_MAX_CUTOFF, CUTOFF * y_max / threshold, RESIDUAL_DROP * median / threshold))
+    bright = BrightTexels(face=face.astype(np.int64), row=j.astype(np.int64), column=i.astype(np.int64),
+                          energy=excess * omega[:, None], direction=d, n=n)
+    return rest.reshape(faces.shape), bright, cutoff
+
+
+def bright_block_size(source_size: int, exponent: float) -> int:
+    """Bright texels are merged in blocks of b x b source texels for a level of lobe exponent e:
+    the largest power of two b <= BRIGHT_CELL whose width 2 b / N at the face centre is at most
+    BRIGHT_BLOCK_RATIO / sqrt(e) (b = 1: exact point taps)."""
+    b = 1
+    while 2 * b <= BRIGHT_CELL and 2.0 * (2 * b) / source_size <= BRIGHT_BLOCK_RATIO / math.sqrt(exponent):
+        b *= 2
+    return b
+
+
+def _bright_taps(bright: BrightTexels, block: int, kernels):
+    """Tap records of the bright excess merged in block x block blocks of source texels, grouped
+    in cells of BRIGHT_CELL x BRIGHT_CELL source texels with a bounding cone each, so that a tile
+    finds the few that reach it.
+
+    A block's record holds its exact energy and the luminance-weighted moments of its texel
+    centres (as kernels.taps_from_raw; block = 1: point taps at the texel centres).
+    Returns (records (R, TAP_FIELDS) float32 ordered by cell, cells (C, 6) float64 (unit axis,
+    radius r in radians, cos r, sin r), cell_starts (C + 1,) int64).
+    """
+    n = bright.n
+    per_side = (n + block - 1) // block
+    key = (bright.face * per_side + bright.row // block) * per_side + bright.column // block
+    keys, group = np.unique(key, return_inverse=True)  # sorted by face, block row, block column
+    count = len(keys)
+
+    def total(values):
+        return np.bincount(group, weights=values, minlength=count)
+
+    energy = bright.energy
+    d = bright.direction
+    w = np.maximum(energy @ cubemap.LUMINANCE_WEIGHTS, 0.0) + 1e-30
+    weight = total(w)
+    records = np.zeros((count, kernels.TAP_FIELDS), dtype=np.float64)
+    for c in range(3):
+        records[:, c] = total(energy[:, c])
+    mean = np.stack([total(w * d[:, a]) for a in range(3)], axis=1) / weight[:, None]
+    if block == 1:
+        mean = d  # keys are then one per texel, in the same order: exact unit directions
+    records[:, 3:6] = mean
+    records[:, 6] = np.maximum(1.0 - np.einsum("ij,ij->i", mean, mean), 0.0)
+    pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
+    for field, (a, b) in enumerate(pairs):
+        second = total(w * d[:, a] * d[:, b]) / weight - mean[:, a] * mean[:, b]
+        records[:, 7 + field] = np.maximum(second, 0.0) if a == b else second
+    for c in range(3):
+        for a in range(3):
+            records[:, 13 + 3 * c + a] = total(energy[:, c] * d[:, a]) - records[:, c] * mean[:, a]
+    if block == 1:
+        records[:, 6:] = 0.0
+    # cells: blocks of the same face and BRIGHT_CELL x BRIGHT_CELL source texels (block divides it)
+    face = keys // (per_side * per_side)
+    block_row = (keys // per_side) % per_side
+    block_column = keys % per_side
+    cells_per_side = (n + BRIGHT_CELL - 1) // BRIGHT_CELL
+    cell = ((face * cells_per_side + block_row * block // BRIGHT_CELL) * cells_per_side
+            + block_column * block // BRIGHT_CELL)
     order = np.argsort(cell, kind="stable")
-    bright = np.zeros((len(index), kernels.TAP_FIELDS), dtype=np.float32)
-    bright[:, 0:3] = (excess * omega[:, None])[order]
-    bright[:, 3:6] = d[order]
-    keys, starts = np.unique(cell[order], return_index=True)
-    cell_starts = np.append(starts, len(index)).astype(np.int64)
-    cells = np.zeros((len(keys), 6))
-    for c in range(len(keys)):
-        members = d[order][cell_starts[c]:cell_starts[c + 1]]
+    records = records[order]
+    unit = records[:, 3:6] / np.linalg.norm(records[:, 3:6], axis=1, keepdims=True)
+    cell_keys, starts = np.unique(cell[order], return_index=True)
+    cell_starts = np.append(starts, count).astype(np.int64)
+    cells = np.zeros((len(cell_keys), 6))
+    for c in range(len(cell_keys)):
+        members = unit[cell_starts[c]:cell_starts[c + 1]]
         axis = members.sum(axis=0)
         axis /= np.linalg.norm(axis)
         cells[c, 0:3] = axis
         cells[c, 3] = float(np.arccos(np.clip(members @ axis, -1.0, 1.0)).max()) + 1e-6
     cells[:, 4] = np.cos(cells[:, 3])
     cells[:, 5] = np.sin(cells[:, 3])
-    cutoff = CUTOFF
-    if threshold > 0.0:
-        cutoff = max(CUTOFF, min(RESIDUAL_MAX_CUTOFF, CUTOFF * y_max / threshold, RESIDUAL_DROP * median / threshold))
-    return rest.reshape(faces.shape), bright, cells, cell_starts, cutoff
+    return records.astype(np.float32), cells, cell_starts
 
 
 class _TapSets:

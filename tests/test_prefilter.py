@@ -286,23 +286,29 @@ def test_bright_split_conserves_the_energy_and_clamps_the_rest():
 
     n = 32
     faces = sun_sky(n, SUN_NEAR_CORNER)
-    rest, bright, cells, starts, cutoff = prefilter._split_bright(faces, kernels)
+    rest, bright, cutoff = prefilter._split_bright(faces)
     omega = np.broadcast_to(cubemap.texel_solid_angles(n), (6, n, n))[..., None]
     total = (faces.astype(np.float64) * omega).sum(axis=(0, 1, 2))
-    split = (rest.astype(np.float64) * omega).sum(axis=(0, 1, 2)) + bright[:, :3].astype(np.float64).sum(axis=0)
+    split = (rest.astype(np.float64) * omega).sum(axis=(0, 1, 2)) + bright.energy.sum(axis=0)
     np.testing.assert_allclose(split, total, rtol=1e-6)
     luma = faces.astype(np.float64) @ cubemap.LUMINANCE_WEIGHTS
     threshold = prefilter.BRIGHT_RATIO * np.median(luma)
-    assert 0 < len(bright) <= prefilter.BRIGHT_MAX_FRACTION * luma.size
+    assert 0 < len(bright.energy) <= prefilter.BRIGHT_MAX_FRACTION * luma.size
     assert (rest.astype(np.float64) @ cubemap.LUMINANCE_WEIGHTS).max() <= threshold * (1 + 1e-5)
-    assert starts[0] == 0 and starts[-1] == len(bright) and np.all(np.diff(starts) > 0)
-    assert len(cells) == len(starts) - 1
-    # every tap lies within its cell's cone
-    for c in range(len(cells)):
-        members = bright[starts[c]:starts[c + 1], 3:6].astype(np.float64)
-        angles = np.arccos(np.clip(members @ cells[c, :3], -1, 1))
-        assert angles.max() <= cells[c, 3] + 1e-6
     assert prefilter.CUTOFF <= cutoff <= prefilter.RESIDUAL_MAX_CUTOFF
+    for block in (1, 2, 4):
+        records, cells, starts = prefilter._bright_taps(bright, block, kernels)
+        # merged blocks keep the energy; every record's direction lies within its cell's cone
+        np.testing.assert_allclose(records[:, :3].astype(np.float64).sum(axis=0), bright.energy.sum(axis=0),
+                                   rtol=1e-6)
+        assert starts[0] == 0 and starts[-1] == len(records) and np.all(np.diff(starts) > 0)
+        assert len(cells) == len(starts) - 1
+        for c in range(len(cells)):
+            members = records[starts[c]:starts[c + 1], 3:6].astype(np.float64)
+            members /= np.linalg.norm(members, axis=1, keepdims=True)
+            assert np.arccos(np.clip(members @ cells[c, :3], -1, 1)).max() <= cells[c, 3] + 1e-6
+    assert len(prefilter._bright_taps(bright, 1, kernels)[0]) == len(bright.energy)
+    assert prefilter.bright_block_size(512, 2048.0) == 2 and prefilter.bright_block_size(128, 2048.0) == 1
     # a constant map has nothing bright: the single cutoff
-    _, none, cells, starts, cutoff = prefilter._split_bright(np.ones((6, n, n, 3), np.float32), kernels)
-    assert len(cells) == 0 and cutoff == prefilter.CUTOFF
+    _, none, cutoff = prefilter._split_bright(np.ones((6, n, n, 3), np.float32))
+    assert none is None and cutoff == prefilter.CUTOFF

@@ -789,8 +789,8 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
                 pending = 0
     _flush(buf, acc)
     if cells.shape[0] > 0:
-        visited += _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut_bright, z_scale, wide,
-                                buf, acc)
+        visited += _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut_bright, z_scale, e32, c2,
+                                wide, buf, acc)
     for l in range(LANES):
         i = ti * TILE_X + l % TILE_X
         j = tj * TILE_Y + l // TILE_X
@@ -801,8 +801,8 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
 
 
 @njit(**LANE_JIT)
-def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut, z_scale, wide, buf, acc):
-    """Add the bright point taps (exact source texels, see filter_level) to one tile's sums acc.
+def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut, z_scale, e32, c2, wide, buf, acc):
+    """Add the bright taps (see filter_level) to one tile's sums acc.
 
     Cell by cell (a cell's taps lie within r = cells[c, 3] radians of its axis cells[c, 0:3];
     cells[c, 4:6] = cos r, sin r), the
@@ -816,7 +816,6 @@ def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut, z_scal
     sharp = 1.0 - cos_cut <= SHARP_MAX_Y
     visited = 0
     pending = 0
-    zero = np.float32(0.0)
     cos_lobe = cos_tile
     sin_lobe = math.sin(lobe_angle)
     for c in range(cells.shape[0]):
@@ -830,11 +829,11 @@ def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut, z_scal
             pending += 1
             visited += 1
             if wide:
-                _wide_lanes(buf, bright, b, ycut, z_scale, zero, zero)
+                _wide_lanes(buf, bright, b, ycut, z_scale, e32, c2)
             elif sharp:
-                _sharp_lanes(buf, bright, b, ycut, z_scale, zero, zero)
+                _sharp_lanes(buf, bright, b, ycut, z_scale, e32, c2)
             else:
-                _narrow_lanes(buf, bright, b, ycut, z_scale, zero, zero)
+                _narrow_lanes(buf, bright, b, ycut, z_scale, e32, c2)
             if pending >= FLUSH_TAPS:
                 _flush(buf, acc)
                 pending = 0
@@ -880,8 +879,8 @@ def filter_level(taps, edges, margin, face_axes, n, origin, spacing, exponent, c
     of the fast log (needed when 1 - cos_cut > FAST_LOG_MAX_Y; every tap is then read, as a block
     straddling the cone's edge may count); moments enables the first- and second-order terms of
     (2) (they need e >= 2: h' and h'' are singular at the horizon x = 0 for smaller e).
-    bright (B', TAP_FIELDS) float32: point taps (energy, unit direction, zeros) of the bright
-    excess of source texels, grouped in cells: cell c holds bright[cell_starts[c]:cell_starts[c+1]]
+    bright (B', TAP_FIELDS) float32: tap records (point taps or small blocks, the moment
+    expansion applies) of the bright excess of source texels, grouped in cells: cell c holds bright[cell_starts[c]:cell_starts[c+1]]
     (cell_starts (C + 1,) int64), all within r = cells[c, 3] radians of the unit axis cells[c, 0:3]
     (cells (C, 6) float64, cells[c, 4:6] = cos r, sin r; C = 0: none); they are cut at cos_cut_bright (the blocks, holding the
     clamped rest, at cos_cut). Each tile is computed by
