@@ -46,15 +46,16 @@ def cpu_model() -> str:
 
 
 def working_set_mib(size: int, exponents, sizes) -> float:
-    """Bytes the kernels allocate for one chain: the tap records of the pyramid levels read, the
-    largest float64 raw-moment level (level 1, transient) and the output levels, in MiB."""
+    """Bytes the kernels allocate for one chain, in MiB: the tap records of every block set read
+    (the source's own records where a level reads the source), the float64 raw sums of the
+    pyramid levels the blocks are cut from and the output levels."""
     from cubebake.kernels.prefilter import RAW_FIELDS, TAP_FIELDS
 
     plans = prefilter.plan_chain(size, exponents, sizes)
     pyramid = prefilter.pyramid_sizes(size)
-    levels = {k for p in plans for k in range(p.k_min, p.k_max + 1)}
-    taps = sum(6 * pyramid[k] ** 2 * TAP_FIELDS * 4 for k in levels)
-    raw = 6 * pyramid[1] ** 2 * RAW_FIELDS * 8 if len(pyramid) > 1 and max(levels) > 0 else 0
+    sets = {(p.blocks, p.unit_level) for p in plans}
+    taps = sum(6 * (b if b else size) ** 2 * TAP_FIELDS * 4 for b, _ in sets)
+    raw = sum(6 * pyramid[k] ** 2 * RAW_FIELDS * 8 for k in range(1, max(k for _, k in sets) + 1))
     outputs = sum(6 * n * n * 3 * 4 for n in sizes)
     return (taps + raw + outputs) / 2 ** 20
 
@@ -134,12 +135,13 @@ def main() -> None:
               f"{taps / warm[0] / 1e9:8.2f} {peak[0]:12.0f} {peak[1]:10.0f} {max(e[0] for e in errors):9.2e} "
               f"{max(e[1] for e in errors):9.2e}{note}")
     print()
-    print("per level: face size, exponent, pyramid levels read, taps, RMS and max relative error vs reference")
+    print("per level: face size, exponent, blocks per face side (0: the source texels) and the pyramid level they")
+    print("are cut from, interpolation factor, taps, RMS and max relative error vs reference")
     for size, lobe, cold, warm, taps, peak, errors, stats, _ in rows:
         print(f"  {size} {lobe}")
         for s, (rms, mx) in zip(stats, errors):
-            print(f"    {s['size']:4d}  e={s['exponent']:8.2f}  k={s['k_min']}..{s['k_max']}  "
-                  f"taps={s['taps'] / 1e6:7.2f}M  rms={rms:.2e}  max={mx:.2e}")
+            print(f"    {s['size']:4d}  e={s['exponent']:8.2f}  blocks={s['blocks']:3d} from k={s['unit_level']}  "
+                  f"x{s['interpolate']}  taps={s['taps'] / 1e6:7.2f}M  rms={rms:.2e}  max={mx:.2e}")
 
 
 if __name__ == "__main__":

@@ -11,37 +11,38 @@ level: there are no seams to fix.
 
 How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
 
-* an energy-exact pyramid of the source keeps, per block of 2^k x 2^k source texels, the exact
-  energy, the luminance-weighted mean direction, the covariance of the directions and a
-  per-channel offset of the energy from the mean;
-* each output level, on each face its lobe touches, reads the coarsest pyramid level k whose
-  local texel width there, 2^(k+1) / N / sqrt(1 + s^2 + t^2) radians at the footprint point
-  nearest the face centre, is at most BLOCK_LOBE_RATIO / sqrt(e) (the lobe's angular standard
-  deviation is ~ 1 / sqrt(e)) and which keeps at least MIN_PYRAMID_SIZE texels per face side,
-  because the expansion of a block is only good while the lobe is smooth across it
-  (:func:`pyramid_level_range`; 1.2 sigma, possible because the suns are split off, below; with
-  a sun inside the blocks 0.82 sigma was 1.2% off next to rooitou_park's sun, and 1.42 sigma on
-  the split rest is 0.22% RMS, 1% max at e = 2048); each tap is weighted by that expansion;
 * very bright texels (luminance above BRIGHT_RATIO x the median, at most BRIGHT_MAX_FRACTION of
-  them) are split off (:func:`_split_bright`): the pyramid holds the source clamped to that
-  threshold T, and each bright texel's excess is an exact point tap at its centre, so the
-  pyramid's blocks never straddle a sun;
-* point taps where the lobe is below CUTOFF of its peak are skipped, pyramid taps below
-  a larger cutoff (:func:`_split_bright`: the clamped rest is at most T, so no dropped tap
-  weighs more than under the single CUTOFF), with exact per-row bounds of the cone on every face;
+  them) are split off (:func:`_split_bright`): the blocks below hold the source clamped to that
+  threshold T, and each bright texel's excess is filtered apart, as exact point taps or merged in
+  blocks at most BRIGHT_BLOCK_RATIO lobe widths wide, with the cutoff CUTOFF, so that no block of
+  the rest straddles a sun;
+* each level reads equal-angle blocks (:func:`block_edges`): B x B rectangles per face whose
+  sides subtend pi / (2 B) along either axis, at most BLOCK_LOBE_RATIO x the lobe's angular
+  standard deviation 1 / sqrt(e) and at least MIN_BLOCKS per side (:func:`block_plan`). A block
+  is a weighted set of texels: a texel on a block boundary gives each block the fraction of it
+  that lies inside (the weights of every texel sum to 1, so the energy is exact), and keeps its
+  centre, as the texel-centre rule does. Blocks are cut from the source, or from a power-of-two
+  pyramid level of it whose texels are at most 1 / UNITS_PER_BLOCK of a block. A block keeps its
+  exact energy, the luminance-weighted mean direction and covariance of its texel centres and a
+  per-channel offset; each tap is weighted by the moment expansion of the lobe about the mean;
+  where blocks would be narrower than SOURCE_BLOCK_TEXELS texels the source texels are the taps;
+* taps where the lobe is below a cutoff of its peak are skipped (the rest's cutoff is larger,
+  see :func:`_split_bright`: the clamped rest is at most T, so no dropped tap weighs more than
+  under the single CUTOFF), with exact bounds of the cone on every face;
+* levels of at least INTERPOLATE_MIN_SIZE faces whose lobe is at least 2 INTERPOLATE_SIGMA_TEXELS
+  output texels wide evaluate the blocks at every other texel (and an apron beyond the face)
+  and interpolate (:func:`_interpolate`); their bright taps are added at every texel;
 * ``exact=True`` filters every level from the full-resolution source with EXACT_CUTOFF.
-
-* output texels go in SIMD tiles of 4 x 4 sharing one bounding cone, in parallel over tiles
-  (numba prange; each tile by one thread, so results are bit-identical at any thread count).
+* output texels go in SIMD tiles of 4 x 4 sharing one bounding cone, in parallel over rows of
+  tiles (numba prange; each tile by one thread, so results are bit-identical at any thread count).
 
 Accuracy (measured by tests/test_prefilter.py and bench/bench_prefilter.py against the float64
 reference in tests/reference.py, on random texels and the texels nearest the brightest one):
 the fast default stays within 0.25% RMS and 0.75% max relative error per level next to an
-analytic 1e4 x sun at a cube corner or on an edge and on photographed maps (bench: rooitou_park
-worst level 0.099% RMS, 0.39% max at 256 faces, 0.094% and 0.58% at 512; studio_small_03 at 64 faces, 0.21% RMS and 1.2% max at
-e = 161, was 0.16% and 1.1% before the split, its sharp softboxes being the hardest case); ``exact=True`` within 1e-4 (about 4e-6 measured).
-A constant map is reproduced to the texel-centre rule's own accuracy, which is O(e h^2) for texel
-angle h (7.6e-4 for e = 128 at 64 faces, in the reference as well).
+analytic 1e4 x sun at a cube corner or on an edge and on photographed maps (bench, rooitou_park:
+worst level about 0.03-0.04% RMS and 0.2-0.3% max at 256 and 512 faces); ``exact=True`` within
+1e-4 (about 4e-6 measured). A constant map is reproduced to the texel-centre rule's own accuracy,
+which is O(e h^2) for texel angle h (7.6e-4 for e = 128 at 64 faces, in the reference as well).
 """
 
 from __future__ import annotations
@@ -222,8 +223,9 @@ def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = Fa
     exact : filter every level from the full-resolution source with cutoff EXACT_CUTOFF.
     threads : numba threads for this call (restored afterwards), None = numba's current count.
         The result is bit-identical at any thread count.
-    stats : if a list, one dict per level is appended: size, exponent, k_min, k_max and taps
-        (the number of tap x output-texel evaluations, SIMD lanes of partial tiles included).
+    stats : if a list, one dict per level is appended: size, exponent, blocks, unit_level,
+        interpolate (see LevelPlan) and taps (the number of tap x output-texel evaluations, SIMD
+        lanes of partial tiles included).
 
     Returns a list of M arrays (6, sizes[m], sizes[m], 3) float32 (radiance, same units as faces).
     Raises ValueError for arrays or arguments of the wrong shape, dtype or range.
@@ -286,7 +288,7 @@ def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = Fa
                 chain.append(out)
             if stats is not None:
                 stats.append(dict(size=plan.size, exponent=plan.exponent, blocks=plan.blocks,
-                                  unit_level=plan.unit_level, taps=visited))
+                                  unit_level=plan.unit_level, interpolate=plan.interpolate, taps=visited))
         return chain
     finally:
         if threads is not None:

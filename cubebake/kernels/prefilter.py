@@ -1,4 +1,4 @@
-"""numba kernels of the prefiltered specular chain: the moment pyramid and the lobe convolution.
+"""numba kernels of the prefiltered specular chain: moment blocks and the lobe convolution.
 
 The integral
 ------------
@@ -9,40 +9,48 @@ Level m of the chain is the normalized-lobe convolution of the source cube (cube
 over every source texel j (centre direction d_j, exact solid angle Omega_j). The analytic factor
 (e + 1) / (2 pi) = 1 / integral(max(R.l, 0)^e d omega) replaces a running weight sum.
 
-The moment pyramid
-------------------
-Pyramid level k merges blocks of 2^k x 2^k source texels (clipped at the face border, so any N
-works). For a block B it keeps, with luminance weights w_j = (max(Y_j, 0) + delta) Omega_j,
+Moment blocks
+-------------
+A block B is a weighted set of source texels (weights a_j in (0, 1]; a texel on a boundary
+between blocks is shared so that its weights sum to 1, which keeps (1) an exact sum over blocks:
+:func:`split_source`, :func:`split_raw`). With luminance weights w_j = a_j (max(Y_j, 0) + delta) Omega_j
+it keeps
 
-    E_c   = sum_B L_jc Omega_j                      energy per channel, exact
+    E_c   = sum_B a_j L_jc Omega_j                  energy per channel, exact
     m     = sum_B w_j d_j / W,   W = sum_B w_j       mean direction (|m| <= 1, not renormalized)
     Sigma = sum_B w_j (d_j - m)(d_j - m)^T / W      covariance of the directions
-    o_c   = sum_B L_jc Omega_j (d_j - m)            per-channel offset (0 for a block of one colour)
+    o_c   = sum_B a_j L_jc Omega_j (d_j - m)        per-channel offset (0 for a block of one colour)
 
 and (1) restricted to B is approximated by the expansion of h(x) = x^e about x = R . m. Channel
 c's sum has first moment R . o_c and (for the luminance, used for every channel) variance
 R^T Sigma R about R . m, so
 
-    sum_B L_jc Omega_j (R . d_j)^e ~ E_c h(x) + h'(x) R . o_c + 1/2 E_c h''(x) R^T Sigma R
-        = E_c x^e [1 + e (e - 1) / 2 * R^T Sigma R / x^2] + e x^(e-1) R . o_c,   x = R . m   (2)
+    sum_B a_j L_jc Omega_j (R . d_j)^e ~ E_c h(x) + h'(x) R . o_c + 1/2 E_c h''(x) R^T Sigma R
+        = E_c x^e [1 + q] + e x^(e-1) R . o_c,   q = e (e - 1) / 2 * R^T Sigma R / x^2,   x = R . m   (2)
 
-which is exact for level 0 (Sigma = 0, o_c = 0, m = d_j). Luminance-weighted means put a block
-holding a sun at the sun (a geometric centre was tens of percent off next to it); the o_c term
-keeps chromatic gradients right (without it a blue sky gradient was 5% off at block width sigma).
+which is exact for a single texel (Sigma = 0, o_c = 0, m = d_j). The kernels use 1 + q (1 + K q)
+for 1 + q, the next term of the block's moment generating function (SPREAD_QUADRATIC).
+Luminance-weighted means put a block holding a sun at the sun (a geometric centre was tens of
+percent off next to it); the o_c term keeps chromatic gradients right (without it a blue sky
+gradient was 5% off at block width sigma).
 
 Taps and bounds
 ---------------
 Taps with R . m below cos_cut = cutoff ** (1 / e) are dropped (the lobe is below ``cutoff`` of its
 peak there). Output texels are filtered in tiles of TILE_X x TILE_Y neighbours (one SIMD lane each)
 sharing one bounding cone: axis a (mean of the tile's directions), half-angle
-theta_cut + tile radius + half-diagonal of a pyramid texel. On each face c + s u + t v the cone
-(a . p)^2 >= k^2 |p|^2 (k = cos of the half-angle) is, row by row (fixed t), the quadratic
+theta_cut + tile radius. On each face c + s u + t v the cone (a . p)^2 >= k^2 |p|^2 (k = cos of
+the half-angle), where it lies in front of the face, is an ellipse: row by row (fixed t) the quadratic
 
     (B^2 - k^2) s^2 + 2 A B s + (A^2 - k^2 Q) >= 0,   A = a.c + t a.v, B = a.u, Q = 1 + t^2,
 
-whose roots bound the row exactly; the rows themselves are bounded by the zeros of its
-discriminant in t (:func:`_ellipse_range`). Where the cone reaches the face's horizon the bounds
-fall back to whole rows; the per-lane test R . m >= cos_cut decides in every case.
+has the row's roots, and the ellipse's t- and s-ranges are the zeros of the discriminants
+(:func:`_ellipse_range`). The blocks of a face form a grid (rows and columns between ``edges``);
+a block row reads the columns whose blocks meet the ellipse's s-range over the band of t the
+row's tap means can have (:func:`_band_range`; means lie within ``margin`` of their block), and
+the ends of each row are trimmed to the taps whose mean lies in the cone. Where the cone
+reaches the face's horizon the bounds fall back to whole rows; the per-lane test R . m >= cos_cut
+decides in every case.
 
 Fast pow
 --------
@@ -55,8 +63,8 @@ exp(z) = p(z / 64)^64 with p the degree-6 Taylor polynomial, z in [ln cutoff, 0]
 below 1e-6 wherever a tap counts. Wide lobes reach the horizon, where (2) is singular for e < 2:
 see :func:`_wide_lanes`.
 
-Arrays: faces (6, N, N, 3) float32 linear radiance; taps (6, n_k, n_k, TAP_FIELDS) float32; raw
-moments (6, n_k, n_k, RAW_FIELDS) float64; outputs (6, n, n, 3) float32.
+Arrays: faces (6, N, N, 3) float32 linear radiance; taps (6 B^2, TAP_FIELDS) float32; raw
+sums (6, B, B, RAW_FIELDS) float64; outputs (6, n, n, 3) float32.
 """
 
 from __future__ import annotations
