@@ -182,37 +182,6 @@ def taps_from_source(faces, face_axes, omega, taps):
                 tp[c] = 0.0
 
 
-@njit(inline="always", **JIT)
-def _add_texel(dst, w, l0, l1, l2, y, dx, dy, dz):
-    """Add w x the raw sums (RAW_FIELDS) of one texel (energies l_c, weight y, direction d) to dst."""
-    y *= w
-    l0 *= w
-    l1 *= w
-    l2 *= w
-    dst[0] += y
-    dst[1] += l0
-    dst[2] += l1
-    dst[3] += l2
-    dst[4] += y * dx
-    dst[5] += y * dy
-    dst[6] += y * dz
-    dst[7] += y * dx * dx
-    dst[8] += y * dy * dy
-    dst[9] += y * dz * dz
-    dst[10] += y * dx * dy
-    dst[11] += y * dx * dz
-    dst[12] += y * dy * dz
-    dst[13] += l0 * dx
-    dst[14] += l0 * dy
-    dst[15] += l0 * dz
-    dst[16] += l1 * dx
-    dst[17] += l1 * dy
-    dst[18] += l1 * dz
-    dst[19] += l2 * dx
-    dst[20] += l2 * dy
-    dst[21] += l2 * dz
-
-
 @njit(**PARALLEL_JIT)
 def split_source(faces, face_axes, omega, luma, delta, first, share, nb):
     """Raw sums (6, nb, nb, RAW_FIELDS) float64 of nb x nb blocks of source texels.
@@ -223,23 +192,18 @@ def split_source(faces, face_axes, omega, luma, delta, first, share, nb):
     the source's exactly. Each texel is a point at its centre, as in the texel-centre rule, with
     the luminance weight max(Y, 0) + delta (times its solid angle).
     faces (6, N, N, 3) float32; face_axes (6, 3, 3) float64; omega (N, N) float64 sr; luma (3,)
-    luminance weights; delta > 0 weight floor; first (N,) int64; share (N,) float64 in (0, 1].
-    Rows of blocks in parallel, each summed in a fixed order (deterministic).
+    luminance weights; delta > 0 weight floor; first (N,) int64 non-decreasing; share (N,)
+    float64 in (0, 1]. Rows of blocks in parallel, each summed in a fixed order (deterministic):
+    along a texel row a block's run of texels is summed in ``run`` and added to the block when
+    the run ends.
     """
     n = faces.shape[1]
     raw = np.zeros((6, nb, nb, RAW_FIELDS), dtype=np.float64)
     for fb in prange(6 * nb):
         f = fb // nb
         bj = fb % nb
-        cx = face_axes[f, 0, 0]
-        cy = face_axes[f, 0, 1]
-        cz = face_axes[f, 0, 2]
-        ux = face_axes[f, 1, 0]
-        uy = face_axes[f, 1, 1]
-        uz = face_axes[f, 1, 2]
-        vx = face_axes[f, 2, 0]
-        vy = face_axes[f, 2, 1]
-        vz = face_axes[f, 2, 2]
+        v = np.empty(RAW_FIELDS, dtype=np.float64)
+        run = np.zeros(RAW_FIELDS, dtype=np.float64)
         for j in range(n):
             if first[j] == bj:
                 wj = share[j]
@@ -249,26 +213,70 @@ def split_source(faces, face_axes, omega, luma, delta, first, share, nb):
                 continue
             if wj <= 0.0:
                 continue
-            t = 2.0 * (j + 0.5) / n - 1.0
+            cur = first[0]
             for i in range(n):
-                s = 2.0 * (i + 0.5) / n - 1.0
-                dx = cx + s * ux + t * vx
-                dy = cy + s * uy + t * vy
-                dz = cz + s * uz + t * vz
-                r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-                dx *= r
-                dy *= r
-                dz *= r
-                o = omega[j, i] * wj
-                l0 = np.float64(faces[f, j, i, 0]) * o
-                l1 = np.float64(faces[f, j, i, 1]) * o
-                l2 = np.float64(faces[f, j, i, 2]) * o
-                y = max(luma[0] * l0 + luma[1] * l1 + luma[2] * l2, 0.0) + delta * o
+                if first[i] != cur:  # the run of block cur ended at a texel boundary
+                    for c in range(RAW_FIELDS):
+                        raw[f, bj, cur, c] += run[c]
+                        run[c] = 0.0
+                    cur = first[i]
+                _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, wj, v)
                 w = share[i]
-                _add_texel(raw[f, bj, first[i]], w, l0, l1, l2, y, dx, dy, dz)
                 if w < 1.0:
-                    _add_texel(raw[f, bj, first[i] + 1], 1.0 - w, l0, l1, l2, y, dx, dy, dz)
+                    # the run's last texel: its share w closes block cur, the rest opens cur + 1
+                    for c in range(RAW_FIELDS):
+                        raw[f, bj, cur, c] += run[c] + w * v[c]
+                        run[c] = (1.0 - w) * v[c]
+                    cur += 1
+                else:
+                    for c in range(RAW_FIELDS):
+                        run[c] += v[c]
+            for c in range(RAW_FIELDS):
+                raw[f, bj, cur, c] += run[c]
+                run[c] = 0.0
     return raw
+
+
+@njit(inline="always", **JIT)
+def _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, weight, v):
+    """v (RAW_FIELDS,) = weight x the raw sums of source texel (f, j, i) (see split_source)."""
+    n = faces.shape[1]
+    t = 2.0 * (j + 0.5) / n - 1.0
+    s = 2.0 * (i + 0.5) / n - 1.0
+    dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
+    dy = face_axes[f, 0, 1] + s * face_axes[f, 1, 1] + t * face_axes[f, 2, 1]
+    dz = face_axes[f, 0, 2] + s * face_axes[f, 1, 2] + t * face_axes[f, 2, 2]
+    r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+    dx *= r
+    dy *= r
+    dz *= r
+    o = omega[j, i] * weight
+    l0 = np.float64(faces[f, j, i, 0]) * o
+    l1 = np.float64(faces[f, j, i, 1]) * o
+    l2 = np.float64(faces[f, j, i, 2]) * o
+    y = max(luma[0] * l0 + luma[1] * l1 + luma[2] * l2, 0.0) + delta * o
+    v[0] = y
+    v[1] = l0
+    v[2] = l1
+    v[3] = l2
+    v[4] = y * dx
+    v[5] = y * dy
+    v[6] = y * dz
+    v[7] = y * dx * dx
+    v[8] = y * dy * dy
+    v[9] = y * dz * dz
+    v[10] = y * dx * dy
+    v[11] = y * dx * dz
+    v[12] = y * dy * dz
+    v[13] = l0 * dx
+    v[14] = l0 * dy
+    v[15] = l0 * dz
+    v[16] = l1 * dx
+    v[17] = l1 * dy
+    v[18] = l1 * dz
+    v[19] = l2 * dx
+    v[20] = l2 * dy
+    v[21] = l2 * dz
 
 
 @njit(**PARALLEL_JIT)
@@ -782,15 +790,7 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
             if i_lo > i_hi:
                 continue
             visited += i_hi + 1 - i_lo
-            if wide:
-                for ii in range(i_lo, i_hi + 1):
-                    _wide_lanes(buf, taps, row_index + ii, ycut, z_scale, e32, c2)
-            elif sharp:
-                for ii in range(i_lo, i_hi + 1):
-                    _sharp_lanes(buf, taps, row_index + ii, ycut, z_scale, e32, c2)
-            else:
-                for ii in range(i_lo, i_hi + 1):
-                    _narrow_lanes(buf, taps, row_index + ii, ycut, z_scale, e32, c2)
+            _run_taps(buf, taps, row_index + i_lo, row_index + i_hi + 1, ycut, z_scale, e32, c2, wide, sharp)
             pending += i_hi + 1 - i_lo
             if pending >= FLUSH_TAPS:
                 _flush(buf, acc)
@@ -813,40 +813,46 @@ def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut, z_scal
     """Add the bright taps (see filter_level) to one tile's sums acc.
 
     Cell by cell (a cell's taps lie within r = cells[c, 3] radians of its axis cells[c, 0:3];
-    cells[c, 4:6] = cos r, sin r), the
-    cells that reach the tile's cone (half-angle theta_cut + tile radius) in their fixed order,
-    each tap whose direction lies in the cone, the float32 lane sums flushed into acc (3, LANES)
-    float64 every FLUSH_TAPS taps. Returns the taps read.
+    cells[c, 4:6] = cos r, sin r), every tap of the cells that reach the tile's cone (half-angle
+    theta_cut + tile radius) in their fixed order (the per-lane cutoff decides), the float32 lane
+    sums flushed into acc (3, LANES) float64 every FLUSH_TAPS taps. Returns the taps read.
     """
     lobe_angle = math.acos(cos_cut) + radius + 1e-6
-    cos_tile = math.cos(lobe_angle)
+    cos_lobe = math.cos(lobe_angle)
+    sin_lobe = math.sin(lobe_angle)
     ycut = np.float32(1.0 - cos_cut)
     sharp = 1.0 - cos_cut <= SHARP_MAX_Y
     visited = 0
     pending = 0
-    cos_lobe = cos_tile
-    sin_lobe = math.sin(lobe_angle)
     for c in range(cells.shape[0]):
         # skip the cell when the angle to its axis exceeds lobe_angle + r: cos(lobe_angle + r) > a . axis
         if lobe_angle + cells[c, 3] < math.pi and (ax * cells[c, 0] + ay * cells[c, 1] + az * cells[c, 2]
                                                    < cos_lobe * cells[c, 4] - sin_lobe * cells[c, 5]):
             continue
-        for b in range(cell_starts[c], cell_starts[c + 1]):
-            if _outside(bright, b, ax, ay, az, cos_tile):
-                continue
-            pending += 1
-            visited += 1
-            if wide:
-                _wide_lanes(buf, bright, b, ycut, z_scale, e32, c2)
-            elif sharp:
-                _sharp_lanes(buf, bright, b, ycut, z_scale, e32, c2)
-            else:
-                _narrow_lanes(buf, bright, b, ycut, z_scale, e32, c2)
-            if pending >= FLUSH_TAPS:
-                _flush(buf, acc)
-                pending = 0
+        count = cell_starts[c + 1] - cell_starts[c]
+        _run_taps(buf, bright, cell_starts[c], cell_starts[c + 1], ycut, z_scale, e32, c2, wide, sharp)
+        visited += count
+        pending += count
+        if pending >= FLUSH_TAPS:
+            _flush(buf, acc)
+            pending = 0
     _flush(buf, acc)
     return visited
+
+
+@njit(**LANE_JIT)
+def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp):
+    """Accumulate taps[first:end] into the lane sums of buf with the lane form the lobe needs
+    (one compiled copy of each form, shared by the block rows and the bright cells)."""
+    if wide:
+        for index in range(first, end):
+            _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2)
+    elif sharp:
+        for index in range(first, end):
+            _sharp_lanes(buf, taps, index, ycut, z_scale, e32, c2)
+    else:
+        for index in range(first, end):
+            _narrow_lanes(buf, taps, index, ycut, z_scale, e32, c2)
 
 
 @njit(**JIT)
