@@ -165,15 +165,16 @@ def project(src: np.ndarray, kind: str, n: int, transform: np.ndarray) -> np.nda
     cap = BRIGHT_FACTOR * mean
     # texels with no solid angle (a probe's corners) carry nothing, bright or not
     bright = np.flatnonzero((total > cap) & (omega_flat > 0.0)) if mean > 0.0 else np.zeros(0, np.int64)
-    # background = the input with bright texels scaled down to the cap; excess = the rest (zero
-    # for every other texel). Only the bright rows are computed (in float64, then stored float32).
+    # background = the input with bright texels scaled down to the cap; excess (B, 3) = the rest
+    # of the bright texels (zero for every other texel). Only the bright rows are computed (in
+    # float64, then stored float32).
     background = src_flat.copy()
-    excess = np.zeros_like(src_flat)
+    excess = np.zeros((bright.size, 3), dtype=np.float32)
     if bright.size:
         bright_rgb = src_flat[bright].astype(np.float64)
         capped = bright_rgb * (cap / total[bright])[:, None]
         background[bright] = capped.astype(np.float32)
-        excess[bright] = (bright_rgb - capped).astype(np.float32)
+        excess[:] = bright_rgb - capped
 
     largest = 2.0 / n  # the face-centre texel's angular extent
     q0 = max(2, int(math.ceil(2.0 * largest / input_extent - 1e-9)))
@@ -184,11 +185,12 @@ def project(src: np.ndarray, kind: str, n: int, transform: np.ndarray) -> np.nda
     if bright.size:
         k = max(1, int(math.ceil(8.0 * largest_input / (2.0 * _MIN_EXTENT / n) - 1e-9)))
         acc = np.zeros((6, n, n, 3), dtype=np.float64)
+        hit = np.zeros(6 * n * n, dtype=np.uint8)
         kernels.scatter_bright(excess, bright.astype(np.int64), code, src_h, src_w, k,
-                               np.ascontiguousarray(transform), axes, n, acc)
+                               np.ascontiguousarray(transform), axes, n, acc, hit)
         # add E(T) / Omega(T) where energy landed (elsewhere faces + 0 = faces exactly)
         acc_flat = acc.reshape(-1, 3)
-        touched = np.flatnonzero(np.any(acc_flat != 0.0, axis=1))
+        touched = np.flatnonzero(hit)
         omega_t = cubemap.texel_solid_angles(n).reshape(-1)[touched % (n * n)]
         faces_flat = faces.reshape(-1, 3)
         faces_flat[touched] = (faces_flat[touched] + acc_flat[touched] / omega_t[:, None]).astype(np.float32)
@@ -198,46 +200,62 @@ def project(src: np.ndarray, kind: str, n: int, transform: np.ndarray) -> np.nda
 def _gather(background, scale_source, code, src_h, src_w, n, inverse, q):
     """The balanced midpoint gather of the background: (6, n, n, 3) float32.
 
-    Samples are computed in parallel (rows of output texels) into buffers; the solid angle each
-    input texel received is accumulated serially; then each output texel reduces its samples
-    with the balancing scale Omega_k / Omega_hat_k. Up to SAMPLE_BUFFER samples are kept; larger
-    outputs are processed in row chunks, sampled twice.
+    The solid angle each input texel received is accumulated serially in sample order; then each
+    output texel reduces its samples with the balancing scale Omega_k / Omega_hat_k (rows on
+    threads). A lat-long input recomputes its samples from angle tables in both passes
+    (:func:`_latlong_tables`); other inputs keep up to SAMPLE_BUFFER samples in buffers (larger
+    outputs are processed in row chunks, sampled twice).
     """
     from .kernels import resample as kernels
+    from .kernels._threads import run_rows
 
-    axes = cubemap.FACE_AXES
+    cov = np.zeros(background.shape[0], dtype=np.float64)
+    out = np.empty((6, n, n, 3), dtype=np.float32)
     rows = 6 * n
+    if code == 0:
+        sigma, theta, lon_side, lat_side, lon_top, lat_top, weights = _latlong_tables(n, inverse, q)
+        g = n * q
+        index = np.int32 if src_h * src_w < 2**31 else np.int64  # flat input texel indices
+        row_side, k_top, k_bottom = (np.empty((g, g), dtype=index) for _ in range(3))
+        column_side = np.empty((4, g), dtype=index)
+        run_rows(kernels.latlong_index_rows, g, src_h, src_w, sigma, theta, lon_side, lat_side, lon_top,
+                 lat_top, row_side, column_side, k_top, k_bottom, min_rows=16)
+        indices = (src_w, row_side, column_side, k_top, k_bottom, weights)
+        kernels.latlong_coverage(n, q, *indices, cov)
+        scale = np.divide(scale_source, cov, out=np.zeros_like(cov), where=cov > 0.0)
+        run_rows(kernels.latlong_reduce_rows, rows, background, scale, n, q, *indices, out, min_rows=4)
+        return out
+    axes = cubemap.FACE_AXES
     per_row = n * q * q
     chunk = max(1, min(rows, SAMPLE_BUFFER // per_row))
     kbuf = np.empty(chunk * per_row, dtype=np.int64)
     wbuf = np.empty(chunk * per_row, dtype=np.float64)
-    cov = np.zeros(background.shape[0], dtype=np.float64)
     spans = [(r, min(r + chunk, rows)) for r in range(0, rows, chunk)]
-    sample = _sampler(code, src_h, src_w, n, inverse, q)
+
+    def sample(r0, r1):
+        run_rows(kernels.sample_rows, rows, code, src_h, src_w, n, inverse, q, axes, r0, kbuf, wbuf,
+                 min_rows=4, row_range=(r0, r1))
+
     for r0, r1 in spans:
-        sample(r0, r1, kbuf, wbuf)
+        sample(r0, r1)
         kernels.accumulate(kbuf, wbuf, (r1 - r0) * per_row, cov)
     scale = np.divide(scale_source, cov, out=np.zeros_like(cov), where=cov > 0.0)
-    out = np.empty((6, n, n, 3), dtype=np.float32)
     for r0, r1 in spans:
         if len(spans) > 1:
-            sample(r0, r1, kbuf, wbuf)
-        kernels.reduce_rows(background, scale, kbuf, wbuf, n, q, r0, r1, out)
+            sample(r0, r1)
+        run_rows(kernels.reduce_rows, rows, background, scale, kbuf, wbuf, n, q, r0, out,
+                 min_rows=4, row_range=(r0, r1))
     return out
 
 
-def _sampler(code, src_h, src_w, n, inverse, q):
-    """A function (row0, row1, kbuf, wbuf) filling the sample buffers (see sample_rows).
+def _latlong_tables(n, inverse, q) -> tuple:
+    """The angle tables of the lat-long sample kernels (see cubebake.kernels.resample):
+    (sigma, theta, lon_side (g,), lat_side, lon_top, lat_top, weights (g, g)) float64, g = n q.
 
-    For a lat-long input the angles of the sub-sample grid are tabulated once (they are the
-    same on the four side faces up to a longitude offset, and on +-Y up to a mirror), which
-    saves the per-sample atan2 / asin; other inputs use the general kernel.
+    The angles of the sub-sample grid are tabulated once (they are the same on the four side
+    faces up to a longitude offset, and on +-Y up to a mirror), which saves the per-sample
+    atan2 / asin. ``inverse`` is (M R_y(theta))^T; the input longitude is sigma lon - theta.
     """
-    from .kernels import resample as kernels
-
-    axes = cubemap.FACE_AXES
-    if code != 0:
-        return lambda r0, r1, kbuf, wbuf: kernels.sample_rows(code, src_h, src_w, n, inverse, q, axes, r0, r1, kbuf, wbuf)
     forward = inverse.T  # M R_y(theta)
     sigma = -1.0 if np.linalg.det(forward) < 0 else 1.0
     rot = np.diag([sigma, 1.0, 1.0]) @ forward  # R_y(theta)
@@ -270,8 +288,7 @@ def _sampler(code, src_h, src_w, n, inverse, q):
     else:
         lat_side, lon_top = side_and_top_longitudes()
         lat_top, weights = top_latitudes_and_weights()
-    return lambda r0, r1, kbuf, wbuf: kernels.sample_rows_latlong(
-        src_h, src_w, n, q, sigma, theta, lon_side, lat_side, lon_top, lat_top, weights, r0, r1, kbuf, wbuf)
+    return sigma, theta, lon_side, lat_side, lon_top, lat_top, weights
 
 
 def _thread_limit() -> int:
@@ -282,7 +299,8 @@ def _thread_limit() -> int:
 
 
 SAMPLE_BUFFER = 1 << 23
-"""Largest number of midpoint samples held at once (8 Mi: 128 MiB of index + weight)."""
+"""Largest number of midpoint samples held at once (8 Mi: 128 MiB of index + weight) for inputs
+other than lat-long (whose samples are recomputed, never buffered)."""
 
 BRIGHT_FACTOR = 8.0
 """Texels whose channel sum exceeds BRIGHT_FACTOR x the map's mean are bright (scattered)."""

@@ -2,8 +2,10 @@
 
 Face geometry comes in as ``face_axes`` (:data:`cubebake.cubemap.FACE_AXES`, (6, 3, 3) float64:
 direction = c + s u + t v), so the face table is never restated here. Accumulators are float64,
-outputs float32. Every kernel is deterministic at any thread count: parallel loops write each
-output element from one iteration only, and scatters run serially in input order.
+outputs float32. Every kernel is deterministic at any thread count: the row kernels
+(``*_rows``, serial ``nogil`` functions over a row range, run on threads by
+:func:`cubebake.kernels._threads.run_rows`) write each output element from one call only, and
+scatters run serially in input order.
 """
 
 from __future__ import annotations
@@ -11,9 +13,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from ._config import JIT, PARALLEL_JIT
+from ._config import JIT
+from ._threads import run_rows
 
 
 @njit(**JIT)
@@ -68,20 +71,29 @@ def _locate(dx, dy, dz, face_axes, n):
 # is Omega(T), so sum_T L(T) Omega(T) = sum_k L_k Omega(U_k): energy is kept exactly.
 
 
-@njit(**PARALLEL_JIT)
 def cube_overlap(src, n):
-    """src (6, M, M, C) float32 -> (6, n, n, C) float32, exact area-weighted overlap."""
+    """src (6, M, M, C) float32 -> (6, n, n, C) float32, exact area-weighted overlap.
+
+    src must be C-contiguous float32 (one compiled signature); rows run on threads.
+    """
+    out = np.empty((6, n, n, src.shape[3]), dtype=np.float32)
+    run_rows(cube_overlap_rows, 6 * n, src, n, out, min_rows=16)
+    return out
+
+
+@njit(**JIT)
+def cube_overlap_rows(src, n, out, row0, row1):
+    """Output rows row0 .. row1 - 1 (row = face n + j) of :func:`cube_overlap` into out."""
     m = src.shape[1]
     nc = src.shape[3]
-    out = np.empty((6, n, n, nc), dtype=np.float32)
-    for row in prange(6 * n):
+    acc = np.zeros(nc, dtype=np.float64)
+    for row in range(row0, row1):
         f = row // n
         j = row - f * n
         t0 = 2.0 * j / n - 1.0
         t1 = 2.0 * (j + 1) / n - 1.0
         jj0 = int(math.floor((t0 + 1.0) * 0.5 * m))
         jj1 = min(int(math.ceil((t1 + 1.0) * 0.5 * m)), m)
-        acc = np.zeros(nc, dtype=np.float64)
         for i in range(n):
             s0 = 2.0 * i / n - 1.0
             s1 = 2.0 * (i + 1) / n - 1.0
@@ -105,7 +117,6 @@ def cube_overlap(src, n):
                         acc[ch] += w * src[f, jj, ii, ch]
             for ch in range(nc):
                 out[f, j, i, ch] = acc[ch] / wsum
-    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -156,28 +167,28 @@ def _texel_of(kind, src_h, src_w, dx, dy, dz, face_axes):
     return j * src_w + i
 
 
-@njit(**PARALLEL_JIT)
-def sample_rows(kind, src_h, src_w, n, inverse, q, face_axes, row0, row1, kbuf, wbuf):
+@njit(**JIT)
+def sample_rows(kind, src_h, src_w, n, inverse, q, face_axes, base_row, kbuf, wbuf, row0, row1):
     """Midpoint samples of output rows row0 .. row1 - 1 (row = face n + j), q x q per texel.
 
     Writes, for texel i of row r, its q^2 input texel indices and exact sub-rectangle solid
-    angles to kbuf / wbuf[((r - row0) n + i) q^2 + b q + a] (int64 / float64). Each row is
-    written by one iteration (deterministic).
+    angles to kbuf / wbuf[((r - base_row) n + i) q^2 + b q + a] (int64 / float64). Each row is
+    written by one call (deterministic); rows run on threads (:func:`run_rows`).
     """
     qq = q * q
     h = 2.0 / (n * q)
-    for row in prange(row0, row1):
+    prev = np.empty(q + 1, dtype=np.float64)
+    cur = np.empty(q + 1, dtype=np.float64)
+    for row in range(row0, row1):
         f = row // n
         j = row - f * n
         c = face_axes[f, 0]
         u = face_axes[f, 1]
         v = face_axes[f, 2]
         t0 = 2.0 * j / n - 1.0
-        prev = np.empty(q + 1, dtype=np.float64)
-        cur = np.empty(q + 1, dtype=np.float64)
         for i in range(n):
             s0 = 2.0 * i / n - 1.0
-            base = ((row - row0) * n + i) * qq
+            base = ((row - base_row) * n + i) * qq
             # corner areas on the (q + 1)^2 sub-grid, shared by neighbouring sub-rectangles
             for a in range(q + 1):
                 prev[a] = _corner(s0 + a * h, t0)
@@ -200,57 +211,6 @@ def sample_rows(kind, src_h, src_w, n, inverse, q, face_axes, row0, row1, kbuf, 
                     prev[a] = cur[a]
 
 
-@njit(**PARALLEL_JIT)
-def sample_rows_latlong(src_h, src_w, n, q, sigma, theta, lon_side, lat_side, lon_top, lat_top,
-                        weights, row0, row1, kbuf, wbuf):
-    """sample_rows for a lat-long input and an orientation M R_y(theta), from angle tables.
-
-    On the sub-sample grid g = n q (centres s_a, t_b of cubemap's face coordinates), every
-    face's sample longitude and latitude come from three tables (derived from the face table):
-    side faces (+X, -X, +Z, -Z: direction c + s u + t v) have lon = atan(s) + pi/2, -pi/2, 0, pi
-    (lon_side (g,)) and lat = atan2(-t, sqrt(1 + s^2)) (lat_side (g, g)); +Y has
-    lon = atan2(s, t), lat = atan2(1, sqrt(s^2 + t^2)) (lon_top, lat_top (g, g)); -Y has
-    lon = atan2(s, -t) (lon_top with rows reversed), lat = -lat_top. weights (g, g): the exact
-    sub-rectangle solid angles, the same on every face. The input longitude is
-    sigma lon - theta (sigma = -1 when mirrored): a rotation about +Y only shifts longitude.
-    """
-    qq = q * q
-    g = n * q
-    for row in prange(row0, row1):
-        f = row // n
-        j = row - f * n
-        if f == 0:
-            off = 0.5 * math.pi
-        elif f == 1:
-            off = -0.5 * math.pi
-        elif f == 5:
-            off = math.pi
-        else:
-            off = 0.0
-        for i in range(n):
-            base = ((row - row0) * n + i) * qq
-            for b in range(q):
-                gj = j * q + b
-                for a in range(q):
-                    gi = i * q + a
-                    if f == 2:
-                        lon = lon_top[gj, gi]
-                        lat = lat_top[gj, gi]
-                    elif f == 3:
-                        lon = lon_top[g - 1 - gj, gi]
-                        lat = -lat_top[gj, gi]
-                    else:
-                        lon = lon_side[gi] + off
-                        lat = lat_side[gj, gi]
-                    u = 0.5 * (1.0 - (sigma * lon - theta) / math.pi)
-                    u = u - math.floor(u)
-                    v = 0.5 - lat / math.pi
-                    ii = min(max(int(math.floor(u * src_w)), 0), src_w - 1)
-                    jj = min(max(int(math.floor(v * src_h)), 0), src_h - 1)
-                    kbuf[base + b * q + a] = jj * src_w + ii
-                    wbuf[base + b * q + a] = weights[gj, gi]
-
-
 @njit(**JIT)
 def accumulate(kbuf, wbuf, count, cov):
     """cov[k] += w over the first ``count`` samples, serially in sample order (deterministic)."""
@@ -258,15 +218,16 @@ def accumulate(kbuf, wbuf, count, cov):
         cov[kbuf[e]] += wbuf[e]
 
 
-@njit(**PARALLEL_JIT)
-def reduce_rows(src_flat, scale, kbuf, wbuf, n, q, row0, row1, out):
-    """out[f, j, i] = sum w s_k L_k / sum w s_k over each texel's samples (rows row0 .. row1-1)."""
+@njit(**JIT)
+def reduce_rows(src_flat, scale, kbuf, wbuf, n, q, base_row, out, row0, row1):
+    """out[f, j, i] = sum w s_k L_k / sum w s_k over each texel's samples (rows row0 .. row1-1;
+    the buffers hold rows from base_row on)."""
     qq = q * q
-    for row in prange(row0, row1):
+    for row in range(row0, row1):
         f = row // n
         j = row - f * n
         for i in range(n):
-            base = ((row - row0) * n + i) * qq
+            base = ((row - base_row) * n + i) * qq
             a0 = 0.0
             a1 = 0.0
             a2 = 0.0
@@ -290,6 +251,130 @@ def reduce_rows(src_flat, scale, kbuf, wbuf, n, q, row0, row1, out):
             out[f, j, i, 2] = a2 / ws_sum
 
 
+# Lat-long input, rotation about +Y (and mirror): sample indices from angle tables.
+#
+# On the sub-sample grid g = n q (centres s_a, t_b of cubemap's face coordinates), every face's
+# sample longitude and latitude come from three tables (derived from the face table): side faces
+# (+X, -X, +Z, -Z: direction c + s u + t v) have lon = atan(s) + pi/2, -pi/2, 0, pi (lon_side
+# (g,)) and lat = atan2(-t, sqrt(1 + s^2)) (lat_side (g, g)); +Y has lon = atan2(s, t),
+# lat = atan2(1, sqrt(s^2 + t^2)) (lon_top, lat_top (g, g)); -Y has lon = atan2(s, -t) (lon_top
+# with rows reversed), lat = -lat_top. weights (g, g): the exact sub-rectangle solid angles, the
+# same on every face. The input longitude is sigma lon - theta (sigma = -1 when mirrored): a
+# rotation about +Y only shifts longitude.
+#
+# The input texel k = jj W + ii of a sample is tabulated once (latlong_index_rows): on the side
+# faces the column ii depends on gi and the face only, the row jj on (gj, gi) only (shared by the
+# four faces); +Y and -Y get a (g, g) table each. The coverage pass and the balanced reduction
+# then read indices instead of recomputing them, and no per-sample buffer is kept.
+
+
+@njit(**JIT)
+def _side_offset(f):
+    """Longitude of the centre of side face f (0 on +-Y, unused there)."""
+    if f == 0:
+        return 0.5 * math.pi
+    if f == 1:
+        return -0.5 * math.pi
+    if f == 5:
+        return math.pi
+    return 0.0
+
+
+@njit(**JIT)
+def _latlong_column(lon, src_w, sigma, theta):
+    u = 0.5 * (1.0 - (sigma * lon - theta) / math.pi)
+    u = u - math.floor(u)
+    return min(max(int(math.floor(u * src_w)), 0), src_w - 1)
+
+
+@njit(**JIT)
+def _latlong_row(lat, src_h):
+    v = 0.5 - lat / math.pi
+    return min(max(int(math.floor(v * src_h)), 0), src_h - 1)
+
+
+SIDE_FACES = (0, 1, 4, 5)
+"""Faces whose samples use the side tables, in the order of ``column_side``'s rows."""
+
+
+@njit(**JIT)
+def latlong_index_rows(src_h, src_w, sigma, theta, lon_side, lat_side, lon_top, lat_top,
+                       row_side, column_side, k_top, k_bottom, row0, row1):
+    """Grid rows gj in row0 .. row1 - 1 of the sample index tables (int32):
+
+    row_side (g, g): input row jj of side-face sample (gj, gi); column_side (4, g): input column ii
+    of sample column gi on faces +X, -X, +Z, -Z (filled by the call that has row 0);
+    k_top, k_bottom (g, g): flat input index jj W + ii of the +Y / -Y samples.
+    """
+    g = lon_side.shape[0]
+    if row0 == 0:
+        for e in range(4):
+            off = _side_offset(SIDE_FACES[e])
+            for gi in range(g):
+                column_side[e, gi] = _latlong_column(lon_side[gi] + off, src_w, sigma, theta)
+    for gj in range(row0, row1):
+        for gi in range(g):
+            row_side[gj, gi] = _latlong_row(lat_side[gj, gi], src_h)
+            k_top[gj, gi] = (_latlong_row(lat_top[gj, gi], src_h) * src_w
+                             + _latlong_column(lon_top[gj, gi], src_w, sigma, theta))
+            k_bottom[gj, gi] = (_latlong_row(-lat_top[gj, gi], src_h) * src_w
+                                + _latlong_column(lon_top[g - 1 - gj, gi], src_w, sigma, theta))
+
+
+@njit(**JIT)
+def latlong_coverage(n, q, src_w, row_side, column_side, k_top, k_bottom, weights, cov):
+    """cov[k] += w for every sample of the n-face cube, serially in (row, texel, b, a) order."""
+    for row in range(6 * n):
+        f = row // n
+        j = row - f * n
+        top = k_top if f == 2 else k_bottom  # the table of a +-Y face
+        e = f if f < 2 else f - 2  # the column table of a side face
+        for i in range(n):
+            for b in range(q):
+                gj = j * q + b
+                for a in range(q):
+                    gi = i * q + a
+                    if f == 2 or f == 3:
+                        k = top[gj, gi]
+                    else:
+                        k = row_side[gj, gi] * src_w + column_side[e, gi]
+                    cov[k] += weights[gj, gi]
+
+
+@njit(**JIT)
+def latlong_reduce_rows(src_flat, scale, n, q, src_w, row_side, column_side, k_top, k_bottom, weights,
+                        out, row0, row1):
+    """out[f, j, i] = sum w s_k L_k / sum w s_k over each texel's q x q samples, rows row0 .. row1-1
+    (the lat-long form of :func:`reduce_rows`, same order of the sums). A lat-long texel always
+    has solid angle, so sum w s_k > 0 (no fallback as in reduce_rows)."""
+    for row in range(row0, row1):
+        f = row // n
+        j = row - f * n
+        top = k_top if f == 2 else k_bottom
+        e = f if f < 2 else f - 2
+        for i in range(n):
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            ws_sum = 0.0
+            for b in range(q):
+                gj = j * q + b
+                for a in range(q):
+                    gi = i * q + a
+                    if f == 2 or f == 3:
+                        k = top[gj, gi]
+                    else:
+                        k = row_side[gj, gi] * src_w + column_side[e, gi]
+                    ws = weights[gj, gi] * scale[k]
+                    a0 += ws * src_flat[k, 0]
+                    a1 += ws * src_flat[k, 1]
+                    a2 += ws * src_flat[k, 2]
+                    ws_sum += ws
+            out[f, j, i, 0] = a0 / ws_sum
+            out[f, j, i, 1] = a1 / ws_sum
+            out[f, j, i, 2] = a2 / ws_sum
+
+
 # ---------------------------------------------------------------------------------------------
 # Bright texels: exact-energy scatter
 #
@@ -304,17 +389,19 @@ def reduce_rows(src_flat, scale, kbuf, wbuf, n, q, row0, row1, out):
 
 
 @njit(**JIT)
-def scatter_bright(excess, texels, kind, src_h, src_w, k, transform, face_axes, n, acc):
-    """acc (6, n, n, 3) float64 += energy of the bright texels' sub-texels.
+def scatter_bright(excess, texels, kind, src_h, src_w, k, transform, face_axes, n, acc, hit):
+    """acc (6, n, n, 3) float64 += energy of the bright texels' sub-texels; hit (6 n n,) uint8 set
+    to 1 for every output texel that received a deposit.
 
-    excess (texels, 3) float32; texels (B,) int64 flat input indices; kind 0 lat-long,
-    1 probe, 2 cube (src_w = M); k sub-texels per side; transform (3, 3) input -> output.
+    excess (B, 3) float32, the excess of bright texel e; texels (B,) int64 flat input indices;
+    kind 0 lat-long, 1 probe, 2 cube (src_w = M); k sub-texels per side; transform (3, 3)
+    input -> output.
     """
     for e in range(texels.shape[0]):
         idx = texels[e]
-        r0 = excess[idx, 0]
-        g0 = excess[idx, 1]
-        b0 = excess[idx, 2]
+        r0 = excess[e, 0]
+        g0 = excess[e, 1]
+        b0 = excess[e, 2]
         if kind == 2:
             f = idx // (src_w * src_w)
             rem = idx - f * src_w * src_w
@@ -368,6 +455,7 @@ def scatter_bright(excess, texels, kind, src_h, src_w, k, transform, face_axes, 
                 acc[fo, j, i, 0] += r0 * w
                 acc[fo, j, i, 1] += g0 * w
                 acc[fo, j, i, 2] += b0 * w
+                hit[(fo * n + j) * n + i] = 1
 
 
 # ---------------------------------------------------------------------------------------------
@@ -378,19 +466,28 @@ def scatter_bright(excess, texels, kind, src_h, src_w, k, transform, face_axes, 
 # so L(j, i) = sum L_JI du_I dc_J / sum du_I dc_J is exact (energy and constants kept).
 
 
-@njit(**PARALLEL_JIT)
 def latlong_overlap(src, h2, w2):
-    """src (H, W, C) float32 -> (h2, w2, C) float32 by exact overlap (any h2, w2)."""
+    """src (H, W, C) float32 C-contiguous -> (h2, w2, C) float32 by exact overlap (any h2, w2);
+    rows run on threads."""
+    out = np.empty((h2, w2, src.shape[2]), dtype=np.float32)
+    run_rows(latlong_overlap_rows, h2, src, out, min_rows=8)
+    return out
+
+
+@njit(**JIT)
+def latlong_overlap_rows(src, out, row0, row1):
+    """Rows row0 .. row1 - 1 of :func:`latlong_overlap` into out (h2, w2, C)."""
     h = src.shape[0]
     w = src.shape[1]
     nc = src.shape[2]
-    out = np.empty((h2, w2, nc), dtype=np.float32)
-    for j in prange(h2):
+    h2 = out.shape[0]
+    w2 = out.shape[1]
+    acc = np.zeros(nc, dtype=np.float64)
+    for j in range(row0, row1):
         v0 = j / h2
         v1 = (j + 1) / h2
         jj0 = int(math.floor(v0 * h))
         jj1 = min(int(math.ceil(v1 * h)), h)
-        acc = np.zeros(nc, dtype=np.float64)
         for i in range(w2):
             u0 = i / w2
             u1 = (i + 1) / w2
@@ -415,7 +512,6 @@ def latlong_overlap(src, h2, w2):
                         acc[ch] += wt * src[jj, ii, ch]
             for ch in range(nc):
                 out[j, i, ch] = acc[ch] / wsum
-    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -468,21 +564,28 @@ def coverage_latlong(faces, height, width, my, mx_rows, sub_omega, face_axes):
     return cov
 
 
-@njit(**PARALLEL_JIT)
 def gather_latlong(faces, scale, height, width, my, mx_rows, sub_omega, face_axes):
     """faces (6, M, M, C) float32 -> (height, width, C) float32 lat-long; scale (6 M M,) from
-    the balancing step (Omega_k / coverage_k), or empty for none."""
+    the balancing step (Omega_k / coverage_k), or empty for none. Rows run on threads."""
+    out = np.empty((height, width, faces.shape[3]), dtype=np.float32)
+    run_rows(gather_latlong_rows, height, faces, scale, my, mx_rows, sub_omega, face_axes, out, min_rows=4)
+    return out
+
+
+@njit(**JIT)
+def gather_latlong_rows(faces, scale, my, mx_rows, sub_omega, face_axes, out, row0, row1):
+    """Rows row0 .. row1 - 1 of :func:`gather_latlong` into out (height, width, C)."""
     nc = faces.shape[3]
-    out = np.empty((height, width, nc), dtype=np.float32)
+    height = out.shape[0]
+    width = out.shape[1]
     none = np.empty(0, dtype=np.float64)
-    for j in prange(height):
-        acc = np.zeros(nc + 1, dtype=np.float64)
+    acc = np.zeros(nc + 1, dtype=np.float64)
+    for j in range(row0, row1):
         for i in range(width):
             acc[:] = 0.0
             _latlong_texel(faces, scale, none, height, width, j, i, my, mx_rows[j], sub_omega, face_axes, acc)
             for ch in range(nc):
                 out[j, i, ch] = acc[ch] / acc[nc]
-    return out
 
 
 @njit(**JIT)

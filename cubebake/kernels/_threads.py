@@ -1,0 +1,55 @@
+"""Row-parallel drivers for serial ``nogil`` kernels, on Python threads.
+
+Why not ``prange``: numba compiles a ``parallel=True`` function (its parfor lowering and gufunc
+wrapper) three to four times slower than the same loop in a serial function (measured on the
+resample and SH kernels: e.g. ``reduce_moments`` 2.8 s parallel against 0.76 s serial, first
+compile, 2-core Xeon), and a cold first bake pays that for every kernel. A serial kernel compiled
+with ``nogil=True`` over a row range ``[row0, row1)``, called from a few Python threads on
+disjoint ranges, runs as fast as the prange version (the GIL is released for the whole call).
+
+Determinism: every output row is computed by exactly one call, in the kernel's fixed order; the
+split into ranges only decides which thread computes a row, so results are bit-identical at any
+thread count. The thread count is numba's (``numba.get_num_threads()``: the bake's ``--threads``
+limit, set in the calling thread).
+"""
+
+from __future__ import annotations
+
+BLOCKS_PER_THREAD = 4
+"""Row ranges per thread (a few more than one balance rows of unequal cost, e.g. +-Y faces)."""
+
+
+def thread_count() -> int:
+    """numba's thread count for the calling thread (the bake's --threads limit)."""
+    import numba
+
+    return numba.get_num_threads()
+
+
+def row_blocks(rows: int, threads: int, min_rows: int = 1) -> list[tuple[int, int]]:
+    """Split [0, rows) into contiguous (row0, row1) ranges: BLOCKS_PER_THREAD per thread, each at
+    least ``min_rows`` rows (one range when ``threads`` is 1)."""
+    count = 1 if threads <= 1 else max(1, min(threads * BLOCKS_PER_THREAD, rows // max(1, min_rows)))
+    edges = [rows * k // count for k in range(count + 1)]
+    return [(edges[k], edges[k + 1]) for k in range(count) if edges[k + 1] > edges[k]]
+
+
+def run_rows(kernel, rows: int, *args, min_rows: int = 1, row_range: tuple[int, int] | None = None) -> None:
+    """Call ``kernel(*args, row0, row1)`` over disjoint ranges covering [0, rows) (or
+    ``row_range``), on up to :func:`thread_count` threads; the kernel writes its own outputs.
+
+    ``min_rows``: smallest range worth a thread (small work runs in the calling thread).
+    Exceptions raised by a call are re-raised here.
+    """
+    start, stop = row_range if row_range is not None else (0, rows)
+    threads = thread_count()
+    blocks = [(start + a, start + b) for a, b in row_blocks(stop - start, threads, min_rows)]
+    if len(blocks) <= 1:
+        for a, b in blocks:
+            kernel(*args, a, b)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(min(threads, len(blocks))) as pool:
+        for future in [pool.submit(kernel, *args, a, b) for a, b in blocks]:
+            future.result()
