@@ -202,11 +202,14 @@ def project_sh(faces, order: int = 2) -> np.ndarray:
     order = _check_order(order)
     faces = _check_cube(faces)
     from .kernels import sh as kernels
+    from .kernels._threads import run_rows
 
     n = faces.shape[1]
-    partial = kernels.project_rows(faces, cubemap.texel_solid_angles(n), cubemap.FACE_AXES,
-                                   cubemap.texel_centers(n), order, _normalization(order))
-    return kernels.sum_partials(partial)
+    partial = np.zeros((6 * n, n_coeffs(order), faces.shape[3]))
+    run_rows(kernels.project_rows, 6 * n, faces, cubemap.texel_solid_angles(n), cubemap.FACE_AXES,
+             cubemap.texel_centers(n), order, _normalization(order), partial, min_rows=16)
+    # serial sum over rows in row order (numpy adds row after row when reducing the outer axis)
+    return partial.sum(axis=0)
 
 
 def eval_sh(coeffs, directions) -> np.ndarray:
@@ -225,8 +228,10 @@ def eval_sh(coeffs, directions) -> np.ndarray:
         raise ValueError("directions must be finite and non-zero")
     flat = np.ascontiguousarray((d / lengths).reshape(-1, 3))
     from .kernels import sh as kernels
+    from .kernels._threads import run_rows
 
-    out = kernels.eval_sh_kernel(flat, coeffs, order, _normalization(order))
+    out = np.empty((flat.shape[0], coeffs.shape[1]))
+    run_rows(kernels.eval_sh_rows, flat.shape[0], flat, coeffs, order, _normalization(order), out, min_rows=8192)
     return out.reshape(d.shape[:-1] + (coeffs.shape[1],))
 
 
@@ -587,11 +592,16 @@ def irradiance_moments(faces, max_size: int = FINE_SOURCE_SIZE) -> tuple[np.ndar
     """
     faces = _check_cube(faces)
     from .kernels import sh as kernels
+    from .kernels._threads import run_rows
 
     n = faces.shape[1]
     factor = _reduction_factor(n, max_size)
-    return kernels.reduce_moments(faces, texel_vector_solid_angles(n), cubemap.texel_solid_angles(n),
-                                  cubemap.FACE_AXES, factor)
+    nr = n // factor
+    moments = np.zeros((6, nr, nr, faces.shape[3], 3))
+    energy = np.zeros((6, nr, nr, faces.shape[3]))
+    run_rows(kernels.reduce_moments_rows, 6 * nr, faces, texel_vector_solid_angles(n), cubemap.texel_solid_angles(n),
+             cubemap.FACE_AXES, factor, moments, energy, min_rows=max(1, 16 // factor))
+    return moments, energy
 
 
 def irradiance_cube(faces, size: int = 32, fine_size: int = FINE_SOURCE_SIZE) -> np.ndarray:
@@ -637,13 +647,17 @@ def irradiance_cube(faces, size: int = 32, fine_size: int = FINE_SOURCE_SIZE) ->
     nodes, offsets, roots = _moment_quadtree(fine)
     from .kernels import sh as kernels
 
+    from .kernels._threads import run_rows
+
     normals = cubemap.texel_directions(int(size)).reshape(-1, 3)
-    e = kernels.cosine_convolve(normals, nodes, offsets, roots, fine.shape[3], 6 * int(size))
+    rows = 6 * int(size)
+    e = np.empty((normals.shape[0], fine.shape[3]))
+    run_rows(kernels.cosine_convolve_rows, rows, normals, nodes, offsets, roots, rows, e, min_rows=4)
     return e.reshape(6, size, size, fine.shape[3]).astype(np.float32)
 
 
 def _moment_quadtree(fine: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-    """The node records of :func:`cubebake.kernels.sh.cosine_convolve` for fine moments
+    """The node records of :func:`cubebake.kernels.sh.cosine_convolve_rows` for fine moments
     (6, s, s, C, 3) float64: (nodes (count, 4 + 3 C) float32, offsets (levels + 1,) int64, roots).
 
     Levels are 2 x 2 box sums of the level below (exact float64 sums, then stored as float32:

@@ -1,20 +1,21 @@
 """numba kernels of :mod:`cubebake.sh`: SH basis, projection, evaluation, cosine convolution.
 
 Arrays in, arrays out; no validation, no I/O, no user-facing errors (the wrappers in
-``cubebake/sh.py`` do that). Every parallel loop writes each output element from one thread in a
-fixed order, and every reduction runs over a fixed chunking (one partial per face row) that is
-summed serially in row order, so results are bit-identical at any numba thread count.
+``cubebake/sh.py`` do that). The row kernels (``*_rows``: serial ``nogil`` functions over a row
+range, run on threads by :func:`cubebake.kernels._threads.run_rows`) write each output element from
+one call in a fixed order, and every reduction runs over a fixed chunking (one partial per face
+row) that is summed serially in row order, so results are bit-identical at any thread count.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from ._config import JIT, PARALLEL_JIT
+from ._config import JIT
 
 
-@njit(**JIT)
+@njit(inline='always', **JIT)
 def sh_basis_into(x, y, z, order, norm, out):
     """Real SH basis Y_lm(x, y, z), l = 0..order, written to out[l*l + l + m] (float64).
 
@@ -61,21 +62,21 @@ def sh_basis_into(x, y, z, order, norm, out):
             p1 = p
 
 
-@njit(**PARALLEL_JIT)
-def project_rows(faces, solid_angles, face_axes, centres, order, norm):
-    """Per-face-row partial sums of sum_texels L * Omega * Y_lm: shape (6 N, n_coeffs, C) float64.
+@njit(**JIT)
+def project_rows(faces, solid_angles, face_axes, centres, order, norm, partial, row0, row1):
+    """Per-face-row partial sums of sum_texels L * Omega * Y_lm into partial (6 N, n_coeffs, C)
+    float64 (zero on entry), face rows row0 .. row1 - 1 (row r = face * N + j).
 
     faces : (6, N, N, C) float32 radiance; solid_angles : (N, N) float64 sr; face_axes : (6, 3, 3)
-    cubemap.FACE_AXES; centres : (N,) cubemap.texel_centers(N). Row r = face * N + j.
+    cubemap.FACE_AXES; centres : (N,) cubemap.texel_centers(N).
     """
     n = faces.shape[1]
     channels = faces.shape[3]
     n_coeffs = (order + 1) * (order + 1)
-    partial = np.zeros((6 * n, n_coeffs, channels))
-    for r in prange(6 * n):
+    basis = np.empty(n_coeffs)
+    for r in range(row0, row1):
         f = r // n
         j = r % n
-        basis = np.empty(n_coeffs)
         t = centres[j]
         for i in range(n):
             s = centres[i]
@@ -89,56 +90,41 @@ def project_rows(faces, solid_angles, face_axes, centres, order, norm):
                 lw = np.float64(faces[f, j, i, c]) * w
                 for k in range(n_coeffs):
                     partial[r, k, c] += basis[k] * lw
-    return partial
 
 
 @njit(**JIT)
-def sum_partials(partial):
-    """Serial sum of partial[0] + partial[1] + ... in index order (fixed, thread-independent)."""
-    out = np.zeros(partial.shape[1:])
-    for r in range(partial.shape[0]):
-        for k in range(partial.shape[1]):
-            for c in range(partial.shape[2]):
-                out[k, c] += partial[r, k, c]
-    return out
-
-
-@njit(**PARALLEL_JIT)
-def eval_sh_kernel(directions, coeffs, order, norm):
-    """sum_k coeffs[k, c] Y_k(d) for each unit direction: directions (M, 3) -> (M, C) float64."""
-    count = directions.shape[0]
+def eval_sh_rows(directions, coeffs, order, norm, out, row0, row1):
+    """out[q, c] = sum_k coeffs[k, c] Y_k(d_q) for unit directions (M, 3), q in row0 .. row1 - 1;
+    out (M, C) float64."""
     n_coeffs = (order + 1) * (order + 1)
     channels = coeffs.shape[1]
-    out = np.empty((count, channels))
-    for q in prange(count):
-        basis = np.empty(n_coeffs)
+    basis = np.empty(n_coeffs)
+    for q in range(row0, row1):
         sh_basis_into(directions[q, 0], directions[q, 1], directions[q, 2], order, norm, basis)
         for c in range(channels):
             acc = 0.0
             for k in range(n_coeffs):
                 acc += coeffs[k, c] * basis[k]
             out[q, c] = acc
-    return out
 
 
-@njit(**PARALLEL_JIT)
-def reduce_moments(faces, vector_solid_angles, solid_angles, face_axes, factor):
-    """Energy-exact box reduction of a cube by ``factor`` with first moments.
+@njit(**JIT)
+def reduce_moments_rows(faces, vector_solid_angles, solid_angles, face_axes, factor, moments, energy, row0, row1):
+    """Energy-exact box reduction of a cube by ``factor`` with first moments, reduced rows
+    row0 .. row1 - 1 (row r = face * Nr + reduced row).
 
     faces : (6, N, N, C) float32 radiance; vector_solid_angles : (N, N, 3) float64, the integral of
     omega over each texel in the face-local frame (u, v, c) (see sh.texel_vector_solid_angles);
     solid_angles : (N, N) float64; factor : block size k (N % k == 0), Nr = N / k.
 
-    Returns (moments (6, Nr, Nr, C, 3), energy (6, Nr, Nr, C)) float64, where for each block B
+    Adds into (moments (6, Nr, Nr, C, 3), energy (6, Nr, Nr, C)) float64 (zero on entry), where
+    for each block B
         moments[.., c, :] = sum_{texel in B} L_c * integral_texel omega d omega   (W, sr-weighted)
         energy[.., c]     = sum_{texel in B} L_c * Omega_texel.
     """
-    n = faces.shape[1]
     channels = faces.shape[3]
-    nr = n // factor
-    moments = np.zeros((6, nr, nr, channels, 3))
-    energy = np.zeros((6, nr, nr, channels))
-    for r in prange(6 * nr):
+    nr = moments.shape[1]
+    for r in range(row0, row1):
         f = r // nr
         pj = r % nr
         for pi in range(nr):
@@ -157,7 +143,6 @@ def reduce_moments(faces, vector_solid_angles, solid_angles, face_axes, factor):
                         moments[f, pj, pi, c, 1] += value * gy
                         moments[f, pj, pi, c, 2] += value * gz
                         energy[f, pj, pi, c] += value * w
-    return moments, energy
 
 
 NODE_FIELDS = 4
@@ -165,8 +150,8 @@ NODE_FIELDS = 4
 W (C channels x 3 components, channel-major) follow."""
 
 
-@njit(**PARALLEL_JIT)
-def cosine_convolve(normals, nodes, offsets, roots, channels, rows):
+@njit(**JIT)
+def cosine_convolve_rows(normals, nodes, offsets, roots, rows, out, row0, row1):
     """E_c(n) = sum over fine texels q of max(n . W_qc, 0), by descending a moment quadtree:
     normals (K, 3) float64 -> (K, C) float64, C = 3 channels.
 
@@ -182,23 +167,22 @@ def cosine_convolve(normals, nodes, offsets, roots, channels, rows):
 
     Breadth-first, level by level, over a frontier kept in index order (branch-free compaction),
     so the order of every float64 sum is fixed. ``rows`` output rows of K / rows normals each are
-    the parallel work items (one thread per row).
+    the work items (rows row0 .. row1 - 1 here, into out (K, C) float64).
     """
     count = normals.shape[0]
+    channels = out.shape[1]
     per_row = count // rows
     levels = offsets.shape[0] - 1
     capacity = offsets[levels] - offsets[levels - 1]
-    out = np.empty((count, channels))
-    for r in prange(rows):
-        frontier = np.empty(capacity, np.int64)
-        following = np.empty(capacity, np.int64)
-        acc = np.empty(channels)
+    frontier = np.empty(capacity, np.int64)
+    following = np.empty(capacity, np.int64)
+    acc = np.empty(channels)
+    for r in range(row0, row1):
         for q in range(r * per_row, (r + 1) * per_row):
             _irradiance_at(normals[q, 0], normals[q, 1], normals[q, 2], nodes, offsets, roots, channels,
                            frontier, following, acc)
             for c in range(channels):
                 out[q, c] = acc[c]
-    return out
 
 
 @njit(**JIT)
