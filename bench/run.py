@@ -3,12 +3,14 @@
 bench/bench_*.py are standalone scripts (kernel timings, accuracy); this driver also times the
 whole `cubebake bake` process, warm (numba cache filled) and cold (empty NUMBA_CACHE_DIR), with
 each process's own peak resident memory, and prints where the time of one warm bake goes
-(imports, then every pipeline stage as ``cubebake.pipeline.bake(..., timings=...)`` reports it).
+(imports, then every pipeline stage as ``cubebake.pipeline.bake(..., timings=...)`` reports it),
+and the same for a cold bake with the time of every numba compilation.
 Figures are printed with the machine they were measured on. The machine may be shared: every
 warm figure is the minimum of several runs.
 
-    python bench/run.py              # everything
-    python bench/run.py --cli-only   # only the CLI tables (no bench_*.py scripts)
+    python bench/run.py                         # everything
+    python bench/run.py --cli-only              # only the CLI tables (no bench_*.py scripts)
+    python bench/run.py --cli-only --size 256   # the CLI tables at one face size (repeatable)
 """
 
 from __future__ import annotations
@@ -101,30 +103,54 @@ t0 = time.perf_counter()
 import numpy
 t1 = time.perf_counter()
 import numba
+from numba.core import event
 t2 = time.perf_counter()
 import OpenImageIO
 t3 = time.perf_counter()
 import cubebake.cli, cubebake.pipeline
 t4 = time.perf_counter()
+
+
+class Compiles(event.Listener):
+    # wall time of every top-level numba compilation (callees compiled inside it are included)
+    def __init__(self):
+        self.depth, self.start, self.seconds = 0, 0.0, {}
+
+    def on_start(self, ev):
+        if self.depth == 0:
+            self.start = time.perf_counter()
+        self.depth += 1
+
+    def on_end(self, ev):
+        self.depth -= 1
+        if self.depth == 0:
+            func = ev.data["dispatcher"].py_func
+            name = func.__module__.rsplit(".", 1)[-1] + "." + func.__qualname__
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - self.start
+
+
+compiles = Compiles()
+event.register("numba:compile", compiles)
 envmap, out, size = sys.argv[1], sys.argv[2], int(sys.argv[3])
 first, repeat = {}, {}
 s = time.perf_counter()
 cubebake.pipeline.bake(envmap, out, size=size, timings=first)
 first_total = time.perf_counter() - s
+first_compiles = dict(compiles.seconds)
 s = time.perf_counter()
 cubebake.pipeline.bake(envmap, out, size=size, timings=repeat)
 repeat_total = time.perf_counter() - s
 print(json.dumps({"imports": {"numpy": t1 - t0, "numba": t2 - t1, "OpenImageIO": t3 - t2, "cubebake": t4 - t3},
-                  "first": first, "repeat": repeat, "first_total": first_total, "repeat_total": repeat_total}))
+                  "first": first, "repeat": repeat, "first_total": first_total, "repeat_total": repeat_total,
+                  "compiles": first_compiles}))
 """
 
 
-def stage_table(size: int, cache_dir: str) -> None:
-    """Where the time of one warm bake goes: imports, then each stage of the first bake in a fresh
-    process (with its imports and numba cache loads) and of a repeated bake (compute only)."""
+def _stages(size: int, cache_dir: str, runs: int) -> dict:
+    """The stage child's figures: the fastest (imports + first bake) of ``runs`` processes."""
     with tempfile.TemporaryDirectory() as out:
         best = None
-        for _ in range(WARM_RUNS):
+        for _ in range(runs):
             _, _, code, text = run_measured([sys.executable, "-c", _STAGES_CHILD, str(ENVMAP), out, str(size)],
                                             _env(cache_dir))
             if code != 0:
@@ -133,17 +159,41 @@ def stage_table(size: int, cache_dir: str) -> None:
             total = sum(data["imports"].values()) + data["first_total"]
             if best is None or total < best[0]:
                 best = (total, data)
-    data = best[1]
-    print(f"\n## Stages of one warm bake at --size {size} (seconds; fastest of {WARM_RUNS} processes)")
+    return best[1]
+
+
+def _print_stages(data: dict) -> None:
     for name, seconds in data["imports"].items():
         print(f"  import {name:<15} {seconds:7.3f}")
-    print(f"  {'stage':<22} {'first':>7} {'repeat':>7}   (first: fresh process, incl. imports and numba cache loads)")
+    print(f"  {'stage':<22} {'first':>7} {'repeat':>7}   (first: fresh process, incl. imports and numba cache "
+          f"loads or compiles; repeat: the same bake again in that process)")
     from cubebake.pipeline import STAGES
 
     for name in STAGES:
         if name in data["first"]:
             print(f"  {name:<22} {data['first'][name]:7.3f} {data['repeat'].get(name, 0.0):7.3f}")
     print(f"  {'bake total':<22} {data['first_total']:7.3f} {data['repeat_total']:7.3f}")
+
+
+def stage_table(size: int, cache_dir: str) -> None:
+    """Where the time of one warm bake goes: imports, then each stage of the first bake in a fresh
+    process (with its imports and numba cache loads) and of a repeated bake (compute only)."""
+    data = _stages(size, cache_dir, WARM_RUNS)
+    print(f"\n## Stages of one warm bake at --size {size} (seconds; fastest of {WARM_RUNS} processes)")
+    _print_stages(data)
+
+
+def cold_stage_table(size: int, tmp: str) -> None:
+    """The same breakdown for a cold bake (empty NUMBA_CACHE_DIR), with the wall time of every
+    numba compilation it ran (callees included in their caller's figure)."""
+    cache = tempfile.mkdtemp(prefix=f"cold-stages-{size}-", dir=tmp)
+    data = _stages(size, cache, 1)
+    print(f"\n## Stages of one cold bake at --size {size} (seconds; empty NUMBA_CACHE_DIR)")
+    _print_stages(data)
+    compiles = sorted(data["compiles"].items(), key=lambda kv: -kv[1])
+    print(f"  numba compilations: {sum(s for _, s in compiles):.2f} s in {len(compiles)} kernels")
+    for name, seconds in compiles:
+        print(f"    {name:<40} {seconds:7.2f}")
 
 
 def main(argv: list[str]) -> int:
@@ -156,10 +206,13 @@ def main(argv: list[str]) -> int:
         for script in sorted((ROOT / "bench").glob("bench_*.py")):
             print(f"\n## {script.name}", flush=True)
             subprocess.run([sys.executable, str(script)], check=True, cwd=ROOT)
+    sizes = tuple(int(argv[k + 1]) for k, arg in enumerate(argv[:-1]) if arg == "--size") or (256, 512)
     with tempfile.TemporaryDirectory(prefix="cubebake-bench-") as tmp:
-        caches = cli_table(tmp)
-        for size in (256, 512):
+        caches = cli_table(tmp, sizes)
+        for size in sizes:
             stage_table(size, caches[(size, "phong")])
+        for size in sizes:
+            cold_stage_table(size, tmp)
     return 0
 
 

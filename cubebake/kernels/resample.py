@@ -388,74 +388,101 @@ def latlong_reduce_rows(src_flat, scale, n, q, src_w, row_side, column_side, k_t
 # Serial, in the order of ``texels``: deterministic.
 
 
-@njit(**JIT)
 def scatter_bright(excess, texels, kind, src_h, src_w, k, transform, face_axes, n, acc, hit):
     """acc (6, n, n, 3) float64 += energy of the bright texels' sub-texels; hit (6 n n,) uint8 set
     to 1 for every output texel that received a deposit.
 
     excess (B, 3) float32, the excess of bright texel e; texels (B,) int64 flat input indices;
     kind 0 lat-long, 1 probe, 2 cube (src_w = M); k sub-texels per side; transform (3, 3)
-    input -> output.
+    input -> output. One kernel per kind, so that a bake compiles only the one it uses.
     """
+    if kind == 0:
+        scatter_bright_latlong_input(excess, texels, src_h, src_w, k, transform, face_axes, n, acc, hit)
+    elif kind == 1:
+        scatter_bright_probe(excess, texels, src_h, src_w, k, transform, face_axes, n, acc, hit)
+    else:
+        scatter_bright_cube(excess, texels, src_w, k, transform, face_axes, n, acc, hit)
+
+
+@njit(inline="always", **JIT)
+def _deposit(x, y, z, w, excess, e, transform, face_axes, n, acc, hit):
+    """Add excess[e] * w to the output texel holding input direction (x, y, z)."""
+    dx = transform[0, 0] * x + transform[0, 1] * y + transform[0, 2] * z
+    dy = transform[1, 0] * x + transform[1, 1] * y + transform[1, 2] * z
+    dz = transform[2, 0] * x + transform[2, 1] * y + transform[2, 2] * z
+    fo, j, i = _locate(dx, dy, dz, face_axes, n)
+    acc[fo, j, i, 0] += excess[e, 0] * w
+    acc[fo, j, i, 1] += excess[e, 1] * w
+    acc[fo, j, i, 2] += excess[e, 2] * w
+    hit[(fo * n + j) * n + i] = 1
+
+
+@njit(**JIT)
+def scatter_bright_latlong_input(excess, texels, src_h, src_w, k, transform, face_axes, n, acc, hit):
+    """scatter_bright for a lat-long input: sub-texel solid angle (2 pi / (W k)) (cos - cos)."""
     for e in range(texels.shape[0]):
         idx = texels[e]
-        r0 = excess[e, 0]
-        g0 = excess[e, 1]
-        b0 = excess[e, 2]
-        if kind == 2:
-            f = idx // (src_w * src_w)
-            rem = idx - f * src_w * src_w
-            jj = rem // src_w
-            ii = rem - jj * src_w
-        else:
-            jj = idx // src_w
-            ii = idx - jj * src_w
+        jj = idx // src_w
+        ii = idx - jj * src_w
         for a in range(k):
             for b in range(k):
-                if kind == 0:
-                    v0 = (jj * k + a) / (src_h * k)
-                    v1 = (jj * k + a + 1) / (src_h * k)
-                    w = (2.0 * math.pi / (src_w * k)) * (math.cos(math.pi * v0) - math.cos(math.pi * v1))
-                    lat = math.pi * (0.5 - 0.5 * (v0 + v1))
-                    lon = math.pi * (1.0 - 2.0 * (ii * k + b + 0.5) / (src_w * k))
-                    x = math.sin(lon) * math.cos(lat)
-                    y = math.sin(lat)
-                    z = math.cos(lon) * math.cos(lat)
-                elif kind == 1:
-                    da = 2.0 / (src_w * k)
-                    db = 2.0 / (src_h * k)
-                    pa = (ii * k + b + 0.5) * da - 1.0
-                    pb = 1.0 - (jj * k + a + 0.5) * db
-                    rr = math.sqrt(pa * pa + pb * pb)
-                    if rr > 1.0:
-                        continue
-                    sr = math.sin(math.pi * rr) / rr if rr > 1e-12 else math.pi
-                    w = math.pi * sr * da * db
-                    x = sr * pa
-                    y = sr * pb
-                    z = math.cos(math.pi * rr)
-                else:
-                    mk = src_w * k
-                    s0 = 2.0 * (ii * k + b) / mk - 1.0
-                    t0 = 2.0 * (jj * k + a) / mk - 1.0
-                    hstep = 2.0 / mk
-                    w = _rect(s0, t0, s0 + hstep, t0 + hstep)
-                    sm = s0 + 0.5 * hstep
-                    tm = t0 + 0.5 * hstep
-                    c = face_axes[f, 0]
-                    u = face_axes[f, 1]
-                    v = face_axes[f, 2]
-                    x = c[0] + sm * u[0] + tm * v[0]
-                    y = c[1] + sm * u[1] + tm * v[1]
-                    z = c[2] + sm * u[2] + tm * v[2]
-                dx = transform[0, 0] * x + transform[0, 1] * y + transform[0, 2] * z
-                dy = transform[1, 0] * x + transform[1, 1] * y + transform[1, 2] * z
-                dz = transform[2, 0] * x + transform[2, 1] * y + transform[2, 2] * z
-                fo, j, i = _locate(dx, dy, dz, face_axes, n)
-                acc[fo, j, i, 0] += r0 * w
-                acc[fo, j, i, 1] += g0 * w
-                acc[fo, j, i, 2] += b0 * w
-                hit[(fo * n + j) * n + i] = 1
+                v0 = (jj * k + a) / (src_h * k)
+                v1 = (jj * k + a + 1) / (src_h * k)
+                w = (2.0 * math.pi / (src_w * k)) * (math.cos(math.pi * v0) - math.cos(math.pi * v1))
+                lat = math.pi * (0.5 - 0.5 * (v0 + v1))
+                lon = math.pi * (1.0 - 2.0 * (ii * k + b + 0.5) / (src_w * k))
+                x = math.sin(lon) * math.cos(lat)
+                y = math.sin(lat)
+                z = math.cos(lon) * math.cos(lat)
+                _deposit(x, y, z, w, excess, e, transform, face_axes, n, acc, hit)
+
+
+@njit(**JIT)
+def scatter_bright_probe(excess, texels, src_h, src_w, k, transform, face_axes, n, acc, hit):
+    """scatter_bright for an angular probe: sub-texel solid angle from the Jacobian pi sin(pi r) / r."""
+    for e in range(texels.shape[0]):
+        idx = texels[e]
+        jj = idx // src_w
+        ii = idx - jj * src_w
+        for a in range(k):
+            for b in range(k):
+                da = 2.0 / (src_w * k)
+                db = 2.0 / (src_h * k)
+                pa = (ii * k + b + 0.5) * da - 1.0
+                pb = 1.0 - (jj * k + a + 0.5) * db
+                rr = math.sqrt(pa * pa + pb * pb)
+                if rr > 1.0:
+                    continue
+                sr = math.sin(math.pi * rr) / rr if rr > 1e-12 else math.pi
+                w = math.pi * sr * da * db
+                _deposit(sr * pa, sr * pb, math.cos(math.pi * rr), w, excess, e, transform, face_axes, n, acc, hit)
+
+
+@njit(**JIT)
+def scatter_bright_cube(excess, texels, src_w, k, transform, face_axes, n, acc, hit):
+    """scatter_bright for a cube input of face size M = src_w: exact Girard sub-texel solid angles."""
+    mk = src_w * k
+    hstep = 2.0 / mk
+    for e in range(texels.shape[0]):
+        idx = texels[e]
+        f = idx // (src_w * src_w)
+        rem = idx - f * src_w * src_w
+        jj = rem // src_w
+        ii = rem - jj * src_w
+        c = face_axes[f, 0]
+        u = face_axes[f, 1]
+        v = face_axes[f, 2]
+        for a in range(k):
+            for b in range(k):
+                s0 = 2.0 * (ii * k + b) / mk - 1.0
+                t0 = 2.0 * (jj * k + a) / mk - 1.0
+                w = _rect(s0, t0, s0 + hstep, t0 + hstep)
+                sm = s0 + 0.5 * hstep
+                tm = t0 + 0.5 * hstep
+                x = c[0] + sm * u[0] + tm * v[0]
+                y = c[1] + sm * u[1] + tm * v[1]
+                z = c[2] + sm * u[2] + tm * v[2]
+                _deposit(x, y, z, w, excess, e, transform, face_axes, n, acc, hit)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,71 @@
+"""The thread driver of the row kernels, and that a kernel compiled cold gives the same bytes as
+the same kernel loaded from numba's cache."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cubebake.kernels._threads import row_blocks, run_rows
+from tests.conftest import ROOT
+
+
+@pytest.mark.parametrize("rows", [0, 1, 5, 16, 97, 6 * 256])
+@pytest.mark.parametrize("threads", [1, 2, 3, 8])
+def test_row_blocks_cover_every_row_once_in_order(rows, threads):
+    blocks = row_blocks(rows, threads, min_rows=4)
+    covered = [r for a, b in blocks for r in range(a, b)]
+    assert covered == list(range(rows))
+    assert all(b > a for a, b in blocks)
+    if threads == 1:
+        assert len(blocks) <= 1
+    elif rows >= 4 * threads * 4:
+        assert len(blocks) >= threads  # every thread gets work
+
+
+def test_run_rows_runs_every_range_and_reraises():
+    seen = []
+    run_rows(lambda tag, a, b: seen.append((tag, a, b)), 40, "x", row_range=(3, 40))
+    assert sorted(r for _, a, b in seen for r in range(a, b)) == list(range(3, 40))
+
+    def fail(a, b):
+        raise ValueError(f"rows {a} {b}")
+
+    with pytest.raises(ValueError, match="rows"):
+        run_rows(fail, 64)
+
+
+_CHILD = r"""
+import sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from cubebake import cubemap, sh
+from cubebake.layouts import EnvMap
+from cubebake.resample import to_cube
+
+rng = np.random.default_rng(7)
+ll = EnvMap("latlong", (rng.random((32, 64, 3)) ** 6 * 40).astype(np.float32), "latlong", "x", 64, 32)
+faces = to_cube(ll, 16)
+coeffs = sh.project_sh(faces, 4)
+values = sh.eval_sh(coeffs, cubemap.texel_directions(5).reshape(-1, 3))
+low = sh.min_irradiance(sh.irradiance_sh(coeffs[:9]))
+sys.stdout.write((faces.tobytes() + coeffs.tobytes() + values.tobytes() + low.tobytes()).hex())
+"""
+
+
+def test_cold_compiled_and_cached_kernels_give_the_same_bytes(tmp_path):
+    """The first process compiles the resample and SH kernels into an empty cache, the second
+    loads them from it. (A helper called from a kernel once made the two differ in the last bits
+    of order-4 SH: LLVM inlined it when compiling but the cached code called it.)"""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
+    runs = [subprocess.run([sys.executable, "-c", _CHILD, str(ROOT)], env=env, capture_output=True, text=True,
+                           timeout=300) for _ in range(2)]
+    for run in runs:
+        assert run.returncode == 0, run.stderr[-2000:]
+    assert any((tmp_path / "numba-cache").rglob("*.nbi")), "the first process wrote no cache"
+    assert runs[0].stdout == runs[1].stdout
+    assert len(runs[0].stdout) > 0
