@@ -160,7 +160,7 @@ def project(src: np.ndarray, kind: str, n: int, transform: np.ndarray) -> np.nda
             omega = (cubemap.probe_solid_angle_density(a[None, :], b[:, None]) * (4.0 / (src_w * src_h)))[..., None]
     omega_flat = np.ascontiguousarray(np.broadcast_to(omega, src.shape[:-1] + (1,)).reshape(-1))
     src_flat = src.reshape(-1, 3)
-    total = src_flat.astype(np.float64).sum(axis=1)
+    total = (src_flat[:, 0].astype(np.float64) + src_flat[:, 1]) + src_flat[:, 2]  # = sum(axis=1), faster
     mean = float(np.dot(total, omega_flat) / max(omega_flat.sum(), 1e-300))
     cap = BRIGHT_FACTOR * mean
     # texels with no solid angle (a probe's corners) carry nothing, bright or not

@@ -188,6 +188,8 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
         data = data[::-1]
     if len(channels) == 1:
         rgb = np.repeat(data[:, :, channels[0]:channels[0] + 1], 3, axis=2)
+    elif nch == 3 and channels == (0, 1, 2):
+        rgb = data if data.flags.writeable else data.copy()  # already RGB (fresh from the reader)
     else:
         rgb = data[:, :, list(channels)]
     if srgb:
@@ -222,6 +224,11 @@ def replace_bad_texels(rgb: np.ndarray, path: str) -> int:
 
     rgb : ndarray (..., 3) float32, modified in place. Returns the number of texels replaced.
     """
+    if rgb.size == 0:
+        return 0
+    low, high = rgb.min(), rgb.max()  # NaN propagates to both; so the test below is exact
+    if low >= 0.0 and high < np.inf:
+        return 0
     bad = ~np.all(np.isfinite(rgb) & (rgb >= 0.0), axis=-1)
     count = int(np.count_nonzero(bad))
     if count:
