@@ -17,4 +17,5 @@ JIT = dict(cache=True, nogil=True, fastmath=FASTMATH)
 """Options for serial kernels (for ``numba.njit``, which is always nopython)."""
 
 PARALLEL_JIT = dict(JIT, parallel=True)
-"""Options for ``prange`` drivers."""
+"""Options for ``prange`` drivers. (The resample and SH kernels use none: they are serial ``JIT``
+row kernels run on threads by :mod:`cubebake.kernels._threads`, which compile 3-4x faster.)"""
