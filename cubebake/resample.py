@@ -203,7 +203,7 @@ def _gather(background, scale_source, code, src_h, src_w, n, inverse, q):
     The solid angle each input texel received is accumulated serially in sample order; then each
     output texel reduces its samples with the balancing scale Omega_k / Omega_hat_k (rows on
     threads). A lat-long input recomputes its samples from angle tables in both passes
-    (:func:`_latlong_tables`); other inputs keep up to SAMPLE_BUFFER samples in buffers (larger
+    (:func:`_latlong_tables`, index tables filled with the coverage); other inputs keep up to SAMPLE_BUFFER samples in buffers (larger
     outputs are processed in row chunks, sampled twice).
     """
     from .kernels import resample as kernels
@@ -218,10 +218,9 @@ def _gather(background, scale_source, code, src_h, src_w, n, inverse, q):
         index = np.int32 if src_h * src_w < 2**31 else np.int64  # flat input texel indices
         row_side, k_top, k_bottom = (np.empty((g, g), dtype=index) for _ in range(3))
         column_side = np.empty((4, g), dtype=index)
-        run_rows(kernels.latlong_index_rows, g, src_h, src_w, sigma, theta, lon_side, lat_side, lon_top,
-                 lat_top, row_side, column_side, k_top, k_bottom, min_rows=16)
+        kernels.latlong_index_coverage(src_h, src_w, sigma, theta, lon_side, lat_side, lon_top, lat_top, n, q,
+                                       weights, row_side, column_side, k_top, k_bottom, cov)
         indices = (src_w, row_side, column_side, k_top, k_bottom, weights)
-        kernels.latlong_coverage(n, q, *indices, cov)
         scale = np.divide(scale_source, cov, out=np.zeros_like(cov), where=cov > 0.0)
         run_rows(kernels.latlong_reduce_rows, rows, background, scale, n, q, *indices, out, min_rows=4)
         return out

@@ -262,7 +262,7 @@ def reduce_rows(src_flat, scale, kbuf, wbuf, n, q, base_row, out, row0, row1):
 # same on every face. The input longitude is sigma lon - theta (sigma = -1 when mirrored): a
 # rotation about +Y only shifts longitude.
 #
-# The input texel k = jj W + ii of a sample is tabulated once (latlong_index_rows): on the side
+# The input texel k = jj W + ii of a sample is tabulated once (latlong_index_coverage): on the side
 # faces the column ii depends on gi and the face only, the row jj on (gj, gi) only (shared by the
 # four faces); +Y and -Y get a (g, g) table each. The coverage pass and the balanced reduction
 # then read indices instead of recomputing them, and no per-sample buffer is kept.
@@ -298,32 +298,28 @@ SIDE_FACES = (0, 1, 4, 5)
 
 
 @njit(**JIT)
-def latlong_index_rows(src_h, src_w, sigma, theta, lon_side, lat_side, lon_top, lat_top,
-                       row_side, column_side, k_top, k_bottom, row0, row1):
-    """Grid rows gj in row0 .. row1 - 1 of the sample index tables (int32):
+def latlong_index_coverage(src_h, src_w, sigma, theta, lon_side, lat_side, lon_top, lat_top, n, q, weights,
+                           row_side, column_side, k_top, k_bottom, cov):
+    """Fill the sample index tables, then cov[k] += w for every sample of the n-face cube.
 
-    row_side (g, g): input row jj of side-face sample (gj, gi); column_side (4, g): input column ii
-    of sample column gi on faces +X, -X, +Z, -Z (filled by the call that has row 0);
-    k_top, k_bottom (g, g): flat input index jj W + ii of the +Y / -Y samples.
+    Tables (int32, g = n q): row_side (g, g): input row jj of side-face sample (gj, gi);
+    column_side (4, g): input column ii of sample column gi on faces +X, -X, +Z, -Z; k_top,
+    k_bottom (g, g): flat input index jj W + ii of the +Y / -Y samples. The coverage is summed
+    serially in (row, texel, b, a) order (deterministic); both in one kernel (one compile, one
+    cache load).
     """
     g = lon_side.shape[0]
-    if row0 == 0:
-        for e in range(4):
-            off = _side_offset(SIDE_FACES[e])
-            for gi in range(g):
-                column_side[e, gi] = _latlong_column(lon_side[gi] + off, src_w, sigma, theta)
-    for gj in range(row0, row1):
+    for e in range(4):
+        off = _side_offset(SIDE_FACES[e])
+        for gi in range(g):
+            column_side[e, gi] = _latlong_column(lon_side[gi] + off, src_w, sigma, theta)
+    for gj in range(g):
         for gi in range(g):
             row_side[gj, gi] = _latlong_row(lat_side[gj, gi], src_h)
             k_top[gj, gi] = (_latlong_row(lat_top[gj, gi], src_h) * src_w
                              + _latlong_column(lon_top[gj, gi], src_w, sigma, theta))
             k_bottom[gj, gi] = (_latlong_row(-lat_top[gj, gi], src_h) * src_w
                                 + _latlong_column(lon_top[g - 1 - gj, gi], src_w, sigma, theta))
-
-
-@njit(**JIT)
-def latlong_coverage(n, q, src_w, row_side, column_side, k_top, k_bottom, weights, cov):
-    """cov[k] += w for every sample of the n-face cube, serially in (row, texel, b, a) order."""
     for row in range(6 * n):
         f = row // n
         j = row - f * n
