@@ -270,6 +270,41 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
             chain_rgb.insert(0, np.divide(base, divisor.astype(np.float32)) if settings.normalize else base)
         chain = with_mip_alpha(chain_rgb)
         del chain_rgb
+
+    name = output_name(input_path)
+    created = make_folder(out_dir)  # the outermost folder this bake created, or None
+    try:
+        with _staging(out_dir, name) as stage:
+            # the chain's EXR (zip compression on one core) is written while the rest is computed
+            with _chain_exr_in_background(stage, name, chain, settings, timings) as chain_exr:
+                coeffs, irradiance, irradiance_from_sh, sidecar = _finish(
+                    input_path, env, settings, levels, source_size, normalized, sh_radiance, average, divisor,
+                    chain, timings)
+            files = chain_exr + _write_outputs(stage, name, chain, irradiance, irradiance_from_sh, settings, timings,
+                                               chain_exr_written=bool(chain_exr))
+            if settings.emit_shader:
+                with _stage(timings, "write_shaders"):
+                    files += _write_shaders(stage, name, coeffs, files, settings)
+            sidecar["outputs"] = [entry for _, entry in files]
+            with _stage(timings, "sidecar"):
+                write_sidecar(stage / f"{name}.json", sidecar)
+            staged = [path for path, _ in files] + [stage / f"{name}.json"]
+            with _stage(timings, "publish"):
+                written = tuple(_publish(staged, out_dir, _input_files(input_path)))
+    except BaseException:
+        if created is not None:
+            _remove_empty_folders(out_dir, created)
+        raise
+    sidecar_path = out_dir / f"{name}.json"
+    return BakeResult(sidecar=sidecar, sidecar_path=sidecar_path, outputs=written, chain=chain,
+                      irradiance=irradiance, irradiance_sh=irradiance_from_sh, sh_radiance=sh_radiance, average_rgb=average)
+
+
+def _finish(input_path: str, env, settings: BakeSettings, levels: list[dict], source_size: int,
+            normalized: np.ndarray, sh_radiance: np.ndarray, average: np.ndarray, divisor: np.ndarray,
+            chain: list, timings: dict | None):
+    """The steps after the chain: SH irradiance, irradiance cubes, the sidecar dictionary (without
+    ``outputs``). Returns (irradiance coefficients, irradiance, irradiance_from_sh, sidecar)."""
     irradiance = irradiance_from_sh = stats = None
     with _stage(timings, "irradiance_sh"):
         from .sh import irradiance_sh
@@ -316,28 +351,36 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
         "sh": sh_entry,
         "irradiance_size": settings.irradiance_size,
     }
+    return coeffs, irradiance, irradiance_from_sh, sidecar
 
-    name = output_name(input_path)
-    created = make_folder(out_dir)  # the outermost folder this bake created, or None
-    try:
-        with _staging(out_dir, name) as stage:
-            files = _write_outputs(stage, name, chain, irradiance, irradiance_from_sh, settings, timings)
-            if settings.emit_shader:
-                with _stage(timings, "write_shaders"):
-                    files += _write_shaders(stage, name, coeffs, files, settings)
-            sidecar["outputs"] = [entry for _, entry in files]
-            with _stage(timings, "sidecar"):
-                write_sidecar(stage / f"{name}.json", sidecar)
-            staged = [path for path, _ in files] + [stage / f"{name}.json"]
-            with _stage(timings, "publish"):
-                written = tuple(_publish(staged, out_dir, _input_files(input_path)))
-    except BaseException:
-        if created is not None:
-            _remove_empty_folders(out_dir, created)
-        raise
-    sidecar_path = out_dir / f"{name}.json"
-    return BakeResult(sidecar=sidecar, sidecar_path=sidecar_path, outputs=written, chain=chain,
-                      irradiance=irradiance, irradiance_sh=irradiance_from_sh, sh_radiance=sh_radiance, average_rgb=average)
+
+@contextlib.contextmanager
+def _chain_exr_in_background(stage: pathlib.Path, name: str, chain: list, settings: BakeSettings,
+                             timings: dict | None):
+    """Write the chain's EXR into ``stage`` on a second thread while the block runs (OpenImageIO
+    releases the GIL while it compresses); yields the list that holds its (path, entry) once the
+    block is left (empty when EXR is not among the formats). The writer is always waited for; its
+    error is raised when the block itself succeeded. (``timings["write_exr"]`` counts the writer's
+    own time, which overlaps the stages of the block.)"""
+    if "exr" not in settings.formats:
+        yield []
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    files: list[tuple[pathlib.Path, dict]] = []
+
+    def write():
+        with _stage(timings, "write_exr"):
+            files.append(_write_chain_exr(stage, name, chain, settings))
+
+    with ThreadPoolExecutor(1) as pool:
+        future = pool.submit(write)
+        try:
+            yield files
+        finally:
+            error = future.exception()  # waits for the writer
+        if error is not None:
+            raise error
 
 
 def _remove_empty_folders(folder: pathlib.Path, outermost: pathlib.Path) -> None:
@@ -396,8 +439,9 @@ def _publish(staged: list[pathlib.Path], out_dir: pathlib.Path, inputs: list[pat
 
 def _write_outputs(out_dir: pathlib.Path, name: str, chain: list[np.ndarray], irradiance: np.ndarray | None,
                    irradiance_from_sh: np.ndarray | None, settings: BakeSettings,
-                   timings: dict | None = None) -> list[tuple[pathlib.Path, dict]]:
-    """Write every requested container; returns [(path, sidecar ``outputs`` entry)] in write order.
+                   timings: dict | None = None, chain_exr_written: bool = False) -> list[tuple[pathlib.Path, dict]]:
+    """Write every requested container; returns [(path, sidecar ``outputs`` entry)] in write order
+    (without the chain's EXR when ``chain_exr_written``: the caller wrote it and lists it first).
 
     EXR stores floats whatever the encoding: half, or float32 for ``rgba32f``; DDS and KTX2 store
     ``settings.encoding`` (see :mod:`cubebake.io.outputs`). The SH reconstruction of the irradiance
@@ -406,7 +450,9 @@ def _write_outputs(out_dir: pathlib.Path, name: str, chain: list[np.ndarray], ir
     files: list[tuple[pathlib.Path, dict]] = []
     if "exr" in settings.formats:
         with _stage(timings, "write_exr"):
-            files += _write_exr_outputs(out_dir, name, chain, irradiance, irradiance_from_sh, settings)
+            if not chain_exr_written:
+                files.append(_write_chain_exr(out_dir, name, chain, settings))
+            files += _write_irradiance_exr(out_dir, name, irradiance, irradiance_from_sh, settings)
     textures = [c for c in settings.formats if c != "exr"]
     if textures:
         with _stage(timings, "write_textures"):
@@ -417,19 +463,33 @@ def _write_outputs(out_dir: pathlib.Path, name: str, chain: list[np.ndarray], ir
     return files
 
 
-def _write_exr_outputs(out_dir: pathlib.Path, name: str, chain: list[np.ndarray], irradiance: np.ndarray | None,
-                       irradiance_from_sh: np.ndarray | None, settings: BakeSettings) -> list[tuple[pathlib.Path, dict]]:
-    """The EXR files of a bake (chain, irradiance, its SH reconstruction) and their sidecar entries."""
+def _exr_kind(settings: BakeSettings) -> tuple[str, str]:
+    """(encoding, "half" | "float") of the EXR files: float32 for ``rgba32f``, else half."""
+    exr_encoding = "rgba32f" if settings.encoding == "rgba32f" else "rgba16f"
+    return exr_encoding, "float" if exr_encoding == "rgba32f" else "half"
+
+
+def _write_chain_exr(out_dir: pathlib.Path, name: str, chain: list[np.ndarray],
+                     settings: BakeSettings) -> tuple[pathlib.Path, dict]:
+    """The chain's EXR cube file and its sidecar entry."""
+    from .io.exr import write_exr_cube
+
+    exr_encoding, kind = _exr_kind(settings)
+    path = out_dir / f"{name}.exr"
+    write_exr_cube(path, chain, half=kind == "half")
+    return (path, {"path": path.name, "container": "exr", "role": "specular",
+                   "format": f"RGBA {kind}", "levels": len(chain), "mip_level_in": "alpha",
+                   "encoding": exr_encoding, "transfer": "linear", "range": 1.0})
+
+
+def _write_irradiance_exr(out_dir: pathlib.Path, name: str, irradiance: np.ndarray | None,
+                          irradiance_from_sh: np.ndarray | None,
+                          settings: BakeSettings) -> list[tuple[pathlib.Path, dict]]:
+    """The irradiance EXR files (the cube and its SH reconstruction) and their sidecar entries."""
     from .io.exr import write_exr_cube
 
     files: list[tuple[pathlib.Path, dict]] = []
-    exr_encoding = "rgba32f" if settings.encoding == "rgba32f" else "rgba16f"
-    kind = "float" if exr_encoding == "rgba32f" else "half"
-    path = out_dir / f"{name}.exr"
-    write_exr_cube(path, chain, half=kind == "half")
-    files.append((path, {"path": path.name, "container": "exr", "role": "specular",
-                         "format": f"RGBA {kind}", "levels": len(chain), "mip_level_in": "alpha",
-                         "encoding": exr_encoding, "transfer": "linear", "range": 1.0}))
+    exr_encoding, kind = _exr_kind(settings)
     if irradiance is not None:
         ipath = out_dir / f"{name}_irradiance.exr"
         write_exr_cube(ipath, [irradiance], half=kind == "half")
