@@ -15,6 +15,8 @@ limit, set in the calling thread).
 
 from __future__ import annotations
 
+import threading
+
 BLOCKS_PER_THREAD = 4
 """Row ranges per thread (a few more than one balance rows of unequal cost, e.g. +-Y faces)."""
 
@@ -38,18 +40,48 @@ def run_rows(kernel, rows: int, *args, min_rows: int = 1, row_range: tuple[int, 
     """Call ``kernel(*args, row0, row1)`` over disjoint ranges covering [0, rows) (or
     ``row_range``), on up to :func:`thread_count` threads; the kernel writes its own outputs.
 
-    ``min_rows``: smallest range worth a thread (small work runs in the calling thread).
-    Exceptions raised by a call are re-raised here.
+    ``min_rows``: smallest range worth a thread (small work runs in the calling thread). Thread t
+    takes ranges t, t + T, t + 2 T, ...; the calling thread is thread 0 and the others come from
+    a pool kept for the process. Exceptions raised by a call are re-raised here.
     """
     start, stop = row_range if row_range is not None else (0, rows)
     threads = thread_count()
     blocks = [(start + a, start + b) for a, b in row_blocks(stop - start, threads, min_rows)]
-    if len(blocks) <= 1:
+    workers = min(threads, len(blocks))
+    if workers <= 1:
         for a, b in blocks:
             kernel(*args, a, b)
         return
-    from concurrent.futures import ThreadPoolExecutor
 
-    with ThreadPoolExecutor(min(threads, len(blocks))) as pool:
-        for future in [pool.submit(kernel, *args, a, b) for a, b in blocks]:
-            future.result()
+    def share(t):
+        for a, b in blocks[t::workers]:
+            kernel(*args, a, b)
+
+    futures = [_pool(workers - 1).submit(share, t) for t in range(1, workers)]
+    try:
+        share(0)
+    finally:
+        for future in futures:
+            future.exception()  # wait for every share before raising anything
+    for future in futures:
+        future.result()
+
+
+_POOL = None
+_POOL_SIZE = 0
+_POOL_LOCK = threading.Lock()
+
+
+def _pool(workers: int):
+    """The process's helper threads: a ThreadPoolExecutor with at least ``workers`` threads (its
+    tasks never wait for each other, so callers on several threads can share it)."""
+    global _POOL, _POOL_SIZE
+    with _POOL_LOCK:
+        if _POOL is None or _POOL_SIZE < workers:
+            from concurrent.futures import ThreadPoolExecutor
+
+            if _POOL is not None:
+                _POOL.shutdown(wait=False)
+            _POOL = ThreadPoolExecutor(workers, thread_name_prefix="cubebake-rows")
+            _POOL_SIZE = workers
+        return _POOL
