@@ -52,8 +52,9 @@ ll = EnvMap("latlong", (rng.random((32, 64, 3)) ** 6 * 40).astype(np.float32), "
 faces = to_cube(ll, 16)
 coeffs = sh.project_sh(faces, 4)
 values = sh.eval_sh(coeffs, cubemap.texel_directions(5).reshape(-1, 3))
-low = sh.min_irradiance(sh.irradiance_sh(coeffs[:9]))
-sys.stdout.write((faces.tobytes() + coeffs.tobytes() + values.tobytes() + low.tobytes()).hex())
+low = [sh.min_irradiance(sh.irradiance_sh(c), return_direction=True) for c in (coeffs[:9], coeffs)]
+lows = b"".join(v.tobytes() + d.tobytes() for v, d in low)
+sys.stdout.write((faces.tobytes() + coeffs.tobytes() + values.tobytes() + lows).hex())
 """
 
 

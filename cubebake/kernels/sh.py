@@ -226,6 +226,11 @@ def _irradiance_at(nx, ny, nz, nodes, offsets, roots, channels, frontier, follow
     acc[2] = a2
 
 
+_sh_basis_called = njit(**JIT)(sh_basis_into.py_func)
+"""sh_basis_into as an ordinary (called, not inlined) function: refine_minima evaluates the basis at
+two sites, where inlining it twice would double that kernel's compile time."""
+
+
 @njit(**JIT)
 def refine_minima(coeffs, order, norm, starts, step, levels):
     """Refine a minimum of sum_k coeffs[k, c] Y_k(d) over the sphere from each start direction.
@@ -241,7 +246,7 @@ def refine_minima(coeffs, order, norm, starts, step, levels):
     where = np.empty((channels, 3))
     for c in range(channels):
         dx, dy, dz = starts[c, 0], starts[c, 1], starts[c, 2]
-        sh_basis_into(dx, dy, dz, order, norm, basis)
+        _sh_basis_called(dx, dy, dz, order, norm, basis)
         best = 0.0
         for k in range(n_coeffs):
             best += coeffs[k, c] * basis[k]
@@ -274,7 +279,7 @@ def refine_minima(coeffs, order, norm, starts, step, levels):
                     px *= inv
                     py *= inv
                     pz *= inv
-                    sh_basis_into(px, py, pz, order, norm, basis)
+                    _sh_basis_called(px, py, pz, order, norm, basis)
                     v = 0.0
                     for k in range(n_coeffs):
                         v += coeffs[k, c] * basis[k]
