@@ -32,9 +32,10 @@ Orientation: ``rotate_y`` (degrees, right-handed about +Y: +Z turns towards +X) 
 ``mirror_x`` (x -> -x) act on input directions: the input seen along d appears in the output
 along M R_y d. The default is the identity.
 
-Determinism: parallel loops write each output element (a sample, an output texel) from one
-iteration; the scatters (the solid angle each input texel received, the bright texels) run
-serially in a fixed order; results are bit-identical at any numba thread count.
+Determinism: the row kernels (run on threads over disjoint row ranges) write each output element
+(a sample, an output texel) from one call; the scatters (the solid angle each input texel
+received, the bright texels) run serially in a fixed order; results are bit-identical at any
+thread count.
 """
 
 from __future__ import annotations
@@ -202,9 +203,10 @@ def _gather(background, scale_source, code, src_h, src_w, n, inverse, q):
 
     The solid angle each input texel received is accumulated serially in sample order; then each
     output texel reduces its samples with the balancing scale Omega_k / Omega_hat_k (rows on
-    threads). A lat-long input recomputes its samples from angle tables in both passes
-    (:func:`_latlong_tables`, index tables filled with the coverage); other inputs keep up to SAMPLE_BUFFER samples in buffers (larger
-    outputs are processed in row chunks, sampled twice).
+    threads). A lat-long input reads its samples' input texels from index tables (built from the
+    angle tables of :func:`_latlong_tables` by the coverage kernel) in both passes; other inputs
+    keep up to SAMPLE_BUFFER samples in buffers (larger outputs are processed in row chunks,
+    sampled twice).
     """
     from .kernels import resample as kernels
     from .kernels._threads import run_rows

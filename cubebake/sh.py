@@ -636,7 +636,7 @@ def irradiance_cube(faces, size: int = 32, fine_size: int = FINE_SOURCE_SIZE) ->
     About 28 s nodes are visited per normal for a fine size s instead of 6 s^2. For N > fine_size
     the result differs from the full-resolution (*) by at most the fine level's horizon band,
     sum_straddling E_q sin(2 rho_q) (reduction keeps every non-straddling fine texel exact).
-    Numba, parallel over output texels, each summed serially in a fixed order (deterministic).
+    Numba, output rows on threads, each texel summed serially in a fixed order (deterministic).
     """
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
         raise SettingsError(f"irradiance cube size must be a positive whole number, got {size!r}",
