@@ -301,3 +301,23 @@ def convert(input_path, output_path, layout, size, out_layout, rotate_y, mirror_
         _fail(err)
     click.echo(f"cubebake: {result.input_layout} -> {result.out_layout} ({result.size}): "
                f"{', '.join(result.outputs)}", err=True)
+
+
+
+def run() -> None:
+    """The ``cubebake`` console command and ``python -m cubebake``: :func:`main` in a process that
+    ends with the command (tests and library users call :func:`main` itself).
+
+    Python's cyclic garbage collector is switched off for such a process: numpy arrays are freed
+    by reference counting as before, and the cycles left (numba's import-time and compiler
+    objects) are collected once, when the interpreter exits. Measured on a 2-core Xeon
+    (rooitou_park 1k, --size 256): the collector ran 239 times for 0.05-0.07 s in a warm bake and
+    about 2000 times for ~3 s in a cold one (numba compiling); a warm bake's peak memory is
+    unchanged, a cold one keeps ~140 MB more of compiler garbage until it ends. (Freezing the
+    objects would also skip the final collection, ~0.1 s, but then OpenImageIO's bindings report
+    their objects as leaked on stderr.)
+    """
+    import gc
+
+    gc.disable()
+    main(prog_name="cubebake")
