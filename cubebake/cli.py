@@ -304,20 +304,40 @@ def convert(input_path, output_path, layout, size, out_layout, rotate_y, mirror_
 
 
 
+
 def run() -> None:
     """The ``cubebake`` console command and ``python -m cubebake``: :func:`main` in a process that
     ends with the command (tests and library users call :func:`main` itself).
 
-    Python's cyclic garbage collector is switched off for such a process: numpy arrays are freed
-    by reference counting as before, and the cycles left (numba's import-time and compiler
-    objects) are collected once, when the interpreter exits. Measured on a 2-core Xeon
-    (rooitou_park 1k, --size 256): the collector ran 239 times for 0.05-0.07 s in a warm bake and
-    about 2000 times for ~3 s in a cold one (numba compiling); a warm bake's peak memory is
-    unchanged, a cold one keeps ~140 MB more of compiler garbage until it ends. (Freezing the
-    objects would also skip the final collection, ~0.1 s, but then OpenImageIO's bindings report
-    their objects as leaked on stderr.)
+    Such a process skips work that only matters to a long-lived interpreter. Python's cyclic
+    garbage collector is off: numpy arrays are freed by reference counting as before, and the
+    cycles left (numba's import-time and compiler objects) die with the process. And once the
+    command has finished (its files are complete and renamed into place, its messages written),
+    the process ends with ``os._exit`` after flushing stdout and stderr, without the interpreter's
+    teardown (a last full collection and the destruction of every module). Measured on a 2-core
+    Xeon (rooitou_park 1k, --size 256, warm numba cache): the collector ran 239 times for
+    0.05-0.07 s during the bake (about 2000 times for ~3 s in a cold one, which keeps ~140 MB more
+    of compiler garbage until it ends), and the teardown took 0.1-0.4 s. Exit codes and messages
+    are those of :func:`main`; an unexpected exception still ends the interpreter normally, with
+    its traceback.
     """
     import gc
+    import os
 
     gc.disable()
-    main(prog_name="cubebake")
+    try:
+        main(prog_name="cubebake")
+        code = 0
+    except SystemExit as done:
+        code = done.code
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):  # sys.exit("message"): printed, exit status 1, as Python does
+        print(code, file=sys.stderr)
+        code = 1
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # closed pipe or stream: nothing more can reach it
+            pass
+    os._exit(code)
