@@ -61,6 +61,11 @@ def _locate(dx, dy, dz, face_axes, n):
     return f, j, i
 
 
+_locate_inlined = njit(inline="always", **JIT)(_locate.py_func)
+"""_locate inlined (numba IR) into per-sample loops: a called numba function with array arguments
+is not inlined by LLVM, and the call costs more than its body there (3x in scatter_bright)."""
+
+
 # ---------------------------------------------------------------------------------------------
 # Cube -> cube, same orientation: exact rectangle overlap
 #
@@ -134,7 +139,7 @@ def cube_overlap_rows(src, n, out, row0, row1):
 # remaining error is far below a percent; bright texels go through scatter_bright.
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def _texel_of(kind, src_h, src_w, dx, dy, dz, face_axes):
     """Flat input texel index holding direction (dx, dy, dz) (any length).
 
@@ -142,7 +147,7 @@ def _texel_of(kind, src_h, src_w, dx, dy, dz, face_axes):
     (index (face M + j) M + i).
     """
     if kind == 2:
-        f, j, i = _locate(dx, dy, dz, face_axes, src_w)
+        f, j, i = _locate_inlined(dx, dy, dz, face_axes, src_w)
         return (f * src_w + j) * src_w + i
     norm = math.sqrt(dx * dx + dy * dy + dz * dz)
     x = dx / norm
@@ -406,7 +411,7 @@ def _deposit(x, y, z, w, excess, e, transform, face_axes, n, acc, hit):
     dx = transform[0, 0] * x + transform[0, 1] * y + transform[0, 2] * z
     dy = transform[1, 0] * x + transform[1, 1] * y + transform[1, 2] * z
     dz = transform[2, 0] * x + transform[2, 1] * y + transform[2, 2] * z
-    fo, j, i = _locate(dx, dy, dz, face_axes, n)
+    fo, j, i = _locate_inlined(dx, dy, dz, face_axes, n)
     acc[fo, j, i, 0] += excess[e, 0] * w
     acc[fo, j, i, 1] += excess[e, 1] * w
     acc[fo, j, i, 2] += excess[e, 2] * w
@@ -415,22 +420,37 @@ def _deposit(x, y, z, w, excess, e, transform, face_axes, n, acc, hit):
 
 @njit(**JIT)
 def scatter_bright_latlong_input(excess, texels, src_h, src_w, k, transform, face_axes, n, acc, hit):
-    """scatter_bright for a lat-long input: sub-texel solid angle (2 pi / (W k)) (cos - cos)."""
+    """scatter_bright for a lat-long input: sub-texel solid angle (2 pi / (W k)) (cos - cos).
+
+    The solid angle and latitude of a sub-texel depend on its row a only, its longitude on its
+    column b only: their sines and cosines are taken once per row and column of each texel.
+    """
+    w_row = np.empty(k)
+    sin_lat = np.empty(k)
+    cos_lat = np.empty(k)
+    sin_lon = np.empty(k)
+    cos_lon = np.empty(k)
     for e in range(texels.shape[0]):
         idx = texels[e]
         jj = idx // src_w
         ii = idx - jj * src_w
         for a in range(k):
+            v0 = (jj * k + a) / (src_h * k)
+            v1 = (jj * k + a + 1) / (src_h * k)
+            w_row[a] = (2.0 * math.pi / (src_w * k)) * (math.cos(math.pi * v0) - math.cos(math.pi * v1))
+            lat = math.pi * (0.5 - 0.5 * (v0 + v1))
+            sin_lat[a] = math.sin(lat)
+            cos_lat[a] = math.cos(lat)
+        for b in range(k):
+            lon = math.pi * (1.0 - 2.0 * (ii * k + b + 0.5) / (src_w * k))
+            sin_lon[b] = math.sin(lon)
+            cos_lon[b] = math.cos(lon)
+        for a in range(k):
             for b in range(k):
-                v0 = (jj * k + a) / (src_h * k)
-                v1 = (jj * k + a + 1) / (src_h * k)
-                w = (2.0 * math.pi / (src_w * k)) * (math.cos(math.pi * v0) - math.cos(math.pi * v1))
-                lat = math.pi * (0.5 - 0.5 * (v0 + v1))
-                lon = math.pi * (1.0 - 2.0 * (ii * k + b + 0.5) / (src_w * k))
-                x = math.sin(lon) * math.cos(lat)
-                y = math.sin(lat)
-                z = math.cos(lon) * math.cos(lat)
-                _deposit(x, y, z, w, excess, e, transform, face_axes, n, acc, hit)
+                x = sin_lon[b] * cos_lat[a]
+                y = sin_lat[a]
+                z = cos_lon[b] * cos_lat[a]
+                _deposit(x, y, z, w_row[a], excess, e, transform, face_axes, n, acc, hit)
 
 
 @njit(**JIT)
@@ -564,7 +584,7 @@ def _latlong_texel(faces, scale, coverage, height, width, j, i, my, mx, sub_omeg
         for b in range(mx):
             u = (i * mx + b + 0.5) / (width * mx)
             lon = math.pi * (1.0 - 2.0 * u)
-            f, jj, ii = _locate(math.sin(lon) * cl, sl, math.cos(lon) * cl, face_axes, m)
+            f, jj, ii = _locate_inlined(math.sin(lon) * cl, sl, math.cos(lon) * cl, face_axes, m)
             k = (f * m + jj) * m + ii
             if use_cov:
                 coverage[k] += w
