@@ -72,14 +72,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from ._config import JIT, PARALLEL_JIT
+from ._config import JIT
+from ._threads import run_rows
 
 # The lane loops divide; numba's default Python error model checks every float division for
 # zero, which keeps LLVM from vectorizing them. The divisors here are bounded away from 0.
 LANE_JIT = dict(JIT, error_model="numpy")
-PARALLEL_LANE_JIT = dict(PARALLEL_JIT, error_model="numpy")
 
 TILE_X = 4
 TILE_Y = 4
@@ -119,11 +119,16 @@ this many taps (and at the end): float32 sums of ~32 terms keep ~1e-6, a flush p
 cost ~10%."""
 
 
-@njit(**PARALLEL_JIT)
 def taps_from_raw(raw, taps):
     """Fill tap records taps (6 n^2, TAP_FIELDS) float32 from raw sums (6, n, n, RAW_FIELDS)."""
+    run_rows(taps_from_raw_rows, 6 * raw.shape[1], raw, taps, min_rows=16)
+
+
+@njit(**JIT)
+def taps_from_raw_rows(raw, taps, row0, row1):
+    """taps_from_raw for face rows row0 .. row1 - 1 (row = face n + j)."""
     n = raw.shape[1]
-    for fj in prange(6 * n):
+    for fj in range(row0, row1):
         f = fj // n
         j = fj % n
         for i in range(n):
@@ -152,15 +157,20 @@ def taps_from_raw(raw, taps):
                 tp[15 + 3 * c] = r[15 + 3 * c] - r[1 + c] * mz
 
 
-@njit(**PARALLEL_JIT)
 def taps_from_source(faces, face_axes, omega, taps):
+    """Fill tap records taps (6 N^2, TAP_FIELDS) float32 of the source itself (see taps_from_source_rows)."""
+    run_rows(taps_from_source_rows, 6 * faces.shape[1], faces, face_axes, omega, taps, min_rows=16)
+
+
+@njit(**JIT)
+def taps_from_source_rows(faces, face_axes, omega, taps, row0, row1):
     """Fill tap records taps (6 N^2, TAP_FIELDS) float32 of the source itself (pyramid level 0).
 
     Point taps at the texel centres: no covariance, no offsets, mu = 0 (a unit vector: the
-    float32 rounding of |d| is not a shortening).
+    float32 rounding of |d| is not a shortening). Face rows row0 .. row1 - 1 (row = face N + j).
     """
     n = faces.shape[1]
-    for fj in prange(6 * n):
+    for fj in range(row0, row1):
         f = fj // n
         j = fj % n
         t = 2.0 * (j + 0.5) / n - 1.0
@@ -182,7 +192,6 @@ def taps_from_source(faces, face_axes, omega, taps):
                 tp[c] = 0.0
 
 
-@njit(**PARALLEL_JIT)
 def split_source(faces, face_axes, omega, luma, delta, first, share, nb):
     """Raw sums (6, nb, nb, RAW_FIELDS) float64 of nb x nb blocks of source texels.
 
@@ -197,9 +206,16 @@ def split_source(faces, face_axes, omega, luma, delta, first, share, nb):
     along a texel row a block's run of texels is summed in ``run`` and added to the block when
     the run ends.
     """
-    n = faces.shape[1]
     raw = np.zeros((6, nb, nb, RAW_FIELDS), dtype=np.float64)
-    for fb in prange(6 * nb):
+    run_rows(split_source_rows, 6 * nb, faces, face_axes, omega, luma, delta, first, share, nb, raw)
+    return raw
+
+
+@njit(**JIT)
+def split_source_rows(faces, face_axes, omega, luma, delta, first, share, nb, raw, row0, row1):
+    """split_source for block rows row0 .. row1 - 1 (row = face nb + block row), into raw."""
+    n = faces.shape[1]
+    for fb in range(row0, row1):
         f = fb // nb
         bj = fb % nb
         v = np.empty(RAW_FIELDS, dtype=np.float64)
@@ -234,7 +250,6 @@ def split_source(faces, face_axes, omega, luma, delta, first, share, nb):
             for c in range(RAW_FIELDS):
                 raw[f, bj, cur, c] += run[c]
                 run[c] = 0.0
-    return raw
 
 
 @njit(inline="always", **JIT)
@@ -279,13 +294,19 @@ def _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, weight, v):
     v[21] = l2 * dz
 
 
-@njit(**PARALLEL_JIT)
 def split_raw(raw, first, share, nb):
     """As split_source from the raw sums (6, n, n, RAW_FIELDS) of a pyramid level: unit i (a
     block of that level) gives share[i] of its sums to block first[i] and the rest to first[i] + 1."""
-    n = raw.shape[1]
     out = np.zeros((6, nb, nb, RAW_FIELDS), dtype=np.float64)
-    for fb in prange(6 * nb):
+    run_rows(split_raw_rows, 6 * nb, raw, first, share, nb, out)
+    return out
+
+
+@njit(**JIT)
+def split_raw_rows(raw, first, share, nb, out, row0, row1):
+    """split_raw for block rows row0 .. row1 - 1 (row = face nb + block row), into out."""
+    n = raw.shape[1]
+    for fb in range(row0, row1):
         f = fb // nb
         bj = fb % nb
         for j in range(n):
@@ -308,20 +329,29 @@ def split_raw(raw, first, share, nb):
                     dst = out[f, bj, first[i] + 1]
                     for c in range(RAW_FIELDS):
                         dst[c] += w * src[c]
-    return out
 
 
-@njit(**PARALLEL_JIT)
 def interpolate_level(coarse, size, factor, apron, weights):
     """A level (6, size, size, 3) float32 from its values at every factor-th texel (see
     cubebake.prefilter._interpolate): coarse (6, m, m, 3) float32 at texels factor (q - apron) of
     each axis, q = 0 .. m - 1; weights (factor - 1, 2 apron) float64, row r - 1 for texel
     factor q + r from coarse samples q - apron + 1 .. q + apron. Along rows, then along columns
-    (float64 sums, one row per thread)."""
+    (float64 sums, each output row by one call)."""
     m = coarse.shape[1]
-    points = weights.shape[1]
     rows = np.empty((6, m, size, 3), dtype=np.float64)
-    for fq in prange(6 * m):
+    run_rows(interpolate_rows, 6 * m, coarse, factor, apron, weights, rows, min_rows=16)
+    out = np.empty((6, size, size, 3), dtype=np.float32)
+    run_rows(interpolate_columns, 6 * size, rows, factor, apron, weights, out, min_rows=16)
+    return out
+
+
+@njit(**JIT)
+def interpolate_rows(coarse, factor, apron, weights, rows, row0, row1):
+    """Along each coarse row (row = face m + q, row0 .. row1 - 1): rows (6, m, size, 3) float64."""
+    m = coarse.shape[1]
+    size = rows.shape[2]
+    points = weights.shape[1]
+    for fq in range(row0, row1):
         f = fq // m
         q = fq % m
         for i in range(size):
@@ -335,8 +365,14 @@ def interpolate_level(coarse, size, factor, apron, weights):
                     for a in range(points):
                         v += weights[r - 1, a] * coarse[f, q, base + 1 + a, c]
                     rows[f, q, i, c] = v
-    out = np.empty((6, size, size, 3), dtype=np.float32)
-    for fj in prange(6 * size):
+
+
+@njit(**JIT)
+def interpolate_columns(rows, factor, apron, weights, out, row0, row1):
+    """Along each column, for output rows row0 .. row1 - 1 (row = face size + j): out float32."""
+    size = out.shape[1]
+    points = weights.shape[1]
+    for fj in range(row0, row1):
         f = fj // size
         j = fj % size
         base = j // factor
@@ -350,7 +386,6 @@ def interpolate_level(coarse, size, factor, apron, weights):
                     for a in range(points):
                         v += weights[r - 1, a] * rows[f, base + 1 + a, i, c]
                     out[f, j, i, c] = v
-    return out
 
 
 @njit(inline="always", **LANE_JIT)
@@ -876,7 +911,6 @@ def _bright_near(cells, face_axes, f, ti, tj, n, origin, spacing, reach):
     return False
 
 
-@njit(**PARALLEL_LANE_JIT)
 def filter_level(taps, edges, margin, face_axes, n, origin, spacing, exponent, cos_cut, wide, moments, bright,
                  cells, cell_starts, cos_cut_bright):
     """The lobe convolution (1) at a grid of n x n directions per face from a set of blocks.
@@ -903,26 +937,38 @@ def filter_level(taps, edges, margin, face_axes, n, origin, spacing, exponent, c
     B = 0 (edges of length 1) reads no blocks, only the bright taps.
 
     Returns (out (6, n, n, 3) float32, visited): visited (tiles,) int64 counts the taps each tile
-    read (each one is evaluated on all LANES lanes). A row of tiles is one parallel task.
+    read (each one is evaluated on all LANES lanes). Rows of tiles run on threads (run_rows), each
+    tile computed by one call in a fixed order, so the result is bit-identical at any thread count.
     """
     out = np.zeros((6, n, n, 3), dtype=np.float32)
     tiles_x = (n + TILE_X - 1) // TILE_X
     tiles_y = (n + TILE_Y - 1) // TILE_Y
     visited = np.zeros(6 * tiles_y * tiles_x, dtype=np.int64)
+    run_rows(filter_rows, 6 * tiles_y, taps, edges, margin, face_axes, n, origin, spacing, exponent, cos_cut, wide,
+             moments, bright, cells, cell_starts, cos_cut_bright, out, visited)
+    return out, visited
+
+
+@njit(**LANE_JIT)
+def filter_rows(taps, edges, margin, face_axes, n, origin, spacing, exponent, cos_cut, wide, moments, bright, cells,
+                cell_starts, cos_cut_bright, out, visited, row0, row1):
+    """filter_level for rows of tiles row0 .. row1 - 1 (row = face tiles_y + tile row), into out
+    and visited."""
+    tiles_x = (n + TILE_X - 1) // TILE_X
+    tiles_y = (n + TILE_Y - 1) // TILE_Y
     norm = (exponent + 1.0) / (2.0 * math.pi)
     # a tile's lanes lie within the planar half-diagonal of the tile from its centre, and angles
     # are at most face-coordinate distances: the bright cutoff angle plus that bounds their reach
     reach = math.acos(cos_cut_bright) + 0.5 * math.hypot(TILE_X - 1, TILE_Y - 1) * spacing + 1e-6
-    for row in prange(6 * tiles_y):
+    buf = np.zeros(_LANE_FIELDS * LANES, dtype=np.float32)
+    acc = np.zeros((3, LANES), dtype=np.float64)
+    dirs = np.empty((LANES, 3), dtype=np.float64)
+    for row in range(row0, row1):
         f = row // tiles_y
         tj = row % tiles_y
-        buf = np.zeros(_LANE_FIELDS * LANES, dtype=np.float32)
-        acc = np.zeros((3, LANES), dtype=np.float64)
-        dirs = np.empty((LANES, 3), dtype=np.float64)
         for ti in range(tiles_x):
             if edges.shape[0] == 1 and not _bright_near(cells, face_axes, f, ti, tj, n, origin, spacing, reach):
                 continue  # a bright-only pass (no blocks) and no bright cell near this tile
             visited[row * tiles_x + ti] = _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing,
-                                                     exponent, cos_cut, wide, moments, bright, cells, cell_starts,
-                                                     cos_cut_bright, out, norm, buf, acc, dirs)
-    return out, visited
+                                                       exponent, cos_cut, wide, moments, bright, cells, cell_starts,
+                                                       cos_cut_bright, out, norm, buf, acc, dirs)
