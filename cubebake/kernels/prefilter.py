@@ -397,14 +397,6 @@ def _flush(buf, acc):
             buf[(_A0 + c) * LANES + l] = 0.0
 
 
-@njit(**JIT)
-def _index_range(lo, hi, spacing, n):
-    """Indices i in [0, n) whose regular-grid centre -1 + (i + 0.5) spacing lies in [lo, hi]."""
-    a = max(math.ceil((lo + 1.0) / spacing - 0.5), 0.0)
-    b = min(math.floor((hi + 1.0) / spacing - 0.5), n - 1.0)
-    return int(a), int(b)
-
-
 @njit(inline="always", **LANE_JIT)
 def _outside(taps, index, ax, ay, az, cos_tile):
     """True when the tap's mean direction is more than acos(cos_tile) from the tile axis a.
