@@ -370,7 +370,9 @@ def _chain_exr_in_background(stage: pathlib.Path, name: str, chain: list, settin
     files: list[tuple[pathlib.Path, dict]] = []
 
     def write():
-        with _stage(timings, "write_exr"):
+        # numba's thread limit is per thread: the writer keeps --threads too (a short chain is
+        # completed by the cube overlap kernel, whose rows run on threads)
+        with _numba_threads(settings.threads), _stage(timings, "write_exr"):
             files.append(_write_chain_exr(stage, name, chain, settings))
 
     with ThreadPoolExecutor(1) as pool:
