@@ -15,10 +15,13 @@ limit, set in the calling thread).
 
 from __future__ import annotations
 
+import itertools
 import threading
 
-BLOCKS_PER_THREAD = 4
-"""Row ranges per thread (a few more than one balance rows of unequal cost, e.g. +-Y faces)."""
+BLOCKS_PER_THREAD = 16
+"""Row ranges per thread: threads take the next free range as they finish one, so ranges of
+unequal cost (the +-Y faces, the prefilter's rows near a sun) balance out (4 ranges dealt out in
+a fixed pattern left one of two threads idle for a third of a 256-face prefilter)."""
 
 
 def thread_count() -> int:
@@ -40,9 +43,10 @@ def run_rows(kernel, rows: int, *args, min_rows: int = 1, row_range: tuple[int, 
     """Call ``kernel(*args, row0, row1)`` over disjoint ranges covering [0, rows) (or
     ``row_range``), on up to :func:`thread_count` threads; the kernel writes its own outputs.
 
-    ``min_rows``: smallest range worth a thread (small work runs in the calling thread). Thread t
-    takes ranges t, t + T, t + 2 T, ...; the calling thread is thread 0 and the others come from
-    a pool kept for the process. Exceptions raised by a call are re-raised here.
+    ``min_rows``: smallest range worth a thread (small work runs in the calling thread). Each
+    thread takes the next range not yet taken (which thread computes a range does not change its
+    result); the calling thread is one of them and the others come from a pool kept for the
+    process. Exceptions raised by a call are re-raised here.
     """
     start, stop = row_range if row_range is not None else (0, rows)
     threads = thread_count()
@@ -53,9 +57,13 @@ def run_rows(kernel, rows: int, *args, min_rows: int = 1, row_range: tuple[int, 
             kernel(*args, a, b)
         return
 
+    taken = itertools.count()  # next() is atomic under the GIL: each range goes to one thread
+
     def share(t):
-        for a, b in blocks[t::workers]:
-            kernel(*args, a, b)
+        for k in taken:
+            if k >= len(blocks):
+                return
+            kernel(*args, *blocks[k])
 
     futures = [_pool(workers - 1).submit(share, t) for t in range(1, workers)]
     try:
