@@ -59,8 +59,9 @@ mu = 1 - |m|^2 taken from the float64 mean (0 for source texels): float32 is the
 the peak, where the lobe of e = 2048 would turn the 1e-7 rounding of |R| and |m| into 2e-4.
 Then x^e = exp(e ln(1 - y)) with ln(1 - y) by its Taylor polynomial (sharp lobes, y <= 0.15),
 as -2 atanh(y / (2 - y)) by the odd series (y <= 0.6), or as 8 ln(x^(1/8)) (wide lobes), and
-exp(z) = p(z / 64)^64 with p the degree-6 Taylor polynomial, z in [ln cutoff, 0]: relative error
-below 1e-6 wherever a tap counts. Wide lobes reach the horizon, where (2) is singular for e < 2:
+exp(z) = p(z / 16)^16 (p(z / 64)^64 for wide lobes) with p the degree-6 Taylor polynomial, z in
+[ln cutoff, 0]: relative error 7e-5 / 5040 x 16 ~ 1e-3 at the cutoff itself (|z / 16| <= 0.86),
+below 1e-7 wherever the lobe is above 1e-2 of its peak, so below 1e-8 of the peak everywhere. Wide lobes reach the horizon, where (2) is singular for e < 2:
 see :func:`_wide_lanes`.
 
 Arrays: faces (6, N, N, 3) float32 linear radiance; taps (6 B^2, TAP_FIELDS) float32; raw
@@ -466,11 +467,9 @@ def _narrow_lanes(buf, taps, index, ycut, z_scale, e32, c2):
         u2 = u * u
         ser = one + u2 * (np.float32(1.0 / 3.0) + u2 * (np.float32(0.2) + u2 * (
             np.float32(1.0 / 7.0) + u2 * (np.float32(1.0 / 9.0) + u2 * np.float32(1.0 / 11.0)))))
-        z = np.float32(-2.0) * z_scale * u * ser
+        z = np.float32(-8.0) * z_scale * u * ser
         p = one + z * (one + z * (np.float32(0.5) + z * (np.float32(1.0 / 6.0) + z * (
             np.float32(1.0 / 24.0) + z * (np.float32(1.0 / 120.0) + z * np.float32(1.0 / 720.0))))))
-        p = p * p
-        p = p * p
         p = p * p
         p = p * p
         p = p * p
@@ -527,11 +526,9 @@ def _sharp_lanes(buf, taps, index, ycut, z_scale, e32, c2):
         yc = min(y, ycut)
         ser = one + yc * (np.float32(0.5) + yc * (np.float32(1.0 / 3.0) + yc * (np.float32(0.25) + yc * (
             np.float32(0.2) + yc * (np.float32(1.0 / 6.0) + yc * np.float32(1.0 / 7.0))))))
-        z = -z_scale * yc * ser
+        z = np.float32(-4.0) * z_scale * yc * ser
         p = one + z * (one + z * (np.float32(0.5) + z * (np.float32(1.0 / 6.0) + z * (
             np.float32(1.0 / 24.0) + z * (np.float32(1.0 / 120.0) + z * np.float32(1.0 / 720.0))))))
-        p = p * p
-        p = p * p
         p = p * p
         p = p * p
         p = p * p
