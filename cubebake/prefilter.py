@@ -19,9 +19,8 @@ How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
 * each level reads equal-angle blocks (:func:`block_edges`): B x B rectangles per face whose
   sides subtend pi / (2 B) along either axis, at most BLOCK_LOBE_RATIO x the lobe's angular
   standard deviation 1 / sqrt(e) and at least MIN_BLOCKS per side (:func:`block_plan`). A block
-  is a weighted set of texels: a texel on a block boundary gives each block the fraction of it
-  that lies inside (the weights of every texel sum to 1, so the energy is exact), and keeps its
-  centre, as the texel-centre rule does. Blocks are cut from the source, or from a power-of-two
+  holds the texels whose centres lie in it (whole texels: sharing a boundary texel between two
+  blocks by the fraction inside each put its centre outside both and was less accurate). Blocks are cut from the source, or from a power-of-two
   pyramid level of it whose texels are at most 1 / UNITS_PER_BLOCK of a block. A block keeps its
   exact energy, the luminance-weighted mean direction and covariance of its texel centres and a
   per-channel offset; each tap is weighted by the moment expansion of the lobe about the mean;
@@ -70,7 +69,7 @@ only good while the lobe is smooth across it)."""
 
 SOURCE_BLOCK_TEXELS = 1.5
 """A level is filtered from the source texels themselves when its blocks would be narrower than
-this many source texels at the face centre."""
+this many source texels at the face centre (wider blocks hold at least one texel centre each)."""
 
 UNITS_PER_BLOCK = 4
 """Blocks are cut from the coarsest power-of-two pyramid level whose texels ("units") are at most
@@ -86,8 +85,11 @@ INTERPOLATE_MAX_FACTOR = 2
 """F = 4 at 1.4 samples per lobe width (a 256-face Blinn level 0) reached 0.7% where F = 2 at the
 same samples per lobe width (a 256-face Phong level 0) stayed at 0.15%; it is not used."""
 
-INTERPOLATE_MIN_SIZE = 128
-"""... and whose face size is at least this (a 32-face level at 3 texels per lobe width lost 0.6%)."""
+INTERPOLATE_MIN_SIZE = 256
+"""... and whose face size is at least this: at fewer faces the lobe spans more of the map's own
+detail per texel (rooitou_park: a 128-face Blinn level 0 at 2.8 texels per lobe width went from
+0.33% to 0.77% maximum error when interpolated, a 32-face level at 3 texels from 0.09% to 0.6%;
+256-face levels at 2.8 texels stay at 0.12-0.15%)."""
 
 INTERPOLATE_POINTS = 6
 """Points of the (tensor-product Lagrange) interpolation along each axis."""
@@ -470,9 +472,9 @@ class _TapSets:
 
     get(blocks, unit_level) -> (taps (6 B^2, TAP_FIELDS) float32, edges (B + 1,) float64, margin):
     the records of B x B blocks per face (B = N for the source), their boundaries in face
-    coordinates and how far (face coordinates) a record's mean may lie outside its block: half a
-    source texel for blocks cut from the source, a unit for blocks cut from pyramid level k >= 1
-    (a unit straddling a boundary has texels up to a unit beyond it).
+    coordinates and how far (face coordinates) a record's mean may lie outside its block: 0 for
+    blocks of source texels (their centres lie in the block), half a unit for blocks cut from
+    pyramid level k >= 1 (a unit belongs to the block holding its centre).
     """
 
     def __init__(self, faces: np.ndarray, kernels):
@@ -486,19 +488,18 @@ class _TapSets:
         self.raw = {}  # pyramid level k >= 1 -> raw sums (6, n_k, n_k, RAW_FIELDS) float64
         self.sets = {}  # (blocks, unit_level) -> the result of get
 
-    def _split(self, k: int, first: np.ndarray, share: np.ndarray, blocks: int) -> np.ndarray:
+    def _split(self, k: int, first: np.ndarray, blocks: int) -> np.ndarray:
         kernels = self.kernels
         if k == 0:
             return kernels.split_source(self.faces, cubemap.FACE_AXES, self.omega, cubemap.LUMINANCE_WEIGHTS,
-                                        self.delta, first, share, blocks)
-        return kernels.split_raw(self._pyramid(k), first, share, blocks)
+                                        self.delta, first, blocks)
+        return kernels.split_raw(self._pyramid(k), first, blocks)
 
     def _pyramid(self, k: int) -> np.ndarray:
         if k not in self.raw:
             below = pyramid_sizes(self.n)[k - 1]
             first = np.arange(below, dtype=np.int64) // 2
-            share = np.ones(below)
-            self.raw[k] = self._split(k - 1, first, share, (below + 1) // 2)
+            self.raw[k] = self._split(k - 1, first, (below + 1) // 2)
         return self.raw[k]
 
     def get(self, blocks: int, unit_level: int):
@@ -517,15 +518,12 @@ class _TapSets:
         edges = block_edges(blocks)
         units = pyramid_sizes(n)[unit_level]
         bounds = np.minimum(-1.0 + np.arange(units + 1) * (2.0 ** (unit_level + 1) / n), 1.0)
-        first = np.clip(np.searchsorted(edges, bounds[:-1], side="right") - 1, 0, blocks - 1)
-        share = np.clip((np.minimum(bounds[1:], edges[first + 1]) - bounds[:-1]) / np.diff(bounds), 0.0, 1.0)
-        share[first == blocks - 1] = 1.0
-        if np.any(bounds[1:] > edges[np.minimum(first + 2, blocks)] + 1e-12):
-            raise AssertionError("a pyramid unit straddles more than two blocks")  # block_plan prevents it
-        raw = self._split(unit_level, first.astype(np.int64), share, blocks)
+        centres = 0.5 * (bounds[:-1] + bounds[1:])
+        first = np.clip(np.searchsorted(edges, centres, side="right") - 1, 0, blocks - 1)
+        raw = self._split(unit_level, first.astype(np.int64), blocks)
         taps = np.empty((6 * blocks * blocks, kernels.TAP_FIELDS), dtype=np.float32)
         kernels.taps_from_raw(raw, taps)
-        margin = 1.0 / n if unit_level == 0 else 2.0 ** (unit_level + 1) / n
+        margin = 0.0 if unit_level == 0 else 2.0 ** unit_level / n
         return taps, edges, margin
 
 

@@ -315,28 +315,24 @@ def test_bright_split_conserves_the_energy_and_clamps_the_rest():
 
 
 @pytest.mark.parametrize("n, blocks", [(64, 17), (100, 24)])
-def test_block_sums_share_boundary_texels(n, blocks):
-    """split_source against a dense float64 sum with the texel weights written out: every texel
-    gives its block columns/rows the fraction of it inside them (weights per texel sum to 1)."""
-    from cubebake import prefilter
+def test_block_sums_hold_every_texel_once(n, blocks):
+    """split_source (and split_raw on top of it) against a dense float64 sum: every texel goes
+    to the block holding its centre, energies and moments add up exactly."""
     from cubebake.kernels import prefilter as kernels
 
     faces = np.random.default_rng(1).random((6, n, n, 3)).astype(np.float32)
     edges = block_edges(blocks)
-    bounds = np.linspace(-1.0, 1.0, n + 1)
-    first = np.clip(np.searchsorted(edges, bounds[:-1], side="right") - 1, 0, blocks - 1)
-    share = np.clip((np.minimum(bounds[1:], edges[first + 1]) - bounds[:-1]) / np.diff(bounds), 0.0, 1.0)
-    share[first == blocks - 1] = 1.0
+    centres = -1.0 + (np.arange(n) + 0.5) * 2.0 / n
+    first = np.clip(np.searchsorted(edges, centres, side="right") - 1, 0, blocks - 1).astype(np.int64)
     omega = cubemap.texel_solid_angles(n)
-    raw = kernels.split_source(faces, cubemap.FACE_AXES, omega, cubemap.LUMINANCE_WEIGHTS, 1e-9,
-                               first.astype(np.int64), share, blocks)
+    raw = kernels.split_source(faces, cubemap.FACE_AXES, omega, cubemap.LUMINANCE_WEIGHTS, 1e-9, first, blocks)
     weights = np.zeros((n, blocks))
-    weights[np.arange(n), first] = share
-    straddle = share < 1.0
-    weights[np.arange(n)[straddle], first[straddle] + 1] = 1.0 - share[straddle]
-    np.testing.assert_allclose(weights.sum(axis=1), 1.0, rtol=1e-12)
+    weights[np.arange(n), first] = 1.0
     energy = faces.astype(np.float64) * omega[None, :, :, None]
     want = np.einsum("jb,ia,fjic->fbac", weights, weights, energy)
     np.testing.assert_allclose(raw[..., 1:4], want, rtol=1e-12, atol=1e-15)
     moment = np.einsum("jb,ia,fjic,fjix->fbacx", weights, weights, energy, cubemap.texel_directions(n))
     np.testing.assert_allclose(raw[..., 13:22].reshape(moment.shape), moment, rtol=1e-12, atol=1e-15)
+    # merging 2 x 2 of those blocks (as the pyramid does) keeps the sums
+    merged = kernels.split_raw(raw, np.arange(blocks, dtype=np.int64) // 2, (blocks + 1) // 2)
+    np.testing.assert_allclose(merged.sum(axis=(1, 2)), raw.sum(axis=(1, 2)), rtol=1e-12, atol=1e-14)

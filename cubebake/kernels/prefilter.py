@@ -11,21 +11,20 @@ over every source texel j (centre direction d_j, exact solid angle Omega_j). The
 
 Moment blocks
 -------------
-A block B is a weighted set of source texels (weights a_j in (0, 1]; a texel on a boundary
-between blocks is shared so that its weights sum to 1, which keeps (1) an exact sum over blocks:
-:func:`split_source`, :func:`split_raw`). With luminance weights w_j = a_j (max(Y_j, 0) + delta) Omega_j
-it keeps
+A block B is a set of source texels (every texel in exactly one block, so (1) is an exact sum
+over blocks: :func:`split_source`, :func:`split_raw`). With luminance weights
+w_j = (max(Y_j, 0) + delta) Omega_j it keeps
 
-    E_c   = sum_B a_j L_jc Omega_j                  energy per channel, exact
+    E_c   = sum_B L_jc Omega_j                      energy per channel, exact
     m     = sum_B w_j d_j / W,   W = sum_B w_j       mean direction (|m| <= 1, not renormalized)
     Sigma = sum_B w_j (d_j - m)(d_j - m)^T / W      covariance of the directions
-    o_c   = sum_B a_j L_jc Omega_j (d_j - m)        per-channel offset (0 for a block of one colour)
+    o_c   = sum_B L_jc Omega_j (d_j - m)            per-channel offset (0 for a block of one colour)
 
 and (1) restricted to B is approximated by the expansion of h(x) = x^e about x = R . m. Channel
 c's sum has first moment R . o_c and (for the luminance, used for every channel) variance
 R^T Sigma R about R . m, so
 
-    sum_B a_j L_jc Omega_j (R . d_j)^e ~ E_c h(x) + h'(x) R . o_c + 1/2 E_c h''(x) R^T Sigma R
+    sum_B L_jc Omega_j (R . d_j)^e ~ E_c h(x) + h'(x) R . o_c + 1/2 E_c h''(x) R^T Sigma R
         = E_c x^e [1 + q] + e x^(e-1) R . o_c,   q = e (e - 1) / 2 * R^T Sigma R / x^2,   x = R . m   (2)
 
 which is exact for a single texel (Sigma = 0, o_c = 0, m = d_j). The kernels use 1 + q (1 + K q)
@@ -193,69 +192,53 @@ def taps_from_source_rows(faces, face_axes, omega, taps, row0, row1):
                 tp[c] = 0.0
 
 
-def split_source(faces, face_axes, omega, luma, delta, first, share, nb):
+def split_source(faces, face_axes, omega, luma, delta, first, nb):
     """Raw sums (6, nb, nb, RAW_FIELDS) float64 of nb x nb blocks of source texels.
 
-    A block is a rectangle of the face whose sides fall between texel boundaries: texel column i
-    gives the fraction share[i] of itself to block column first[i] and the rest to first[i] + 1
-    (the same along rows), so every texel's weights sum to 1 and the blocks' energies add up to
-    the source's exactly. Each texel is a point at its centre, as in the texel-centre rule, with
-    the luminance weight max(Y, 0) + delta (times its solid angle).
+    Texel (j, i) of a face belongs to block (first[j], first[i]) of that face (first (N,) int64
+    non-decreasing, values 0 .. nb - 1: the block whose rectangle holds the texel's centre), so
+    the blocks' energies add up to the source's exactly. Each texel is a point at its centre, as
+    in the texel-centre rule, with the luminance weight max(Y, 0) + delta (times its solid angle).
     faces (6, N, N, 3) float32; face_axes (6, 3, 3) float64; omega (N, N) float64 sr; luma (3,)
-    luminance weights; delta > 0 weight floor; first (N,) int64 non-decreasing; share (N,)
-    float64 in (0, 1]. Rows of blocks in parallel, each summed in a fixed order (deterministic):
-    along a texel row a block's run of texels is summed in ``run`` and added to the block when
-    the run ends.
+    luminance weights; delta > 0 weight floor. Rows of blocks on threads, each summed in a fixed
+    order (deterministic): along a texel row a block's run of texels is summed in ``run`` and
+    added to the block when the run ends.
     """
     raw = np.zeros((6, nb, nb, RAW_FIELDS), dtype=np.float64)
-    run_rows(split_source_rows, 6 * nb, faces, face_axes, omega, luma, delta, first, share, nb, raw)
+    run_rows(split_source_rows, 6 * nb, faces, face_axes, omega, luma, delta, first, nb, raw)
     return raw
 
 
 @njit(**JIT)
-def split_source_rows(faces, face_axes, omega, luma, delta, first, share, nb, raw, row0, row1):
+def split_source_rows(faces, face_axes, omega, luma, delta, first, nb, raw, row0, row1):
     """split_source for block rows row0 .. row1 - 1 (row = face nb + block row), into raw."""
     n = faces.shape[1]
+    v = np.empty(RAW_FIELDS, dtype=np.float64)
+    run = np.zeros(RAW_FIELDS, dtype=np.float64)
     for fb in range(row0, row1):
         f = fb // nb
         bj = fb % nb
-        v = np.empty(RAW_FIELDS, dtype=np.float64)
-        run = np.zeros(RAW_FIELDS, dtype=np.float64)
         for j in range(n):
-            if first[j] == bj:
-                wj = share[j]
-            elif first[j] + 1 == bj:
-                wj = 1.0 - share[j]
-            else:
-                continue
-            if wj <= 0.0:
+            if first[j] != bj:
                 continue
             cur = first[0]
             for i in range(n):
-                if first[i] != cur:  # the run of block cur ended at a texel boundary
+                if first[i] != cur:  # the run of block cur ended
                     for c in range(RAW_FIELDS):
                         raw[f, bj, cur, c] += run[c]
                         run[c] = 0.0
                     cur = first[i]
-                _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, wj, v)
-                w = share[i]
-                if w < 1.0:
-                    # the run's last texel: its share w closes block cur, the rest opens cur + 1
-                    for c in range(RAW_FIELDS):
-                        raw[f, bj, cur, c] += run[c] + w * v[c]
-                        run[c] = (1.0 - w) * v[c]
-                    cur += 1
-                else:
-                    for c in range(RAW_FIELDS):
-                        run[c] += v[c]
+                _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, v)
+                for c in range(RAW_FIELDS):
+                    run[c] += v[c]
             for c in range(RAW_FIELDS):
                 raw[f, bj, cur, c] += run[c]
                 run[c] = 0.0
 
 
 @njit(inline="always", **JIT)
-def _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, weight, v):
-    """v (RAW_FIELDS,) = weight x the raw sums of source texel (f, j, i) (see split_source)."""
+def _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, v):
+    """v (RAW_FIELDS,) = the raw sums of source texel (f, j, i) (see split_source)."""
     n = faces.shape[1]
     t = 2.0 * (j + 0.5) / n - 1.0
     s = 2.0 * (i + 0.5) / n - 1.0
@@ -266,7 +249,7 @@ def _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, weight, v):
     dx *= r
     dy *= r
     dz *= r
-    o = omega[j, i] * weight
+    o = omega[j, i]
     l0 = np.float64(faces[f, j, i, 0]) * o
     l1 = np.float64(faces[f, j, i, 1]) * o
     l2 = np.float64(faces[f, j, i, 2]) * o
@@ -295,41 +278,29 @@ def _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, weight, v):
     v[21] = l2 * dz
 
 
-def split_raw(raw, first, share, nb):
-    """As split_source from the raw sums (6, n, n, RAW_FIELDS) of a pyramid level: unit i (a
-    block of that level) gives share[i] of its sums to block first[i] and the rest to first[i] + 1."""
+def split_raw(raw, first, nb):
+    """As split_source from the raw sums (6, n, n, RAW_FIELDS) of a pyramid level: unit (j, i) (a
+    block of that level) belongs to block (first[j], first[i])."""
     out = np.zeros((6, nb, nb, RAW_FIELDS), dtype=np.float64)
-    run_rows(split_raw_rows, 6 * nb, raw, first, share, nb, out)
+    run_rows(split_raw_rows, 6 * nb, raw, first, nb, out)
     return out
 
 
 @njit(**JIT)
-def split_raw_rows(raw, first, share, nb, out, row0, row1):
+def split_raw_rows(raw, first, nb, out, row0, row1):
     """split_raw for block rows row0 .. row1 - 1 (row = face nb + block row), into out."""
     n = raw.shape[1]
     for fb in range(row0, row1):
         f = fb // nb
         bj = fb % nb
         for j in range(n):
-            if first[j] == bj:
-                wj = share[j]
-            elif first[j] + 1 == bj:
-                wj = 1.0 - share[j]
-            else:
-                continue
-            if wj <= 0.0:
+            if first[j] != bj:
                 continue
             for i in range(n):
                 src = raw[f, j, i]
-                w = wj * share[i]
                 dst = out[f, bj, first[i]]
                 for c in range(RAW_FIELDS):
-                    dst[c] += w * src[c]
-                if share[i] < 1.0:
-                    w = wj * (1.0 - share[i])
-                    dst = out[f, bj, first[i] + 1]
-                    for c in range(RAW_FIELDS):
-                        dst[c] += w * src[c]
+                    dst[c] += src[c]
 
 
 def interpolate_level(coarse, size, factor, apron, weights):
