@@ -265,17 +265,21 @@ def test_fast_chain_accuracy_on_photographed_maps(name, lobe, rng):
         assert rel.max() < PREFILTER_FAST_MAX, (level.shape[1], e)
 
 
-def test_fast_level_accuracy_at_256_faces(rng):
-    """Level 2 of a 256-face rooitou_park chain (e = 304, 64-texel output read from coarse blocks):
-    where pyramid blocks of 1.2 sigma broke the maximum (1.3%) while the 64- and 128-face tests passed."""
+@pytest.mark.parametrize("size, lobe, level", [(256, "phong", 0), (256, "phong", 2), (128, "blinn", 0)])
+def test_fast_level_accuracy_on_a_photographed_map(size, lobe, level, rng):
+    """Single levels of rooitou_park chains where the plan changes: level 0 at 256 faces
+    (evaluated at every other texel and interpolated), level 2 at 256 (64 faces from blocks of
+    35 per side; power-of-two blocks of 1.2 sigma once broke the maximum there, 1.3%) and a
+    128-face Blinn level 0 (blocks of 2.8 texels; fractional texel shares and interpolation once
+    reached 0.77% there)."""
     from cubebake import layouts, resample
 
-    faces = resample.to_cube(layouts.load_envmap(shared_envmap("polyhaven_rooitou_park_1k.hdr")), 256)
-    dirs = cubemap.texel_directions(256).reshape(-1, 3)
+    faces = resample.to_cube(layouts.load_envmap(shared_envmap("polyhaven_rooitou_park_1k.hdr")), size)
+    dirs = cubemap.texel_directions(size).reshape(-1, 3)
     brightest = dirs[np.argmax(faces.reshape(-1, 3) @ cubemap.LUMINANCE_WEIGHTS)]
-    exponents, sizes = full_chain(256, "phong")
-    (level,) = prefilter_chain(faces, exponents[2:3], sizes[2:3])
-    rel = relative_errors(level, faces, exponents[2], sample_texels(level.shape[1], 120, brightest, rng))
+    exponents, sizes = full_chain(size, lobe)
+    (out,) = prefilter_chain(faces, exponents[level:level + 1], sizes[level:level + 1])
+    rel = relative_errors(out, faces, exponents[level], sample_texels(out.shape[1], 150, brightest, rng))
     assert np.sqrt(np.mean(rel ** 2)) < PREFILTER_FAST_RMS
     assert rel.max() < PREFILTER_FAST_MAX
 
