@@ -32,8 +32,9 @@ How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
   output texels wide evaluate the blocks at every other texel (and an apron beyond the face)
   and interpolate (:func:`_interpolate`); their bright taps are added at every texel;
 * ``exact=True`` filters every level from the full-resolution source with EXACT_CUTOFF.
-* output texels go in SIMD tiles of 4 x 4 sharing one bounding cone, in parallel over rows of
-  tiles (numba prange; each tile by one thread, so results are bit-identical at any thread count).
+* output texels go in SIMD tiles of 4 x 4 sharing one bounding cone, rows of tiles on threads
+  (cubebake.kernels._threads; each tile by one call, so results are bit-identical at any thread
+  count).
 
 Accuracy (measured by tests/test_prefilter.py and bench/bench_prefilter.py against the float64
 reference in tests/reference.py, on random texels and the texels nearest the brightest one):

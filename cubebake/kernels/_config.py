@@ -14,8 +14,6 @@ from __future__ import annotations
 FASTMATH = {"contract", "arcp", "reassoc", "nsz"}
 
 JIT = dict(cache=True, nogil=True, fastmath=FASTMATH)
-"""Options for serial kernels (for ``numba.njit``, which is always nopython)."""
-
-PARALLEL_JIT = dict(JIT, parallel=True)
-"""Options for ``prange`` drivers. (The resample and SH kernels use none: they are serial ``JIT``
-row kernels run on threads by :mod:`cubebake.kernels._threads`, which compile 3-4x faster.)"""
+"""Options for the kernels (for ``numba.njit``, which is always nopython). No kernel uses
+``parallel=True``: they are serial row kernels run on threads by :mod:`cubebake.kernels._threads`,
+which compile 3-4x faster than prange drivers (a 64-face prefilter chain: 51 s -> 13.5 s cold)."""
