@@ -7,7 +7,6 @@ import os
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from cubebake.kernels._threads import row_blocks, run_rows
