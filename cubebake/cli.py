@@ -303,8 +303,6 @@ def convert(input_path, output_path, layout, size, out_layout, rotate_y, mirror_
                f"{', '.join(result.outputs)}", err=True)
 
 
-
-
 def run() -> None:
     """The ``cubebake`` console command and ``python -m cubebake``: :func:`main` in a process that
     ends with the command (tests and library users call :func:`main` itself).
