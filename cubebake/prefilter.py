@@ -381,11 +381,8 @@ def _split_bright(faces: np.ndarray):
     face, j, i = np.unravel_index(index, (6, n, n))
     omega = cubemap.texel_solid_angles(n)[j, i]
     excess = faces.reshape(-1, 3)[index].astype(np.float64) - rest[index].astype(np.float64)
-    s = 2.0 * (i + 0.5) / n - 1.0
-    t = 2.0 * (j + 0.5) / n - 1.0
-    axes = cubemap.FACE_AXES[face]
-    d = axes[:, 0] + s[:, None] * axes[:, 1] + t[:, None] * axes[:, 2]
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    centres = cubemap.texel_centers(n)
+    d = cubemap.face_uv_to_direction(face, centres[i], centres[j])
     cutoff = CUTOFF
     if threshold > 0.0:
         cutoff = max(CUTOFF, min(RESIDUAL_MAX_CUTOFF, CUTOFF * y_max / threshold, RESIDUAL_DROP * median / threshold))
