@@ -422,25 +422,25 @@ def _bright_taps(bright: BrightTexels, block: int, kernels):
 
     energy = bright.energy
     d = bright.direction
-    w = np.maximum(energy @ cubemap.LUMINANCE_WEIGHTS, 0.0) + 1e-30
-    weight = total(w)
     records = np.zeros((count, kernels.TAP_FIELDS), dtype=np.float64)
-    for c in range(3):
-        records[:, c] = total(energy[:, c])
-    mean = np.stack([total(w * d[:, a]) for a in range(3)], axis=1) / weight[:, None]
-    if block == 1:
-        mean = d  # keys are then one per texel, in the same order: exact unit directions
-    records[:, 3:6] = mean
-    records[:, 6] = np.maximum(1.0 - np.einsum("ij,ij->i", mean, mean), 0.0)
-    pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
-    for field, (a, b) in enumerate(pairs):
-        second = total(w * d[:, a] * d[:, b]) / weight - mean[:, a] * mean[:, b]
-        records[:, 7 + field] = np.maximum(second, 0.0) if a == b else second
-    for c in range(3):
-        for a in range(3):
-            records[:, 13 + 3 * c + a] = total(energy[:, c] * d[:, a]) - records[:, c] * mean[:, a]
-    if block == 1:
-        records[:, 6:] = 0.0
+    if block == 1:  # one texel per key, in the same order: point taps at the exact unit directions
+        records[:, 0:3] = energy
+        records[:, 3:6] = d
+    else:
+        w = np.maximum(energy @ cubemap.LUMINANCE_WEIGHTS, 0.0) + 1e-30
+        weight = total(w)
+        for c in range(3):
+            records[:, c] = total(energy[:, c])
+        mean = np.stack([total(w * d[:, a]) for a in range(3)], axis=1) / weight[:, None]
+        records[:, 3:6] = mean
+        records[:, 6] = np.maximum(1.0 - np.einsum("ij,ij->i", mean, mean), 0.0)
+        pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
+        for field, (a, b) in enumerate(pairs):
+            second = total(w * d[:, a] * d[:, b]) / weight - mean[:, a] * mean[:, b]
+            records[:, 7 + field] = np.maximum(second, 0.0) if a == b else second
+        for c in range(3):
+            for a in range(3):
+                records[:, 13 + 3 * c + a] = total(energy[:, c] * d[:, a]) - records[:, c] * mean[:, a]
     # cells: blocks of the same face and BRIGHT_CELL x BRIGHT_CELL source texels (block divides it)
     face = keys // (per_side * per_side)
     block_row = (keys // per_side) % per_side
