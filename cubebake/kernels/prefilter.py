@@ -56,7 +56,8 @@ Fast pow
 Per tap, y = 1 - R . m is computed without cancellation as (|R - m|^2 + mu) / 2 for unit R, with
 mu = 1 - |m|^2 taken from the float64 mean (0 for source texels): float32 is then accurate near
 the peak, where the lobe of e = 2048 would turn the 1e-7 rounding of |R| and |m| into 2e-4.
-Then x^e = exp(e ln(1 - y)) with ln(1 - y) by its Taylor polynomial (sharp lobes, y <= 0.15),
+Then x^e = exp(e ln(1 - y)) (as x^(e-2) x^2 where the moment terms are used, see
+:func:`_series_lanes`) with ln(1 - y) by its Taylor polynomial (sharp lobes, SHORT_SERIES_ERROR),
 as -2 atanh(y / (2 - y)) by the odd series (y <= 0.6), or as 8 ln(x^(1/8)) (wide lobes), and
 exp(z) = p(z / 16)^16 (p(z / 64)^64 for wide lobes) with p the degree-6 Taylor polynomial, z in
 [ln cutoff, 0]: relative error 7e-5 / 5040 x 16 ~ 1e-3 at the cutoff itself (|z / 16| <= 0.86),
@@ -93,8 +94,11 @@ RAW_FIELDS = 22
 FAST_LOG_MAX_Y = 0.6
 """The atanh series of ln(1 - y) is used while 1 - cos_cut <= this; wider lobes use the x^(1/8) form."""
 
-SHARP_MAX_Y = 0.15
-"""... and the plain Taylor polynomial of ln(1 - y) (no division) while 1 - cos_cut <= this."""
+SHORT_SERIES_ERROR = 1e-5
+"""... and the Taylor polynomial of degree 6 of ln(1 - y) (no division) where its relative error
+at the cutoff, e y^7 / (7 (1 - y)) at y = 1 - cos_cut, is at most this (:func:`_short_series`):
+e >= 164 at the cutoff 1e-6. The error is largest at the cutoff, where a tap weighs the cutoff
+times its peak; nearer the peak it falls as y^7."""
 
 _FACE_HALF_ANGLE = 0.9553166181245093  # acos(1 / sqrt 3): every direction of a face is this close to its axis
 
@@ -435,8 +439,16 @@ def _ellipse_range(a_c, a_w, a_other, kk):
 
 
 @njit(inline="always", **LANE_JIT)
-def _narrow_lanes(buf, taps, index, ycut, z_scale, e32, c2):
-    """Accumulate one tap into the LANES row accumulators: y-series log (1 - cos_cut <= 0.6)."""
+def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
+    """Accumulate one tap into the LANES row accumulators (lobes with 1 - cos_cut <= 0.6).
+
+    x^e comes as x^(e-2) x^2 (see the module docstring): with q = c2 R^T Sigma R / x^2,
+    x^e (1 + q (1 + K q)) = x^(e-2) (x^2 + c2 R^T Sigma R (1 + K c2 R^T Sigma R)) (K q^2 taken
+    at x = 1: it is a correction to a correction, and x >= 0.98 where sharp lobes weigh), and
+    e x^(e-1) = e x^(e-2) x. ln(1 - y) is -2 atanh(y / (2 - y)) by the odd series
+    (``atanh_series``, 1 - cos_cut <= FAST_LOG_MAX_Y), or its Taylor polynomial of degree 6 where
+    that is accurate enough (:func:`_short_series`: no division).
+    """
     e0 = taps[index, 0]
     e1 = taps[index, 1]
     e2 = taps[index, 2]
@@ -460,6 +472,19 @@ def _narrow_lanes(buf, taps, index, ycut, z_scale, e32, c2):
     o2y = taps[index, 20]
     o2z = taps[index, 21]
     one = np.float32(1.0)
+    half = np.float32(0.5)
+    # w = (e - 2) ln(x) / 16 = -(e - 2) / 16 (-ln(1 - y)), in terms of h = 2 y = |R - m|^2 + mu:
+    # the short series sum_k y^k / k = sum_k h^k / (k 2^k) with its factor folded in (Estrin's
+    # scheme: the lanes are bound by the latency of this chain, not by the count of operations)
+    k_w = np.float32(-0.125) * (np.float32(64.0) * z_scale - np.float32(2.0))  # -(e - 2) / 8
+    k1 = np.float32(0.25) * k_w
+    k2 = np.float32(1.0 / 16.0) * k_w
+    k3 = np.float32(1.0 / 48.0) * k_w
+    k4 = np.float32(1.0 / 128.0) * k_w
+    k5 = np.float32(1.0 / 320.0) * k_w
+    k6 = np.float32(1.0 / 768.0) * k_w
+    hcut = np.float32(2.0) * ycut
+    spread = np.float32(SPREAD_QUADRATIC) * c2
     for l in range(LANES):
         rx = buf[_RX * LANES + l]
         ry = buf[_RY * LANES + l]
@@ -467,26 +492,29 @@ def _narrow_lanes(buf, taps, index, ycut, z_scale, e32, c2):
         dx = rx - mx
         dy = ry - my
         dz = rz - mz
-        y = np.float32(0.5) * (dx * dx + dy * dy + dz * dz + mu)
-        yc = min(y, ycut)
-        u = yc / (np.float32(2.0) - yc)
-        u2 = u * u
-        ser = one + u2 * (np.float32(1.0 / 3.0) + u2 * (np.float32(0.2) + u2 * (
-            np.float32(1.0 / 7.0) + u2 * (np.float32(1.0 / 9.0) + u2 * np.float32(1.0 / 11.0)))))
-        z = np.float32(-8.0) * z_scale * u * ser
-        p = one + z * (one + z * (np.float32(0.5) + z * (np.float32(1.0 / 6.0) + z * (
-            np.float32(1.0 / 24.0) + z * (np.float32(1.0 / 120.0) + z * np.float32(1.0 / 720.0))))))
+        h = dx * dx + dy * dy + dz * dz + mu
+        if atanh_series:  # -ln(1 - y) = 2 atanh(u), u = y / (2 - y) <= 0.43
+            yc = min(half * h, ycut)
+            u = yc / (np.float32(2.0) - yc)
+            u2 = u * u
+            w = k_w * u * (one + u2 * (np.float32(1.0 / 3.0) + u2 * (np.float32(0.2) + u2 * (
+                np.float32(1.0 / 7.0) + u2 * (np.float32(1.0 / 9.0) + u2 * np.float32(1.0 / 11.0))))))
+        else:  # beyond the cutoff (h > hcut) the value is not used
+            h2 = h * h
+            w = h * ((k1 + k2 * h) + h2 * ((k3 + k4 * h) + h2 * (k5 + k6 * h)))
+        w2 = w * w
+        p = (one + w) + w2 * ((half + np.float32(1.0 / 6.0) * w) + w2 * (
+            (np.float32(1.0 / 24.0) + np.float32(1.0 / 120.0) * w) + np.float32(1.0 / 720.0) * w2))
         p = p * p
         p = p * p
         p = p * p
         p = p * p
-        inv_x = one / (one - yc)
+        x = one - half * h
         qv = (sxx * buf[_PXX * LANES + l] + syy * buf[_PYY * LANES + l] + szz * buf[_PZZ * LANES + l]
               + sxy * buf[_PXY * LANES + l] + sxz * buf[_PXZ * LANES + l] + syz * buf[_PYZ * LANES + l])
-        q = c2 * qv * inv_x * inv_x
-        base = p * (one + q * (one + np.float32(SPREAD_QUADRATIC) * q))
-        slope = e32 * p * inv_x
-        inside = y <= ycut
+        base = p * (x * x + c2 * qv * (one + spread * qv))
+        slope = e32 * p * x
+        inside = h <= hcut
         base = base if inside else np.float32(0.0)
         slope = slope if inside else np.float32(0.0)
         buf[_A0 * LANES + l] += e0 * base + slope * (rx * o0x + ry * o0y + rz * o0z)
@@ -494,64 +522,11 @@ def _narrow_lanes(buf, taps, index, ycut, z_scale, e32, c2):
         buf[_A2 * LANES + l] += e2 * base + slope * (rx * o2x + ry * o2y + rz * o2z)
 
 
-@njit(inline="always", **LANE_JIT)
-def _sharp_lanes(buf, taps, index, ycut, z_scale, e32, c2):
-    """As _narrow_lanes for sharp lobes (1 - cos_cut <= SHARP_MAX_Y): ln(1 - y) by its Taylor
-    polynomial of degree 7 in y, no division (error e y^8 / 8 < 1e-6 at the cutoff for e >= 62)."""
-    e0 = taps[index, 0]
-    e1 = taps[index, 1]
-    e2 = taps[index, 2]
-    mx = taps[index, 3]
-    my = taps[index, 4]
-    mz = taps[index, 5]
-    mu = taps[index, 6]
-    sxx = taps[index, 7]
-    syy = taps[index, 8]
-    szz = taps[index, 9]
-    sxy = taps[index, 10]
-    sxz = taps[index, 11]
-    syz = taps[index, 12]
-    o0x = taps[index, 13]
-    o0y = taps[index, 14]
-    o0z = taps[index, 15]
-    o1x = taps[index, 16]
-    o1y = taps[index, 17]
-    o1z = taps[index, 18]
-    o2x = taps[index, 19]
-    o2y = taps[index, 20]
-    o2z = taps[index, 21]
-    one = np.float32(1.0)
-    for l in range(LANES):
-        rx = buf[_RX * LANES + l]
-        ry = buf[_RY * LANES + l]
-        rz = buf[_RZ * LANES + l]
-        dx = rx - mx
-        dy = ry - my
-        dz = rz - mz
-        y = np.float32(0.5) * (dx * dx + dy * dy + dz * dz + mu)
-        yc = min(y, ycut)
-        ser = one + yc * (np.float32(0.5) + yc * (np.float32(1.0 / 3.0) + yc * (np.float32(0.25) + yc * (
-            np.float32(0.2) + yc * (np.float32(1.0 / 6.0) + yc * np.float32(1.0 / 7.0))))))
-        z = np.float32(-4.0) * z_scale * yc * ser
-        p = one + z * (one + z * (np.float32(0.5) + z * (np.float32(1.0 / 6.0) + z * (
-            np.float32(1.0 / 24.0) + z * (np.float32(1.0 / 120.0) + z * np.float32(1.0 / 720.0))))))
-        p = p * p
-        p = p * p
-        p = p * p
-        p = p * p
-        # 1 / x = 1 / (1 - y) by its geometric series, no division (error y^8 / x < 3e-7 at y <= 0.15)
-        inv_x = one + yc * (one + yc * (one + yc * (one + yc * (one + yc * (one + yc * (one + yc))))))
-        qv = (sxx * buf[_PXX * LANES + l] + syy * buf[_PYY * LANES + l] + szz * buf[_PZZ * LANES + l]
-              + sxy * buf[_PXY * LANES + l] + sxz * buf[_PXZ * LANES + l] + syz * buf[_PYZ * LANES + l])
-        q = c2 * qv * inv_x * inv_x
-        base = p * (one + q * (one + np.float32(SPREAD_QUADRATIC) * q))
-        slope = e32 * p * inv_x
-        inside = y <= ycut
-        base = base if inside else np.float32(0.0)
-        slope = slope if inside else np.float32(0.0)
-        buf[_A0 * LANES + l] += e0 * base + slope * (rx * o0x + ry * o0y + rz * o0z)
-        buf[_A1 * LANES + l] += e1 * base + slope * (rx * o1x + ry * o1y + rz * o1z)
-        buf[_A2 * LANES + l] += e2 * base + slope * (rx * o2x + ry * o2y + rz * o2z)
+@njit(inline="always", **JIT)
+def _short_series(exponent, cos_cut):
+    """True when the degree-6 Taylor polynomial of ln(1 - y) is accurate enough (SHORT_SERIES_ERROR)."""
+    y = 1.0 - cos_cut
+    return exponent * y ** 7 <= 7.0 * SHORT_SERIES_ERROR * (1.0 - y)
 
 
 @njit(inline="always", **LANE_JIT)
@@ -580,7 +555,7 @@ def _pow_unit(x, k_over_64):
 
 @njit(inline="always", **LANE_JIT)
 def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2):
-    """As _narrow_lanes for wide lobes (1 - cos_cut > 0.6), which reach the horizon x = 0.
+    """As _series_lanes for wide lobes (1 - cos_cut > 0.6), which reach the horizon x = 0.
 
     ln x comes from x^(1/8) (:func:`_pow_unit`). A block whose spread along R is not small
     against x straddles the horizon, where h' and h'' of (2) are singular for e < 2; there
@@ -759,7 +734,7 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
     lobe_angle = math.acos(cos_cut) + radius + 1e-6
     cos_tile = math.cos(lobe_angle)
     kk = cos_tile * cos_tile
-    sharp = 1.0 - cos_cut <= SHARP_MAX_Y
+    sharp = _short_series(exponent, cos_cut)
 
     # without moments every tap is a point at its mean direction (see filter_level)
     e32 = np.float32(exponent) if moments else np.float32(0.0)
@@ -827,7 +802,7 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
                 pending = 0
     _flush(buf, acc)
     if cells.shape[0] > 0:
-        visited += _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut_bright, z_scale, e32, c2,
+        visited += _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, exponent, cos_cut_bright, z_scale, e32, c2,
                                 wide, buf, acc)
     for l in range(LANES):
         i = ti * TILE_X + l % TILE_X
@@ -839,7 +814,7 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
 
 
 @njit(**LANE_JIT)
-def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut, z_scale, e32, c2, wide, buf, acc):
+def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, exponent, cos_cut, z_scale, e32, c2, wide, buf, acc):
     """Add the bright taps (see filter_level) to one tile's sums acc.
 
     Cell by cell (a cell's taps lie within r = cells[c, 3] radians of its axis cells[c, 0:3];
@@ -851,7 +826,7 @@ def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, cos_cut, z_scal
     cos_lobe = math.cos(lobe_angle)
     sin_lobe = math.sin(lobe_angle)
     ycut = np.float32(1.0 - cos_cut)
-    sharp = 1.0 - cos_cut <= SHARP_MAX_Y
+    sharp = _short_series(exponent, cos_cut)
     visited = 0
     pending = 0
     for c in range(cells.shape[0]):
@@ -879,10 +854,10 @@ def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp):
             _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2)
     elif sharp:
         for index in range(first, end):
-            _sharp_lanes(buf, taps, index, ycut, z_scale, e32, c2)
+            _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, False)  # short: no division
     else:
         for index in range(first, end):
-            _narrow_lanes(buf, taps, index, ycut, z_scale, e32, c2)
+            _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, True)
 
 
 @njit(**JIT)
