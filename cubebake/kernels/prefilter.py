@@ -39,16 +39,13 @@ Taps with R . m below cos_cut = cutoff ** (1 / e) are dropped (the lobe is below
 peak there). Output texels are filtered in tiles of TILE_X x TILE_Y neighbours (one SIMD lane each)
 sharing one bounding cone: axis a (mean of the tile's directions), half-angle
 theta_cut + tile radius. On each face c + s u + t v the cone (a . p)^2 >= k^2 |p|^2 (k = cos of
-the half-angle), where it lies in front of the face, is an ellipse: row by row (fixed t) the quadratic
-
-    (B^2 - k^2) s^2 + 2 A B s + (A^2 - k^2 Q) >= 0,   A = a.c + t a.v, B = a.u, Q = 1 + t^2,
-
-has the row's roots, and the ellipse's t- and s-ranges are the zeros of the discriminants
-(:func:`_ellipse_range`). The blocks of a face form a grid (rows and columns between ``edges``);
-a block row reads the columns whose blocks meet the ellipse's s-range over the band of t the
-row's tap means can have (:func:`_band_range`; means lie within ``margin`` of their block), and
-the ends of each row are trimmed to the taps whose mean lies in the cone. Where the cone
-reaches the face's horizon the bounds fall back to whole rows; the per-lane test R . m >= cos_cut
+the half-angle), where it lies in front of the face, is an ellipse whose t- and s-ranges are the
+zeros of the discriminants of that quadratic (:func:`_ellipse_range`). The blocks of a face form
+a grid (rows and columns between ``edges``); a tile reads the rows and columns whose blocks
+(widened by ``margin``: tap means lie that close to their block) meet those ranges, and trims
+the ends of each row to the taps whose mean lies in the cone (per-row exact column bounds, two
+square roots and binary searches per row, cost more than the trimming they saved). Where the
+cone reaches the face's horizon the bounds fall back to whole rows; the per-lane test R . m >= cos_cut
 decides in every case.
 
 Fast pow
@@ -650,38 +647,6 @@ def _block_range(edges, margin, lo, hi):
     return first, a
 
 
-@njit(**JIT)
-def _conic_s(a_c, a_u, a_v, kk, t, upper):
-    """The s root of the cone's boundary on row t of a face (the ellipse case, see the module
-    docstring): the larger root when ``upper``, else the smaller; the double root where the row
-    only touches the ellipse (the discriminant is clamped at 0)."""
-    big_a = a_c + t * a_v
-    lead = a_u * a_u - kk
-    half_b = big_a * a_u
-    c0 = big_a * big_a - kk * (1.0 + t * t)
-    sq = math.sqrt(max(half_b * half_b - lead * c0, 0.0))
-    r1 = (-half_b + sq) / lead
-    r2 = (-half_b - sq) / lead
-    return max(r1, r2) if upper else min(r1, r2)
-
-
-@njit(**JIT)
-def _band_range(a_c, a_u, a_v, kk, ta, tb, s_min, t_at_min, s_max, t_at_max):
-    """s-range of the cone's ellipse on a face over the band of rows t in [ta, tb] (inside the
-    ellipse's t-range). The ellipse is convex: its left boundary s_lo(t) is convex, so its minimum
-    over the band is the ellipse's own s_min where that point's row t_at_min lies in the band and
-    otherwise at an end of the band; likewise for the right boundary."""
-    if ta <= t_at_min <= tb:
-        lo = s_min
-    else:
-        lo = min(_conic_s(a_c, a_u, a_v, kk, ta, False), _conic_s(a_c, a_u, a_v, kk, tb, False))
-    if ta <= t_at_max <= tb:
-        hi = s_max
-    else:
-        hi = max(_conic_s(a_c, a_u, a_v, kk, ta, True), _conic_s(a_c, a_u, a_v, kk, tb, True))
-    return lo, hi
-
-
 @njit(**LANE_JIT)
 def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, exponent, cos_cut, wide, moments,
                  bright, cells, cell_starts, cos_cut_bright, out, norm, buf, acc, dirs):
@@ -748,13 +713,9 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
         base_index = g * nb * nb
         j_lo = 0
         j_hi = nb - 1
+        i_first = 0
+        i_last = nb - 1
         ellipse = False
-        s_min = 0.0
-        s_max = 0.0
-        t_lo = 0.0
-        t_hi = 0.0
-        t_at_min = 0.0
-        t_at_max = 0.0
         a_c = ax * face_axes[g, 0, 0] + ay * face_axes[g, 0, 1] + az * face_axes[g, 0, 2]
         a_u = ax * face_axes[g, 1, 0] + ay * face_axes[g, 1, 1] + az * face_axes[g, 1, 2]
         a_v = ax * face_axes[g, 2, 0] + ay * face_axes[g, 2, 1] + az * face_axes[g, 2, 2]
@@ -764,26 +725,18 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
                 continue  # the cone misses the face (every tap mean lies on its face)
             ellipse = a_c > 0.0 and angle_c + lobe_angle < 0.5 * math.pi - 1e-9
         if ellipse:
-            # the cone cuts an ellipse from the face plane: its t-range bounds the rows, and per
-            # band of rows its s-range over the band bounds the columns (tap means lie within
-            # ``margin`` of their block's rectangle)
+            # the cone cuts an ellipse from the face plane: its t- and s-ranges bound the rows
+            # and columns (tap means lie within ``margin`` of their block's rectangle); each row
+            # is then trimmed to the chord (cheaper than bounding every row's columns exactly)
             t_lo, t_hi = _ellipse_range(a_c, a_v, a_u, kk)
             s_min, s_max = _ellipse_range(a_c, a_u, a_v, kk)
             if t_lo > t_hi or s_min > s_max:
                 continue
-            t_at_min = -(a_c + s_min * a_u) * a_v / (a_v * a_v - kk)
-            t_at_max = -(a_c + s_max * a_u) * a_v / (a_v * a_v - kk)
             j_lo, j_hi = _block_range(edges, margin, t_lo, t_hi)
+            i_first, i_last = _block_range(edges, margin, s_min, s_max)
         for jj in range(j_lo, j_hi + 1):
-            i_lo = 0
-            i_hi = nb - 1
-            if ellipse:
-                ta = max(edges[jj] - margin, t_lo)
-                tb = min(edges[jj + 1] + margin, t_hi)
-                if ta > tb:
-                    continue
-                s_lo, s_hi = _band_range(a_c, a_u, a_v, kk, ta, tb, s_min, t_at_min, s_max, t_at_max)
-                i_lo, i_hi = _block_range(edges, margin, s_lo, s_hi)
+            i_lo = i_first
+            i_hi = i_last
             row_index = base_index + jj * nb
             if not wide:
                 # trim the row's ends to the taps whose mean lies in the tile's cone (a tap beyond
