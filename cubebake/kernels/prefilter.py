@@ -114,10 +114,10 @@ expansion (2) stops at 1 + q. Measured on rooitou_park at 256 faces (bench/bench
 blocks of 0.8 sigma), K = 0, 0.1, 0.15, 0.2, 0.3, 0.5 gave a worst-level RMS of 6.4, 3.5, 3.1,
 4.5, 8.3, 17 x 1e-4: photographed blocks are flatter than uniform on average."""
 
-FLUSH_TAPS = 32
+FLUSH_TAPS = 64
 """The float32 lane sums go into the float64 tile sums after the first row that brings them to
-this many taps (and at the end): float32 sums of ~32 terms keep ~1e-6, a flush per short row
-cost ~10%."""
+this many taps (and at the end): a float32 sum of ~64 terms keeps about 8 sqrt(64) = 64 ulps
+(4e-6) at worst, 5e-7 typically; flushes every 32 taps cost 5% more, a flush per short row ~10%."""
 
 
 def taps_from_raw(raw, taps):
@@ -698,6 +698,12 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
     radius = math.acos(max(nearest, -1.0))
     lobe_angle = math.acos(cos_cut) + radius + 1e-6
     cos_tile = math.cos(lobe_angle)
+    # a face is missed when the angle from a to its axis exceeds lobe_angle + the face's half-angle,
+    # and the cone cuts an ellipse from its plane while that angle is below pi / 2 - lobe_angle
+    miss_angle = lobe_angle + _FACE_HALF_ANGLE + 1e-6
+    cos_miss = math.cos(miss_angle) if miss_angle < math.pi else -2.0
+    front_angle = 0.5 * math.pi - 1e-9 - lobe_angle
+    cos_front = math.cos(front_angle) if front_angle > 0.0 else 2.0
     kk = cos_tile * cos_tile
     sharp = _short_series(exponent, cos_cut)
 
@@ -720,10 +726,9 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
         a_u = ax * face_axes[g, 1, 0] + ay * face_axes[g, 1, 1] + az * face_axes[g, 1, 2]
         a_v = ax * face_axes[g, 2, 0] + ay * face_axes[g, 2, 1] + az * face_axes[g, 2, 2]
         if not wide:
-            angle_c = math.acos(min(max(a_c, -1.0), 1.0))
-            if angle_c - lobe_angle > _FACE_HALF_ANGLE + 1e-6:
+            if a_c < cos_miss:
                 continue  # the cone misses the face (every tap mean lies on its face)
-            ellipse = a_c > 0.0 and angle_c + lobe_angle < 0.5 * math.pi - 1e-9
+            ellipse = a_c > cos_front
         if ellipse:
             # the cone cuts an ellipse from the face plane: its t- and s-ranges bound the rows
             # and columns (tap means lie within ``margin`` of their block's rectangle); each row
