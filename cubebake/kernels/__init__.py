@@ -2,4 +2,43 @@
 
 The public, validating wrappers live in the concept modules (``resample``, ``prefilter``, ``sh``);
 import this package only from them, so that ``cubebake --help`` never loads numba.
+
+Vector width
+------------
+On CPUs with AVX-512, LLVM (and so numba) emits 256-bit vectors unless told otherwise: its
+"prefer-256-bit" tuning default guards against the clock throttling of the first AVX-512 parts.
+The prefilter's lane loops keep 16 float32 lanes per quantity, one 512-bit register, and with
+512-bit code they ran 25-40% faster on this project's Xeon (Sapphire Rapids; 256-bit code spills
+registers). So importing this package sets NUMBA_CPU_FEATURES to the host's features plus
+``-prefer-256-bit`` where the host has AVX-512, unless NUMBA_CPU_NAME or NUMBA_CPU_FEATURES is
+already set or CUBEBAKE_PREFER_256_BIT=1. numba has no per-function setting, so this holds for
+the whole process, and it takes effect only if no numba function was compiled or loaded before
+(numba fixes the target machine then). It is a tuning choice: results change only in float
+rounding, and numba's cache keeps the code of each feature set apart.
 """
+
+from __future__ import annotations
+
+import os
+import sys
+
+
+def _prefer_512_bit_vectors() -> None:
+    if (os.environ.get("CUBEBAKE_PREFER_256_BIT", "") not in ("", "0")
+            or "NUMBA_CPU_FEATURES" in os.environ or "NUMBA_CPU_NAME" in os.environ):
+        return
+    import llvmlite.binding as ll
+
+    try:
+        features = ll.get_host_cpu_features()
+    except RuntimeError:  # LLVM cannot tell on this host: keep numba's default
+        return
+    if not features.get("avx512f", False):
+        return
+    os.environ["NUMBA_CPU_FEATURES"] = features.flatten() + ",-prefer-256-bit"
+    config = sys.modules.get("numba.core.config")
+    if config is not None:  # numba already imported: let its config see the variable
+        config.reload_config()
+
+
+_prefer_512_bit_vectors()
