@@ -551,14 +551,16 @@ def _pow_unit(x, k_over_64):
 
 
 @njit(inline="always", **LANE_JIT)
-def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2):
+def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, band):
     """As _series_lanes for wide lobes (1 - cos_cut > 0.6), which reach the horizon x = 0.
 
     ln x comes from x^(1/8) (:func:`_pow_unit`). A block whose spread along R is not small
     against x straddles the horizon, where h' and h'' of (2) are singular for e < 2; there
     R . d is taken as uniform on [x - a, x + a] with the block's variance a^2 / 3 = R^T Sigma R:
     E[max(X, 0)^e] = ((x + a)^(e+1) - max(x - a, 0)^(e+1)) / (2 a (e + 1)), which agrees with (2)
-    to second order and stays bounded at the horizon.
+    to second order and stays bounded at the horizon. Without ``band`` the lanes take (2) alone,
+    which is what they all take when the caller knows the spread is small on every lane
+    (:func:`_run_taps`); the band's two powers are then not computed.
     """
     e0 = taps[index, 0]
     e1 = taps[index, 1]
@@ -601,18 +603,21 @@ def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2):
         qv = (sxx * buf[_PXX * LANES + l] + syy * buf[_PYY * LANES + l] + szz * buf[_PZZ * LANES + l]
               + sxy * buf[_PXY * LANES + l] + sxz * buf[_PXZ * LANES + l] + syz * buf[_PYZ * LANES + l])
         spread = qv * inv_x * inv_x
-        smooth = qv <= np.float32(0.25 / 3.0) * xc * xc
-        a = max(math.sqrt(np.float32(3.0) * qv), tiny)
-        x_hi = min(x + a, one)
-        x_lo = x - a
-        hi = _pow_unit(max(x_hi, tiny), k1_scale)
-        lo = _pow_unit(max(x_lo, tiny), k1_scale)
-        hi = hi if x_hi > np.float32(0.0) else np.float32(0.0)
-        lo = lo if x_lo > np.float32(0.0) else np.float32(0.0)
-        band = (hi - lo) * inv_e1 / (np.float32(2.0) * a)
-        base = p * (one + c2 * spread) if smooth else band
-        slope = e32 * p * inv_x if smooth else np.float32(0.0)
-        inside = (y <= ycut) if smooth else (x_hi > one - ycut)
+        base = p * (one + c2 * spread)
+        slope = e32 * p * inv_x
+        inside = y <= ycut
+        if band:
+            smooth = qv <= np.float32(0.25 / 3.0) * xc * xc
+            a = max(math.sqrt(np.float32(3.0) * qv), tiny)
+            x_hi = min(x + a, one)
+            x_lo = x - a
+            hi = _pow_unit(max(x_hi, tiny), k1_scale)
+            lo = _pow_unit(max(x_lo, tiny), k1_scale)
+            hi = hi if x_hi > np.float32(0.0) else np.float32(0.0)
+            lo = lo if x_lo > np.float32(0.0) else np.float32(0.0)
+            base = base if smooth else (hi - lo) * inv_e1 / (np.float32(2.0) * a)
+            slope = slope if smooth else np.float32(0.0)
+            inside = inside if smooth else (x_hi > one - ycut)
         base = base if inside else np.float32(0.0)
         slope = slope if inside else np.float32(0.0)
         buf[_A0 * LANES + l] += e0 * base + slope * (rx * o0x + ry * o0y + rz * o0z)
@@ -696,6 +701,8 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
     for l in range(LANES):
         nearest = min(nearest, ax * dirs[l, 0] + ay * dirs[l, 1] + az * dirs[l, 2])
     radius = math.acos(max(nearest, -1.0))
+    cos_radius = math.cos(radius)
+    sin_radius = math.sin(radius)
     lobe_angle = math.acos(cos_cut) + radius + 1e-6
     cos_tile = math.cos(lobe_angle)
     # a face is missed when the angle from a to its axis exceeds lobe_angle + the face's half-angle,
@@ -753,7 +760,8 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
             if i_lo > i_hi:
                 continue
             visited += i_hi + 1 - i_lo
-            _run_taps(buf, taps, row_index + i_lo, row_index + i_hi + 1, ycut, z_scale, e32, c2, wide, sharp)
+            _run_taps(buf, taps, row_index + i_lo, row_index + i_hi + 1, ycut, z_scale, e32, c2, wide, sharp,
+                      ax, ay, az, cos_radius, sin_radius)
             pending += i_hi + 1 - i_lo
             if pending >= FLUSH_TAPS:
                 _flush(buf, acc)
@@ -793,7 +801,8 @@ def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, exponent, cos_c
                                                    < cos_lobe * cells[c, 4] - sin_lobe * cells[c, 5]):
             continue
         count = cell_starts[c + 1] - cell_starts[c]
-        _run_taps(buf, bright, cell_starts[c], cell_starts[c + 1], ycut, z_scale, e32, c2, wide, sharp)
+        _run_taps(buf, bright, cell_starts[c], cell_starts[c + 1], ycut, z_scale, e32, c2, wide, sharp,
+                  ax, ay, az, math.cos(radius), math.sin(radius))
         visited += count
         pending += count
         if pending >= FLUSH_TAPS:
@@ -804,12 +813,28 @@ def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, exponent, cos_c
 
 
 @njit(**LANE_JIT)
-def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp):
+def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, ax, ay, az, cos_r, sin_r):
     """Accumulate taps[first:end] into the lane sums of buf with the lane form the lobe needs
-    (one compiled copy of each form, shared by the block rows and the bright cells)."""
+    (one compiled copy of each form, shared by the block rows and the bright cells).
+
+    Wide lobes: the lanes lie within r radians of the unit axis a (cos_r, sin_r = cos r, sin r), so
+    every lane has x = R . m >= |m| cos(theta + r) = (a . m) cos r - sqrt(|m|^2 - (a . m)^2) sin r
+    (theta the angle from a to m, while theta + r <= pi), and R^T Sigma R <= trace Sigma (Sigma is
+    positive semi-definite). Where those bounds show the block's spread small on every lane
+    (3 trace Sigma <= x^2 / 4, with 1% to spare for float32 rounding) the band form is skipped.
+    """
     if wide:
         for index in range(first, end):
-            _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2)
+            mx = taps[index, 3]
+            my = taps[index, 4]
+            mz = taps[index, 5]
+            am = ax * mx + ay * my + az * mz
+            x_min = am * cos_r - math.sqrt(max(mx * mx + my * my + mz * mz - am * am, 0.0)) * sin_r
+            trace = taps[index, 7] + taps[index, 8] + taps[index, 9]
+            if x_min > 0.0 and 3.0 * trace <= 0.2475 * x_min * x_min:
+                _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, False)
+            else:
+                _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, True)
     elif sharp:
         for index in range(first, end):
             _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, False)  # short: no division
