@@ -91,11 +91,13 @@ RAW_FIELDS = 22
 FAST_LOG_MAX_Y = 0.6
 """The atanh series of ln(1 - y) is used while 1 - cos_cut <= this; wider lobes use the x^(1/8) form."""
 
-SHORT_SERIES_ERROR = 1e-5
+SHORT_SERIES_ERROR = 1e-4
 """... and the Taylor polynomial of degree 6 of ln(1 - y) (no division) where its relative error
 at the cutoff, e y^7 / (7 (1 - y)) at y = 1 - cos_cut, is at most this (:func:`_short_series`):
-e >= 164 at the cutoff 1e-6. The error is largest at the cutoff, where a tap weighs the cutoff
-times its peak; nearer the peak it falls as y^7."""
+e >= 66 at the cutoff 1e-6, e >= 54 at 1e-5. The error is largest at the cutoff, where a tap
+weighs the cutoff times its peak, and falls as y^7 towards the peak. A texel whose value is mostly
+such fringe taps (dark, beside a sun) errs by about a tenth of it: 9e-4 at the cutoff gave 1.1e-4
+in an ``exact`` test."""
 
 _FACE_HALF_ANGLE = 0.9553166181245093  # acos(1 / sqrt 3): every direction of a face is this close to its axis
 
