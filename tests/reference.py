@@ -39,3 +39,26 @@ def reference_texels(faces: np.ndarray, exponent: float, size: int, texels: np.n
     c = cubemap.texel_centers(size)
     dirs = cubemap.face_uv_to_direction(texels[:, 0], c[texels[:, 2]], c[texels[:, 1]])
     return prefilter_reference(faces, exponent, dirs)
+
+
+def interpolate_reference(coarse: np.ndarray, size: int, factor: int, apron: int, weights: np.ndarray) -> np.ndarray:
+    """kernels.prefilter.interpolate_level in float64 numpy: (6, size, size, 3) float64.
+
+    coarse (6, m, m, 3) holds the level at texels factor (q - apron), q = 0 .. m - 1, of each axis;
+    texel factor k + r (0 < r < factor) is sum_a weights[r - 1, a] coarse[k + 1 + a] along the
+    row, then the same along the column; texels factor k are the coarse samples k + apron.
+    """
+    c = coarse.astype(np.float64)
+
+    def along(values, axis):
+        picked = []
+        for x in range(size):
+            k, r = divmod(x, factor)
+            if r == 0:
+                picked.append(np.take(values, apron + k, axis=axis))
+            else:
+                rows = np.take(values, np.arange(k + 1, k + 1 + weights.shape[1]), axis=axis)
+                picked.append(np.tensordot(rows, weights[r - 1], axes=([axis], [0])))
+        return np.stack(picked, axis=axis)
+
+    return along(along(c, 2), 1)

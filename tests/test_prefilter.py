@@ -9,7 +9,7 @@ from cubebake import cubemap, lobes
 from cubebake.prefilter import block_edges, block_plan, prefilter_chain, pyramid_sizes
 from cubebake.settings import full_chain_length, level_sizes
 from tests.conftest import shared_envmap
-from tests.reference import prefilter_reference, reference_texels
+from tests.reference import interpolate_reference, prefilter_reference, reference_texels
 from tests.tolerances import (
     PREFILTER_CONSTANT,
     PREFILTER_ENERGY,
@@ -17,6 +17,7 @@ from tests.tolerances import (
     PREFILTER_FAST_CONSTANT,
     PREFILTER_FAST_MAX,
     PREFILTER_FAST_RMS,
+    PREFILTER_INTERPOLATE,
     PREFILTER_PROFILE,
 )
 
@@ -340,3 +341,32 @@ def test_block_sums_hold_every_texel_once(n, blocks):
     # merging 2 x 2 of those blocks (as the pyramid does) keeps the sums
     merged = kernels.split_raw(raw, np.arange(blocks, dtype=np.int64) // 2, (blocks + 1) // 2)
     np.testing.assert_allclose(merged.sum(axis=(1, 2)), raw.sum(axis=(1, 2)), rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("size, factor", [(40, 2), (37, 2), (30, 4)])
+def test_interpolation_matches_the_reference(size, factor):
+    """interpolate_level (used for levels evaluated at every other texel) against the float64
+    numpy reference, the same bytes at 1 and 2 threads."""
+    import numba
+
+    from cubebake import prefilter
+    from cubebake.kernels import prefilter as kernels
+
+    apron = prefilter.INTERPOLATE_POINTS // 2
+    m = -(-size // factor) + 2 * apron
+    coarse = (np.random.default_rng(3).random((6, m, m, 3)) * 2.0 - 0.5).astype(np.float32)
+    weights = prefilter._lagrange_weights(2 * apron, factor)
+    want = interpolate_reference(coarse, size, factor, apron, weights)
+    previous = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = kernels.interpolate_level(coarse, size, factor, apron, weights)
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        two = kernels.interpolate_level(coarse, size, factor, apron, weights)
+    finally:
+        numba.set_num_threads(previous)
+    assert one.shape == (6, size, size, 3) and one.dtype == np.float32
+    assert np.abs(one - want).max() <= PREFILTER_INTERPOLATE * np.abs(want).max()
+    assert np.array_equal(one, two)
+    # texels on the coarse grid are the coarse samples themselves
+    assert np.array_equal(one[:, ::factor, ::factor], coarse[:, apron:m - apron, apron:m - apron])

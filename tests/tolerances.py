@@ -42,6 +42,8 @@ PREFILTER_FAST_CONSTANT = 2.5e-3  # ... fast default, alpha_max 512 (measured 1.
 # texel-centre rule itself, i.e. the reference, accounts for up to 7e-4)
 PREFILTER_ENERGY = 5e-3  # solid-angle-weighted mean of every level vs the input's
 PREFILTER_PROFILE = 2e-3  # one bright texel: the level vs (e+1)/(2 pi) cos^e times its energy, where > 1e-3 of peak
+PREFILTER_INTERPOLATE = 1e-6  # interpolate_level vs its float64 numpy reference, relative to the largest
+#   value: float32 rounding of the same float64 sums (summation order may differ)
 
 
 # -- Spherical harmonics (sh.py) --------------------------------------------------------------------

@@ -338,61 +338,87 @@ def split_raw_rows(raw, first, nb, out, row0, row1):
                     dst[c] += src[c]
 
 
+_INTERPOLATE_RING = 8
+"""Coarse rows interpolated along the row kept by interpolate_rows (at least the 2 apron points)."""
+
+
 def interpolate_level(coarse, size, factor, apron, weights):
     """A level (6, size, size, 3) float32 from its values at every factor-th texel (see
     cubebake.prefilter._interpolate): coarse (6, m, m, 3) float32 at texels factor (q - apron) of
     each axis, q = 0 .. m - 1; weights (factor - 1, 2 apron) float64, row r - 1 for texel
     factor q + r from coarse samples q - apron + 1 .. q + apron. Along rows, then along columns
-    (float64 sums, each output row by one call)."""
-    m = coarse.shape[1]
-    rows = np.empty((6, m, size, 3), dtype=np.float64)
-    run_rows(interpolate_rows, 6 * m, coarse, factor, apron, weights, rows, min_rows=16)
+    (float64 sums, see interpolate_rows; each output row by one call)."""
+    if weights.shape[1] > _INTERPOLATE_RING:
+        raise ValueError(f"at most {_INTERPOLATE_RING} interpolation points, got {weights.shape[1]}")
     out = np.empty((6, size, size, 3), dtype=np.float32)
-    run_rows(interpolate_columns, 6 * size, rows, factor, apron, weights, out, min_rows=16)
+    run_rows(interpolate_rows, 6 * size, coarse, factor, apron, weights, out, min_rows=16)
     return out
 
 
-@njit(**JIT)
-def interpolate_rows(coarse, factor, apron, weights, rows, row0, row1):
-    """Along each coarse row (row = face m + q, row0 .. row1 - 1): rows (6, m, size, 3) float64."""
+@njit(**LANE_JIT)
+def interpolate_rows(coarse, factor, apron, weights, out, row0, row1):
+    """interpolate_level for output rows row0 .. row1 - 1 (row = face size + j), into out.
+
+    Output row j reads the coarse rows q it needs (q = apron + j / factor when factor divides j,
+    else j // factor + 1 .. j // factor + 2 apron), each interpolated along the row first into a
+    ring of _INTERPOLATE_RING rows (size * 3,) float64 (a row is computed once per call, as the
+    rows go by in order; rows (face, q) are the same whichever call computes them); then the
+    column sum over them. The loops run over the contiguous texel-channel index i 3 + c, a
+    phase of the row (texels i = r mod factor) at a time, with unsigned indices so that LLVM
+    vectorizes them (numba's negative-index wraparound keeps loops from vectorizing).
+    """
     m = coarse.shape[1]
-    size = rows.shape[2]
-    points = weights.shape[1]
-    for fq in range(row0, row1):
-        f = fq // m
-        q = fq % m
-        for i in range(size):
-            base = i // factor
-            r = i - base * factor
-            for c in range(3):
-                if r == 0:
-                    rows[f, q, i, c] = coarse[f, q, apron + base, c]
-                else:
-                    v = 0.0
-                    for a in range(points):
-                        v += weights[r - 1, a] * coarse[f, q, base + 1 + a, c]
-                    rows[f, q, i, c] = v
-
-
-@njit(**JIT)
-def interpolate_columns(rows, factor, apron, weights, out, row0, row1):
-    """Along each column, for output rows row0 .. row1 - 1 (row = face size + j): out float32."""
     size = out.shape[1]
     points = weights.shape[1]
+    width = size * 3
+    ring = np.empty((_INTERPOLATE_RING, width), dtype=np.float64)
+    held = np.full(_INTERPOLATE_RING, -1, dtype=np.int64)  # face m + q of the row in each ring slot
+    phase = np.empty(width, dtype=np.float64)  # one phase of a row, then a column sum
     for fj in range(row0, row1):
         f = fj // size
         j = fj % size
         base = j // factor
         r = j - base * factor
-        for i in range(size):
-            for c in range(3):
-                if r == 0:
-                    out[f, j, i, c] = rows[f, apron + base, i, c]
-                else:
-                    v = 0.0
-                    for a in range(points):
-                        v += weights[r - 1, a] * rows[f, base + 1 + a, i, c]
-                    out[f, j, i, c] = v
+        q_lo = apron + base if r == 0 else base + 1
+        q_hi = apron + base if r == 0 else base + points
+        for q in range(q_lo, q_hi + 1):
+            slot = q % _INTERPOLATE_RING
+            if held[slot] == f * m + q:
+                continue
+            held[slot] = f * m + q
+            src = coarse[f, q].reshape(m * 3)
+            dst = ring[slot]
+            for k in range(-(-size // factor)):  # texels k factor (phase 0): copies
+                for c in range(3):
+                    dst[k * factor * 3 + c] = src[(apron + k) * 3 + c]
+            for rr in range(1, factor):
+                count = (size - rr + factor - 1) // factor  # texels k factor + rr
+                span = np.uint64(count * 3)
+                for x in range(span):
+                    phase[x] = 0.0
+                for a in range(points):
+                    w = weights[rr - 1, a]
+                    part = src[(1 + a) * 3:]
+                    for x in range(span):
+                        phase[x] += w * part[x]
+                for k in range(count):
+                    for c in range(3):
+                        dst[(k * factor + rr) * 3 + c] = phase[k * 3 + c]
+        row = out[f, j].reshape(width)
+        if r == 0:
+            held_row = ring[q_lo % _INTERPOLATE_RING]
+            for x in range(np.uint64(width)):
+                row[x] = held_row[x]
+        else:
+            for x in range(np.uint64(width)):
+                phase[x] = 0.0
+            for a in range(points):
+                w = weights[r - 1, a]
+                held_row = ring[(base + 1 + a) % _INTERPOLATE_RING]
+                for x in range(np.uint64(width)):
+                    phase[x] += w * held_row[x]
+            for x in range(np.uint64(width)):
+                row[x] = phase[x]
 
 
 @njit(inline="always", **LANE_JIT)
