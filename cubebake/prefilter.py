@@ -362,22 +362,44 @@ def _split_bright(faces: np.ndarray):
     Returns (rest (6, N, N, 3) float32, BrightTexels or None, cutoff of the rest).
     """
     n = faces.shape[1]
-    flat = (faces.reshape(-1, 3) @ cubemap.LUMINANCE_WEIGHTS.astype(np.float32)).astype(np.float64)
+    flat = faces.reshape(-1, 3) @ cubemap.LUMINANCE_WEIGHTS.astype(np.float32)  # float32 luminances
+    size = flat.size
     y_max = float(flat.max())
-    cap = int(BRIGHT_MAX_FRACTION * flat.size)
-    # the median and, if needed, the (cap + 1)-th largest luminance, from one partition
-    middle = (flat.size - 1) // 2
-    part = np.partition(flat, sorted({middle, max(flat.size - cap - 1, 0)}))
-    median = float(part[middle]) if flat.size % 2 else 0.5 * float(part[middle] + np.min(part[middle + 1:]))
+    cap = int(BRIGHT_MAX_FRACTION * size)
+    # the median and the (cap + 1)-th largest luminance Y_cap, exact. np.partition selects one
+    # rank fast (a list of ranks took 4x longer): the median's, then Y_cap's among the values
+    # above it (in place); non-negative float32 values sort as their int32 bit patterns, which
+    # partition twice as fast
+    middle = (size - 1) // 2
+    keys = flat.view(np.int32)
+    if keys.min() < 0:  # negative values or -0.0
+        keys = flat
+    part = np.partition(keys, middle)
+    values = part.view(np.float32)
+    median = float(values[middle]) if size % 2 else 0.5 * (float(values[middle]) + float(values[middle + 1:].min()))
     median = max(median, 0.0)
     threshold = BRIGHT_RATIO * median
-    if int(np.count_nonzero(flat > threshold)) > cap:
-        threshold = max(float(part[max(flat.size - cap - 1, 0)]), 0.0)
-    index = np.flatnonzero(flat > threshold)
+    highest = size - cap - 1
+    if highest > middle:
+        above = part[middle + 1:]
+        above.partition(highest - middle - 1)
+        y_cap = float(above.view(np.float32)[highest - middle - 1])
+    else:
+        y_cap = float(np.partition(flat, max(highest, 0))[max(highest, 0)])
+    # more than cap texels exceed the threshold exactly when Y_cap does
+    if highest >= 0 and y_cap > threshold:
+        threshold = max(y_cap, 0.0)
+    # flat > threshold in float32: the largest float32 not above the (float64) threshold
+    with np.errstate(over="ignore"):
+        below = np.float32(threshold)  # inf beyond the float32 range: then nothing is above
+    if float(below) > threshold:
+        below = np.nextafter(below, np.float32(-np.inf))
+    index = np.flatnonzero(flat > below)
     if len(index) == 0 or y_max <= threshold:
         return faces, None, CUTOFF
+    flat = flat[index].astype(np.float64)
     rest = faces.reshape(-1, 3).copy()
-    rest[index] *= (threshold / flat[index]).astype(np.float32)[:, None]
+    rest[index] *= (threshold / flat).astype(np.float32)[:, None]
     face, j, i = np.unravel_index(index, (6, n, n))
     omega = cubemap.texel_solid_angles(n)[j, i]
     excess = faces.reshape(-1, 3)[index].astype(np.float64) - rest[index].astype(np.float64)

@@ -370,3 +370,34 @@ def test_interpolation_matches_the_reference(size, factor):
     assert np.array_equal(one, two)
     # texels on the coarse grid are the coarse samples themselves
     assert np.array_equal(one[:, ::factor, ::factor], coarse[:, apron:m - apron, apron:m - apron])
+
+
+@pytest.mark.parametrize("kind", ["sun", "signed", "ties", "sparse"])
+def test_bright_split_picks_the_sorted_thresholds(kind):
+    """_split_bright's threshold (BRIGHT_RATIO x the median, raised to the (cap + 1)-th largest
+    luminance when more than cap texels exceed it) and texels, against a full sort."""
+    from cubebake import prefilter
+
+    n = 24
+    rng = np.random.default_rng(7)
+    faces = {
+        "sun": lambda: sun_sky(n, SUN_ON_EDGE),
+        "signed": lambda: rng.standard_normal((6, n, n, 3)) * 3.0,
+        "ties": lambda: rng.integers(1, 5, (6, n, n, 1)) * np.where(rng.random((6, n, n, 1)) < 0.02, 1e3, 1.0)
+        * np.ones(3),  # more than cap bright texels, of four values: the threshold rises to a tie
+        "sparse": lambda: np.where(rng.random((6, n, n, 1)) < 0.003, 500.0, 0.0) * np.ones(3),
+    }[kind]().astype(np.float32)
+    luma = (faces.reshape(-1, 3) @ cubemap.LUMINANCE_WEIGHTS.astype(np.float32)).astype(np.float64)
+    ordered = np.sort(luma)
+    size = len(luma)
+    cap = int(prefilter.BRIGHT_MAX_FRACTION * size)
+    threshold = prefilter.BRIGHT_RATIO * max(0.5 * (ordered[size // 2 - 1] + ordered[size // 2]), 0.0)
+    if np.count_nonzero(luma > threshold) > cap:
+        threshold = max(ordered[size - cap - 1], 0.0)
+    index = np.flatnonzero(luma > threshold)
+    rest, bright, _ = prefilter._split_bright(faces)
+    assert 0 < len(index) <= cap and bright is not None
+    want = faces.reshape(-1, 3).copy()
+    want[index] *= (threshold / luma[index]).astype(np.float32)[:, None]
+    assert np.array_equal(rest.reshape(-1, 3), want)
+    assert np.array_equal(np.ravel_multi_index((bright.face, bright.row, bright.column), (6, n, n)), index)
