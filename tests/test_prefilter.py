@@ -401,3 +401,34 @@ def test_bright_split_picks_the_sorted_thresholds(kind):
     want[index] *= (threshold / luma[index]).astype(np.float32)[:, None]
     assert np.array_equal(rest.reshape(-1, 3), want)
     assert np.array_equal(np.ravel_multi_index((bright.face, bright.row, bright.column), (6, n, n)), index)
+
+
+@pytest.mark.parametrize("n, reach, most", [(40, 0.05, 0.1), (17, 0.3, 0.5), (64, 1.2, 1.0)])
+def test_row_cells_keep_every_cell_near_a_tile(n, reach, most):
+    """The bright-only pass tests a tile only against the cells _row_cells keeps for its tile
+    row: every cell within reach of a tile centre (the per-tile test) must be among them."""
+    from cubebake.kernels import prefilter as kernels
+
+    rng = np.random.default_rng(11)
+    axes = rng.standard_normal((300, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    radius = rng.random(300) * 0.05
+    radius[:3] = np.pi - reach  # cells that reach everything
+    cells = np.column_stack([axes, radius, np.cos(radius), np.sin(radius)])
+    origin, spacing = 1.0 / n - 1.0, 2.0 / n
+    tiles = -(-n // kernels.TILE_X)
+    centre = lambda k: 0.5 * (k * kernels.TILE_X + np.minimum(k * kernels.TILE_X + kernels.TILE_X - 1, n - 1))
+    near = np.empty(len(cells), dtype=np.int64)
+    kept_total = 0
+    for f in range(6):
+        c, u, v = cubemap.FACE_AXES[f]
+        for tj in range(tiles):
+            count = kernels._row_cells(cells, cubemap.FACE_AXES, f, tj, n, origin, spacing, reach, near)
+            kept = set(near[:count].tolist())
+            kept_total += count
+            s = origin + centre(np.arange(tiles)) * spacing
+            d = c + s[:, None] * u + (origin + centre(tj) * spacing) * v
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            hit = (d @ axes.T >= np.cos(reach) * cells[:, 4] - np.sin(reach) * cells[:, 5]) | (reach + radius >= np.pi)
+            assert set(np.flatnonzero(hit.any(axis=0)).tolist()) <= kept
+    assert kept_total <= most * 6 * tiles * len(cells)  # narrow reaches leave most cells out of most rows

@@ -912,8 +912,75 @@ def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp):
 
 
 @njit(**JIT)
-def _bright_near(cells, face_axes, f, ti, tj, n, origin, spacing, reach):
-    """True when a bright cell may lie within ``reach`` radians of a lane of tile (f, ti, tj)."""
+def _row_cells(cells, face_axes, f, tj, n, origin, spacing, reach, near):
+    """The bright cells that may lie within ``reach`` radians of a lane of a tile of tile row
+    (f, tj), into near (C,) int64 in cell order; returns their count (see _bright_near).
+
+    The tile centres _bright_near uses lie on the segment c + t v + s u, s0 <= s <= s1, of the
+    row's plane through the origin (normal w): a cell of axis a and radius r_c passes the
+    per-tile test cos(angle(d, a)) >= cos(reach + r_c) only if the largest cosine to a direction
+    of that plane, sqrt(1 - (a . w)^2), reaches cos(reach + r_c), and only if a lies within
+    reach + r_c + rho of the segment's middle direction (rho: the segment's angular half-length).
+    Both bounds are kept a little loose (1e-9 in cosine, 1e-7 rad), so every cell that passes
+    the per-tile test is kept and the tile-by-tile result stays the same.
+    """
+    tiles_x = (n + TILE_X - 1) // TILE_X
+    j = 0.5 * (tj * TILE_Y + min(tj * TILE_Y + TILE_Y - 1, n - 1))
+    t = origin + j * spacing
+    last = tiles_x - 1
+    s0 = origin + 0.5 * min(TILE_X - 1, n - 1) * spacing
+    s1 = origin + 0.5 * (last * TILE_X + min(last * TILE_X + TILE_X - 1, n - 1)) * spacing
+    bx = face_axes[f, 0, 0] + t * face_axes[f, 2, 0]
+    by = face_axes[f, 0, 1] + t * face_axes[f, 2, 1]
+    bz = face_axes[f, 0, 2] + t * face_axes[f, 2, 2]
+    ux = face_axes[f, 1, 0]
+    uy = face_axes[f, 1, 1]
+    uz = face_axes[f, 1, 2]
+    wx = by * uz - bz * uy
+    wy = bz * ux - bx * uz
+    wz = bx * uy - by * ux
+    r = 1.0 / math.sqrt(wx * wx + wy * wy + wz * wz)
+    wx *= r
+    wy *= r
+    wz *= r
+    sm = 0.5 * (s0 + s1)
+    mx = bx + sm * ux
+    my = by + sm * uy
+    mz = bz + sm * uz
+    r = 1.0 / math.sqrt(mx * mx + my * my + mz * mz)
+    mx *= r
+    my *= r
+    mz *= r
+    rho = 0.0
+    for s in (s0, s1):
+        ex = bx + s * ux
+        ey = by + s * uy
+        ez = bz + s * uz
+        r = 1.0 / math.sqrt(ex * ex + ey * ey + ez * ez)
+        rho = max(rho, math.acos(min(max((ex * mx + ey * my + ez * mz) * r, -1.0), 1.0)))
+    cos_reach = math.cos(reach)
+    sin_reach = math.sin(reach)
+    count = 0
+    for c in range(cells.shape[0]):
+        keep = reach + cells[c, 3] >= math.pi
+        if not keep:
+            aw = cells[c, 0] * wx + cells[c, 1] * wy + cells[c, 2] * wz
+            plane = math.sqrt(max(1.0 - aw * aw, 0.0))
+            if plane >= cos_reach * cells[c, 4] - sin_reach * cells[c, 5] - 1e-9:
+                am = cells[c, 0] * mx + cells[c, 1] * my + cells[c, 2] * mz
+                keep = math.acos(min(max(am, -1.0), 1.0)) <= reach + cells[c, 3] + rho + 1e-7
+        if keep:
+            near[count] = c
+            count += 1
+    return count
+
+
+@njit(inline="always", **JIT)
+def _bright_near(cells, near, count, face_axes, f, ti, tj, n, origin, spacing, reach):
+    """True when a bright cell may lie within ``reach`` radians of a lane of tile (f, ti, tj):
+    of the cells near[:count] of its tile row (_row_cells keeps every cell that may)."""
+    if count == 0:
+        return False
     i = 0.5 * (ti * TILE_X + min(ti * TILE_X + TILE_X - 1, n - 1))
     j = 0.5 * (tj * TILE_Y + min(tj * TILE_Y + TILE_Y - 1, n - 1))
     s = origin + i * spacing
@@ -924,7 +991,8 @@ def _bright_near(cells, face_axes, f, ti, tj, n, origin, spacing, reach):
     r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
     cos_reach = math.cos(reach)
     sin_reach = math.sin(reach)
-    for c in range(cells.shape[0]):
+    for k in range(count):
+        c = near[k]
         if reach + cells[c, 3] >= math.pi:
             return True
         if r * (dx * cells[c, 0] + dy * cells[c, 1] + dz * cells[c, 2]) >= cos_reach * cells[c, 4] - sin_reach * cells[c, 5]:
@@ -984,11 +1052,14 @@ def filter_rows(taps, edges, margin, face_axes, n, origin, spacing, exponent, co
     buf = np.zeros(_LANE_FIELDS * LANES, dtype=np.float32)
     acc = np.zeros((3, LANES), dtype=np.float64)
     dirs = np.empty((LANES, 3), dtype=np.float64)
+    near = np.empty(cells.shape[0], dtype=np.int64)  # bright-only pass: the cells near the tile row
     for row in range(row0, row1):
         f = row // tiles_y
         tj = row % tiles_y
+        count = _row_cells(cells, face_axes, f, tj, n, origin, spacing, reach, near) if edges.shape[0] == 1 else 0
         for ti in range(tiles_x):
-            if edges.shape[0] == 1 and not _bright_near(cells, face_axes, f, ti, tj, n, origin, spacing, reach):
+            if edges.shape[0] == 1 and (count == 0 or not _bright_near(cells, near, count, face_axes, f, ti, tj, n,
+                                                                        origin, spacing, reach)):
                 continue  # a bright-only pass (no blocks) and no bright cell near this tile
             visited[row * tiles_x + ti] = _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing,
                                                        exponent, cos_cut, wide, moments, bright, cells, cell_starts,
