@@ -249,7 +249,7 @@ def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = Fa
     if threads is not None:
         numba.set_num_threads(threads)
     try:
-        tap_sets = _TapSets(rest, kernels)
+        tap_sets = _TapSets(rest, kernels, [(plan.blocks, plan.unit_level) for plan in plans if not plan.copy])
         no_bright = _no_bright(kernels)
         bright_sets = {}  # block size -> (records, cells, cell_starts)
         chain = []
@@ -496,9 +496,13 @@ class _TapSets:
     coordinates and how far (face coordinates) a record's mean may lie outside its block: 0 for
     blocks of source texels (their centres lie in the block), half a unit for blocks cut from
     pyramid level k >= 1 (a unit belongs to the block holding its centre).
+
+    wanted: the (blocks, unit_level) the chain will ask for. Everything cut from a pyramid level
+    k >= 1 (its block sets and level k + 1) is cut in one pass over its raw sums (memory-bound:
+    69 MB at level 1 of a 512-face source), which are then let go.
     """
 
-    def __init__(self, faces: np.ndarray, kernels):
+    def __init__(self, faces: np.ndarray, kernels, wanted=()):
         self.faces = faces
         self.kernels = kernels
         self.n = faces.shape[1]
@@ -506,22 +510,48 @@ class _TapSets:
         # luminance weight floor: black blocks fall back to solid-angle weights instead of 0 / 0
         mean_luma = float(cubemap.solid_angle_weighted_mean(faces) @ cubemap.LUMINANCE_WEIGHTS)
         self.delta = 1e-6 * max(mean_luma, 0.0) + 1e-30
+        self.wanted = sorted(set(wanted))
         self.raw = {}  # pyramid level k >= 1 -> raw sums (6, n_k, n_k, RAW_FIELDS) float64
+        self.cut = {}  # (blocks, k >= 1) -> raw sums of a block set cut from level k, until built
         self.sets = {}  # (blocks, unit_level) -> the result of get
 
-    def _split(self, k: int, first: np.ndarray, blocks: int) -> np.ndarray:
-        kernels = self.kernels
-        if k == 0:
-            return kernels.split_source(self.faces, cubemap.FACE_AXES, self.omega, cubemap.LUMINANCE_WEIGHTS,
-                                        self.delta, first, blocks)
-        return kernels.split_raw(self._pyramid(k), first, blocks)
+    def _first(self, blocks: int, k: int) -> np.ndarray:
+        """(n_k,) int64: the block (of ``blocks`` equal-angle ones) holding each unit's centre."""
+        units = pyramid_sizes(self.n)[k]
+        bounds = np.minimum(-1.0 + np.arange(units + 1) * (2.0 ** (k + 1) / self.n), 1.0)
+        centres = 0.5 * (bounds[:-1] + bounds[1:])
+        first = np.clip(np.searchsorted(block_edges(blocks), centres, side="right") - 1, 0, blocks - 1)
+        return first.astype(np.int64)
+
+    def _source_split(self, first: np.ndarray, blocks: int) -> np.ndarray:
+        return self.kernels.split_source(self.faces, cubemap.FACE_AXES, self.omega, cubemap.LUMINANCE_WEIGHTS,
+                                         self.delta, first, blocks)
 
     def _pyramid(self, k: int) -> np.ndarray:
         if k not in self.raw:
-            below = pyramid_sizes(self.n)[k - 1]
-            first = np.arange(below, dtype=np.int64) // 2
-            self.raw[k] = self._split(k - 1, first, (below + 1) // 2)
+            if k == 1:
+                self.raw[1] = self._source_split(np.arange(self.n, dtype=np.int64) // 2, (self.n + 1) // 2)
+            else:
+                self._cut_level(k - 1, None)
         return self.raw[k]
+
+    def _cut_level(self, k: int, blocks):
+        """Cut from level k >= 1 the block set ``blocks`` (None: level k + 1), and with it
+        everything else of ``wanted`` cut from level k that is not built yet."""
+        below = pyramid_sizes(self.n)[k]
+        pyramid = blocks is None or (any(u > k for _, u in self.wanted) and k + 1 not in self.raw)
+        sets = [b for b, u in self.wanted if u == k and b > 0 and (b, k) not in self.sets and (b, k) not in self.cut]
+        if blocks is not None and blocks not in sets:
+            sets.append(blocks)
+        targets = [(self._first(b, k), b) for b in sets]
+        if pyramid:
+            targets.append((np.arange(below, dtype=np.int64) // 2, (below + 1) // 2))
+        parts = self.kernels.split_raw_many(self._pyramid(k), targets)
+        for b, part in zip(sets, parts):
+            self.cut[(b, k)] = part
+        if pyramid:
+            self.raw[k + 1] = parts[-1]
+        del self.raw[k]  # every planned cut from level k is made (an unplanned one recomputes it)
 
     def get(self, blocks: int, unit_level: int):
         key = (blocks, unit_level)
@@ -537,11 +567,12 @@ class _TapSets:
             kernels.taps_from_source(self.faces, cubemap.FACE_AXES, self.omega, taps)
             return taps, np.linspace(-1.0, 1.0, n + 1), 0.0
         edges = block_edges(blocks)
-        units = pyramid_sizes(n)[unit_level]
-        bounds = np.minimum(-1.0 + np.arange(units + 1) * (2.0 ** (unit_level + 1) / n), 1.0)
-        centres = 0.5 * (bounds[:-1] + bounds[1:])
-        first = np.clip(np.searchsorted(edges, centres, side="right") - 1, 0, blocks - 1)
-        raw = self._split(unit_level, first.astype(np.int64), blocks)
+        if unit_level == 0:
+            raw = self._source_split(self._first(blocks, 0), blocks)
+        else:
+            if (blocks, unit_level) not in self.cut:
+                self._cut_level(unit_level, blocks)
+            raw = self.cut.pop((blocks, unit_level))
         taps = np.empty((6 * blocks * blocks, kernels.TAP_FIELDS), dtype=np.float32)
         kernels.taps_from_raw(raw, taps)
         margin = 0.0 if unit_level == 0 else 2.0 ** unit_level / n

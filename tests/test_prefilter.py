@@ -432,3 +432,24 @@ def test_row_cells_keep_every_cell_near_a_tile(n, reach, most):
             hit = (d @ axes.T >= np.cos(reach) * cells[:, 4] - np.sin(reach) * cells[:, 5]) | (reach + radius >= np.pi)
             assert set(np.flatnonzero(hit.any(axis=0)).tolist()) <= kept
     assert kept_total <= most * 6 * tiles * len(cells)  # narrow reaches leave most cells out of most rows
+
+
+def test_tap_sets_cut_together_or_alone_agree():
+    """Block sets cut from a pyramid level in one pass (the chain's plan) or one at a time, in
+    any order, and split_raw_many against split_raw: the same bytes."""
+    from cubebake import prefilter
+    from cubebake.kernels import prefilter as kernels
+
+    faces = sun_sky(40, SUN_NEAR_CORNER)
+    wanted = [(12, 0), (10, 1), (7, 2), (5, 2), (3, 3)]
+    together = prefilter._TapSets(faces, kernels, wanted)
+    alone = prefilter._TapSets(faces, kernels)
+    for key in wanted + [(6, 1)]:  # (6, 1) is not planned: level 1 is cut again
+        a = together.get(*key)
+        b = alone.get(*key)
+        assert np.array_equal(a[0][:, :22], b[0][:, :22]) and np.array_equal(a[1], b[1]) and a[2] == b[2]
+    assert not together.cut and 1 not in together.raw  # level 1 was let go after its planned cuts
+    raw = together._pyramid(1)
+    targets = [(together._first(7, 1), 7), (np.arange(raw.shape[1], dtype=np.int64) // 2, (raw.shape[1] + 1) // 2)]
+    for part, (first, nb) in zip(kernels.split_raw_many(raw, targets), targets):
+        assert np.array_equal(part, kernels.split_raw(raw, first, nb))

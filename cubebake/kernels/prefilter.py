@@ -316,26 +316,49 @@ def split_source_rows(faces, face_axes, omega, luma, delta, first, nb, raw, row0
 def split_raw(raw, first, nb):
     """As split_source from the raw sums (6, n, n, RAW_FIELDS) of a pyramid level: unit (j, i) (a
     block of that level) belongs to block (first[j], first[i])."""
-    out = np.zeros((6, nb, nb, RAW_FIELDS), dtype=np.float64)
-    run_rows(split_raw_rows, 6 * nb, raw, first, nb, out)
-    return out
+    return split_raw_many(raw, [(first, nb)])[0]
 
 
-@njit(**JIT)
-def split_raw_rows(raw, first, nb, out, row0, row1):
-    """split_raw for block rows row0 .. row1 - 1 (row = face nb + block row), into out."""
+def split_raw_many(raw, targets):
+    """split_raw for several block sets of one pyramid level in one pass over its raw sums (the
+    pass is bound by memory: 69 MB of level-1 sums at 512 faces): targets is a list of
+    (first (n,) int64, nb); returns the list of raw sums (6, nb, nb, RAW_FIELDS) float64."""
     n = raw.shape[1]
-    for fb in range(row0, row1):
-        f = fb // nb
-        bj = fb % nb
+    firsts = np.empty((len(targets), n), dtype=np.int64)
+    nbs = np.empty(len(targets), dtype=np.int64)
+    offsets = np.zeros(len(targets) + 1, dtype=np.int64)
+    for t, (first, nb) in enumerate(targets):
+        firsts[t] = first
+        nbs[t] = nb
+        offsets[t + 1] = offsets[t] + 6 * nb * nb * RAW_FIELDS
+    out = np.zeros(offsets[-1], dtype=np.float64)
+    run_rows(split_raw_rows, 6, raw, firsts, nbs, offsets, out)
+    return [out[offsets[t]:offsets[t + 1]].reshape(6, nbs[t], nbs[t], RAW_FIELDS) for t in range(len(targets))]
+
+
+@njit(**LANE_JIT)
+def split_raw_rows(raw, firsts, nbs, offsets, out, row0, row1):
+    """split_raw_many for faces row0 .. row1 - 1, into out (offsets[-1],) float64: target t's
+    sums (6, nb, nb, RAW_FIELDS) at offsets[t].
+
+    Each unit row of a face is read once and added into its block row of every target, unit by
+    unit in column order (per block the same order as one add per unit, row by row), each unit's
+    RAW_FIELDS sums in one loop with unsigned indices, which LLVM vectorizes (numba's
+    negative-index wraparound keeps loops from vectorizing).
+    """
+    n = raw.shape[1]
+    fields = np.uint64(RAW_FIELDS)
+    for f in range(row0, row1):
         for j in range(n):
-            if first[j] != bj:
-                continue
-            for i in range(n):
-                src = raw[f, j, i]
-                dst = out[f, bj, first[i]]
-                for c in range(RAW_FIELDS):
-                    dst[c] += src[c]
+            src = raw[f, j].reshape(n * RAW_FIELDS)
+            for t in range(nbs.shape[0]):
+                nb = nbs[t]
+                base = offsets[t] + (f * nb + firsts[t, j]) * nb * RAW_FIELDS
+                for i in range(n):
+                    d = np.uint64(base + firsts[t, i] * RAW_FIELDS)
+                    p = np.uint64(i * RAW_FIELDS)
+                    for c in range(fields):
+                        out[d + c] += src[p + c]
 
 
 _INTERPOLATE_RING = 8
