@@ -276,14 +276,14 @@ def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = Fa
                         taps, edges, margin, cubemap.FACE_AXES, -(-size // factor) + 2 * apron,
                         1.0 / size - 1.0 - apron * factor * 2.0 / size, factor * 2.0 / size, *args, *no_bright,
                         plan.bright_cos_cut)
-                    out = _interpolate(coarse, size, factor, apron, kernels)
                     visited = int(tile_taps.sum()) * kernels.LANES
+                    sun = None
                     if bright is not None:
                         sun, tile_taps = kernels.filter_level(
                             no_bright[0], np.zeros(1), 0.0, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size,
                             *args, *bright_taps, plan.bright_cos_cut)
-                        out += sun
                         visited += int(tile_taps.sum()) * kernels.LANES
+                    out = _interpolate(coarse, size, factor, apron, kernels, add_to=sun)  # sun + interpolated
                 else:
                     out, tile_taps = kernels.filter_level(
                         taps, edges, margin, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size, *args,
@@ -313,7 +313,7 @@ def _lagrange_weights(points: int, factor: int) -> np.ndarray:
     return weights
 
 
-def _interpolate(coarse: np.ndarray, size: int, factor: int, apron: int, kernels) -> np.ndarray:
+def _interpolate(coarse: np.ndarray, size: int, factor: int, apron: int, kernels, add_to=None) -> np.ndarray:
     """A level (6, size, size, 3) float32 from its values at every factor-th texel.
 
     coarse (6, m, m, 3) float32, m = ceil(size / factor) + 2 apron: the level at texels
@@ -322,9 +322,10 @@ def _interpolate(coarse: np.ndarray, size: int, factor: int, apron: int, kernels
     are copied, the others are the 2 apron-point Lagrange interpolation along each axis in turn
     (separable). The level is the lobe convolution of the clamped rest, smooth at the texel scale
     when the lobe is INTERPOLATE_SIGMA_TEXELS coarse samples wide (the bright taps, sharper, are
-    added exactly afterwards).
+    evaluated at every texel: add_to, None or their level (6, size, size, 3) float32, to which the
+    interpolated level is added in place and which is returned).
     """
-    return kernels.interpolate_level(coarse, size, factor, apron, _lagrange_weights(2 * apron, factor))
+    return kernels.interpolate_level(coarse, size, factor, apron, _lagrange_weights(2 * apron, factor), add_to)
 
 
 def _no_bright(kernels):

@@ -370,6 +370,10 @@ def test_interpolation_matches_the_reference(size, factor):
     assert np.array_equal(one, two)
     # texels on the coarse grid are the coarse samples themselves
     assert np.array_equal(one[:, ::factor, ::factor], coarse[:, apron:m - apron, apron:m - apron])
+    # added in place to another level (the bright taps): the same as adding the two
+    other = np.random.default_rng(4).random(one.shape).astype(np.float32)
+    added = kernels.interpolate_level(coarse, size, factor, apron, weights, add_to=other.copy())
+    assert np.array_equal(added, other + one)
 
 
 @pytest.mark.parametrize("kind", ["sun", "signed", "ties", "sparse"])

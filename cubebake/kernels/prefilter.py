@@ -365,22 +365,31 @@ _INTERPOLATE_RING = 8
 """Coarse rows interpolated along the row kept by interpolate_rows (at least the 2 apron points)."""
 
 
-def interpolate_level(coarse, size, factor, apron, weights):
+def interpolate_level(coarse, size, factor, apron, weights, add_to=None):
     """A level (6, size, size, 3) float32 from its values at every factor-th texel (see
     cubebake.prefilter._interpolate): coarse (6, m, m, 3) float32 at texels factor (q - apron) of
     each axis, q = 0 .. m - 1; weights (factor - 1, 2 apron) float64, row r - 1 for texel
     factor q + r from coarse samples q - apron + 1 .. q + apron. Along rows, then along columns
-    (float64 sums, see interpolate_rows; each output row by one call)."""
+    (float64 sums, see interpolate_rows; each output row by one call).
+
+    add_to: None, or a C-contiguous (6, size, size, 3) float32 array the level is added to (in
+    float32, in place: the same values as ``add_to + level``), which is returned."""
     if weights.shape[1] > _INTERPOLATE_RING:
         raise ValueError(f"at most {_INTERPOLATE_RING} interpolation points, got {weights.shape[1]}")
-    out = np.empty((6, size, size, 3), dtype=np.float32)
-    run_rows(interpolate_rows, 6 * size, coarse, factor, apron, weights, out, min_rows=16)
+    if add_to is None:
+        out = np.empty((6, size, size, 3), dtype=np.float32)
+    else:
+        out = add_to
+        if out.shape != (6, size, size, 3) or out.dtype != np.float32 or not out.flags.c_contiguous:
+            raise ValueError(f"add_to must be a C-contiguous (6, {size}, {size}, 3) float32 array")
+    run_rows(interpolate_rows, 6 * size, coarse, factor, apron, weights, add_to is not None, out, min_rows=16)
     return out
 
 
 @njit(**LANE_JIT)
-def interpolate_rows(coarse, factor, apron, weights, out, row0, row1):
-    """interpolate_level for output rows row0 .. row1 - 1 (row = face size + j), into out.
+def interpolate_rows(coarse, factor, apron, weights, add, out, row0, row1):
+    """interpolate_level for output rows row0 .. row1 - 1 (row = face size + j), into out (added
+    to it in float32 when ``add``).
 
     Output row j reads the coarse rows q it needs (q = apron + j / factor when factor divides j,
     else j // factor + 1 .. j // factor + 2 apron), each interpolated along the row first into a
@@ -427,11 +436,8 @@ def interpolate_rows(coarse, factor, apron, weights, out, row0, row1):
                 for k in range(count):
                     for c in range(3):
                         dst[(k * factor + rr) * 3 + c] = phase[k * 3 + c]
-        row = out[f, j].reshape(width)
         if r == 0:
             held_row = ring[q_lo % _INTERPOLATE_RING]
-            for x in range(np.uint64(width)):
-                row[x] = held_row[x]
         else:
             for x in range(np.uint64(width)):
                 phase[x] = 0.0
@@ -440,8 +446,14 @@ def interpolate_rows(coarse, factor, apron, weights, out, row0, row1):
                 held_row = ring[(base + 1 + a) % _INTERPOLATE_RING]
                 for x in range(np.uint64(width)):
                     phase[x] += w * held_row[x]
+            held_row = phase
+        row = out[f, j].reshape(width)
+        if add:
             for x in range(np.uint64(width)):
-                row[x] = phase[x]
+                row[x] += np.float32(held_row[x])
+        else:
+            for x in range(np.uint64(width)):
+                row[x] = held_row[x]
 
 
 @njit(inline="always", **LANE_JIT)
