@@ -332,14 +332,15 @@ def split_raw_many(raw, targets):
         nbs[t] = nb
         offsets[t + 1] = offsets[t] + 6 * nb * nb * RAW_FIELDS
     out = np.zeros(offsets[-1], dtype=np.float64)
-    run_rows(split_raw_rows, 6, raw, firsts, nbs, offsets, out)
+    run_rows(split_raw_rows, 6, np.ascontiguousarray(raw).reshape(6, n, n * RAW_FIELDS), firsts, nbs, offsets, out)
     return [out[offsets[t]:offsets[t + 1]].reshape(6, nbs[t], nbs[t], RAW_FIELDS) for t in range(len(targets))]
 
 
 @njit(**LANE_JIT)
 def split_raw_rows(raw, firsts, nbs, offsets, out, row0, row1):
-    """split_raw_many for faces row0 .. row1 - 1, into out (offsets[-1],) float64: target t's
-    sums (6, nb, nb, RAW_FIELDS) at offsets[t].
+    """split_raw_many for faces row0 .. row1 - 1 of raw (6, n, n RAW_FIELDS) float64 (unit i's
+    sums at i RAW_FIELDS), into out (offsets[-1],) float64: target t's sums (6, nb, nb,
+    RAW_FIELDS) at offsets[t].
 
     Each unit row of a face is read once and added into its block row of every target, unit by
     unit in column order (per block the same order as one add per unit, row by row), each unit's
@@ -350,7 +351,7 @@ def split_raw_rows(raw, firsts, nbs, offsets, out, row0, row1):
     fields = np.uint64(RAW_FIELDS)
     for f in range(row0, row1):
         for j in range(n):
-            src = raw[f, j].reshape(n * RAW_FIELDS)
+            src = raw[f, j]
             for t in range(nbs.shape[0]):
                 nb = nbs[t]
                 base = offsets[t] + (f * nb + firsts[t, j]) * nb * RAW_FIELDS
@@ -382,14 +383,18 @@ def interpolate_level(coarse, size, factor, apron, weights, add_to=None):
         out = add_to
         if out.shape != (6, size, size, 3) or out.dtype != np.float32 or not out.flags.c_contiguous:
             raise ValueError(f"add_to must be a C-contiguous (6, {size}, {size}, 3) float32 array")
-    run_rows(interpolate_rows, 6 * size, coarse, factor, apron, weights, add_to is not None, out, min_rows=16)
+    m = coarse.shape[1]
+    coarse = np.ascontiguousarray(coarse, dtype=np.float32).reshape(6, m, m * 3)
+    run_rows(interpolate_rows, 6 * size, coarse, factor, apron, weights, add_to is not None,
+             out.reshape(6, size, size * 3), min_rows=16)
     return out
 
 
 @njit(**LANE_JIT)
 def interpolate_rows(coarse, factor, apron, weights, add, out, row0, row1):
     """interpolate_level for output rows row0 .. row1 - 1 (row = face size + j), into out (added
-    to it in float32 when ``add``).
+    to it in float32 when ``add``): coarse (6, m, m 3) float32 and out (6, size, size 3) float32
+    hold the levels' texels (i, channel c) at i 3 + c.
 
     Output row j reads the coarse rows q it needs (q = apron + j / factor when factor divides j,
     else j // factor + 1 .. j // factor + 2 apron), each interpolated along the row first into a
@@ -404,7 +409,9 @@ def interpolate_rows(coarse, factor, apron, weights, add, out, row0, row1):
     points = weights.shape[1]
     width = size * 3
     ring = np.empty((_INTERPOLATE_RING, width), dtype=np.float64)
-    held = np.full(_INTERPOLATE_RING, -1, dtype=np.int64)  # face m + q of the row in each ring slot
+    held = np.empty(_INTERPOLATE_RING, dtype=np.int64)  # face m + q of the row in each ring slot
+    for slot in range(_INTERPOLATE_RING):
+        held[slot] = -1  # (a loop: np.full costs 0.3 s more to compile)
     phase = np.empty(width, dtype=np.float64)  # one phase of a row, then a column sum
     for fj in range(row0, row1):
         f = fj // size
@@ -418,7 +425,7 @@ def interpolate_rows(coarse, factor, apron, weights, add, out, row0, row1):
             if held[slot] == f * m + q:
                 continue
             held[slot] = f * m + q
-            src = coarse[f, q].reshape(m * 3)
+            src = coarse[f, q]
             dst = ring[slot]
             for k in range(-(-size // factor)):  # texels k factor (phase 0): copies
                 for c in range(3):
@@ -447,7 +454,7 @@ def interpolate_rows(coarse, factor, apron, weights, add, out, row0, row1):
                 for x in range(np.uint64(width)):
                     phase[x] += w * held_row[x]
             held_row = phase
-        row = out[f, j].reshape(width)
+        row = out[f, j]
         if add:
             for x in range(np.uint64(width)):
                 row[x] += np.float32(held_row[x])
