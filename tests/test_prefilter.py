@@ -457,3 +457,37 @@ def test_tap_sets_cut_together_or_alone_agree():
     targets = [(together._first(7, 1), 7), (np.arange(raw.shape[1], dtype=np.int64) // 2, (raw.shape[1] + 1) // 2)]
     for part, (first, nb) in zip(kernels.split_raw_many(raw, targets), targets):
         assert np.array_equal(part, kernels.split_raw(raw, first, nb))
+
+
+_COLD_CHILD = r"""
+import sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from cubebake import prefilter
+from cubebake.kernels import prefilter as kernels
+
+rng = np.random.default_rng(5)
+coarse = rng.random((6, 15, 15, 3)).astype(np.float32)
+level = kernels.interpolate_level(coarse, 18, 2, 3, prefilter._lagrange_weights(6, 2))
+raw = rng.random((6, 12, 12, kernels.RAW_FIELDS))
+parts = kernels.split_raw_many(raw, [(np.arange(12) // 2, 6), (np.arange(12) // 5, 3)])
+sys.stdout.write((level.tobytes() + b"".join(p.tobytes() for p in parts)).hex())
+"""
+
+
+def test_interpolation_and_cuts_cold_and_cached_give_the_same_bytes(tmp_path):
+    """interpolate_level and split_raw_many compiled into an empty numba cache (first process)
+    and loaded from it (second): the same bytes (see tests/test_kernel_threads.py)."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
+    runs = [subprocess.run([sys.executable, "-c", _COLD_CHILD, str(ROOT)], env=env, capture_output=True, text=True,
+                           timeout=300) for _ in range(2)]
+    for run in runs:
+        assert run.returncode == 0, run.stderr[-2000:]
+    assert any((tmp_path / "numba-cache").rglob("*.nbi")), "the first process wrote no cache"
+    assert runs[0].stdout == runs[1].stdout and len(runs[0].stdout) > 0
