@@ -249,7 +249,7 @@ def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = Fa
     if threads is not None:
         numba.set_num_threads(threads)
     try:
-        tap_sets = _TapSets(rest, kernels)
+        tap_sets = _TapSets(rest, kernels, [(plan.blocks, plan.unit_level) for plan in plans if not plan.copy])
         no_bright = _no_bright(kernels)
         bright_sets = {}  # block size -> (records, cells, cell_starts)
         chain = []
@@ -276,14 +276,14 @@ def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = Fa
                         taps, edges, margin, cubemap.FACE_AXES, -(-size // factor) + 2 * apron,
                         1.0 / size - 1.0 - apron * factor * 2.0 / size, factor * 2.0 / size, *args, *no_bright,
                         plan.bright_cos_cut)
-                    out = _interpolate(coarse, size, factor, apron, kernels)
                     visited = int(tile_taps.sum()) * kernels.LANES
+                    sun = None
                     if bright is not None:
                         sun, tile_taps = kernels.filter_level(
                             no_bright[0], np.zeros(1), 0.0, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size,
                             *args, *bright_taps, plan.bright_cos_cut)
-                        out += sun
                         visited += int(tile_taps.sum()) * kernels.LANES
+                    out = _interpolate(coarse, size, factor, apron, kernels, add_to=sun)  # sun + interpolated
                 else:
                     out, tile_taps = kernels.filter_level(
                         taps, edges, margin, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size, *args,
@@ -313,7 +313,7 @@ def _lagrange_weights(points: int, factor: int) -> np.ndarray:
     return weights
 
 
-def _interpolate(coarse: np.ndarray, size: int, factor: int, apron: int, kernels) -> np.ndarray:
+def _interpolate(coarse: np.ndarray, size: int, factor: int, apron: int, kernels, add_to=None) -> np.ndarray:
     """A level (6, size, size, 3) float32 from its values at every factor-th texel.
 
     coarse (6, m, m, 3) float32, m = ceil(size / factor) + 2 apron: the level at texels
@@ -322,9 +322,10 @@ def _interpolate(coarse: np.ndarray, size: int, factor: int, apron: int, kernels
     are copied, the others are the 2 apron-point Lagrange interpolation along each axis in turn
     (separable). The level is the lobe convolution of the clamped rest, smooth at the texel scale
     when the lobe is INTERPOLATE_SIGMA_TEXELS coarse samples wide (the bright taps, sharper, are
-    added exactly afterwards).
+    evaluated at every texel: add_to, None or their level (6, size, size, 3) float32, to which the
+    interpolated level is added in place and which is returned).
     """
-    return kernels.interpolate_level(coarse, size, factor, apron, _lagrange_weights(2 * apron, factor))
+    return kernels.interpolate_level(coarse, size, factor, apron, _lagrange_weights(2 * apron, factor), add_to)
 
 
 def _no_bright(kernels):
@@ -362,22 +363,44 @@ def _split_bright(faces: np.ndarray):
     Returns (rest (6, N, N, 3) float32, BrightTexels or None, cutoff of the rest).
     """
     n = faces.shape[1]
-    flat = (faces.reshape(-1, 3) @ cubemap.LUMINANCE_WEIGHTS.astype(np.float32)).astype(np.float64)
+    flat = faces.reshape(-1, 3) @ cubemap.LUMINANCE_WEIGHTS.astype(np.float32)  # float32 luminances
+    size = flat.size
     y_max = float(flat.max())
-    cap = int(BRIGHT_MAX_FRACTION * flat.size)
-    # the median and, if needed, the (cap + 1)-th largest luminance, from one partition
-    middle = (flat.size - 1) // 2
-    part = np.partition(flat, sorted({middle, max(flat.size - cap - 1, 0)}))
-    median = float(part[middle]) if flat.size % 2 else 0.5 * float(part[middle] + np.min(part[middle + 1:]))
+    cap = int(BRIGHT_MAX_FRACTION * size)
+    # the median and the (cap + 1)-th largest luminance Y_cap, exact. np.partition selects one
+    # rank fast (a list of ranks took 4x longer): the median's, then Y_cap's among the values
+    # above it (in place); non-negative float32 values sort as their int32 bit patterns, which
+    # partition twice as fast
+    middle = (size - 1) // 2
+    keys = flat.view(np.int32)
+    if keys.min() < 0:  # negative values or -0.0
+        keys = flat
+    part = np.partition(keys, middle)
+    values = part.view(np.float32)
+    median = float(values[middle]) if size % 2 else 0.5 * (float(values[middle]) + float(values[middle + 1:].min()))
     median = max(median, 0.0)
     threshold = BRIGHT_RATIO * median
-    if int(np.count_nonzero(flat > threshold)) > cap:
-        threshold = max(float(part[max(flat.size - cap - 1, 0)]), 0.0)
-    index = np.flatnonzero(flat > threshold)
+    highest = size - cap - 1
+    if highest > middle:
+        above = part[middle + 1:]
+        above.partition(highest - middle - 1)
+        y_cap = float(above.view(np.float32)[highest - middle - 1])
+    else:
+        y_cap = float(np.partition(flat, max(highest, 0))[max(highest, 0)])
+    # more than cap texels exceed the threshold exactly when Y_cap does
+    if highest >= 0 and y_cap > threshold:
+        threshold = max(y_cap, 0.0)
+    # flat > threshold in float32: the largest float32 not above the (float64) threshold
+    with np.errstate(over="ignore"):
+        below = np.float32(threshold)  # inf beyond the float32 range: then nothing is above
+    if float(below) > threshold:
+        below = np.nextafter(below, np.float32(-np.inf))
+    index = np.flatnonzero(flat > below)
     if len(index) == 0 or y_max <= threshold:
         return faces, None, CUTOFF
+    flat = flat[index].astype(np.float64)
     rest = faces.reshape(-1, 3).copy()
-    rest[index] *= (threshold / flat[index]).astype(np.float32)[:, None]
+    rest[index] *= (threshold / flat).astype(np.float32)[:, None]
     face, j, i = np.unravel_index(index, (6, n, n))
     omega = cubemap.texel_solid_angles(n)[j, i]
     excess = faces.reshape(-1, 3)[index].astype(np.float64) - rest[index].astype(np.float64)
@@ -474,9 +497,13 @@ class _TapSets:
     coordinates and how far (face coordinates) a record's mean may lie outside its block: 0 for
     blocks of source texels (their centres lie in the block), half a unit for blocks cut from
     pyramid level k >= 1 (a unit belongs to the block holding its centre).
+
+    wanted: the (blocks, unit_level) the chain will ask for. Everything cut from a pyramid level
+    k >= 1 (its block sets and level k + 1) is cut in one pass over its raw sums (memory-bound:
+    69 MB at level 1 of a 512-face source), which are then let go.
     """
 
-    def __init__(self, faces: np.ndarray, kernels):
+    def __init__(self, faces: np.ndarray, kernels, wanted=()):
         self.faces = faces
         self.kernels = kernels
         self.n = faces.shape[1]
@@ -484,22 +511,48 @@ class _TapSets:
         # luminance weight floor: black blocks fall back to solid-angle weights instead of 0 / 0
         mean_luma = float(cubemap.solid_angle_weighted_mean(faces) @ cubemap.LUMINANCE_WEIGHTS)
         self.delta = 1e-6 * max(mean_luma, 0.0) + 1e-30
+        self.wanted = sorted(set(wanted))
         self.raw = {}  # pyramid level k >= 1 -> raw sums (6, n_k, n_k, RAW_FIELDS) float64
+        self.cut = {}  # (blocks, k >= 1) -> raw sums of a block set cut from level k, until built
         self.sets = {}  # (blocks, unit_level) -> the result of get
 
-    def _split(self, k: int, first: np.ndarray, blocks: int) -> np.ndarray:
-        kernels = self.kernels
-        if k == 0:
-            return kernels.split_source(self.faces, cubemap.FACE_AXES, self.omega, cubemap.LUMINANCE_WEIGHTS,
-                                        self.delta, first, blocks)
-        return kernels.split_raw(self._pyramid(k), first, blocks)
+    def _first(self, blocks: int, k: int) -> np.ndarray:
+        """(n_k,) int64: the block (of ``blocks`` equal-angle ones) holding each unit's centre."""
+        units = pyramid_sizes(self.n)[k]
+        bounds = np.minimum(-1.0 + np.arange(units + 1) * (2.0 ** (k + 1) / self.n), 1.0)
+        centres = 0.5 * (bounds[:-1] + bounds[1:])
+        first = np.clip(np.searchsorted(block_edges(blocks), centres, side="right") - 1, 0, blocks - 1)
+        return first.astype(np.int64)
+
+    def _source_split(self, first: np.ndarray, blocks: int) -> np.ndarray:
+        return self.kernels.split_source(self.faces, cubemap.FACE_AXES, self.omega, cubemap.LUMINANCE_WEIGHTS,
+                                         self.delta, first, blocks)
 
     def _pyramid(self, k: int) -> np.ndarray:
         if k not in self.raw:
-            below = pyramid_sizes(self.n)[k - 1]
-            first = np.arange(below, dtype=np.int64) // 2
-            self.raw[k] = self._split(k - 1, first, (below + 1) // 2)
+            if k == 1:
+                self.raw[1] = self._source_split(np.arange(self.n, dtype=np.int64) // 2, (self.n + 1) // 2)
+            else:
+                self._cut_level(k - 1, None)
         return self.raw[k]
+
+    def _cut_level(self, k: int, blocks):
+        """Cut from level k >= 1 the block set ``blocks`` (None: level k + 1), and with it
+        everything else of ``wanted`` cut from level k that is not built yet."""
+        below = pyramid_sizes(self.n)[k]
+        pyramid = blocks is None or (any(u > k for _, u in self.wanted) and k + 1 not in self.raw)
+        sets = [b for b, u in self.wanted if u == k and b > 0 and (b, k) not in self.sets and (b, k) not in self.cut]
+        if blocks is not None and blocks not in sets:
+            sets.append(blocks)
+        targets = [(self._first(b, k), b) for b in sets]
+        if pyramid:
+            targets.append((np.arange(below, dtype=np.int64) // 2, (below + 1) // 2))
+        parts = self.kernels.split_raw_many(self._pyramid(k), targets)
+        for b, part in zip(sets, parts):
+            self.cut[(b, k)] = part
+        if pyramid:
+            self.raw[k + 1] = parts[-1]
+        del self.raw[k]  # every planned cut from level k is made (an unplanned one recomputes it)
 
     def get(self, blocks: int, unit_level: int):
         key = (blocks, unit_level)
@@ -515,11 +568,12 @@ class _TapSets:
             kernels.taps_from_source(self.faces, cubemap.FACE_AXES, self.omega, taps)
             return taps, np.linspace(-1.0, 1.0, n + 1), 0.0
         edges = block_edges(blocks)
-        units = pyramid_sizes(n)[unit_level]
-        bounds = np.minimum(-1.0 + np.arange(units + 1) * (2.0 ** (unit_level + 1) / n), 1.0)
-        centres = 0.5 * (bounds[:-1] + bounds[1:])
-        first = np.clip(np.searchsorted(edges, centres, side="right") - 1, 0, blocks - 1)
-        raw = self._split(unit_level, first.astype(np.int64), blocks)
+        if unit_level == 0:
+            raw = self._source_split(self._first(blocks, 0), blocks)
+        else:
+            if (blocks, unit_level) not in self.cut:
+                self._cut_level(unit_level, blocks)
+            raw = self.cut.pop((blocks, unit_level))
         taps = np.empty((6 * blocks * blocks, kernels.TAP_FIELDS), dtype=np.float32)
         kernels.taps_from_raw(raw, taps)
         margin = 0.0 if unit_level == 0 else 2.0 ** unit_level / n

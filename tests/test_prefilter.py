@@ -9,7 +9,7 @@ from cubebake import cubemap, lobes
 from cubebake.prefilter import block_edges, block_plan, prefilter_chain, pyramid_sizes
 from cubebake.settings import full_chain_length, level_sizes
 from tests.conftest import shared_envmap
-from tests.reference import prefilter_reference, reference_texels
+from tests.reference import interpolate_reference, prefilter_reference, reference_texels
 from tests.tolerances import (
     PREFILTER_CONSTANT,
     PREFILTER_ENERGY,
@@ -17,6 +17,7 @@ from tests.tolerances import (
     PREFILTER_FAST_CONSTANT,
     PREFILTER_FAST_MAX,
     PREFILTER_FAST_RMS,
+    PREFILTER_INTERPOLATE,
     PREFILTER_PROFILE,
 )
 
@@ -340,3 +341,153 @@ def test_block_sums_hold_every_texel_once(n, blocks):
     # merging 2 x 2 of those blocks (as the pyramid does) keeps the sums
     merged = kernels.split_raw(raw, np.arange(blocks, dtype=np.int64) // 2, (blocks + 1) // 2)
     np.testing.assert_allclose(merged.sum(axis=(1, 2)), raw.sum(axis=(1, 2)), rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("size, factor", [(40, 2), (37, 2), (30, 4)])
+def test_interpolation_matches_the_reference(size, factor):
+    """interpolate_level (used for levels evaluated at every other texel) against the float64
+    numpy reference, the same bytes at 1 and 2 threads."""
+    import numba
+
+    from cubebake import prefilter
+    from cubebake.kernels import prefilter as kernels
+
+    apron = prefilter.INTERPOLATE_POINTS // 2
+    m = -(-size // factor) + 2 * apron
+    coarse = (np.random.default_rng(3).random((6, m, m, 3)) * 2.0 - 0.5).astype(np.float32)
+    weights = prefilter._lagrange_weights(2 * apron, factor)
+    want = interpolate_reference(coarse, size, factor, apron, weights)
+    previous = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = kernels.interpolate_level(coarse, size, factor, apron, weights)
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        two = kernels.interpolate_level(coarse, size, factor, apron, weights)
+    finally:
+        numba.set_num_threads(previous)
+    assert one.shape == (6, size, size, 3) and one.dtype == np.float32
+    assert np.abs(one - want).max() <= PREFILTER_INTERPOLATE * np.abs(want).max()
+    assert np.array_equal(one, two)
+    # texels on the coarse grid are the coarse samples themselves
+    assert np.array_equal(one[:, ::factor, ::factor], coarse[:, apron:m - apron, apron:m - apron])
+    # added in place to another level (the bright taps): the same as adding the two
+    other = np.random.default_rng(4).random(one.shape).astype(np.float32)
+    added = kernels.interpolate_level(coarse, size, factor, apron, weights, add_to=other.copy())
+    assert np.array_equal(added, other + one)
+
+
+@pytest.mark.parametrize("kind", ["sun", "signed", "ties", "sparse"])
+def test_bright_split_picks_the_sorted_thresholds(kind):
+    """_split_bright's threshold (BRIGHT_RATIO x the median, raised to the (cap + 1)-th largest
+    luminance when more than cap texels exceed it) and texels, against a full sort."""
+    from cubebake import prefilter
+
+    n = 24
+    rng = np.random.default_rng(7)
+    faces = {
+        "sun": lambda: sun_sky(n, SUN_ON_EDGE),
+        "signed": lambda: rng.standard_normal((6, n, n, 3)) * 3.0,
+        "ties": lambda: rng.integers(1, 5, (6, n, n, 1)) * np.where(rng.random((6, n, n, 1)) < 0.02, 1e3, 1.0)
+        * np.ones(3),  # more than cap bright texels, of four values: the threshold rises to a tie
+        "sparse": lambda: np.where(rng.random((6, n, n, 1)) < 0.003, 500.0, 0.0) * np.ones(3),
+    }[kind]().astype(np.float32)
+    luma = (faces.reshape(-1, 3) @ cubemap.LUMINANCE_WEIGHTS.astype(np.float32)).astype(np.float64)
+    ordered = np.sort(luma)
+    size = len(luma)
+    cap = int(prefilter.BRIGHT_MAX_FRACTION * size)
+    threshold = prefilter.BRIGHT_RATIO * max(0.5 * (ordered[size // 2 - 1] + ordered[size // 2]), 0.0)
+    if np.count_nonzero(luma > threshold) > cap:
+        threshold = max(ordered[size - cap - 1], 0.0)
+    index = np.flatnonzero(luma > threshold)
+    rest, bright, _ = prefilter._split_bright(faces)
+    assert 0 < len(index) <= cap and bright is not None
+    want = faces.reshape(-1, 3).copy()
+    want[index] *= (threshold / luma[index]).astype(np.float32)[:, None]
+    assert np.array_equal(rest.reshape(-1, 3), want)
+    assert np.array_equal(np.ravel_multi_index((bright.face, bright.row, bright.column), (6, n, n)), index)
+
+
+@pytest.mark.parametrize("n, reach, most", [(40, 0.05, 0.1), (17, 0.3, 0.5), (64, 1.2, 1.0)])
+def test_row_cells_keep_every_cell_near_a_tile(n, reach, most):
+    """The bright-only pass tests a tile only against the cells _row_cells keeps for its tile
+    row: every cell within reach of a tile centre (the per-tile test) must be among them."""
+    from cubebake.kernels import prefilter as kernels
+
+    rng = np.random.default_rng(11)
+    axes = rng.standard_normal((300, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    radius = rng.random(300) * 0.05
+    radius[:3] = np.pi - reach  # cells that reach everything
+    cells = np.column_stack([axes, radius, np.cos(radius), np.sin(radius)])
+    origin, spacing = 1.0 / n - 1.0, 2.0 / n
+    tiles = -(-n // kernels.TILE_X)
+    centre = lambda k: 0.5 * (k * kernels.TILE_X + np.minimum(k * kernels.TILE_X + kernels.TILE_X - 1, n - 1))
+    near = np.empty(len(cells), dtype=np.int64)
+    kept_total = 0
+    for f in range(6):
+        c, u, v = cubemap.FACE_AXES[f]
+        for tj in range(tiles):
+            count = kernels._row_cells(cells, cubemap.FACE_AXES, f, tj, n, origin, spacing, reach, near)
+            kept = set(near[:count].tolist())
+            kept_total += count
+            s = origin + centre(np.arange(tiles)) * spacing
+            d = c + s[:, None] * u + (origin + centre(tj) * spacing) * v
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            hit = (d @ axes.T >= np.cos(reach) * cells[:, 4] - np.sin(reach) * cells[:, 5]) | (reach + radius >= np.pi)
+            assert set(np.flatnonzero(hit.any(axis=0)).tolist()) <= kept
+    assert kept_total <= most * 6 * tiles * len(cells)  # narrow reaches leave most cells out of most rows
+
+
+def test_tap_sets_cut_together_or_alone_agree():
+    """Block sets cut from a pyramid level in one pass (the chain's plan) or one at a time, in
+    any order, and split_raw_many against split_raw: the same bytes."""
+    from cubebake import prefilter
+    from cubebake.kernels import prefilter as kernels
+
+    faces = sun_sky(40, SUN_NEAR_CORNER)
+    wanted = [(12, 0), (10, 1), (7, 2), (5, 2), (3, 3)]
+    together = prefilter._TapSets(faces, kernels, wanted)
+    alone = prefilter._TapSets(faces, kernels)
+    for key in wanted + [(6, 1)]:  # (6, 1) is not planned: level 1 is cut again
+        a = together.get(*key)
+        b = alone.get(*key)
+        assert np.array_equal(a[0][:, :22], b[0][:, :22]) and np.array_equal(a[1], b[1]) and a[2] == b[2]
+    assert not together.cut and 1 not in together.raw  # level 1 was let go after its planned cuts
+    raw = together._pyramid(1)
+    targets = [(together._first(7, 1), 7), (np.arange(raw.shape[1], dtype=np.int64) // 2, (raw.shape[1] + 1) // 2)]
+    for part, (first, nb) in zip(kernels.split_raw_many(raw, targets), targets):
+        assert np.array_equal(part, kernels.split_raw(raw, first, nb))
+
+
+_COLD_CHILD = r"""
+import sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from cubebake import prefilter
+from cubebake.kernels import prefilter as kernels
+
+rng = np.random.default_rng(5)
+coarse = rng.random((6, 15, 15, 3)).astype(np.float32)
+level = kernels.interpolate_level(coarse, 18, 2, 3, prefilter._lagrange_weights(6, 2))
+raw = rng.random((6, 12, 12, kernels.RAW_FIELDS))
+parts = kernels.split_raw_many(raw, [(np.arange(12) // 2, 6), (np.arange(12) // 5, 3)])
+sys.stdout.write((level.tobytes() + b"".join(p.tobytes() for p in parts)).hex())
+"""
+
+
+def test_interpolation_and_cuts_cold_and_cached_give_the_same_bytes(tmp_path):
+    """interpolate_level and split_raw_many compiled into an empty numba cache (first process)
+    and loaded from it (second): the same bytes (see tests/test_kernel_threads.py)."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
+    runs = [subprocess.run([sys.executable, "-c", _COLD_CHILD, str(ROOT)], env=env, capture_output=True, text=True,
+                           timeout=300) for _ in range(2)]
+    for run in runs:
+        assert run.returncode == 0, run.stderr[-2000:]
+    assert any((tmp_path / "numba-cache").rglob("*.nbi")), "the first process wrote no cache"
+    assert runs[0].stdout == runs[1].stdout and len(runs[0].stdout) > 0

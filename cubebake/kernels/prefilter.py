@@ -319,83 +319,151 @@ def split_source_rows(faces, face_axes, omega, luma, delta, first, nb, raw, row0
 def split_raw(raw, first, nb):
     """As split_source from the raw sums (6, n, n, RAW_FIELDS) of a pyramid level: unit (j, i) (a
     block of that level) belongs to block (first[j], first[i])."""
-    out = np.zeros((6, nb, nb, RAW_FIELDS), dtype=np.float64)
-    run_rows(split_raw_rows, 6 * nb, raw, first, nb, out)
-    return out
+    return split_raw_many(raw, [(first, nb)])[0]
 
 
-@njit(**JIT)
-def split_raw_rows(raw, first, nb, out, row0, row1):
-    """split_raw for block rows row0 .. row1 - 1 (row = face nb + block row), into out."""
+def split_raw_many(raw, targets):
+    """split_raw for several block sets of one pyramid level in one pass over its raw sums (the
+    pass is bound by memory: 69 MB of level-1 sums at 512 faces): targets is a list of
+    (first (n,) int64, nb); returns the list of raw sums (6, nb, nb, RAW_FIELDS) float64."""
     n = raw.shape[1]
-    for fb in range(row0, row1):
-        f = fb // nb
-        bj = fb % nb
+    firsts = np.empty((len(targets), n), dtype=np.int64)
+    nbs = np.empty(len(targets), dtype=np.int64)
+    offsets = np.zeros(len(targets) + 1, dtype=np.int64)
+    for t, (first, nb) in enumerate(targets):
+        firsts[t] = first
+        nbs[t] = nb
+        offsets[t + 1] = offsets[t] + 6 * nb * nb * RAW_FIELDS
+    out = np.zeros(offsets[-1], dtype=np.float64)
+    run_rows(split_raw_rows, 6, np.ascontiguousarray(raw).reshape(6, n, n * RAW_FIELDS), firsts, nbs, offsets, out)
+    return [out[offsets[t]:offsets[t + 1]].reshape(6, nbs[t], nbs[t], RAW_FIELDS) for t in range(len(targets))]
+
+
+@njit(**LANE_JIT)
+def split_raw_rows(raw, firsts, nbs, offsets, out, row0, row1):
+    """split_raw_many for faces row0 .. row1 - 1 of raw (6, n, n RAW_FIELDS) float64 (unit i's
+    sums at i RAW_FIELDS), into out (offsets[-1],) float64: target t's sums (6, nb, nb,
+    RAW_FIELDS) at offsets[t].
+
+    Each unit row of a face is read once and added into its block row of every target, unit by
+    unit in column order (per block the same order as one add per unit, row by row), each unit's
+    RAW_FIELDS sums in one loop with unsigned indices, which LLVM vectorizes (numba's
+    negative-index wraparound keeps loops from vectorizing).
+    """
+    n = raw.shape[1]
+    fields = np.uint64(RAW_FIELDS)
+    for f in range(row0, row1):
         for j in range(n):
-            if first[j] != bj:
-                continue
-            for i in range(n):
-                src = raw[f, j, i]
-                dst = out[f, bj, first[i]]
-                for c in range(RAW_FIELDS):
-                    dst[c] += src[c]
+            src = raw[f, j]
+            for t in range(nbs.shape[0]):
+                nb = nbs[t]
+                base = offsets[t] + (f * nb + firsts[t, j]) * nb * RAW_FIELDS
+                for i in range(n):
+                    d = np.uint64(base + firsts[t, i] * RAW_FIELDS)
+                    p = np.uint64(i * RAW_FIELDS)
+                    for c in range(fields):
+                        out[d + c] += src[p + c]
 
 
-def interpolate_level(coarse, size, factor, apron, weights):
+_INTERPOLATE_RING = 8
+"""Coarse rows interpolated along the row kept by interpolate_rows (at least the 2 apron points)."""
+
+
+def interpolate_level(coarse, size, factor, apron, weights, add_to=None):
     """A level (6, size, size, 3) float32 from its values at every factor-th texel (see
     cubebake.prefilter._interpolate): coarse (6, m, m, 3) float32 at texels factor (q - apron) of
     each axis, q = 0 .. m - 1; weights (factor - 1, 2 apron) float64, row r - 1 for texel
     factor q + r from coarse samples q - apron + 1 .. q + apron. Along rows, then along columns
-    (float64 sums, each output row by one call)."""
+    (float64 sums, see interpolate_rows; each output row by one call).
+
+    add_to: None, or a C-contiguous (6, size, size, 3) float32 array the level is added to (in
+    float32, in place: the same values as ``add_to + level``), which is returned."""
+    if weights.shape[1] > _INTERPOLATE_RING:
+        raise ValueError(f"at most {_INTERPOLATE_RING} interpolation points, got {weights.shape[1]}")
+    if add_to is None:
+        out = np.empty((6, size, size, 3), dtype=np.float32)
+    else:
+        out = add_to
+        if out.shape != (6, size, size, 3) or out.dtype != np.float32 or not out.flags.c_contiguous:
+            raise ValueError(f"add_to must be a C-contiguous (6, {size}, {size}, 3) float32 array")
     m = coarse.shape[1]
-    rows = np.empty((6, m, size, 3), dtype=np.float64)
-    run_rows(interpolate_rows, 6 * m, coarse, factor, apron, weights, rows, min_rows=16)
-    out = np.empty((6, size, size, 3), dtype=np.float32)
-    run_rows(interpolate_columns, 6 * size, rows, factor, apron, weights, out, min_rows=16)
+    coarse = np.ascontiguousarray(coarse, dtype=np.float32).reshape(6, m, m * 3)
+    run_rows(interpolate_rows, 6 * size, coarse, factor, apron, weights, add_to is not None,
+             out.reshape(6, size, size * 3), min_rows=16)
     return out
 
 
-@njit(**JIT)
-def interpolate_rows(coarse, factor, apron, weights, rows, row0, row1):
-    """Along each coarse row (row = face m + q, row0 .. row1 - 1): rows (6, m, size, 3) float64."""
+@njit(**LANE_JIT)
+def interpolate_rows(coarse, factor, apron, weights, add, out, row0, row1):
+    """interpolate_level for output rows row0 .. row1 - 1 (row = face size + j), into out (added
+    to it in float32 when ``add``): coarse (6, m, m 3) float32 and out (6, size, size 3) float32
+    hold the levels' texels (i, channel c) at i 3 + c.
+
+    Output row j reads the coarse rows q it needs (q = apron + j / factor when factor divides j,
+    else j // factor + 1 .. j // factor + 2 apron), each interpolated along the row first into a
+    ring of _INTERPOLATE_RING rows (size * 3,) float64 (a row is computed once per call, as the
+    rows go by in order; rows (face, q) are the same whichever call computes them); then the
+    column sum over them. The loops run over the contiguous texel-channel index i 3 + c, a
+    phase of the row (texels i = r mod factor) at a time, with unsigned indices so that LLVM
+    vectorizes them (numba's negative-index wraparound keeps loops from vectorizing).
+    """
     m = coarse.shape[1]
-    size = rows.shape[2]
-    points = weights.shape[1]
-    for fq in range(row0, row1):
-        f = fq // m
-        q = fq % m
-        for i in range(size):
-            base = i // factor
-            r = i - base * factor
-            for c in range(3):
-                if r == 0:
-                    rows[f, q, i, c] = coarse[f, q, apron + base, c]
-                else:
-                    v = 0.0
-                    for a in range(points):
-                        v += weights[r - 1, a] * coarse[f, q, base + 1 + a, c]
-                    rows[f, q, i, c] = v
-
-
-@njit(**JIT)
-def interpolate_columns(rows, factor, apron, weights, out, row0, row1):
-    """Along each column, for output rows row0 .. row1 - 1 (row = face size + j): out float32."""
     size = out.shape[1]
     points = weights.shape[1]
+    width = size * 3
+    ring = np.empty((_INTERPOLATE_RING, width), dtype=np.float64)
+    held = np.empty(_INTERPOLATE_RING, dtype=np.int64)  # face m + q of the row in each ring slot
+    for slot in range(_INTERPOLATE_RING):
+        held[slot] = -1  # (a loop: np.full costs 0.3 s more to compile)
+    phase = np.empty(width, dtype=np.float64)  # one phase of a row, then a column sum
     for fj in range(row0, row1):
         f = fj // size
         j = fj % size
         base = j // factor
         r = j - base * factor
-        for i in range(size):
-            for c in range(3):
-                if r == 0:
-                    out[f, j, i, c] = rows[f, apron + base, i, c]
-                else:
-                    v = 0.0
-                    for a in range(points):
-                        v += weights[r - 1, a] * rows[f, base + 1 + a, i, c]
-                    out[f, j, i, c] = v
+        q_lo = apron + base if r == 0 else base + 1
+        q_hi = apron + base if r == 0 else base + points
+        for q in range(q_lo, q_hi + 1):
+            slot = q % _INTERPOLATE_RING
+            if held[slot] == f * m + q:
+                continue
+            held[slot] = f * m + q
+            src = coarse[f, q]
+            dst = ring[slot]
+            for k in range(-(-size // factor)):  # texels k factor (phase 0): copies
+                for c in range(3):
+                    dst[k * factor * 3 + c] = src[(apron + k) * 3 + c]
+            for rr in range(1, factor):
+                count = (size - rr + factor - 1) // factor  # texels k factor + rr
+                span = np.uint64(count * 3)
+                for x in range(span):
+                    phase[x] = 0.0
+                for a in range(points):
+                    w = weights[rr - 1, a]
+                    part = src[(1 + a) * 3:]
+                    for x in range(span):
+                        phase[x] += w * part[x]
+                for k in range(count):
+                    for c in range(3):
+                        dst[(k * factor + rr) * 3 + c] = phase[k * 3 + c]
+        if r == 0:
+            held_row = ring[q_lo % _INTERPOLATE_RING]
+        else:
+            for x in range(np.uint64(width)):
+                phase[x] = 0.0
+            for a in range(points):
+                w = weights[r - 1, a]
+                held_row = ring[(base + 1 + a) % _INTERPOLATE_RING]
+                for x in range(np.uint64(width)):
+                    phase[x] += w * held_row[x]
+            held_row = phase
+        row = out[f, j]
+        if add:
+            for x in range(np.uint64(width)):
+                row[x] += np.float32(held_row[x])
+        else:
+            for x in range(np.uint64(width)):
+                row[x] = held_row[x]
 
 
 @njit(inline="always", **LANE_JIT)
@@ -846,8 +914,75 @@ def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, ax, ay
 
 
 @njit(**JIT)
-def _bright_near(cells, face_axes, f, ti, tj, n, origin, spacing, reach):
-    """True when a bright cell may lie within ``reach`` radians of a lane of tile (f, ti, tj)."""
+def _row_cells(cells, face_axes, f, tj, n, origin, spacing, reach, near):
+    """The bright cells that may lie within ``reach`` radians of a lane of a tile of tile row
+    (f, tj), into near (C,) int64 in cell order; returns their count (see _bright_near).
+
+    The tile centres _bright_near uses lie on the segment c + t v + s u, s0 <= s <= s1, of the
+    row's plane through the origin (normal w): a cell of axis a and radius r_c passes the
+    per-tile test cos(angle(d, a)) >= cos(reach + r_c) only if the largest cosine to a direction
+    of that plane, sqrt(1 - (a . w)^2), reaches cos(reach + r_c), and only if a lies within
+    reach + r_c + rho of the segment's middle direction (rho: the segment's angular half-length).
+    Both bounds are kept a little loose (1e-9 in cosine, 1e-7 rad), so every cell that passes
+    the per-tile test is kept and the tile-by-tile result stays the same.
+    """
+    tiles_x = (n + TILE_X - 1) // TILE_X
+    j = 0.5 * (tj * TILE_Y + min(tj * TILE_Y + TILE_Y - 1, n - 1))
+    t = origin + j * spacing
+    last = tiles_x - 1
+    s0 = origin + 0.5 * min(TILE_X - 1, n - 1) * spacing
+    s1 = origin + 0.5 * (last * TILE_X + min(last * TILE_X + TILE_X - 1, n - 1)) * spacing
+    bx = face_axes[f, 0, 0] + t * face_axes[f, 2, 0]
+    by = face_axes[f, 0, 1] + t * face_axes[f, 2, 1]
+    bz = face_axes[f, 0, 2] + t * face_axes[f, 2, 2]
+    ux = face_axes[f, 1, 0]
+    uy = face_axes[f, 1, 1]
+    uz = face_axes[f, 1, 2]
+    wx = by * uz - bz * uy
+    wy = bz * ux - bx * uz
+    wz = bx * uy - by * ux
+    r = 1.0 / math.sqrt(wx * wx + wy * wy + wz * wz)
+    wx *= r
+    wy *= r
+    wz *= r
+    sm = 0.5 * (s0 + s1)
+    mx = bx + sm * ux
+    my = by + sm * uy
+    mz = bz + sm * uz
+    r = 1.0 / math.sqrt(mx * mx + my * my + mz * mz)
+    mx *= r
+    my *= r
+    mz *= r
+    rho = 0.0
+    for s in (s0, s1):
+        ex = bx + s * ux
+        ey = by + s * uy
+        ez = bz + s * uz
+        r = 1.0 / math.sqrt(ex * ex + ey * ey + ez * ez)
+        rho = max(rho, math.acos(min(max((ex * mx + ey * my + ez * mz) * r, -1.0), 1.0)))
+    cos_reach = math.cos(reach)
+    sin_reach = math.sin(reach)
+    count = 0
+    for c in range(cells.shape[0]):
+        keep = reach + cells[c, 3] >= math.pi
+        if not keep:
+            aw = cells[c, 0] * wx + cells[c, 1] * wy + cells[c, 2] * wz
+            plane = math.sqrt(max(1.0 - aw * aw, 0.0))
+            if plane >= cos_reach * cells[c, 4] - sin_reach * cells[c, 5] - 1e-9:
+                am = cells[c, 0] * mx + cells[c, 1] * my + cells[c, 2] * mz
+                keep = math.acos(min(max(am, -1.0), 1.0)) <= reach + cells[c, 3] + rho + 1e-7
+        if keep:
+            near[count] = c
+            count += 1
+    return count
+
+
+@njit(inline="always", **JIT)
+def _bright_near(cells, near, count, face_axes, f, ti, tj, n, origin, spacing, reach):
+    """True when a bright cell may lie within ``reach`` radians of a lane of tile (f, ti, tj):
+    of the cells near[:count] of its tile row (_row_cells keeps every cell that may)."""
+    if count == 0:
+        return False
     i = 0.5 * (ti * TILE_X + min(ti * TILE_X + TILE_X - 1, n - 1))
     j = 0.5 * (tj * TILE_Y + min(tj * TILE_Y + TILE_Y - 1, n - 1))
     s = origin + i * spacing
@@ -858,7 +993,8 @@ def _bright_near(cells, face_axes, f, ti, tj, n, origin, spacing, reach):
     r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
     cos_reach = math.cos(reach)
     sin_reach = math.sin(reach)
-    for c in range(cells.shape[0]):
+    for k in range(count):
+        c = near[k]
         if reach + cells[c, 3] >= math.pi:
             return True
         if r * (dx * cells[c, 0] + dy * cells[c, 1] + dz * cells[c, 2]) >= cos_reach * cells[c, 4] - sin_reach * cells[c, 5]:
@@ -918,11 +1054,14 @@ def filter_rows(taps, edges, margin, face_axes, n, origin, spacing, exponent, co
     buf = np.zeros(_LANE_FIELDS * LANES, dtype=np.float32)
     acc = np.zeros((3, LANES), dtype=np.float64)
     dirs = np.empty((LANES, 3), dtype=np.float64)
+    near = np.empty(cells.shape[0], dtype=np.int64)  # bright-only pass: the cells near the tile row
     for row in range(row0, row1):
         f = row // tiles_y
         tj = row % tiles_y
+        count = _row_cells(cells, face_axes, f, tj, n, origin, spacing, reach, near) if edges.shape[0] == 1 else 0
         for ti in range(tiles_x):
-            if edges.shape[0] == 1 and not _bright_near(cells, face_axes, f, ti, tj, n, origin, spacing, reach):
+            if edges.shape[0] == 1 and (count == 0 or not _bright_near(cells, near, count, face_axes, f, ti, tj, n,
+                                                                        origin, spacing, reach)):
                 continue  # a bright-only pass (no blocks) and no bright cell near this tile
             visited[row * tiles_x + ti] = _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing,
                                                        exponent, cos_cut, wide, moments, bright, cells, cell_starts,
