@@ -499,8 +499,9 @@ class _TapSets:
     pyramid level k >= 1 (a unit belongs to the block holding its centre).
 
     wanted: the (blocks, unit_level) the chain will ask for. Everything cut from a pyramid level
-    k >= 1 (its block sets and level k + 1) is cut in one pass over its raw sums (memory-bound:
-    69 MB at level 1 of a 512-face source), which are then let go.
+    (its block sets and the next level) is cut in one pass over it: over the source texels for
+    level 0 (their fields computed once for every set), over the raw sums for k >= 1
+    (memory-bound: 69 MB at level 1 of a 512-face source), which are then let go.
     """
 
     def __init__(self, faces: np.ndarray, kernels, wanted=()):
@@ -524,21 +525,14 @@ class _TapSets:
         first = np.clip(np.searchsorted(block_edges(blocks), centres, side="right") - 1, 0, blocks - 1)
         return first.astype(np.int64)
 
-    def _source_split(self, first: np.ndarray, blocks: int) -> np.ndarray:
-        return self.kernels.split_source(self.faces, cubemap.FACE_AXES, self.omega, cubemap.LUMINANCE_WEIGHTS,
-                                         self.delta, first, blocks)
-
     def _pyramid(self, k: int) -> np.ndarray:
         if k not in self.raw:
-            if k == 1:
-                self.raw[1] = self._source_split(np.arange(self.n, dtype=np.int64) // 2, (self.n + 1) // 2)
-            else:
-                self._cut_level(k - 1, None)
+            self._cut_level(k - 1, None)
         return self.raw[k]
 
     def _cut_level(self, k: int, blocks):
-        """Cut from level k >= 1 the block set ``blocks`` (None: level k + 1), and with it
-        everything else of ``wanted`` cut from level k that is not built yet."""
+        """Cut from level k >= 0 (0: the source texels) the block set ``blocks`` (None: level
+        k + 1), and with it everything else of ``wanted`` cut from level k that is not built yet."""
         below = pyramid_sizes(self.n)[k]
         pyramid = blocks is None or (any(u > k for _, u in self.wanted) and k + 1 not in self.raw)
         sets = [b for b, u in self.wanted if u == k and b > 0 and (b, k) not in self.sets and (b, k) not in self.cut]
@@ -547,12 +541,17 @@ class _TapSets:
         targets = [(self._first(b, k), b) for b in sets]
         if pyramid:
             targets.append((np.arange(below, dtype=np.int64) // 2, (below + 1) // 2))
-        parts = self.kernels.split_raw_many(self._pyramid(k), targets)
+        if k == 0:
+            parts = self.kernels.split_source(self.faces, cubemap.FACE_AXES, self.omega, cubemap.LUMINANCE_WEIGHTS,
+                                              self.delta, targets)
+        else:
+            parts = self.kernels.split_raw_many(self._pyramid(k), targets)
         for b, part in zip(sets, parts):
             self.cut[(b, k)] = part
         if pyramid:
             self.raw[k + 1] = parts[-1]
-        del self.raw[k]  # every planned cut from level k is made (an unplanned one recomputes it)
+        if k > 0:
+            del self.raw[k]  # every planned cut from level k is made (an unplanned one recomputes it)
 
     def get(self, blocks: int, unit_level: int):
         key = (blocks, unit_level)
@@ -568,12 +567,9 @@ class _TapSets:
             kernels.taps_from_source(self.faces, cubemap.FACE_AXES, self.omega, taps)
             return taps, np.linspace(-1.0, 1.0, n + 1), 0.0
         edges = block_edges(blocks)
-        if unit_level == 0:
-            raw = self._source_split(self._first(blocks, 0), blocks)
-        else:
-            if (blocks, unit_level) not in self.cut:
-                self._cut_level(unit_level, blocks)
-            raw = self.cut.pop((blocks, unit_level))
+        if (blocks, unit_level) not in self.cut:
+            self._cut_level(unit_level, blocks)
+        raw = self.cut.pop((blocks, unit_level))
         taps = np.empty((6 * blocks * blocks, kernels.TAP_FIELDS), dtype=np.float32)
         kernels.taps_from_raw(raw, taps)
         margin = 0.0 if unit_level == 0 else 2.0 ** unit_level / n

@@ -322,22 +322,33 @@ def test_bright_split_conserves_the_energy_and_clamps_the_rest():
 @pytest.mark.parametrize("n, blocks", [(64, 17), (100, 24)])
 def test_block_sums_hold_every_texel_once(n, blocks):
     """split_source (and split_raw on top of it) against a dense float64 sum: every texel goes
-    to the block holding its centre, energies and moments add up exactly."""
+    to the block holding its centre, energies and moments add up exactly, for every block set
+    of one pass (n = 100 has blocks across the kernel's 64-column chunks)."""
     from cubebake.kernels import prefilter as kernels
 
     faces = np.random.default_rng(1).random((6, n, n, 3)).astype(np.float32)
     edges = block_edges(blocks)
     centres = -1.0 + (np.arange(n) + 0.5) * 2.0 / n
     first = np.clip(np.searchsorted(edges, centres, side="right") - 1, 0, blocks - 1).astype(np.int64)
+    pairs = np.arange(n, dtype=np.int64) // 2
     omega = cubemap.texel_solid_angles(n)
-    raw = kernels.split_source(faces, cubemap.FACE_AXES, omega, cubemap.LUMINANCE_WEIGHTS, 1e-9, first, blocks)
-    weights = np.zeros((n, blocks))
-    weights[np.arange(n), first] = 1.0
+    raws = kernels.split_source(faces, cubemap.FACE_AXES, omega, cubemap.LUMINANCE_WEIGHTS, 1e-9,
+                                [(first, blocks), (pairs, (n + 1) // 2)])
     energy = faces.astype(np.float64) * omega[None, :, :, None]
-    want = np.einsum("jb,ia,fjic->fbac", weights, weights, energy)
-    np.testing.assert_allclose(raw[..., 1:4], want, rtol=1e-12, atol=1e-15)
-    moment = np.einsum("jb,ia,fjic,fjix->fbacx", weights, weights, energy, cubemap.texel_directions(n))
-    np.testing.assert_allclose(raw[..., 13:22].reshape(moment.shape), moment, rtol=1e-12, atol=1e-15)
+    dirs = cubemap.texel_directions(n)
+    luma = np.maximum(energy @ cubemap.LUMINANCE_WEIGHTS, 0.0) + 1e-9 * omega
+    for raw, assign, count in zip(raws, (first, pairs), (blocks, (n + 1) // 2)):
+        weights = np.zeros((n, count))
+        weights[np.arange(n), assign] = 1.0
+        want = np.einsum("jb,ia,fjic->fbac", weights, weights, energy)
+        np.testing.assert_allclose(raw[..., 1:4], want, rtol=1e-12, atol=1e-15)
+        moment = np.einsum("jb,ia,fjic,fjix->fbacx", weights, weights, energy, dirs)
+        np.testing.assert_allclose(raw[..., 13:22].reshape(moment.shape), moment, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(raw[..., 0], np.einsum("jb,ia,fji->fba", weights, weights, luma), rtol=1e-12)
+        second = np.einsum("jb,ia,fji,fjix,fjiy->fbaxy", weights, weights, luma, dirs, dirs)
+        np.testing.assert_allclose(raw[..., 7:10], np.diagonal(second, axis1=3, axis2=4), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(raw[..., 10], second[..., 0, 1], rtol=1e-12, atol=1e-15)
+    raw = raws[0]
     # merging 2 x 2 of those blocks (as the pyramid does) keeps the sums
     merged = kernels.split_raw(raw, np.arange(blocks, dtype=np.int64) // 2, (blocks + 1) // 2)
     np.testing.assert_allclose(merged.sum(axis=(1, 2)), raw.sum(axis=(1, 2)), rtol=1e-12, atol=1e-14)

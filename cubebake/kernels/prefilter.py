@@ -195,67 +195,80 @@ def taps_from_source_rows(faces, face_axes, omega, taps, row0, row1):
                 tp[c] = 0.0
 
 
-def split_source(faces, face_axes, omega, luma, delta, first, nb):
-    """Raw sums (6, nb, nb, RAW_FIELDS) float64 of nb x nb blocks of source texels.
+def split_source(faces, face_axes, omega, luma, delta, targets):
+    """Raw sums of blocks of source texels for several block sets in one pass over the source:
+    targets is a list of (first (N,) int64, nb); returns the list of raw sums (6, nb, nb,
+    RAW_FIELDS) float64.
 
-    Texel (j, i) of a face belongs to block (first[j], first[i]) of that face (first (N,) int64
+    Texel (j, i) of a face belongs to block (first[j], first[i]) of that face (first
     non-decreasing, values 0 .. nb - 1: the block whose rectangle holds the texel's centre), so
     the blocks' energies add up to the source's exactly. Each texel is a point at its centre, as
     in the texel-centre rule, with the luminance weight max(Y, 0) + delta (times its solid angle).
     faces (6, N, N, 3) float32; face_axes (6, 3, 3) float64; omega (N, N) float64 sr; luma (3,)
-    luminance weights; delta > 0 weight floor. Rows of blocks on threads, each summed in a fixed
+    luminance weights; delta > 0 weight floor. Faces on threads, each block summed in a fixed
     order (deterministic, see split_source_rows).
     """
-    raw = np.zeros((6, nb, nb, RAW_FIELDS), dtype=np.float64)
-    run_rows(split_source_rows, 6 * nb, faces, face_axes, omega, luma, delta, first, nb, raw)
-    return raw
+    n = faces.shape[1]
+    firsts = np.empty((len(targets), n), dtype=np.int64)
+    nbs = np.empty(len(targets), dtype=np.int64)
+    offsets = np.zeros(len(targets) + 1, dtype=np.int64)
+    for t, (first, nb) in enumerate(targets):
+        firsts[t] = first
+        nbs[t] = nb
+        offsets[t + 1] = offsets[t] + 6 * nb * nb * RAW_FIELDS
+    out = np.zeros(offsets[-1], dtype=np.float64)
+    run_rows(split_source_rows, 6, faces, face_axes, omega, luma, delta, firsts, nbs, offsets, out)
+    return [out[offsets[t]:offsets[t + 1]].reshape(6, nbs[t], nbs[t], RAW_FIELDS) for t in range(len(targets))]
 
 
 SPLIT_CHUNK = 64
 """split_source sums this many texel columns at a time: their sums (RAW_FIELDS x 64 float64,
-11 KiB) stay in the L1 cache while the block row's texel rows go by (whole 512-texel rows
+11 KiB per block set) stay in the L1 cache while the texel rows go by (whole 512-texel rows
 were 3x slower, bound by the L2 cache)."""
 
 
 @njit(**LANE_JIT)
-def split_source_rows(faces, face_axes, omega, luma, delta, first, nb, raw, row0, row1):
-    """split_source for block rows row0 .. row1 - 1 (row = face nb + block row), into raw.
+def split_source_rows(faces, face_axes, omega, luma, delta, firsts, nbs, offsets, out, row0, row1):
+    """split_source for faces row0 .. row1 - 1, into out (offsets[-1],) float64: target t's sums
+    (6, nb, nb, RAW_FIELDS) at offsets[t].
 
-    A block row is summed in chunks of SPLIT_CHUNK texel columns: down each column first, into
-    acc (RAW_FIELDS, SPLIT_CHUNK) float64, then the columns' sums into their blocks in column
-    order (a block across a chunk boundary gets its two parts in turn). Each texel row goes
-    through loops over the chunk's columns that LLVM vectorizes: the texels' energies, weights
-    and unit directions into tex (7, SPLIT_CHUNK), then one loop per group of fields (unsigned
-    indices: numba's negative-index wraparound keeps loops from vectorizing).
+    A face is summed in chunks of SPLIT_CHUNK texel columns. Each texel row of a chunk goes
+    through loops over its columns that LLVM vectorizes (unsigned indices: numba's negative-index
+    wraparound keeps loops from vectorizing): the texels' energies, weights and unit directions
+    into tex (7, SPLIT_CHUNK) once, then for every target the fields down each column into its
+    acc (RAW_FIELDS, SPLIT_CHUNK) float64; at the last texel row of one of its block rows the
+    columns' sums go into their blocks in column order (a block across a chunk boundary gets its
+    two parts in turn).
     """
     n = faces.shape[1]
-    acc = np.empty((RAW_FIELDS, SPLIT_CHUNK), dtype=np.float64)
+    count = nbs.shape[0]
+    acc = np.empty((count, RAW_FIELDS, SPLIT_CHUNK), dtype=np.float64)
     tex = np.empty((7, SPLIT_CHUNK), dtype=np.float64)  # l0 l1 l2 (radiance x solid angle), weight y, unit d
     coord = np.empty(n, dtype=np.float64)  # texel centres in face coordinates
     for i in range(n):
         coord[i] = 2.0 * (i + 0.5) / n - 1.0
-    starts = np.zeros(nb + 1, dtype=np.int64)  # block b holds texel columns starts[b] .. starts[b + 1] - 1
-    for i in range(n):
-        starts[first[i] + 1] = i + 1
-    for b in range(nb):
-        starts[b + 1] = max(starts[b + 1], starts[b])
-    for fb in range(row0, row1):
-        f = fb // nb
-        bj = fb % nb
+    starts = np.zeros((count, n + 1), dtype=np.int64)  # block b of target t holds columns starts[t, b] ..
+    for t in range(count):
+        for i in range(n):
+            starts[t, firsts[t, i] + 1] = i + 1
+        for b in range(nbs[t]):
+            starts[t, b + 1] = max(starts[t, b + 1], starts[t, b])
+    for f in range(row0, row1):
         for c0 in range(0, n, SPLIT_CHUNK):
             width = np.uint64(min(SPLIT_CHUNK, n - c0))
-            acc[:, :] = 0.0
-            for j in range(starts[bj], starts[bj + 1]):
-                t = coord[j]
-                cx = face_axes[f, 0, 0] + t * face_axes[f, 2, 0]
-                cy = face_axes[f, 0, 1] + t * face_axes[f, 2, 1]
-                cz = face_axes[f, 0, 2] + t * face_axes[f, 2, 2]
+            c1 = c0 + int(width)
+            acc[:, :, :] = 0.0
+            cs = coord[c0:]
+            for j in range(n):
+                t_j = coord[j]
+                cx = face_axes[f, 0, 0] + t_j * face_axes[f, 2, 0]
+                cy = face_axes[f, 0, 1] + t_j * face_axes[f, 2, 1]
+                cz = face_axes[f, 0, 2] + t_j * face_axes[f, 2, 2]
                 ux = face_axes[f, 1, 0]
                 uy = face_axes[f, 1, 1]
                 uz = face_axes[f, 1, 2]
                 row = faces[f, j, c0:]
                 om = omega[j, c0:]
-                cs = coord[c0:]
                 for k in range(width):
                     o = om[k]
                     l0 = np.float64(row[k, 0]) * o
@@ -274,46 +287,52 @@ def split_source_rows(faces, face_axes, omega, luma, delta, first, nb, raw, row0
                     tex[4, k] = dx * r
                     tex[5, k] = dy * r
                     tex[6, k] = dz * r
-                a_w = acc[0]
-                a_e0 = acc[1]
-                a_e1 = acc[2]
-                a_e2 = acc[3]
-                for k in range(width):  # W, E_c
-                    a_w[k] += tex[3, k]
-                    a_e0[k] += tex[0, k]
-                    a_e1[k] += tex[1, k]
-                    a_e2[k] += tex[2, k]
-                for a in range(3):  # W m and the diagonal of W d d^T
-                    a_m = acc[4 + a]
-                    a_dd = acc[7 + a]
-                    for k in range(width):
-                        wd = tex[3, k] * tex[4 + a, k]
-                        a_m[k] += wd
-                        a_dd[k] += wd * tex[4 + a, k]
-                a_xy = acc[10]
-                a_xz = acc[11]
-                a_yz = acc[12]
-                for k in range(width):  # the rest of W d d^T
-                    a_xy[k] += tex[3, k] * tex[4, k] * tex[5, k]
-                    a_xz[k] += tex[3, k] * tex[4, k] * tex[6, k]
-                    a_yz[k] += tex[3, k] * tex[5, k] * tex[6, k]
-                for c in range(3):  # P_c = sum L_c Omega d
-                    a_px = acc[13 + 3 * c]
-                    a_py = acc[14 + 3 * c]
-                    a_pz = acc[15 + 3 * c]
-                    for k in range(width):
-                        a_px[k] += tex[c, k] * tex[4, k]
-                        a_py[k] += tex[c, k] * tex[5, k]
-                        a_pz[k] += tex[c, k] * tex[6, k]
-            c1 = c0 + int(width)
-            for b in range(first[c0], first[c1 - 1] + 1):
-                lo = max(starts[b], c0) - c0
-                hi = min(starts[b + 1], c1) - c0
-                for c in range(RAW_FIELDS):
-                    v = 0.0
-                    for k in range(lo, hi):
-                        v += acc[c, k]
-                    raw[f, bj, b, c] += v
+                for t in range(count):
+                    a_w = acc[t, 0]
+                    a_e0 = acc[t, 1]
+                    a_e1 = acc[t, 2]
+                    a_e2 = acc[t, 3]
+                    for k in range(width):  # W, E_c
+                        a_w[k] += tex[3, k]
+                        a_e0[k] += tex[0, k]
+                        a_e1[k] += tex[1, k]
+                        a_e2[k] += tex[2, k]
+                    for a in range(3):  # W m and the diagonal of W d d^T
+                        a_m = acc[t, 4 + a]
+                        a_dd = acc[t, 7 + a]
+                        for k in range(width):
+                            wd = tex[3, k] * tex[4 + a, k]
+                            a_m[k] += wd
+                            a_dd[k] += wd * tex[4 + a, k]
+                    a_xy = acc[t, 10]
+                    a_xz = acc[t, 11]
+                    a_yz = acc[t, 12]
+                    for k in range(width):  # the rest of W d d^T
+                        a_xy[k] += tex[3, k] * tex[4, k] * tex[5, k]
+                        a_xz[k] += tex[3, k] * tex[4, k] * tex[6, k]
+                        a_yz[k] += tex[3, k] * tex[5, k] * tex[6, k]
+                    for c in range(3):  # P_c = sum L_c Omega d
+                        a_px = acc[t, 13 + 3 * c]
+                        a_py = acc[t, 14 + 3 * c]
+                        a_pz = acc[t, 15 + 3 * c]
+                        for k in range(width):
+                            a_px[k] += tex[c, k] * tex[4, k]
+                            a_py[k] += tex[c, k] * tex[5, k]
+                            a_pz[k] += tex[c, k] * tex[6, k]
+                    bj = firsts[t, j]
+                    if j + 1 < n and firsts[t, j + 1] == bj:
+                        continue  # block row bj of target t goes on
+                    nb = nbs[t]
+                    base = offsets[t] + (f * nb + bj) * nb * RAW_FIELDS
+                    for b in range(firsts[t, c0], firsts[t, c1 - 1] + 1):
+                        lo = max(starts[t, b], c0) - c0
+                        hi = min(starts[t, b + 1], c1) - c0
+                        for c in range(RAW_FIELDS):
+                            v = 0.0
+                            for k in range(lo, hi):
+                                v += acc[t, c, k]
+                            out[base + b * RAW_FIELDS + c] += v
+                    acc[t, :, :] = 0.0
 
 
 def split_raw(raw, first, nb):
