@@ -196,143 +196,95 @@ def taps_from_source_rows(faces, face_axes, omega, taps, row0, row1):
 
 
 def split_source(faces, face_axes, omega, luma, delta, targets):
-    """Raw sums of blocks of source texels for several block sets in one pass over the source:
-    targets is a list of (first (N,) int64, nb); returns the list of raw sums (6, nb, nb,
-    RAW_FIELDS) float64.
+    """Raw sums of blocks of source texels for several block sets: targets is a list of
+    (first (N,) int64, nb); returns the list of raw sums (6, nb, nb, RAW_FIELDS) float64.
 
     Texel (j, i) of a face belongs to block (first[j], first[i]) of that face (first
     non-decreasing, values 0 .. nb - 1: the block whose rectangle holds the texel's centre), so
     the blocks' energies add up to the source's exactly. Each texel is a point at its centre, as
     in the texel-centre rule, with the luminance weight max(Y, 0) + delta (times its solid angle).
     faces (6, N, N, 3) float32; face_axes (6, 3, 3) float64; omega (N, N) float64 sr; luma (3,)
-    luminance weights; delta > 0 weight floor. Faces on threads, each block summed in a fixed
-    order (deterministic, see split_source_rows).
+    luminance weights; delta > 0 weight floor. Rows of blocks on threads, each summed in a fixed
+    order (deterministic): along a texel row a block's run of texels is summed in ``run`` and
+    added to the block when the run ends. (A vectorized kernel computing each texel's fields once
+    for every set was 30% faster and took 2.2 s longer to compile cold: the cold first bake has
+    the tighter budget.)
     """
+    raws = []
+    for first, nb in targets:
+        raw = np.zeros((6, nb, nb, RAW_FIELDS), dtype=np.float64)
+        run_rows(split_source_rows, 6 * nb, faces, face_axes, omega, luma, delta, first, nb, raw)
+        raws.append(raw)
+    return raws
+
+
+@njit(**JIT)
+def split_source_rows(faces, face_axes, omega, luma, delta, first, nb, raw, row0, row1):
+    """split_source for block rows row0 .. row1 - 1 (row = face nb + block row), into raw."""
     n = faces.shape[1]
-    firsts = np.empty((len(targets), n), dtype=np.int64)
-    nbs = np.empty(len(targets), dtype=np.int64)
-    offsets = np.zeros(len(targets) + 1, dtype=np.int64)
-    for t, (first, nb) in enumerate(targets):
-        firsts[t] = first
-        nbs[t] = nb
-        offsets[t + 1] = offsets[t] + 6 * nb * nb * RAW_FIELDS
-    out = np.zeros(offsets[-1], dtype=np.float64)
-    run_rows(split_source_rows, 6, faces, face_axes, omega, luma, delta, firsts, nbs, offsets, out)
-    return [out[offsets[t]:offsets[t + 1]].reshape(6, nbs[t], nbs[t], RAW_FIELDS) for t in range(len(targets))]
+    v = np.empty(RAW_FIELDS, dtype=np.float64)
+    run = np.zeros(RAW_FIELDS, dtype=np.float64)
+    for fb in range(row0, row1):
+        f = fb // nb
+        bj = fb % nb
+        for j in range(n):
+            if first[j] != bj:
+                continue
+            cur = first[0]
+            for i in range(n):
+                if first[i] != cur:  # the run of block cur ended
+                    for c in range(RAW_FIELDS):
+                        raw[f, bj, cur, c] += run[c]
+                        run[c] = 0.0
+                    cur = first[i]
+                _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, v)
+                for c in range(RAW_FIELDS):
+                    run[c] += v[c]
+            for c in range(RAW_FIELDS):
+                raw[f, bj, cur, c] += run[c]
+                run[c] = 0.0
 
 
-SPLIT_CHUNK = 64
-"""split_source sums this many texel columns at a time: their sums (RAW_FIELDS x 64 float64,
-11 KiB per block set) stay in the L1 cache while the texel rows go by (whole 512-texel rows
-were 3x slower, bound by the L2 cache)."""
-
-
-@njit(**LANE_JIT)
-def split_source_rows(faces, face_axes, omega, luma, delta, firsts, nbs, offsets, out, row0, row1):
-    """split_source for faces row0 .. row1 - 1, into out (offsets[-1],) float64: target t's sums
-    (6, nb, nb, RAW_FIELDS) at offsets[t].
-
-    A face is summed in chunks of SPLIT_CHUNK texel columns. Each texel row of a chunk goes
-    through loops over its columns that LLVM vectorizes (unsigned indices: numba's negative-index
-    wraparound keeps loops from vectorizing): the texels' energies, weights and unit directions
-    into tex (7, SPLIT_CHUNK) once, then for every target the fields down each column into its
-    acc (RAW_FIELDS, SPLIT_CHUNK) float64; at the last texel row of one of its block rows the
-    columns' sums go into their blocks in column order (a block across a chunk boundary gets its
-    two parts in turn).
-    """
+@njit(inline="always", **JIT)
+def _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, v):
+    """v (RAW_FIELDS,) = the raw sums of source texel (f, j, i) (see split_source)."""
     n = faces.shape[1]
-    count = nbs.shape[0]
-    acc = np.empty((count, RAW_FIELDS, SPLIT_CHUNK), dtype=np.float64)
-    tex = np.empty((7, SPLIT_CHUNK), dtype=np.float64)  # l0 l1 l2 (radiance x solid angle), weight y, unit d
-    coord = np.empty(n, dtype=np.float64)  # texel centres in face coordinates
-    for i in range(n):
-        coord[i] = 2.0 * (i + 0.5) / n - 1.0
-    starts = np.zeros((count, n + 1), dtype=np.int64)  # block b of target t holds columns starts[t, b] ..
-    for t in range(count):
-        for i in range(n):
-            starts[t, firsts[t, i] + 1] = i + 1
-        for b in range(nbs[t]):
-            starts[t, b + 1] = max(starts[t, b + 1], starts[t, b])
-    for f in range(row0, row1):
-        for c0 in range(0, n, SPLIT_CHUNK):
-            width = np.uint64(min(SPLIT_CHUNK, n - c0))
-            c1 = c0 + int(width)
-            acc[:, :, :] = 0.0
-            cs = coord[c0:]
-            for j in range(n):
-                t_j = coord[j]
-                cx = face_axes[f, 0, 0] + t_j * face_axes[f, 2, 0]
-                cy = face_axes[f, 0, 1] + t_j * face_axes[f, 2, 1]
-                cz = face_axes[f, 0, 2] + t_j * face_axes[f, 2, 2]
-                ux = face_axes[f, 1, 0]
-                uy = face_axes[f, 1, 1]
-                uz = face_axes[f, 1, 2]
-                row = faces[f, j, c0:]
-                om = omega[j, c0:]
-                for k in range(width):
-                    o = om[k]
-                    l0 = np.float64(row[k, 0]) * o
-                    l1 = np.float64(row[k, 1]) * o
-                    l2 = np.float64(row[k, 2]) * o
-                    tex[0, k] = l0
-                    tex[1, k] = l1
-                    tex[2, k] = l2
-                    tex[3, k] = max(luma[0] * l0 + luma[1] * l1 + luma[2] * l2, 0.0) + delta * o
-                for k in range(width):
-                    s = cs[k]
-                    dx = cx + s * ux
-                    dy = cy + s * uy
-                    dz = cz + s * uz
-                    r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-                    tex[4, k] = dx * r
-                    tex[5, k] = dy * r
-                    tex[6, k] = dz * r
-                for t in range(count):
-                    a_w = acc[t, 0]
-                    a_e0 = acc[t, 1]
-                    a_e1 = acc[t, 2]
-                    a_e2 = acc[t, 3]
-                    for k in range(width):  # W, E_c
-                        a_w[k] += tex[3, k]
-                        a_e0[k] += tex[0, k]
-                        a_e1[k] += tex[1, k]
-                        a_e2[k] += tex[2, k]
-                    for a in range(3):  # W m and the diagonal of W d d^T
-                        a_m = acc[t, 4 + a]
-                        a_dd = acc[t, 7 + a]
-                        for k in range(width):
-                            wd = tex[3, k] * tex[4 + a, k]
-                            a_m[k] += wd
-                            a_dd[k] += wd * tex[4 + a, k]
-                    a_xy = acc[t, 10]
-                    a_xz = acc[t, 11]
-                    a_yz = acc[t, 12]
-                    for k in range(width):  # the rest of W d d^T
-                        a_xy[k] += tex[3, k] * tex[4, k] * tex[5, k]
-                        a_xz[k] += tex[3, k] * tex[4, k] * tex[6, k]
-                        a_yz[k] += tex[3, k] * tex[5, k] * tex[6, k]
-                    for c in range(3):  # P_c = sum L_c Omega d
-                        a_px = acc[t, 13 + 3 * c]
-                        a_py = acc[t, 14 + 3 * c]
-                        a_pz = acc[t, 15 + 3 * c]
-                        for k in range(width):
-                            a_px[k] += tex[c, k] * tex[4, k]
-                            a_py[k] += tex[c, k] * tex[5, k]
-                            a_pz[k] += tex[c, k] * tex[6, k]
-                    bj = firsts[t, j]
-                    if j + 1 < n and firsts[t, j + 1] == bj:
-                        continue  # block row bj of target t goes on
-                    nb = nbs[t]
-                    base = offsets[t] + (f * nb + bj) * nb * RAW_FIELDS
-                    for b in range(firsts[t, c0], firsts[t, c1 - 1] + 1):
-                        lo = max(starts[t, b], c0) - c0
-                        hi = min(starts[t, b + 1], c1) - c0
-                        for c in range(RAW_FIELDS):
-                            v = 0.0
-                            for k in range(lo, hi):
-                                v += acc[t, c, k]
-                            out[base + b * RAW_FIELDS + c] += v
-                    acc[t, :, :] = 0.0
+    t = 2.0 * (j + 0.5) / n - 1.0
+    s = 2.0 * (i + 0.5) / n - 1.0
+    dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
+    dy = face_axes[f, 0, 1] + s * face_axes[f, 1, 1] + t * face_axes[f, 2, 1]
+    dz = face_axes[f, 0, 2] + s * face_axes[f, 1, 2] + t * face_axes[f, 2, 2]
+    r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+    dx *= r
+    dy *= r
+    dz *= r
+    o = omega[j, i]
+    l0 = np.float64(faces[f, j, i, 0]) * o
+    l1 = np.float64(faces[f, j, i, 1]) * o
+    l2 = np.float64(faces[f, j, i, 2]) * o
+    y = max(luma[0] * l0 + luma[1] * l1 + luma[2] * l2, 0.0) + delta * o
+    v[0] = y
+    v[1] = l0
+    v[2] = l1
+    v[3] = l2
+    v[4] = y * dx
+    v[5] = y * dy
+    v[6] = y * dz
+    v[7] = y * dx * dx
+    v[8] = y * dy * dy
+    v[9] = y * dz * dz
+    v[10] = y * dx * dy
+    v[11] = y * dx * dz
+    v[12] = y * dy * dz
+    v[13] = l0 * dx
+    v[14] = l0 * dy
+    v[15] = l0 * dz
+    v[16] = l1 * dx
+    v[17] = l1 * dy
+    v[18] = l1 * dz
+    v[19] = l2 * dx
+    v[20] = l2 * dy
+    v[21] = l2 * dz
 
 
 def split_raw(raw, first, nb):
