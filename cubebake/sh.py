@@ -61,8 +61,6 @@ from . import cubemap
 from .errors import InputError, SettingsError
 from .settings import MAX_SH_ORDER, SH_WINDOWS
 
-NODE_FIELDS = 4  # must match cubebake.kernels.sh.NODE_FIELDS (not imported: that loads numba)
-
 SH_BASIS_NAME = "real-sh-rh2001"
 """Short name of the basis above, written to the sidecar."""
 
@@ -630,13 +628,17 @@ def irradiance_cube(faces, size: int = 32, fine_size: int = FINE_SOURCE_SIZE) ->
     max(n . d_j, 0) is the first-order version of (*), V_j ~ Omega_j d_j.)
 
     Speed without changing (*): moments add, so the (reduced) source becomes the fine level of an
-    energy-exact 2 x 2 box pyramid whose every node holds the exact sum of its children's W. A
-    node entirely above (below) the horizon of n contributes n . W (0), which is the sum of (*)
-    over the fine texels under it; only nodes that may straddle (|n . d| <= sin rho) are opened.
-    About 28 s nodes are visited per normal for a fine size s instead of 6 s^2. For N > fine_size
-    the result differs from the full-resolution (*) by at most the fine level's horizon band,
-    sum_straddling E_q sin(2 rho_q) (reduction keeps every non-straddling fine texel exact).
-    Numba, output rows on threads, each texel summed serially in a fixed order (deterministic).
+    energy-exact 2 x 2 box pyramid whose every node holds the exact float64 sum of its children's
+    W. For a tile of IRRADIANCE_TILE x IRRADIANCE_TILE neighbouring output normals (their cone
+    (m, beta)) a node entirely above the horizon of every normal of the tile contributes n . W to
+    each (the sum of (*) over the fine texels under it), one entirely below contributes 0, and
+    only nodes that may straddle some normal's horizon are opened, down to blocks of at most
+    4 x 4 fine texels; each normal then sums max(n . W_q, 0) over the fine texels of the open
+    blocks (:func:`cubebake.kernels.sh.cosine_convolve_tiles`). The result is (*) up to float64
+    summation order. For N > fine_size the result differs from the full-resolution (*) by at most
+    the fine level's horizon band, sum_straddling E_q sin(2 rho_q) (reduction keeps every
+    non-straddling fine texel exact). Numba, tile rows on threads, each texel summed serially in
+    a fixed order (deterministic).
     """
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
         raise SettingsError(f"irradiance cube size must be a positive whole number, got {size!r}",
@@ -644,40 +646,62 @@ def irradiance_cube(faces, size: int = 32, fine_size: int = FINE_SOURCE_SIZE) ->
     if fine_size < 1:
         raise ValueError(f"fine_size must be >= 1, got {fine_size}")
     fine, _ = irradiance_moments(faces, fine_size)
-    nodes, offsets, roots = _moment_quadtree(fine)
-    from .kernels import sh as kernels
+    return _cosine_convolve(fine, int(size)).reshape(6, size, size, 3).astype(np.float32)
 
+
+IRRADIANCE_TILE = 4
+"""Edge of the tiles of output normals of :func:`irradiance_cube` (4 x 4 normals share one quadtree
+walk; 2 and 8 were 1.5x slower at 256 -> 32: more walks, or a wider band per normal)."""
+
+
+def _cosine_convolve(fine: np.ndarray, size: int) -> np.ndarray:
+    """The sum (*) of :func:`irradiance_cube` for fine moments (6, s, s, 3, 3) float64 at the
+    texel centres of a size-face cube: (6 size^2, 3) float64, cube order."""
+    from .kernels import sh as kernels
     from .kernels._threads import run_rows
 
-    normals = cubemap.texel_directions(int(size)).reshape(-1, 3)
-    rows = 6 * int(size)
-    e = np.empty((normals.shape[0], fine.shape[3]))
-    run_rows(kernels.cosine_convolve_rows, rows, normals, nodes, offsets, roots, rows, e, min_rows=4)
-    return e.reshape(6, size, size, fine.shape[3]).astype(np.float32)
+    geometry, moments, fine_w, offsets, stop = _moment_quadtree(fine)
+    normals = cubemap.texel_directions(size).reshape(-1, 3)
+    tile = IRRADIANCE_TILE
+    rows = 6 * (-(-size // tile))
+    e = np.empty((normals.shape[0], 3))
+    run_rows(kernels.cosine_convolve_tiles, rows, normals, size, tile, geometry, moments, fine_w, offsets,
+             stop, e, min_rows=1)
+    return e
 
 
-def _moment_quadtree(fine: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-    """The node records of :func:`cubebake.kernels.sh.cosine_convolve_rows` for fine moments
-    (6, s, s, C, 3) float64: (nodes (count, 4 + 3 C) float32, offsets (levels + 1,) int64, roots).
+def _moment_quadtree(fine: np.ndarray):
+    """The quadtree of :func:`cubebake.kernels.sh.cosine_convolve_tiles` for fine moments
+    (6, s, s, 3, 3) float64: (geometry (M, 5) float64, moments (M, 9) float64, fine_w (9, P)
+    float64, offsets (levels + 1,) int64, stop).
 
-    Levels are 2 x 2 box sums of the level below (exact float64 sums, then stored as float32:
-    the kernel sums in float64, and every term of a node entirely above the horizon is positive,
-    so the stored rounding contributes at most 6e-8 relative error). The top level is the first
-    odd (or 1) face size; each level's rows are ordered so that a node's 4 children are contiguous.
+    Levels are 2 x 2 box sums of the level below (exact float64 sums); the top level is the
+    first odd (or 1) face size; each level's nodes are ordered so that a node's 4 children are
+    contiguous. The walk tests levels 0 .. stop = max(0, levels - 3) (M = offsets[stop + 1] nodes)
+    and leaves blocks of at most 4 x 4 fine texels to the band; fine_w holds the fine moments in
+    node order as a structure of arrays, its rows padded by 8 entries (so that the 9 rows are not
+    4 KiB apart, which would make their loads alias in L1).
     """
-    channels = fine.shape[3]
     size = fine.shape[1]
     geometry, orders, offsets = (_quadtree_geometry_cached(size) if size <= CACHE_LIMIT
                                  else _quadtree_geometry(size))
-    nodes = np.empty((geometry.shape[0], NODE_FIELDS + 3 * channels), dtype=np.float32)
-    nodes[:, :NODE_FIELDS] = geometry
+    levels = len(orders)
+    stop = max(0, levels - 3)
+    walked = int(offsets[stop + 1])
+    moments = np.empty((walked, 9))
+    nfine = int(offsets[levels] - offsets[levels - 1])
+    fine_w = np.empty((9, nfine + 8))
     grid = fine
-    for level in range(len(orders) - 1, -1, -1):
-        if level < len(orders) - 1:
-            s = grid.shape[1] // 2
-            grid = grid.reshape(6, s, 2, s, 2, channels, 3).sum(axis=(2, 4))
-        nodes[offsets[level]:offsets[level + 1], NODE_FIELDS:] = grid.reshape(-1, 3 * channels)[orders[level]]
-    return nodes, offsets, int(offsets[1])
+    fine_w[:, :nfine] = grid.reshape(-1, 9)[orders[levels - 1]].T
+    fine_w[:, nfine:] = 0.0
+    for level in range(levels - 2, -1, -1):
+        s = grid.shape[1] // 2
+        grid = grid.reshape(6, s, 2, s, 2, 3, 3).sum(axis=(2, 4))
+        if level <= stop:
+            moments[offsets[level]:offsets[level + 1]] = grid.reshape(-1, 9)[orders[level]]
+    if levels - 1 <= stop:  # a single level: the roots are the fine texels
+        moments[:] = fine.reshape(-1, 9)[orders[0]]
+    return geometry[:walked], moments, fine_w, offsets, stop
 
 
 @functools.lru_cache(maxsize=4)
@@ -686,11 +710,8 @@ def _quadtree_geometry_cached(size: int):
 
 
 def _quadtree_geometry(size: int) -> tuple[np.ndarray, tuple[np.ndarray, ...], np.ndarray]:
-    """For a fine face size: (geometry (count, 4) float32 [d_x, d_y, d_z, sin rho] per node,
-    per-level row orders (flat (face, j, i) grid indices), offsets (levels + 1,) int64).
-
-    sin(rho) is rounded up by 1e-6 relative so that the float32 straddle test stays conservative.
-    """
+    """For a fine face size: (geometry (count, 5) float64 [d_x, d_y, d_z, sin rho, cos rho] per
+    node, per-level node orders (flat (face, j, i) grid indices), offsets (levels + 1,) int64)."""
     sizes = [size]
     while sizes[0] % 2 == 0:
         sizes.insert(0, sizes[0] // 2)
@@ -705,9 +726,11 @@ def _quadtree_geometry(size: int) -> tuple[np.ndarray, tuple[np.ndarray, ...], n
             j = (2 * j[:, None] + np.array([0, 0, 1, 1])[None, :]).reshape(-1)
             i = (2 * i[:, None] + np.array([0, 1, 0, 1])[None, :]).reshape(-1)
         order = (face * s + j) * s + i
-        geo = np.empty((order.size, NODE_FIELDS), dtype=np.float32)
+        geo = np.empty((order.size, 5))
         geo[:, :3] = cubemap.texel_directions(s).reshape(-1, 3)[order]
-        geo[:, 3] = (_texel_cone_sines(s).reshape(-1) * (1.0 + 1e-6))[j * s + i]
+        sine = _texel_cone_sines(s).reshape(-1)[j * s + i]
+        geo[:, 3] = sine
+        geo[:, 4] = np.sqrt(1.0 - sine * sine)
         orders.append(order)
         geometry.append(geo)
     offsets = np.concatenate([[0], np.cumsum([g.shape[0] for g in geometry])]).astype(np.int64)

@@ -359,6 +359,18 @@ def test_small_sources_give_the_full_resolution_brute_force():
     np.testing.assert_allclose(cube, star, rtol=0, atol=tol.EXACT_STORAGE * star.max())
 
 
+@pytest.mark.parametrize("n, fine, size", [(15, 15, 5), (30, 30, 7), (24, 24, 9), (64, 16, 6), (64, 64, 13)])
+def test_tiled_walk_is_the_brute_force_sum_in_float64(rng, n, fine, size):
+    # quadtrees of 1 (15), 2 (30), 4 (24 12 6 3), 5 (16 .. 1) and 7 (64 .. 1) levels; output sizes
+    # that leave partial tiles; 64 -> 16 gives fine moments whose channels point different ways
+    faces = sun_and_sky(n, [0.4, 0.5, 0.77], 2e3, 0.995) * rng.uniform(0.2, 1.0, (6, n, n, 3)).astype(np.float32)
+    moments, _ = sh.irradiance_moments(faces, fine)
+    e = sh._cosine_convolve(moments, size)
+    normals = cubemap.texel_directions(size).reshape(-1, 3)
+    star = np.maximum(np.einsum("pck,qk->qpc", moments.reshape(-1, 3, 3), normals), 0).sum(axis=1)
+    np.testing.assert_allclose(e, star, rtol=tol.EXACT_FLOAT64, atol=0)
+
+
 def test_pyramid_reduction_stays_within_the_horizon_band_bound():
     n = 64
     faces = sun_and_sky(n, [0.4, 0.5, 0.77], 5e3)

@@ -55,7 +55,8 @@ SH_CONSTANT_BAND4 = 2.0  # band 4 of a constant: midpoint-rule error, |L_4m| <= 
 SH_IRRADIANCE_CONSTANT = 1e-12  # SH irradiance of a constant vs pi c, relative
 EXACT_AXIS_NORMALS = 1e-12  # exact cube at axis normals (horizon on texel edges, even N), relative
 EXACT_CONSTANT = 1.5e-4  # exact cube of a constant at N = 64: horizon band only, measured 6.6e-5, rel.
-EXACT_STORAGE = 1e-6  # kernel (float32 node records, float32 output) vs float64 numpy brute force, rel. to max
+EXACT_FLOAT64 = 1e-12  # tiled quadtree walk (float64) vs numpy brute force (*), rel. (measured 2e-14)
+EXACT_STORAGE = 1e-6  # irradiance_cube (float32 output) vs float64 numpy brute force, rel. to max
 DELTA_ORDER2_BOUND = 3.0 / 32.0  # max_t |k_2(t) - max(t, 0)|, attained at t = 0 (RH2001's "9 %"), x power
 DELTA_EXACT_N15 = 4e-3  # one texel of an N = 15 cube vs an ideal delta: |V / Omega - d| + horizon, x power
 SH_MATRIX = 1e-12  # n^T M n vs sum E_lm Y_lm, relative to max |E|

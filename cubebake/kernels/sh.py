@@ -145,85 +145,206 @@ def reduce_moments_rows(faces, vector_solid_angles, solid_angles, face_axes, fac
                         energy[f, pj, pi, c] += value * w
 
 
-NODE_FIELDS = 4
-"""Leading fields of a quadtree node record: centre direction x, y, z and sin(rho); the moments
-W (C channels x 3 components, channel-major) follow."""
+BAND_CHUNK = 256
+"""Fine texels per block of a tile's band buffer: 9 x 256 float64 = 18 KiB, so that a block stays
+in L1 while every normal of the tile is summed over it (must be a multiple of the run length)."""
 
 
 @njit(**JIT)
-def cosine_convolve_rows(normals, nodes, offsets, roots, rows, out, row0, row1):
-    """E_c(n) = sum over fine texels q of max(n . W_qc, 0), by descending a moment quadtree:
-    normals (K, 3) float64 -> (K, C) float64, C = 3 channels.
+def cosine_convolve_tiles(normals, size, tile, geometry, moments, fine_w, offsets, stop, out, row0, row1):
+    """E_c(n) = sum over fine texels q of max(n . W_qc, 0) for every output normal, C = 3 channels,
+    a tile of neighbouring normals at a time, by one walk of a moment quadtree per tile.
 
-    nodes : (count, 4 + 3 C) float32 records [d_x, d_y, d_z, sin rho, W_c0x, W_c0y, W_c0z, ...],
-    level by level from the roots (``offsets[l]`` = first row of level l, ``offsets[-1]`` = count),
-    the 4 children of node r of level l being rows offsets[l+1] + 4 (r - offsets[l]) + 0..3 (so a
-    node's children are contiguous in memory). W is the sum of the moments W = L V of the fine
-    texels under the node (radiance x sr), d its unit centre direction and rho the angle from d to
-    its farthest corner. A node with n . d > sin rho lies entirely above the horizon of n, so each
-    fine texel under it has n . W_q > 0 and their terms sum to n . W exactly; one with
-    n . d < -sin rho lies entirely below (all terms 0). Only the nodes that may straddle are
-    opened; at the fine level every reached node adds max(n . W_q, 0).
+    normals : (6 size^2, 3) float64 unit output normals, in cube order (face, row j, column i).
+    size : output face size; tile : tile edge in texels (tiles of tile x tile normals on a face,
+    smaller at the right and bottom edges); the work items are the 6 ceil(size / tile) tile rows
+    row0 .. row1 - 1 (row r = face * ceil(size / tile) + tile row).
+    offsets : (levels + 1,) int64, first node of each quadtree level (level 0 = the roots, the
+    last level = the fine texels; ``offsets[-1]`` = node count). The children of node g of level l
+    are nodes offsets[l+1] + 4 (g - offsets[l]) + 0..3, so all descendants of a node at any level
+    are contiguous: those at the fine level are span = 4^(levels - 1 - stop) texels for a node of
+    level ``stop``.
+    geometry : (offsets[stop + 1], 5) float64 per node of levels 0 .. stop: unit centre direction
+    d (3), sin rho, cos rho (rho: angle from d to the node's farthest corner, so the node lies in
+    the cone (d, rho)). moments : (offsets[stop + 1], 9) float64 per node of those levels: W =
+    sum of the fine moments W_q under it (radiance x sr), channel-major (c0 x y z, c1 ..., c2 ...).
+    fine_w : (9, P >= fine count) float64, the fine moments W_q in the fine level's node order
+    (structure of arrays: row 3 c + k is component k of channel c). stop : last level walked
+    (span must divide BAND_CHUNK). out : (6 size^2, 3) float64.
 
-    Breadth-first, level by level, over a frontier kept in index order (branch-free compaction),
-    so the order of every float64 sum is fixed. ``rows`` output rows of K / rows normals each are
-    the work items (rows row0 .. row1 - 1 here, into out (K, C) float64).
+    Derivation (the cone test of the per-normal walk, widened to a tile). Let the tile's normals
+    lie in the cone (m, beta): m their normalized mean, cos beta = min_n m . n (sin beta rounded
+    up by 1e-7, so the tests stay conservative under float64 rounding). A node in the cone
+    (d, rho) with rho + beta < pi/2 and m . d > sin(rho + beta) = sin rho cos beta + cos rho
+    sin beta lies entirely above the horizon of every normal n of the tile (angle(n, w) <=
+    angle(m, d) + beta + rho < pi/2 for every w in it), so each of its fine texels has
+    n . W_q > 0 (non-negative radiance) and their terms of (*) sum to n . W exactly: the tile
+    adds W to a running moment W_above. With m . d < -sin(rho + beta) it lies below every
+    horizon (all terms 0); otherwise (or if rho + beta >= pi/2) the node is opened. The walk
+    stops at level ``stop``: the fine texels under every still-open node (its band, contiguous
+    runs of span texels) are copied into a buffer, and every normal of the tile sums
+    max(n . W_q, 0) over them directly. So for each n
+
+        E(n) = n . W_above + sum_{q in band} max(n . W_q, 0),
+
+    which is (*) exactly: every fine texel is in exactly one of above, below or band. Stopping
+    short of the fine level trades fine-level tests (a serial, branch-free compaction) for more
+    band terms, which run in vectorized float64 loops over 256-texel blocks of the band
+    (L1-resident, two normals per pass sharing the loads).
+
+    Each output texel is written by one call, its terms summed in a fixed order (walk order,
+    blocks in order, fixed vector lanes), so the result does not depend on the thread count.
     """
-    count = normals.shape[0]
-    channels = out.shape[1]
-    per_row = count // rows
     levels = offsets.shape[0] - 1
-    capacity = offsets[levels] - offsets[levels - 1]
-    frontier = np.empty(capacity, np.int64)
-    following = np.empty(capacity, np.int64)
-    acc = np.empty(channels)
+    roots = offsets[1]
+    nt = (size + tile - 1) // tile
+    fine = offsets[levels - 1]
+    nfine = offsets[levels] - fine
+    span = 1
+    for _ in range(levels - 1 - stop):
+        span *= 4
+    spanu = np.uint64(span)
+    frontier = np.empty(nfine, np.int64)
+    following = np.empty(nfine, np.int64)
+    above = np.empty(nfine, np.int64)
+    band = np.empty(((nfine + BAND_CHUNK - 1) // BAND_CHUNK, 9, BAND_CHUNK))
+    lanes = tile * tile + 1  # one spare lane: normals go in pairs
+    tile_n = np.empty((3, lanes))
+    tile_q = np.empty(lanes, np.int64)
+    acc = np.empty((lanes, 3))
     for r in range(row0, row1):
-        for q in range(r * per_row, (r + 1) * per_row):
-            _irradiance_at(normals[q, 0], normals[q, 1], normals[q, 2], nodes, offsets, roots, channels,
-                           frontier, following, acc)
-            for c in range(channels):
-                out[q, c] = acc[c]
-
-
-@njit(**JIT)
-def _irradiance_at(nx, ny, nz, nodes, offsets, roots, channels, frontier, following, acc):
-    """One normal of :func:`cosine_convolve` for C = 3 channels; the result goes to acc (3,)."""
-    levels = offsets.shape[0] - 1
-    a0 = 0.0
-    a1 = 0.0
-    a2 = 0.0
-    size = roots
-    for k in range(roots):
-        frontier[k] = k
-    for level in range(levels - 1):
-        base = offsets[level]
-        child = offsets[level + 1]
-        opened = 0
-        for k in range(size):
-            g = frontier[k]
-            rec = nodes[g]
-            t = nx * np.float64(rec[0]) + ny * np.float64(rec[1]) + nz * np.float64(rec[2])
-            s = np.float64(rec[3])
-            if t > s:
-                a0 += nx * np.float64(rec[4]) + ny * np.float64(rec[5]) + nz * np.float64(rec[6])
-                a1 += nx * np.float64(rec[7]) + ny * np.float64(rec[8]) + nz * np.float64(rec[9])
-                a2 += nx * np.float64(rec[10]) + ny * np.float64(rec[11]) + nz * np.float64(rec[12])
-            first = child + 4 * (g - base)
-            following[opened] = first
-            following[opened + 1] = first + 1
-            following[opened + 2] = first + 2
-            following[opened + 3] = first + 3
-            opened += 4 if abs(t) <= s else 0
-        frontier, following = following, frontier
-        size = opened
-    for k in range(size):
-        rec = nodes[frontier[k]]
-        a0 += max(nx * np.float64(rec[4]) + ny * np.float64(rec[5]) + nz * np.float64(rec[6]), 0.0)
-        a1 += max(nx * np.float64(rec[7]) + ny * np.float64(rec[8]) + nz * np.float64(rec[9]), 0.0)
-        a2 += max(nx * np.float64(rec[10]) + ny * np.float64(rec[11]) + nz * np.float64(rec[12]), 0.0)
-    acc[0] = a0
-    acc[1] = a1
-    acc[2] = a2
+        f = r // nt
+        j0 = (r % nt) * tile
+        j1 = min(size, j0 + tile)
+        for i0 in range(0, size, tile):
+            i1 = min(size, i0 + tile)
+            # the tile's normals and their cone (m, beta)
+            cnt = 0
+            mx = 0.0
+            my = 0.0
+            mz = 0.0
+            for j in range(j0, j1):
+                for i in range(i0, i1):
+                    q = (f * size + j) * size + i
+                    tile_q[cnt] = q
+                    tile_n[0, cnt] = normals[q, 0]
+                    tile_n[1, cnt] = normals[q, 1]
+                    tile_n[2, cnt] = normals[q, 2]
+                    mx += normals[q, 0]
+                    my += normals[q, 1]
+                    mz += normals[q, 2]
+                    cnt += 1
+            inv = 1.0 / np.sqrt(mx * mx + my * my + mz * mz)
+            mx *= inv
+            my *= inv
+            mz *= inv
+            cb = 1.0
+            for k in range(cnt):
+                cb = min(cb, mx * tile_n[0, k] + my * tile_n[1, k] + mz * tile_n[2, k])
+            sb = np.sqrt(max(0.0, 1.0 - cb * cb)) + 1e-7
+            for c in range(3):
+                tile_n[c, cnt] = tile_n[c, cnt - 1]
+            # walk levels 0 .. stop: nodes above every horizon -> above[], open ones -> frontier[]
+            n_above = 0
+            width = 0
+            for g in range(roots):
+                t = mx * geometry[g, 0] + my * geometry[g, 1] + mz * geometry[g, 2]
+                sr = geometry[g, 3]
+                cr = geometry[g, 4]
+                s = sr * cb + cr * sb if cr * cb - sr * sb > 0.0 else 2.0
+                above[n_above] = g
+                n_above += 1 if t > s else 0
+                frontier[width] = g
+                width += 1 if abs(t) <= s else 0
+            for level in range(1, stop + 1):
+                parent = offsets[level - 1]
+                child = offsets[level]
+                opened = 0
+                for k in range(width):
+                    first = child + 4 * (frontier[k] - parent)
+                    for g in range(first, first + 4):
+                        t = mx * geometry[g, 0] + my * geometry[g, 1] + mz * geometry[g, 2]
+                        sr = geometry[g, 3]
+                        cr = geometry[g, 4]
+                        s = sr * cb + cr * sb if cr * cb - sr * sb > 0.0 else 2.0
+                        above[n_above] = g
+                        n_above += 1 if t > s else 0
+                        following[opened] = g
+                        opened += 1 if abs(t) <= s else 0
+                frontier, following = following, frontier
+                width = opened
+            w0 = w1 = w2 = w3 = w4 = w5 = w6 = w7 = w8 = 0.0
+            for k in range(n_above):
+                g = above[k]
+                w0 += moments[g, 0]
+                w1 += moments[g, 1]
+                w2 += moments[g, 2]
+                w3 += moments[g, 3]
+                w4 += moments[g, 4]
+                w5 += moments[g, 5]
+                w6 += moments[g, 6]
+                w7 += moments[g, 7]
+                w8 += moments[g, 8]
+            # the band: fine texels under the open nodes, in blocks of BAND_CHUNK
+            base = offsets[stop]
+            for k in range(width):
+                first = np.uint64((frontier[k] - base) * span)
+                block = np.uint64((k * span) // BAND_CHUNK)
+                pos = np.uint64((k * span) % BAND_CHUNK)
+                for c in range(9):
+                    for b in range(spanu):
+                        band[block, c, pos + b] = fine_w[c, first + b]
+            nb = width * span
+            for k in range(cnt + 1):
+                acc[k, 0] = 0.0
+                acc[k, 1] = 0.0
+                acc[k, 2] = 0.0
+            for block in range((nb + BAND_CHUNK - 1) // BAND_CHUNK):
+                bu = np.uint64(block)
+                length = np.uint64(min(BAND_CHUNK, nb - block * BAND_CHUNK))
+                for k in range(0, cnt, 2):
+                    nx = tile_n[0, k]
+                    ny = tile_n[1, k]
+                    nz = tile_n[2, k]
+                    ox = tile_n[0, k + 1]
+                    oy = tile_n[1, k + 1]
+                    oz = tile_n[2, k + 1]
+                    a0 = 0.0
+                    a1 = 0.0
+                    a2 = 0.0
+                    b0 = 0.0
+                    b1 = 0.0
+                    b2 = 0.0
+                    for b in range(length):  # unsigned: no wraparound test, so LLVM vectorizes
+                        x0 = band[bu, 0, b]
+                        x1 = band[bu, 1, b]
+                        x2 = band[bu, 2, b]
+                        x3 = band[bu, 3, b]
+                        x4 = band[bu, 4, b]
+                        x5 = band[bu, 5, b]
+                        x6 = band[bu, 6, b]
+                        x7 = band[bu, 7, b]
+                        x8 = band[bu, 8, b]
+                        a0 += max(nx * x0 + ny * x1 + nz * x2, 0.0)
+                        a1 += max(nx * x3 + ny * x4 + nz * x5, 0.0)
+                        a2 += max(nx * x6 + ny * x7 + nz * x8, 0.0)
+                        b0 += max(ox * x0 + oy * x1 + oz * x2, 0.0)
+                        b1 += max(ox * x3 + oy * x4 + oz * x5, 0.0)
+                        b2 += max(ox * x6 + oy * x7 + oz * x8, 0.0)
+                    acc[k, 0] += a0
+                    acc[k, 1] += a1
+                    acc[k, 2] += a2
+                    acc[k + 1, 0] += b0
+                    acc[k + 1, 1] += b1
+                    acc[k + 1, 2] += b2
+            for k in range(cnt):
+                nx = tile_n[0, k]
+                ny = tile_n[1, k]
+                nz = tile_n[2, k]
+                q = tile_q[k]
+                out[q, 0] = (nx * w0 + ny * w1 + nz * w2) + acc[k, 0]
+                out[q, 1] = (nx * w3 + ny * w4 + nz * w5) + acc[k, 1]
+                out[q, 2] = (nx * w6 + ny * w7 + nz * w8) + acc[k, 2]
 
 
 _sh_basis_called = njit(**JIT)(sh_basis_into.py_func)
