@@ -672,35 +672,36 @@ def _cosine_convolve(fine: np.ndarray, size: int) -> np.ndarray:
 
 def _moment_quadtree(fine: np.ndarray):
     """The quadtree of :func:`cubebake.kernels.sh.cosine_convolve_tiles` for fine moments
-    (6, s, s, 3, 3) float64: (geometry (M, 5) float64, moments (M, 9) float64, fine_w (9, P)
-    float64, offsets (levels + 1,) int64, stop).
+    (6, s, s, 3, 3) float64: (geometry (M, 5) float64, moments (M, 9) float64, fine_w
+    (fine count / span, 9, span) float64, offsets (levels + 1,) int64, stop).
 
-    Levels are 2 x 2 box sums of the level below (exact float64 sums); the top level is the
-    first odd (or 1) face size; each level's nodes are ordered so that a node's 4 children are
-    contiguous. The walk tests levels 0 .. stop = max(0, levels - 3) (M = offsets[stop + 1] nodes)
-    and leaves blocks of at most 4 x 4 fine texels to the band; fine_w holds the fine moments in
-    node order as a structure of arrays, its rows padded by 8 entries (so that the 9 rows are not
-    4 KiB apart, which would make their loads alias in L1).
+    The top level is the first odd (or 1) face size s0 = s / 2^k; each level's nodes are ordered
+    so that a node's 4 children are contiguous ((dj, di) = 00 01 10 11), i.e. the fine texels in
+    the order (face, J0, I0, j bit k-1, i bit k-1, ..., j bit 0, i bit 0): one transpose of the
+    grid. A node's moment is then the sum of 4 consecutive nodes of the level below (exact float64
+    sums of the fine moments). The walk tests levels 0 .. stop = max(0, levels - 3) (M =
+    offsets[stop + 1] nodes) and leaves runs of span = 4^(levels - 1 - stop) <= 16 fine texels to
+    the band; fine_w holds the fine moments run by run, each run as a structure of arrays.
     """
     size = fine.shape[1]
     geometry, orders, offsets = (_quadtree_geometry_cached(size) if size <= CACHE_LIMIT
                                  else _quadtree_geometry(size))
     levels = len(orders)
+    k = levels - 1
+    s0 = size >> k
     stop = max(0, levels - 3)
+    span = 4 ** (levels - 1 - stop)
+    grid = fine.reshape((6, s0) + (2,) * k + (s0,) + (2,) * k + (9,))
+    axes = [0, 1, k + 2] + [a for bit in range(k) for a in (2 + bit, k + 3 + bit)] + [2 * k + 3]
+    level_w = grid.transpose(axes).reshape(-1, 9)
+    fine_w = np.ascontiguousarray(level_w.reshape(-1, span, 9).transpose(0, 2, 1))
     walked = int(offsets[stop + 1])
     moments = np.empty((walked, 9))
-    nfine = int(offsets[levels] - offsets[levels - 1])
-    fine_w = np.empty((9, nfine + 8))
-    grid = fine
-    fine_w[:, :nfine] = grid.reshape(-1, 9)[orders[levels - 1]].T
-    fine_w[:, nfine:] = 0.0
-    for level in range(levels - 2, -1, -1):
-        s = grid.shape[1] // 2
-        grid = grid.reshape(6, s, 2, s, 2, 3, 3).sum(axis=(2, 4))
+    for level in range(levels - 1, -1, -1):
+        if level < levels - 1:
+            level_w = level_w.reshape(-1, 4, 9).sum(axis=1)
         if level <= stop:
-            moments[offsets[level]:offsets[level + 1]] = grid.reshape(-1, 9)[orders[level]]
-    if levels - 1 <= stop:  # a single level: the roots are the fine texels
-        moments[:] = fine.reshape(-1, 9)[orders[0]]
+            moments[offsets[level]:offsets[level + 1]] = level_w
     return geometry[:walked], moments, fine_w, offsets, stop
 
 

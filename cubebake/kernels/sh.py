@@ -168,9 +168,10 @@ def cosine_convolve_tiles(normals, size, tile, geometry, moments, fine_w, offset
     d (3), sin rho, cos rho (rho: angle from d to the node's farthest corner, so the node lies in
     the cone (d, rho)). moments : (offsets[stop + 1], 9) float64 per node of those levels: W =
     sum of the fine moments W_q under it (radiance x sr), channel-major (c0 x y z, c1 ..., c2 ...).
-    fine_w : (9, P >= fine count) float64, the fine moments W_q in the fine level's node order
-    (structure of arrays: row 3 c + k is component k of channel c). stop : last level walked
-    (span must divide BAND_CHUNK). out : (6 size^2, 3) float64.
+    fine_w : (fine count / span, 9, span) float64, the fine moments W_q in the fine level's node
+    order, one run of span texels (the fine descendants of one node of level ``stop``) after the
+    other, each as a structure of arrays (row 3 c + k: component k of channel c). stop : last level
+    walked (span must divide BAND_CHUNK). out : (6 size^2, 3) float64.
 
     Derivation (the cone test of the per-normal walk, widened to a tile). Let the tile's normals
     lie in the cone (m, beta): m their normalized mean, cos beta = min_n m . n (sin beta rounded
@@ -204,10 +205,11 @@ def cosine_convolve_tiles(normals, size, tile, geometry, moments, fine_w, offset
     for _ in range(levels - 1 - stop):
         span *= 4
     spanu = np.uint64(span)
-    frontier = np.empty(nfine, np.int64)
-    following = np.empty(nfine, np.int64)
-    above = np.empty(nfine, np.int64)
-    band = np.empty(((nfine + BAND_CHUNK - 1) // BAND_CHUNK, 9, BAND_CHUNK))
+    walked = geometry.shape[0]
+    frontier = np.empty(walked, np.int64)
+    following = np.empty(walked, np.int64)
+    above = np.empty(walked, np.int64)
+    band = np.empty((min(16, (nfine + BAND_CHUNK - 1) // BAND_CHUNK), 9, BAND_CHUNK))  # grown on demand
     lanes = tile * tile + 1  # one spare lane: normals go in pairs
     tile_n = np.empty((3, lanes))
     tile_q = np.empty(lanes, np.int64)
@@ -287,19 +289,44 @@ def cosine_convolve_tiles(normals, size, tile, geometry, moments, fine_w, offset
                 w8 += moments[g, 8]
             # the band: fine texels under the open nodes, in blocks of BAND_CHUNK
             base = offsets[stop]
+            nb = width * span
+            blocks = (nb + BAND_CHUNK - 1) // BAND_CHUNK
+            if blocks > band.shape[0]:
+                band = np.empty((max(blocks, 2 * band.shape[0]), 9, BAND_CHUNK))
             for k in range(width):
-                first = np.uint64((frontier[k] - base) * span)
+                run = np.uint64(frontier[k] - base)
                 block = np.uint64((k * span) // BAND_CHUNK)
                 pos = np.uint64((k * span) % BAND_CHUNK)
-                for c in range(9):
-                    for b in range(spanu):
-                        band[block, c, pos + b] = fine_w[c, first + b]
-            nb = width * span
+                if span == 16:  # the usual case: 8 loads before 8 stores, which LLVM makes one vector move
+                    for c in range(9):
+                        for h in range(2):
+                            src = np.uint64(8 * h)
+                            t0 = fine_w[run, c, src]
+                            t1 = fine_w[run, c, src + np.uint64(1)]
+                            t2 = fine_w[run, c, src + np.uint64(2)]
+                            t3 = fine_w[run, c, src + np.uint64(3)]
+                            t4 = fine_w[run, c, src + np.uint64(4)]
+                            t5 = fine_w[run, c, src + np.uint64(5)]
+                            t6 = fine_w[run, c, src + np.uint64(6)]
+                            t7 = fine_w[run, c, src + np.uint64(7)]
+                            dst = pos + src
+                            band[block, c, dst] = t0
+                            band[block, c, dst + np.uint64(1)] = t1
+                            band[block, c, dst + np.uint64(2)] = t2
+                            band[block, c, dst + np.uint64(3)] = t3
+                            band[block, c, dst + np.uint64(4)] = t4
+                            band[block, c, dst + np.uint64(5)] = t5
+                            band[block, c, dst + np.uint64(6)] = t6
+                            band[block, c, dst + np.uint64(7)] = t7
+                else:
+                    for c in range(9):
+                        for b in range(spanu):
+                            band[block, c, pos + b] = fine_w[run, c, b]
             for k in range(cnt + 1):
                 acc[k, 0] = 0.0
                 acc[k, 1] = 0.0
                 acc[k, 2] = 0.0
-            for block in range((nb + BAND_CHUNK - 1) // BAND_CHUNK):
+            for block in range(blocks):
                 bu = np.uint64(block)
                 length = np.uint64(min(BAND_CHUNK, nb - block * BAND_CHUNK))
                 for k in range(0, cnt, 2):
