@@ -651,7 +651,7 @@ def irradiance_cube(faces, size: int = 32, fine_size: int = FINE_SOURCE_SIZE) ->
 
 IRRADIANCE_TILE = 4
 """Edge of the tiles of output normals of :func:`irradiance_cube` (4 x 4 normals share one quadtree
-walk; 2 and 8 were 1.5x slower at 256 -> 32: more walks, or a wider band per normal)."""
+walk; 2 and 8 made the kernel 1.3x slower at 64 -> 32: more walks, or a wider band per normal)."""
 
 
 def _cosine_convolve(fine: np.ndarray, size: int) -> np.ndarray:
