@@ -297,31 +297,9 @@ def cosine_convolve_tiles(normals, size, tile, geometry, moments, fine_w, offset
                 run = np.uint64(frontier[k] - base)
                 block = np.uint64((k * span) // BAND_CHUNK)
                 pos = np.uint64((k * span) % BAND_CHUNK)
-                if span == 16:  # the usual case: 8 loads before 8 stores, which LLVM makes one vector move
-                    for c in range(9):
-                        for h in range(2):
-                            src = np.uint64(8 * h)
-                            t0 = fine_w[run, c, src]
-                            t1 = fine_w[run, c, src + np.uint64(1)]
-                            t2 = fine_w[run, c, src + np.uint64(2)]
-                            t3 = fine_w[run, c, src + np.uint64(3)]
-                            t4 = fine_w[run, c, src + np.uint64(4)]
-                            t5 = fine_w[run, c, src + np.uint64(5)]
-                            t6 = fine_w[run, c, src + np.uint64(6)]
-                            t7 = fine_w[run, c, src + np.uint64(7)]
-                            dst = pos + src
-                            band[block, c, dst] = t0
-                            band[block, c, dst + np.uint64(1)] = t1
-                            band[block, c, dst + np.uint64(2)] = t2
-                            band[block, c, dst + np.uint64(3)] = t3
-                            band[block, c, dst + np.uint64(4)] = t4
-                            band[block, c, dst + np.uint64(5)] = t5
-                            band[block, c, dst + np.uint64(6)] = t6
-                            band[block, c, dst + np.uint64(7)] = t7
-                else:
-                    for c in range(9):
-                        for b in range(spanu):
-                            band[block, c, pos + b] = fine_w[run, c, b]
+                for c in range(9):
+                    for b in range(spanu):
+                        band[block, c, pos + b] = fine_w[run, c, b]
             for k in range(cnt + 1):
                 acc[k, 0] = 0.0
                 acc[k, 1] = 0.0
