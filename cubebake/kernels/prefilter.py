@@ -924,13 +924,16 @@ def _row_cells(cells, face_axes, f, tj, n, origin, spacing, reach, near):
     mx *= r
     my *= r
     mz *= r
-    rho = 0.0
-    for s in (s0, s1):
-        ex = bx + s * ux
-        ey = by + s * uy
-        ez = bz + s * uz
-        r = 1.0 / math.sqrt(ex * ex + ey * ey + ez * ez)
-        rho = max(rho, math.acos(min(max((ex * mx + ey * my + ez * mz) * r, -1.0), 1.0)))
+    # the segment's ends are the farthest of its directions from the middle one
+    ex = bx + s0 * ux
+    ey = by + s0 * uy
+    ez = bz + s0 * uz
+    cos0 = (ex * mx + ey * my + ez * mz) / math.sqrt(ex * ex + ey * ey + ez * ez)
+    ex = bx + s1 * ux
+    ey = by + s1 * uy
+    ez = bz + s1 * uz
+    cos1 = (ex * mx + ey * my + ez * mz) / math.sqrt(ex * ex + ey * ey + ez * ez)
+    rho = math.acos(min(max(min(cos0, cos1), -1.0), 1.0))
     cos_reach = math.cos(reach)
     sin_reach = math.sin(reach)
     count = 0
