@@ -18,7 +18,8 @@ How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
   the rest straddles a sun;
 * each level reads equal-angle blocks (:func:`block_edges`): B x B rectangles per face whose
   sides subtend pi / (2 B) along either axis, at most BLOCK_LOBE_RATIO x the lobe's angular
-  standard deviation 1 / sqrt(e) and at least MIN_BLOCKS per side (:func:`block_plan`). A block
+  standard deviation 1 / sqrt(e) and at least MIN_BLOCKS (MIN_BLOCKS_WIDE for wide lobes) per
+  side (:func:`block_plan`). A block
   holds the texels whose centres lie in it (whole texels: sharing a boundary texel between two
   blocks by the fraction inside each put its centre outside both and was less accurate). Blocks are cut from the source, or from a power-of-two
   pyramid level of it whose texels are at most 1 / UNITS_PER_BLOCK of a block. A block keeps its
@@ -66,8 +67,14 @@ BLOCK_LOBE_RATIO = 0.8
 1 / sqrt(e) (the blocks are equal-angle, see block_edges)."""
 
 MIN_BLOCKS = 24
-"""Blocks per face side are never fewer than this (wide lobes: the expansion (2) of a block is
-only good while the lobe is smooth across it)."""
+"""Blocks per face side are never fewer than this (lobes of e < 92, where the 0.8-sigma rule gives
+fewer: the moment expansion of a block is only good while the lobe is smooth across it) ..."""
+
+MIN_BLOCKS_WIDE = 16
+"""... or than this for wide lobes (the x^(1/8) form, e < 15: smooth across a block of 0.33 sigma
+at 16 blocks). Measured on rooitou_park at 256 faces against 24: the worst level went from 0.04%
+to 0.15% maximum error (a 4-face Blinn level, e = 1.7), and the wide levels, which read every
+tap, from 9 M to 5 M taps for Blinn; 12 blocks reached 0.37%."""
 
 SOURCE_BLOCK_TEXELS = 1.5
 """A level is filtered from the source texels themselves when its blocks would be narrower than
@@ -163,11 +170,12 @@ def block_edges(blocks: int) -> np.ndarray:
     return edges
 
 
-def block_plan(source_size: int, exponent: float, exact: bool = False) -> tuple[int, int]:
+def block_plan(source_size: int, exponent: float, exact: bool = False,
+               min_blocks: int = MIN_BLOCKS) -> tuple[int, int]:
     """(blocks, unit_level) of a level of lobe exponent ``exponent`` filtered from an N-face source.
 
     blocks : the fewest equal-angle blocks per face side whose angle pi / (2 blocks) is at most
-    BLOCK_LOBE_RATIO / sqrt(e), and at least MIN_BLOCKS; 0 (the source texels themselves) when
+    BLOCK_LOBE_RATIO / sqrt(e), and at least min_blocks; 0 (the source texels themselves) when
     exact or when the blocks would be narrower than SOURCE_BLOCK_TEXELS texels at the face centre.
     unit_level : the coarsest pyramid level k whose texels 2^(k+1) / N are at most
     1 / UNITS_PER_BLOCK of a block's width at the face centre, about pi / (2 blocks).
@@ -175,7 +183,7 @@ def block_plan(source_size: int, exponent: float, exact: bool = False) -> tuple[
     if exact:
         return 0, 0
     n = int(source_size)
-    blocks = max(math.ceil(0.5 * math.pi * math.sqrt(exponent) / BLOCK_LOBE_RATIO), MIN_BLOCKS)
+    blocks = max(math.ceil(0.5 * math.pi * math.sqrt(exponent) / BLOCK_LOBE_RATIO), min_blocks)
     width = 2.0 * math.tan(0.25 * math.pi / blocks)  # the narrowest block, in face coordinates
     if width < SOURCE_BLOCK_TEXELS * 2.0 / n:
         return 0, 0
@@ -201,8 +209,8 @@ def plan_chain(source_size: int, exponents, sizes, keep_base: bool = False,
         e = float(e)
         cos_cut = cutoff ** (1.0 / e)
         bright_cos_cut = bright_cutoff ** (1.0 / e)
-        blocks, unit_level = block_plan(source_size, e, exact)
         wide = (1.0 - min(cos_cut, bright_cos_cut)) > FAST_LOG_MAX_Y
+        blocks, unit_level = block_plan(source_size, e, exact, MIN_BLOCKS_WIDE if wide else MIN_BLOCKS)
         interpolate = 1
         if not exact and n >= INTERPOLATE_MIN_SIZE:
             lobe_texels = (1.0 / math.sqrt(e)) / (2.0 / n)

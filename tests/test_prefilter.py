@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cubebake import cubemap, lobes
-from cubebake.prefilter import block_edges, block_plan, prefilter_chain, pyramid_sizes
+from cubebake.prefilter import block_edges, block_plan, plan_chain, prefilter_chain, pyramid_sizes
 from cubebake.settings import full_chain_length, level_sizes
 from tests.conftest import shared_envmap
 from tests.reference import interpolate_reference, prefilter_reference, reference_texels
@@ -120,6 +120,9 @@ def test_blocks_follow_the_rule():
     assert block_plan(256, 2048.0, exact=True) == (0, 0)
     assert block_plan(64, 2048.0) == (0, 0)  # blocks would be narrower than 1.5 texels: the source
     assert block_plan(512, 1.0) == (24, 2)  # MIN_BLOCKS; units of 4 texels (0.0156) are <= 1/4 block (0.0655)
+    assert block_plan(512, 1.0, min_blocks=16) == (16, 2)  # units of 4 texels (0.0156) <= 1/4 block (0.0246)
+    plans = plan_chain(256, [2048.0, 45.25, 11.31, 1.0], [256, 16, 8, 1])
+    assert [(p.wide, p.blocks) for p in plans] == [(False, 89), (False, 24), (True, 16), (True, 16)]
     edges = block_edges(89)
     angles = np.diff(np.arctan(edges))
     assert edges[0] == -1.0 and edges[-1] == 1.0
