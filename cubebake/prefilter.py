@@ -41,7 +41,7 @@ Accuracy (measured by tests/test_prefilter.py and bench/bench_prefilter.py again
 reference in tests/reference.py, on random texels and the texels nearest the brightest one):
 the fast default stays within 0.25% RMS and 0.75% max relative error per level next to an
 analytic 1e4 x sun at a cube corner or on an edge and on photographed maps (bench, rooitou_park:
-worst level 0.03-0.04% RMS and 0.2-0.4% max at 256 and 512 faces, 0.05% and 0.54% at a
+worst level 0.03-0.05% RMS and 0.2-0.4% max at 256 and 512 faces, 0.05% and 0.55% at a
 128-face Blinn level 0); ``exact=True`` within
 1e-4 (about 4e-6 measured). A constant map is reproduced to the texel-centre rule's own accuracy,
 which is O(e h^2) for texel angle h (7.6e-4 for e = 128 at 64 faces, in the reference as well).
