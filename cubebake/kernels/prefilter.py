@@ -482,7 +482,8 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
 
     x^e comes as x^(e-2) x^2 (see the module docstring): with q = c2 R^T Sigma R / x^2,
     x^e (1 + q (1 + K q)) = x^(e-2) (x^2 + c2 R^T Sigma R (1 + K c2 R^T Sigma R)) (K q^2 taken
-    at x = 1: it is a correction to a correction, and x >= 0.98 where sharp lobes weigh), and
+    at x = 1: a correction to a correction, where the lobe weighs x is within a few 1 / e of 1,
+    and K itself is a measured coefficient), and
     e x^(e-1) = e x^(e-2) x. ln(1 - y) is -2 atanh(y / (2 - y)) by the odd series
     (``atanh_series``, 1 - cos_cut <= FAST_LOG_MAX_Y), or its Taylor polynomial of degree 6 where
     that is accurate enough (:func:`_short_series`: no division).
