@@ -507,9 +507,9 @@ class _TapSets:
     pyramid level k >= 1 (a unit belongs to the block holding its centre).
 
     wanted: the (blocks, unit_level) the chain will ask for. Everything cut from a pyramid level
-    (its block sets and the next level) is cut at once: from the source texels for level 0, in
-    one pass over the raw sums for k >= 1 (memory-bound: 69 MB at level 1 of a 512-face source),
-    which are then let go.
+    (its block sets and the next level) is cut in one pass over it: over the source texels for
+    level 0 (each texel's fields computed once for every set), over the raw sums for k >= 1
+    (memory-bound: 69 MB at level 1 of a 512-face source), which are then let go.
     """
 
     def __init__(self, faces: np.ndarray, kernels, wanted=()):

@@ -326,7 +326,7 @@ def test_bright_split_conserves_the_energy_and_clamps_the_rest():
 def test_block_sums_hold_every_texel_once(n, blocks):
     """split_source (and split_raw on top of it) against a dense float64 sum: every texel goes
     to the block holding its centre, energies and moments add up exactly, for every block set
-    of one call."""
+    of one pass."""
     from cubebake.kernels import prefilter as kernels
 
     faces = np.random.default_rng(1).random((6, n, n, 3)).astype(np.float32)

@@ -204,45 +204,58 @@ def split_source(faces, face_axes, omega, luma, delta, targets):
     the blocks' energies add up to the source's exactly. Each texel is a point at its centre, as
     in the texel-centre rule, with the luminance weight max(Y, 0) + delta (times its solid angle).
     faces (6, N, N, 3) float32; face_axes (6, 3, 3) float64; omega (N, N) float64 sr; luma (3,)
-    luminance weights; delta > 0 weight floor. Rows of blocks on threads, each summed in a fixed
+    luminance weights; delta > 0 weight floor. Faces on threads, each block summed in a fixed
     order (deterministic): along a texel row a block's run of texels is summed in ``run`` and
-    added to the block when the run ends. (A vectorized kernel computing each texel's fields once
-    for every set was 30% faster and took 2.2 s longer to compile cold: the cold first bake has
-    the tighter budget.)
+    added to the block when the run ends, texel row after texel row. Each texel's fields are
+    computed once for every set (a third faster than a pass per set at 256 faces; a vectorized
+    kernel was faster still in this stage, by about 10 ms, but took 2.2 s longer to compile cold,
+    and the cold first bake has the tighter budget).
     """
-    raws = []
-    for first, nb in targets:
-        raw = np.zeros((6, nb, nb, RAW_FIELDS), dtype=np.float64)
-        run_rows(split_source_rows, 6 * nb, faces, face_axes, omega, luma, delta, first, nb, raw)
-        raws.append(raw)
-    return raws
+    n = faces.shape[1]
+    firsts = np.empty((len(targets), n), dtype=np.int64)
+    nbs = np.empty(len(targets), dtype=np.int64)
+    offsets = np.zeros(len(targets) + 1, dtype=np.int64)
+    for t, (first, nb) in enumerate(targets):
+        firsts[t] = first
+        nbs[t] = nb
+        offsets[t + 1] = offsets[t] + 6 * nb * nb * RAW_FIELDS
+    out = np.zeros(offsets[-1], dtype=np.float64)
+    run_rows(split_source_rows, 6, faces, face_axes, omega, luma, delta, firsts, nbs, offsets, out)
+    return [out[offsets[t]:offsets[t + 1]].reshape(6, nbs[t], nbs[t], RAW_FIELDS) for t in range(len(targets))]
 
 
 @njit(**JIT)
-def split_source_rows(faces, face_axes, omega, luma, delta, first, nb, raw, row0, row1):
-    """split_source for block rows row0 .. row1 - 1 (row = face nb + block row), into raw."""
+def split_source_rows(faces, face_axes, omega, luma, delta, firsts, nbs, offsets, out, row0, row1):
+    """split_source for faces row0 .. row1 - 1, into out (offsets[-1],) float64: target t's sums
+    (6, nb, nb, RAW_FIELDS) at offsets[t]. Each texel's fields are computed once and added to
+    the run of every target."""
     n = faces.shape[1]
+    count = nbs.shape[0]
     v = np.empty(RAW_FIELDS, dtype=np.float64)
-    run = np.zeros(RAW_FIELDS, dtype=np.float64)
-    for fb in range(row0, row1):
-        f = fb // nb
-        bj = fb % nb
+    run = np.zeros((count, RAW_FIELDS), dtype=np.float64)
+    cur = np.empty(count, dtype=np.int64)
+    for f in range(row0, row1):
         for j in range(n):
-            if first[j] != bj:
-                continue
-            cur = first[0]
+            for t in range(count):
+                cur[t] = firsts[t, 0]
             for i in range(n):
-                if first[i] != cur:  # the run of block cur ended
-                    for c in range(RAW_FIELDS):
-                        raw[f, bj, cur, c] += run[c]
-                        run[c] = 0.0
-                    cur = first[i]
                 _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, v)
+                for t in range(count):
+                    if firsts[t, i] != cur[t]:  # the run of block cur[t] ended
+                        nb = nbs[t]
+                        base = offsets[t] + ((f * nb + firsts[t, j]) * nb + cur[t]) * RAW_FIELDS
+                        for c in range(RAW_FIELDS):
+                            out[base + c] += run[t, c]
+                            run[t, c] = 0.0
+                        cur[t] = firsts[t, i]
+                    for c in range(RAW_FIELDS):
+                        run[t, c] += v[c]
+            for t in range(count):
+                nb = nbs[t]
+                base = offsets[t] + ((f * nb + firsts[t, j]) * nb + cur[t]) * RAW_FIELDS
                 for c in range(RAW_FIELDS):
-                    run[c] += v[c]
-            for c in range(RAW_FIELDS):
-                raw[f, bj, cur, c] += run[c]
-                run[c] = 0.0
+                    out[base + c] += run[t, c]
+                    run[t, c] = 0.0
 
 
 @njit(inline="always", **JIT)
