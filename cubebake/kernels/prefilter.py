@@ -207,9 +207,9 @@ def split_source(faces, face_axes, omega, luma, delta, targets):
     luminance weights; delta > 0 weight floor. Faces on threads, each block summed in a fixed
     order (deterministic): along a texel row a block's run of texels is summed in ``run`` and
     added to the block when the run ends, texel row after texel row. Each texel's fields are
-    computed once for every set (a third faster than a pass per set at 256 faces; a vectorized
-    kernel was faster still in this stage, by about 10 ms, but took 2.2 s longer to compile cold,
-    and the cold first bake has the tighter budget).
+    computed once for every set: a third faster than a pass per set (4 sets of a 256-face source,
+    one thread: 54 against 82 ms). A vectorized version took 50 ms but 2.2 s longer to compile
+    cold, and the cold first bake has the tighter budget.
     """
     n = faces.shape[1]
     firsts = np.empty((len(targets), n), dtype=np.int64)
