@@ -211,7 +211,15 @@ def split_source(faces, face_axes, omega, luma, delta, targets):
     one thread: 54 against 82 ms). A vectorized version took 50 ms but 2.2 s longer to compile
     cold, and the cold first bake has the tighter budget.
     """
-    n = faces.shape[1]
+    firsts, nbs, offsets, out = _block_sets(targets, faces.shape[1])
+    run_rows(split_source_rows, 6, faces, face_axes, omega, luma, delta, firsts, nbs, offsets, out)
+    return _block_set_sums(out, nbs, offsets)
+
+
+def _block_sets(targets, n):
+    """The block sets of split_source / split_raw_many for the kernels: firsts (T, n) int64 (the
+    targets' first arrays), nbs (T,) int64, offsets (T + 1,) int64 and out (offsets[-1],) float64
+    zeros, target t's raw sums (6, nb, nb, RAW_FIELDS) at offsets[t]."""
     firsts = np.empty((len(targets), n), dtype=np.int64)
     nbs = np.empty(len(targets), dtype=np.int64)
     offsets = np.zeros(len(targets) + 1, dtype=np.int64)
@@ -219,9 +227,12 @@ def split_source(faces, face_axes, omega, luma, delta, targets):
         firsts[t] = first
         nbs[t] = nb
         offsets[t + 1] = offsets[t] + 6 * nb * nb * RAW_FIELDS
-    out = np.zeros(offsets[-1], dtype=np.float64)
-    run_rows(split_source_rows, 6, faces, face_axes, omega, luma, delta, firsts, nbs, offsets, out)
-    return [out[offsets[t]:offsets[t + 1]].reshape(6, nbs[t], nbs[t], RAW_FIELDS) for t in range(len(targets))]
+    return firsts, nbs, offsets, np.zeros(offsets[-1], dtype=np.float64)
+
+
+def _block_set_sums(out, nbs, offsets):
+    """The list of raw sums (6, nb, nb, RAW_FIELDS) float64 (views of out) of _block_sets' targets."""
+    return [out[offsets[t]:offsets[t + 1]].reshape(6, nbs[t], nbs[t], RAW_FIELDS) for t in range(len(nbs))]
 
 
 @njit(**JIT)
@@ -233,29 +244,21 @@ def split_source_rows(faces, face_axes, omega, luma, delta, firsts, nbs, offsets
     count = nbs.shape[0]
     v = np.empty(RAW_FIELDS, dtype=np.float64)
     run = np.zeros((count, RAW_FIELDS), dtype=np.float64)
-    cur = np.empty(count, dtype=np.int64)
     for f in range(row0, row1):
         for j in range(n):
-            for t in range(count):
-                cur[t] = firsts[t, 0]
             for i in range(n):
                 _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, v)
                 for t in range(count):
-                    if firsts[t, i] != cur[t]:  # the run of block cur[t] ended
-                        nb = nbs[t]
-                        base = offsets[t] + ((f * nb + firsts[t, j]) * nb + cur[t]) * RAW_FIELDS
-                        for c in range(RAW_FIELDS):
-                            out[base + c] += run[t, c]
-                            run[t, c] = 0.0
-                        cur[t] = firsts[t, i]
                     for c in range(RAW_FIELDS):
                         run[t, c] += v[c]
-            for t in range(count):
-                nb = nbs[t]
-                base = offsets[t] + ((f * nb + firsts[t, j]) * nb + cur[t]) * RAW_FIELDS
-                for c in range(RAW_FIELDS):
-                    out[base + c] += run[t, c]
-                    run[t, c] = 0.0
+                    b = firsts[t, i]
+                    if i + 1 < n and firsts[t, i + 1] == b:
+                        continue  # the run of block b goes on
+                    nb = nbs[t]
+                    base = offsets[t] + ((f * nb + firsts[t, j]) * nb + b) * RAW_FIELDS
+                    for c in range(RAW_FIELDS):
+                        out[base + c] += run[t, c]
+                        run[t, c] = 0.0
 
 
 @njit(inline="always", **JIT)
@@ -311,16 +314,9 @@ def split_raw_many(raw, targets):
     pass is bound by memory: 69 MB of level-1 sums at 512 faces): targets is a list of
     (first (n,) int64, nb); returns the list of raw sums (6, nb, nb, RAW_FIELDS) float64."""
     n = raw.shape[1]
-    firsts = np.empty((len(targets), n), dtype=np.int64)
-    nbs = np.empty(len(targets), dtype=np.int64)
-    offsets = np.zeros(len(targets) + 1, dtype=np.int64)
-    for t, (first, nb) in enumerate(targets):
-        firsts[t] = first
-        nbs[t] = nb
-        offsets[t + 1] = offsets[t] + 6 * nb * nb * RAW_FIELDS
-    out = np.zeros(offsets[-1], dtype=np.float64)
+    firsts, nbs, offsets, out = _block_sets(targets, n)
     run_rows(split_raw_rows, 6, np.ascontiguousarray(raw).reshape(6, n, n * RAW_FIELDS), firsts, nbs, offsets, out)
-    return [out[offsets[t]:offsets[t + 1]].reshape(6, nbs[t], nbs[t], RAW_FIELDS) for t in range(len(targets))]
+    return _block_set_sums(out, nbs, offsets)
 
 
 @njit(**LANE_JIT)
