@@ -150,6 +150,19 @@ BAND_CHUNK = 256
 in L1 while every normal of the tile is summed over it (must be a multiple of the run length)."""
 
 
+@njit(inline="always", **JIT)
+def _node_test(geometry, g, mx, my, mz, cb, sb):
+    """(t, s) of node g for a tile of axis m (unit) whose normals lie within angle b of it (cb, sb
+    = cos b, sin b): t = m . d_g, and the node lies above every normal's horizon when t > s,
+    below when t < -s, and is opened otherwise (s = sin(rho_g + b); 2, always opened, once rho_g + b
+    reaches pi / 2; see cosine_convolve_tiles)."""
+    t = mx * geometry[g, 0] + my * geometry[g, 1] + mz * geometry[g, 2]
+    sr = geometry[g, 3]
+    cr = geometry[g, 4]
+    s = sr * cb + cr * sb if cr * cb - sr * sb > 0.0 else 2.0
+    return t, s
+
+
 @njit(**JIT)
 def cosine_convolve_tiles(normals, size, tile, geometry, moments, fine_w, offsets, stop, out, row0, row1):
     """E_c(n) = sum over fine texels q of max(n . W_qc, 0) for every output normal, C = 3 channels,
@@ -250,10 +263,7 @@ def cosine_convolve_tiles(normals, size, tile, geometry, moments, fine_w, offset
             n_above = 0
             width = 0
             for g in range(roots):
-                t = mx * geometry[g, 0] + my * geometry[g, 1] + mz * geometry[g, 2]
-                sr = geometry[g, 3]
-                cr = geometry[g, 4]
-                s = sr * cb + cr * sb if cr * cb - sr * sb > 0.0 else 2.0
+                t, s = _node_test(geometry, g, mx, my, mz, cb, sb)
                 above[n_above] = g
                 n_above += 1 if t > s else 0
                 frontier[width] = g
@@ -265,10 +275,7 @@ def cosine_convolve_tiles(normals, size, tile, geometry, moments, fine_w, offset
                 for k in range(width):
                     first = child + 4 * (frontier[k] - parent)
                     for g in range(first, first + 4):
-                        t = mx * geometry[g, 0] + my * geometry[g, 1] + mz * geometry[g, 2]
-                        sr = geometry[g, 3]
-                        cr = geometry[g, 4]
-                        s = sr * cb + cr * sb if cr * cb - sr * sb > 0.0 else 2.0
+                        t, s = _node_test(geometry, g, mx, my, mz, cb, sb)
                         above[n_above] = g
                         n_above += 1 if t > s else 0
                         following[opened] = g
