@@ -3,14 +3,10 @@ the same kernel loaded from numba's cache."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
 import pytest
 
 from cubebake.kernels._threads import row_blocks, run_rows
-from tests.conftest import ROOT
+from tests.conftest import cold_and_cached_output
 
 
 @pytest.mark.parametrize("rows", [0, 1, 5, 16, 97, 6 * 256])
@@ -61,11 +57,6 @@ def test_cold_compiled_and_cached_kernels_give_the_same_bytes(tmp_path):
     """The first process compiles the resample and SH kernels into an empty cache, the second
     loads them from it. (A helper called from a kernel once made the two differ in the last bits
     of order-4 SH: LLVM inlined it when compiling but the cached code called it.)"""
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
-    runs = [subprocess.run([sys.executable, "-c", _CHILD, str(ROOT)], env=env, capture_output=True, text=True,
-                           timeout=300) for _ in range(2)]
-    for run in runs:
-        assert run.returncode == 0, run.stderr[-2000:]
-    assert any((tmp_path / "numba-cache").rglob("*.nbi")), "the first process wrote no cache"
-    assert runs[0].stdout == runs[1].stdout
-    assert len(runs[0].stdout) > 0
+    cold, cached = cold_and_cached_output(_CHILD, tmp_path)
+    assert cold == cached
+    assert len(cold) > 0

@@ -492,16 +492,7 @@ sys.stdout.write((level.tobytes() + b"".join(p.tobytes() for p in parts)).hex())
 def test_interpolation_and_cuts_cold_and_cached_give_the_same_bytes(tmp_path):
     """interpolate_level and split_raw_many compiled into an empty numba cache (first process)
     and loaded from it (second): the same bytes (see tests/test_kernel_threads.py)."""
-    import os
-    import subprocess
-    import sys
+    from tests.conftest import cold_and_cached_output
 
-    from tests.conftest import ROOT
-
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
-    runs = [subprocess.run([sys.executable, "-c", _COLD_CHILD, str(ROOT)], env=env, capture_output=True, text=True,
-                           timeout=300) for _ in range(2)]
-    for run in runs:
-        assert run.returncode == 0, run.stderr[-2000:]
-    assert any((tmp_path / "numba-cache").rglob("*.nbi")), "the first process wrote no cache"
-    assert runs[0].stdout == runs[1].stdout and len(runs[0].stdout) > 0
+    cold, cached = cold_and_cached_output(_COLD_CHILD, tmp_path)
+    assert cold == cached and len(cold) > 0
