@@ -842,6 +842,8 @@ def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, exponent, cos_c
     lobe_angle = math.acos(cos_cut) + radius + 1e-6
     cos_lobe = math.cos(lobe_angle)
     sin_lobe = math.sin(lobe_angle)
+    cos_radius = math.cos(radius)
+    sin_radius = math.sin(radius)
     ycut = np.float32(1.0 - cos_cut)
     sharp = _short_series(exponent, cos_cut)
     visited = 0
@@ -853,7 +855,7 @@ def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, exponent, cos_c
             continue
         count = cell_starts[c + 1] - cell_starts[c]
         _run_taps(buf, bright, cell_starts[c], cell_starts[c + 1], ycut, z_scale, e32, c2, wide, sharp,
-                  ax, ay, az, math.cos(radius), math.sin(radius))
+                  ax, ay, az, cos_radius, sin_radius)
         visited += count
         pending += count
         if pending >= FLUSH_TAPS:
