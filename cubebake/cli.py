@@ -254,11 +254,11 @@ def _report_bake(result) -> None:
                f"{side['input']['height']}) -> {side['face_size']}-texel faces, {side['mip_count']} "
                f"level{'s' if side['mip_count'] != 1 else ''}, "
                f"{side['lobe']} lobe; average RGB {avg}{' divided out' if side['normalized'] else ''}", err=True)
-    from .cubemap import LUMINANCE_WEIGHTS, solid_angle_weighted_mean
+    from .cubemap import luminance, solid_angle_weighted_mean
 
     click.echo("  level  size      s   alpha_p  exponent  mean luminance (solid-angle weighted)", err=True)
     for row, level in zip(side["levels"], result.chain):
-        mean = float(solid_angle_weighted_mean(level[..., :3]) @ LUMINANCE_WEIGHTS)
+        mean = float(luminance(solid_angle_weighted_mean(level[..., :3])))
         exponent = "  (base)" if row["exponent"] is None else f"{row['exponent']:9.3f}"
         click.echo(f"  {row['level']:5d} {row['size']:5d} {row['s']:6.3f} {row['alpha_p']:9.3f} {exponent} {mean:8.4f}",
                    err=True)

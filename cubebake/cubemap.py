@@ -254,6 +254,19 @@ LUMINANCE_WEIGHTS = np.array([0.2126, 0.7152, 0.0722], dtype=np.float64)
 """Rec. 709 / sRGB luminance weights for linear RGB (Y = 0.2126 R + 0.7152 G + 0.0722 B)."""
 
 
+def luminance(rgb: np.ndarray) -> np.ndarray:
+    """Rec. 709 luminance of linear RGB (..., 3), in the input's float dtype: 0.2126 R + 0.7152 G + 0.0722 B.
+
+    Elementwise, not ``rgb @ LUMINANCE_WEIGHTS``: numpy hands a matrix product to BLAS, and after
+    a large one OpenBLAS's threads busy-wait on every core for a while, taking the CPU from the
+    bake's own kernel threads (a 256-face prefilter chain on 2 threads: 0.14 s after such a call,
+    0.10 s without); BLAS kernels also round differently from one CPU to the next. No cubebake
+    code calls BLAS (tests/test_no_blas.py).
+    """
+    w = LUMINANCE_WEIGHTS.astype(rgb.dtype if rgb.dtype.kind == "f" else np.float64)
+    return rgb[..., 0] * w[0] + rgb[..., 1] * w[1] + rgb[..., 2] * w[2]
+
+
 def solid_angle_weighted_mean(faces: np.ndarray) -> np.ndarray:
     """Solid-angle-weighted mean of a cube (6, N, N, C) over the sphere: shape (C,), float64.
 

@@ -371,7 +371,7 @@ def _split_bright(faces: np.ndarray):
     Returns (rest (6, N, N, 3) float32, BrightTexels or None, cutoff of the rest).
     """
     n = faces.shape[1]
-    flat = faces.reshape(-1, 3) @ cubemap.LUMINANCE_WEIGHTS.astype(np.float32)  # float32 luminances
+    flat = cubemap.luminance(faces).reshape(-1)  # float32 luminances
     size = flat.size
     y_max = float(flat.max())
     cap = int(BRIGHT_MAX_FRACTION * size)
@@ -458,7 +458,7 @@ def _bright_taps(bright: BrightTexels, block: int, kernels):
         records[:, 0:3] = energy
         records[:, 3:6] = d
     else:
-        w = np.maximum(energy @ cubemap.LUMINANCE_WEIGHTS, 0.0) + 1e-30
+        w = np.maximum(cubemap.luminance(energy), 0.0) + 1e-30
         weight = total(w)
         for c in range(3):
             records[:, c] = total(energy[:, c])
@@ -490,7 +490,8 @@ def _bright_taps(bright: BrightTexels, block: int, kernels):
         axis = members.sum(axis=0)
         axis /= np.linalg.norm(axis)
         cells[c, 0:3] = axis
-        cells[c, 3] = float(np.arccos(np.clip(members @ axis, -1.0, 1.0)).max()) + 1e-6
+        cosines = members[:, 0] * axis[0] + members[:, 1] * axis[1] + members[:, 2] * axis[2]
+        cells[c, 3] = float(np.arccos(np.clip(cosines, -1.0, 1.0)).max()) + 1e-6
     cells[:, 4] = np.cos(cells[:, 3])
     cells[:, 5] = np.sin(cells[:, 3])
     return records.astype(np.float32), cells, cell_starts
@@ -518,7 +519,7 @@ class _TapSets:
         self.n = faces.shape[1]
         self.omega = cubemap.texel_solid_angles(self.n)
         # luminance weight floor: black blocks fall back to solid-angle weights instead of 0 / 0
-        mean_luma = float(cubemap.solid_angle_weighted_mean(faces) @ cubemap.LUMINANCE_WEIGHTS)
+        mean_luma = float(cubemap.luminance(cubemap.solid_angle_weighted_mean(faces)))
         self.delta = 1e-6 * max(mean_luma, 0.0) + 1e-30
         self.wanted = sorted(set(wanted))
         self.raw = {}  # pyramid level k >= 1 -> raw sums (6, n_k, n_k, RAW_FIELDS) float64

@@ -73,7 +73,7 @@ def orientation_matrix(rotate_y: float = 0.0, mirror_x: bool = False) -> np.ndar
     c, s = exact.get(q, (math.cos(math.radians(q)), math.sin(math.radians(q))))
     rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]], dtype=np.float64)
     if mirror_x:
-        rot = np.diag([-1.0, 1.0, 1.0]) @ rot
+        rot = rot * np.array([[-1.0], [1.0], [1.0]])  # M R_y: the x row negated
     return rot
 
 
@@ -162,7 +162,7 @@ def project(src: np.ndarray, kind: str, n: int, transform: np.ndarray) -> np.nda
     omega_flat = np.ascontiguousarray(np.broadcast_to(omega, src.shape[:-1] + (1,)).reshape(-1))
     src_flat = src.reshape(-1, 3)
     total = (src_flat[:, 0].astype(np.float64) + src_flat[:, 1]) + src_flat[:, 2]  # = sum(axis=1), faster
-    mean = float(np.dot(total, omega_flat) / max(omega_flat.sum(), 1e-300))
+    mean = float((total * omega_flat).sum() / max(omega_flat.sum(), 1e-300))
     cap = BRIGHT_FACTOR * mean
     # texels with no solid angle (a probe's corners) carry nothing, bright or not
     bright = np.flatnonzero((total > cap) & (omega_flat > 0.0)) if mean > 0.0 else np.zeros(0, np.int64)
@@ -259,7 +259,7 @@ def _latlong_tables(n, inverse, q) -> tuple:
     """
     forward = inverse.T  # M R_y(theta)
     sigma = -1.0 if np.linalg.det(forward) < 0 else 1.0
-    rot = np.diag([sigma, 1.0, 1.0]) @ forward  # R_y(theta)
+    rot = forward * np.array([[sigma], [1.0], [1.0]])  # R_y(theta)
     theta = math.atan2(rot[0, 2], rot[0, 0])
     g = n * q
     edges = np.linspace(-1.0, 1.0, g + 1)
@@ -354,7 +354,7 @@ def cube_to_latlong(faces: np.ndarray, height: int) -> np.ndarray:
     flat = faces.reshape(-1, c).astype(np.float64)
     omega = np.broadcast_to(cubemap.texel_solid_angles(m)[None], (6, m, m)).reshape(-1)
     total = flat.sum(axis=1)
-    mean = float(np.dot(total, omega) / omega.sum())
+    mean = float((total * omega).sum() / omega.sum())
     cap = BRIGHT_FACTOR * mean
     bright = np.flatnonzero(total > cap) if mean > 0.0 else np.zeros(0, np.int64)
     background = flat.copy()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cubebake import cubemap
-from tests.tolerances import ROUND_TRIP_DIRECTION, SOLID_ANGLE_SUM
+from tests.tolerances import LUMINANCE_FLOAT32, ROUND_TRIP_DIRECTION, SOLID_ANGLE_SUM
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 7, 16, 64, 100, 512, 1024])
@@ -89,3 +89,13 @@ def test_probe_density_integrates_to_4pi():
     dens = cubemap.probe_solid_angle_density(c[None, :], c[:, None])
     total = dens.sum() * (2.0 / n) ** 2
     assert abs(total - 4 * np.pi) < 2e-3 * 4 * np.pi  # midpoint rule on a disc edge
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_luminance_is_the_rec709_sum_in_the_input_dtype(dtype, rng):
+    rgb = rng.standard_normal((5, 7, 3)).astype(dtype) * 10.0
+    got = cubemap.luminance(rgb)
+    assert got.dtype == dtype and got.shape == (5, 7)
+    want = 0.2126 * rgb[..., 0].astype(np.float64) + 0.7152 * rgb[..., 1] + 0.0722 * rgb[..., 2]
+    np.testing.assert_allclose(got, want, rtol=LUMINANCE_FLOAT32 if dtype == np.float32 else 1e-15, atol=10 * LUMINANCE_FLOAT32)
+    assert cubemap.luminance(np.array([1.0, 1.0, 1.0])) == pytest.approx(1.0, abs=1e-15)

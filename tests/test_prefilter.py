@@ -405,7 +405,7 @@ def test_bright_split_picks_the_sorted_thresholds(kind):
         * np.ones(3),  # more than cap bright texels, of four values: the threshold rises to a tie
         "sparse": lambda: np.where(rng.random((6, n, n, 1)) < 0.003, 500.0, 0.0) * np.ones(3),
     }[kind]().astype(np.float32)
-    luma = (faces.reshape(-1, 3) @ cubemap.LUMINANCE_WEIGHTS.astype(np.float32)).astype(np.float64)
+    luma = cubemap.luminance(faces).reshape(-1).astype(np.float64)  # float32 luminances, as the split's
     ordered = np.sort(luma)
     size = len(luma)
     cap = int(prefilter.BRIGHT_MAX_FRACTION * size)

@@ -6,6 +6,7 @@ Relative tolerances are |got - want| / |want| unless stated. Keep each section t
 # -- Conventions (cubemap.py) ----------------------------------------------------------------------
 SOLID_ANGLE_SUM = 1e-12  # 6 N^2 exact texel solid angles vs 4 pi, absolute, float64
 ROUND_TRIP_DIRECTION = 1e-12  # direction -> (face, s, t) -> direction, absolute per component
+LUMINANCE_FLOAT32 = 1e-6  # cubemap.luminance of float32 RGB vs the float64 sum, relative (float32 rounding)
 
 
 # -- Layouts and resampling (layouts.py, resample.py) ----------------------------------------------
