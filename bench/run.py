@@ -4,7 +4,8 @@ bench/bench_*.py are standalone scripts (kernel timings, accuracy); this driver 
 whole `cubebake bake` process, warm (numba cache filled) and cold (empty NUMBA_CACHE_DIR), with
 each process's own peak resident memory, and prints where the time of one warm bake goes
 (imports, then every pipeline stage as ``cubebake.pipeline.bake(..., timings=...)`` reports it),
-and the same for a cold bake with the time of every numba compilation.
+and the same for a cold bake, its kernels compiled by child processes (cubebake.precompile) and,
+with CUBEBAKE_PRECOMPILE=0, in its own process (with the time of every numba compilation).
 Figures are printed with the machine they were measured on. The machine may be shared: every
 warm figure is the minimum of several runs.
 
@@ -146,13 +147,14 @@ print(json.dumps({"imports": {"numpy": t1 - t0, "numba": t2 - t1, "OpenImageIO":
 """
 
 
-def _stages(size: int, cache_dir: str, runs: int) -> dict:
-    """The stage child's figures: the fastest (imports + first bake) of ``runs`` processes."""
+def _stages(size: int, cache_dir: str, runs: int, **env) -> dict:
+    """The stage child's figures: the fastest (imports + first bake) of ``runs`` processes (with
+    the extra environment variables ``env``)."""
     with tempfile.TemporaryDirectory() as out:
         best = None
         for _ in range(runs):
             _, _, code, text = run_measured([sys.executable, "-c", _STAGES_CHILD, str(ENVMAP), out, str(size)],
-                                            _env(cache_dir))
+                                            dict(_env(cache_dir), **env))
             if code != 0:
                 raise SystemExit("bench: the stage breakdown child failed")
             data = json.loads(text)
@@ -184,16 +186,20 @@ def stage_table(size: int, cache_dir: str) -> None:
 
 
 def cold_stage_table(size: int, tmp: str) -> None:
-    """The same breakdown for a cold bake (empty NUMBA_CACHE_DIR), with the wall time of every
-    numba compilation it ran (callees included in their caller's figure)."""
-    cache = tempfile.mkdtemp(prefix=f"cold-stages-{size}-", dir=tmp)
-    data = _stages(size, cache, 1)
-    print(f"\n## Stages of one cold bake at --size {size} (seconds; empty NUMBA_CACHE_DIR)")
-    _print_stages(data)
-    compiles = sorted(data["compiles"].items(), key=lambda kv: -kv[1])
-    print(f"  numba compilations: {sum(s for _, s in compiles):.2f} s in {len(compiles)} kernels")
-    for name, seconds in compiles:
-        print(f"    {name:<40} {seconds:7.2f}")
+    """The same breakdown for a cold bake (empty NUMBA_CACHE_DIR): as it runs, its kernels compiled
+    by cubebake.precompile's child processes (the "compile" stage), and with CUBEBAKE_PRECOMPILE=0,
+    every kernel compiled in the bake's process, with the wall time of each numba compilation
+    (callees included in their caller's figure)."""
+    for label, env in (("kernels compiled by child processes", {}),
+                       ("CUBEBAKE_PRECOMPILE=0: kernels compiled in the bake's process", {"CUBEBAKE_PRECOMPILE": "0"})):
+        cache = tempfile.mkdtemp(prefix=f"cold-stages-{size}-", dir=tmp)
+        data = _stages(size, cache, 1, **env)
+        print(f"\n## Stages of one cold bake at --size {size} (seconds; empty NUMBA_CACHE_DIR; {label})")
+        _print_stages(data)
+        compiles = sorted(data["compiles"].items(), key=lambda kv: -kv[1])
+        print(f"  numba compilations in the bake's process: {sum(s for _, s in compiles):.2f} s in {len(compiles)} kernels")
+        for name, seconds in compiles:
+            print(f"    {name:<40} {seconds:7.2f}")
 
 
 def main(argv: list[str]) -> int:

@@ -67,8 +67,8 @@ class BakeResult:
     average_rgb: np.ndarray
 
 
-STAGES = ("read", "resample", "normalize", "sh", "prefilter", "irradiance", "irradiance_sh", "sh_sidecar",
-          "sha256", "write_exr", "write_textures", "write_shaders", "sidecar", "publish")
+STAGES = ("read", "compile", "resample", "normalize", "sh", "prefilter", "irradiance", "irradiance_sh",
+          "sh_sidecar", "sha256", "write_exr", "write_textures", "write_shaders", "sidecar", "publish")
 """Names of the stages that ``bake(..., timings=...)`` reports, in pipeline order."""
 
 
@@ -247,6 +247,11 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
     levels = level_table(settings)
     filtered = [row for row in levels if row["filtered"]]
     source_size = filter_source_size(settings.size, [row["exponent"] for row in filtered])
+    with _stage(timings, "compile"):  # kernels missing from numba's cache: in child processes, in parallel
+        from .kernels._threads import thread_count
+        from .precompile import ensure_compiled
+
+        ensure_compiled(thread_count())
     with _stage(timings, "resample"):
         from .resample import to_cube
 

@@ -1,0 +1,203 @@
+"""Compile the kernels a bake needs into numba's cache first, in parallel child processes.
+
+Why
+---
+* Speed. A cold bake (empty numba cache) spends nearly all its time compiling: about 18 s of
+  a 19 s bake at 256 faces on a 2-core Xeon, half of it the prefilter's ``filter_rows``. numba
+  compiles under one lock per process, so one process compiles one kernel at a time; child
+  processes that each compile a share of the kernels use every core.
+* Determinism. The bake then loads every kernel from the cache, as every later bake does. A
+  process that compiled ``filter_rows`` itself ran code that differed from the cached code in
+  the last bits of some texels (up to 7e-7 relative): the cold process called the separately
+  compiled copies of its callees, the cached code its own. With this step the first bake on a
+  machine writes the same bytes as the ones after it.
+
+How
+---
+The kernels are in GROUPS, each with a function that runs them once on tiny inputs through the
+same wrappers a bake uses (so with the argument types of a bake: numba caches one compiled
+version per signature, and tests/test_precompile.py checks that bakes after this step compile
+nothing). :func:`ensure_compiled` looks up each group's kernels in numba's cache index (for this
+CPU's code-generation settings) and runs the groups that miss one in ``python -m
+cubebake.precompile GROUP ...`` children, split over up to ``workers`` processes by their
+measured compile times; the children write numba's cache (numba writes each entry to a temporary
+name and renames it) and exit; the calling process then loads from it.
+
+It is only an optimization: if a child fails, or numba cannot cache (no writable cache folder),
+or the cache index cannot be read, the bake compiles what it needs in its own process as
+before. Layouts other than lat-long and cube inputs (probes) and the lat-long output path use
+kernels outside GROUPS, compiled in-process on first use. CUBEBAKE_PRECOMPILE=0 turns the step
+off.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import subprocess
+import sys
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+_CHILD_ENV = "CUBEBAKE_PRECOMPILE_CHILD"
+_SWITCH_ENV = "CUBEBAKE_PRECOMPILE"
+
+
+def _filter_group() -> None:
+    """The prefilter's tap kernel (filter_rows and its callees)."""
+    from . import cubemap, prefilter
+    from .kernels import prefilter as kernels
+
+    blocks = 2
+    taps = np.zeros((6 * blocks * blocks, kernels.TAP_FIELDS), dtype=np.float32)
+    taps[:, 3] = 1.0  # unit mean directions (along +x), zero energy
+    kernels.filter_level(taps, prefilter.block_edges(blocks), 0.0, cubemap.FACE_AXES, 4, -0.75, 0.5, 8.0, 0.1,
+                         False, True, *prefilter._no_bright(kernels), 0.1)
+
+
+def _block_group() -> None:
+    """The prefilter's block sums, tap records and interpolation."""
+    from . import prefilter
+    from .kernels import prefilter as kernels
+
+    faces = np.ones((6, 4, 4, 3), dtype=np.float32)
+    wanted = [(0, 0), (2, 0), (1, 1)]  # the source texels, blocks cut from the source and from level 1
+    sets = prefilter._TapSets(faces, kernels, wanted)
+    for blocks, unit_level in wanted:
+        sets.get(blocks, unit_level)
+    coarse = np.ones((6, 8, 8, 3), dtype=np.float32)
+    prefilter._interpolate(coarse, 4, 2, 3, kernels, add_to=np.zeros((6, 4, 4, 3), dtype=np.float32))
+
+
+def _resample_group() -> None:
+    """Lat-long inputs to a cube (reduced first when much finer; a bright texel takes the exact
+    scatter), cube inputs to a cube (also the EXR writer's levels below the chain)."""
+    from .layouts import EnvMap
+    from .resample import PREREDUCE, to_cube
+
+    pixels = np.ones((4 * PREREDUCE, 8 * PREREDUCE, 3), dtype=np.float32)
+    pixels[5, 7] = 1e4
+    latlong = EnvMap("latlong", pixels, "latlong", "precompile", pixels.shape[1], pixels.shape[0])
+    to_cube(latlong, 2)  # 4 PREREDUCE rows > PREREDUCE x 2: reduced first
+    to_cube(latlong, 8)
+    to_cube(EnvMap("cube", np.ones((6, 4, 4, 3), dtype=np.float32), "cube", "precompile", 4, 24), 2)
+
+
+def _sh_group() -> None:
+    """SH projection, evaluation and minimum."""
+    from . import sh
+
+    coeffs = sh.project_sh(np.ones((6, 4, 4, 3), dtype=np.float32), 2)
+    irradiance = sh.irradiance_sh(coeffs)
+    sh.irradiance_cube_from_sh(irradiance, 2)
+    sh.min_irradiance(irradiance, return_direction=True)
+
+
+def _irradiance_group() -> None:
+    """The exact irradiance cube."""
+    from . import sh
+
+    sh.irradiance_cube(np.ones((6, 4, 4, 3), dtype=np.float32), 2)
+
+
+@dataclass(frozen=True)
+class Group:
+    """Kernels compiled together: ``kernels`` as (module under cubebake.kernels, name), ``run``
+    calls them once, ``seconds`` is their measured cold compile time (2-core Xeon, for the split)."""
+
+    kernels: tuple
+    run: Callable[[], None]
+    seconds: float
+
+
+GROUPS = {
+    "filter": Group((("prefilter", "filter_rows"),), _filter_group, 11.7),
+    "blocks": Group((("prefilter", "split_source_rows"), ("prefilter", "split_raw_rows"),
+                     ("prefilter", "taps_from_raw_rows"), ("prefilter", "taps_from_source_rows"),
+                     ("prefilter", "interpolate_rows")), _block_group, 3.8),
+    "resample": Group((("resample", "latlong_index_coverage"), ("resample", "latlong_reduce_rows"),
+                       ("resample", "scatter_bright_latlong_input"), ("resample", "cube_overlap_rows"),
+                       ("resample", "latlong_overlap_rows")), _resample_group, 4.8),
+    "sh": Group((("sh", "project_rows"), ("sh", "eval_sh_rows"), ("sh", "refine_minima")), _sh_group, 2.8),
+    "irradiance": Group((("sh", "reduce_moments_rows"), ("sh", "cosine_convolve_tiles")), _irradiance_group, 4.4),
+}
+"""The kernel groups, with ``seconds`` each group's cold compile in a child of its own (2-core
+Xeon, child start-up of about 0.5 s not included)."""
+
+
+def _is_cached(module: str, name: str) -> bool | None:
+    """Whether numba's cache holds a compiled version of cubebake.kernels.<module>.<name> for the
+    current source and this CPU's code-generation settings; None when that cannot be told."""
+    import importlib
+
+    try:
+        dispatcher = getattr(importlib.import_module(f"cubebake.kernels.{module}"), name)
+        index = dispatcher._cache._cache_file._load_index()  # {} when absent or stale
+        magic = dispatcher.targetctx.codegen().magic_tuple()
+        return any(key[1] == magic for key in index)
+    except Exception:  # numba internals moved, or caching is off: do not second-guess numba
+        return None
+
+
+def missing_groups() -> list[str]:
+    """The names of the GROUPS with a kernel known not to be in numba's cache."""
+    return [name for name, group in GROUPS.items()
+            if any(_is_cached(module, kernel) is False for module, kernel in group.kernels)]
+
+
+def split(names, workers: int) -> list[list[str]]:
+    """Groups over at most ``workers`` processes, longest first onto the least loaded (LPT)."""
+    loads = [[0.0, []] for _ in range(max(1, min(int(workers), len(names))))]
+    for name in sorted(names, key=lambda n: -GROUPS[n].seconds):
+        least = min(loads, key=lambda load: load[0])
+        least[0] += GROUPS[name].seconds
+        least[1].append(name)
+    return [names for _, names in loads if names]
+
+
+def ensure_compiled(workers: int) -> list[str]:
+    """Compile the GROUPS missing from numba's cache in up to ``workers`` child processes and wait
+    for them. Returns the groups that were missing ([] when all were cached, or in a child, or
+    with CUBEBAKE_PRECOMPILE=0). A child that fails is ignored: its kernels compile in-process."""
+    if os.environ.get(_CHILD_ENV) or os.environ.get(_SWITCH_ENV, "1") == "0":
+        return []
+    names = missing_groups()
+    if not names:
+        return []
+    root = str(pathlib.Path(__file__).resolve().parent.parent)  # this cubebake, whatever sys.path found it by
+    env = dict(os.environ, **{_CHILD_ENV: "1"})
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
+    children = []
+    try:
+        for batch in split(names, workers):
+            children.append(subprocess.Popen([sys.executable, "-m", "cubebake.precompile", *batch], env=env,
+                                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                             stderr=subprocess.DEVNULL))
+        for child in children:
+            child.wait()
+    finally:
+        for child in children:  # interrupted: stop the others too
+            if child.poll() is None:
+                child.kill()
+                child.wait()
+    return names
+
+
+def main(argv) -> int:
+    """``python -m cubebake.precompile GROUP ...``: compile those groups (all when none given)."""
+    unknown = [name for name in argv if name not in GROUPS]
+    if unknown:
+        print(f"cubebake.precompile: unknown group {unknown[0]!r}; groups: {', '.join(GROUPS)}", file=sys.stderr)
+        return 2
+    import numba
+
+    numba.set_num_threads(1)  # tiny inputs: no helper threads
+    for name in argv or list(GROUPS):
+        GROUPS[name].run()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
