@@ -23,6 +23,11 @@ import resource
 import sys
 import time
 
+# The reference (tests/reference.py) runs large matrix products, after which OpenBLAS's threads
+# busy-wait on every core for a while and slow the timed calls that follow (cubebake itself calls
+# no BLAS, see cubebake.cubemap.luminance). One BLAS thread keeps the timings clean.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent

@@ -17,6 +17,11 @@ import time
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
 
+# This benchmark's test maps and references use matrix products, after which OpenBLAS's threads
+# busy-wait on every core for a while and slow the timed calls that follow (cubebake itself calls
+# no BLAS, see cubebake.cubemap.luminance). One BLAS thread keeps the timings clean.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import numpy as np  # noqa: E402
 
 

@@ -78,6 +78,9 @@ from ._threads import run_rows
 # The lane loops divide; numba's default Python error model checks every float division for
 # zero, which keeps LLVM from vectorizing them. The divisors here are bounded away from 0.
 LANE_JIT = dict(JIT, error_model="numpy")
+# The lane bodies (_series_lanes, _wide_lanes, _pow_unit) are plain functions, not numba-inlined:
+# LLVM inlines them into _run_taps's loops all the same (same speed measured), where numba's
+# inline="always" re-typed each of their six call sites and cost ~2-3 s of the cold compile.
 
 TILE_X = 4
 TILE_Y = 4
@@ -485,7 +488,7 @@ def _ellipse_range(a_c, a_w, a_other, kk):
     return min(r1, r2), max(r1, r2)
 
 
-@njit(inline="always", **LANE_JIT)
+@njit(**LANE_JIT)
 def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
     """Accumulate one tap into the LANES row accumulators (lobes with 1 - cos_cut <= 0.6).
 
@@ -577,7 +580,7 @@ def _short_series(exponent, cos_cut):
     return exponent * y ** 7 <= 7.0 * SHORT_SERIES_ERROR * (1.0 - y)
 
 
-@njit(inline="always", **LANE_JIT)
+@njit(**LANE_JIT)
 def _pow_unit(x, k_over_64):
     """x ** k for x in (0, 1], float32: exp(k ln x) with ln x = 8 ln(x^(1/8)) by the odd series
     of atanh (x^(1/8) >= 0.42 for x >= 1e-3, so 7 terms keep 2e-6) and exp(z) = p(z / 64)^64;
@@ -601,7 +604,7 @@ def _pow_unit(x, k_over_64):
     return p * p
 
 
-@njit(inline="always", **LANE_JIT)
+@njit(**LANE_JIT)
 def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, band):
     """As _series_lanes for wide lobes (1 - cos_cut > 0.6), which reach the horizon x = 0.
 
