@@ -36,10 +36,15 @@ import os
 import pathlib
 import subprocess
 import sys
+import time
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+
+CHILD_TIMEOUT = 600.0
+"""Seconds a bake waits for its compiling children before it stops it and compiles in-process (a cold
+compile takes 10 to 30 s on a 2-core Xeon)."""
 
 _CHILD_ENV = "CUBEBAKE_PRECOMPILE_CHILD"
 _SWITCH_ENV = "CUBEBAKE_PRECOMPILE"
@@ -171,14 +176,17 @@ def ensure_compiled(workers: int) -> list[str]:
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
     children = []
     try:
-        for batch in split(names, workers):
+        for batch in split(names, min(workers, os.cpu_count() or 1)):
             children.append(subprocess.Popen([sys.executable, "-m", "cubebake.precompile", *batch], env=env,
                                              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                              stderr=subprocess.DEVNULL))
+        deadline = time.monotonic() + CHILD_TIMEOUT
         for child in children:
-            child.wait()
+            child.wait(timeout=max(deadline - time.monotonic(), 0.0))
+    except (OSError, subprocess.TimeoutExpired):  # no interpreter to start, or a child hangs: compile in-process
+        pass
     finally:
-        for child in children:  # interrupted: stop the others too
+        for child in children:  # timed out or interrupted: stop the others too
             if child.poll() is None:
                 child.kill()
                 child.wait()

@@ -43,6 +43,14 @@ def test_switched_off_or_in_a_child_nothing_runs(monkeypatch):
     assert precompile.ensure_compiled(2) == []
 
 
+def test_a_child_that_cannot_start_leaves_the_compile_to_the_bake(monkeypatch):
+    monkeypatch.delenv("CUBEBAKE_PRECOMPILE", raising=False)
+    monkeypatch.delenv("CUBEBAKE_PRECOMPILE_CHILD", raising=False)
+    monkeypatch.setattr(precompile, "missing_groups", lambda: ["sh", "filter"])
+    monkeypatch.setattr(sys, "executable", "/nonexistent/python")
+    assert precompile.ensure_compiled(2) == ["sh", "filter"]  # no exception: the bake compiles them itself
+
+
 _BAKES = r"""
 import json, sys
 sys.path.insert(0, sys.argv[1])
