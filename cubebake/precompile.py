@@ -2,15 +2,15 @@
 
 Why
 ---
-* Speed. A cold bake (empty numba cache) spends nearly all its time compiling: about 18 s of
-  a 19 s bake at 256 faces on a 2-core Xeon, half of it the prefilter's ``filter_rows``. numba
-  compiles under one lock per process, so one process compiles one kernel at a time; child
-  processes that each compile a share of the kernels use every core.
+* Speed. A cold bake (empty numba cache) spends nearly all its time compiling: about 13 s of
+  a 14.5 s bake at 256 faces on a 2-core Xeon, half of it the prefilter's ``filter_rows``
+  (9.5 to 12 s in all with this step). numba compiles under one lock per process, so one process
+  compiles one kernel at a time; child processes that each compile a share use every core.
 * Determinism. The bake then loads every kernel from the cache, as every later bake does. A
   process that compiled ``filter_rows`` itself ran code that differed from the cached code in
-  the last bits of some texels (up to 7e-7 relative): the cold process called the separately
-  compiled copies of its callees, the cached code its own. With this step the first bake on a
-  machine writes the same bytes as the ones after it.
+  the last bits of some texels (up to 1.3e-6 relative; most likely the cold process called the
+  separately compiled copies of its callees, the cached code the copies linked into it). With
+  this step the first bake on a machine writes the same bytes as the ones after it.
 
 How
 ---
@@ -23,9 +23,9 @@ cubebake.precompile GROUP ...`` children, split over up to ``workers`` processes
 measured compile times; the children write numba's cache (numba writes each entry to a temporary
 name and renames it) and exit; the calling process then loads from it.
 
-It is only an optimization: if a child fails, or numba cannot cache (no writable cache folder),
-or the cache index cannot be read, the bake compiles what it needs in its own process as
-before. Layouts other than lat-long and cube inputs (probes) and the lat-long output path use
+Nothing depends on it: if a child fails or hangs (CHILD_TIMEOUT), or numba cannot cache (no
+writable cache folder), or the cache index cannot be read, the bake compiles what it needs in its
+own process as before. Layouts other than lat-long and cube inputs (probes) and the lat-long output path use
 kernels outside GROUPS, compiled in-process on first use. CUBEBAKE_PRECOMPILE=0 turns the step
 off.
 """
