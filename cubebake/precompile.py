@@ -162,22 +162,32 @@ def split(names, workers: int) -> list[list[str]]:
     return [names for _, names in loads if names]
 
 
+def _interpreter() -> str | None:
+    """sys.executable when it is a Python interpreter (python, python3.11, python.exe, pypy3, ...);
+    None in an application that embeds Python (a DCC's sys.executable may be the application
+    itself, which must not be started with ``-m``)."""
+    name = pathlib.Path(sys.executable or "").name.lower()
+    return sys.executable if name.startswith(("python", "pypy")) else None
+
+
 def ensure_compiled(workers: int) -> list[str]:
     """Compile the GROUPS missing from numba's cache in up to ``workers`` child processes and wait
     for them. Returns the groups that were missing ([] when all were cached, or in a child, or
-    with CUBEBAKE_PRECOMPILE=0). A child that fails is ignored: its kernels compile in-process."""
+    with CUBEBAKE_PRECOMPILE=0). Without a Python interpreter to start (see _interpreter), or
+    when a child fails, those kernels compile in-process as the bake calls them."""
     if os.environ.get(_CHILD_ENV) or os.environ.get(_SWITCH_ENV, "1") == "0":
         return []
     names = missing_groups()
-    if not names:
-        return []
+    python = _interpreter()
+    if not names or python is None:
+        return names
     root = str(pathlib.Path(__file__).resolve().parent.parent)  # this cubebake, whatever sys.path found it by
     env = dict(os.environ, **{_CHILD_ENV: "1"})
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
     children = []
     try:
         for batch in split(names, min(workers, os.cpu_count() or 1)):
-            children.append(subprocess.Popen([sys.executable, "-m", "cubebake.precompile", *batch], env=env,
+            children.append(subprocess.Popen([python, "-m", "cubebake.precompile", *batch], env=env,
                                              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                              stderr=subprocess.DEVNULL))
         deadline = time.monotonic() + CHILD_TIMEOUT

@@ -43,6 +43,19 @@ def test_switched_off_or_in_a_child_nothing_runs(monkeypatch):
     assert precompile.ensure_compiled(2) == []
 
 
+def test_no_child_is_started_from_an_application_embedding_python(monkeypatch):
+    monkeypatch.delenv("CUBEBAKE_PRECOMPILE", raising=False)
+    monkeypatch.delenv("CUBEBAKE_PRECOMPILE_CHILD", raising=False)
+    monkeypatch.setattr(precompile, "missing_groups", lambda: ["sh"])
+    monkeypatch.setattr(precompile.subprocess, "Popen", lambda *a, **k: pytest.fail("started a child"))
+    for app in ("/opt/autodesk/maya/bin/maya", "C:/Program Files/Blender/blender.exe", ""):
+        monkeypatch.setattr(sys, "executable", app)
+        assert precompile.ensure_compiled(2) == ["sh"]
+    for python in ("/usr/bin/python3.11", "C:/Python311/python.exe", "/opt/pypy/bin/pypy3"):
+        monkeypatch.setattr(sys, "executable", python)
+        assert precompile._interpreter() == python
+
+
 def test_a_child_that_cannot_start_leaves_the_compile_to_the_bake(monkeypatch):
     monkeypatch.delenv("CUBEBAKE_PRECOMPILE", raising=False)
     monkeypatch.delenv("CUBEBAKE_PRECOMPILE_CHILD", raising=False)
