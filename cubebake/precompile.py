@@ -43,8 +43,8 @@ from typing import Callable
 import numpy as np
 
 CHILD_TIMEOUT = 600.0
-"""Seconds a bake waits for its compiling children before it stops it and compiles in-process (a cold
-compile takes 10 to 30 s on a 2-core Xeon)."""
+"""Seconds a bake waits for its compiling children before it stops them and compiles in-process
+(a cold compile takes 10 to 30 s on a 2-core Xeon)."""
 
 _CHILD_ENV = "CUBEBAKE_PRECOMPILE_CHILD"
 _SWITCH_ENV = "CUBEBAKE_PRECOMPILE"
