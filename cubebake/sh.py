@@ -544,18 +544,29 @@ def _row_blocks(n: int) -> list[tuple[int, int]]:
 
 
 def _vector_solid_angles_rows(n: int, j0: int, j1: int, out: np.ndarray) -> None:
-    """Rows j0 .. j1 - 1 of :func:`texel_vector_solid_angles` into out[j0:j1]."""
+    """Rows j0 .. j1 - 1 of :func:`texel_vector_solid_angles` into out[j0:j1].
+
+    Each edge's term 1/2 theta_e g_e is computed once and shared by the two texels on either side
+    of it, which traverse it in opposite directions: there it is negated, exactly (a x b and b x a
+    differ only in sign, a . b = b . a), so the sums are those of four terms per texel in corner order.
+    """
     edges = np.linspace(-1.0, 1.0, n + 1, dtype=np.float64)
     corners = np.stack(np.broadcast_arrays(edges[None, :], edges[j0:j1 + 1, None], 1.0), axis=-1)
     corners /= np.linalg.norm(corners, axis=-1, keepdims=True)
-    quad = (corners[:-1, :-1], corners[:-1, 1:], corners[1:, 1:], corners[1:, :-1])
-    v = np.zeros((j1 - j0, n, 3))
-    for k in range(4):
-        a, b = quad[k], quad[(k + 1) % 4]
+
+    def term(a, b):
         cross = np.cross(a, b)
         sine = np.linalg.norm(cross, axis=-1)
         theta = np.arctan2(sine, np.einsum("...k,...k->...", a, b))
-        v += 0.5 * (theta / sine)[..., None] * cross
+        return 0.5 * (theta / sine)[..., None] * cross
+
+    along = term(corners[:, :-1], corners[:, 1:])  # (s0, t) -> (s1, t) on every corner row
+    down = term(corners[:-1], corners[1:])  # (s, t0) -> (s, t1) on every corner column
+    v = np.zeros((j1 - j0, n, 3))
+    v += along[:-1]  # (s0, t0) -> (s1, t0)
+    v += down[:, 1:]  # (s1, t0) -> (s1, t1)
+    v -= along[1:]  # (s1, t1) -> (s0, t1)
+    v -= down[:, :-1]  # (s0, t1) -> (s0, t0)
     out[j0:j1] = v
 
 
