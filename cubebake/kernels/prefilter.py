@@ -168,6 +168,16 @@ def taps_from_source(faces, face_axes, omega, taps):
     run_rows(taps_from_source_rows, 6 * faces.shape[1], faces, face_axes, omega, taps, min_rows=16)
 
 
+@njit(inline="always", **JIT)
+def _unit_direction(face_axes, f, s, t):
+    """The unit direction of face point c_f + s u_f + t v_f (face coordinates s, t)."""
+    dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
+    dy = face_axes[f, 0, 1] + s * face_axes[f, 1, 1] + t * face_axes[f, 2, 1]
+    dz = face_axes[f, 0, 2] + s * face_axes[f, 1, 2] + t * face_axes[f, 2, 2]
+    r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+    return dx * r, dy * r, dz * r
+
+
 @njit(**JIT)
 def taps_from_source_rows(faces, face_axes, omega, taps, row0, row1):
     """Fill tap records taps (6 N^2, TAP_FIELDS) float32 of the source itself (pyramid level 0).
@@ -182,18 +192,15 @@ def taps_from_source_rows(faces, face_axes, omega, taps, row0, row1):
         t = 2.0 * (j + 0.5) / n - 1.0
         for i in range(n):
             s = 2.0 * (i + 0.5) / n - 1.0
-            dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
-            dy = face_axes[f, 0, 1] + s * face_axes[f, 1, 1] + t * face_axes[f, 2, 1]
-            dz = face_axes[f, 0, 2] + s * face_axes[f, 1, 2] + t * face_axes[f, 2, 2]
-            r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+            dx, dy, dz = _unit_direction(face_axes, f, s, t)
             tp = taps[(f * n + j) * n + i]
             o = omega[j, i]
             tp[0] = np.float64(faces[f, j, i, 0]) * o
             tp[1] = np.float64(faces[f, j, i, 1]) * o
             tp[2] = np.float64(faces[f, j, i, 2]) * o
-            tp[3] = dx * r
-            tp[4] = dy * r
-            tp[5] = dz * r
+            tp[3] = dx
+            tp[4] = dy
+            tp[5] = dz
             for c in range(6, TAP_FIELDS):
                 tp[c] = 0.0
 
@@ -270,13 +277,7 @@ def _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, v):
     n = faces.shape[1]
     t = 2.0 * (j + 0.5) / n - 1.0
     s = 2.0 * (i + 0.5) / n - 1.0
-    dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
-    dy = face_axes[f, 0, 1] + s * face_axes[f, 1, 1] + t * face_axes[f, 2, 1]
-    dz = face_axes[f, 0, 2] + s * face_axes[f, 1, 2] + t * face_axes[f, 2, 2]
-    r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-    dx *= r
-    dy *= r
-    dz *= r
+    dx, dy, dz = _unit_direction(face_axes, f, s, t)
     o = omega[j, i]
     l0 = np.float64(faces[f, j, i, 0]) * o
     l1 = np.float64(faces[f, j, i, 1]) * o
@@ -725,13 +726,7 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
         j = min(tj * TILE_Y + l // TILE_X, n - 1)
         s = origin + i * spacing
         t = origin + j * spacing
-        dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
-        dy = face_axes[f, 0, 1] + s * face_axes[f, 1, 1] + t * face_axes[f, 2, 1]
-        dz = face_axes[f, 0, 2] + s * face_axes[f, 1, 2] + t * face_axes[f, 2, 2]
-        r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-        dx *= r
-        dy *= r
-        dz *= r
+        dx, dy, dz = _unit_direction(face_axes, f, s, t)
         dirs[l, 0] = dx
         dirs[l, 1] = dy
         dirs[l, 2] = dz
