@@ -246,6 +246,54 @@ def probe_solid_angle_density(a, b) -> np.ndarray:
     return np.where(inside, dens, 0.0)
 
 
+def probe_texel_solid_angles(height: int, width: int) -> np.ndarray:
+    """Exact solid angle of every texel of a height x width angular probe: (H, W) float64, sr.
+
+    Omega_ij = integral over the part of the texel's square inside the unit disc of
+    :func:`probe_solid_angle_density` (pi sin(pi r) / r, smooth on the closed disc and 0 on its
+    rim r = 1), by 6 x 6-point Gauss-Legendre per texel entirely inside the disc and an m x m
+    midpoint rule (m = 32 .. 256, more for small probes), counting only points inside, for texels
+    the rim crosses (the integrand vanishes linearly at the rim, so the rule errs by O(1 / m^2)
+    of a rim texel's own small solid angle). Texels entirely outside the disc get 0. The H W
+    values sum to 4 pi within 3e-7 relative (2e-7 at 8 x 8 texels, 1e-9 at 1024). Read-only, cached.
+    """
+    return _probe_texel_solid_angles(int(height), int(width))
+
+
+@functools.lru_cache(maxsize=4)
+def _probe_texel_solid_angles(height: int, width: int) -> np.ndarray:
+    ha, hb = 2.0 / width, 2.0 / height  # texel size in probe coordinates
+    a0 = -1.0 + ha * np.arange(width, dtype=np.float64)  # left edges (a right)
+    b0 = 1.0 - hb * np.arange(height, dtype=np.float64)  # top edges (b up)
+    # nearest and farthest point of each texel from the centre: inside, outside or crossed by the rim
+    near_a = np.where((a0 < 0.0) & (a0 + ha > 0.0), 0.0, np.minimum(np.abs(a0), np.abs(a0 + ha)))
+    near_b = np.where((b0 > 0.0) & (b0 - hb < 0.0), 0.0, np.minimum(np.abs(b0), np.abs(b0 - hb)))
+    far_a = np.maximum(np.abs(a0), np.abs(a0 + ha))
+    far_b = np.maximum(np.abs(b0), np.abs(b0 - hb))
+    near = np.sqrt(near_b[:, None] ** 2 + near_a[None, :] ** 2)
+    far = np.sqrt(far_b[:, None] ** 2 + far_a[None, :] ** 2)
+    omega = np.zeros((height, width))
+    x, w = np.polynomial.legendre.leggauss(6)
+    x = 0.5 * (x + 1.0)
+    w = 0.5 * w
+    for p, wp in zip(x, w):  # rows of Gauss points, all texels at once
+        b = b0[:, None] - p * hb
+        for q, wq in zip(x, w):
+            a = a0[None, :] + q * ha
+            omega += (wp * wq) * probe_solid_angle_density(a, b)
+    omega *= ha * hb
+    omega[near >= 1.0] = 0.0
+    rim = np.argwhere((near < 1.0) & (far > 1.0))
+    m = min(256, max(32, 4096 // width))  # rim texels are a larger share of small probes
+    u = (np.arange(m) + 0.5) / m
+    for j, i in rim:
+        a = a0[i] + u[None, :] * ha
+        b = b0[j] - u[:, None] * hb
+        omega[j, i] = probe_solid_angle_density(a, b).sum() * (ha * hb / (m * m))
+    omega.setflags(write=False)
+    return omega
+
+
 # ---------------------------------------------------------------------------------------------
 # Colour
 

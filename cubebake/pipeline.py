@@ -2,9 +2,10 @@
 
 Data flows one way:
 
-    file -> EnvMap -> base cube (6, N, N, 3) float32 linear
-         -> average_rgb, SH (radiance of the unnormalized input)
-         -> normalized base -> MIP chain (M levels, RGB) -> + MIP level in alpha (RGBA)
+    file -> EnvMap -> the input's texels (directions, solid angles, radiance: cubebake.texels)
+         -> one pass: moment blocks, SH (radiance of the unnormalized input), irradiance moments,
+            average_rgb
+         -> MIP chain (M levels, RGB) / average -> + MIP level in alpha (RGBA)
          -> irradiance cube (normalized like the chain)
          -> encoded levels -> EXR / DDS / KTX2 files -> JSON sidecar (written last)
 
@@ -17,7 +18,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import hashlib
-import math
 import os
 import pathlib
 import time
@@ -29,17 +29,6 @@ from . import __version__
 from .errors import InputError, OutputError, SettingsError
 from .io.atomic import make_folder, writing
 from .settings import BakeSettings, level_sizes
-
-MAX_FILTER_SOURCE_SIZE = 1024
-"""Largest face size :func:`filter_source_size` resamples the input to for small outputs."""
-
-SOURCE_LOBE_RATIO = 0.71
-"""Largest source texel width, in units of the sharpest lobe's angular deviation 1 / sqrt(e).
-
-The chain is the sum over source texel centres; as a quadrature of the lobe integral it is off by
-about 6e-3 (h / sigma)^2 for texel angle h (measured in tests/test_prefilter.py: 7.6e-4 at
-h / sigma = 0.35), so 0.71 keeps a constant map within ~0.3% at the sharpest level."""
-
 
 @dataclass(frozen=True)
 class BakeResult:
@@ -67,7 +56,7 @@ class BakeResult:
     average_rgb: np.ndarray
 
 
-STAGES = ("read", "compile", "resample", "normalize", "sh", "prefilter", "irradiance", "irradiance_sh",
+STAGES = ("read", "compile", "bin", "prefilter", "irradiance", "irradiance_sh",
           "sh_sidecar", "sha256", "write_exr", "write_textures", "write_shaders", "sidecar", "publish")
 """Names of the stages that ``bake(..., timings=...)`` reports, in pipeline order."""
 
@@ -137,22 +126,18 @@ def input_digest(input_path: str | os.PathLike) -> str:
     return digest.hexdigest()
 
 
-def normalization(base: np.ndarray, path: str, normalize: bool) -> tuple[np.ndarray, np.ndarray]:
-    """(average_rgb, divisor): the solid-angle-weighted mean RGB and what every level is divided by.
-
-    An environment whose mean is zero in some channel cannot be normalized: InputError with the fix.
-    """
-    from .cubemap import solid_angle_weighted_mean
-
-    average = solid_angle_weighted_mean(base)
+def normalization(average: np.ndarray, path: str, normalize: bool) -> np.ndarray:
+    """What every level is divided by: the input's solid-angle-weighted mean RGB ``average``
+    (3,) float64, or ones without normalization. An environment whose mean is zero in some
+    channel cannot be normalized: InputError with the fix."""
     if not normalize:
-        return average, np.ones(3)
+        return np.ones(3)
     if np.any(average <= 0.0):
         channel = "RGB"[int(np.argmin(average))]
         raise InputError(
             f"the environment's mean is zero in channel {channel}, so it cannot be normalized by its average",
             path=path, fix="pass --no-normalize")
-    return average, average
+    return average
 
 
 def level_table(settings: BakeSettings) -> list[dict]:
@@ -175,25 +160,6 @@ def level_table(settings: BakeSettings) -> list[dict]:
             "filtered": not base_kept,
         })
     return rows
-
-
-def filter_source_size(size: int, exponents) -> int:
-    """Face size of the cube the chain is filtered from (and SH, average and irradiance taken from).
-
-    The filter integral is a sum over source texel centres; it is only a good quadrature while a
-    source texel is narrower than the lobe (SOURCE_LOBE_RATIO). Small output faces (e.g. 16 texels
-    with alpha_max 2048, whose lobe is a fraction of a texel wide) are therefore filtered from a
-    finer resampling of the input: the smallest size * 2^k whose texel width 2 / S at a face centre
-    is at most SOURCE_LOBE_RATIO / sqrt(e) for the sharpest filtered level, capped at
-    MAX_FILTER_SOURCE_SIZE (or the size itself when larger).
-    """
-    if not exponents:
-        return size
-    need = 2.0 * math.sqrt(max(exponents)) / SOURCE_LOBE_RATIO
-    source = size
-    while source < need and source * 2 <= max(MAX_FILTER_SOURCE_SIZE, size):
-        source *= 2
-    return source
 
 
 def with_mip_alpha(levels: list[np.ndarray]) -> list[np.ndarray]:
@@ -248,33 +214,35 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
         env = load_envmap(input_path, settings.layout)
     levels = level_table(settings)
     filtered = [row for row in levels if row["filtered"]]
-    source_size = filter_source_size(settings.size, [row["exponent"] for row in filtered])
     with _stage(timings, "compile"):  # kernels missing from numba's cache: in child processes, in parallel
         from .kernels._threads import thread_count
         from .precompile import ensure_compiled
 
         ensure_compiled(thread_count())
-    with _stage(timings, "resample"):
-        from .resample import to_cube
+    with _stage(timings, "bin"):  # the one pass over the input's texels: blocks, SH, irradiance moments
+        from .prefilter import plan_chain
+        from .sh import FINE_SOURCE_SIZE
+        from .texels import bin_texels, input_texels
 
-        source = to_cube(env, source_size, rotate_y=settings.rotate_y, mirror_x=settings.mirror_x)
-    with _stage(timings, "normalize"):
-        average, divisor = normalization(source, input_path, settings.normalize)
-        normalized = np.divide(source, divisor.astype(np.float32)) if settings.normalize else source  # float32
-    with _stage(timings, "sh"):
-        from .sh import project_sh
-
-        sh_radiance = project_sh(source, settings.sh_order)
+        texels = input_texels(env, rotate_y=settings.rotate_y, mirror_x=settings.mirror_x)
+        plan = plan_chain(texels, [row["exponent"] for row in filtered], [row["size"] for row in filtered],
+                          exact=settings.exact)
+        sums = bin_texels(texels, plan.block_sets, irradiance_size=FINE_SOURCE_SIZE if settings.irradiance_size else 0,
+                          sh_order=settings.sh_order, bright=plan.bright)
+        average = sums.average
+        divisor = normalization(average, input_path, settings.normalize)
+        sh_radiance = sums.sh
 
     with _stage(timings, "prefilter"):
-        from .prefilter import prefilter_chain
+        from .prefilter import filter_chain
 
-        chain_rgb = prefilter_chain(normalized, [row["exponent"] for row in filtered],
-                                    [row["size"] for row in filtered], exact=settings.exact) if filtered else []
+        scale = (1.0 / divisor).astype(np.float32)
+        chain_rgb = [np.multiply(level, scale, out=level) for level in filter_chain(plan, sums, texels)]
         if settings.keep_base:  # level 0 is the input resampled to N, unfiltered (a mirror)
-            base = source if source_size == settings.size else to_cube(
-                env, settings.size, rotate_y=settings.rotate_y, mirror_x=settings.mirror_x)
-            chain_rgb.insert(0, np.divide(base, divisor.astype(np.float32)) if settings.normalize else base)
+            from .resample import to_cube
+
+            base = to_cube(env, settings.size, rotate_y=settings.rotate_y, mirror_x=settings.mirror_x)
+            chain_rgb.insert(0, np.multiply(base, scale, out=base))
         chain = with_mip_alpha(chain_rgb)
         del chain_rgb
 
@@ -285,8 +253,7 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
             # the chain's EXR (zip compression on one core) is written while the rest is computed
             with _chain_exr_in_background(stage, name, chain, settings, timings) as chain_exr:
                 coeffs, irradiance, irradiance_from_sh, sidecar = _finish(
-                    input_path, env, settings, levels, source_size, normalized, sh_radiance, average, divisor,
-                    chain, timings)
+                    input_path, env, texels, settings, levels, sums, sh_radiance, average, divisor, chain, timings)
             files = chain_exr + _write_outputs(stage, name, chain, irradiance, irradiance_from_sh, settings, timings,
                                                chain_exr_written=bool(chain_exr))
             if settings.emit_shader:
@@ -307,9 +274,8 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
                       irradiance=irradiance, irradiance_sh=irradiance_from_sh, sh_radiance=sh_radiance, average_rgb=average)
 
 
-def _finish(input_path: str, env, settings: BakeSettings, levels: list[dict], source_size: int,
-            normalized: np.ndarray, sh_radiance: np.ndarray, average: np.ndarray, divisor: np.ndarray,
-            chain: list, timings: dict | None):
+def _finish(input_path: str, env, texels, settings: BakeSettings, levels: list[dict], sums,
+            sh_radiance: np.ndarray, average: np.ndarray, divisor: np.ndarray, chain: list, timings: dict | None):
     """The steps after the chain: SH irradiance, irradiance cubes, the sidecar dictionary (without
     ``outputs``). Returns (irradiance coefficients, irradiance, irradiance_from_sh, sidecar)."""
     irradiance = irradiance_from_sh = stats = None
@@ -321,9 +287,10 @@ def _finish(input_path: str, env, settings: BakeSettings, levels: list[dict], so
         coeffs = irradiance_sh(sh_radiance / divisor, settings.sh_window, settings.sh_window_param)
     if settings.irradiance_size:
         with _stage(timings, "irradiance"):
-            from .sh import irradiance_cube
+            from .sh import irradiance_from_sums
 
-            irradiance = irradiance_cube(normalized, settings.irradiance_size)
+            irradiance = irradiance_from_sums(sums, settings.irradiance_size)
+            irradiance /= divisor.astype(np.float32)
         with _stage(timings, "irradiance_sh"):
             from .sh import compare_irradiance, irradiance_cube_from_sh
 
@@ -340,7 +307,7 @@ def _finish(input_path: str, env, settings: BakeSettings, levels: list[dict], so
     sidecar = {
         "cubebake": __version__,
         "input": {"path": input_path, "sha256": digest, "layout": env.layout,
-                  "width": env.width, "height": env.height},
+                  "width": env.width, "height": env.height, "texels": int(len(texels.located[1]))},
         "face_size": settings.size,
         "mip_count": len(chain),
         "lobe": settings.lobe,
@@ -350,7 +317,6 @@ def _finish(input_path: str, env, settings: BakeSettings, levels: list[dict], so
                   if settings.mapping == "gloss" else None),
         "keep_base": settings.keep_base,
         "exact": settings.exact,
-        "filter_source_size": source_size,
         "levels": levels,
         "normalized": settings.normalize,
         "average_rgb": [float(v) for v in average],

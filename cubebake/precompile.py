@@ -54,26 +54,38 @@ def _filter_group() -> None:
     """The prefilter's tap kernel (filter_rows and its callees)."""
     from . import cubemap, prefilter
     from .kernels import prefilter as kernels
+    from .kernels.texels import TAP_FIELDS
 
     blocks = 2
-    taps = np.zeros((6 * blocks * blocks, kernels.TAP_FIELDS), dtype=np.float32)
+    taps = np.zeros((6 * blocks * blocks, TAP_FIELDS), dtype=np.float32)
     taps[:, 3] = 1.0  # unit mean directions (along +x), zero energy
-    kernels.filter_level(taps, prefilter.block_edges(blocks), 0.0, cubemap.FACE_AXES, 4, -0.75, 0.5, 8.0, 0.1,
-                         False, True, *prefilter._no_bright(kernels), 0.1)
+    starts = np.arange(6 * blocks * blocks + 1, dtype=np.int64)
+    kernels.filter_level(taps, starts, prefilter.block_edges(blocks), 0.0, cubemap.FACE_AXES, 4, -0.75, 0.5, 8.0,
+                         0.1, False, True, *prefilter._no_bright(), np.full(kernels.CUT_CLASSES, 0.1))
 
 
-def _block_group() -> None:
-    """The prefilter's block sums, tap records and interpolation."""
-    from . import prefilter
+def _texels_group() -> None:
+    """The one pass over the input's texels (lat-long, cube and probe inputs), the tap records,
+    the bright split, the interpolation of smooth levels and the bright irradiance."""
+    from . import prefilter, sh, texels
     from .kernels import prefilter as kernels
 
-    faces = np.ones((6, 4, 4, 3), dtype=np.float32)
-    wanted = [(0, 0), (2, 0), (1, 1)]  # the source texels, blocks cut from the source and from level 1
-    sets = prefilter._TapSets(faces, kernels, wanted)
-    for blocks, unit_level in wanted:
-        sets.get(blocks, unit_level)
-    coarse = np.ones((6, 8, 8, 3), dtype=np.float32)
-    prefilter._interpolate(coarse, 4, 2, 3, kernels, add_to=np.zeros((6, 4, 4, 3), dtype=np.float32))
+    pixels = np.ones((8, 16, 3), dtype=np.float32)
+    pixels[3, 5] = 1e4  # a bright texel: the split, bright taps, exact bright irradiance
+    cube = np.ones((6, 4, 4, 3), dtype=np.float32)
+    probe = np.ones((8, 8, 3), dtype=np.float32)
+    for source in (texels.texels_of("latlong", pixels, np.eye(3)), texels.cube_texels(cube),
+                   texels.texels_of("probe", probe, np.eye(3))):
+        bright = prefilter.split_bright(source)
+        sums = texels.bin_texels(source, (2, 3), irradiance_size=2, sh_order=2, bright=bright)
+        texels.block_taps(sums.sets[2])
+        texels.point_taps(source, 2, bright)
+        if bright is not None:
+            sh.irradiance_from_sums(sums, 2)
+        source.directions(np.arange(2))
+    coarse = np.ones((6, 8, 8, kernels.SUMS), dtype=np.float32)
+    level = prefilter._interpolate(coarse, 4, 2, 3, add_to=np.zeros((6, 4, 4, kernels.SUMS), dtype=np.float32))
+    kernels.divide_level(level)
 
 
 def _resample_group() -> None:
@@ -91,19 +103,13 @@ def _resample_group() -> None:
 
 
 def _sh_group() -> None:
-    """SH projection, evaluation and minimum."""
+    """SH evaluation and minimum, and the irradiance cube's quadtree walk."""
     from . import sh
 
     coeffs = sh.project_sh(np.ones((6, 4, 4, 3), dtype=np.float32), 2)
     irradiance = sh.irradiance_sh(coeffs)
     sh.irradiance_cube_from_sh(irradiance, 2)
     sh.min_irradiance(irradiance, return_direction=True)
-
-
-def _irradiance_group() -> None:
-    """The exact irradiance cube."""
-    from . import sh
-
     sh.irradiance_cube(np.ones((6, 4, 4, 3), dtype=np.float32), 2)
 
 
@@ -119,14 +125,14 @@ class Group:
 
 GROUPS = {
     "filter": Group((("prefilter", "filter_rows"),), _filter_group, 11.7),
-    "blocks": Group((("prefilter", "split_source_rows"), ("prefilter", "split_raw_rows"),
-                     ("prefilter", "taps_from_raw_rows"), ("prefilter", "taps_from_source_rows"),
-                     ("prefilter", "interpolate_rows")), _block_group, 3.8),
+    "texels": Group((("texels", "texel_faces_rows"), ("texels", "sort_by_face"), ("texels", "texel_geometry"),
+                     ("texels", "bin_faces_rows"), ("texels", "point_cells_rows"), ("texels", "point_taps_fill"),
+                     ("texels", "block_counts_rows"), ("texels", "block_taps_rows"), ("texels", "bright_irradiance_rows"),
+                     ("prefilter", "interpolate_rows"), ("prefilter", "divide_rows")), _texels_group, 5.0),
     "resample": Group((("resample", "latlong_index_coverage"), ("resample", "latlong_reduce_rows"),
                        ("resample", "scatter_bright_latlong_input"), ("resample", "cube_overlap_rows"),
                        ("resample", "latlong_overlap_rows")), _resample_group, 4.8),
-    "sh": Group((("sh", "project_rows"), ("sh", "eval_sh_rows"), ("sh", "refine_minima")), _sh_group, 2.8),
-    "irradiance": Group((("sh", "reduce_moments_rows"), ("sh", "cosine_convolve_tiles")), _irradiance_group, 4.4),
+    "sh": Group((("sh", "eval_sh_rows"), ("sh", "refine_minima"), ("sh", "cosine_convolve_tiles")), _sh_group, 4.0),
 }
 """The kernel groups, with ``seconds`` each group's cold compile in a child of its own (2-core
 Xeon, child start-up of about 0.5 s not included)."""

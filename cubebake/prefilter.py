@@ -1,50 +1,45 @@
 """The prefiltered specular MIP chain: validation, the filtering plan, calls into the kernels.
 
 Level m of the chain (face size ``sizes[m]``, lobe exponent ``exponents[m]``, see
-:mod:`cubebake.lobes`) is the normalized-lobe convolution of the source cube,
+:mod:`cubebake.lobes`) is the normalized-lobe convolution of the input's own texels
+(:mod:`cubebake.texels`), with the discrete normalization,
 
-    out(R) = (e + 1) / (2 pi) * sum_j L_j Omega_j max(R . d_j, 0) ** e,
+    out(R) = sum_j L_j Omega_j max(R . d_j, 0) ** e / sum_j Omega_j max(R . d_j, 0) ** e,
 
-the sum running over every source texel (centre direction d_j, exact solid angle Omega_j). The
+the sums running over every input texel (centre direction d_j, exact solid angle Omega_j). The
 integral runs over the sphere, across faces, so texels that meet at a cube edge agree at every
-level: there are no seams to fix.
+level: there are no seams to fix; and a constant map stays constant to float rounding.
 
 How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
 
 * very bright texels (luminance above BRIGHT_RATIO x the median, at most BRIGHT_MAX_FRACTION of
-  them) are split off (:func:`_split_bright`): the blocks below hold the source clamped to that
-  threshold T, and each bright texel's excess is filtered apart, as exact point taps or merged in
-  blocks at most BRIGHT_BLOCK_RATIO lobe widths wide, with the cutoff CUTOFF, so that no block of
-  the rest straddles a sun;
+  them) are split off (:func:`split_bright`): the blocks below hold the input clamped to that
+  threshold T, and each bright texel's excess is filtered apart, as an exact point tap at its own
+  direction with its own solid angle, or merged in blocks at most BRIGHT_BLOCK_RATIO lobe widths
+  wide, with the cutoff CUTOFF, so that no block of the rest straddles a sun;
 * each level reads equal-angle blocks (:func:`block_edges`): B x B rectangles per face whose
   sides subtend pi / (2 B) along either axis, at most BLOCK_LOBE_RATIO x the lobe's angular
   standard deviation 1 / sqrt(e) and at least MIN_BLOCKS (MIN_BLOCKS_WIDE for wide lobes) per
-  side (:func:`block_plan`). A block
-  holds the texels whose centres lie in it (whole texels: sharing a boundary texel between two
-  blocks by the fraction inside each put its centre outside both and was less accurate). Blocks are cut from the source, or from a power-of-two
-  pyramid level of it whose texels are at most 1 / UNITS_PER_BLOCK of a block. A block keeps its
-  exact energy, the luminance-weighted mean direction and covariance of its texel centres and a
-  per-channel offset; each tap is weighted by the moment expansion of the lobe about the mean;
-  where blocks would be narrower than SOURCE_BLOCK_TEXELS texels the source texels are the taps;
+  side (:func:`block_plan`). A block holds the input texels whose centres lie in it, summed in
+  one pass over the input (:func:`cubebake.texels.bin_texels`): its exact energy and solid
+  angle, the luminance-weighted mean direction and covariance of its texel centres and
+  per-channel offsets; each tap is weighted by the moment expansion of the lobe about the mean.
+  Where there would be at least as many blocks as input texels, the input texels themselves are
+  the taps (exact point taps of the clamped rest, beside the bright taps);
 * taps where the lobe is below a cutoff of its peak are skipped (the rest's cutoff is larger,
-  see :func:`_split_bright`: the clamped rest is at most T, so no dropped tap weighs more than
+  see :func:`split_bright`: the clamped rest is at most T, so no dropped tap weighs more than
   under the single CUTOFF), with exact bounds of the cone on every face;
 * levels of at least INTERPOLATE_MIN_SIZE faces whose lobe is at least 2 INTERPOLATE_SIGMA_TEXELS
   output texels wide evaluate the blocks at every other texel (and an apron beyond the face)
-  and interpolate (:func:`_interpolate`); their bright taps are added at every texel;
-* ``exact=True`` filters every level from the full-resolution source with EXACT_CUTOFF.
+  and interpolate both sums (:func:`_interpolate`); their bright taps are added at every texel;
+* ``exact=True`` filters every level from the input's texels as point taps with EXACT_CUTOFF.
 * output texels go in SIMD tiles of 4 x 4 sharing one bounding cone, rows of tiles on threads
   (cubebake.kernels._threads; each tile by one call, so results are bit-identical at any thread
   count).
 
-Accuracy (measured by tests/test_prefilter.py and bench/bench_prefilter.py against the float64
-reference in tests/reference.py, on random texels and the texels nearest the brightest one):
-the fast default stays within 0.25% RMS and 0.75% max relative error per level next to an
-analytic 1e4 x sun at a cube corner or on an edge and on photographed maps (bench, rooitou_park:
-worst level 0.03-0.05% RMS and 0.2-0.4% max at 256 and 512 faces, 0.05% and 0.55% at a
-128-face Blinn level 0); ``exact=True`` within
-1e-4 (about 4e-6 measured). A constant map is reproduced to the texel-centre rule's own accuracy,
-which is O(e h^2) for texel angle h (7.6e-4 for e = 128 at 64 faces, in the reference as well).
+Accuracy against the float64 brute force over the input's texels (tests/reference.py) is
+measured by tests/test_prefilter.py and bench/bench_prefilter.py; the figures are in
+docs/accuracy.md.
 """
 
 from __future__ import annotations
@@ -55,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import cubemap
+from .texels import BrightTexels, InputTexels, bin_texels, block_taps, cube_texels, point_taps
 
 CUTOFF = 1e-6
 """Taps where the lobe is below this fraction of its peak are skipped (1e-4 lost 6.7% at a sun)."""
@@ -76,13 +72,9 @@ at 16 blocks). Measured on rooitou_park at 256 faces against 24: the worst level
 to 0.15% maximum error (a 4-face Blinn level, e = 1.7), and the wide levels, which read every
 tap, from 9 M to 5 M taps for Blinn; 12 blocks reached 0.37%."""
 
-SOURCE_BLOCK_TEXELS = 1.5
-"""A level is filtered from the source texels themselves when its blocks would be narrower than
-this many source texels at the face centre (wider blocks hold at least one texel centre each)."""
-
-UNITS_PER_BLOCK = 4
-"""Blocks are cut from the coarsest power-of-two pyramid level whose texels ("units") are at most
-1 / UNITS_PER_BLOCK of a block wide at the face centre (the source when none is)."""
+POINT_TEXELS_PER_CELL = 4
+"""Point taps (the input's texels themselves) are kept in equal-angle cells holding about this
+many texels on average (the cells only bound which taps a tile reads)."""
 
 INTERPOLATE_SIGMA_TEXELS = 1.3
 """Levels whose lobe is at least 2 x this many output texels wide (1 / sqrt(e) against the texel
@@ -104,18 +96,23 @@ INTERPOLATE_POINTS = 6
 """Points of the (tensor-product Lagrange) interpolation along each axis."""
 
 BRIGHT_RATIO = 32.0
-"""Source texels of luminance above BRIGHT_RATIO x the median luminance are split (see _split_bright)."""
+"""Input texels of luminance above BRIGHT_RATIO x the median luminance are split (see split_bright)."""
 
 BRIGHT_MAX_FRACTION = 1.0 / 128.0
-"""At most this fraction of the source texels becomes bright point taps (the threshold rises if needed)."""
+"""At most this fraction of the input texels becomes bright point taps (the threshold rises if needed)."""
 
 BRIGHT_CELL = 16
-"""Bright taps are grouped in cells of this many source texels per side (see _bright_taps)."""
+"""Bright taps are grouped in cells of this many bright-grid cells per side (see _bright_taps)."""
 
 BRIGHT_BLOCK_RATIO = 0.4
 """Bright texels are merged in blocks at most this many lobe widths 1 / sqrt(e) wide (see
 bright_block_size): the moment expansion's error goes as the fourth power of the width, about
 1e-5 of the bright contribution here."""
+
+BRIGHT_DROP = 1e-5
+"""A bright tap is cut where it would add at most BRIGHT_DROP x the median luminance to the level
+(see bright_classes): a 1e5 sun one texel wide, cut at the single CUTOFF, left a step of 1.2% in a
+32-face level of a 256 x 128 map where its lobe ended."""
 
 RESIDUAL_MAX_CUTOFF = 1e-5
 """Largest cutoff of the clamped rest: a uniform sky loses that fraction of the lobe's energy."""
@@ -131,31 +128,39 @@ class LevelPlan:
     """How one output level is filtered.
 
     size : output face size; exponent : lobe exponent e; cos_cut : cos of the cutoff angle of the
-    block taps; bright_cos_cut : of the bright point taps (CUTOFF);
-    blocks : blocks per face side (0: the source texels themselves are the taps);
-    unit_level : the pyramid level (0 = source) the blocks are cut from;
-    wide : the lobe needs the x^(1/8) form of the fast log; moments : taps use the moment
-    expansion (not exact: then every tap is a source texel); copy : level 0 kept as the source.
+    taps; bright_cos_cut : of the bright taps (CUTOFF; brighter cells reach farther, see
+    bright_classes); blocks : blocks per face side (0: the input's texels themselves are the
+    taps, as points); wide : the lobe needs
+    the x^(1/8) form of the fast log; moments : taps use the moment expansion (not for point
+    taps); copy : level 0 kept as the source; interpolate : evaluated at every F-th texel.
     """
 
     size: int
     exponent: float
     cos_cut: float
     blocks: int
-    unit_level: int
     wide: bool
     moments: bool
     copy: bool = False
     bright_cos_cut: float = 1.0
     interpolate: int = 1
 
+    @property
+    def points(self) -> bool:
+        return self.blocks == 0
 
-def pyramid_sizes(source_size: int) -> list[int]:
-    """Face sizes of the pyramid levels 0, 1, ...: n_0 = N, n_{k+1} = ceil(n_k / 2), down to 1."""
-    sizes = [int(source_size)]
-    while sizes[-1] > 1:
-        sizes.append((sizes[-1] + 1) // 2)
-    return sizes
+
+@dataclass(frozen=True)
+class ChainPlan:
+    """The plan of a chain: its levels, the block sets they read (B > 0), the cells per face side
+    of the point taps (0: none read), the bright split (None: none) and the face size of the
+    grid the bright texels are grouped on."""
+
+    levels: tuple
+    block_sets: tuple
+    point_cells: int
+    bright: BrightTexels | None
+    bright_grid: int
 
 
 def block_edges(blocks: int) -> np.ndarray:
@@ -170,141 +175,156 @@ def block_edges(blocks: int) -> np.ndarray:
     return edges
 
 
-def block_plan(source_size: int, exponent: float, exact: bool = False,
-               min_blocks: int = MIN_BLOCKS) -> tuple[int, int]:
-    """(blocks, unit_level) of a level of lobe exponent ``exponent`` filtered from an N-face source.
-
-    blocks : the fewest equal-angle blocks per face side whose angle pi / (2 blocks) is at most
-    BLOCK_LOBE_RATIO / sqrt(e), and at least min_blocks; 0 (the source texels themselves) when
-    exact or when the blocks would be narrower than SOURCE_BLOCK_TEXELS texels at the face centre.
-    unit_level : the coarsest pyramid level k whose texels 2^(k+1) / N are at most
-    1 / UNITS_PER_BLOCK of a block's width at the face centre, about pi / (2 blocks).
-    """
+def block_plan(texel_count: int, exponent: float, exact: bool = False, min_blocks: int = MIN_BLOCKS) -> int:
+    """Blocks per face side of a level of lobe exponent ``exponent`` filtered from an input of
+    ``texel_count`` texels: the fewest equal-angle blocks whose angle pi / (2 blocks) is at most
+    BLOCK_LOBE_RATIO / sqrt(e), and at least min_blocks; 0 (the input's texels themselves) when
+    exact or when there would be at least as many blocks (6 B^2) as texels."""
     if exact:
-        return 0, 0
-    n = int(source_size)
+        return 0
     blocks = max(math.ceil(0.5 * math.pi * math.sqrt(exponent) / BLOCK_LOBE_RATIO), min_blocks)
-    width = 2.0 * math.tan(0.25 * math.pi / blocks)  # the narrowest block, in face coordinates
-    if width < SOURCE_BLOCK_TEXELS * 2.0 / n:
-        return 0, 0
-    k = 0
-    while 2.0 ** (k + 2) / n * UNITS_PER_BLOCK <= width:
-        k += 1
-    return blocks, k
+    return 0 if 6 * blocks * blocks >= texel_count else blocks
 
 
-def plan_chain(source_size: int, exponents, sizes, keep_base: bool = False,
-               exact: bool = False, cutoff: float | None = None) -> list[LevelPlan]:
-    """The :class:`LevelPlan` of every level (see :func:`prefilter_chain` for the arguments).
+def point_cells(texel_count: int) -> int:
+    """Cells per face side of the point taps: about POINT_TEXELS_PER_CELL texels per cell."""
+    return max(1, round(math.sqrt(texel_count / (6.0 * POINT_TEXELS_PER_CELL))))
 
-    cutoff : the block taps' cutoff (default CUTOFF, or EXACT_CUTOFF when exact); bright point
-    taps always use CUTOFF (EXACT_CUTOFF when exact).
-    """
+
+def bright_grid(texels: InputTexels) -> int:
+    """Face size of the regular grid the bright texels are grouped on: cells about one input
+    texel wide at the face centre (2 / n = the input's texel angle)."""
+    return max(1, math.ceil(2.0 / texels.texel_angle))
+
+
+def plan_chain(texels: InputTexels, exponents, sizes, keep_base: bool = False, exact: bool = False) -> ChainPlan:
+    """The :class:`ChainPlan` of a chain (see :func:`prefilter_chain` for the arguments): the
+    bright split (none when exact) and every level's cutoffs, blocks and interpolation."""
     from .kernels.prefilter import FAST_LOG_MAX_Y
 
+    bright = None if exact else split_bright(texels)
+    count = len(texels.located[1])
     bright_cutoff = EXACT_CUTOFF if exact else CUTOFF
-    cutoff = bright_cutoff if cutoff is None else float(cutoff)
-    plans = []
+    rest_cutoff = bright.cutoff if bright is not None else bright_cutoff
+    levels = []
     for m, (e, n) in enumerate(zip(exponents, sizes)):
         e = float(e)
-        cos_cut = cutoff ** (1.0 / e)
         bright_cos_cut = bright_cutoff ** (1.0 / e)
-        wide = (1.0 - min(cos_cut, bright_cos_cut)) > FAST_LOG_MAX_Y
-        blocks, unit_level = block_plan(source_size, e, exact, MIN_BLOCKS_WIDE if wide else MIN_BLOCKS)
+        wide = (1.0 - min(rest_cutoff ** (1.0 / e), bright_cos_cut)) > FAST_LOG_MAX_Y
+        blocks = block_plan(count, e, exact, MIN_BLOCKS_WIDE if wide else MIN_BLOCKS)
+        cos_cut = rest_cutoff ** (1.0 / e)
         interpolate = 1
         if not exact and n >= INTERPOLATE_MIN_SIZE:
             lobe_texels = (1.0 / math.sqrt(e)) / (2.0 / n)
             while (2 * interpolate <= INTERPOLATE_MAX_FACTOR
                    and lobe_texels / (2 * interpolate) >= INTERPOLATE_SIGMA_TEXELS):
                 interpolate *= 2
-        plans.append(LevelPlan(size=int(n), exponent=e, cos_cut=cos_cut, blocks=blocks, unit_level=unit_level,
-                               wide=wide, moments=not exact, copy=bool(keep_base and m == 0),
-                               bright_cos_cut=bright_cos_cut, interpolate=interpolate))
-    return plans
+        levels.append(LevelPlan(size=int(n), exponent=e, cos_cut=cos_cut, blocks=blocks, wide=wide,
+                                moments=blocks > 0, copy=bool(keep_base and m == 0),
+                                bright_cos_cut=bright_cos_cut, interpolate=interpolate))
+    used = [lp for lp in levels if not lp.copy]
+    block_sets = tuple(sorted({lp.blocks for lp in used if lp.blocks > 0}))
+    cells = point_cells(count) if any(lp.points for lp in used) else 0
+    return ChainPlan(levels=tuple(levels), block_sets=block_sets, point_cells=cells, bright=bright,
+                     bright_grid=bright_grid(texels))
 
 
-def prefilter_chain(faces: np.ndarray, exponents, sizes, *, keep_base: bool = False, exact: bool = False,
+def prefilter_chain(source, exponents, sizes, *, keep_base: bool = False, exact: bool = False,
                     threads: int | None = None, stats: list | None = None) -> list[np.ndarray]:
-    """The prefiltered specular MIP chain of a cube.
+    """The prefiltered specular MIP chain of an input's texels.
 
-    faces : ndarray (6, N, N, 3) float32, linear HDR radiance, finite; face order and texel
-        layout of cubebake.cubemap.
+    source : an :class:`~cubebake.texels.InputTexels` (``texels.input_texels(envmap, ...)``), or
+        a cube ndarray (6, N, N, 3) float32 of linear HDR radiance, finite, in the face order and
+        texel layout of cubebake.cubemap (its texels are the input).
     exponents : sequence of M lobe exponents e > 0 (float), e.g. lobes.level_exponents(...).
     sizes : sequence of M output face sizes >= 1, e.g. settings.level_sizes(N, M).
-    keep_base : level 0 is a copy of ``faces`` (needs sizes[0] == N), unfiltered.
-    exact : filter every level from the full-resolution source with cutoff EXACT_CUTOFF.
+    keep_base : level 0 is a copy of the cube ``source`` (needs sizes[0] == N), unfiltered.
+    exact : filter every level from the input's texels as point taps with cutoff EXACT_CUTOFF.
     threads : numba threads for this call (restored afterwards), None = numba's current count.
         The result is bit-identical at any thread count.
-    stats : if a list, one dict per level is appended: size, exponent, blocks, unit_level,
-        interpolate (see LevelPlan) and taps (the number of tap x output-texel evaluations, SIMD
-        lanes of partial tiles included).
+    stats : if a list, one dict per level is appended: size, exponent, blocks, interpolate (see
+        LevelPlan) and taps (the number of tap x output-texel evaluations, SIMD lanes of partial
+        tiles included).
 
-    Returns a list of M arrays (6, sizes[m], sizes[m], 3) float32 (radiance, same units as faces).
+    Returns a list of M arrays (6, sizes[m], sizes[m], 3) float32 (radiance, same units as the input).
     Raises ValueError for arrays or arguments of the wrong shape, dtype or range.
     """
-    faces, exponents, sizes = _validate(faces, exponents, sizes, keep_base, threads)
+    texels, faces, exponents, sizes = _validate(source, exponents, sizes, keep_base, threads)
     import numba
 
-    from .kernels import prefilter as kernels
-
-    n = faces.shape[1]
-    if exact:
-        rest, bright, cutoff = faces, None, None
-    else:
-        rest, bright, cutoff = _split_bright(faces)
-    plans = plan_chain(n, exponents, sizes, keep_base, exact, cutoff)
     previous = numba.get_num_threads()
     if threads is not None:
         numba.set_num_threads(threads)
     try:
-        tap_sets = _TapSets(rest, kernels, [(plan.blocks, plan.unit_level) for plan in plans if not plan.copy])
-        no_bright = _no_bright(kernels)
-        bright_sets = {}  # block size -> (records, cells, cell_starts)
-        chain = []
-        for plan in plans:
-            if plan.copy:
-                chain.append(faces.copy())
-                visited = 0
-            else:
-                taps, edges, margin = tap_sets.get(plan.blocks, plan.unit_level)
-                size = plan.size
-                if bright is None:
-                    bright_taps = no_bright
-                else:
-                    # wide lobes (the band form of the expansion, at the horizon) keep point taps
-                    block = 1 if plan.wide else bright_block_size(n, plan.exponent)
-                    if block not in bright_sets:
-                        bright_sets[block] = _bright_taps(bright, block, kernels)
-                    bright_taps = bright_sets[block]
-                args = (plan.exponent, plan.cos_cut, plan.wide, plan.moments)
-                factor = plan.interpolate
-                if factor > 1:
-                    apron = INTERPOLATE_POINTS // 2
-                    coarse, tile_taps = kernels.filter_level(
-                        taps, edges, margin, cubemap.FACE_AXES, -(-size // factor) + 2 * apron,
-                        1.0 / size - 1.0 - apron * factor * 2.0 / size, factor * 2.0 / size, *args, *no_bright,
-                        plan.bright_cos_cut)
-                    visited = int(tile_taps.sum()) * kernels.LANES
-                    sun = None
-                    if bright is not None:
-                        sun, tile_taps = kernels.filter_level(
-                            no_bright[0], np.zeros(1), 0.0, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size,
-                            *args, *bright_taps, plan.bright_cos_cut)
-                        visited += int(tile_taps.sum()) * kernels.LANES
-                    out = _interpolate(coarse, size, factor, apron, kernels, add_to=sun)  # sun + interpolated
-                else:
-                    out, tile_taps = kernels.filter_level(
-                        taps, edges, margin, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size, *args,
-                        *bright_taps, plan.bright_cos_cut)
-                    visited = int(tile_taps.sum()) * kernels.LANES
-                chain.append(out)
-            if stats is not None:
-                stats.append(dict(size=plan.size, exponent=plan.exponent, blocks=plan.blocks,
-                                  unit_level=plan.unit_level, interpolate=plan.interpolate, taps=visited))
-        return chain
+        plan = plan_chain(texels, exponents, sizes, keep_base, exact)
+        sums = bin_texels(texels, plan.block_sets, bright=plan.bright)
+        return filter_chain(plan, sums, texels, faces, stats)
     finally:
         if threads is not None:
             numba.set_num_threads(previous)
+
+
+def filter_chain(plan: ChainPlan, sums, texels: InputTexels, base: np.ndarray | None = None,
+                 stats: list | None = None) -> list[np.ndarray]:
+    """The levels of ``plan`` from the block sums of :func:`cubebake.texels.bin_texels` (which
+    must hold ``plan.block_sets``, summed with ``plan.bright``); point taps are made from
+    ``texels`` when a level needs them; ``base``: the cube a kept level 0 copies."""
+    from .kernels import prefilter as kernels
+    from .kernels.prefilter import CUT_CLASSES
+
+    no_bright = _no_bright()
+    tap_sets = {}  # blocks (0: point taps) -> (taps, starts, edges)
+    bright_sets = {}  # bright block size -> (records, cells, cell_starts)
+    chain = []
+    for lp in plan.levels:
+        visited = 0
+        if lp.copy:
+            chain.append(base.copy())
+        else:
+            if lp.blocks not in tap_sets:
+                if lp.points:
+                    taps, starts = point_taps(texels, plan.point_cells, plan.bright)
+                    tap_sets[0] = (taps, starts, block_edges(plan.point_cells))
+                else:
+                    taps, starts = block_taps(sums.sets[lp.blocks])
+                    tap_sets[lp.blocks] = (taps, starts, block_edges(lp.blocks))
+            taps, starts, edges = tap_sets[lp.blocks]
+            bright_taps = no_bright
+            class_cos = np.full(CUT_CLASSES, lp.bright_cos_cut)
+            if plan.bright is not None:
+                # wide lobes (the band form of the expansion, at the horizon) keep point taps
+                block = 1 if lp.wide else bright_block_size(plan.bright_grid, lp.exponent)
+                if block not in bright_sets:
+                    bright_sets[block] = _bright_taps(plan.bright, plan.bright_grid, block)
+                records, cells, cell_starts = bright_sets[block]
+                cells, class_cos = bright_classes(plan.bright, cells, lp.exponent)
+                bright_taps = (records, cells, cell_starts)
+            args = (lp.exponent, lp.cos_cut, lp.wide, lp.moments)
+            size, factor = lp.size, lp.interpolate
+            if factor > 1:
+                apron = INTERPOLATE_POINTS // 2
+                coarse, tile_taps = kernels.filter_level(
+                    taps, starts, edges, 0.0, cubemap.FACE_AXES, -(-size // factor) + 2 * apron,
+                    1.0 / size - 1.0 - apron * factor * 2.0 / size, factor * 2.0 / size, *args, *no_bright,
+                    class_cos, divide=False)
+                visited = int(tile_taps.sum()) * kernels.LANES
+                sun = None
+                if bright_taps is not no_bright:
+                    sun, tile_taps = kernels.filter_level(
+                        no_bright[0], np.zeros(1, np.int64), np.zeros(1), 0.0, cubemap.FACE_AXES, size,
+                        1.0 / size - 1.0, 2.0 / size, *args, *bright_taps, class_cos, divide=False)
+                    visited += int(tile_taps.sum()) * kernels.LANES
+                out = kernels.divide_level(_interpolate(coarse, size, factor, apron, add_to=sun))
+            else:
+                out, tile_taps = kernels.filter_level(
+                    taps, starts, edges, 0.0, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size, *args,
+                    *bright_taps, class_cos)
+                visited = int(tile_taps.sum()) * kernels.LANES
+            chain.append(out)
+        if stats is not None:
+            stats.append(dict(size=lp.size, exponent=lp.exponent, blocks=lp.blocks,
+                              interpolate=lp.interpolate, taps=visited))
+    return chain
 
 
 def _lagrange_weights(points: int, factor: int) -> np.ndarray:
@@ -321,58 +341,75 @@ def _lagrange_weights(points: int, factor: int) -> np.ndarray:
     return weights
 
 
-def _interpolate(coarse: np.ndarray, size: int, factor: int, apron: int, kernels, add_to=None) -> np.ndarray:
-    """A level (6, size, size, 3) float32 from its values at every factor-th texel.
+def _interpolate(coarse: np.ndarray, size: int, factor: int, apron: int, add_to=None) -> np.ndarray:
+    """A level's sums (6, size, size, C) float32 from their values at every factor-th texel.
 
-    coarse (6, m, m, 3) float32, m = ceil(size / factor) + 2 apron: the level at texels
+    coarse (6, m, m, C) float32, m = ceil(size / factor) + 2 apron: the level at texels
     (factor q, factor p) for q, p = -apron .. ceil(size / factor) - 1 + apron (face coordinates
     extended beyond the face, where they are directions on the neighbouring faces). Those texels
     are copied, the others are the 2 apron-point Lagrange interpolation along each axis in turn
-    (separable). The level is the lobe convolution of the clamped rest, smooth at the texel scale
-    when the lobe is INTERPOLATE_SIGMA_TEXELS coarse samples wide (the bright taps, sharper, are
-    evaluated at every texel: add_to, None or their level (6, size, size, 3) float32, to which the
-    interpolated level is added in place and which is returned).
+    (separable). N and A of the clamped rest are smooth at the texel scale when the lobe is
+    INTERPOLATE_SIGMA_TEXELS coarse samples wide (the bright taps, sharper, are evaluated at every
+    texel: add_to, None or their sums (6, size, size, C) float32, to which the interpolated sums
+    are added in place and which is returned).
     """
+    from .kernels import prefilter as kernels
+
     return kernels.interpolate_level(coarse, size, factor, apron, _lagrange_weights(2 * apron, factor), add_to)
 
 
-def _no_bright(kernels):
+def _no_bright():
     """(bright, cells, cell_starts) of no bright taps."""
-    return np.zeros((1, kernels.TAP_FIELDS), dtype=np.float32), np.zeros((0, 6)), np.zeros(1, np.int64)
+    from .kernels.texels import TAP_FIELDS
+
+    return np.zeros((1, TAP_FIELDS), dtype=np.float32), np.zeros((0, 8)), np.zeros(1, np.int64)
 
 
-@dataclass(frozen=True)
-class BrightTexels:
-    """The bright excess of source texels (see _split_bright), B of them in face, row, column
-    order: face, row, column (B,) int64; energy (B, 3) float64 (excess radiance x solid angle);
-    direction (B, 3) float64 unit texel centres; n : the source face size."""
+def bright_classes(bright: BrightTexels, cells: np.ndarray, exponent: float) -> tuple[np.ndarray, np.ndarray]:
+    """The cutoff classes of the bright cells for a level of lobe exponent e: (cells (C, 8) with
+    column 6 each cell's class k, class_cos (CUT_CLASSES,) float64, the cos_cut of class k,
+    (CUTOFF 10^-k)^(1 / e)).
 
-    face: np.ndarray
-    row: np.ndarray
-    column: np.ndarray
-    energy: np.ndarray
-    direction: np.ndarray
-    n: int
+    A tap of energy E at lobe weight w (w = 1 at the peak) adds w E / A to the level, A = 2 pi /
+    (e + 1) the summed weights; the cutoff CUTOFF relative to the peak is enough for most taps,
+    but a sun of 1e5 times the sky would leave a step where its lobe is cut. So a cell of largest
+    tap energy E_max is cut at c = BRIGHT_DROP median 2 pi / ((e + 1) E_max), rounded down to a
+    power of ten between CUTOFF and CUTOFF 10^-(CUT_CLASSES - 1) = 1e-12 (the fast exponential
+    of the lanes, p(z / 16)^16, is within 4% down to 1e-12, and such far taps weigh nothing)."""
+    from .kernels.prefilter import CUT_CLASSES
+
+    class_cos = (CUTOFF * 10.0 ** -np.arange(CUT_CLASSES)) ** (1.0 / exponent)
+    wanted = BRIGHT_DROP * bright.median * 2.0 * math.pi / ((exponent + 1.0) * np.maximum(cells[:, 7], 1e-300))
+    with np.errstate(divide="ignore"):
+        k = np.ceil(np.log10(CUTOFF / np.maximum(wanted, 1e-300)) - 1e-9)
+    out = cells.copy()
+    out[:, 6] = np.clip(k, 0, CUT_CLASSES - 1)
+    return out, class_cos
 
 
-def _split_bright(faces: np.ndarray):
-    """Split the source into a clamped rest and the bright excess of its brightest texels.
+def split_bright(texels: InputTexels) -> BrightTexels | None:
+    """Split the input into a clamped rest and the bright excess of its brightest texels.
 
     Texels of luminance Y above T = BRIGHT_RATIO x the median luminance (raised so that at most
     BRIGHT_MAX_FRACTION of the texels exceed it) are scaled by T / Y in the rest, which feeds the
-    blocks; the difference (source - rest, per channel, times the texel's solid angle) is kept
-    apart (:class:`BrightTexels`) and filtered with the finer cutoff CUTOFF as point taps or
-    small blocks (:func:`_bright_taps`). The rest's luminance is at most T, so its taps may be
-    cut at the larger C = max(CUTOFF, min(RESIDUAL_MAX_CUTOFF, CUTOFF Y_max / T, RESIDUAL_DROP Y_median / T)):
+    blocks; the difference (radiance - rest, per channel, times the texel's solid angle) is kept
+    apart and filtered with the finer cutoff CUTOFF as point taps or small blocks
+    (:func:`_bright_taps`). The rest's luminance is at most T, so its taps may be cut at the
+    larger C = max(CUTOFF, min(RESIDUAL_MAX_CUTOFF, CUTOFF Y_max / T, RESIDUAL_DROP Y_median / T)):
     a dropped rest tap then weighs at most C T <= CUTOFF Y_max (the old bound for any dropped tap)
     and <= RESIDUAL_DROP Y_median per unit lobe peak, and a uniform rest loses the fraction C of
-    the lobe's energy.
+    the lobe's energy. Texels without solid angle (a probe's corners) take no part.
 
-    Returns (rest (6, N, N, 3) float32, BrightTexels or None, cutoff of the rest).
+    Returns the :class:`~cubebake.texels.BrightTexels`, or None when no texel is that bright.
     """
-    n = faces.shape[1]
-    flat = cubemap.luminance(faces).reshape(-1)  # float32 luminances
+    flat = texels.luminance  # float32 luminances
+    valid = texels.valid()
+    if valid is not None:
+        where = np.flatnonzero(valid)
+        flat = flat[where]
     size = flat.size
+    if size == 0:
+        return None
     y_max = float(flat.max())
     cap = int(BRIGHT_MAX_FRACTION * size)
     # the median and the (cap + 1)-th largest luminance Y_cap, exact. np.partition selects one
@@ -395,6 +432,7 @@ def _split_bright(faces: np.ndarray):
         y_cap = float(above.view(np.float32)[highest - middle - 1])
     else:
         y_cap = float(np.partition(flat, max(highest, 0))[max(highest, 0)])
+    del part
     # more than cap texels exceed the threshold exactly when Y_cap does
     if highest >= 0 and y_cap > threshold:
         threshold = max(y_cap, 0.0)
@@ -405,66 +443,90 @@ def _split_bright(faces: np.ndarray):
         below = np.nextafter(below, np.float32(-np.inf))
     index = np.flatnonzero(flat > below)
     if len(index) == 0 or y_max <= threshold:
-        return faces, None, CUTOFF
-    flat = flat[index].astype(np.float64)
-    rest = faces.reshape(-1, 3).copy()
-    rest[index] *= (threshold / flat).astype(np.float32)[:, None]
-    face, j, i = np.unravel_index(index, (6, n, n))
-    omega = cubemap.texel_solid_angles(n)[j, i]
-    excess = faces.reshape(-1, 3)[index].astype(np.float64) - rest[index].astype(np.float64)
-    centres = cubemap.texel_centers(n)
-    d = cubemap.face_uv_to_direction(face, centres[i], centres[j])
+        return None
+    luma = flat[index].astype(np.float64)
+    if valid is not None:
+        index = where[index]
+    scale = (threshold / luma).astype(np.float32)
+    radiance = texels.pixels[index]
+    rest = radiance * scale[:, None]  # float32, as the binning kernel clamps it
+    omega = _solid_angles_at(texels, index)
+    energy = (radiance.astype(np.float64) - rest.astype(np.float64)) * omega[:, None]
     cutoff = CUTOFF
     if threshold > 0.0:
         cutoff = max(CUTOFF, min(RESIDUAL_MAX_CUTOFF, CUTOFF * y_max / threshold, RESIDUAL_DROP * median / threshold))
-    bright = BrightTexels(face=face.astype(np.int64), row=j.astype(np.int64), column=i.astype(np.int64),
-                          energy=excess * omega[:, None], direction=d, n=n)
-    return rest.reshape(faces.shape), bright, cutoff
+    return BrightTexels(index=index.astype(np.int64), scale=scale, energy=energy,
+                        direction=texels.directions(index), threshold=float(threshold), median=median,
+                        cutoff=float(cutoff))
 
 
-def bright_block_size(source_size: int, exponent: float) -> int:
-    """Bright texels are merged in blocks of b x b source texels for a level of lobe exponent e:
-    the largest power of two b <= BRIGHT_CELL whose width 2 b / N at the face centre is at most
-    BRIGHT_BLOCK_RATIO / sqrt(e) (b = 1: exact point taps)."""
+def _solid_angles_at(texels: InputTexels, index: np.ndarray) -> np.ndarray:
+    """(T,) float64 solid angles of the flat texel indices ``index``."""
+    if texels.kind == "latlong":
+        return texels.rows[index // texels.width, 2]
+    if texels.kind == "probe":
+        return texels.grid[..., 3].reshape(-1)[index]
+    n = texels.width
+    return texels.grid[(index // n) % n, index % n, 1]
+
+
+def bright_block_size(grid: int, exponent: float) -> int:
+    """Bright texels are merged in blocks of b x b cells of the bright grid (face size ``grid``)
+    for a level of lobe exponent e: the largest power of two b <= BRIGHT_CELL whose width 2 b / grid
+    at the face centre is at most BRIGHT_BLOCK_RATIO / sqrt(e) (b = 1: exact point taps)."""
     b = 1
-    while 2 * b <= BRIGHT_CELL and 2.0 * (2 * b) / source_size <= BRIGHT_BLOCK_RATIO / math.sqrt(exponent):
+    while 2 * b <= BRIGHT_CELL and 2.0 * (2 * b) / grid <= BRIGHT_BLOCK_RATIO / math.sqrt(exponent):
         b *= 2
     return b
 
 
-def _bright_taps(bright: BrightTexels, block: int, kernels):
-    """Tap records of the bright excess merged in block x block blocks of source texels, grouped
-    in cells of BRIGHT_CELL x BRIGHT_CELL source texels with a bounding cone each, so that a tile
-    finds the few that reach it.
+def _grid_keys(direction: np.ndarray, grid: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(face, row, column) int64 of the cells of a regular grid-face cube holding directions (T, 3)."""
+    face, s, t = cubemap.direction_to_face_uv(direction)
+    return (face.astype(np.int64), cubemap.face_coordinate_to_index(t, grid),
+            cubemap.face_coordinate_to_index(s, grid))
 
-    A block's record holds its exact energy and the luminance-weighted moments of its texel
-    centres (as kernels.taps_from_raw; block = 1: point taps at the texel centres).
-    Returns (records (R, TAP_FIELDS) float32 ordered by cell, cells (C, 6) float64 (unit axis,
-    radius r in radians, cos r, sin r), cell_starts (C + 1,) int64).
+
+def _bright_taps(bright: BrightTexels, grid: int, block: int):
+    """Tap records of the bright excess, grouped in cells of BRIGHT_CELL x BRIGHT_CELL cells of the
+    bright grid (face size ``grid``) with a bounding cone each, so that a tile finds the few that
+    reach it.
+
+    block = 1: every bright texel is a point tap at its own direction (exact); block > 1: the
+    texels in each block x block cells of the grid are merged into one record holding its exact
+    energy and the luminance-weighted moments of its texel centres (as the block sums).
+    Returns (records (R, TAP_FIELDS) float32 ordered by cell, cells (C, 8) float64 (unit axis,
+    radius r in radians, cos r, sin r, 0 (the class, see bright_classes), the largest luminance
+    of a record's energy), cell_starts (C + 1,) int64).
     """
-    n = bright.n
-    per_side = (n + block - 1) // block
-    key = (bright.face * per_side + bright.row // block) * per_side + bright.column // block
-    keys, group = np.unique(key, return_inverse=True)  # sorted by face, block row, block column
-    count = len(keys)
+    from .kernels.texels import TAP_FIELDS
 
-    def total(values):
-        return np.bincount(group, weights=values, minlength=count)
-
+    face, row, column = _grid_keys(bright.direction, grid)
+    per_side = (grid + block - 1) // block
+    key = (face * per_side + row // block) * per_side + column // block
     energy = bright.energy
     d = bright.direction
-    records = np.zeros((count, kernels.TAP_FIELDS), dtype=np.float64)
-    if block == 1:  # one texel per key, in the same order: point taps at the exact unit directions
-        records[:, 0:3] = energy
-        records[:, 3:6] = d
+    if block == 1:  # one record per texel, ordered by grid cell (then input order)
+        order = np.argsort(key, kind="stable")
+        keys = key[order]
+        records = np.zeros((len(order), TAP_FIELDS), dtype=np.float64)
+        records[:, 0:3] = energy[order]
+        records[:, 3:6] = d[order]
     else:
+        keys, group = np.unique(key, return_inverse=True)  # sorted by face, block row, block column
+        count = len(keys)
+
+        def total(values):
+            return np.bincount(group, weights=values, minlength=count)
+
         w = np.maximum(cubemap.luminance(energy), 0.0) + 1e-30
         weight = total(w)
+        records = np.zeros((count, TAP_FIELDS), dtype=np.float64)
         for c in range(3):
             records[:, c] = total(energy[:, c])
         mean = np.stack([total(w * d[:, a]) for a in range(3)], axis=1) / weight[:, None]
         records[:, 3:6] = mean
-        records[:, 6] = np.maximum(1.0 - np.einsum("ij,ij->i", mean, mean), 0.0)
+        records[:, 6] = np.maximum(1.0 - (mean * mean).sum(axis=1), 0.0)
         pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
         for field, (a, b) in enumerate(pairs):
             second = total(w * d[:, a] * d[:, b]) / weight - mean[:, a] * mean[:, b]
@@ -472,20 +534,22 @@ def _bright_taps(bright: BrightTexels, block: int, kernels):
         for c in range(3):
             for a in range(3):
                 records[:, 13 + 3 * c + a] = total(energy[:, c] * d[:, a]) - records[:, c] * mean[:, a]
-    # cells: blocks of the same face and BRIGHT_CELL x BRIGHT_CELL source texels (block divides it)
+    # cells: blocks of the same face and BRIGHT_CELL x BRIGHT_CELL grid cells (block divides it)
     face = keys // (per_side * per_side)
     block_row = (keys // per_side) % per_side
     block_column = keys % per_side
-    cells_per_side = (n + BRIGHT_CELL - 1) // BRIGHT_CELL
+    cells_per_side = (grid + BRIGHT_CELL - 1) // BRIGHT_CELL
     cell = ((face * cells_per_side + block_row * block // BRIGHT_CELL) * cells_per_side
             + block_column * block // BRIGHT_CELL)
     order = np.argsort(cell, kind="stable")
     records = records[order]
     unit = records[:, 3:6] / np.linalg.norm(records[:, 3:6], axis=1, keepdims=True)
     cell_keys, starts = np.unique(cell[order], return_index=True)
-    cell_starts = np.append(starts, count).astype(np.int64)
-    cells = np.zeros((len(cell_keys), 6))
+    cell_starts = np.append(starts, len(records)).astype(np.int64)
+    cells = np.zeros((len(cell_keys), 8))
+    largest = cubemap.luminance(records[:, 0:3])
     for c in range(len(cell_keys)):
+        cells[c, 7] = largest[cell_starts[c]:cell_starts[c + 1]].max()
         members = unit[cell_starts[c]:cell_starts[c + 1]]
         axis = members.sum(axis=0)
         axis /= np.linalg.norm(axis)
@@ -497,106 +561,25 @@ def _bright_taps(bright: BrightTexels, block: int, kernels):
     return records.astype(np.float32), cells, cell_starts
 
 
-class _TapSets:
-    """The tap records a chain reads, built on demand: the source texels (blocks = 0) or the
-    equal-angle blocks of a level, cut from the raw sums of a power-of-two pyramid level.
-
-    get(blocks, unit_level) -> (taps (6 B^2, TAP_FIELDS) float32, edges (B + 1,) float64, margin):
-    the records of B x B blocks per face (B = N for the source), their boundaries in face
-    coordinates and how far (face coordinates) a record's mean may lie outside its block: 0 for
-    blocks of source texels (their centres lie in the block), half a unit for blocks cut from
-    pyramid level k >= 1 (a unit belongs to the block holding its centre).
-
-    wanted: the (blocks, unit_level) the chain will ask for. Everything cut from a pyramid level
-    (its block sets and the next level) is cut in one pass over it: over the source texels for
-    level 0 (each texel's fields computed once for every set), over the raw sums for k >= 1
-    (memory-bound: 69 MB at level 1 of a 512-face source), which are then let go.
-    """
-
-    def __init__(self, faces: np.ndarray, kernels, wanted=()):
-        self.faces = faces
-        self.kernels = kernels
-        self.n = faces.shape[1]
-        self.omega = cubemap.texel_solid_angles(self.n)
-        # luminance weight floor: black blocks fall back to solid-angle weights instead of 0 / 0
-        mean_luma = float(cubemap.luminance(cubemap.solid_angle_weighted_mean(faces)))
-        self.delta = 1e-6 * max(mean_luma, 0.0) + 1e-30
-        self.wanted = sorted(set(wanted))
-        self.raw = {}  # pyramid level k >= 1 -> raw sums (6, n_k, n_k, RAW_FIELDS) float64
-        self.cut = {}  # (blocks, k >= 1) -> raw sums of a block set cut from level k, until built
-        self.sets = {}  # (blocks, unit_level) -> the result of get
-
-    def _first(self, blocks: int, k: int) -> np.ndarray:
-        """(n_k,) int64: the block (of ``blocks`` equal-angle ones) holding each unit's centre."""
-        units = pyramid_sizes(self.n)[k]
-        bounds = np.minimum(-1.0 + np.arange(units + 1) * (2.0 ** (k + 1) / self.n), 1.0)
-        centres = 0.5 * (bounds[:-1] + bounds[1:])
-        first = np.clip(np.searchsorted(block_edges(blocks), centres, side="right") - 1, 0, blocks - 1)
-        return first.astype(np.int64)
-
-    def _pyramid(self, k: int) -> np.ndarray:
-        if k not in self.raw:
-            self._cut_level(k - 1, None)
-        return self.raw[k]
-
-    def _cut_level(self, k: int, blocks):
-        """Cut from level k >= 0 (0: the source texels) the block set ``blocks`` (None: level
-        k + 1), and with it everything else of ``wanted`` cut from level k that is not built yet."""
-        below = pyramid_sizes(self.n)[k]
-        pyramid = blocks is None or (any(u > k for _, u in self.wanted) and k + 1 not in self.raw)
-        sets = [b for b, u in self.wanted if u == k and b > 0 and (b, k) not in self.sets and (b, k) not in self.cut]
-        if blocks is not None and blocks not in sets:
-            sets.append(blocks)
-        targets = [(self._first(b, k), b) for b in sets]
-        if pyramid:
-            targets.append((np.arange(below, dtype=np.int64) // 2, (below + 1) // 2))
-        if k == 0:
-            parts = self.kernels.split_source(self.faces, cubemap.FACE_AXES, self.omega, cubemap.LUMINANCE_WEIGHTS,
-                                              self.delta, targets)
-        else:
-            parts = self.kernels.split_raw_many(self._pyramid(k), targets)
-        for b, part in zip(sets, parts):
-            self.cut[(b, k)] = part
-        if pyramid:
-            self.raw[k + 1] = parts[-1]
-        if k > 0:
-            del self.raw[k]  # every planned cut from level k is made (an unplanned one recomputes it)
-
-    def get(self, blocks: int, unit_level: int):
-        key = (blocks, unit_level)
-        if key not in self.sets:
-            self.sets[key] = self._build(blocks, unit_level)
-        return self.sets[key]
-
-    def _build(self, blocks: int, unit_level: int):
-        kernels = self.kernels
-        n = self.n
-        if blocks == 0:
-            taps = np.empty((6 * n * n, kernels.TAP_FIELDS), dtype=np.float32)
-            kernels.taps_from_source(self.faces, cubemap.FACE_AXES, self.omega, taps)
-            return taps, np.linspace(-1.0, 1.0, n + 1), 0.0
-        edges = block_edges(blocks)
-        if (blocks, unit_level) not in self.cut:
-            self._cut_level(unit_level, blocks)
-        raw = self.cut.pop((blocks, unit_level))
-        taps = np.empty((6 * blocks * blocks, kernels.TAP_FIELDS), dtype=np.float32)
-        kernels.taps_from_raw(raw, taps)
-        margin = 0.0 if unit_level == 0 else 2.0 ** unit_level / n
-        return taps, edges, margin
-
-
-def _validate(faces, exponents, sizes, keep_base, threads):
-    if not isinstance(faces, np.ndarray):
-        raise ValueError(f"faces must be a numpy array, got {type(faces).__name__}")
-    if faces.ndim != 4 or faces.shape[0] != 6 or faces.shape[1] != faces.shape[2] or faces.shape[3] != 3:
-        raise ValueError(f"faces must have shape (6, N, N, 3), got {faces.shape}")
-    if faces.shape[1] < 1:
-        raise ValueError("faces must have N >= 1")
-    if faces.dtype != np.float32:
-        raise ValueError(f"faces must be float32, got {faces.dtype}")
-    if not np.isfinite(faces).all():
-        raise ValueError("faces hold NaN or infinite values")
-    faces = np.ascontiguousarray(faces)
+def _validate(source, exponents, sizes, keep_base, threads):
+    """(texels, faces or None, exponents (M,) float64, sizes list) of prefilter_chain's arguments."""
+    faces = None
+    if isinstance(source, InputTexels):
+        texels = source
+    else:
+        faces = source
+        if not isinstance(faces, np.ndarray):
+            raise ValueError(f"source must be InputTexels or a numpy array, got {type(faces).__name__}")
+        if faces.ndim != 4 or faces.shape[0] != 6 or faces.shape[1] != faces.shape[2] or faces.shape[3] != 3:
+            raise ValueError(f"faces must have shape (6, N, N, 3), got {faces.shape}")
+        if faces.shape[1] < 1:
+            raise ValueError("faces must have N >= 1")
+        if faces.dtype != np.float32:
+            raise ValueError(f"faces must be float32, got {faces.dtype}")
+        if not np.isfinite(faces).all():
+            raise ValueError("faces hold NaN or infinite values")
+        faces = np.ascontiguousarray(faces)
+        texels = cube_texels(faces)
     exponents = np.asarray(exponents, dtype=np.float64)
     if exponents.ndim != 1 or len(exponents) < 1:
         raise ValueError(f"exponents must be a non-empty 1-D sequence, got shape {exponents.shape}")
@@ -607,11 +590,11 @@ def _validate(faces, exponents, sizes, keep_base, threads):
         raise ValueError("sizes must hold one whole number per exponent")
     if any(v < 1 for v in sizes_list):
         raise ValueError(f"sizes must be >= 1, got {sizes_list}")
-    if keep_base and sizes_list[0] != faces.shape[1]:
-        raise ValueError(f"keep_base needs sizes[0] == N = {faces.shape[1]}, got {sizes_list[0]}")
+    if keep_base and (faces is None or sizes_list[0] != faces.shape[1]):
+        raise ValueError("keep_base needs a cube source of face size sizes[0]")
     if threads is not None:
         import numba
 
         if int(threads) != threads or not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
             raise ValueError(f"threads must be 1 .. {numba.config.NUMBA_NUM_THREADS}, got {threads!r}")
-    return faces, exponents, sizes_list
+    return texels, faces, exponents, sizes_list

@@ -27,16 +27,18 @@ axis, Y_lm ~ cos(m phi) for m > 0 and sin(|m| phi) for m < 0 with phi measured f
 +y, associated Legendre functions without the Condon-Shortley phase, orthonormal over the sphere
 (the recurrences are in :func:`cubebake.kernels.sh.sh_basis_into`).
 
-Typical use (the bake)
-----------------------
-    coeffs = project_sh(faces, order)                        # L_lm of the NOT normalized cube
-    average = cubemap.solid_angle_weighted_mean(faces)       # = coeffs[0] * Y00
+Typical use (the bake: one pass over the input's texels, cubebake.texels.bin_texels)
+-------------------------------------------------------------------------------------
+    sums = bin_texels(texels, irradiance_size=FINE_SOURCE_SIZE, sh_order=order, bright=...)
+    coeffs = sums.sh                                         # L_lm of the NOT normalized input
+    average = sums.average                                   # = coeffs[0] * Y00 (sum Omega = 4 pi)
     e_lm = irradiance_sh(coeffs, window, window_param)
-    stats = compare_irradiance(irradiance_cube(faces, size), irradiance_cube_from_sh(e_lm, size))
+    stats = compare_irradiance(irradiance_from_sums(sums, size), irradiance_cube_from_sh(e_lm, size))
     sidecar["sh"] = sh_sidecar(coeffs, average, order, window, window_param, stats)
 
-Everything is linear in the radiance: the irradiance cube of the normalized cube is
-irradiance_cube(faces) / average per channel.
+(``project_sh(texels)`` and ``irradiance_cube(texels)`` do the same one step at a time.)
+Everything is linear in the radiance: the irradiance cube of the normalized input is
+irradiance_from_sums(...) / average per channel.
 
 References
 ----------
@@ -68,13 +70,13 @@ MIN_SEARCH_SIZE = 64
 """Face size of the cube of directions that :func:`min_irradiance` samples before refining."""
 
 FINE_SOURCE_SIZE = 64
-"""Face size of the fine level of :func:`irradiance_cube`'s source pyramid (at most): a balance of
-speed (the cost grows about 2.5 x per doubling) and fidelity (a larger source changes the result
-only in each normal's horizon band, by at most sum_straddling E_q sin(2 rho_q); for a 256-face
-sun-and-sky cube, 64 vs 256 differ by 2.5e-3 of the mean irradiance, 128 vs 256 by 4e-4)."""
+"""Face size of the grid :func:`irradiance_cube` bins the input's texels on: a balance of speed
+(the cost grows about 2.5 x per doubling) and fidelity (a finer grid changes the result only in
+each normal's horizon band, by at most sum_straddling E_q sin(rho_q), and the sun's excess is
+exact at any grid)."""
 
 CACHE_LIMIT = 256
-"""Geometry tables (vector solid angles, quadtree directions) are cached for face sizes up to this."""
+"""Quadtree geometry tables are cached for face sizes up to this."""
 
 
 def n_coeffs(order: int) -> int:
@@ -178,36 +180,30 @@ def _check_cube(faces) -> np.ndarray:
 # Projection
 
 
-def project_sh(faces, order: int = 2) -> np.ndarray:
-    """Radiance SH coefficients L_lm of a cube: shape (n_coeffs, 3) float64.
+def project_sh(source, order: int = 2) -> np.ndarray:
+    """Radiance SH coefficients L_lm of an input's texels: shape (n_coeffs, 3) float64.
 
-    faces : (6, N, N, 3) float32 linear radiance (other float dtypes are converted to float32).
+    source : :class:`cubebake.texels.InputTexels`, or a cube (6, N, N, 3) float32 of linear
+        radiance (other float dtypes are converted to float32), whose texels are the input.
     order : highest band l, 0 .. MAX_SH_ORDER (2 gives the 9 coefficients of RH2001).
 
-    Derivation (RH2001 eq. 3 with the cube as quadrature): L_lm = integral_S2 L(w) Y_lm(w) dw.
-    Every texel j is treated as a uniform-radiance patch of exact solid angle Omega_j
-    (cubemap.texel_solid_angles) and Y_lm is taken at its centre direction d_j:
+    Derivation (RH2001 eq. 3 with the input's texels as quadrature): L_lm = integral_S2 L(w)
+    Y_lm(w) dw. Every texel j is taken at its centre direction d_j with its exact solid angle
+    Omega_j (cubebake.texels):
 
         L_lm = sum_j L_j Y_lm(d_j) Omega_j,
 
-    accumulated in float64. Because the Omega_j sum to 4 pi exactly, a constant radiance c gives
-    L_00 = c sqrt(4 pi) to rounding, and by the cube's symmetry every other band-1..3 coefficient
-    is zero to rounding; band 4 keeps the midpoint-rule error of order 1 / N^2.
+    accumulated in float64. Because the Omega_j sum to 4 pi, a constant radiance c gives
+    L_00 = c sqrt(4 pi) to rounding; for a cube, by its symmetry, every other band-1..3
+    coefficient is zero to rounding, and band 4 keeps the midpoint-rule error of order 1 / N^2.
 
-    Parallel over face rows; one float64 partial sum per row (6 N of them), summed serially in
-    row order: bit-identical at any thread count.
+    One pass over the texels (:func:`cubebake.texels.bin_texels`), faces on threads, each face's
+    sum in input order, the six summed in face order: bit-identical at any thread count.
     """
     order = _check_order(order)
-    faces = _check_cube(faces)
-    from .kernels import sh as kernels
-    from .kernels._threads import run_rows
+    from .texels import bin_texels
 
-    n = faces.shape[1]
-    partial = np.zeros((6 * n, n_coeffs(order), faces.shape[3]))
-    run_rows(kernels.project_rows, 6 * n, faces, cubemap.texel_solid_angles(n), cubemap.FACE_AXES,
-             cubemap.texel_centers(n), order, _normalization(order), partial, min_rows=16)
-    # serial sum over rows in row order (numpy adds row after row when reducing the outer axis)
-    return partial.sum(axis=0)
+    return bin_texels(_as_texels(source), sh_order=order).sh
 
 
 def eval_sh(coeffs, directions) -> np.ndarray:
@@ -497,87 +493,6 @@ def min_irradiance(E_lm, return_direction: bool = False):
 # The exact diffuse irradiance cube
 
 
-def texel_vector_solid_angles(n: int) -> np.ndarray:
-    """V_j = integral over texel j of the unit vector w dw, in the face-local frame: (n, n, 3) float64.
-
-    Components along (u, v, c) of cubemap.FACE_AXES (columns, rows, major axis): the same array
-    serves all six faces. Lambert's formula for a spherical polygon with great-arc edges (Arvo
-    1995, eq. 13): V = 1/2 sum_edges theta_e g_e, with theta_e the arc length of edge (a, b) and
-    g_e = (a x b) / |a x b|, corners taken in the order (s0,t0) (s1,t0) (s1,t1) (s0,t1). |V_j| is
-    slightly below Omega_j and V_j points close to the texel centre; sum_j n . V_j over the texels
-    in the hemisphere n . w > 0 is the exact integral of max(n . w, 0) over them. Cached per n
-    (read-only) for n <= CACHE_LIMIT.
-    """
-    return _vector_solid_angles_cached(n) if n <= CACHE_LIMIT else _vector_solid_angles(n)
-
-
-@functools.lru_cache(maxsize=4)
-def _vector_solid_angles_cached(n: int) -> np.ndarray:
-    return _vector_solid_angles(n)
-
-
-def _vector_solid_angles(n: int) -> np.ndarray:
-    v = np.empty((n, n, 3))
-    # rows of texels are independent and numpy releases the GIL: large faces are split into row
-    # blocks computed in threads (elementwise arithmetic, so the values do not depend on the split)
-    blocks = _row_blocks(n)
-    if len(blocks) == 1:
-        _vector_solid_angles_rows(n, 0, n, v)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(len(blocks)) as pool:
-            for future in [pool.submit(_vector_solid_angles_rows, n, j0, j1, v) for j0, j1 in blocks]:
-                future.result()
-    v.setflags(write=False)
-    return v
-
-
-def _row_blocks(n: int) -> list[tuple[int, int]]:
-    """Row blocks [(j0, j1)] for the threads of :func:`_vector_solid_angles`: one per numba thread
-    (the bake's thread limit) for faces of at least 128 rows, else one."""
-    import numba
-
-    count = max(1, min(numba.get_num_threads(), n // 64)) if n >= 128 else 1
-    edges = [n * k // count for k in range(count + 1)]
-    return [(edges[k], edges[k + 1]) for k in range(count)]
-
-
-def _vector_solid_angles_rows(n: int, j0: int, j1: int, out: np.ndarray) -> None:
-    """Rows j0 .. j1 - 1 of :func:`texel_vector_solid_angles` into out[j0:j1].
-
-    Each edge's term 1/2 theta_e g_e is computed once and shared by the two texels on either side
-    of it, which traverse it in opposite directions: there it is negated, exactly (a x b and b x a
-    differ only in sign, a . b = b . a), so the sums are those of four terms per texel in corner order.
-    """
-    edges = np.linspace(-1.0, 1.0, n + 1, dtype=np.float64)
-    corners = np.stack(np.broadcast_arrays(edges[None, :], edges[j0:j1 + 1, None], 1.0), axis=-1)
-    corners /= np.linalg.norm(corners, axis=-1, keepdims=True)
-
-    def term(a, b):
-        cross = np.cross(a, b)
-        sine = np.linalg.norm(cross, axis=-1)
-        theta = np.arctan2(sine, np.einsum("...k,...k->...", a, b))
-        return 0.5 * (theta / sine)[..., None] * cross
-
-    along = term(corners[:, :-1], corners[:, 1:])  # (s0, t) -> (s1, t) on every corner row
-    down = term(corners[:-1], corners[1:])  # (s, t0) -> (s, t1) on every corner column
-    v = np.zeros((j1 - j0, n, 3))
-    v += along[:-1]  # (s0, t0) -> (s1, t0)
-    v += down[:, 1:]  # (s1, t0) -> (s1, t1)
-    v -= along[1:]  # (s1, t1) -> (s0, t1)
-    v -= down[:, :-1]  # (s0, t1) -> (s0, t0)
-    out[j0:j1] = v
-
-
-def _reduction_factor(n: int, max_size: int) -> int:
-    """2^k, the smallest power-of-two block that brings n to <= max_size by halving even sizes."""
-    factor = 1
-    while n // factor > max_size and (n // factor) % 2 == 0:
-        factor *= 2
-    return factor
-
-
 def _texel_cone_sines(n: int) -> np.ndarray:
     """sin(rho) per texel (n, n) float64: rho = angle from the texel centre to its farthest corner."""
     edges = np.linspace(-1.0, 1.0, n + 1, dtype=np.float64)
@@ -591,73 +506,110 @@ def _texel_cone_sines(n: int) -> np.ndarray:
     return np.sqrt(np.maximum(0.0, 1.0 - cos * cos))
 
 
-def irradiance_moments(faces, max_size: int = FINE_SOURCE_SIZE) -> tuple[np.ndarray, np.ndarray]:
-    """The source of :func:`irradiance_cube` as moments: (moments (6, n, n, 3, 3), energy (6, n, n, 3)).
-
-    The face size is halved with 2 x 2 boxes while it is above ``max_size`` and even (n is the
-    result). For each reduced texel p and channel c: moments[..., c, :] = sum over its source
-    texels j of L_jc V_j (global frame, radiance x sr; V_j from texel_vector_solid_angles) and
-    energy[..., c] = sum of L_jc Omega_j: exact float64 sums of the source (energy-exact).
-    """
-    faces = _check_cube(faces)
-    from .kernels import sh as kernels
-    from .kernels._threads import run_rows
-
-    n = faces.shape[1]
-    factor = _reduction_factor(n, max_size)
-    nr = n // factor
-    moments = np.zeros((6, nr, nr, faces.shape[3], 3))
-    energy = np.zeros((6, nr, nr, faces.shape[3]))
-    run_rows(kernels.reduce_moments_rows, 6 * nr, faces, texel_vector_solid_angles(n), cubemap.texel_solid_angles(n),
-             cubemap.FACE_AXES, factor, moments, energy, min_rows=max(1, 16 // factor))
-    return moments, energy
-
-
-def irradiance_cube(faces, size: int = 32, fine_size: int = FINE_SOURCE_SIZE) -> np.ndarray:
+def irradiance_cube(source, size: int = 32, fine_size: int = FINE_SOURCE_SIZE) -> np.ndarray:
     """The diffuse irradiance cube by direct cosine convolution: (6, size, size, 3) float32.
 
-    faces : (6, N, N, 3) float32 linear radiance. size : output face size (>= 1), evaluated at
-    the output texel centres. Units: radiance x sr (a constant radiance c gives pi c).
-    fine_size : the source is first reduced (2 x 2 boxes, energy-exact) to at most this face
-    size; for N <= fine_size (default 64) the result is the full-resolution sum (*) below.
+    source : the input's texels (:class:`cubebake.texels.InputTexels`) or a cube (6, N, N, 3)
+        float32 of linear radiance (its texels). size : output face size (>= 1), evaluated at
+        the output texel centres. Units: radiance x sr (a constant radiance c gives pi c, to the
+        quadrature of the texel centres).
+    fine_size : face size of the grid the texels are binned on (see :func:`irradiance_from_sums`).
 
-    Derivation. The irradiance at normal n is E(n) = integral L(w) max(n . w, 0) dw (RH2001 eq. 1).
-    Take the source as uniform radiance L_j over each texel footprint T_j. Then
-
-        E(n) = sum_j L_j integral_{T_j} max(n . w, 0) dw.
-
-    A texel entirely in n . w >= 0 contributes exactly L_j n . V_j, V_j = integral_{T_j} w dw
-    (:func:`texel_vector_solid_angles`, Lambert's formula), and one entirely below contributes 0,
-    which is also max(n . L_j V_j, 0) since n . V_j < 0 there. So the brute force
-
-        E(n) = sum_j max(n . W_j, 0),   W_j = L_j V_j   (per channel)          (*)
-
-    is exact except for texels that straddle the horizon n . w = 0: there both the true value and
-    max(n . W_j, 0) lie in [0, E_j sin(2 rho_j)] (E_j = L_j Omega_j, rho_j the angle from the
-    texel centre to its farthest corner), so (*) errs by at most sum_straddling E_j sin(2 rho_j),
-    a thin band where the cosine is below sin(2 rho_j). (The midpoint form sum_j L_j Omega_j
-    max(n . d_j, 0) is the first-order version of (*), V_j ~ Omega_j d_j.)
-
-    Speed without changing (*): moments add, so the (reduced) source becomes the fine level of an
-    energy-exact 2 x 2 box pyramid whose every node holds the exact float64 sum of its children's
-    W. For a tile of IRRADIANCE_TILE x IRRADIANCE_TILE neighbouring output normals (their cone
-    (m, beta)) a node entirely above the horizon of every normal of the tile contributes n . W to
-    each (the sum of (*) over the fine texels under it), one entirely below contributes 0, and
-    only nodes that may straddle some normal's horizon are opened, down to blocks of at most
-    4 x 4 fine texels; each normal then sums max(n . W_q, 0) over the fine texels of the open
-    blocks (:func:`cubebake.kernels.sh.cosine_convolve_tiles`). The result is (*) up to float64
-    summation order. For N > fine_size the result differs from the full-resolution (*) by at most
-    the fine level's horizon band, sum_straddling E_q sin(2 rho_q) (reduction keeps every
-    non-straddling fine texel exact). Numba, tile rows on threads, each texel summed serially in
-    a fixed order (deterministic).
+    The bright texels (:func:`cubebake.prefilter.split_bright`) are summed exactly, the rest
+    through the binned moments (:func:`irradiance_from_sums`).
     """
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
         raise SettingsError(f"irradiance cube size must be a positive whole number, got {size!r}",
                             fix="pass --irradiance-size N with N >= 1 (or 0 to skip the cube)")
-    if fine_size < 1:
-        raise ValueError(f"fine_size must be >= 1, got {fine_size}")
-    fine, _ = irradiance_moments(faces, fine_size)
-    return _cosine_convolve(fine, int(size)).reshape(6, size, size, 3).astype(np.float32)
+    if isinstance(fine_size, bool) or not isinstance(fine_size, (int, np.integer)) or fine_size < 1:
+        raise ValueError(f"fine_size must be a positive whole number, got {fine_size!r}")
+    from .prefilter import split_bright
+    from .texels import bin_texels
+
+    texels = _as_texels(source)
+    sums = bin_texels(texels, irradiance_size=int(fine_size), bright=split_bright(texels))
+    return irradiance_from_sums(sums, int(size))
+
+
+BRIGHT_IRRADIANCE_TEXELS = 16384
+"""Bright texels are added to the irradiance one by one (exactly) up to this many; beyond it they
+are merged per cell of the finest regular grid that keeps at most this many cells."""
+
+
+def irradiance_from_sums(sums, size: int) -> np.ndarray:
+    """The irradiance cube of the texels that :func:`cubebake.texels.bin_texels` summed (with
+    ``irradiance_size`` > 0): (6, size, size, 3) float32.
+
+    Derivation. The irradiance at normal n is E(n) = integral L(w) max(n . w, 0) dw (RH2001
+    eq. 1); over the input's texels (cubebake.texels) it is the sum
+
+        E(n) = sum_j L_j Omega_j max(n . d_j, 0).                                      (*)
+
+    Split the texels into the bright ones (their excess over the clamped rest, see
+    cubebake.prefilter.split_bright) and the rest. The excess is summed as it stands (*),
+    texel by texel (or, beyond BRIGHT_IRRADIANCE_TEXELS of them, per cell of a fine grid as
+    below). The rest is binned on a regular F x F grid per face (F = ``irradiance_size``):
+    cell q keeps W_q = sum_{j in q} L_j Omega_j d_j per channel. A cell entirely in n . w >= 0
+    contributes exactly n . W_q, one entirely below contributes 0 = max(n . W_q, 0); a cell the
+    horizon n . w = 0 crosses contributes max(n . W_q, 0), and both it and the true value lie in
+    [0, E_q sin(rho_q)] (E_q = sum L Omega of the cell, rho_q the angle from the cell's centre to
+    its farthest corner, which bounds its texels' centres), so
+
+        E(n) = sum_q max(n . W_q, 0)                                                   (**)
+
+    errs by at most sum_straddling E_q sin(rho_q): a thin band where the cosine is below
+    sin(rho_q), and of the clamped rest only, the sun being exact.
+
+    Speed without changing (**): moments add, so the grid is the fine level of an exact 2 x 2
+    pyramid whose every node holds the float64 sum of its children's W. For a tile of
+    IRRADIANCE_TILE x IRRADIANCE_TILE neighbouring output normals (their cone (m, beta)) a node
+    entirely above the horizon of every normal of the tile contributes n . W to each, one
+    entirely below contributes 0, and only nodes that may straddle some normal's horizon are
+    opened, down to blocks of at most 4 x 4 fine cells; each normal then sums max(n . W_q, 0)
+    over the fine cells of the open blocks (:func:`cubebake.kernels.sh.cosine_convolve_tiles`).
+    The result is (**) up to float64 summation order. Numba, tile rows on threads, each texel
+    summed serially in a fixed order (deterministic).
+    """
+    if sums.irradiance is None:
+        raise ValueError("the texel sums hold no irradiance grid (bin_texels(..., irradiance_size=F))")
+    e = _cosine_convolve(sums.irradiance, int(size))
+    if sums.bright is not None and len(sums.bright.index):
+        from .kernels import texels as kernels
+        from .kernels._threads import run_rows
+
+        energy, direction = _bright_irradiance_sources(sums.bright)
+        normals = cubemap.texel_directions(int(size)).reshape(-1, 3)
+        run_rows(kernels.bright_irradiance_rows, normals.shape[0], normals, energy, direction, e, min_rows=64)
+    return e.reshape(6, size, size, 3).astype(np.float32)
+
+
+def _bright_irradiance_sources(bright) -> tuple[np.ndarray, np.ndarray]:
+    """(energy (B, 3), direction (B, 3)) float64 of the bright excess for (*) of
+    irradiance_from_sums: the texels themselves; beyond BRIGHT_IRRADIANCE_TEXELS of them, one
+    source per cell of a regular grid of at most that many cells, holding the cell's energy per
+    channel at the luminance-weighted mean direction of its texels (exact away from the cell's
+    horizon band for a cell of one colour)."""
+    energy, direction = bright.energy, bright.direction
+    if len(energy) <= BRIGHT_IRRADIANCE_TEXELS:
+        return np.ascontiguousarray(energy), np.ascontiguousarray(direction)
+    grid = max(1, int(math.sqrt(BRIGHT_IRRADIANCE_TEXELS / 6.0)))
+    face, s, t = cubemap.direction_to_face_uv(direction)
+    key = (face * grid + cubemap.face_coordinate_to_index(t, grid)) * grid + cubemap.face_coordinate_to_index(s, grid)
+    keys, group = np.unique(key, return_inverse=True)
+    total = np.stack([np.bincount(group, weights=energy[:, c], minlength=len(keys)) for c in range(3)], axis=1)
+    w = cubemap.luminance(energy) + 1e-300
+    moment = np.stack([np.bincount(group, weights=w * direction[:, a], minlength=len(keys)) for a in range(3)], axis=1)
+    moment /= np.linalg.norm(moment, axis=1, keepdims=True)
+    return np.ascontiguousarray(total), np.ascontiguousarray(moment)
+
+
+def _as_texels(source):
+    """InputTexels of ``source`` (InputTexels, or a cube array (6, N, N, 3), validated)."""
+    from .texels import InputTexels, cube_texels
+
+    if isinstance(source, InputTexels):
+        return source
+    return cube_texels(_check_cube(source))
 
 
 IRRADIANCE_TILE = 4

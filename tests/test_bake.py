@@ -14,7 +14,7 @@ from cubebake.cubemap import solid_angle_weighted_mean
 from cubebake.errors import InputError
 from cubebake.io.sidecar import dumps
 from tests.conftest import SAMPLES
-from tests.tolerances import BAKE_AVERAGE_RGB, HALF
+from tests.tolerances import BAKE_AVERAGE_RGB, ENERGY, HALF, PREFILTER_FAST_MAX
 
 SUN = SAMPLES / "sun_sky.hdr"
 SIZE = 16
@@ -81,8 +81,10 @@ def test_normalized_levels_average_one(tmp_path):
     result = cubebake.bake(SUN, tmp_path, size=SIZE, alpha_max=8.0, mips=3, irradiance_size=0)
     for level in result.chain:
         np.testing.assert_allclose(solid_angle_weighted_mean(level[..., :3]), 1.0, rtol=BAKE_AVERAGE_RGB)
+    # a kept base is the input resampled to the cube, divided by the input's own mean: 1 to the
+    # resampling's energy error
     kept = cubebake.bake(SUN, tmp_path, size=SIZE, keep_base=True, mips=1, irradiance_size=0)
-    np.testing.assert_allclose(solid_angle_weighted_mean(kept.chain[0][..., :3]), 1.0, rtol=1e-6)
+    np.testing.assert_allclose(solid_angle_weighted_mean(kept.chain[0][..., :3]), 1.0, rtol=ENERGY)
 
 
 def test_exr_reads_back_as_the_chain(baked):
@@ -153,16 +155,15 @@ def test_cli_bake_prints_what_it_wrote(tmp_path):
     assert json.loads(r.stdout)["face_size"] == SIZE
 
 
-def test_small_faces_filter_from_a_finer_source(tmp_path):
-    """A 16-texel bake with alpha_max 2048 (a lobe far narrower than a texel) is filtered from a
-    finer resampling, so the sharpest level keeps the mean instead of over-weighting the texels
-    under the lobe (it came out 3.6x too bright on studio.exr when filtered from 16 texels)."""
-    from cubebake.pipeline import filter_source_size
+def test_small_faces_filter_the_inputs_own_texels(tmp_path):
+    """A 16-texel bake with alpha_max 2048 (a lobe far narrower than a texel) point-samples the
+    lobe sum over the input's texels: every texel of its sharpest level is the reference's (it
+    came out 3.6x too bright on studio.exr when filtered from a 16-texel resampling)."""
+    from cubebake.layouts import load_envmap
+    from tests import reference
 
-    assert filter_source_size(16, [2048.0]) == 128 and filter_source_size(256, [2048.0]) == 256
-    assert filter_source_size(16, [512.0]) == 64 and filter_source_size(100, [2048.0]) == 200
-    assert filter_source_size(16, []) == 16
     result = cubebake.bake(SAMPLES / "studio.exr", tmp_path, size=16, irradiance_size=0)
-    assert result.sidecar["filter_source_size"] == 128
-    mean = solid_angle_weighted_mean(result.chain[0][..., :3])
-    np.testing.assert_allclose(mean, 1.0, rtol=0.05)  # point samples of a sharp level on 16 texels
+    truth = reference.input_texels(load_envmap(SAMPLES / "studio.exr"))
+    want = reference.prefilter_reference(truth, 2048.0, reference.cube_directions(16).reshape(-1, 3))
+    got = result.chain[0][..., :3].reshape(-1, 3) * result.average_rgb
+    np.testing.assert_allclose(got, want, rtol=PREFILTER_FAST_MAX, atol=1e-4 * want.max())

@@ -18,11 +18,12 @@ from cubebake.cli import main
 from cubebake.io.exr import write_exr
 from cubebake.layouts import load_envmap
 from tests.conftest import SAMPLES
-from tests.tolerances import (HALF, QA_CONVERTED_AVERAGE, QA_CONVERTED_COARSER_L1, QA_CONVERTED_COARSER_MAX,
-                              QA_CONVERTED_SAME_SIZE, QA_CONVERTED_SH, QA_PROBE_L1, QA_PROBE_MAX)
+from tests.tolerances import (HALF, QA_CONVERTED_AVERAGE, QA_CONVERTED_L1, QA_CONVERTED_MAX, QA_CONVERTED_SAME_SIZE,
+                              QA_CONVERTED_SH, QA_PROBE_L1, QA_PROBE_MAX)
 
 SOURCE = SAMPLES / "studio.exr"  # lat-long 256 x 128 with sharp-edged softboxes
 SIZE = 32
+CONVERTED = 128  # face size of the converted cubes: texels finer than the lat-long's own (1.4 degrees)
 CUBE_LAYOUTS = ["hcross", "vcross", "hstrip", "vstrip", "faces", "exrcube"]
 BAKE = dict(irradiance_size=8)
 
@@ -64,31 +65,37 @@ def check_sh_and_average(want, got) -> None:
     np.testing.assert_allclose(got.average_rgb, want.average_rgb, rtol=QA_CONVERTED_AVERAGE)
 
 
-@pytest.mark.parametrize("layout", CUBE_LAYOUTS)
-def test_converted_at_the_bake_size_bakes_the_same(tmp_path, direct, layout):
-    # converted at the size the bake filters from (its filter_source_size), so that the bake's
-    # cube -> cube resampling of the converted map is a copy
-    converted = convert(tmp_path, SOURCE, layout, direct[SIZE].sidecar["filter_source_size"])
-    assert load_envmap(converted).layout == layout  # detected again without --layout
-    got = cubebake.bake(converted, tmp_path / "baked", size=SIZE, **BAKE)
+@pytest.fixture(scope="module")
+def converted_bakes(tmp_path_factory):
+    """The map converted to every cube layout at CONVERTED faces, and the bake of each at SIZE."""
+    tmp = tmp_path_factory.mktemp("converted")
+    bakes = {}
+    for layout in CUBE_LAYOUTS:
+        path = convert(tmp, SOURCE, layout, CONVERTED)
+        assert load_envmap(path).layout == layout  # detected again without --layout
+        bakes[layout] = cubebake.bake(path, tmp / f"baked_{layout}", size=SIZE, **BAKE)
+    return bakes
+
+
+def test_every_cube_layout_bakes_the_same(converted_bakes):
+    """The six layouts hold the same texels (the conversion's cube): the same chain, texel for texel."""
+    first = converted_bakes[CUBE_LAYOUTS[0]]
+    for layout in CUBE_LAYOUTS[1:]:
+        got = converted_bakes[layout]
+        for a, b in zip(first.chain, got.chain):
+            assert a.tobytes() == b.tobytes(), layout
+        assert got.sh_radiance.tobytes() == first.sh_radiance.tobytes(), layout
+
+
+def test_converted_bakes_close_to_the_original(direct, converted_bakes):
+    """The bake of the converted cube against the bake of the lat-long itself: the cube is an
+    area-correct resampling of the lat-long's texels at CONVERTED faces, finer than them, so the
+    chains differ by that resampling's blur at the softboxes' edges, most in the sharpest level."""
     want = direct[SIZE]
-    assert got.sidecar["input"]["layout"] == layout
+    got = converted_bakes["hcross"]
     for m, (a, b) in enumerate(zip(want.chain, got.chain)):
-        assert per_texel_relative(a, b) <= QA_CONVERTED_SAME_SIZE, m
-        np.testing.assert_array_equal(a[..., 3], b[..., 3])
-    assert per_texel_relative(want.irradiance, got.irradiance) <= QA_CONVERTED_SAME_SIZE
-    np.testing.assert_allclose(got.average_rgb, want.average_rgb, rtol=QA_CONVERTED_SAME_SIZE)
-
-
-@pytest.mark.parametrize("layout", ["hcross", "exrcube", "faces"])
-def test_converted_finer_bakes_close_to_the_original(tmp_path, direct, layout):
-    # converted at twice the size the bake filters from, so the bake box-filters it down
-    want = direct[SIZE // 2]
-    converted = convert(tmp_path, SOURCE, layout, 2 * want.sidecar["filter_source_size"])
-    got = cubebake.bake(converted, tmp_path / "baked", size=SIZE // 2, **BAKE)
-    for m, (a, b) in enumerate(zip(want.chain, got.chain)):
-        assert l1_relative(a, b) <= QA_CONVERTED_COARSER_L1, m
-        assert max_relative_to_peak(a, b) <= QA_CONVERTED_COARSER_MAX, m
+        assert l1_relative(a, b) <= QA_CONVERTED_L1, m
+        assert max_relative_to_peak(a, b) <= QA_CONVERTED_MAX, m
     check_sh_and_average(want, got)
 
 
@@ -119,13 +126,11 @@ def test_probe_bakes_like_the_cube_it_was_made_from(tmp_path):
     cube_file = convert(tmp_path, SOURCE, "hstrip", 64)
     probe_file = tmp_path / "probe.exr"
     write_exr(probe_file, angular_probe_from_cube(load_envmap(cube_file).pixels, 256), half=False)
-    # alpha_max 64 keeps the filter source at 32 texels (see pipeline.filter_source_size), a
-    # resolution the 256-texel probe resolves; sharper lobes would compare the probe's own
+    # alpha_max 64: lobes the 256-texel probe resolves; sharper lobes would compare the probe's own
     # resampling at the softbox edges rather than the layout
     settings = dict(BAKE, alpha_max=64.0)
     want = cubebake.bake(cube_file, tmp_path / "cube", size=16, **settings)
     got = cubebake.bake(probe_file, tmp_path / "probe", size=16, **settings)
-    assert want.sidecar["filter_source_size"] == 32
     assert got.sidecar["input"]["layout"] == "probe"
     for m, (a, b) in enumerate(zip(want.chain, got.chain)):
         assert l1_relative(a, b) <= QA_PROBE_L1, m

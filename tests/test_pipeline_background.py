@@ -34,7 +34,7 @@ def test_a_failing_step_during_the_background_write_waits_for_it_and_cleans_up(t
     def failing(*args, **kwargs):
         raise InputError("irradiance failed", path=str(SUN))
 
-    monkeypatch.setattr(cubebake.sh, "irradiance_cube", failing)
+    monkeypatch.setattr(cubebake.sh, "irradiance_from_sums", failing)
     out = tmp_path / "out"
     out.mkdir()
     with pytest.raises(InputError, match="irradiance failed"):

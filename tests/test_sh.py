@@ -10,6 +10,7 @@ import pytest
 
 from cubebake import cubemap, sh
 from cubebake.errors import InputError, SettingsError
+from tests import reference as ref_prefilter
 from tests import reference_sh as ref
 from tests import tolerances as tol
 
@@ -132,52 +133,21 @@ def test_constant_environment_exact_cube():
     faces = np.full((6, 64, 64, 3), c, np.float32)
     exact = sh.irradiance_cube(faces, 8)
     assert exact.shape == (6, 8, 8, 3) and exact.dtype == np.float32
+    # the texel-centre sum of max(n . w, 0) Omega is pi to the midpoint rule's accuracy
     np.testing.assert_allclose(exact, math.pi * c, rtol=tol.EXACT_CONSTANT)
-    # at the axis normals the horizon runs along texel edges: no straddling texel, exact
-    moments, _ = sh.irradiance_moments(np.full((6, 8, 8, 3), c, np.float32))
-    w = moments.reshape(-1, 3, 3)
-    for axis in np.concatenate([np.eye(3), -np.eye(3)]):
-        e = np.maximum(np.einsum("pck,k->pc", w, axis), 0).sum(axis=0)
-        np.testing.assert_allclose(e, math.pi * c, rtol=tol.EXACT_AXIS_NORMALS)
+    want = ref_prefilter.irradiance_reference(faces, cubemap.texel_directions(8).reshape(-1, 3))
+    np.testing.assert_allclose(exact.reshape(-1, 3), want, rtol=tol.EXACT_STORAGE)
 
 
-def test_vector_solid_angles():
-    for n in (2, 6, 16):
-        v = sh.texel_vector_solid_angles(n)
-        omega = cubemap.texel_solid_angles(n)
-        length = np.linalg.norm(v, axis=-1)
-        assert np.all(length < omega) and np.all(length > 0.95 * omega)
-        # V_j points close to the texel centre (local frame: (s, t, 1) normalized)
-        c = cubemap.texel_centers(n)
-        centre = np.stack(np.broadcast_arrays(c[None, :], c[:, None], 1.0), axis=-1)
-        centre /= np.linalg.norm(centre, axis=-1, keepdims=True)
-        assert np.all(np.einsum("jik,jik->ji", v / length[..., None], centre) > 0.99)
-    # for even N the horizon of an axis normal runs along texel edges: the moments of a unit cube
-    # integrate max(n . w, 0) over the sphere exactly, pi; and they cancel over the whole sphere
-    moments, _ = sh.irradiance_moments(np.ones((6, 6, 6, 3), np.float32))
-    w = moments.reshape(-1, 3, 3)[:, 0]
-    for axis in np.concatenate([np.eye(3), -np.eye(3)]):
-        assert np.maximum(w @ axis, 0).sum() == pytest.approx(math.pi, abs=1e-13)
-    assert np.abs(w.sum(axis=0)).max() < 1e-13
-
-
-def test_exact_cube_matches_subdivision_reference(rng):
-    faces = rng.uniform(0, 1, size=(6, 4, 4, 3)).astype(np.float32)
-    normals = cubemap.texel_directions(3).reshape(-1, 3)
-    moments, energy = sh.irradiance_moments(faces)
-    w = moments.reshape(-1, 3, 3)
-    star = np.maximum(np.einsum("pck,qk->qpc", w, normals), 0).sum(axis=1)
-    truth = ref.irradiance_by_subdivision(faces, normals, k=32)
-    band = ref.horizon_band_bound(energy, normals)
-    assert np.all(np.abs(star - truth) <= band + 1e-3 * truth)  # + the (h/k)^2 error of the reference
-    # at the axis normals there is no straddling texel: (*) is the exact integral
-    axes = np.concatenate([np.eye(3), -np.eye(3)])
-    star_axes = np.maximum(np.einsum("pck,qk->qpc", w, axes), 0).sum(axis=1)
-    truth_axes = ref.irradiance_by_subdivision(faces, axes, k=64)
-    np.testing.assert_allclose(star_axes, truth_axes, rtol=2e-4)  # reference's midpoint error only
-    # the numba quadtree equals the plain sum (*)
-    cube = sh.irradiance_cube(faces, 3)
-    np.testing.assert_allclose(cube.reshape(-1, 3), star, rtol=0, atol=tol.EXACT_STORAGE * star.max())
+def test_irradiance_cube_is_the_texel_sum_where_cells_are_texels(rng):
+    """With the irradiance grid as fine as a cube input, every cell holds one texel and (**) of
+    sh.irradiance_from_sums is the brute-force sum over the input's texels, to float32 storage."""
+    faces = rng.uniform(0, 1, size=(6, 12, 12, 3)).astype(np.float32)
+    faces[2, 3, 4] = 500.0  # a bright texel, summed apart
+    normals = cubemap.texel_directions(5).reshape(-1, 3)
+    cube = sh.irradiance_cube(faces, 5, fine_size=12).astype(np.float64).reshape(-1, 3)
+    want = ref_prefilter.irradiance_reference(faces, normals)
+    np.testing.assert_allclose(cube, want, rtol=0, atol=tol.EXACT_STORAGE * want.max())
 
 
 def test_directional_light_coefficients():
@@ -349,29 +319,46 @@ def test_deringing_a_sun_of_1e4_times_the_sky():
 # -- Exact cube: the pyramid and the comparison -------------------------------------------------------
 
 
-def test_small_sources_give_the_full_resolution_brute_force():
-    faces = sun_and_sky(32, [0.4, 0.5, 0.77], 2e3, 0.995)
-    cube = sh.irradiance_cube(faces, 6).astype(np.float64)
-    moments, _ = sh.irradiance_moments(faces, 32)
-    w = moments.reshape(-1, 3, 3)
+def test_latlong_irradiance_is_the_texel_sum_within_the_horizon_band(rng):
+    """A lat-long input with a sun: the bright excess exact, the rest through the 64-face grid,
+    within the horizon band bound of the grid's cells of the brute-force sum over the texels."""
+    from cubebake.layouts import EnvMap
+    from cubebake.texels import input_texels
+
+    h, w = 64, 128
+    d = cubemap.latlong_directions(h, w)
+    pixels = (0.5 + 0.3 * d[..., 1:2] * np.array([0.5, 0.8, 1.0]) * rng.uniform(0.5, 1.0, (h, w, 3))).astype(np.float32)
+    pixels[20, 40] = 3e4
+    env = EnvMap("latlong", pixels, "latlong", "x", w, h)
     normals = cubemap.texel_directions(6).reshape(-1, 3)
-    star = np.maximum(np.einsum("pck,qk->qpc", w, normals), 0).sum(axis=1).reshape(cube.shape)
-    np.testing.assert_allclose(cube, star, rtol=0, atol=tol.EXACT_STORAGE * star.max())
+    cube = sh.irradiance_cube(input_texels(env, 25.0), 6).astype(np.float64).reshape(-1, 3)
+    truth = ref_prefilter.input_texels(env, 25.0)
+    want = ref_prefilter.irradiance_reference(truth, normals)
+    fine = sh.FINE_SOURCE_SIZE
+    f, s, t = cubemap.direction_to_face_uv(truth.directions)
+    cell = (f * fine + cubemap.face_coordinate_to_index(t, fine)) * fine + cubemap.face_coordinate_to_index(s, fine)
+    rest = np.minimum(truth.radiance, 3e4 / 10)  # the bound of the rest (the sun's excess is exact)
+    energy = np.stack([np.bincount(cell, weights=rest[:, c] * truth.solid_angles, minlength=6 * fine * fine)
+                       for c in range(3)], axis=1).reshape(6, fine, fine, 3)
+    bound = ref.horizon_band_bound(energy, normals)
+    assert np.all(np.abs(cube - want) <= bound + tol.EXACT_STORAGE * want.max())
 
 
 @pytest.mark.parametrize("n, fine, size", [(15, 15, 5), (30, 30, 7), (24, 24, 9), (64, 16, 6), (64, 64, 13)])
 def test_tiled_walk_is_the_brute_force_sum_in_float64(rng, n, fine, size):
     # quadtrees of 1 (15), 2 (30), 4 (24 12 6 3), 5 (16 .. 1) and 7 (64 .. 1) levels; output sizes
     # that leave partial tiles; 64 -> 16 gives fine moments whose channels point different ways
+    from cubebake.texels import bin_texels, cube_texels
+
     faces = sun_and_sky(n, [0.4, 0.5, 0.77], 2e3, 0.995) * rng.uniform(0.2, 1.0, (6, n, n, 3)).astype(np.float32)
-    moments, _ = sh.irradiance_moments(faces, fine)
+    moments = bin_texels(cube_texels(faces), irradiance_size=fine).irradiance
     e = sh._cosine_convolve(moments, size)
     normals = cubemap.texel_directions(size).reshape(-1, 3)
     star = np.maximum(np.einsum("pck,qk->qpc", moments.reshape(-1, 3, 3), normals), 0).sum(axis=1)
     np.testing.assert_allclose(e, star, rtol=tol.EXACT_FLOAT64, atol=0)
 
 
-def test_pyramid_reduction_stays_within_the_horizon_band_bound():
+def test_coarser_grids_stay_within_the_horizon_band_bound():
     n = 64
     faces = sun_and_sky(n, [0.4, 0.5, 0.77], 5e3)
     normals = cubemap.texel_directions(8).reshape(-1, 3)
@@ -383,9 +370,10 @@ def test_pyramid_reduction_stays_within_the_horizon_band_bound():
         assert np.all(np.abs(reduced - full) <= bound + 1e-5 * full)
 
 
-def test_default_pyramid_changes_irradiance_by_a_tiny_amount():
-    # 256-face cube with a sun of 5e3 x the sky: the default fine level (64) and 128 vs 256 (the
-    # full-resolution sum (*)); the changes sit in the band around the sun's horizon
+def test_default_grid_changes_irradiance_by_a_tiny_amount():
+    # 256-face cube with a sun of 5e3 x the sky: the default grid (64) and 128 vs 256 (the
+    # brute-force sum over the texels); the changes sit in the band around the horizon, of the
+    # rest only (the sun's excess is exact)
     faces = sun_and_sky(256, [0.4, 0.5, 0.77], 5e3)
     full = sh.irradiance_cube(faces, 12, fine_size=256).astype(np.float64)
     for fine, (to_mean, relative) in ((64, tol.PYRAMID_64), (128, tol.PYRAMID_128)):

@@ -35,13 +35,17 @@ KERNER_TEXEL_P99 = 0.15  # convention (OpenEXR cube texels sit on the face edges
 # -- Prefilter (lobes.py, prefilter.py) -----------------------------------------------------------
 LOBE_MAPPING = 1e-12  # level <-> roughness <-> power round trips, float64 arithmetic only
 LOBE_INTEGRAL = 1e-6  # trapezoid rule on 2e6 intervals of the normalized lobe vs 1
-PREFILTER_EXACT = 1e-4  # exact=True vs the float64 reference, relative, every texel (float32 taps, 1e-9 cutoff)
-PREFILTER_FAST_RMS = 2.5e-3  # fast default vs reference: RMS relative error per level (the accuracy target)
-PREFILTER_FAST_MAX = 7.5e-3  # ... and the largest relative error per level, next to a 1e4 x sun included
-PREFILTER_CONSTANT = 1e-4  # a constant map through every level, exact=True, lobes wide against texels
-PREFILTER_FAST_CONSTANT = 2.5e-3  # ... fast default, alpha_max 512 (measured 1.3e-3 max, of which the
-# texel-centre rule itself, i.e. the reference, accounts for up to 7e-4)
-PREFILTER_ENERGY = 5e-3  # solid-angle-weighted mean of every level vs the input's
+PREFILTER_EXACT = 1e-4  # exact=True vs the input-texel reference, relative, every texel (float32 taps, 1e-9 cutoff)
+PREFILTER_FAST_RMS = 2.5e-3  # fast default vs the input-texel reference: RMS relative luminance error
+#   per level over random texels and the 32 next to the brightest input texel (the accuracy target)
+PREFILTER_FAST_MAX = 7.5e-3  # ... and the largest relative error per level
+PREFILTER_FLOOR = 1e-4  # ... relative to max(reference, this x the level's largest luminance)
+PREFILTER_CONSTANT = 5e-6  # a constant map through every level, size and lobe, relative: N and A of the
+#   same taps, so only float32 rounding: c A and A stored as float32 taps, summed in float32 lanes of
+#   up to 64 taps (8 ulps each), then divided (measured up to 2.1e-6, 23 ulps at 0.75)
+PREFILTER_ENERGY = 5e-3  # solid-angle-weighted mean of every level vs the input's, where the output grid
+#   resolves the lobe and the input's texels are finer than it (the discrete normalization keeps the
+#   energy to O(h^2) there)
 PREFILTER_PROFILE = 2e-3  # one bright texel: the level vs (e+1)/(2 pi) cos^e times its energy, where > 1e-3 of peak
 PREFILTER_INTERPOLATE = 1e-6  # interpolate_level vs its float64 numpy reference, relative to the largest
 #   value: float32 rounding of the same float64 sums (summation order may differ)
@@ -122,10 +126,9 @@ EXR_ENVMAP_FILTER = 0.03  # |exrenvmap - f| for f = 1 + 0.6 d: its 5x5 antialias
 QA_CONVERTED_SAME_SIZE = HALF  # converted at the bake's face size: cube -> cube is then a copy, so only
 #   the half rounding of the converted EXR (<= 2^-11) remains, and once more through average_rgb;
 #   per texel relative, every level (measured 4.3e-4 at 32 faces)
-QA_CONVERTED_COARSER_L1 = 0.01  # converted at 32, baked at 16: the cube is a 2 x 2 box of the 32-face
-#   resampling instead of a direct lat-long -> 16 resampling (midpoint rule at softbox edges);
-#   solid-angle-weighted sum |a - b| / sum |a| per level (measured 6.5e-3 level 0, <= 2.3e-3 others)
-QA_CONVERTED_COARSER_MAX = 0.025  # ... largest |a - b| / max |a| per level (measured 1.5e-2 level 0)
+QA_CONVERTED_L1 = 0.02  # converted to a 128-face cube, baked at 32, vs the bake of the lat-long's own texels:
+#   solid-angle-weighted sum |a - b| / sum |a| per level (the resampling's blur at the softbox edges)
+QA_CONVERTED_MAX = 0.05  # ... largest |a - b| / max |a| per level
 QA_PROBE_L1 = 0.04  # a 256-texel angular probe made from a 64-face cube of studio.exr (4 x 4 solid-angle-
 #   weighted subsamples per texel), baked at 16, vs the bake of the 64-face cube: per level as above
 #   (measured 2.1e-2 level 0, from the resampling of the probe at the softbox edges, 7.7 % L1 on the

@@ -2,23 +2,28 @@
 
 The integral
 ------------
-Level m of the chain is the normalized-lobe convolution of the source cube (cubebake.lobes):
+Level m of the chain is the normalized-lobe convolution of the input's own texels
+(cubebake.texels, cubebake.lobes), with the discrete normalization:
 
-    out(R) = (e + 1) / (2 pi) * sum_j L_j Omega_j max(R . d_j, 0) ** e                     (1)
+    out(R) = N(R) / A(R),  N_c(R) = sum_j L_jc Omega_j w(R . d_j),  A(R) = sum_j Omega_j w(R . d_j),   (1)
 
-over every source texel j (centre direction d_j, exact solid angle Omega_j). The analytic factor
-(e + 1) / (2 pi) = 1 / integral(max(R.l, 0)^e d omega) replaces a running weight sum.
+w(x) = max(x, 0)^e, over every texel j (centre direction d_j, exact solid angle Omega_j). A is
+the same sum for a map of radiance 1, taken by the same taps as N, so a constant map comes out
+constant to float rounding, whatever the taps' own error; for a fine input A is the analytic
+2 pi / (e + 1) to O(h^2).
 
 Moment blocks
 -------------
-A block B is a set of source texels (every texel in exactly one block, so (1) is an exact sum
-over blocks: :func:`split_source`, :func:`split_raw`). With luminance weights
+A block B is a set of texels (every texel in exactly one block, so (1) is an exact sum over
+blocks: cubebake.kernels.texels.bin_faces_rows). With luminance weights
 w_j = (max(Y_j, 0) + delta) Omega_j it keeps
 
     E_c   = sum_B L_jc Omega_j                      energy per channel, exact
+    A     = sum_B Omega_j                           solid angle, exact
     m     = sum_B w_j d_j / W,   W = sum_B w_j       mean direction (|m| <= 1, not renormalized)
     Sigma = sum_B w_j (d_j - m)(d_j - m)^T / W      covariance of the directions
     o_c   = sum_B L_jc Omega_j (d_j - m)            per-channel offset (0 for a block of one colour)
+    o_A   = sum_B Omega_j (d_j - m)                 the solid angle's offset
 
 and (1) restricted to B is approximated by the expansion of h(x) = x^e about x = R . m. Channel
 c's sum has first moment R . o_c and (for the luminance, used for every channel) variance
@@ -27,11 +32,15 @@ R^T Sigma R about R . m, so
     sum_B L_jc Omega_j (R . d_j)^e ~ E_c h(x) + h'(x) R . o_c + 1/2 E_c h''(x) R^T Sigma R
         = E_c x^e [1 + q] + e x^(e-1) R . o_c,   q = e (e - 1) / 2 * R^T Sigma R / x^2,   x = R . m   (2)
 
-which is exact for a single texel (Sigma = 0, o_c = 0, m = d_j). The kernels use 1 + q (1 + K q)
-for 1 + q, the next term of the block's moment generating function (SPREAD_QUADRATIC).
-Luminance-weighted means put a block holding a sun at the sun (a geometric centre was tens of
-percent off next to it); the o_c term keeps chromatic gradients right (without it a blue sky
-gradient was 5% off at block width sigma).
+and the same with (A, o_A) for A(R); (2) is exact for a single texel (Sigma = 0, o = 0, m = d_j),
+and a block of a constant map has E_c = c A and o_c = c o_A, so N_c = c A term by term. The
+kernels use 1 + q (1 + K q) for 1 + q, the next term of the block's moment generating function
+(SPREAD_QUADRATIC). Luminance-weighted means put a block holding a sun at the sun (a geometric
+centre was tens of percent off next to it); the o_c term keeps chromatic gradients right (without
+it a blue sky gradient was 5% off at block width sigma).
+
+Taps are kept in cells (CSR): cell c (the block, or a cell of point taps) holds taps
+starts[c] .. starts[c + 1] - 1, so empty blocks cost nothing and a cell may hold many point taps.
 
 Taps and bounds
 ---------------
@@ -56,13 +65,16 @@ the peak, where the lobe of e = 2048 would turn the 1e-7 rounding of |R| and |m|
 Then x^e = exp(e ln(1 - y)) (as x^(e-2) x^2 where the moment terms are used, see
 :func:`_series_lanes`) with ln(1 - y) by its Taylor polynomial (sharp lobes, SHORT_SERIES_ERROR),
 as -2 atanh(y / (2 - y)) by the odd series (y <= 0.6), or as 8 ln(x^(1/8)) (wide lobes), and
-exp(z) = p(z / 16)^16 (p(z / 64)^64 for wide lobes) with p the degree-6 Taylor polynomial, z in
-[ln cutoff, 0]: relative error 7e-5 / 5040 x 16 ~ 1e-3 at the cutoff itself (|z / 16| <= 0.86),
-below 1e-7 wherever the lobe is above 1e-2 of its peak, so below 1e-8 of the peak everywhere. Wide lobes reach the horizon, where (2) is singular for e < 2:
-see :func:`_wide_lanes`.
+exp(z) = p(z / 32)^32 (p(z / 64)^64 for wide lobes) with p the degree-6 Taylor polynomial, z in
+[ln cutoff, 0]: relative error |z / 32|^7 / 5040 x 32, 2e-6 at the cutoff 1e-6 (|z / 32| <= 0.43)
+and 1e-7 at 1e-4 of the peak. Relative to the tap's own weight, not to the peak: a sun of 1e5 x
+the sky seen through its lobe's tail sets the level's value there, and p(z / 16)^16 had left
+1e-4 of it. Bright cells are cut down to 1e-12 (bright_classes in cubebake.prefilter), where the
+error is 2e-3 of a weight that counts for nothing. Wide lobes reach the horizon, where (2) is
+singular for e < 2: see :func:`_wide_lanes`.
 
-Arrays: faces (6, N, N, 3) float32 linear radiance; taps (6 B^2, TAP_FIELDS) float32; raw
-sums (6, B, B, RAW_FIELDS) float64; outputs (6, n, n, 3) float32.
+Arrays: taps (T, TAP_FIELDS) float32 (cubebake.kernels.texels); outputs (6, n, n, 3) float32
+(out = N / A) or (6, n, n, 4) float32 (N and A, for levels completed by interpolation).
 """
 
 from __future__ import annotations
@@ -74,6 +86,7 @@ from numba import njit
 
 from ._config import JIT
 from ._threads import run_rows
+from .texels import TAP_FIELDS
 
 # The lane loops divide; numba's default Python error model checks every float division for
 # zero, which keeps LLVM from vectorizing them. The divisors here are bounded away from 0.
@@ -85,11 +98,6 @@ LANE_JIT = dict(JIT, error_model="numpy")
 TILE_X = 4
 TILE_Y = 4
 LANES = TILE_X * TILE_Y  # 16 float32 lanes: two AVX2 registers per quantity, fully unrolled (8 lanes: ~12% slower)
-TAP_FIELDS = 24
-"""Tap record, float32: E0 E1 E2 | mx my mz | mu = 1 - |m|^2 | Sxx Syy Szz Sxy Sxz Syz |
-o0 (3) o1 (3) o2 (3) per-channel energy-weighted offsets sum L_c Omega (d - m) | 2 x pad."""
-RAW_FIELDS = 22
-"""Raw block sums, float64: W | E0 E1 E2 | W m (3) | W d d^T (6: xx yy zz xy xz yz) | P_c = sum L_c Omega d (9)."""
 
 FAST_LOG_MAX_Y = 0.6
 """The atanh series of ln(1 - y) is used while 1 - cos_cut <= this; wider lobes use the x^(1/8) form."""
@@ -104,9 +112,11 @@ in an ``exact`` test."""
 
 _FACE_HALF_ANGLE = 0.9553166181245093  # acos(1 / sqrt 3): every direction of a face is this close to its axis
 
-# lane buffer fields (each LANES wide): direction, R R^T products, three row accumulators
-_RX, _RY, _RZ, _PXX, _PYY, _PZZ, _PXY, _PXZ, _PYZ, _A0, _A1, _A2 = range(12)
-_LANE_FIELDS = 12
+# lane buffer fields (each LANES wide): direction, R R^T products, four row accumulators (N_c, A)
+_RX, _RY, _RZ, _PXX, _PYY, _PZZ, _PXY, _PXZ, _PYZ, _A0, _A1, _A2, _A3 = range(13)
+_LANE_FIELDS = 13
+SUMS = 4
+"""Sums per output texel: N_0, N_1, N_2 and A of (1)."""
 
 SPREAD_QUADRATIC = 0.15
 """Coefficient K of the spread factor 1 + q (1 + K q), q = e (e - 1) / 2 R^T Sigma R / x^2, of (2).
@@ -125,49 +135,6 @@ this many taps (and at the end): a float32 sum of ~64 terms keeps about 8 sqrt(6
 (4e-6) at worst, 5e-7 typically; flushes every 32 taps cost 5% more, a flush per short row ~10%."""
 
 
-def taps_from_raw(raw, taps):
-    """Fill tap records taps (6 n^2, TAP_FIELDS) float32 from raw sums (6, n, n, RAW_FIELDS)."""
-    run_rows(taps_from_raw_rows, 6 * raw.shape[1], raw, taps, min_rows=16)
-
-
-@njit(**JIT)
-def taps_from_raw_rows(raw, taps, row0, row1):
-    """taps_from_raw for face rows row0 .. row1 - 1 (row = face n + j)."""
-    n = raw.shape[1]
-    for fj in range(row0, row1):
-        f = fj // n
-        j = fj % n
-        for i in range(n):
-            r = raw[f, j, i]
-            inv = 1.0 / r[0]
-            mx = r[4] * inv
-            my = r[5] * inv
-            mz = r[6] * inv
-            tp = taps[(f * n + j) * n + i]
-            tp[0] = r[1]
-            tp[1] = r[2]
-            tp[2] = r[3]
-            tp[3] = mx
-            tp[4] = my
-            tp[5] = mz
-            tp[6] = max(1.0 - (mx * mx + my * my + mz * mz), 0.0)
-            tp[7] = max(r[7] * inv - mx * mx, 0.0)
-            tp[8] = max(r[8] * inv - my * my, 0.0)
-            tp[9] = max(r[9] * inv - mz * mz, 0.0)
-            tp[10] = r[10] * inv - mx * my
-            tp[11] = r[11] * inv - mx * mz
-            tp[12] = r[12] * inv - my * mz
-            for c in range(3):
-                tp[13 + 3 * c] = r[13 + 3 * c] - r[1 + c] * mx
-                tp[14 + 3 * c] = r[14 + 3 * c] - r[1 + c] * my
-                tp[15 + 3 * c] = r[15 + 3 * c] - r[1 + c] * mz
-
-
-def taps_from_source(faces, face_axes, omega, taps):
-    """Fill tap records taps (6 N^2, TAP_FIELDS) float32 of the source itself (see taps_from_source_rows)."""
-    run_rows(taps_from_source_rows, 6 * faces.shape[1], faces, face_axes, omega, taps, min_rows=16)
-
-
 @njit(inline="always", **JIT)
 def _unit_direction(face_axes, f, s, t):
     """The unit direction of face point c_f + s u_f + t v_f (face coordinates s, t)."""
@@ -178,223 +145,52 @@ def _unit_direction(face_axes, f, s, t):
     return dx * r, dy * r, dz * r
 
 
-@njit(**JIT)
-def taps_from_source_rows(faces, face_axes, omega, taps, row0, row1):
-    """Fill tap records taps (6 N^2, TAP_FIELDS) float32 of the source itself (pyramid level 0).
-
-    Point taps at the texel centres: no covariance, no offsets, mu = 0 (a unit vector: the
-    float32 rounding of |d| is not a shortening). Face rows row0 .. row1 - 1 (row = face N + j).
-    """
-    n = faces.shape[1]
-    for fj in range(row0, row1):
-        f = fj // n
-        j = fj % n
-        t = 2.0 * (j + 0.5) / n - 1.0
-        for i in range(n):
-            s = 2.0 * (i + 0.5) / n - 1.0
-            dx, dy, dz = _unit_direction(face_axes, f, s, t)
-            tp = taps[(f * n + j) * n + i]
-            o = omega[j, i]
-            tp[0] = np.float64(faces[f, j, i, 0]) * o
-            tp[1] = np.float64(faces[f, j, i, 1]) * o
-            tp[2] = np.float64(faces[f, j, i, 2]) * o
-            tp[3] = dx
-            tp[4] = dy
-            tp[5] = dz
-            for c in range(6, TAP_FIELDS):
-                tp[c] = 0.0
-
-
-def split_source(faces, face_axes, omega, luma, delta, targets):
-    """Raw sums of blocks of source texels for several block sets: targets is a list of
-    (first (N,) int64, nb); returns the list of raw sums (6, nb, nb, RAW_FIELDS) float64.
-
-    Texel (j, i) of a face belongs to block (first[j], first[i]) of that face (first
-    non-decreasing, values 0 .. nb - 1: the block whose rectangle holds the texel's centre), so
-    the blocks' energies add up to the source's exactly. Each texel is a point at its centre, as
-    in the texel-centre rule, with the luminance weight max(Y, 0) + delta (times its solid angle).
-    faces (6, N, N, 3) float32; face_axes (6, 3, 3) float64; omega (N, N) float64 sr; luma (3,)
-    luminance weights; delta > 0 weight floor. Faces on threads, each block summed in a fixed
-    order (deterministic): along a texel row a block's run of texels is summed in ``run`` and
-    added to the block when the run ends, texel row after texel row. Each texel's fields are
-    computed once for every set: a third faster than a pass per set (4 sets of a 256-face source,
-    one thread: 54 against 82 ms). A vectorized version took 50 ms but 2.2 s longer to compile
-    cold, and the cold first bake has the tighter budget.
-    """
-    firsts, nbs, offsets, out = _block_sets(targets, faces.shape[1])
-    run_rows(split_source_rows, 6, faces, face_axes, omega, luma, delta, firsts, nbs, offsets, out)
-    return _block_set_sums(out, nbs, offsets)
-
-
-def _block_sets(targets, n):
-    """The block sets of split_source / split_raw_many for the kernels: firsts (T, n) int64 (the
-    targets' first arrays), nbs (T,) int64, offsets (T + 1,) int64 and out (offsets[-1],) float64
-    zeros, target t's raw sums (6, nb, nb, RAW_FIELDS) at offsets[t]."""
-    firsts = np.empty((len(targets), n), dtype=np.int64)
-    nbs = np.empty(len(targets), dtype=np.int64)
-    offsets = np.zeros(len(targets) + 1, dtype=np.int64)
-    for t, (first, nb) in enumerate(targets):
-        firsts[t] = first
-        nbs[t] = nb
-        offsets[t + 1] = offsets[t] + 6 * nb * nb * RAW_FIELDS
-    return firsts, nbs, offsets, np.zeros(offsets[-1], dtype=np.float64)
-
-
-def _block_set_sums(out, nbs, offsets):
-    """The list of raw sums (6, nb, nb, RAW_FIELDS) float64 (views of out) of _block_sets' targets."""
-    return [out[offsets[t]:offsets[t + 1]].reshape(6, nbs[t], nbs[t], RAW_FIELDS) for t in range(len(nbs))]
-
-
-@njit(**JIT)
-def split_source_rows(faces, face_axes, omega, luma, delta, firsts, nbs, offsets, out, row0, row1):
-    """split_source for faces row0 .. row1 - 1, into out (offsets[-1],) float64: target t's sums
-    (6, nb, nb, RAW_FIELDS) at offsets[t]. Each texel's fields are computed once and added to
-    the run of every target."""
-    n = faces.shape[1]
-    count = nbs.shape[0]
-    v = np.empty(RAW_FIELDS, dtype=np.float64)
-    run = np.zeros((count, RAW_FIELDS), dtype=np.float64)
-    for f in range(row0, row1):
-        for j in range(n):
-            for i in range(n):
-                _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, v)
-                for t in range(count):
-                    for c in range(RAW_FIELDS):
-                        run[t, c] += v[c]
-                    b = firsts[t, i]
-                    if i + 1 < n and firsts[t, i + 1] == b:
-                        continue  # the run of block b goes on
-                    nb = nbs[t]
-                    base = offsets[t] + ((f * nb + firsts[t, j]) * nb + b) * RAW_FIELDS
-                    for c in range(RAW_FIELDS):
-                        out[base + c] += run[t, c]
-                        run[t, c] = 0.0
-
-
-@njit(inline="always", **JIT)
-def _texel_raw(faces, face_axes, omega, luma, delta, f, j, i, v):
-    """v (RAW_FIELDS,) = the raw sums of source texel (f, j, i) (see split_source)."""
-    n = faces.shape[1]
-    t = 2.0 * (j + 0.5) / n - 1.0
-    s = 2.0 * (i + 0.5) / n - 1.0
-    dx, dy, dz = _unit_direction(face_axes, f, s, t)
-    o = omega[j, i]
-    l0 = np.float64(faces[f, j, i, 0]) * o
-    l1 = np.float64(faces[f, j, i, 1]) * o
-    l2 = np.float64(faces[f, j, i, 2]) * o
-    y = max(luma[0] * l0 + luma[1] * l1 + luma[2] * l2, 0.0) + delta * o
-    v[0] = y
-    v[1] = l0
-    v[2] = l1
-    v[3] = l2
-    v[4] = y * dx
-    v[5] = y * dy
-    v[6] = y * dz
-    v[7] = y * dx * dx
-    v[8] = y * dy * dy
-    v[9] = y * dz * dz
-    v[10] = y * dx * dy
-    v[11] = y * dx * dz
-    v[12] = y * dy * dz
-    v[13] = l0 * dx
-    v[14] = l0 * dy
-    v[15] = l0 * dz
-    v[16] = l1 * dx
-    v[17] = l1 * dy
-    v[18] = l1 * dz
-    v[19] = l2 * dx
-    v[20] = l2 * dy
-    v[21] = l2 * dz
-
-
-def split_raw(raw, first, nb):
-    """As split_source from the raw sums (6, n, n, RAW_FIELDS) of a pyramid level: unit (j, i) (a
-    block of that level) belongs to block (first[j], first[i])."""
-    return split_raw_many(raw, [(first, nb)])[0]
-
-
-def split_raw_many(raw, targets):
-    """split_raw for several block sets of one pyramid level in one pass over its raw sums (the
-    pass is bound by memory: 69 MB of level-1 sums at 512 faces): targets is a list of
-    (first (n,) int64, nb); returns the list of raw sums (6, nb, nb, RAW_FIELDS) float64."""
-    n = raw.shape[1]
-    firsts, nbs, offsets, out = _block_sets(targets, n)
-    run_rows(split_raw_rows, 6, np.ascontiguousarray(raw).reshape(6, n, n * RAW_FIELDS), firsts, nbs, offsets, out)
-    return _block_set_sums(out, nbs, offsets)
-
-
-@njit(**LANE_JIT)
-def split_raw_rows(raw, firsts, nbs, offsets, out, row0, row1):
-    """split_raw_many for faces row0 .. row1 - 1 of raw (6, n, n RAW_FIELDS) float64 (unit i's
-    sums at i RAW_FIELDS), into out (offsets[-1],) float64: target t's sums (6, nb, nb,
-    RAW_FIELDS) at offsets[t].
-
-    Each unit row of a face is read once and added into its block row of every target, unit by
-    unit in column order (per block the same order as one add per unit, row by row), each unit's
-    RAW_FIELDS sums in one loop with unsigned indices, which LLVM vectorizes (numba's
-    negative-index wraparound keeps loops from vectorizing).
-    """
-    n = raw.shape[1]
-    fields = np.uint64(RAW_FIELDS)
-    for f in range(row0, row1):
-        for j in range(n):
-            src = raw[f, j]
-            for t in range(nbs.shape[0]):
-                nb = nbs[t]
-                base = offsets[t] + (f * nb + firsts[t, j]) * nb * RAW_FIELDS
-                for i in range(n):
-                    d = np.uint64(base + firsts[t, i] * RAW_FIELDS)
-                    p = np.uint64(i * RAW_FIELDS)
-                    for c in range(fields):
-                        out[d + c] += src[p + c]
-
-
 _INTERPOLATE_RING = 8
 """Coarse rows interpolated along the row kept by interpolate_rows (at least the 2 apron points)."""
 
 
 def interpolate_level(coarse, size, factor, apron, weights, add_to=None):
-    """A level (6, size, size, 3) float32 from its values at every factor-th texel (see
-    cubebake.prefilter._interpolate): coarse (6, m, m, 3) float32 at texels factor (q - apron) of
+    """A level (6, size, size, C) float32 from its values at every factor-th texel (see
+    cubebake.prefilter._interpolate): coarse (6, m, m, C) float32 at texels factor (q - apron) of
     each axis, q = 0 .. m - 1; weights (factor - 1, 2 apron) float64, row r - 1 for texel
     factor q + r from coarse samples q - apron + 1 .. q + apron. Along rows, then along columns
     (float64 sums, see interpolate_rows; each output row by one call).
 
-    add_to: None, or a C-contiguous (6, size, size, 3) float32 array the level is added to (in
+    add_to: None, or a C-contiguous (6, size, size, C) float32 array the level is added to (in
     float32, in place: the same values as ``add_to + level``), which is returned."""
     if weights.shape[1] > _INTERPOLATE_RING:
         raise ValueError(f"at most {_INTERPOLATE_RING} interpolation points, got {weights.shape[1]}")
+    m, channels = coarse.shape[1], coarse.shape[3]
     if add_to is None:
-        out = np.empty((6, size, size, 3), dtype=np.float32)
+        out = np.empty((6, size, size, channels), dtype=np.float32)
     else:
         out = add_to
-        if out.shape != (6, size, size, 3) or out.dtype != np.float32 or not out.flags.c_contiguous:
-            raise ValueError(f"add_to must be a C-contiguous (6, {size}, {size}, 3) float32 array")
-    m = coarse.shape[1]
-    coarse = np.ascontiguousarray(coarse, dtype=np.float32).reshape(6, m, m * 3)
-    run_rows(interpolate_rows, 6 * size, coarse, factor, apron, weights, add_to is not None,
-             out.reshape(6, size, size * 3), min_rows=16)
+        if out.shape != (6, size, size, channels) or out.dtype != np.float32 or not out.flags.c_contiguous:
+            raise ValueError(f"add_to must be a C-contiguous (6, {size}, {size}, {channels}) float32 array")
+    coarse = np.ascontiguousarray(coarse, dtype=np.float32).reshape(6, m, m * channels)
+    run_rows(interpolate_rows, 6 * size, coarse, factor, apron, weights, channels, add_to is not None,
+             out.reshape(6, size, size * channels), min_rows=16)
     return out
 
 
 @njit(**LANE_JIT)
-def interpolate_rows(coarse, factor, apron, weights, add, out, row0, row1):
+def interpolate_rows(coarse, factor, apron, weights, channels, add, out, row0, row1):
     """interpolate_level for output rows row0 .. row1 - 1 (row = face size + j), into out (added
-    to it in float32 when ``add``): coarse (6, m, m 3) float32 and out (6, size, size 3) float32
-    hold the levels' texels (i, channel c) at i 3 + c.
+    to it in float32 when ``add``): coarse (6, m, m C) float32 and out (6, size, size C) float32
+    hold the levels' texels (i, channel c) at i C + c, C = ``channels``.
 
     Output row j reads the coarse rows q it needs (q = apron + j / factor when factor divides j,
     else j // factor + 1 .. j // factor + 2 apron), each interpolated along the row first into a
-    ring of _INTERPOLATE_RING rows (size * 3,) float64 (a row is computed once per call, as the
+    ring of _INTERPOLATE_RING rows (size * C,) float64 (a row is computed once per call, as the
     rows go by in order; rows (face, q) are the same whichever call computes them); then the
-    column sum over them. The loops run over the contiguous texel-channel index i 3 + c, a
+    column sum over them. The loops run over the contiguous texel-channel index i C + c, a
     phase of the row (texels i = r mod factor) at a time, with unsigned indices so that LLVM
     vectorizes them (numba's negative-index wraparound keeps loops from vectorizing).
     """
     m = coarse.shape[1]
     size = out.shape[1]
     points = weights.shape[1]
-    width = size * 3
+    width = size * channels
     ring = np.empty((_INTERPOLATE_RING, width), dtype=np.float64)
     held = np.empty(_INTERPOLATE_RING, dtype=np.int64)  # face m + q of the row in each ring slot
     for slot in range(_INTERPOLATE_RING):
@@ -415,21 +211,21 @@ def interpolate_rows(coarse, factor, apron, weights, add, out, row0, row1):
             src = coarse[f, q]
             dst = ring[slot]
             for k in range(-(-size // factor)):  # texels k factor (phase 0): copies
-                for c in range(3):
-                    dst[k * factor * 3 + c] = src[(apron + k) * 3 + c]
+                for c in range(channels):
+                    dst[k * factor * channels + c] = src[(apron + k) * channels + c]
             for rr in range(1, factor):
                 count = (size - rr + factor - 1) // factor  # texels k factor + rr
-                span = np.uint64(count * 3)
+                span = np.uint64(count * channels)
                 for x in range(span):
                     phase[x] = 0.0
                 for a in range(points):
                     w = weights[rr - 1, a]
-                    part = src[(1 + a) * 3:]
+                    part = src[(1 + a) * channels:]
                     for x in range(span):
                         phase[x] += w * part[x]
                 for k in range(count):
-                    for c in range(3):
-                        dst[(k * factor + rr) * 3 + c] = phase[k * 3 + c]
+                    for c in range(channels):
+                        dst[(k * factor + rr) * channels + c] = phase[k * channels + c]
         if r == 0:
             held_row = ring[q_lo % _INTERPOLATE_RING]
         else:
@@ -452,8 +248,8 @@ def interpolate_rows(coarse, factor, apron, weights, add, out, row0, row1):
 
 @njit(inline="always", **LANE_JIT)
 def _flush(buf, acc):
-    """Add the float32 lane sums of buf into acc (3, LANES) float64 and clear them."""
-    for c in range(3):
+    """Add the float32 lane sums of buf into acc (SUMS, LANES) float64 and clear them."""
+    for c in range(SUMS):
         for l in range(LANES):
             acc[c, l] += buf[(_A0 + c) * LANES + l]
             buf[(_A0 + c) * LANES + l] = 0.0
@@ -523,12 +319,22 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
     o2x = taps[index, 19]
     o2y = taps[index, 20]
     o2z = taps[index, 21]
+    e3 = taps[index, 22]
+    o3x = taps[index, 23]
+    o3y = taps[index, 24]
+    o3z = taps[index, 25]
+    axx = taps[index, 26]
+    ayy = taps[index, 27]
+    azz = taps[index, 28]
+    axy = taps[index, 29]
+    axz = taps[index, 30]
+    ayz = taps[index, 31]
     one = np.float32(1.0)
     half = np.float32(0.5)
-    # w = (e - 2) ln(x) / 16 = -(e - 2) / 16 (-ln(1 - y)), in terms of h = 2 y = |R - m|^2 + mu:
+    # w = (e - 2) ln(x) / 32 = -(e - 2) / 32 (-ln(1 - y)), in terms of h = 2 y = |R - m|^2 + mu:
     # the short series sum_k y^k / k = sum_k h^k / (k 2^k) with its factor folded in (Estrin's
     # scheme: the lanes are bound by the latency of this chain, not by the count of operations)
-    k_w = np.float32(-0.125) * (np.float32(64.0) * z_scale - np.float32(2.0))  # -(e - 2) / 8
+    k_w = np.float32(-0.0625) * (np.float32(64.0) * z_scale - np.float32(2.0))  # -(e - 2) / 16
     k1 = np.float32(0.25) * k_w
     k2 = np.float32(1.0 / 16.0) * k_w
     k3 = np.float32(1.0 / 48.0) * k_w
@@ -561,17 +367,28 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
         p = p * p
         p = p * p
         p = p * p
+        p = p * p
         x = one - half * h
-        qv = (sxx * buf[_PXX * LANES + l] + syy * buf[_PYY * LANES + l] + szz * buf[_PZZ * LANES + l]
-              + sxy * buf[_PXY * LANES + l] + sxz * buf[_PXZ * LANES + l] + syz * buf[_PYZ * LANES + l])
-        base = p * (x * x + c2 * qv * (one + spread * qv))
+        pxx = buf[_PXX * LANES + l]
+        pyy = buf[_PYY * LANES + l]
+        pzz = buf[_PZZ * LANES + l]
+        pxy = buf[_PXY * LANES + l]
+        pxz = buf[_PXZ * LANES + l]
+        pyz = buf[_PYZ * LANES + l]
+        qv = sxx * pxx + syy * pyy + szz * pzz + sxy * pxy + sxz * pxz + syz * pyz
+        qa = axx * pxx + ayy * pyy + azz * pzz + axy * pxy + axz * pxz + ayz * pyz
+        xx = x * x
+        base = p * (xx + c2 * qv * (one + spread * qv))
+        base_a = p * (xx + c2 * qa * (one + spread * qa))
         slope = e32 * p * x
         inside = h <= hcut
         base = base if inside else np.float32(0.0)
+        base_a = base_a if inside else np.float32(0.0)
         slope = slope if inside else np.float32(0.0)
         buf[_A0 * LANES + l] += e0 * base + slope * (rx * o0x + ry * o0y + rz * o0z)
         buf[_A1 * LANES + l] += e1 * base + slope * (rx * o1x + ry * o1y + rz * o1z)
         buf[_A2 * LANES + l] += e2 * base + slope * (rx * o2x + ry * o2y + rz * o2z)
+        buf[_A3 * LANES + l] += e3 * base_a + slope * (rx * o3x + ry * o3y + rz * o3z)
 
 
 @njit(inline="always", **JIT)
@@ -639,6 +456,16 @@ def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, band):
     o2x = taps[index, 19]
     o2y = taps[index, 20]
     o2z = taps[index, 21]
+    e3 = taps[index, 22]
+    o3x = taps[index, 23]
+    o3y = taps[index, 24]
+    o3z = taps[index, 25]
+    axx = taps[index, 26]
+    ayy = taps[index, 27]
+    azz = taps[index, 28]
+    axy = taps[index, 29]
+    axz = taps[index, 30]
+    ayz = taps[index, 31]
     one = np.float32(1.0)
     tiny = np.float32(1e-15)  # x below it counts as 1e-15: 1 / x^2 stays finite in float32
     k1_scale = z_scale + np.float32(1.0 / 64.0)  # (e + 1) / 64
@@ -655,29 +482,52 @@ def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, band):
         xc = max(x, tiny)
         p = _pow_unit(xc, z_scale)
         inv_x = one / xc
-        qv = (sxx * buf[_PXX * LANES + l] + syy * buf[_PYY * LANES + l] + szz * buf[_PZZ * LANES + l]
-              + sxy * buf[_PXY * LANES + l] + sxz * buf[_PXZ * LANES + l] + syz * buf[_PYZ * LANES + l])
-        spread = qv * inv_x * inv_x
-        base = p * (one + c2 * spread)
+        pxx = buf[_PXX * LANES + l]
+        pyy = buf[_PYY * LANES + l]
+        pzz = buf[_PZZ * LANES + l]
+        pxy = buf[_PXY * LANES + l]
+        pxz = buf[_PXZ * LANES + l]
+        pyz = buf[_PYZ * LANES + l]
+        qv = sxx * pxx + syy * pyy + szz * pzz + sxy * pxy + sxz * pxz + syz * pyz
+        qa = axx * pxx + ayy * pyy + azz * pzz + axy * pxy + axz * pxz + ayz * pyz
+        base = p * (one + c2 * qv * inv_x * inv_x)
+        base_a = p * (one + c2 * qa * inv_x * inv_x)
         slope = e32 * p * inv_x
+        slope_a = slope
         inside = y <= ycut
+        inside_a = inside
         if band:
-            smooth = qv <= np.float32(0.25 / 3.0) * xc * xc
-            a = max(math.sqrt(np.float32(3.0) * qv), tiny)
-            x_hi = min(x + a, one)
-            x_lo = x - a
-            hi = _pow_unit(max(x_hi, tiny), k1_scale)
-            lo = _pow_unit(max(x_lo, tiny), k1_scale)
-            hi = hi if x_hi > np.float32(0.0) else np.float32(0.0)
-            lo = lo if x_lo > np.float32(0.0) else np.float32(0.0)
-            base = base if smooth else (hi - lo) * inv_e1 / (np.float32(2.0) * a)
-            slope = slope if smooth else np.float32(0.0)
-            inside = inside if smooth else (x_hi > one - ycut)
+            base, slope, inside = _band(base, slope, inside, x, xc, qv, k1_scale, inv_e1, ycut)
+            base_a, slope_a, inside_a = _band(base_a, slope_a, inside_a, x, xc, qa, k1_scale, inv_e1, ycut)
         base = base if inside else np.float32(0.0)
         slope = slope if inside else np.float32(0.0)
+        base_a = base_a if inside_a else np.float32(0.0)
+        slope_a = slope_a if inside_a else np.float32(0.0)
         buf[_A0 * LANES + l] += e0 * base + slope * (rx * o0x + ry * o0y + rz * o0z)
         buf[_A1 * LANES + l] += e1 * base + slope * (rx * o1x + ry * o1y + rz * o1z)
         buf[_A2 * LANES + l] += e2 * base + slope * (rx * o2x + ry * o2y + rz * o2z)
+        buf[_A3 * LANES + l] += e3 * base_a + slope_a * (rx * o3x + ry * o3y + rz * o3z)
+
+
+@njit(inline="always", **LANE_JIT)
+def _band(base, slope, inside, x, xc, qv, k1_scale, inv_e1, ycut):
+    """The band form of _wide_lanes for a spread qv = R^T Sigma R along R: where the block
+    straddles the horizon (qv > x^2 / 12), R . d uniform on [x - a, x + a], a^2 / 3 = qv, in
+    place of (2), without the slope term; returns (base, slope, inside)."""
+    one = np.float32(1.0)
+    tiny = np.float32(1e-15)
+    smooth = qv <= np.float32(0.25 / 3.0) * xc * xc
+    a = max(math.sqrt(np.float32(3.0) * qv), tiny)
+    x_hi = min(x + a, one)
+    x_lo = x - a
+    hi = _pow_unit(max(x_hi, tiny), k1_scale)
+    lo = _pow_unit(max(x_lo, tiny), k1_scale)
+    hi = hi if x_hi > np.float32(0.0) else np.float32(0.0)
+    lo = lo if x_lo > np.float32(0.0) else np.float32(0.0)
+    base = base if smooth else (hi - lo) * inv_e1 / (np.float32(2.0) * a)
+    slope = slope if smooth else np.float32(0.0)
+    inside = inside if smooth else (x_hi > one - ycut)
+    return base, slope, inside
 
 
 @njit(**JIT)
@@ -708,15 +558,15 @@ def _block_range(edges, margin, lo, hi):
 
 
 @njit(**LANE_JIT)
-def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, exponent, cos_cut, wide, moments,
-                 bright, cells, cell_starts, cos_cut_bright, out, norm, buf, acc, dirs):
+def _filter_tile(taps, starts, edges, margin, face_axes, f, ti, tj, n, origin, spacing, exponent, cos_cut, wide,
+                 moments, bright, cells, cell_starts, class_cos, out, buf, acc, dirs):
     """Filter one TILE_X x TILE_Y tile (face f, tile column ti, row tj) of an n x n grid of points
     origin + (i, j) spacing in face coordinates (see filter_level).
 
     Returns the number of taps read (each evaluated on all LANES lanes), bright taps included.
     """
     # scratch of the calling thread: buf (_LANE_FIELDS LANES,) float32 lane data and sums (the
-    # sums are zero between tiles: every _flush clears them), acc (3, LANES) float64, dirs (LANES, 3)
+    # sums are zero between tiles: every _flush clears them), acc (SUMS, LANES) float64, dirs (LANES, 3)
     acc[:, :] = 0.0
     ax = 0.0
     ay = 0.0
@@ -796,64 +646,79 @@ def _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing, 
             j_lo, j_hi = _block_range(edges, margin, t_lo, t_hi)
             i_first, i_last = _block_range(edges, margin, s_min, s_max)
         for jj in range(j_lo, j_hi + 1):
-            i_lo = i_first
-            i_hi = i_last
             row_index = base_index + jj * nb
+            first = starts[row_index + i_first]  # the taps of the row's cells i_first .. i_last
+            end = starts[row_index + i_last + 1]
             if not wide:
                 # trim the row's ends to the taps whose mean lies in the tile's cone (a tap beyond
                 # it is below the cutoff on every lane, so the result is the same, bit for bit)
-                while i_lo <= i_hi and _outside(taps, row_index + i_lo, ax, ay, az, cos_tile):
-                    i_lo += 1
-                while i_hi >= i_lo and _outside(taps, row_index + i_hi, ax, ay, az, cos_tile):
-                    i_hi -= 1
-            if i_lo > i_hi:
+                while first < end and _outside(taps, first, ax, ay, az, cos_tile):
+                    first += 1
+                while end > first and _outside(taps, end - 1, ax, ay, az, cos_tile):
+                    end -= 1
+            if first >= end:
                 continue
-            visited += i_hi + 1 - i_lo
-            _run_taps(buf, taps, row_index + i_lo, row_index + i_hi + 1, ycut, z_scale, e32, c2, wide, sharp,
-                      ax, ay, az, cos_radius, sin_radius)
-            pending += i_hi + 1 - i_lo
+            visited += end - first
+            _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, ax, ay, az, cos_radius, sin_radius)
+            pending += end - first
             if pending >= FLUSH_TAPS:
                 _flush(buf, acc)
                 pending = 0
     _flush(buf, acc)
     if cells.shape[0] > 0:
-        visited += _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, exponent, cos_cut_bright, z_scale, e32, c2,
+        visited += _bright_taps(bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2,
                                 wide, buf, acc)
+    divide = out.shape[3] == 3  # out = N / A; else N and A themselves
     for l in range(LANES):
         i = ti * TILE_X + l % TILE_X
         j = tj * TILE_Y + l // TILE_X
         if i < n and j < n:
-            for c in range(3):
-                out[f, j, i, c] = norm * acc[c, l]
+            if divide:
+                inv = 1.0 / acc[3, l] if acc[3, l] > 0.0 else 0.0
+                for c in range(3):
+                    out[f, j, i, c] = acc[c, l] * inv
+            else:
+                for c in range(SUMS):
+                    out[f, j, i, c] = acc[c, l]
     return visited
 
 
+CUT_CLASSES = 7
+"""Cutoff classes of the bright cells: class k cuts at 10^-k times the level's bright cutoff."""
+
+
 @njit(**LANE_JIT)
-def _bright_taps(bright, cells, cell_starts, ax, ay, az, radius, exponent, cos_cut, z_scale, e32, c2, wide, buf, acc):
+def _bright_taps(bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide,
+                 buf, acc):
     """Add the bright taps (see filter_level) to one tile's sums acc.
 
     Cell by cell (a cell's taps lie within r = cells[c, 3] radians of its axis cells[c, 0:3];
-    cells[c, 4:6] = cos r, sin r), every tap of the cells that reach the tile's cone (half-angle
-    theta_cut + tile radius) in their fixed order (the per-lane cutoff decides), the float32 lane
-    sums flushed into acc (3, LANES) float64 every FLUSH_TAPS taps. Returns the taps read.
+    cells[c, 4:6] = cos r, sin r; cells[c, 6] its cutoff class k, whose cos_cut is class_cos[k]),
+    every tap of the cells that reach the tile's cone (half-angle theta_cut(k) + tile radius) in
+    their fixed order (the per-lane cutoff decides), the float32 lane sums flushed into acc
+    (SUMS, LANES) float64 every FLUSH_TAPS taps. Returns the taps read.
     """
-    lobe_angle = math.acos(cos_cut) + radius + 1e-6
-    cos_lobe = math.cos(lobe_angle)
-    sin_lobe = math.sin(lobe_angle)
     cos_radius = math.cos(radius)
     sin_radius = math.sin(radius)
-    ycut = np.float32(1.0 - cos_cut)
-    sharp = _short_series(exponent, cos_cut)
+    classes = class_cos.shape[0]
+    lobe = np.empty(classes)
+    cos_lobe = np.empty(classes)
+    sin_lobe = np.empty(classes)
+    for k in range(classes):
+        lobe[k] = math.acos(class_cos[k]) + radius + 1e-6
+        cos_lobe[k] = math.cos(lobe[k])
+        sin_lobe[k] = math.sin(lobe[k])
     visited = 0
     pending = 0
     for c in range(cells.shape[0]):
+        k = int(cells[c, 6])
         # skip the cell when the angle to its axis exceeds lobe_angle + r: cos(lobe_angle + r) > a . axis
-        if lobe_angle + cells[c, 3] < math.pi and (ax * cells[c, 0] + ay * cells[c, 1] + az * cells[c, 2]
-                                                   < cos_lobe * cells[c, 4] - sin_lobe * cells[c, 5]):
+        if lobe[k] + cells[c, 3] < math.pi and (ax * cells[c, 0] + ay * cells[c, 1] + az * cells[c, 2]
+                                                 < cos_lobe[k] * cells[c, 4] - sin_lobe[k] * cells[c, 5]):
             continue
         count = cell_starts[c + 1] - cell_starts[c]
-        _run_taps(buf, bright, cell_starts[c], cell_starts[c + 1], ycut, z_scale, e32, c2, wide, sharp,
-                  ax, ay, az, cos_radius, sin_radius)
+        _run_taps(buf, bright, cell_starts[c], cell_starts[c + 1], np.float32(1.0 - class_cos[k]), z_scale, e32,
+                  c2, wide, _short_series(exponent, class_cos[k]), ax, ay, az, cos_radius, sin_radius)
         visited += count
         pending += count
         if pending >= FLUSH_TAPS:
@@ -871,8 +736,9 @@ def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, ax, ay
     Wide lobes: the lanes lie within r radians of the unit axis a (cos_r, sin_r = cos r, sin r), so
     every lane has x = R . m >= |m| cos(theta + r) = (a . m) cos r - sqrt(|m|^2 - (a . m)^2) sin r
     (theta the angle from a to m, while theta + r <= pi), and R^T Sigma R <= trace Sigma (Sigma is
-    positive semi-definite). Where those bounds show the block's spread small on every lane
-    (3 trace Sigma <= x^2 / 4, with 1% to spare for float32 rounding) the band form is skipped.
+    positive semi-definite; the larger of the luminance's and the solid angle's). Where those
+    bounds show the block's spread small on every lane (3 trace Sigma <= x^2 / 4, with 1% to
+    spare for float32 rounding) the band form is skipped.
     """
     if wide:
         for index in range(first, end):
@@ -881,7 +747,8 @@ def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, ax, ay
             mz = taps[index, 5]
             am = ax * mx + ay * my + az * mz
             x_min = am * cos_r - math.sqrt(max(mx * mx + my * my + mz * mz - am * am, 0.0)) * sin_r
-            trace = taps[index, 7] + taps[index, 8] + taps[index, 9]
+            trace = max(taps[index, 7] + taps[index, 8] + taps[index, 9],
+                        taps[index, 26] + taps[index, 27] + taps[index, 28])
             if x_min > 0.0 and 3.0 * trace <= 0.2475 * x_min * x_min:
                 _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, False)
             else:
@@ -986,57 +853,64 @@ def _bright_near(cells, near, count, face_axes, f, ti, tj, n, origin, spacing, r
     return False
 
 
-def filter_level(taps, edges, margin, face_axes, n, origin, spacing, exponent, cos_cut, wide, moments, bright,
-                 cells, cell_starts, cos_cut_bright):
-    """The lobe convolution (1) at a grid of n x n directions per face from a set of blocks.
+def filter_level(taps, starts, edges, margin, face_axes, n, origin, spacing, exponent, cos_cut, wide, moments,
+                 bright, cells, cell_starts, class_cos, divide=True):
+    """The lobe convolution (1) at a grid of n x n directions per face from a set of taps.
 
     Point (f, j, i) is the direction of c_f + s u_f + t v_f with s = origin + i spacing and
     t = origin + j spacing (an output level of face size n: origin = 1 / n - 1, spacing = 2 / n;
     points beyond the face, |s| > 1, are directions on its neighbours).
 
-    taps (6 B^2, TAP_FIELDS) float32: the tap records of B x B blocks per face, block (g, row j,
-    column i) at (g B + j) B + i; edges (B + 1,) float64: the blocks' boundaries in face
-    coordinates, the same along s and t and on every face (block i spans edges[i] .. edges[i+1]);
-    margin >= 0: every tap's mean direction lies within ``margin`` (face coordinates) of its
-    block's rectangle; exponent e > 0; cos_cut = cutoff ** (1 / e); wide selects the x^(1/8) form
-    of the fast log (needed when 1 - cos_cut > FAST_LOG_MAX_Y; every tap is then read, as a block
-    straddling the cone's edge may count); moments enables the first- and second-order terms of
-    (2) (they need e >= 2: h' and h'' are singular at the horizon x = 0 for smaller e).
+    taps (T, TAP_FIELDS) float32: tap records (moment blocks or point taps) kept in the cells of
+    a B x B grid per face, cell (g, row j, column i) holding taps starts[c] .. starts[c + 1] - 1,
+    c = (g B + j) B + i (starts (6 B^2 + 1,) int64); edges (B + 1,) float64: the cells'
+    boundaries in face coordinates, the same along s and t and on every face (cell i spans
+    edges[i] .. edges[i+1]); margin >= 0: every tap's mean direction lies within ``margin`` (face
+    coordinates) of its cell's rectangle; exponent e > 0; cos_cut = cutoff ** (1 / e); wide
+    selects the x^(1/8) form of the fast log (needed when 1 - cos_cut > FAST_LOG_MAX_Y; every
+    tap is then read, as a block straddling the cone's edge may count); moments enables the
+    first- and second-order terms of (2) (they need e >= 2: h' and h'' are singular at the
+    horizon x = 0 for smaller e).
     bright (B', TAP_FIELDS) float32: tap records (point taps or small blocks, the moment
-    expansion applies) of the bright excess of source texels, grouped in cells: cell c holds bright[cell_starts[c]:cell_starts[c+1]]
-    (cell_starts (C + 1,) int64), all within r = cells[c, 3] radians of the unit axis cells[c, 0:3]
-    (cells (C, 6) float64, cells[c, 4:6] = cos r, sin r; C = 0: none); they are cut at cos_cut_bright (the blocks, holding the
-    clamped rest, at cos_cut). Each tile is computed by
-    one thread in a fixed order, so the result is bit-identical at any thread count.
+    expansion applies; no solid angle: A = 0) of the bright excess of the input's texels, grouped
+    in cells: cell c holds bright[cell_starts[c]:cell_starts[c+1]] (cell_starts (C + 1,) int64),
+    all within r = cells[c, 3] radians of the unit axis cells[c, 0:3] (cells (C, 7) float64,
+    cells[c, 4:6] = cos r, sin r; C = 0: none); cell c's taps are cut at class_cos[cells[c, 6]]
+    (class_cos (CUT_CLASSES,) float64: brighter cells reach farther; the blocks, holding the
+    clamped rest, are cut at cos_cut).
 
-    B = 0 (edges of length 1) reads no blocks, only the bright taps.
+    B = 0 (edges of length 1) reads no taps, only the bright taps.
 
-    Returns (out (6, n, n, 3) float32, visited): visited (tiles,) int64 counts the taps each tile
-    read (each one is evaluated on all LANES lanes). Rows of tiles run on threads (run_rows), each
-    tile computed by one call in a fixed order, so the result is bit-identical at any thread count.
+    Returns (out, visited): out (6, n, n, 3) float32 N / A (0 where A = 0: no tap within the
+    cutoff) when ``divide``, else (6, n, n, SUMS) float32 N and A; visited (tiles,) int64 counts
+    the taps each tile read (each one is evaluated on all LANES lanes). Rows of tiles run on
+    threads (run_rows), each tile computed by one call in a fixed order, so the result is
+    bit-identical at any thread count.
     """
-    out = np.zeros((6, n, n, 3), dtype=np.float32)
+    out = np.zeros((6, n, n, 3 if divide else SUMS), dtype=np.float32)
     tiles_x = (n + TILE_X - 1) // TILE_X
     tiles_y = (n + TILE_Y - 1) // TILE_Y
     visited = np.zeros(6 * tiles_y * tiles_x, dtype=np.int64)
-    run_rows(filter_rows, 6 * tiles_y, taps, edges, margin, face_axes, n, origin, spacing, exponent, cos_cut, wide,
-             moments, bright, cells, cell_starts, cos_cut_bright, out, visited)
+    run_rows(filter_rows, 6 * tiles_y, taps, starts, edges, margin, face_axes, n, origin, spacing, exponent, cos_cut,
+             wide, moments, bright, cells, cell_starts, class_cos, out, visited)
     return out, visited
 
 
 @njit(**LANE_JIT)
-def filter_rows(taps, edges, margin, face_axes, n, origin, spacing, exponent, cos_cut, wide, moments, bright, cells,
-                cell_starts, cos_cut_bright, out, visited, row0, row1):
+def filter_rows(taps, starts, edges, margin, face_axes, n, origin, spacing, exponent, cos_cut, wide, moments, bright,
+                cells, cell_starts, class_cos, out, visited, row0, row1):
     """filter_level for rows of tiles row0 .. row1 - 1 (row = face tiles_y + tile row), into out
     and visited."""
     tiles_x = (n + TILE_X - 1) // TILE_X
     tiles_y = (n + TILE_Y - 1) // TILE_Y
-    norm = (exponent + 1.0) / (2.0 * math.pi)
     # a tile's lanes lie within the planar half-diagonal of the tile from its centre, and angles
-    # are at most face-coordinate distances: the bright cutoff angle plus that bounds their reach
-    reach = math.acos(cos_cut_bright) + 0.5 * math.hypot(TILE_X - 1, TILE_Y - 1) * spacing + 1e-6
+    # are at most face-coordinate distances: the widest bright cutoff angle plus that bounds their reach
+    widest = 1.0
+    for c in range(cells.shape[0]):
+        widest = min(widest, class_cos[int(cells[c, 6])])
+    reach = math.acos(widest) + 0.5 * math.hypot(TILE_X - 1, TILE_Y - 1) * spacing + 1e-6
     buf = np.zeros(_LANE_FIELDS * LANES, dtype=np.float32)
-    acc = np.zeros((3, LANES), dtype=np.float64)
+    acc = np.zeros((SUMS, LANES), dtype=np.float64)
     dirs = np.empty((LANES, 3), dtype=np.float64)
     near = np.empty(cells.shape[0], dtype=np.int64)  # bright-only pass: the cells near the tile row
     for row in range(row0, row1):
@@ -1046,7 +920,27 @@ def filter_rows(taps, edges, margin, face_axes, n, origin, spacing, exponent, co
         for ti in range(tiles_x):
             if edges.shape[0] == 1 and (count == 0 or not _bright_near(cells, near, count, face_axes, f, ti, tj, n,
                                                                         origin, spacing, reach)):
-                continue  # a bright-only pass (no blocks) and no bright cell near this tile
-            visited[row * tiles_x + ti] = _filter_tile(taps, edges, margin, face_axes, f, ti, tj, n, origin, spacing,
-                                                       exponent, cos_cut, wide, moments, bright, cells, cell_starts,
-                                                       cos_cut_bright, out, norm, buf, acc, dirs)
+                continue  # a bright-only pass (no taps) and no bright cell near this tile
+            visited[row * tiles_x + ti] = _filter_tile(taps, starts, edges, margin, face_axes, f, ti, tj, n, origin,
+                                                       spacing, exponent, cos_cut, wide, moments, bright, cells,
+                                                       cell_starts, class_cos, out, buf, acc, dirs)
+
+
+@njit(**LANE_JIT)
+def divide_rows(sums, out, row0, row1):
+    """out = N / A (0 where A = 0) for rows row0 .. row1 - 1 of a level: sums (6 n, n, SUMS) float32,
+    out (6 n, n, 3) float32."""
+    for r in range(row0, row1):
+        for i in range(sums.shape[1]):
+            a = sums[r, i, 3]
+            inv = np.float32(1.0) / a if a > 0.0 else np.float32(0.0)
+            for c in range(3):
+                out[r, i, c] = sums[r, i, c] * inv
+
+
+def divide_level(sums):
+    """(6, n, n, 3) float32 N / A of a level's sums (6, n, n, SUMS) float32."""
+    n = sums.shape[1]
+    out = np.empty((6, n, n, 3), dtype=np.float32)
+    run_rows(divide_rows, 6 * n, sums.reshape(6 * n, n, SUMS), out.reshape(6 * n, n, 3), min_rows=64)
+    return out

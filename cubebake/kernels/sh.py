@@ -1,10 +1,11 @@
-"""numba kernels of :mod:`cubebake.sh`: SH basis, projection, evaluation, cosine convolution.
+"""numba kernels of :mod:`cubebake.sh`: SH basis, evaluation, cosine convolution, minima.
 
 Arrays in, arrays out; no validation, no I/O, no user-facing errors (the wrappers in
-``cubebake/sh.py`` do that). The row kernels (``*_rows``: serial ``nogil`` functions over a row
-range, run on threads by :func:`cubebake.kernels._threads.run_rows`) write each output element from
-one call in a fixed order, and every reduction runs over a fixed chunking (one partial per face
-row) that is summed serially in row order, so results are bit-identical at any thread count.
+``cubebake/sh.py`` do that). The projection onto the basis is part of the one pass over the
+input's texels (:mod:`cubebake.kernels.texels`). The row kernels (``*_rows``: serial ``nogil``
+functions over a row range, run on threads by :func:`cubebake.kernels._threads.run_rows`) write
+each output element from one call in a fixed order, so results are bit-identical at any thread
+count.
 """
 
 from __future__ import annotations
@@ -63,36 +64,6 @@ def sh_basis_into(x, y, z, order, norm, out):
 
 
 @njit(**JIT)
-def project_rows(faces, solid_angles, face_axes, centres, order, norm, partial, row0, row1):
-    """Per-face-row partial sums of sum_texels L * Omega * Y_lm into partial (6 N, n_coeffs, C)
-    float64 (zero on entry), face rows row0 .. row1 - 1 (row r = face * N + j).
-
-    faces : (6, N, N, C) float32 radiance; solid_angles : (N, N) float64 sr; face_axes : (6, 3, 3)
-    cubemap.FACE_AXES; centres : (N,) cubemap.texel_centers(N).
-    """
-    n = faces.shape[1]
-    channels = faces.shape[3]
-    n_coeffs = (order + 1) * (order + 1)
-    basis = np.empty(n_coeffs)
-    for r in range(row0, row1):
-        f = r // n
-        j = r % n
-        t = centres[j]
-        for i in range(n):
-            s = centres[i]
-            dx = face_axes[f, 0, 0] + s * face_axes[f, 1, 0] + t * face_axes[f, 2, 0]
-            dy = face_axes[f, 0, 1] + s * face_axes[f, 1, 1] + t * face_axes[f, 2, 1]
-            dz = face_axes[f, 0, 2] + s * face_axes[f, 1, 2] + t * face_axes[f, 2, 2]
-            inv = 1.0 / np.sqrt(dx * dx + dy * dy + dz * dz)
-            sh_basis_into(dx * inv, dy * inv, dz * inv, order, norm, basis)
-            w = solid_angles[j, i]
-            for c in range(channels):
-                lw = np.float64(faces[f, j, i, c]) * w
-                for k in range(n_coeffs):
-                    partial[r, k, c] += basis[k] * lw
-
-
-@njit(**JIT)
 def eval_sh_rows(directions, coeffs, order, norm, out, row0, row1):
     """out[q, c] = sum_k coeffs[k, c] Y_k(d_q) for unit directions (M, 3), q in row0 .. row1 - 1;
     out (M, C) float64."""
@@ -106,43 +77,6 @@ def eval_sh_rows(directions, coeffs, order, norm, out, row0, row1):
             for k in range(n_coeffs):
                 acc += coeffs[k, c] * basis[k]
             out[q, c] = acc
-
-
-@njit(**JIT)
-def reduce_moments_rows(faces, vector_solid_angles, solid_angles, face_axes, factor, moments, energy, row0, row1):
-    """Energy-exact box reduction of a cube by ``factor`` with first moments, reduced rows
-    row0 .. row1 - 1 (row r = face * Nr + reduced row).
-
-    faces : (6, N, N, C) float32 radiance; vector_solid_angles : (N, N, 3) float64, the integral of
-    omega over each texel in the face-local frame (u, v, c) (see sh.texel_vector_solid_angles);
-    solid_angles : (N, N) float64; factor : block size k (N % k == 0), Nr = N / k.
-
-    Adds into (moments (6, Nr, Nr, C, 3), energy (6, Nr, Nr, C)) float64 (zero on entry), where
-    for each block B
-        moments[.., c, :] = sum_{texel in B} L_c * integral_texel omega d omega   (W, sr-weighted)
-        energy[.., c]     = sum_{texel in B} L_c * Omega_texel.
-    """
-    channels = faces.shape[3]
-    nr = moments.shape[1]
-    for r in range(row0, row1):
-        f = r // nr
-        pj = r % nr
-        for pi in range(nr):
-            for j in range(pj * factor, (pj + 1) * factor):
-                for i in range(pi * factor, (pi + 1) * factor):
-                    vu = vector_solid_angles[j, i, 0]
-                    vv = vector_solid_angles[j, i, 1]
-                    vc = vector_solid_angles[j, i, 2]
-                    gx = vc * face_axes[f, 0, 0] + vu * face_axes[f, 1, 0] + vv * face_axes[f, 2, 0]
-                    gy = vc * face_axes[f, 0, 1] + vu * face_axes[f, 1, 1] + vv * face_axes[f, 2, 1]
-                    gz = vc * face_axes[f, 0, 2] + vu * face_axes[f, 1, 2] + vv * face_axes[f, 2, 2]
-                    w = solid_angles[j, i]
-                    for c in range(channels):
-                        value = np.float64(faces[f, j, i, c])
-                        moments[f, pj, pi, c, 0] += value * gx
-                        moments[f, pj, pi, c, 1] += value * gy
-                        moments[f, pj, pi, c, 2] += value * gz
-                        energy[f, pj, pi, c] += value * w
 
 
 BAND_CHUNK = 256

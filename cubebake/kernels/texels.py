@@ -1,0 +1,521 @@
+"""numba kernels of :mod:`cubebake.texels`: the input's own texels, located and summed once.
+
+Arrays in, arrays out; no validation, no I/O, no user-facing errors (``cubebake/texels.py``
+does that).
+
+Texel geometry
+--------------
+An input is K texels, flat index k, stored as rows of ``width`` texels (a lat-long or probe image
+row by row; a cube face by face, row by row: k = (f N + j) N + i). Their unit centre directions d_k
+and exact solid angles Omega_k come from small tables (:func:`texel_geometry`), for the three
+kinds of :mod:`cubebake.cubemap`:
+
+* LATLONG: rows[j] = (sin lat_j, cos lat_j, Omega_j), cols[i] = (sin lon_i, cos lon_i):
+  d = (sin lon cos lat, sin lat, cos lon cos lat);
+* CUBE: rows[j, 0] = t_j, cols[i, 0] = s_i (texel centres), grid[j, i] = (1 / |c + s u + t v|,
+  Omega_ji): d = (c_f + s u_f + t v_f) / |c_f + s u_f + t v_f|;
+* PROBE: grid[j, i] = (d, Omega_ji) (the direction of :func:`cubebake.cubemap.probe_to_direction`,
+  Omega 0 outside the disc).
+
+then turned by the orientation matrix (``transform``, input direction -> output direction).
+
+Where a texel lands
+-------------------
+Every texel belongs to the cube face of the major axis of its direction (ties to the lower face,
+as :func:`cubebake.cubemap.direction_to_face_uv`) and, on that face, to the cell of a grid whose
+rectangle in face coordinates (s, t) holds its centre. A texel is a point at its centre: the sums
+below are the exact sums over the input's texels of the quantities each cell keeps.
+
+Determinism: :func:`bin_faces_rows` and the point kernels run one call per face (a row of
+``run_rows`` is a face), reading that face's texels in input order (:func:`sort_by_face`): each
+cell is summed by one call in a fixed order, so results are bit-identical at any thread count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ._config import JIT
+from .sh import sh_basis_into
+
+LATLONG = 0
+CUBE = 1
+PROBE = 2
+
+NO_FACE = 255
+"""Face code of a texel without solid angle (a probe's corners outside its disc)."""
+
+RAW_FIELDS = 32
+"""Raw sums of a cell, float64: W | E0 E1 E2 | A | W m (3) | W d d^T (6: xx yy zz xy xz yz) |
+P_c = sum L_c Omega d (9) | P_A = sum Omega d (3) | S_A = sum Omega d d^T (6). W = sum (max(Y, 0)
++ delta) Omega (luminance weights, Y of the clamped rest), E_c = sum L_c Omega, A = sum Omega."""
+
+TAP_FIELDS = 32
+"""Tap record, float32: E0 E1 E2 | mx my mz | mu = 1 - |m|^2 | Sxx Syy Szz Sxy Sxz Syz |
+o0 (3) o1 (3) o2 (3) | A | oA (3) | Axx Ayy Azz Axy Axz Ayz: energies, the luminance-weighted mean
+direction m and covariance, the per-channel offsets o_c = sum L_c Omega (d - m), the solid angle
+A, its offset oA = sum Omega (d - m) and its own second moment about m, sum Omega (d - m)(d - m)^T / A
+(see cubebake.kernels.prefilter)."""
+
+CHUNK = 1024
+"""Texels whose geometry the binning kernels compute at a time (in a loop of its own)."""
+
+IRRADIANCE_FIELDS = 9
+"""Irradiance moments of a cell, float64: P_c = sum L_c Omega d, channel c at 3 c .. 3 c + 2."""
+
+
+@njit(inline="always", **JIT)
+def _latlong_texel(j, i, rows, cols):
+    """Direction (before the orientation) and solid angle of lat-long texel (j, i)."""
+    return cols[i, 0] * rows[j, 1], rows[j, 0], cols[i, 1] * rows[j, 1], rows[j, 2]
+
+
+@njit(inline="always", **JIT)
+def _cube_texel(face, j, i, rows, cols, grid, face_axes):
+    """Direction (before the orientation) and solid angle of texel (j, i) of cube face ``face``."""
+    s = cols[i, 0]
+    t = rows[j, 0]
+    inv = grid[j, i, 0]
+    dx = (face_axes[face, 0, 0] + s * face_axes[face, 1, 0] + t * face_axes[face, 2, 0]) * inv
+    dy = (face_axes[face, 0, 1] + s * face_axes[face, 1, 1] + t * face_axes[face, 2, 1]) * inv
+    dz = (face_axes[face, 0, 2] + s * face_axes[face, 1, 2] + t * face_axes[face, 2, 2]) * inv
+    return dx, dy, dz, grid[j, i, 1]
+
+
+@njit(inline="always", **JIT)
+def _turned(transform, dx, dy, dz):
+    """transform (3, 3) applied to the direction."""
+    return (transform[0, 0] * dx + transform[0, 1] * dy + transform[0, 2] * dz,
+            transform[1, 0] * dx + transform[1, 1] * dy + transform[1, 2] * dz,
+            transform[2, 0] * dx + transform[2, 1] * dy + transform[2, 2] * dz)
+
+
+@njit(inline="always", **JIT)
+def _face_of(dx, dy, dz):
+    """Cube face of a direction: the major axis, ties to the lower face index."""
+    ax = abs(dx)
+    ay = abs(dy)
+    az = abs(dz)
+    if ax >= ay and ax >= az:
+        return 0 if dx >= 0.0 else 1
+    if ay >= az:
+        return 2 if dy >= 0.0 else 3
+    return 4 if dz >= 0.0 else 5
+
+
+@njit(**JIT)
+def texel_faces_rows(code, width, rows, cols, grid, face_axes, transform, out, row0, row1):
+    """The face of every texel of storage rows row0 .. row1 - 1 (texels r width .. (r + 1) width - 1)
+    into out (K,) uint8; NO_FACE for texels without solid angle.
+
+    The layout's branch is taken once per row, outside the texel loop (inside it, the loop ran
+    25 times slower: numba / LLVM neither vectorized it nor kept it lean)."""
+    for r in range(row0, row1):
+        base = r * width
+        if code == LATLONG:
+            for i in range(width):
+                dx, dy, dz, o = _latlong_texel(r, i, rows, cols)
+                dx, dy, dz = _turned(transform, dx, dy, dz)
+                out[base + i] = _face_of(dx, dy, dz) if o > 0.0 else NO_FACE
+        elif code == CUBE:
+            face = r // width
+            j = r - face * width
+            for i in range(width):
+                dx, dy, dz, o = _cube_texel(face, j, i, rows, cols, grid, face_axes)
+                dx, dy, dz = _turned(transform, dx, dy, dz)
+                out[base + i] = _face_of(dx, dy, dz) if o > 0.0 else NO_FACE
+        else:
+            for i in range(width):
+                dx, dy, dz = _turned(transform, grid[r, i, 0], grid[r, i, 1], grid[r, i, 2])
+                out[base + i] = _face_of(dx, dy, dz) if grid[r, i, 3] > 0.0 else NO_FACE
+
+
+@njit(**JIT)
+def texel_geometry(code, width, rows, cols, grid, face_axes, transform, texels, first, end, out):
+    """Turned unit centre directions and solid angles of the flat texel indices texels[first:end]
+    (int32) into out[:end - first] (float64 (dx, dy, dz, Omega) rows). Texels of one storage row
+    after another are the fast case (one division per row); any order works. The layout's branch
+    is outside the texel loop (see texel_faces_rows)."""
+    row_start = 0
+    row_end = 0
+    face = 0
+    j = 0
+    count = end - first
+    if code == LATLONG:
+        for q in range(count):
+            k = texels[first + q]
+            if k >= row_end or k < row_start:
+                j = k // width
+                row_start = j * width
+                row_end = row_start + width
+            dx, dy, dz, o = _latlong_texel(j, k - row_start, rows, cols)
+            out[q, 0], out[q, 1], out[q, 2] = _turned(transform, dx, dy, dz)
+            out[q, 3] = o
+    elif code == CUBE:
+        for q in range(count):
+            k = texels[first + q]
+            if k >= row_end or k < row_start:
+                row = k // width
+                row_start = row * width
+                row_end = row_start + width
+                face = row // width
+                j = row - face * width
+            dx, dy, dz, o = _cube_texel(face, j, k - row_start, rows, cols, grid, face_axes)
+            out[q, 0], out[q, 1], out[q, 2] = _turned(transform, dx, dy, dz)
+            out[q, 3] = o
+    else:
+        for q in range(count):
+            k = texels[first + q]
+            if k >= row_end or k < row_start:
+                j = k // width
+                row_start = j * width
+                row_end = row_start + width
+            i = k - row_start
+            out[q, 0], out[q, 1], out[q, 2] = _turned(transform, grid[j, i, 0], grid[j, i, 1], grid[j, i, 2])
+            out[q, 3] = grid[j, i, 3]
+
+
+@njit(**JIT)
+def sort_by_face(faces, order, starts):
+    """Counting sort of the texels by face, input order kept within a face: order (K',) int32 the
+    texel indices (NO_FACE texels left out), starts (7,) int64 face f's at starts[f] .. starts[f+1]."""
+    counts = np.zeros(7, dtype=np.int64)
+    for k in range(faces.shape[0]):
+        if faces[k] != NO_FACE:
+            counts[faces[k] + 1] += 1
+    for f in range(6):
+        counts[f + 1] += counts[f]
+    for f in range(7):
+        starts[f] = counts[f]
+    for k in range(faces.shape[0]):
+        f = faces[k]
+        if f != NO_FACE:
+            order[counts[f]] = k
+            counts[f] += 1
+
+
+@njit(inline="always", **JIT)
+def _walk(edges, b, x):
+    """The cell b' of increasing boundaries ``edges`` (nb + 1) holding x, searched from cell b
+    (consecutive texels lie in the same or a nearby cell); clamped to 0 .. nb - 1."""
+    nb = edges.shape[0] - 1
+    while b > 0 and x < edges[b]:
+        b -= 1
+    while b < nb - 1 and x >= edges[b + 1]:
+        b += 1
+    return b
+
+
+@njit(inline="always", **JIT)
+def _face_point(face_axes, f, dx, dy, dz):
+    """Face coordinates (s, t) of a direction on face f (its major axis)."""
+    major = dx * face_axes[f, 0, 0] + dy * face_axes[f, 0, 1] + dz * face_axes[f, 0, 2]
+    s = (dx * face_axes[f, 1, 0] + dy * face_axes[f, 1, 1] + dz * face_axes[f, 1, 2]) / major
+    t = (dx * face_axes[f, 2, 0] + dy * face_axes[f, 2, 1] + dz * face_axes[f, 2, 2]) / major
+    return s, t
+
+
+@njit(**JIT)
+def bin_faces_rows(pixels, code, width, rows, cols, grid, face_axes, transform, order, starts,
+                   bright_k, bright_scale, bright_starts, luma, delta,
+                   set_edges, set_nb, set_offsets, set_out, irr_size, irr_out,
+                   sh_order, sh_norm, sh_out, totals, row0, row1):
+    """One pass over the texels of faces row0 .. row1 - 1 (a row is a face), in input order.
+
+    pixels (K, 3) float32 radiance. The clamped rest of texel k is its radiance times
+    bright_scale[p] where bright_k[p] == k (face f's bright texels at bright_starts[f] ..
+    bright_starts[f + 1], increasing k), else its radiance. Per texel (float64):
+
+    * every block set t (equal-angle boundaries set_edges[t, :set_nb[t] + 1]): the RAW_FIELDS
+      sums of the rest, with luminance weights (max(Y, 0) + delta) Omega, Y = luma . rest, into
+      set_out[set_offsets[t] + ((f nb + row) nb + column) RAW_FIELDS ...];
+    * the irradiance grid (irr_size x irr_size regular cells per face, 0: none): the
+      IRRADIANCE_FIELDS moments of the rest into irr_out (6 irr_size^2 IRRADIANCE_FIELDS,);
+    * the SH projection of the full radiance, L_c Omega Y_lm(d) (order sh_order, sh_norm the
+      normalization), into sh_out (6, n_coeffs, 3) (sh_order < 0: none);
+    * totals (6, 4): sum L_c Omega (full radiance) and sum Omega.
+    """
+    sets = set_nb.shape[0]
+    n_coeffs = (sh_order + 1) * (sh_order + 1) if sh_order >= 0 else 0
+    basis = np.empty(max(n_coeffs, 1), dtype=np.float64)
+    v = np.empty(RAW_FIELDS, dtype=np.float64)
+    cell_i = np.zeros(sets, dtype=np.int64)
+    cell_j = np.zeros(sets, dtype=np.int64)
+    geometry = np.empty((CHUNK, 4), dtype=np.float64)
+    for f in range(row0, row1):
+        p = bright_starts[f]
+        p_end = bright_starts[f + 1]
+        for q in range(starts[f], starts[f + 1]):
+            g = (q - starts[f]) % CHUNK
+            if g == 0:  # the geometry of the next CHUNK texels, in a loop of its own
+                texel_geometry(code, width, rows, cols, grid, face_axes, transform, order, q,
+                               min(q + CHUNK, starts[f + 1]), geometry)
+            k = order[q]
+            dx = geometry[g, 0]
+            dy = geometry[g, 1]
+            dz = geometry[g, 2]
+            o = geometry[g, 3]
+            r32 = pixels[k, 0]
+            g32 = pixels[k, 1]
+            b32 = pixels[k, 2]
+            l0 = np.float64(r32) * o
+            l1 = np.float64(g32) * o
+            l2 = np.float64(b32) * o
+            totals[f, 0] += l0
+            totals[f, 1] += l1
+            totals[f, 2] += l2
+            totals[f, 3] += o
+            if n_coeffs > 0:
+                sh_basis_into(dx, dy, dz, sh_order, sh_norm, basis)
+                for kk in range(n_coeffs):
+                    sh_out[f, kk, 0] += basis[kk] * l0
+                    sh_out[f, kk, 1] += basis[kk] * l1
+                    sh_out[f, kk, 2] += basis[kk] * l2
+            if p < p_end and bright_k[p] == k:  # the clamped rest (float32, as the split computed it)
+                scale = bright_scale[p]
+                p += 1
+                l0 = np.float64(r32 * scale) * o
+                l1 = np.float64(g32 * scale) * o
+                l2 = np.float64(b32 * scale) * o
+            s, t = _face_point(face_axes, f, dx, dy, dz)
+            if irr_size > 0:
+                ii = min(max(int((s + 1.0) * 0.5 * irr_size), 0), irr_size - 1)
+                jj = min(max(int((t + 1.0) * 0.5 * irr_size), 0), irr_size - 1)
+                base = ((f * irr_size + jj) * irr_size + ii) * IRRADIANCE_FIELDS
+                irr_out[base + 0] += l0 * dx
+                irr_out[base + 1] += l0 * dy
+                irr_out[base + 2] += l0 * dz
+                irr_out[base + 3] += l1 * dx
+                irr_out[base + 4] += l1 * dy
+                irr_out[base + 5] += l1 * dz
+                irr_out[base + 6] += l2 * dx
+                irr_out[base + 7] += l2 * dy
+                irr_out[base + 8] += l2 * dz
+            if sets == 0:
+                continue
+            y = max(luma[0] * l0 + luma[1] * l1 + luma[2] * l2, 0.0) + delta * o
+            v[0] = y
+            v[1] = l0
+            v[2] = l1
+            v[3] = l2
+            v[4] = o
+            v[5] = y * dx
+            v[6] = y * dy
+            v[7] = y * dz
+            v[8] = y * dx * dx
+            v[9] = y * dy * dy
+            v[10] = y * dz * dz
+            v[11] = y * dx * dy
+            v[12] = y * dx * dz
+            v[13] = y * dy * dz
+            v[14] = l0 * dx
+            v[15] = l0 * dy
+            v[16] = l0 * dz
+            v[17] = l1 * dx
+            v[18] = l1 * dy
+            v[19] = l1 * dz
+            v[20] = l2 * dx
+            v[21] = l2 * dy
+            v[22] = l2 * dz
+            v[23] = o * dx
+            v[24] = o * dy
+            v[25] = o * dz
+            v[26] = o * dx * dx
+            v[27] = o * dy * dy
+            v[28] = o * dz * dz
+            v[29] = o * dx * dy
+            v[30] = o * dx * dz
+            v[31] = o * dy * dz
+            for ts in range(sets):
+                nb = set_nb[ts]
+                edges = set_edges[ts, :nb + 1]
+                bi = _walk(edges, cell_i[ts], s)
+                bj = _walk(edges, cell_j[ts], t)
+                cell_i[ts] = bi
+                cell_j[ts] = bj
+                base = np.uint64(set_offsets[ts] + ((f * nb + bj) * nb + bi) * RAW_FIELDS)
+                for c in range(np.uint64(RAW_FIELDS)):  # unsigned: no wraparound test, so LLVM vectorizes
+                    set_out[base + c] += v[c]
+
+
+@njit(**JIT)
+def point_cells_rows(code, width, rows, cols, grid, face_axes, transform, order, starts, edges, cell_of, row0, row1):
+    """The cell (f nb + row) nb + column of the equal-angle grid ``edges`` (nb + 1) holding each
+    texel of faces row0 .. row1 - 1, into cell_of (K',) int64, aligned with ``order``."""
+    bi = 0
+    bj = 0
+    nb = edges.shape[0] - 1
+    geometry = np.empty((CHUNK, 4), dtype=np.float64)
+    for f in range(row0, row1):
+        for q in range(starts[f], starts[f + 1]):
+            g = (q - starts[f]) % CHUNK
+            if g == 0:
+                texel_geometry(code, width, rows, cols, grid, face_axes, transform, order, q,
+                               min(q + CHUNK, starts[f + 1]), geometry)
+            s, t = _face_point(face_axes, f, geometry[g, 0], geometry[g, 1], geometry[g, 2])
+            bi = _walk(edges, bi, s)
+            bj = _walk(edges, bj, t)
+            cell_of[q] = (f * nb + bj) * nb + bi
+
+
+@njit(**JIT)
+def point_taps_fill(pixels, code, width, rows, cols, grid, face_axes, transform, order, starts,
+                    bright_k, bright_scale, bright_starts, rank, taps):
+    """Point tap records of texels: texel order[q] into taps[rank[q]] (TAP_FIELDS float32; energy
+    L_c Omega of the clamped rest (bright texels scaled as in bin_faces_rows), the unit centre
+    direction, solid angle A = Omega, no moments)."""
+    geometry = np.empty((CHUNK, 4), dtype=np.float64)
+    for f in range(6):
+        p = bright_starts[f]
+        p_end = bright_starts[f + 1]
+        for q in range(starts[f], starts[f + 1]):
+            g = (q - starts[f]) % CHUNK
+            if g == 0:
+                texel_geometry(code, width, rows, cols, grid, face_axes, transform, order, q,
+                               min(q + CHUNK, starts[f + 1]), geometry)
+            k = order[q]
+            scale = np.float32(1.0)
+            if p < p_end and bright_k[p] == k:
+                scale = bright_scale[p]
+                p += 1
+            o = geometry[g, 3]
+            tp = taps[rank[q]]
+            tp[0] = np.float64(pixels[k, 0] * scale) * o
+            tp[1] = np.float64(pixels[k, 1] * scale) * o
+            tp[2] = np.float64(pixels[k, 2] * scale) * o
+            tp[3] = geometry[g, 0]
+            tp[4] = geometry[g, 1]
+            tp[5] = geometry[g, 2]
+            for c in range(6, TAP_FIELDS):
+                tp[c] = 0.0
+            tp[22] = o
+
+
+@njit(inline="always", **JIT)
+def _tap_of(r, tp):
+    """The tap record tp (TAP_FIELDS,) float32 of a cell's raw sums r (RAW_FIELDS,) float64 (W > 0)."""
+    inv = 1.0 / r[0]
+    mx = r[5] * inv
+    my = r[6] * inv
+    mz = r[7] * inv
+    tp[0] = r[1]
+    tp[1] = r[2]
+    tp[2] = r[3]
+    tp[3] = mx
+    tp[4] = my
+    tp[5] = mz
+    tp[6] = max(1.0 - (mx * mx + my * my + mz * mz), 0.0)
+    tp[7] = max(r[8] * inv - mx * mx, 0.0)
+    tp[8] = max(r[9] * inv - my * my, 0.0)
+    tp[9] = max(r[10] * inv - mz * mz, 0.0)
+    tp[10] = r[11] * inv - mx * my
+    tp[11] = r[12] * inv - mx * mz
+    tp[12] = r[13] * inv - my * mz
+    for c in range(3):
+        tp[13 + 3 * c] = r[14 + 3 * c] - r[1 + c] * mx
+        tp[14 + 3 * c] = r[15 + 3 * c] - r[1 + c] * my
+        tp[15 + 3 * c] = r[16 + 3 * c] - r[1 + c] * mz
+    tp[22] = r[4]
+    tp[23] = r[23] - r[4] * mx
+    tp[24] = r[24] - r[4] * my
+    tp[25] = r[25] - r[4] * mz
+    # the solid angle's second moment about m: S_A / A - (P_A m^T + m P_A^T) / A + m m^T
+    ia = 1.0 / r[4]
+    px = r[23] * ia
+    py = r[24] * ia
+    pz = r[25] * ia
+    tp[26] = max(r[26] * ia - 2.0 * px * mx + mx * mx, 0.0)
+    tp[27] = max(r[27] * ia - 2.0 * py * my + my * my, 0.0)
+    tp[28] = max(r[28] * ia - 2.0 * pz * mz + mz * mz, 0.0)
+    tp[29] = r[29] * ia - px * my - mx * py + mx * my
+    tp[30] = r[30] * ia - px * mz - mx * pz + mx * mz
+    tp[31] = r[31] * ia - py * mz - my * pz + my * mz
+
+
+@njit(inline="always", **JIT)
+def _block(fine, f, j, i, limit, sums):
+    """Block (f, j, i) of a grid of b x b blocks per face from its four quarters in ``fine``
+    (6, 2 b, 2 b, RAW_FIELDS): its raw sums into ``sums`` and (split, quarters): split when it
+    holds texels in more than one quarter and its luminance-weighted mean direction lies more
+    than sqrt(limit) from its solid-angle-weighted one; quarters: how many hold texels."""
+    for c in range(RAW_FIELDS):
+        sums[c] = 0.0
+    quarters = 0
+    for dj in range(2):
+        for di in range(2):
+            r = fine[f, 2 * j + dj, 2 * i + di]
+            if r[0] > 0.0:
+                quarters += 1
+                for c in range(RAW_FIELDS):
+                    sums[c] += r[c]
+    if quarters < 2:
+        return False, quarters
+    iw = 1.0 / sums[0]
+    ia = 1.0 / sums[4]
+    dx = sums[5] * iw - sums[23] * ia
+    dy = sums[6] * iw - sums[24] * ia
+    dz = sums[7] * iw - sums[25] * ia
+    return dx * dx + dy * dy + dz * dz > limit, quarters
+
+
+@njit(**JIT)
+def block_counts_rows(fine, limit, counts, row0, row1):
+    """Tap records per block (0, 1, or its quarters holding texels when it is split, see _block)
+    into counts (6 b^2,) int64, block rows row0 .. row1 - 1 (row = face b + j)."""
+    b = fine.shape[1] // 2
+    sums = np.empty(RAW_FIELDS, dtype=np.float64)
+    for fj in range(row0, row1):
+        f = fj // b
+        j = fj % b
+        for i in range(b):
+            split, quarters = _block(fine, f, j, i, limit, sums)
+            counts[(f * b + j) * b + i] = quarters if split else min(quarters, 1)
+
+
+@njit(**JIT)
+def block_taps_rows(fine, limit, starts, taps, row0, row1):
+    """The tap records of the blocks of rows row0 .. row1 - 1: block c's at taps[starts[c]:starts[c + 1]]
+    (its own record, or those of its quarters holding texels in (row, column) order when split)."""
+    b = fine.shape[1] // 2
+    sums = np.empty(RAW_FIELDS, dtype=np.float64)
+    for fj in range(row0, row1):
+        f = fj // b
+        j = fj % b
+        for i in range(b):
+            split, quarters = _block(fine, f, j, i, limit, sums)
+            k = starts[(f * b + j) * b + i]
+            if split:
+                for dj in range(2):
+                    for di in range(2):
+                        r = fine[f, 2 * j + dj, 2 * i + di]
+                        if r[0] > 0.0:
+                            _tap_of(r, taps[k])
+                            k += 1
+            elif quarters > 0:
+                _tap_of(sums, taps[k])
+
+
+@njit(**JIT)
+def bright_irradiance_rows(normals, energy, directions, out, row0, row1):
+    """out[q, c] += sum_b energy[b, c] max(n_q . d_b, 0) for normals q in row0 .. row1 - 1
+    (the bright excess's exact irradiance; normals (Q, 3), energy (B, 3), directions (B, 3),
+    out (Q, 3) float64)."""
+    for q in range(row0, row1):
+        nx = normals[q, 0]
+        ny = normals[q, 1]
+        nz = normals[q, 2]
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for b in range(energy.shape[0]):
+            c = nx * directions[b, 0] + ny * directions[b, 1] + nz * directions[b, 2]
+            if c > 0.0:
+                a0 += energy[b, 0] * c
+                a1 += energy[b, 1] * c
+                a2 += energy[b, 2] * c
+        out[q, 0] += a0
+        out[q, 1] += a1
+        out[q, 2] += a2
