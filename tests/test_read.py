@@ -40,11 +40,107 @@ def test_float_tiff_is_linear(tmp_path, rng):
     np.testing.assert_array_equal(read_image(tmp_path / "a.tif").pixels, px)
 
 
-def test_pfm_is_read_top_row_first(tmp_path):
-    # PFM by hand, per the format: "PF", size, negative scale = little endian, rows bottom to top
-    px = np.arange(4 * 6 * 3, dtype=np.float32).reshape(4, 6, 3)
-    (tmp_path / "a.pfm").write_bytes(b"PF\n6 4\n-1.0\n" + px[::-1].astype("<f4").tobytes())
-    np.testing.assert_array_equal(read_image(tmp_path / "a.pfm").pixels, px)
+def pfm_bytes(px: np.ndarray, little: bool = True, header: bytes | None = None) -> bytes:
+    """A PFM by hand, per the format: "PF" (3 channels) or "Pf" (1), width height, a scale whose
+    sign gives the byte order (negative: little endian), then the rows bottom to top."""
+    h, w, c = px.shape
+    if header is None:
+        header = b"%s\n%d %d\n%s\n" % (b"PF" if c == 3 else b"Pf", w, h, b"-1.0" if little else b"1.0")
+    return header + px[::-1].astype("<f4" if little else ">f4").tobytes()
+
+
+@pytest.mark.parametrize("channels", [3, 1], ids=["colour", "grey"])
+@pytest.mark.parametrize("little", [True, False], ids=["little-endian", "big-endian"])
+def test_pfm_is_read_top_row_first_like_the_same_exr(tmp_path, rng, channels, little):
+    px = rng.uniform(0, 100, (4, 6, channels)).astype(np.float32)
+    px[0, 0] = 1e30  # the top-left texel, far from the others
+    (tmp_path / "a.pfm").write_bytes(pfm_bytes(px, little))
+    write_oiio(tmp_path / "a.exr", px, "float")
+    got, want = read_image(tmp_path / "a.pfm"), read_image(tmp_path / "a.exr")
+    np.testing.assert_array_equal(got.pixels, np.repeat(px, 3 // channels, axis=2))
+    np.testing.assert_array_equal(got.pixels, want.pixels)
+    assert got.pixels.dtype == np.float32 and got.pixels.flags.c_contiguous and got.pixels.flags.writeable
+    assert got.metadata == want.metadata  # the same keys and values as any float file
+    assert got.file_format == "pnm" and got.replaced == 0
+
+
+@pytest.mark.parametrize("channels", [3, 1], ids=["colour", "grey"])
+def test_pfm_written_by_openimageio_is_read_top_row_first(tmp_path, rng, channels):
+    px = rng.uniform(0, 100, (5, 3, channels)).astype(np.float32)
+    write_oiio(tmp_path / "oiio.pfm", px, "float")
+    write_oiio(tmp_path / "oiio.exr", px, "float")
+    got = read_image(tmp_path / "oiio.pfm")
+    np.testing.assert_array_equal(got.pixels, np.repeat(px, 3 // channels, axis=2))
+    np.testing.assert_array_equal(got.pixels, read_image(tmp_path / "oiio.exr").pixels)
+
+
+@pytest.mark.parametrize("header", [
+    b"PF 6 4 -1\n",                                  # one line
+    b"PF\t6\t4\t-1.000000\n",                        # tabs
+    b"PF\r\n6 4\r\n-1.0\r\n",                         # CR LF line ends
+    b"PF\n# written by hand\n6 4 # width height\n-1\n",  # netpbm-style comments
+    b"PF\n  6\n\n 4\n-2.5 ",                           # blank lines, a scale of -2.5, one space
+    b"PF\n6 4\n-1e0\x0c",                              # exponent form, form feed
+], ids=["one-line", "tabs", "crlf", "comments", "blanks", "exponent"])
+def test_pfm_header_variants(tmp_path, rng, header):
+    px = rng.uniform(0, 100, (4, 6, 3)).astype(np.float32)
+    (tmp_path / "v.pfm").write_bytes(pfm_bytes(px, header=header))
+    np.testing.assert_array_equal(read_image(tmp_path / "v.pfm").pixels, px)
+
+
+def test_pfm_follows_the_read_policy(tmp_path, monkeypatch):
+    px = np.ones((4, 8, 3), np.float32)
+    px[1, 2] = [np.nan, 1, 1]
+    px[3, 0, 2] = -1.0
+    (tmp_path / "bad.pfm").write_bytes(pfm_bytes(px))
+    with pytest.warns(ReplacedTexelsWarning, match=r"bad\.pfm: 2 texel\(s\) with NaN"):
+        img = read_image(tmp_path / "bad.pfm")
+    assert img.replaced == 2 and img.pixels[1, 2].tolist() == [0, 0, 0] and img.pixels[3, 0].tolist() == [0, 0, 0]
+    # the size limit comes before any pixel is read: this header has no pixels at all
+    (tmp_path / "huge.pfm").write_bytes(b"PF\n60000 30000\n-1\n")
+    with pytest.raises(InputError, match=r"huge\.pfm: image of 60000 x 30000 texels is larger than the limit"):
+        read_image(tmp_path / "huge.pfm")
+    monkeypatch.setattr("cubebake.io.read.MAX_INPUT_TEXELS", 40)
+    with pytest.raises(InputError, match=r"bad\.pfm: image of 8 x 4 texels is larger than the limit of 40"):
+        read_image(tmp_path / "bad.pfm", texels_before=10)  # the other faces of a pattern count too
+    (tmp_path / "zero.pfm").write_bytes(b"PF\n0 4\n-1\n")
+    with pytest.raises(InputError, match=r"zero\.pfm: image has zero size \(0 x 4\)"):
+        read_image(tmp_path / "zero.pfm")
+
+
+def test_truncated_pfm(tmp_path):
+    data = pfm_bytes(np.ones((4, 6, 3), np.float32))
+    header = len(b"PF\n6 4\n-1.0\n")
+    fix = r"; export or download the file again"
+    for cut in range(3, len(data)):
+        (tmp_path / "cut.pfm").write_bytes(data[:cut])
+        if cut < header - 1:
+            pattern = r"cut\.pfm: PFM header is broken: the file ends (before|within) the (width|height|scale)"
+        elif cut == header - 1:
+            pattern = r"cut\.pfm: PFM header is broken: the file ends within the scale .*before any pixel data"
+        else:
+            pattern = (rf"cut\.pfm: PFM pixel data is truncated: {cut - header} bytes after the header, where "
+                       r"6 x 4 texels of 3 float32 channel\(s\) need 288")
+        with pytest.raises(InputError, match=pattern + ".*" + fix):
+            read_image(tmp_path / "cut.pfm")
+    (tmp_path / "long.pfm").write_bytes(data + b"trailing bytes are ignored")
+    np.testing.assert_array_equal(read_image(tmp_path / "long.pfm").pixels, 1.0)
+
+
+@pytest.mark.parametrize("header,problem", [
+    (b"PF\nsix 4\n-1\n", r"the width 'six' is not a whole number"),
+    (b"PF\n6 -4\n-1\n", r"the height '-4' is not a whole number"),
+    (b"PF\n6 4.5\n-1\n", r"the height '4\.5' is not a whole number"),
+    (b"PF\n6 4\nlittle\n", r"the scale 'little' is not a number"),
+    (b"PF\n6 4\n0.0\n", r"the scale is '0\.0'; its sign must give the byte order"),
+    (b"PF\n6 4\nnan\n", r"the scale is 'nan'; its sign must give the byte order"),
+    (b"PF\n6 4\n-1#x\n", r"the scale must be followed by one whitespace character"),
+    (b"PF\n" + b"#" * 5000 + b"\n6 4\n-1\n", r"no complete header in the first 4096 bytes"),
+], ids=["width", "negative", "fraction", "scale-word", "scale-zero", "scale-nan", "comment-after-scale", "too-long"])
+def test_bad_pfm_header(tmp_path, header, problem):
+    (tmp_path / "bad.pfm").write_bytes(header + bytes(6 * 4 * 12))
+    with pytest.raises(InputError, match=r"bad\.pfm: PFM header is broken: " + problem + r".*; export or download"):
+        read_image(tmp_path / "bad.pfm")
 
 
 def test_8bit_png_is_decoded_with_the_exact_srgb_curve(tmp_path):

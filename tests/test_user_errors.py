@@ -56,6 +56,8 @@ def work(tmp_path_factory):
     (case("not_a_texture") / "env.ktx2").write_text("not a KTX2 file")
     ktx2_identifier = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
     (case("ktx2_input") / "env.ktx2").write_bytes(ktx2_identifier + bytes(100))
+    (case("truncated_pfm") / "env.pfm").write_bytes(b"PF\n32 16\n-1.0\n" + bytes(1000))
+    (case("bad_pfm_header") / "env.pfm").write_bytes(b"PF\n32 sixteen\n-1.0\n" + bytes(32 * 16 * 12))
     (case("unknown_format") / "env.xyz").write_bytes(b"\x00\x01 no image format has these bytes")
     (root / "a_file").write_text("a file where a folder should be")
     (root / "a_folder.exr").mkdir()
@@ -90,6 +92,11 @@ CASES = [
      r"cannot read the image \(.+\); pass an \.hdr, \.exr"),
     ("truncated exr", ["bake", "{root}/truncated/env.exr", "-o", O], 1, "{root}/truncated/env.exr",
      r"cannot read the pixels, the file is truncated or damaged \(.+\); export or download the file again"),
+    ("truncated pfm", ["bake", "{root}/truncated_pfm/env.pfm", "-o", O], 1, "{root}/truncated_pfm/env.pfm",
+     r"PFM pixel data is truncated: 1000 bytes after the header, where 32 x 16 texels of 3 float32 channel\(s\) "
+     r"need 6144; export or download the file again"),
+    ("bad pfm header", ["bake", "{root}/bad_pfm_header/env.pfm", "-o", O], 1, "{root}/bad_pfm_header/env.pfm",
+     r"PFM header is broken: the height 'sixteen' is not a whole number; export or download the file again"),
     ("KTX2 as input", ["bake", "{root}/ktx2_input/env.ktx2", "-o", O], 1, "{root}/ktx2_input/env.ktx2",
      r"is a KTX2 file, which cubebake writes but does not read; bake from the \.exr"),
     ("unknown format", ["bake", "{root}/unknown_format/env.xyz", "-o", O], 1, "{root}/unknown_format/env.xyz",

@@ -15,7 +15,9 @@ Every format OpenImageIO reads works (.hdr .exr .pfm .tif .dds .png .jpg .tga ..
 * Bad texels: a texel with a NaN, an infinity or a negative channel is set to 0 in all three
   channels; the number of such texels is warned about (``warnings.warn`` naming the file) and
   kept in :attr:`Image.replaced`. Never silent.
-* PFM files are stored bottom row first (the format's rule); they are returned top row first.
+* PFM files are read by :mod:`cubebake.io.pfm`, not OpenImageIO (whose row order for PFM changed
+  between releases): the orientation comes from the format's rule (rows stored bottom to top),
+  and they are returned top row first like every other format, with the same policy and metadata.
 * Size: at most :data:`cubebake.settings.MAX_INPUT_TEXELS` texels; larger headers are refused
   before any pixel is read.
 
@@ -33,6 +35,7 @@ import numpy as np
 
 from ..errors import CubebakeWarning, InputError
 from ..settings import MAX_INPUT_TEXELS
+from . import pfm
 
 _KTX2_IDENTIFIER = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
 
@@ -90,6 +93,13 @@ def open_input(path: str | os.PathLike):
     Returns (ImageInput, ImageSpec). The caller closes the input.
     """
     path = os.fspath(path)
+    check_file(path)
+    return _open_oiio(path)
+
+
+def check_file(path: str) -> bytes:
+    """InputError (naming the file) unless ``path`` is a non-empty regular file that is not a KTX2
+    file; returns its first 12 bytes."""
     if not os.path.exists(path):
         raise InputError("file not found", path=path, fix="check the path and the current folder")
     if os.path.isdir(path):
@@ -103,6 +113,10 @@ def open_input(path: str | os.PathLike):
     if head == _KTX2_IDENTIFIER:
         raise InputError("is a KTX2 file, which cubebake writes but does not read", path=path,
                          fix="bake from the .exr (or a DDS / OpenEXR cube map) of the same environment")
+    return head
+
+
+def _open_oiio(path: str):
     oiio = _oiio()
     inp = oiio.ImageInput.open(path)
     if inp is None:
@@ -143,7 +157,9 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
     Raises InputError: missing, unreadable or truncated file, zero or absurd size, 2 channels.
     """
     path = os.fspath(path)
-    inp, spec = open_input(path)
+    if pfm.is_pfm(check_file(path)):
+        return _read_pfm(path, texels_before)
+    inp, spec = _open_oiio(path)
     try:
         file_format = inp.format_name()
         width, height, nch = int(spec.width), int(spec.height), int(spec.nchannels)
@@ -182,13 +198,28 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
     finally:
         inp.close()
     data = np.asarray(data, dtype=np.float32).reshape(height, width, nch)
-    if file_format == "pnm" and _is_pfm(path):
-        # PFM stores rows bottom to top; OpenImageIO 3.2 returns them in file order (checked
-        # against a hand-written PFM in tests/test_read.py), so flip to top-first here.
-        data = data[::-1]
+    return _image(data, channels, srgb, path, file_format, metadata)
+
+
+def _read_pfm(path: str, texels_before: int) -> Image:
+    """A PFM through cubebake's own reader (:mod:`cubebake.io.pfm`), with the same policy and
+    metadata keys as the formats OpenImageIO reads (file_format "pnm", OpenImageIO's name)."""
+    with open(path, "rb") as fh:
+        header = pfm.read_header(fh, path)
+        check_size(header.width, header.height, path, texels_before)
+        data = pfm.read_pixels(fh, header, path)
+    names = ("R", "G", "B") if header.channels == 3 else ("Y",)
+    metadata = {"envmap": None, "textureformat": None, "dds_cube": False, "miplevels": 1, "subimages": 1,
+                "channels": names, "pixel_type": "float", "srgb_decoded": False}
+    return _image(data, _pick_channels(names, header.channels, path), False, path, "pnm", metadata)
+
+
+def _image(data: np.ndarray, channels: tuple[int, ...], srgb: bool, path: str, file_format: str,
+           metadata: dict) -> Image:
+    """The RGB Image of decoded pixels ``data`` (H, W, C) float32, top row first."""
     if len(channels) == 1:
         rgb = np.repeat(data[:, :, channels[0]:channels[0] + 1], 3, axis=2)
-    elif nch == 3 and channels == (0, 1, 2):
+    elif data.shape[2] == 3 and channels == (0, 1, 2):
         rgb = data if data.flags.writeable else data.copy()  # already RGB (fresh from the reader)
     else:
         rgb = data[:, :, list(channels)]
@@ -197,11 +228,6 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
     rgb = np.ascontiguousarray(rgb, dtype=np.float32)
     replaced = replace_bad_texels(rgb, path)
     return Image(pixels=rgb, path=path, file_format=file_format, metadata=metadata, replaced=replaced)
-
-
-def _is_pfm(path: str) -> bool:
-    with open(path, "rb") as fh:
-        return fh.read(2) in (b"PF", b"Pf")
 
 
 def _pick_channels(names: tuple[str, ...], nch: int, path: str) -> tuple[int, ...]:
