@@ -27,12 +27,12 @@ def oiio_levels(path) -> list[np.ndarray]:
     import OpenImageIO as oiio
 
     inp = oiio.ImageInput.open(str(path))
-    spec = inp.spec()
     out = []
-    for m in range(spec.getattribute("oiio:miplevels")):
-        assert inp.seek_subimage(0, m)
+    m = 0
+    while inp.seek_subimage(0, m):  # not oiio:miplevels, which OpenImageIO 3.1 does not report
         s = inp.spec()
         out.append(inp.read_image(0, m, 0, s.nchannels, "float").reshape(s.height, s.width, s.nchannels))
+        m += 1
     inp.close()
     return out
 

@@ -228,9 +228,10 @@ def test_zero_size(tmp_path):
 
 
 def test_absurd_size_is_refused_before_reading(tmp_path, monkeypatch):
-    # OpenImageIO itself refuses a huge header on a tiny file
+    # OpenImageIO 3.2 refuses a huge header on a tiny file itself, 3.1 leaves it to cubebake's cap
     write_radiance_header(tmp_path / "huge.hdr", 60000, 30000, b"\0" * 64)
-    with pytest.raises(InputError, match=r"huge\.hdr: cannot read the image \(.*(corrupt|exceed).*\)"):
+    with pytest.raises(InputError, match=r"huge\.hdr: (cannot read the image \(.*(corrupt|exceed).*\)|"
+                                         r"image of 60000 x 30000 texels is larger than the limit)"):
         read_image(tmp_path / "huge.hdr")
     # cubebake's own cap (a real 16k x 8k file is too slow for a unit test: lower the cap)
     assert MAX_INPUT_TEXELS == 16384 * 8192

@@ -220,7 +220,7 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
     at least 1 x 1. Raises InputError / FormatError for a missing file or one that is not a cube.
     """
     from ..layouts import exr_stack_to_faces
-    from .read import open_input
+    from .read import mip_level_count, open_input
 
     path = os.fspath(path)
     inp, spec = open_input(path)
@@ -231,10 +231,9 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
         nch = int(spec.nchannels)
         if nch not in (3, 4):
             raise FormatError(f"cube map has {nch} channels, expected RGB or RGBA", path=path)
-        miplevels = int(spec.getattribute("oiio:miplevels") or 1)
         given = spec.getattribute(LEVELS_ATTRIBUTE)
         levels = []
-        for m in range(miplevels):
+        for m in range(mip_level_count(inp)):  # counted, not read from oiio:miplevels (not in OpenImageIO 3.1)
             if not inp.seek_subimage(0, m):
                 raise FormatError(f"cannot seek to MIP level {m} ({inp.geterror()})", path=path)
             s = inp.spec()

@@ -179,7 +179,7 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
             "envmap": envmap,
             "textureformat": textureformat or None,
             "dds_cube": dds_cube,
-            "miplevels": int(spec.getattribute("oiio:miplevels") or 1),
+            "miplevels": mip_level_count(inp),
             "subimages": int(spec.getattribute("oiio:subimages") or 1),
             "channels": names,
             "pixel_type": pixel_type,
@@ -199,6 +199,19 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
         inp.close()
     data = np.asarray(data, dtype=np.float32).reshape(height, width, nch)
     return _image(data, channels, srgb, path, file_format, metadata)
+
+
+def mip_level_count(inp) -> int:
+    """The MIP levels of subimage 0 of the open ImageInput ``inp``, which is left at level 0.
+
+    Counted by seeking: OpenImageIO 3.2 also reports them as ``oiio:miplevels``, 3.1 does not
+    (docs/dependencies.md); seeking past the last level fails without an error in both.
+    """
+    count = 1
+    while inp.seek_subimage(0, count):
+        count += 1
+    inp.seek_subimage(0, 0)
+    return count
 
 
 def _read_pfm(path: str, texels_before: int) -> Image:
