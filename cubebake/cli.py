@@ -8,6 +8,7 @@ exit 2. Heavy modules are imported inside the commands so that ``--help`` is ins
 from __future__ import annotations
 
 import contextlib
+import re
 import sys
 import warnings
 
@@ -27,6 +28,12 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split()).rstrip(".")
 
 
+# click 8.2+ raises NoArgsIsHelpError for "cubebake" alone; where click has none, it prints the
+# help itself and this clause catches nothing (see docs/dependencies.md)
+_NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
+_DID_YOU_MEAN = re.compile(r"\.? Did you mean ")
+
+
 class _Group(click.Group):
     """The ``cubebake`` group: click's own usage errors (unknown option, bad choice, missing
     argument) are reported like cubebake's, as one line ``cubebake: error: <problem>; <fix>`` with
@@ -37,12 +44,14 @@ class _Group(click.Group):
             return super().main(args, prog_name, complete_var, standalone_mode, **extra)
         try:
             code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
-        except click.exceptions.NoArgsIsHelpError as err:
+        except _NO_ARGS_IS_HELP as err:
             err.show()  # "cubebake" alone: the help text, as click shows it
             sys.exit(err.exit_code)
         except click.UsageError as err:
             command = err.ctx.command_path if err.ctx is not None else "cubebake"
-            problem, _, suggestion = _one_line(err.format_message()).partition(". Did you mean ")
+            # click 8.2.1: "No such option: --x Did you mean --y?"; 8.5: "No such option '--x'. Did you mean '--y'?"
+            problem, *suggestion = _DID_YOU_MEAN.split(_one_line(err.format_message()), maxsplit=1)
+            suggestion = suggestion[0] if suggestion else ""
             fix = f"did you mean {suggestion.rstrip('?')}? (see '{command} --help')" if suggestion else \
                 f"see '{command} --help'"
             click.echo(f"cubebake: error: {problem[:1].lower()}{problem[1:]}; {fix}", err=True)

@@ -147,7 +147,7 @@ CASES = [
     ("window param without window", ["bake", G, "-o", O, "--sh-window-param", "3"], 2, None,
      r"--sh-window-param 3 was given without a window; pass --sh-window hann or lanczos"),
     ("unknown option", ["bake", G, "-o", O, "--sizee", "8"], 2, None,
-     r"no such option '--sizee'; did you mean '--size'\? \(see 'cubebake bake --help'\)"),
+     r"no such option:? '?--sizee'?; did you mean '?--size'?\? \(see 'cubebake bake --help'\)"),  # click's quotes vary
     ("missing -o", ["bake", G], 2, None, r"missing option '-o' / '--output'; see 'cubebake bake --help'"),
     ("unknown command", ["frobnicate"], 2, None, r"no such command 'frobnicate'; see 'cubebake --help'"),
     # -- convert
