@@ -139,11 +139,31 @@ def _is_cached(module: str, name: str) -> bool | None:
 
     try:
         dispatcher = getattr(importlib.import_module(f"cubebake.kernels.{module}"), name)
-        index = dispatcher._cache._cache_file._load_index()  # {} when absent or stale
+    except Exception:  # caching is off or the module cannot load: do not second-guess numba
+        return None
+    return dispatcher_cached(dispatcher)
+
+
+def dispatcher_cached(dispatcher) -> bool | None:
+    """Whether the cache index of the ``cache=True`` numba function ``dispatcher`` has an entry
+    compiled for this process's code-generation settings; None when that cannot be told.
+
+    numba has no public call for this; it uses numba internals (numba 0.60 to 0.68, guarded by
+    tests/test_dependency_assumptions.py, see docs/dependencies.md): ``dispatcher._cache.
+    _cache_file._load_index()`` is the index, {} when absent or stale (other source or numba
+    version), keyed by tuples (signature, codegen magic tuple, bytecode hashes), and
+    ``dispatcher.targetctx.codegen().magic_tuple()`` is this process's magic tuple. The magic
+    tuple is looked for anywhere in a key, so a reordered key still works; if anything else
+    moved the answer is None and the bake compiles in-process, as without this step.
+    """
+    try:
+        index = dispatcher._cache._cache_file._load_index()
         magic = dispatcher.targetctx.codegen().magic_tuple()
-        return any(key[1] == magic for key in index)
     except Exception:  # numba internals moved, or caching is off: do not second-guess numba
         return None
+    if not isinstance(index, dict) or not all(isinstance(key, tuple) for key in index):
+        return None
+    return any(magic in key for key in index)
 
 
 def missing_groups() -> list[str]:
