@@ -1,16 +1,23 @@
-# The README's two commands: `make bake` and `make test`. Both create .venv when it is missing.
+# The README's two commands: `make bake` and `make test`. Both create .venv when it is missing and
+# install the exact versions of requirements/constraints.txt (reinstalled when it or pyproject.toml
+# changes). `make test-latest` runs the suite on the newest releases instead, in .venv-latest;
+# `make constraints` writes requirements/constraints.txt anew from the newest releases.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
+CONSTRAINTS := requirements/constraints.txt
+PIN := -c $(CONSTRAINTS) --build-constraint $(CONSTRAINTS)
+LATEST := .venv-latest
+FRESH := .venv-constraints
 SAMPLE := sample_envmaps/sun_sky.hdr
 OUT := out
 
-.PHONY: bake test samples bench clean
+.PHONY: bake test test-latest constraints samples bench clean
 
-$(VENV)/.installed: pyproject.toml
+$(VENV)/.installed: pyproject.toml $(CONSTRAINTS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet --upgrade -c $(CONSTRAINTS) pip
+	$(PY) -m pip install --quiet $(PIN) -e '.[test]'
 	touch $@
 
 bake: $(VENV)/.installed
@@ -18,6 +25,34 @@ bake: $(VENV)/.installed
 
 test: $(VENV)/.installed
 	$(PY) -m pytest -q tests
+
+# The newest release of every dependency, no constraints, in a venv of its own (with its own numba
+# cache, so that .venv's stays warm). Run it before `make constraints`, and monthly / before a release.
+test-latest:
+	test -x $(LATEST)/bin/python || $(PYTHON) -m venv $(LATEST)
+	$(LATEST)/bin/python -m pip install --quiet --upgrade pip
+	$(LATEST)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[test]'
+	$(LATEST)/bin/python -m pip freeze --exclude-editable
+	NUMBA_CACHE_DIR=$(abspath $(LATEST))/numba-cache $(LATEST)/bin/python -m pytest -q tests
+
+# requirements/constraints.txt from a fresh venv without constraints: the newest pip and setuptools
+# (the build backend), then cubebake with its test extras and everything they pull in.
+constraints:
+	rm -rf $(FRESH)
+	$(PYTHON) -m venv $(FRESH)
+	$(FRESH)/bin/python -m pip install --quiet --upgrade pip setuptools
+	$(FRESH)/bin/python -m pip install --quiet -e '.[test]'
+	mkdir -p $(dir $(CONSTRAINTS))
+	{ echo "# Exact versions for a cubebake development install: every runtime and test dependency,"; \
+	  echo "# transitive ones included (pip install -c), and pip and the build backend setuptools"; \
+	  echo "# (pip install --build-constraint). Written by \`make constraints\` on $$(date -u +%Y-%m-%d) with"; \
+	  echo "# Python $$($(FRESH)/bin/python -c 'import platform; print(platform.python_version(), platform.system(), platform.machine())'):"; \
+	  echo "# a fresh venv, pip install --upgrade pip setuptools, pip install -e '.[test]',"; \
+	  echo "# pip freeze --all --exclude-editable. Do not edit by hand; see README (Install)."; \
+	  $(FRESH)/bin/python -m pip freeze --all --exclude-editable; } > $(CONSTRAINTS).tmp
+	mv $(CONSTRAINTS).tmp $(CONSTRAINTS)
+	rm -rf $(FRESH)
+	cat $(CONSTRAINTS)
 
 samples: $(VENV)/.installed
 	$(PY) sample_envmaps/generate.py
