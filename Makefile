@@ -16,7 +16,7 @@ OUT := out
 
 $(VENV)/.installed: pyproject.toml $(CONSTRAINTS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade -c $(CONSTRAINTS) pip
+	$(PY) -m pip install --quiet --upgrade -c $(CONSTRAINTS) pip setuptools
 	$(PY) -m pip install --quiet $(PIN) -e '.[test]'
 	touch $@
 
