@@ -198,10 +198,9 @@ def sort_by_face(faces, order, starts):
 
 
 @njit(inline="always", **JIT)
-def _walk(edges, b, x):
-    """The cell b' of increasing boundaries ``edges`` (nb + 1) holding x, searched from cell b
+def _walk(edges, nb, b, x):
+    """The cell b' of increasing boundaries edges[:nb + 1] holding x, searched from cell b
     (consecutive texels lie in the same or a nearby cell); clamped to 0 .. nb - 1."""
-    nb = edges.shape[0] - 1
     while b > 0 and x < edges[b]:
         b -= 1
     while b < nb - 1 and x >= edges[b + 1]:
@@ -241,104 +240,112 @@ def bin_faces_rows(pixels, code, width, rows, cols, grid, face_axes, transform, 
     sets = set_nb.shape[0]
     n_coeffs = (sh_order + 1) * (sh_order + 1) if sh_order >= 0 else 0
     basis = np.empty(max(n_coeffs, 1), dtype=np.float64)
-    v = np.empty(RAW_FIELDS, dtype=np.float64)
     cell_i = np.zeros(sets, dtype=np.int64)
     cell_j = np.zeros(sets, dtype=np.int64)
     geometry = np.empty((CHUNK, 4), dtype=np.float64)
+    fields = np.empty((CHUNK, RAW_FIELDS), dtype=np.float64)  # each texel's sums, once for every set
+    points = np.empty((CHUNK, 2), dtype=np.float64)  # each texel's face coordinates (s, t)
     for f in range(row0, row1):
         p = bright_starts[f]
         p_end = bright_starts[f + 1]
-        for q in range(starts[f], starts[f + 1]):
-            g = (q - starts[f]) % CHUNK
-            if g == 0:  # the geometry of the next CHUNK texels, in a loop of its own
-                texel_geometry(code, width, rows, cols, grid, face_axes, transform, order, q,
-                               min(q + CHUNK, starts[f + 1]), geometry)
-            k = order[q]
-            dx = geometry[g, 0]
-            dy = geometry[g, 1]
-            dz = geometry[g, 2]
-            o = geometry[g, 3]
-            r32 = pixels[k, 0]
-            g32 = pixels[k, 1]
-            b32 = pixels[k, 2]
-            l0 = np.float64(r32) * o
-            l1 = np.float64(g32) * o
-            l2 = np.float64(b32) * o
-            totals[f, 0] += l0
-            totals[f, 1] += l1
-            totals[f, 2] += l2
-            totals[f, 3] += o
-            if n_coeffs > 0:
-                sh_basis_into(dx, dy, dz, sh_order, sh_norm, basis)
-                for kk in range(n_coeffs):
-                    sh_out[f, kk, 0] += basis[kk] * l0
-                    sh_out[f, kk, 1] += basis[kk] * l1
-                    sh_out[f, kk, 2] += basis[kk] * l2
-            if p < p_end and bright_k[p] == k:  # the clamped rest (float32, as the split computed it)
-                scale = bright_scale[p]
-                p += 1
-                l0 = np.float64(r32 * scale) * o
-                l1 = np.float64(g32 * scale) * o
-                l2 = np.float64(b32 * scale) * o
-            s, t = _face_point(face_axes, f, dx, dy, dz)
-            if irr_size > 0:
-                ii = min(max(int((s + 1.0) * 0.5 * irr_size), 0), irr_size - 1)
-                jj = min(max(int((t + 1.0) * 0.5 * irr_size), 0), irr_size - 1)
-                base = ((f * irr_size + jj) * irr_size + ii) * IRRADIANCE_FIELDS
-                irr_out[base + 0] += l0 * dx
-                irr_out[base + 1] += l0 * dy
-                irr_out[base + 2] += l0 * dz
-                irr_out[base + 3] += l1 * dx
-                irr_out[base + 4] += l1 * dy
-                irr_out[base + 5] += l1 * dz
-                irr_out[base + 6] += l2 * dx
-                irr_out[base + 7] += l2 * dy
-                irr_out[base + 8] += l2 * dz
-            if sets == 0:
-                continue
-            y = max(luma[0] * l0 + luma[1] * l1 + luma[2] * l2, 0.0) + delta * o
-            v[0] = y
-            v[1] = l0
-            v[2] = l1
-            v[3] = l2
-            v[4] = o
-            v[5] = y * dx
-            v[6] = y * dy
-            v[7] = y * dz
-            v[8] = y * dx * dx
-            v[9] = y * dy * dy
-            v[10] = y * dz * dz
-            v[11] = y * dx * dy
-            v[12] = y * dx * dz
-            v[13] = y * dy * dz
-            v[14] = l0 * dx
-            v[15] = l0 * dy
-            v[16] = l0 * dz
-            v[17] = l1 * dx
-            v[18] = l1 * dy
-            v[19] = l1 * dz
-            v[20] = l2 * dx
-            v[21] = l2 * dy
-            v[22] = l2 * dz
-            v[23] = o * dx
-            v[24] = o * dy
-            v[25] = o * dz
-            v[26] = o * dx * dx
-            v[27] = o * dy * dy
-            v[28] = o * dz * dz
-            v[29] = o * dx * dy
-            v[30] = o * dx * dz
-            v[31] = o * dy * dz
-            for ts in range(sets):
+        for q0 in range(starts[f], starts[f + 1], CHUNK):
+            q1 = min(q0 + CHUNK, starts[f + 1])
+            texel_geometry(code, width, rows, cols, grid, face_axes, transform, order, q0, q1, geometry)
+            for g in range(q1 - q0):
+                k = order[q0 + g]
+                dx = geometry[g, 0]
+                dy = geometry[g, 1]
+                dz = geometry[g, 2]
+                o = geometry[g, 3]
+                r32 = pixels[k, 0]
+                g32 = pixels[k, 1]
+                b32 = pixels[k, 2]
+                l0 = np.float64(r32) * o
+                l1 = np.float64(g32) * o
+                l2 = np.float64(b32) * o
+                totals[f, 0] += l0
+                totals[f, 1] += l1
+                totals[f, 2] += l2
+                totals[f, 3] += o
+                if n_coeffs > 0:
+                    sh_basis_into(dx, dy, dz, sh_order, sh_norm, basis)
+                    for kk in range(n_coeffs):
+                        sh_out[f, kk, 0] += basis[kk] * l0
+                        sh_out[f, kk, 1] += basis[kk] * l1
+                        sh_out[f, kk, 2] += basis[kk] * l2
+                if p < p_end and bright_k[p] == k:  # the clamped rest (float32, as the split computed it)
+                    scale = bright_scale[p]
+                    p += 1
+                    l0 = np.float64(r32 * scale) * o
+                    l1 = np.float64(g32 * scale) * o
+                    l2 = np.float64(b32 * scale) * o
+                s, t = _face_point(face_axes, f, dx, dy, dz)
+                points[g, 0] = s
+                points[g, 1] = t
+                if irr_size > 0:
+                    ii = min(max(int((s + 1.0) * 0.5 * irr_size), 0), irr_size - 1)
+                    jj = min(max(int((t + 1.0) * 0.5 * irr_size), 0), irr_size - 1)
+                    base = ((f * irr_size + jj) * irr_size + ii) * IRRADIANCE_FIELDS
+                    irr_out[base + 0] += l0 * dx
+                    irr_out[base + 1] += l0 * dy
+                    irr_out[base + 2] += l0 * dz
+                    irr_out[base + 3] += l1 * dx
+                    irr_out[base + 4] += l1 * dy
+                    irr_out[base + 5] += l1 * dz
+                    irr_out[base + 6] += l2 * dx
+                    irr_out[base + 7] += l2 * dy
+                    irr_out[base + 8] += l2 * dz
+                if sets == 0:
+                    continue
+                y = max(luma[0] * l0 + luma[1] * l1 + luma[2] * l2, 0.0) + delta * o
+                v = fields[g]
+                v[0] = y
+                v[1] = l0
+                v[2] = l1
+                v[3] = l2
+                v[4] = o
+                v[5] = y * dx
+                v[6] = y * dy
+                v[7] = y * dz
+                v[8] = y * dx * dx
+                v[9] = y * dy * dy
+                v[10] = y * dz * dz
+                v[11] = y * dx * dy
+                v[12] = y * dx * dz
+                v[13] = y * dy * dz
+                v[14] = l0 * dx
+                v[15] = l0 * dy
+                v[16] = l0 * dz
+                v[17] = l1 * dx
+                v[18] = l1 * dy
+                v[19] = l1 * dz
+                v[20] = l2 * dx
+                v[21] = l2 * dy
+                v[22] = l2 * dz
+                v[23] = o * dx
+                v[24] = o * dy
+                v[25] = o * dz
+                v[26] = o * dx * dx
+                v[27] = o * dy * dy
+                v[28] = o * dz * dz
+                v[29] = o * dx * dy
+                v[30] = o * dx * dz
+                v[31] = o * dy * dz
+            for ts in range(sets):  # a set at a time over the chunk: its boundaries and offset at hand
                 nb = set_nb[ts]
-                edges = set_edges[ts, :nb + 1]
-                bi = _walk(edges, cell_i[ts], s)
-                bj = _walk(edges, cell_j[ts], t)
+                offset = set_offsets[ts]
+                edges = set_edges[ts]
+                bi = cell_i[ts]
+                bj = cell_j[ts]
+                for g in range(q1 - q0):
+                    bi = _walk(edges, nb, bi, points[g, 0])
+                    bj = _walk(edges, nb, bj, points[g, 1])
+                    base = np.uint64(offset + ((f * nb + bj) * nb + bi) * RAW_FIELDS)
+                    row = fields[g]
+                    for c in range(np.uint64(RAW_FIELDS)):  # unsigned: no wraparound test, so LLVM vectorizes
+                        set_out[base + c] += row[c]
                 cell_i[ts] = bi
                 cell_j[ts] = bj
-                base = np.uint64(set_offsets[ts] + ((f * nb + bj) * nb + bi) * RAW_FIELDS)
-                for c in range(np.uint64(RAW_FIELDS)):  # unsigned: no wraparound test, so LLVM vectorizes
-                    set_out[base + c] += v[c]
 
 
 @njit(**JIT)
@@ -356,8 +363,8 @@ def point_cells_rows(code, width, rows, cols, grid, face_axes, transform, order,
                 texel_geometry(code, width, rows, cols, grid, face_axes, transform, order, q,
                                min(q + CHUNK, starts[f + 1]), geometry)
             s, t = _face_point(face_axes, f, geometry[g, 0], geometry[g, 1], geometry[g, 2])
-            bi = _walk(edges, bi, s)
-            bj = _walk(edges, bj, t)
+            bi = _walk(edges, nb, bi, s)
+            bj = _walk(edges, nb, bj, t)
             cell_of[q] = (f * nb + bj) * nb + bi
 
 
