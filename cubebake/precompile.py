@@ -77,8 +77,8 @@ def _texels_group() -> None:
     for source in (texels.texels_of("latlong", pixels, np.eye(3)), texels.cube_texels(cube),
                    texels.texels_of("probe", probe, np.eye(3))):
         bright = prefilter.split_bright(source)
-        sums = texels.bin_texels(source, (2, 3), irradiance_size=2, sh_order=2, bright=bright)
-        texels.block_taps(sums.sets[2])
+        sums = texels.bin_texels(source, (1, 3), irradiance_size=2, sh_order=2, bright=bright)  # 1: cut from 3
+        texels.block_taps(sums.sets[1])
         texels.point_taps(source, 2, bright)
         if bright is not None:
             sh.irradiance_from_sums(sums, 2)
@@ -127,7 +127,7 @@ GROUPS = {
     "filter": Group((("prefilter", "filter_rows"),), _filter_group, 11.7),
     "texels": Group((("texels", "texel_faces_rows"), ("texels", "sort_by_face"), ("texels", "texel_geometry"),
                      ("texels", "bin_faces_rows"), ("texels", "point_cells_rows"), ("texels", "point_taps_fill"),
-                     ("texels", "block_counts_rows"), ("texels", "block_taps_rows"), ("texels", "bright_irradiance_rows"),
+                     ("texels", "block_counts_rows"), ("texels", "block_taps_rows"), ("texels", "cut_rows"), ("texels", "bright_irradiance_rows"),
                      ("prefilter", "interpolate_rows"), ("prefilter", "divide_rows")), _texels_group, 5.0),
     "resample": Group((("resample", "latlong_index_coverage"), ("resample", "latlong_reduce_rows"),
                        ("resample", "scatter_bright_latlong_input"), ("resample", "cube_overlap_rows"),

@@ -284,11 +284,11 @@ def filter_chain(plan: ChainPlan, sums, texels: InputTexels, base: np.ndarray | 
             if lp.blocks not in tap_sets:
                 if lp.points:
                     taps, starts = point_taps(texels, plan.point_cells, plan.bright)
-                    tap_sets[0] = (taps, starts, block_edges(plan.point_cells))
+                    tap_sets[0] = (taps, starts, block_edges(plan.point_cells), 0.0)
                 else:
                     taps, starts = block_taps(sums.sets[lp.blocks])
-                    tap_sets[lp.blocks] = (taps, starts, block_edges(lp.blocks))
-            taps, starts, edges = tap_sets[lp.blocks]
+                    tap_sets[lp.blocks] = (taps, starts, block_edges(lp.blocks), sums.margins[lp.blocks])
+            taps, starts, edges, margin = tap_sets[lp.blocks]
             bright_taps = no_bright
             class_cos = np.full(CUT_CLASSES, lp.bright_cos_cut)
             if plan.bright is not None:
@@ -304,7 +304,7 @@ def filter_chain(plan: ChainPlan, sums, texels: InputTexels, base: np.ndarray | 
             if factor > 1:
                 apron = INTERPOLATE_POINTS // 2
                 coarse, tile_taps = kernels.filter_level(
-                    taps, starts, edges, 0.0, cubemap.FACE_AXES, -(-size // factor) + 2 * apron,
+                    taps, starts, edges, margin, cubemap.FACE_AXES, -(-size // factor) + 2 * apron,
                     1.0 / size - 1.0 - apron * factor * 2.0 / size, factor * 2.0 / size, *args, *no_bright,
                     class_cos, divide=False)
                 visited = int(tile_taps.sum()) * kernels.LANES
@@ -317,7 +317,7 @@ def filter_chain(plan: ChainPlan, sums, texels: InputTexels, base: np.ndarray | 
                 out = kernels.divide_level(_interpolate(coarse, size, factor, apron, add_to=sun))
             else:
                 out, tile_taps = kernels.filter_level(
-                    taps, starts, edges, 0.0, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size, *args,
+                    taps, starts, edges, margin, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size, *args,
                     *bright_taps, class_cos)
                 visited = int(tile_taps.sum()) * kernels.LANES
             chain.append(out)

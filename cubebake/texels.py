@@ -211,6 +211,8 @@ class TexelSums:
 
     sets : {blocks B: raw sums (6, 2 B, 2 B, RAW_FIELDS) float64 of the clamped rest in the quarters
         of the B x B blocks (the 2 B equal-angle grid, which nests the B one), see block_taps};
+    margins : {blocks B: how far (face coordinates) a texel of a block may lie outside it: 0 for
+        sets binned from the texels, half a unit for sets cut from the finest set (CUT_UNITS)};
     irradiance : (6, F, F, 3, 3) float64 per cell and channel sum L_c Omega d of the rest, or None;
     sh : (n_coeffs, 3) float64 L_lm of the full radiance, or None;
     energy : (3,) float64 sum L Omega; solid_angle : sum Omega (about 4 pi);
@@ -218,6 +220,7 @@ class TexelSums:
     """
 
     sets: dict
+    margins: dict
     irradiance: np.ndarray | None
     sh: np.ndarray | None
     energy: np.ndarray
@@ -268,12 +271,16 @@ def bin_texels(texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_
     from .sh import _normalization
 
     block_sets = sorted(set(int(b) for b in block_sets))
+    # sets whose quarters span at least CUT_UNITS quarters of the finest set are cut from those
+    # (memory-bound, independent of the input's size); the others are binned from the texels
+    finest = max(block_sets, default=0)
+    binned = [b for b in block_sets if b == finest or b * CUT_UNITS > finest]
     _, order, starts = texels.located
-    nb_max = 2 * max(block_sets, default=0)
-    set_edges = np.zeros((max(len(block_sets), 1), nb_max + 1))
-    set_nb = np.array([2 * b for b in block_sets], dtype=np.int64)
-    set_offsets = np.zeros(len(block_sets) + 1, dtype=np.int64)
-    for t, b in enumerate(block_sets):  # each set as the quarters of its blocks (see block_taps)
+    nb_max = 2 * finest
+    set_edges = np.zeros((max(len(binned), 1), nb_max + 1))
+    set_nb = np.array([2 * b for b in binned], dtype=np.int64)
+    set_offsets = np.zeros(len(binned) + 1, dtype=np.int64)
+    for t, b in enumerate(binned):  # each set as the quarters of its blocks (see block_taps)
         set_edges[t, :2 * b + 1] = prefilter.block_edges(2 * b)
         set_offsets[t + 1] = set_offsets[t] + 6 * 4 * b * b * kernels.RAW_FIELDS
     set_out = np.zeros(max(int(set_offsets[-1]), 1))
@@ -288,12 +295,47 @@ def bin_texels(texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_
              set_edges, set_nb, set_offsets, set_out, int(irradiance_size), irr_out,
              int(sh_order), norm, sh_out, totals)
     sets = {b: set_out[set_offsets[t]:set_offsets[t + 1]].reshape(6, 2 * b, 2 * b, kernels.RAW_FIELDS)
-            for t, b in enumerate(block_sets)}
+            for t, b in enumerate(binned)}
+    margins = {b: 0.0 for b in binned}  # binned by their centres, the texels lie in their quarters
+    cut = [b for b in block_sets if b not in sets]
+    if cut:
+        units = sets[finest]
+        g = units.shape[1]
+        targets = [(((np.arange(g) + 0.5) * (2 * b) / g).astype(np.int64), 2 * b) for b in cut]
+        for b, part in zip(cut, kernels_cut(units, targets)):
+            sets[b] = part
+            # a unit belongs to the quarter holding its centre: its texels lie within half a unit
+            # of it (at most tan(pi / (4 g)) in face coordinates, the widest unit being central)
+            margins[b] = math.tan(0.25 * math.pi / g) * (1.0 + 1e-9)
     irradiance = (irr_out.reshape(6, irradiance_size, irradiance_size, 3, 3) if irradiance_size > 0 else None)
     sh = sh_out.sum(axis=0)[:n_coeffs] if n_coeffs else None  # faces summed in face order
     total = totals.sum(axis=0)
-    return TexelSums(sets=sets, irradiance=irradiance, sh=sh, energy=total[:3], solid_angle=float(total[3]),
-                     bright=bright)
+    return TexelSums(sets=sets, margins=margins, irradiance=irradiance, sh=sh, energy=total[:3],
+                     solid_angle=float(total[3]), bright=bright)
+
+
+CUT_UNITS = 3
+"""A block set whose quarters are at least this many quarters of the finest set wide (at the face
+centre) is cut from them instead of binned from the texels: a unit then belongs to the quarter
+holding its centre, which moves a quarter's edges by up to 1 / (2 CUT_UNITS) of its width."""
+
+
+def kernels_cut(units: np.ndarray, targets) -> list[np.ndarray]:
+    """Raw sums of coarser grids cut from ``units`` (6, g, g, RAW_FIELDS): targets is a list of
+    (first (g,) int64, n), unit (j, i) going to cell (first[j], first[i]) of an n x n grid per
+    face; returns [(6, n, n, RAW_FIELDS) float64]."""
+    from .kernels import texels as kernels
+    from .kernels._threads import run_rows
+
+    g = units.shape[1]
+    firsts = np.stack([first for first, _ in targets])
+    sizes = np.array([n for _, n in targets], dtype=np.int64)
+    offsets = np.zeros(len(targets) + 1, dtype=np.int64)
+    offsets[1:] = np.cumsum(6 * sizes * sizes * kernels.RAW_FIELDS)
+    out = np.zeros(int(offsets[-1]))
+    run_rows(kernels.cut_rows, 6, np.ascontiguousarray(units).reshape(6, g, g * kernels.RAW_FIELDS), firsts, sizes,
+             offsets, out)
+    return [out[offsets[t]:offsets[t + 1]].reshape(6, n, n, kernels.RAW_FIELDS) for t, (_, n) in enumerate(targets)]
 
 
 def point_taps(texels: InputTexels, cells: int, bright: BrightTexels | None = None) -> tuple[np.ndarray, np.ndarray]:

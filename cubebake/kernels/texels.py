@@ -401,6 +401,29 @@ def point_taps_fill(pixels, code, width, rows, cols, grid, face_axes, transform,
             tp[22] = o
 
 
+@njit(**JIT)
+def cut_rows(units, firsts, sizes, offsets, out, row0, row1):
+    """The cells of coarser grids from the raw sums of a finer one, faces row0 .. row1 - 1:
+    units (6, g, g RAW_FIELDS) float64 (unit i's sums at i RAW_FIELDS), firsts (T, g) int64 the
+    coarse cell holding each unit row / column, sizes (T,) their cells per side, out
+    (offsets[-1],) float64 with target t's (6, n, n, RAW_FIELDS) sums at offsets[t]. Unit by
+    unit in row order (each coarse cell summed in a fixed order), each unit's RAW_FIELDS sums in
+    one loop with unsigned indices, which LLVM vectorizes."""
+    g = units.shape[1]
+    fields = np.uint64(RAW_FIELDS)
+    for f in range(row0, row1):
+        for j in range(g):
+            src = units[f, j]
+            for t in range(sizes.shape[0]):
+                n = sizes[t]
+                base = offsets[t] + (f * n + firsts[t, j]) * n * RAW_FIELDS
+                for i in range(g):
+                    d = np.uint64(base + firsts[t, i] * RAW_FIELDS)
+                    p = np.uint64(i * RAW_FIELDS)
+                    for c in range(fields):
+                        out[d + c] += src[p + c]
+
+
 @njit(inline="always", **JIT)
 def _tap_of(r, tp):
     """The tap record tp (TAP_FIELDS,) float32 of a cell's raw sums r (RAW_FIELDS,) float64 (W > 0)."""
