@@ -125,7 +125,7 @@ class Group:
 
 GROUPS = {
     "filter": Group((("prefilter", "filter_rows"),), _filter_group, 11.7),
-    "texels": Group((("texels", "texel_faces_rows"), ("texels", "sort_by_face"), ("texels", "texel_geometry"),
+    "texels": Group((("texels", "texel_faces_rows"), ("texels", "sort_by_face"), ("texels", "luminance_rows"), ("texels", "texel_geometry"),
                      ("texels", "bin_faces_rows"), ("texels", "point_cells_rows"), ("texels", "point_taps_fill"),
                      ("texels", "block_counts_rows"), ("texels", "block_taps_rows"), ("texels", "cut_rows"), ("texels", "bright_irradiance_rows"),
                      ("prefilter", "interpolate_rows"), ("prefilter", "divide_rows")), _texels_group, 5.0),

@@ -96,8 +96,15 @@ class InputTexels:
 
     @functools.cached_property
     def luminance(self) -> np.ndarray:
-        """(K,) float32 Rec. 709 luminance of every texel (cubemap.luminance)."""
-        return cubemap.luminance(self.pixels)
+        """(K,) float32 Rec. 709 luminance of every texel, the same values as cubemap.luminance
+        (a kernel without its three temporary copies: 150 ms of fresh pages at 4096 x 2048)."""
+        from .kernels import texels as kernels
+        from .kernels._threads import run_rows
+
+        out = np.empty(self.count, dtype=np.float32)
+        run_rows(kernels.luminance_rows, -(-self.count // 1024), self.pixels,
+                 cubemap.LUMINANCE_WEIGHTS.astype(np.float32), out, min_rows=64)
+        return out
 
     def solid_angles(self) -> np.ndarray:
         """(K,) float64 exact solid angle of every texel, sr."""
@@ -212,7 +219,7 @@ class TexelSums:
     sets : {blocks B: raw sums (6, 2 B, 2 B, RAW_FIELDS) float64 of the clamped rest in the quarters
         of the B x B blocks (the 2 B equal-angle grid, which nests the B one), see block_taps};
     margins : {blocks B: how far (face coordinates) a texel of a block may lie outside it: 0 for
-        sets binned from the texels, half a unit for sets cut from the finest set (CUT_UNITS)};
+        the finest set, binned from the texels, half a unit for the sets cut from it (CUT)};
     irradiance : (6, F, F, 3, 3) float64 per cell and channel sum L_c Omega d of the rest, or None;
     sh : (n_coeffs, 3) float64 L_lm of the full radiance, or None;
     energy : (3,) float64 sum L Omega; solid_angle : sum Omega (about 4 pi);
@@ -268,13 +275,11 @@ def bin_texels(texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_
     from . import prefilter
     from .kernels import texels as kernels
     from .kernels._threads import run_rows
-    from .sh import _normalization
-
     block_sets = sorted(set(int(b) for b in block_sets))
-    # sets whose quarters span at least CUT_UNITS quarters of the finest set are cut from those
-    # (memory-bound, independent of the input's size); the others are binned from the texels
+    # the finest set is binned from the texels, every other one cut from its quarters (see
+    # cut_sets: memory-bound, independent of the input's size and of the number of levels)
     finest = max(block_sets, default=0)
-    binned = [b for b in block_sets if b == finest or b * CUT_UNITS > finest]
+    binned = [finest] if block_sets else []
     _, order, starts = texels.located
     nb_max = 2 * finest
     set_edges = np.zeros((max(len(binned), 1), nb_max + 1))
@@ -285,15 +290,14 @@ def bin_texels(texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_
         set_offsets[t + 1] = set_offsets[t] + 6 * 4 * b * b * kernels.RAW_FIELDS
     set_out = np.zeros(max(int(set_offsets[-1]), 1))
     irr_out = np.zeros(max(6 * irradiance_size * irradiance_size * kernels.IRRADIANCE_FIELDS, 1))
-    n_coeffs = (sh_order + 1) ** 2 if sh_order >= 0 else 0
-    sh_out = np.zeros((6, max(n_coeffs, 1), 3))
-    norm = _normalization(sh_order) if sh_order >= 0 else np.ones(1)
+    powers = sh_powers(sh_order)
+    sh_out = np.zeros((6, max(len(powers), 1), 3))
     totals = np.zeros((6, 4))
     bright_k, scale, bright_starts = _bright_lists(texels, bright)
     run_rows(kernels.bin_faces_rows, 6, texels.pixels, *texels.kernel_geometry(), order, starts,
              bright_k, scale, bright_starts, cubemap.LUMINANCE_WEIGHTS, luminance_floor(texels),
              set_edges, set_nb, set_offsets, set_out, int(irradiance_size), irr_out,
-             int(sh_order), norm, sh_out, totals)
+             powers, sh_out, totals)
     sets = {b: set_out[set_offsets[t]:set_offsets[t + 1]].reshape(6, 2 * b, 2 * b, kernels.RAW_FIELDS)
             for t, b in enumerate(binned)}
     margins = {b: 0.0 for b in binned}  # binned by their centres, the texels lie in their quarters
@@ -302,28 +306,102 @@ def bin_texels(texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_
         units = sets[finest]
         g = units.shape[1]
         targets = [(((np.arange(g) + 0.5) * (2 * b) / g).astype(np.int64), 2 * b) for b in cut]
-        for b, part in zip(cut, kernels_cut(units, targets)):
+        for b, part in zip(cut, cut_sets(units, targets)):
             sets[b] = part
             # a unit belongs to the quarter holding its centre: its texels lie within half a unit
             # of it (at most tan(pi / (4 g)) in face coordinates, the widest unit being central)
             margins[b] = math.tan(0.25 * math.pi / g) * (1.0 + 1e-9)
     irradiance = (irr_out.reshape(6, irradiance_size, irradiance_size, 3, 3) if irradiance_size > 0 else None)
-    sh = sh_out.sum(axis=0)[:n_coeffs] if n_coeffs else None  # faces summed in face order
+    sh = None
+    if len(powers):  # the moments summed over the faces in face order, then onto the basis
+        moments = sh_out.sum(axis=0)
+        matrix = _sh_of_moments(sh_order)
+        sh = (matrix[:, :, None] * moments[None, :, :]).sum(axis=1)
     total = totals.sum(axis=0)
     return TexelSums(sets=sets, margins=margins, irradiance=irradiance, sh=sh, energy=total[:3],
                      solid_angle=float(total[3]), bright=bright)
 
 
-CUT_UNITS = 3
-"""A block set whose quarters are at least this many quarters of the finest set wide (at the face
-centre) is cut from them instead of binned from the texels: a unit then belongs to the quarter
-holding its centre, which moves a quarter's edges by up to 1 / (2 CUT_UNITS) of its width."""
+def sh_powers(order: int) -> np.ndarray:
+    """(P, 3) int64 exponents (a, b, c) of the monomials x^a y^b z^c, a + b + c <= order (none for
+    order < 0), in a fixed order: the moments bin_texels sums for the SH projection."""
+    if order < 0:
+        return np.zeros((0, 3), dtype=np.int64)
+    return np.array([(a, b, t - a - b) for t in range(order + 1) for a in range(t, -1, -1) for b in range(t - a, -1, -1)],
+                    dtype=np.int64)
 
 
-def kernels_cut(units: np.ndarray, targets) -> list[np.ndarray]:
-    """Raw sums of coarser grids cut from ``units`` (6, g, g, RAW_FIELDS): targets is a list of
-    (first (g,) int64, n), unit (j, i) going to cell (first[j], first[i]) of an n x n grid per
-    face; returns [(6, n, n, RAW_FIELDS) float64]."""
+@functools.lru_cache(maxsize=8)
+def _sh_of_moments(order: int) -> np.ndarray:
+    """(n_coeffs, P) float64 C with Y_lm(d) = sum_k C[lm, k] d^powers[k] for unit d.
+
+    Each real SH of band l <= order is a polynomial of degree l in the direction's components,
+    so L_lm = sum_j L_j Omega_j Y_lm(d_j) = sum_k C[lm, k] M_k with the moments
+    M_k = sum_j L_j Omega_j d_j^powers[k], exactly (to float64 rounding). C is built by running
+    the recurrences of cubebake.kernels.sh.sh_basis_into on polynomials (dicts of exponents to
+    coefficients) instead of numbers: (x + i y)^m for sin^m(theta) (cos m phi, sin m phi) and the
+    three-term recurrence of Pbar_l^m(z), times the normalization K_lm (sqrt 2 K_lm for m != 0)."""
+    from .sh import _normalization, n_coeffs, sh_index
+
+    def times(p, q):
+        out = {}
+        for (a1, b1, c1), u in p.items():
+            for (a2, b2, c2), v in q.items():
+                key = (a1 + a2, b1 + b2, c1 + c2)
+                out[key] = out.get(key, 0.0) + u * v
+        return out
+
+    def plus(p, q, u=1.0, v=1.0):
+        out = {k: u * c for k, c in p.items()}
+        for k, c in q.items():
+            out[k] = out.get(k, 0.0) + v * c
+        return out
+
+    x, y, z = {(1, 0, 0): 1.0}, {(0, 1, 0): 1.0}, {(0, 0, 1): 1.0}
+    norm = _normalization(order)
+    rows = [None] * n_coeffs(order)
+    cm, sm, pmm = {(0, 0, 0): 1.0}, {}, 1.0
+    for m in range(order + 1):
+        if m > 0:
+            cm, sm = plus(times(x, cm), times(y, sm), 1.0, -1.0), plus(times(x, sm), times(y, cm))
+            pmm *= 2.0 * m - 1.0
+        p1 = p2 = {}
+        for l in range(m, order + 1):
+            if l == m:
+                p = {(0, 0, 0): pmm}
+            elif l == m + 1:
+                p = {(0, 0, 1): (2.0 * m + 1.0) * pmm}
+            else:
+                p = plus(times(z, p1), p2, (2.0 * l - 1.0) / (l - m), -(l + m - 1.0) / (l - m))
+            if m == 0:
+                rows[sh_index(l, 0)] = {k: norm[sh_index(l, 0)] * c for k, c in p.items()}
+            else:
+                rows[sh_index(l, m)] = {k: norm[sh_index(l, m)] * c for k, c in times(p, cm).items()}
+                rows[sh_index(l, -m)] = {k: norm[sh_index(l, -m)] * c for k, c in times(p, sm).items()}
+            p2, p1 = p1, p
+    index = {tuple(int(v) for v in e): k for k, e in enumerate(sh_powers(order))}
+    matrix = np.zeros((len(rows), len(index)))
+    for r, poly in enumerate(rows):
+        for key, c in poly.items():
+            matrix[r, index[key]] += c
+    matrix.setflags(write=False)
+    return matrix
+
+
+CUT = """Every block set but the finest is cut from the finest set's quarters ("units"): a unit
+belongs to the quarter of the coarser set holding its centre (in angle along either face axis:
+the grids are equal-angle, so that is (i + 1/2) n / g for unit i of g), so a quarter's edges move by up to
+half a unit and its texels lie within half a unit of it (the set's margin). Consecutive levels'
+sets differ by a factor of 1.4 to 1.6 in blocks per side, so a quarter holds 1.4 units or more;
+measured on studio_small_03 and kiara_1_dawn at 64, 256 and 512 faces against binning every set
+from the texels: the worst level's maximum error stayed within 0.1 percentage point (0.41% ->
+0.41%, 0.30% -> 0.34%), the splitting of uneven blocks (SPLIT_OFFSET) taking in the ragged ones."""
+
+
+def cut_sets(units: np.ndarray, targets) -> list[np.ndarray]:
+    """Raw sums of coarser grids cut from ``units`` (6, g, g, RAW_FIELDS) (see CUT): targets is a
+    list of (first (g,) int64, n), unit (j, i) going to cell (first[j], first[i]) of an n x n grid
+    per face; returns [(6, n, n, RAW_FIELDS) float64]."""
     from .kernels import texels as kernels
     from .kernels._threads import run_rows
 

@@ -356,8 +356,9 @@ def test_blocks_follow_the_rule():
                                                       ("cube", 90.0, False), ("probe", 17.0, True)])
 def test_block_sums_hold_every_texel_once(kind, rotate_y, mirror_x):
     """bin_texels against a dense float64 sum: every texel goes to the block quarter of its face
-    holding its centre, energies, solid angles and moments add up exactly, for every block set of
-    one pass; the tap records of a set are its blocks (or their quarters) with the same energy."""
+    holding its centre (the finest set) or the quarter holding the centre of the finest set's
+    quarter (the other sets), energies, solid angles and moments add up exactly; the tap records
+    of a set are its blocks (or their quarters) with the same energy."""
     from cubebake.texels import bin_texels
 
     rng = np.random.default_rng(1)
@@ -382,14 +383,20 @@ def test_block_sums_hold_every_texel_once(kind, rotate_y, mirror_x):
     f, s, t = cubemap.direction_to_face_uv(truth.directions)
     lit = truth.radiance.max(axis=1) > 0
     energy = truth.radiance * truth.solid_angles[:, None]
-    for b in (14, 24):  # the sets hold the quarters of the 7 x 7 and 12 x 12 blocks: 14 x 14, 24 x 24
+    # the finest set (12 x 12 blocks) holds its quarters (24 x 24) binned from the texels; the 7 x 7
+    # set's quarters (14 x 14) are cut from those: each of its quarters holds the units whose
+    # centre it holds
+    quarter = lambda x, b: np.clip(np.searchsorted(block_edges(b), x, "right") - 1, 0, b - 1)
+    unit_centre = -0.25 * np.pi + (np.arange(24) + 0.5) * np.pi / 48  # the units' centres, as angles
+    to_coarse = np.clip(np.searchsorted(np.arctan(block_edges(14)), unit_centre, "right") - 1, 0, 13)
+    for b in (24, 14):
         raw = sums.sets[b // 2].reshape(-1, sums.sets[b // 2].shape[-1])
         edges = block_edges(b)
-        cell = (f * b + np.clip(np.searchsorted(edges, t, "right") - 1, 0, b - 1)) * b + \
-            np.clip(np.searchsorted(edges, s, "right") - 1, 0, b - 1)
+        uj, ui = quarter(t, 24), quarter(s, 24)
+        cell = (f * 24 + uj) * 24 + ui if b == 24 else (f * 14 + to_coarse[uj]) * 14 + to_coarse[ui]
 
         gap = np.minimum(np.abs(s[:, None] - edges[None, 1:-1]).min(axis=1), np.abs(t[:, None] - edges[None, 1:-1]).min(axis=1))
-        assert gap[lit].min() > 1e-9
+        assert b == 14 or gap[lit].min() > 1e-9
 
         def total(values):
             return np.bincount(cell, weights=values, minlength=6 * b * b)

@@ -39,7 +39,6 @@ import numpy as np
 from numba import njit
 
 from ._config import JIT
-from .sh import sh_basis_into
 
 LATLONG = 0
 CUBE = 1
@@ -133,6 +132,17 @@ def texel_faces_rows(code, width, rows, cols, grid, face_axes, transform, out, r
                 out[base + i] = _face_of(dx, dy, dz) if grid[r, i, 3] > 0.0 else NO_FACE
 
 
+@njit(cache=True, nogil=True)
+def luminance_rows(pixels, weights, out, row0, row1):
+    """out[k] = (R w0 + G w1) + B w2 in float32 for texels k of rows row0 .. row1 - 1 of 1024
+    (pixels (K, 3) float32, weights (3,) float32): cubemap.luminance's sum, in its order and
+    without contraction (no fastmath), and without its temporaries."""
+    count = pixels.shape[0]
+    for r in range(row0, row1):
+        for k in range(r * 1024, min((r + 1) * 1024, count)):
+            out[k] = pixels[k, 0] * weights[0] + pixels[k, 1] * weights[1] + pixels[k, 2] * weights[2]
+
+
 @njit(**JIT)
 def texel_geometry(code, width, rows, cols, grid, face_axes, transform, texels, first, end, out):
     """Turned unit centre directions and solid angles of the flat texel indices texels[first:end]
@@ -221,7 +231,7 @@ def _face_point(face_axes, f, dx, dy, dz):
 def bin_faces_rows(pixels, code, width, rows, cols, grid, face_axes, transform, order, starts,
                    bright_k, bright_scale, bright_starts, luma, delta,
                    set_edges, set_nb, set_offsets, set_out, irr_size, irr_out,
-                   sh_order, sh_norm, sh_out, totals, row0, row1):
+                   powers, sh_out, totals, row0, row1):
     """One pass over the texels of faces row0 .. row1 - 1 (a row is a face), in input order.
 
     pixels (K, 3) float32 radiance. The clamped rest of texel k is its radiance times
@@ -233,13 +243,19 @@ def bin_faces_rows(pixels, code, width, rows, cols, grid, face_axes, transform, 
       set_out[set_offsets[t] + ((f nb + row) nb + column) RAW_FIELDS ...];
     * the irradiance grid (irr_size x irr_size regular cells per face, 0: none): the
       IRRADIANCE_FIELDS moments of the rest into irr_out (6 irr_size^2 IRRADIANCE_FIELDS,);
-    * the SH projection of the full radiance, L_c Omega Y_lm(d) (order sh_order, sh_norm the
-      normalization), into sh_out (6, n_coeffs, 3) (sh_order < 0: none);
+    * the moments of the full radiance for the SH projection, L_c Omega x^a y^b z^c for the
+      exponents powers (P, 3) int64 (P = 0: none), into sh_out (6, P, 3);
     * totals (6, 4): sum L_c Omega (full radiance) and sum Omega.
     """
     sets = set_nb.shape[0]
-    n_coeffs = (sh_order + 1) * (sh_order + 1) if sh_order >= 0 else 0
-    basis = np.empty(max(n_coeffs, 1), dtype=np.float64)
+    monomials = powers.shape[0]
+    degree = 0
+    for kk in range(monomials):
+        degree = max(degree, powers[kk, 0] + powers[kk, 1] + powers[kk, 2])
+    xp = np.ones((degree + 1, CHUNK))  # the chunk's direction components to the powers 0 .. degree
+    yp = np.ones((degree + 1, CHUNK))
+    zp = np.ones((degree + 1, CHUNK))
+    energy = np.empty((3, CHUNK), dtype=np.float64)  # L_c Omega of the full radiance
     cell_i = np.zeros(sets, dtype=np.int64)
     cell_j = np.zeros(sets, dtype=np.int64)
     geometry = np.empty((CHUNK, 4), dtype=np.float64)
@@ -263,16 +279,9 @@ def bin_faces_rows(pixels, code, width, rows, cols, grid, face_axes, transform, 
                 l0 = np.float64(r32) * o
                 l1 = np.float64(g32) * o
                 l2 = np.float64(b32) * o
-                totals[f, 0] += l0
-                totals[f, 1] += l1
-                totals[f, 2] += l2
-                totals[f, 3] += o
-                if n_coeffs > 0:
-                    sh_basis_into(dx, dy, dz, sh_order, sh_norm, basis)
-                    for kk in range(n_coeffs):
-                        sh_out[f, kk, 0] += basis[kk] * l0
-                        sh_out[f, kk, 1] += basis[kk] * l1
-                        sh_out[f, kk, 2] += basis[kk] * l2
+                energy[0, g] = l0
+                energy[1, g] = l1
+                energy[2, g] = l2
                 if p < p_end and bright_k[p] == k:  # the clamped rest (float32, as the split computed it)
                     scale = bright_scale[p]
                     p += 1
@@ -331,13 +340,45 @@ def bin_faces_rows(pixels, code, width, rows, cols, grid, face_axes, transform, 
                 v[29] = o * dx * dy
                 v[30] = o * dx * dz
                 v[31] = o * dy * dz
+            count = q1 - q0
+            # the chunk's totals and SH moments by plain loops over it (vectorized), in a fixed order
+            for c in range(3):
+                acc = 0.0
+                for g in range(count):
+                    acc += energy[c, g]
+                totals[f, c] += acc
+            acc = 0.0
+            for g in range(count):
+                acc += geometry[g, 3]
+            totals[f, 3] += acc
+            if monomials > 0:  # x^a y^b z^c for a + b + c <= the SH order (see texels.sh_powers)
+                for a in range(1, degree + 1):
+                    for g in range(count):
+                        xp[a, g] = xp[a - 1, g] * geometry[g, 0]
+                        yp[a, g] = yp[a - 1, g] * geometry[g, 1]
+                        zp[a, g] = zp[a - 1, g] * geometry[g, 2]
+                for kk in range(monomials):
+                    xa = xp[powers[kk, 0]]
+                    yb = yp[powers[kk, 1]]
+                    zc = zp[powers[kk, 2]]
+                    a0 = 0.0
+                    a1 = 0.0
+                    a2 = 0.0
+                    for g in range(count):
+                        m = xa[g] * yb[g] * zc[g]
+                        a0 += m * energy[0, g]
+                        a1 += m * energy[1, g]
+                        a2 += m * energy[2, g]
+                    sh_out[f, kk, 0] += a0
+                    sh_out[f, kk, 1] += a1
+                    sh_out[f, kk, 2] += a2
             for ts in range(sets):  # a set at a time over the chunk: its boundaries and offset at hand
                 nb = set_nb[ts]
                 offset = set_offsets[ts]
                 edges = set_edges[ts]
                 bi = cell_i[ts]
                 bj = cell_j[ts]
-                for g in range(q1 - q0):
+                for g in range(count):
                     bi = _walk(edges, nb, bi, points[g, 0])
                     bj = _walk(edges, nb, bj, points[g, 1])
                     base = np.uint64(offset + ((f * nb + bj) * nb + bi) * RAW_FIELDS)
