@@ -5,7 +5,8 @@ whole `cubebake bake` process, warm (numba cache filled) and cold (empty NUMBA_C
 each process's own peak resident memory, and prints where the time of one warm bake goes
 (imports, then every pipeline stage as ``cubebake.pipeline.bake(..., timings=...)`` reports it),
 and the same for a cold bake, its kernels compiled by child processes (cubebake.precompile) and,
-with CUBEBAKE_PRECOMPILE=0, in its own process (with the time of every numba compilation).
+with CUBEBAKE_PRECOMPILE=0, in its own process (with the time of every numba compilation); and
+the warm process and its memory for rooitou_park resized to 4096 x 2048 and 8192 x 4096.
 Figures are printed with the machine they were measured on. The machine may be shared: every
 warm figure is the minimum of several runs.
 
@@ -68,9 +69,9 @@ def run_measured(cmd: list[str], env: dict) -> tuple[float, float, int, str]:
     return wall, rss_kib / 1024.0, proc.returncode, out
 
 
-def time_cli(size: int, lobe: str, cache_dir: str, out: str) -> tuple[float, float]:
+def time_cli(size: int, lobe: str, cache_dir: str, out: str, envmap: pathlib.Path = ENVMAP) -> tuple[float, float]:
     """Wall time (s) and peak RSS (MiB) of one `cubebake bake` process."""
-    cmd = [sys.executable, "-m", "cubebake", "bake", str(ENVMAP), "-o", out, "--size", str(size),
+    cmd = [sys.executable, "-m", "cubebake", "bake", str(envmap), "-o", out, "--size", str(size),
            "--lobe", lobe, "--quiet"]
     wall, rss, code, _ = run_measured(cmd, _env(cache_dir))
     if code != 0:
@@ -202,6 +203,33 @@ def cold_stage_table(size: int, tmp: str) -> None:
             print(f"    {name:<40} {seconds:7.2f}")
 
 
+def upsampled(width: int, folder: str) -> pathlib.Path:
+    """ENVMAP resized to width x width / 2 (OpenImageIO's default filter), as a Radiance .hdr in ``folder``."""
+    import OpenImageIO as oiio
+
+    path = pathlib.Path(folder) / f"rooitou_{width}.hdr"
+    big = oiio.ImageBufAlgo.resize(oiio.ImageBuf(str(ENVMAP)), roi=oiio.ROI(0, width, 0, width // 2, 0, 1, 0, 3))
+    if not big.write(str(path)):
+        raise SystemExit(f"bench: cannot write {path}: {big.geterror()}")
+    return path
+
+
+def large_table(tmp: str, cache: str) -> None:
+    """Large inputs: the whole warm `cubebake bake` process and its peak memory for rooitou_park
+    resized to 4096 x 2048 and 8192 x 4096 (their texels are what the bake filters: the binning pass
+    grows with them, the filtering does not)."""
+    print("\n## Large inputs: rooitou_park resized, 512 faces, Phong, whole warm process")
+    print(f"{'input':>12} {'warm s':>8} {'peak RSS MiB':>13}")
+    for width in (4096, 8192):
+        path = upsampled(width, tmp)
+        out = os.path.join(tmp, "out-large")
+        time_cli(512, "phong", cache, out, path)  # the kernels this input size needs, loaded once
+        runs = [time_cli(512, "phong", cache, out, path) for _ in range(WARM_RUNS)]
+        print(f"{width:>6} x {width // 2:<5} {min(r[0] for r in runs):8.2f} {max(r[1] for r in runs):13.0f}", flush=True)
+        path.unlink()
+    print(f"(warm: minimum of {WARM_RUNS} runs)")
+
+
 def main(argv: list[str]) -> int:
     if not ENVMAP.is_file():
         print(f"skipping benchmarks: {ENVMAP} is absent (the team's envmaps live in ../shared/envmaps)")
@@ -215,6 +243,7 @@ def main(argv: list[str]) -> int:
     sizes = tuple(int(argv[k + 1]) for k, arg in enumerate(argv[:-1]) if arg == "--size") or (256, 512)
     with tempfile.TemporaryDirectory(prefix="cubebake-bench-") as tmp:
         caches = cli_table(tmp, sizes)
+        large_table(tmp, caches[(sizes[-1], "phong")])
         for size in sizes:
             stage_table(size, caches[(size, "phong")])
         for size in sizes:

@@ -39,7 +39,7 @@ How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
 
 Accuracy against the float64 brute force over the input's texels (tests/reference.py) is
 measured by tests/test_prefilter.py and bench/bench_prefilter.py; the figures are in
-docs/accuracy.md.
+docs/accuracy-and-speed.md.
 """
 
 from __future__ import annotations

@@ -440,14 +440,14 @@ def point_taps(texels: InputTexels, cells: int, bright: BrightTexels | None = No
     return taps, cell_starts
 
 
-SPLIT_OFFSET = 0.1
+SPLIT_OFFSET = 0.05
 """A block is replaced by its four quarters where its luminance-weighted mean direction lies more
 than this fraction of its width (pi / (2 B)) from its solid-angle-weighted mean: a block holding
 an edge (half bright, half dark) has them a quarter of its width apart, a smooth gradient of
 relative slope g across it only g / 12. The second-order moment expansion misses such a block's
-skewed spread (studio_small_03's softboxes: 1.6% maximum error at 128 faces). Measured on the
-team's maps at 16-128 faces: 0.1 splits 2-9% of the blocks and takes the worst level from
-1.6% to 0.5% maximum error (studio) and from 0.55% to 0.11% (kiara); 0.05 splits 20%, 0.2 2.5%."""
+skewed spread. Measured on studio_small_03 (softboxes), every texel of the 32-face level of a
+64-face Blinn chain: no splitting 1.6%, 0.1 0.82%, 0.07 0.38%, 0.05 0.23% maximum error (at
++10%, +20% of that level's taps); kiara_1_dawn's worst level went from 0.55% to 0.11% at 0.1."""
 
 
 def block_taps(fine: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

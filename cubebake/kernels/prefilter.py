@@ -60,7 +60,7 @@ decides in every case.
 Fast pow
 --------
 Per tap, y = 1 - R . m is computed without cancellation as (|R - m|^2 + mu) / 2 for unit R, with
-mu = 1 - |m|^2 taken from the float64 mean (0 for source texels): float32 is then accurate near
+mu = 1 - |m|^2 taken from the float64 mean (0 for point taps): float32 is then accurate near
 the peak, where the lobe of e = 2048 would turn the 1e-7 rounding of |R| and |m| into 2e-4.
 Then x^e = exp(e ln(1 - y)) (as x^(e-2) x^2 where the moment terms are used, see
 :func:`_series_lanes`) with ln(1 - y) by its Taylor polynomial (sharp lobes, SHORT_SERIES_ERROR),
@@ -86,7 +86,6 @@ from numba import njit
 
 from ._config import JIT
 from ._threads import run_rows
-from .texels import TAP_FIELDS
 
 # The lane loops divide; numba's default Python error model checks every float division for
 # zero, which keeps LLVM from vectorizing them. The divisors here are bounded away from 0.
