@@ -23,7 +23,10 @@ $(VENV)/.installed: pyproject.toml $(CONSTRAINTS)
 bake: $(VENV)/.installed
 	$(VENV)/bin/cubebake bake $(SAMPLE) -o $(OUT)
 
+# The kernels compiled once per machine (cubebake warmup: in parallel; nothing when up to date),
+# so that the suite's own processes load them.
 test: $(VENV)/.installed
+	$(VENV)/bin/cubebake warmup
 	$(PY) -m pytest -q tests
 
 # The newest release of every dependency, no constraints, in a venv of its own (with its own numba

@@ -4,8 +4,8 @@ bench/bench_*.py are standalone scripts (kernel timings, accuracy); this driver 
 whole `cubebake bake` process, warm (numba cache filled) and cold (empty NUMBA_CACHE_DIR), with
 each process's own peak resident memory, and prints where the time of one warm bake goes
 (imports, then every pipeline stage as ``cubebake.pipeline.bake(..., timings=...)`` reports it),
-and the same for a cold bake, its kernels compiled by child processes (cubebake.precompile) and,
-with CUBEBAKE_PRECOMPILE=0, in its own process (with the time of every numba compilation); and
+and the same for a cold bake, its kernels compiled by the warm-up's child processes
+(cubebake.warmup) and, with CUBEBAKE_WARMUP=0, in its own process (with the time of every numba compilation); and
 the warm process and its memory for rooitou_park resized to 4096 x 2048 and 8192 x 4096.
 Figures are printed with the machine they were measured on. The machine may be shared: every
 warm figure is the minimum of several runs.
@@ -188,11 +188,11 @@ def stage_table(size: int, cache_dir: str) -> None:
 
 def cold_stage_table(size: int, tmp: str) -> None:
     """The same breakdown for a cold bake (empty NUMBA_CACHE_DIR): as it runs, its kernels compiled
-    by cubebake.precompile's child processes (the "compile" stage), and with CUBEBAKE_PRECOMPILE=0,
+    by cubebake.warmup's child processes (the "warmup" stage), and with CUBEBAKE_WARMUP=0,
     every kernel compiled in the bake's process, with the wall time of each numba compilation
     (callees included in their caller's figure)."""
     for label, env in (("kernels compiled by child processes", {}),
-                       ("CUBEBAKE_PRECOMPILE=0: kernels compiled in the bake's process", {"CUBEBAKE_PRECOMPILE": "0"})):
+                       ("CUBEBAKE_WARMUP=0: kernels compiled in the bake's process", {"CUBEBAKE_WARMUP": "0"})):
         cache = tempfile.mkdtemp(prefix=f"cold-stages-{size}-", dir=tmp)
         data = _stages(size, cache, 1, **env)
         print(f"\n## Stages of one cold bake at --size {size} (seconds; empty NUMBA_CACHE_DIR; {label})")

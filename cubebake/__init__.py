@@ -50,6 +50,8 @@ _API = {
     "read_ktx2": "cubebake.io.ktx2",
     "inspect_file": "cubebake.inspect",
     "emit_shader": "cubebake.shader",
+    "prefer_wide_vectors": "cubebake.kernels",
+    "warm_up": "cubebake.warmup",
 }
 
 __all__ = sorted(_API) + ["__version__"]

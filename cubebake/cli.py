@@ -240,7 +240,7 @@ def bake(input_path, output_dir, size, mips, lobe, alpha_max, gloss_scale, gloss
         from .pipeline import bake as run_bake
 
         with _reported_warnings():
-            result = run_bake(input_path, output_dir, bake_settings)
+            result = run_bake(input_path, output_dir, bake_settings, notify=(lambda line: None) if quiet else None)
     except CubebakeError as err:
         _fail(err)
     if as_json:
@@ -312,6 +312,31 @@ def convert(input_path, output_path, layout, size, out_layout, rotate_y, mirror_
                f"{', '.join(result.outputs)}", err=True)
 
 
+@main.command(short_help="Compile the kernels for this machine once (bakes do it when needed).")
+@click.option("--threads", metavar="T", type=click.IntRange(1), default=None,
+              help="Compiling processes.  [default: all cores]")
+@click.option("--force", is_flag=True, help="Compile even when the kernels are up to date.")
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
+def warmup(threads, force, quiet):
+    """Compile cubebake's kernels into numba's cache, in parallel, and write the stamp that says
+    so (cubebake-kernels-*.json beside the cache). A bake without a valid stamp does this first;
+    run it ahead in a build, an image or a container layer so that no bake pays for it."""
+    from . import warmup as kernels
+
+    if not force and kernels.is_warm():
+        if not quiet:
+            click.echo(f"cubebake: the kernels are up to date ({kernels.stamp_path()})", err=True)
+        return
+    if not quiet:
+        click.echo(f"cubebake: compiling the kernels for this machine (usually {kernels.SECONDS_HINT})", err=True)
+    done = kernels.warm_up(threads)
+    if done.how != "children":
+        click.echo(f"cubebake: warning: compiled {done.how}", err=True)
+    if not quiet:
+        click.echo(f"cubebake: compiled {len(done.groups)} kernel groups in {done.seconds:.1f} s; stamp {done.stamp}",
+                   err=True)
+
+
 def run() -> None:
     """The ``cubebake`` console command and ``python -m cubebake``: :func:`main` in a process that
     ends with the command (tests and library users call :func:`main` itself).
@@ -331,6 +356,9 @@ def run() -> None:
     import gc
     import os
 
+    from .kernels import prefer_wide_vectors
+
+    prefer_wide_vectors()  # before numba compiles or loads anything (see cubebake.kernels)
     gc.disable()
     try:
         main(prog_name="cubebake")

@@ -22,6 +22,7 @@ import os
 import pathlib
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -56,7 +57,7 @@ class BakeResult:
     average_rgb: np.ndarray
 
 
-STAGES = ("read", "compile", "bin", "prefilter", "irradiance", "irradiance_sh",
+STAGES = ("read", "warmup", "bin", "prefilter", "irradiance", "irradiance_sh",
           "sh_sidecar", "sha256", "write_exr", "write_textures", "write_shaders", "sidecar", "publish")
 """Names of the stages that ``bake(..., timings=...)`` reports, in pipeline order."""
 
@@ -178,7 +179,8 @@ def with_mip_alpha(levels: list[np.ndarray]) -> list[np.ndarray]:
 
 
 def bake(input_path: str | os.PathLike, output_dir: str | os.PathLike,
-         settings: BakeSettings | None = None, *, timings: dict | None = None, **overrides) -> BakeResult:
+         settings: BakeSettings | None = None, *, timings: dict | None = None,
+         notify: Callable[[str], None] | None = None, **overrides) -> BakeResult:
     """Bake one environment map into ``output_dir``.
 
     input_path : an environment map in any supported layout (see ``cubebake.layouts``), or a
@@ -188,6 +190,8 @@ def bake(input_path: str | os.PathLike, output_dir: str | os.PathLike,
     timings : optional dict, filled with the wall time in seconds of each stage that ran (keys
         from :data:`STAGES`; a stage's first use in a process includes its imports and numba
         cache loads). Off (None) by default; it changes nothing else.
+    notify : called with a one-line message when the bake compiles the kernels first (once per
+        machine, see :mod:`cubebake.warmup`); default: printed on stderr.
     Raises CubebakeError subclasses for bad input or settings; never leaves partial files.
     """
     if settings is None:
@@ -202,10 +206,11 @@ def bake(input_path: str | os.PathLike, output_dir: str | os.PathLike,
         raise SettingsError(f"output path {where}", path=out_dir, fix="pass -o with a folder")
 
     with _numba_threads(settings.threads):
-        return _bake(input_path, out_dir, settings, timings)
+        return _bake(input_path, out_dir, settings, timings, notify)
 
 
-def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timings: dict | None) -> BakeResult:
+def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timings: dict | None,
+          notify: Callable[[str], None] | None) -> BakeResult:
     from .io.sidecar import write_sidecar
 
     with _stage(timings, "read"):
@@ -214,11 +219,11 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
         env = load_envmap(input_path, settings.layout)
     levels = level_table(settings)
     filtered = [row for row in levels if row["filtered"]]
-    with _stage(timings, "compile"):  # kernels missing from numba's cache: in child processes, in parallel
+    with _stage(timings, "warmup"):  # the kernels compiled once per machine (cubebake.warmup), in parallel
         from .kernels._threads import thread_count
-        from .precompile import ensure_compiled
+        from .warmup import ensure_warm
 
-        ensure_compiled(thread_count())
+        ensure_warm(thread_count(), notify)
     with _stage(timings, "bin"):  # the one pass over the input's texels: blocks, SH, irradiance moments
         from .prefilter import plan_chain
         from .sh import FINE_SOURCE_SIZE

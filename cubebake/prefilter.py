@@ -31,7 +31,7 @@ How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
   under the single CUTOFF), with exact bounds of the cone on every face;
 * levels of at least INTERPOLATE_MIN_SIZE faces whose lobe is at least 2 INTERPOLATE_SIGMA_TEXELS
   output texels wide evaluate the blocks at every other texel (and an apron beyond the face)
-  and interpolate both sums (:func:`_interpolate`); their bright taps are added at every texel;
+  and interpolate both sums (:func:`interpolate_sums`); their bright taps are added at every texel;
 * ``exact=True`` filters every level from the input's texels as point taps with EXACT_CUTOFF.
 * output texels go in SIMD tiles of 4 x 4 sharing one bounding cone, rows of tiles on threads
   (cubebake.kernels._threads; each tile by one call, so results are bit-identical at any thread
@@ -272,7 +272,7 @@ def filter_chain(plan: ChainPlan, sums, texels: InputTexels, base: np.ndarray | 
     from .kernels import prefilter as kernels
     from .kernels.prefilter import CUT_CLASSES
 
-    no_bright = _no_bright()
+    no_bright = no_bright_taps()
     tap_sets = {}  # blocks (0: point taps) -> (taps, starts, edges)
     bright_sets = {}  # bright block size -> (records, cells, cell_starts)
     chain = []
@@ -314,7 +314,7 @@ def filter_chain(plan: ChainPlan, sums, texels: InputTexels, base: np.ndarray | 
                         no_bright[0], np.zeros(1, np.int64), np.zeros(1), 0.0, cubemap.FACE_AXES, size,
                         1.0 / size - 1.0, 2.0 / size, *args, *bright_taps, class_cos, divide=False)
                     visited += int(tile_taps.sum()) * kernels.LANES
-                out = kernels.divide_level(_interpolate(coarse, size, factor, apron, add_to=sun))
+                out = kernels.divide_level(interpolate_sums(coarse, size, factor, apron, add_to=sun))
             else:
                 out, tile_taps = kernels.filter_level(
                     taps, starts, edges, margin, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size, *args,
@@ -341,7 +341,7 @@ def _lagrange_weights(points: int, factor: int) -> np.ndarray:
     return weights
 
 
-def _interpolate(coarse: np.ndarray, size: int, factor: int, apron: int, add_to=None) -> np.ndarray:
+def interpolate_sums(coarse: np.ndarray, size: int, factor: int, apron: int, add_to=None) -> np.ndarray:
     """A level's sums (6, size, size, C) float32 from their values at every factor-th texel.
 
     coarse (6, m, m, C) float32, m = ceil(size / factor) + 2 apron: the level at texels
@@ -358,7 +358,7 @@ def _interpolate(coarse: np.ndarray, size: int, factor: int, apron: int, add_to=
     return kernels.interpolate_level(coarse, size, factor, apron, _lagrange_weights(2 * apron, factor), add_to)
 
 
-def _no_bright():
+def no_bright_taps():
     """(bright, cells, cell_starts) of no bright taps."""
     from .kernels.texels import TAP_FIELDS
 

@@ -10,6 +10,10 @@ import sys
 import numpy as np
 import pytest
 
+import cubebake
+
+cubebake.prefer_wide_vectors()  # as the `cubebake` command does: the suite's bakes share its kernels
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 SHARED_ENVMAPS = ROOT.parent / "shared" / "envmaps"
 SAMPLES = ROOT / "sample_envmaps"

@@ -288,31 +288,24 @@ def test_openexr_bindings_read_level_0_and_the_tiled_header(tmp_path, rng):
 _CACHE_PROBE = """
 import json, sys
 sys.path.insert(0, sys.argv[1])
-sys.path.insert(0, sys.argv[2])
 import numba
-from cubebake import precompile
 import probe_kernel
 f = probe_kernel.add_one
-report = {"dispatcher": isinstance(f, numba.core.registry.CPUDispatcher)}
-report["before"] = precompile.dispatcher_cached(f)
+report = {"dispatcher": isinstance(f, numba.core.registry.CPUDispatcher), "cache_dir": numba.config.CACHE_DIR}
 f(1.0)
-index = f._cache._cache_file._load_index()
-magic = f.targetctx.codegen().magic_tuple()
-report["key_layout"] = [len(k) == 3 and k[1] == magic for k in index]
-report["after"] = precompile.dispatcher_cached(f)
 report["hits"], report["misses"] = len(f.stats.cache_hits), len(f.stats.cache_misses)
 print(json.dumps(report))
 """
 
 
-def test_numba_cache_index_internals_used_by_precompile(tmp_path):
-    """C1: cubebake.precompile.dispatcher_cached reads numba internals: a cache=True dispatcher's
-    ``_cache._cache_file._load_index()`` ({} when nothing is cached) keyed by (signature,
-    ``targetctx.codegen().magic_tuple()``, bytecode hashes). Also ``stats.cache_hits`` /
-    ``cache_misses`` and ``numba.core.registry.CPUDispatcher`` (tests/test_precompile.py).
-    Run twice in fresh processes on one empty cache: the first compiles, the second loads.
-    If they break, dispatcher_cached answers None and bakes compile in-process (slower first
-    bake, last-bit differences from later ones; README 'numba cache')."""
+def test_numba_cache_persists_across_processes_in_numba_cache_dir(tmp_path):
+    """C1: cubebake.warmup relies on numba's documented cache: ``cache=True`` functions compiled by
+    one process (the warm-up's children) are loaded by the next from the folder NUMBA_CACHE_DIR
+    names (``numba.config.CACHE_DIR``, where the stamp goes too), as ``*.nbi`` index files; the
+    tests count compilations with ``stats.cache_hits`` / ``cache_misses`` of a
+    ``numba.core.registry.CPUDispatcher``. Run twice in fresh processes on one empty cache: the
+    first compiles, the second loads. If this breaks, a warmed-up bake compiles in-process again
+    (slower, and its float32 chain differs from later bakes' in the last bits)."""
     (tmp_path / "probe").mkdir()
     (tmp_path / "probe" / "probe_kernel.py").write_text(textwrap.dedent("""
         import numba
@@ -326,22 +319,18 @@ def test_numba_cache_index_internals_used_by_precompile(tmp_path):
 
     runs = []
     for _ in range(2):
-        run = subprocess.run([sys.executable, "-c", _CACHE_PROBE, str(ROOT), str(tmp_path / "probe")], env=env,
+        run = subprocess.run([sys.executable, "-c", _CACHE_PROBE, str(tmp_path / "probe")], env=env,
                              capture_output=True, text=True, timeout=300)
         assert run.returncode == 0, about("numba", f"the cache probe failed: {run.stderr[-1500:]}")
         runs.append(json.loads(run.stdout.strip().splitlines()[-1]))
     cold, warm = runs
     assert cold["dispatcher"], about("numba", "an njit function is no longer a numba.core.registry.CPUDispatcher")
-    assert cold["key_layout"] == [True], about(
-        "numba", f"the cache index keys are no longer (signature, magic_tuple(), hashes): {cold['key_layout']}")
-    assert (cold["before"], cold["after"], warm["before"]) == (False, True, True), about(
-        "numba", f"precompile.dispatcher_cached gave {cold['before']} / {cold['after']} / {warm['before']} "
-                 "(empty cache / after compiling / next process), not False / True / True: numba's cache index "
-                 "internals (_cache._cache_file._load_index, codegen().magic_tuple()) changed; bakes now compile "
-                 "in-process")
+    assert cold["cache_dir"] == str(tmp_path / "cache"), about(
+        "numba", f"numba.config.CACHE_DIR is {cold['cache_dir']!r}, not NUMBA_CACHE_DIR")
+    assert list((tmp_path / "cache").rglob("*.nbi")), about("numba", "no *.nbi index file in NUMBA_CACHE_DIR")
     assert (cold["misses"], warm["hits"], warm["misses"]) == (1, 1, 0), about(
         "numba", f"stats.cache_misses / cache_hits are {cold['misses']}, {warm['hits']} / {warm['misses']}, "
-                 "not 1 miss then 1 hit: tests/test_precompile.py reads them")
+                 "not 1 miss then 1 hit: the cache did not carry over to the next process")
 
 
 _CONFIG_PROBE = """
@@ -359,10 +348,10 @@ print(repr(config.CPU_FEATURES))
 
 
 def test_numba_config_reload_and_llvmlite_host_features():
-    """C2: cubebake/kernels/__init__.py sets NUMBA_CPU_FEATURES to llvmlite's
-    ``get_host_cpu_features().flatten()`` plus ',-prefer-256-bit' on AVX-512 hosts, and, when numba
-    is already imported, calls ``numba.core.config.reload_config()`` so that numba sees it. If
-    reload_config went away, importing cubebake.kernels after numba would fail on AVX-512 hosts."""
+    """C2: cubebake.prefer_wide_vectors (which the command line calls first) sets NUMBA_CPU_FEATURES
+    to llvmlite's ``get_host_cpu_features().flatten()`` plus ',-prefer-256-bit' on AVX-512 hosts,
+    and, when numba is already imported, calls ``numba.core.config.reload_config()`` so that numba
+    sees it. Without reload_config the setting would silently not apply."""
     clean = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CPU_FEATURES", "NUMBA_CPU_NAME")}
     run = subprocess.run([sys.executable, "-c", _CONFIG_PROBE], env=clean, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, about("numba", f"llvmlite {version('llvmlite')}: the CPU-feature probe failed: "

@@ -1,5 +1,6 @@
-"""The kernels package asks numba for 512-bit vectors on AVX-512 hosts (cubebake/kernels/__init__.py)
-and leaves every explicit user setting alone."""
+"""cubebake.prefer_wide_vectors asks numba for 512-bit vectors on AVX-512 hosts (the command line
+calls it first; cubebake/kernels/__init__.py) and leaves every explicit user setting alone;
+importing cubebake sets nothing."""
 
 import os
 import subprocess
@@ -13,8 +14,10 @@ PROBE = """
 import os, sys
 import llvmlite.binding as ll
 avx512 = bool(ll.get_host_cpu_features().get("avx512f", False))
-import cubebake.kernels
 import numba.core.config as config
+import cubebake.kernels, cubebake.prefilter, cubebake.pipeline
+assert "NUMBA_CPU_FEATURES" not in os.environ or os.environ["NUMBA_CPU_FEATURES"] == sys.argv[1], "set by an import"
+cubebake.prefer_wide_vectors()  # after numba's import: its config re-read
 print(int(avx512), os.environ.get("NUMBA_CPU_FEATURES", "<unset>"), repr(config.CPU_FEATURES))
 """
 
@@ -24,7 +27,7 @@ def _probe(**env):
              if k not in ("NUMBA_CPU_FEATURES", "NUMBA_CPU_NAME", "CUBEBAKE_PREFER_256_BIT")}
     clean.update(env)
     clean["PYTHONPATH"] = ROOT + os.pathsep + clean.get("PYTHONPATH", "")
-    out = subprocess.run([sys.executable, "-c", PROBE], env=clean, capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", PROBE, env.get("NUMBA_CPU_FEATURES", "")], env=clean, capture_output=True, text=True, check=True)
     avx512, from_env, in_config = out.stdout.split()
     return avx512 == "1", from_env, in_config
 

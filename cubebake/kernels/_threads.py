@@ -45,8 +45,9 @@ def run_rows(kernel, rows: int, *args, min_rows: int = 1, row_range: tuple[int, 
 
     ``min_rows``: smallest range worth a thread (small work runs in the calling thread). Each
     thread takes the next range not yet taken (which thread computes a range does not change its
-    result); the calling thread is one of them and the others come from a pool kept for the
-    process. Exceptions raised by a call are re-raised here.
+    result); the calling thread is one of them, the others are started for the call and joined
+    before it returns (about 0.1 ms each: no pool outlives a call, nothing is left in the host
+    process). Exceptions raised by a call are re-raised here.
     """
     start, stop = row_range if row_range is not None else (0, rows)
     threads = thread_count()
@@ -58,38 +59,24 @@ def run_rows(kernel, rows: int, *args, min_rows: int = 1, row_range: tuple[int, 
         return
 
     taken = itertools.count()  # next() is atomic under the GIL: each range goes to one thread
+    errors: list[BaseException] = []
 
-    def share(t):
-        for k in taken:
-            if k >= len(blocks):
-                return
-            kernel(*args, *blocks[k])
+    def share():
+        try:
+            for k in taken:
+                if k >= len(blocks):
+                    return
+                kernel(*args, *blocks[k])
+        except BaseException as err:  # re-raised in the calling thread
+            errors.append(err)
 
-    futures = [_pool(workers - 1).submit(share, t) for t in range(1, workers)]
+    helpers = [threading.Thread(target=share, name="cubebake-rows", daemon=True) for _ in range(workers - 1)]
+    for helper in helpers:
+        helper.start()
     try:
-        share(0)
+        share()
     finally:
-        for future in futures:
-            future.exception()  # wait for every share before raising anything
-    for future in futures:
-        future.result()
-
-
-_POOL = None
-_POOL_SIZE = 0
-_POOL_LOCK = threading.Lock()
-
-
-def _pool(workers: int):
-    """The process's helper threads: a ThreadPoolExecutor with at least ``workers`` threads (its
-    tasks never wait for each other, so callers on several threads can share it)."""
-    global _POOL, _POOL_SIZE
-    with _POOL_LOCK:
-        if _POOL is None or _POOL_SIZE < workers:
-            from concurrent.futures import ThreadPoolExecutor
-
-            if _POOL is not None:
-                _POOL.shutdown(wait=False)
-            _POOL = ThreadPoolExecutor(workers, thread_name_prefix="cubebake-rows")
-            _POOL_SIZE = workers
-        return _POOL
+        for helper in helpers:
+            helper.join()  # wait for every share before raising anything
+    if errors:
+        raise errors[0]

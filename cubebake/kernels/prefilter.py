@@ -150,7 +150,7 @@ _INTERPOLATE_RING = 8
 
 def interpolate_level(coarse, size, factor, apron, weights, add_to=None):
     """A level (6, size, size, C) float32 from its values at every factor-th texel (see
-    cubebake.prefilter._interpolate): coarse (6, m, m, C) float32 at texels factor (q - apron) of
+    cubebake.prefilter.interpolate_sums): coarse (6, m, m, C) float32 at texels factor (q - apron) of
     each axis, q = 0 .. m - 1; weights (factor - 1, 2 apron) float64, row r - 1 for texel
     factor q + r from coarse samples q - apron + 1 .. q + apron. Along rows, then along columns
     (float64 sums, see interpolate_rows; each output row by one call).
