@@ -99,9 +99,8 @@ def convert(input_path: str | os.PathLike, output_path: str | os.PathLike, layou
     """
     from .io.atomic import atomic_path
     from .io.exr import write_exr_cube, write_image_to
-    from .kernels.resample import latlong_overlap
     from .layouts import assemble, face_paths, load_envmap
-    from .resample import _check_size, cube_to_latlong, orientation_matrix, to_cube
+    from .resample import _check_size, cube_to_latlong, orientation_matrix, reduce_latlong, to_cube
 
     input_path, output_path = os.fspath(input_path), os.fspath(output_path)
     if out_layout is not None and out_layout not in OUT_LAYOUTS:
@@ -121,7 +120,7 @@ def convert(input_path: str | os.PathLike, output_path: str | os.PathLike, layou
     if out_layout == "latlong":
         if env.kind == "latlong" and identity:
             h = env.pixels.shape[0]
-            image = env.pixels if n == h else latlong_overlap(env.pixels, n, 2 * n)
+            image = env.pixels if n == h else reduce_latlong(env.pixels, n, 2 * n)
         else:
             if env.kind == "cube" and identity:
                 cube = env.pixels

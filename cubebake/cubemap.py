@@ -50,7 +50,6 @@ import functools
 import numpy as np
 
 FACE_NAMES = ("px", "nx", "py", "ny", "pz", "nz")
-FACE_LABELS = ("+X", "-X", "+Y", "-Y", "+Z", "-Z")
 
 # FACE_AXES[f] = (c, u, v): direction(s, t) = c + s * u + t * v, for the table in the docstring.
 FACE_AXES = np.array(
@@ -110,7 +109,7 @@ def texel_directions(n: int) -> np.ndarray:
     return face_uv_to_direction(face, s, t)
 
 
-def _corner_area(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def corner_area(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Solid angle subtended by the face rectangle [0, x] x [0, y] at unit distance (signed).
 
     For the plane z = 1 the solid angle of the rectangle from the origin to (x, y) is
@@ -124,7 +123,7 @@ def _corner_area(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 def rectangle_solid_angle(s0, t0, s1, t1) -> np.ndarray:
     """Exact solid angle (sr) of the face rectangle [s0, s1] x [t0, t1] (any face; float64)."""
     s0, t0, s1, t1 = (np.asarray(v, dtype=np.float64) for v in (s0, t0, s1, t1))
-    return _corner_area(s1, t1) - _corner_area(s0, t1) - _corner_area(s1, t0) + _corner_area(s0, t0)
+    return corner_area(s1, t1) - corner_area(s0, t1) - corner_area(s1, t0) + corner_area(s0, t0)
 
 
 def texel_solid_angles(n: int) -> np.ndarray:

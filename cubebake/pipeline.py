@@ -226,7 +226,7 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
         ensure_warm(thread_count(), notify)
     with _stage(timings, "bin"):  # the one pass over the input's texels: blocks, SH, irradiance moments
         from .prefilter import plan_chain
-        from .sh import FINE_SOURCE_SIZE
+        from .sh import FINE_SOURCE_SIZE, coefficients
         from .texels import bin_texels, input_texels
 
         texels = input_texels(env, rotate_y=settings.rotate_y, mirror_x=settings.mirror_x)
@@ -236,7 +236,7 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
                           sh_order=settings.sh_order, bright=plan.bright)
         average = sums.average
         divisor = normalization(average, input_path, settings.normalize)
-        sh_radiance = sums.sh
+        sh_radiance = coefficients(sums) if sums.sh_moments is not None else None
 
     with _stage(timings, "prefilter"):
         from .prefilter import filter_chain

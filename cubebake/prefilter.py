@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import cubemap
-from .texels import BrightTexels, InputTexels, bin_texels, block_taps, cube_texels, point_taps
+from .texels import BrightTexels, InputTexels, bin_texels, block_edges, block_taps, cube_texels, point_taps
 
 CUTOFF = 1e-6
 """Taps where the lobe is below this fraction of its peak are skipped (1e-4 lost 6.7% at a sun)."""
@@ -163,18 +163,6 @@ class ChainPlan:
     bright_grid: int
 
 
-def block_edges(blocks: int) -> np.ndarray:
-    """Boundaries (blocks + 1,) float64 in face coordinates of equal-angle blocks: tan(-pi/4 + b pi / (2 blocks)).
-
-    Along a face axis the angle a block subtends, at most atan(s1) - atan(s0) (on the face's
-    middle row; less towards its corners), is then pi / (2 blocks) everywhere, where a regular grid's
-    texels shrink threefold in angle from the centre to the border.
-    """
-    edges = np.tan(-0.25 * math.pi + np.arange(blocks + 1) * (0.5 * math.pi / blocks))
-    edges[0], edges[-1] = -1.0, 1.0
-    return edges
-
-
 def block_plan(texel_count: int, exponent: float, exact: bool = False, min_blocks: int = MIN_BLOCKS) -> int:
     """Blocks per face side of a level of lobe exponent ``exponent`` filtered from an input of
     ``texel_count`` texels: the fewest equal-angle blocks whose angle pi / (2 blocks) is at most
@@ -264,16 +252,25 @@ def prefilter_chain(source, exponents, sizes, *, keep_base: bool = False, exact:
             numba.set_num_threads(previous)
 
 
+@dataclass(frozen=True, eq=False)
+class TapSet:
+    """Taps of one kind in cells: records (T, TAP_FIELDS) float32 grouped by cell, starts
+    (6 B B + 1,) int64 the first record of each of the B x B equal-angle cells per face,
+    edges (B + 1,) their boundaries (:func:`~cubebake.texels.block_edges`), margin how far
+    (face coordinates) a tap's texels may lie outside its cell."""
+
+    records: np.ndarray
+    starts: np.ndarray
+    edges: np.ndarray
+    margin: float
+
+
 def filter_chain(plan: ChainPlan, sums, texels: InputTexels, base: np.ndarray | None = None,
                  stats: list | None = None) -> list[np.ndarray]:
     """The levels of ``plan`` from the block sums of :func:`cubebake.texels.bin_texels` (which
     must hold ``plan.block_sets``, summed with ``plan.bright``); point taps are made from
     ``texels`` when a level needs them; ``base``: the cube a kept level 0 copies."""
-    from .kernels import prefilter as kernels
-    from .kernels.prefilter import CUT_CLASSES
-
-    no_bright = no_bright_taps()
-    tap_sets = {}  # blocks (0: point taps) -> (taps, starts, edges)
+    tap_sets = {}  # blocks (0: point taps) -> TapSet, made once for the levels that share them
     bright_sets = {}  # bright block size -> (records, cells, cell_starts)
     chain = []
     for lp in plan.levels:
@@ -282,49 +279,82 @@ def filter_chain(plan: ChainPlan, sums, texels: InputTexels, base: np.ndarray | 
             chain.append(base.copy())
         else:
             if lp.blocks not in tap_sets:
-                if lp.points:
-                    taps, starts = point_taps(texels, plan.point_cells, plan.bright)
-                    tap_sets[0] = (taps, starts, block_edges(plan.point_cells), 0.0)
-                else:
-                    taps, starts = block_taps(sums.sets[lp.blocks])
-                    tap_sets[lp.blocks] = (taps, starts, block_edges(lp.blocks), sums.margins[lp.blocks])
-            taps, starts, edges, margin = tap_sets[lp.blocks]
-            bright_taps = no_bright
-            class_cos = np.full(CUT_CLASSES, lp.bright_cos_cut)
-            if plan.bright is not None:
-                # wide lobes (the band form of the expansion, at the horizon) keep point taps
-                block = 1 if lp.wide else bright_block_size(plan.bright_grid, lp.exponent)
-                if block not in bright_sets:
-                    bright_sets[block] = _bright_taps(plan.bright, plan.bright_grid, block)
-                records, cells, cell_starts = bright_sets[block]
-                cells, class_cos = bright_classes(plan.bright, cells, lp.exponent)
-                bright_taps = (records, cells, cell_starts)
-            args = (lp.exponent, lp.cos_cut, lp.wide, lp.moments)
-            size, factor = lp.size, lp.interpolate
-            if factor > 1:
-                apron = INTERPOLATE_POINTS // 2
-                coarse, tile_taps = kernels.filter_level(
-                    taps, starts, edges, margin, cubemap.FACE_AXES, -(-size // factor) + 2 * apron,
-                    1.0 / size - 1.0 - apron * factor * 2.0 / size, factor * 2.0 / size, *args, *no_bright,
-                    class_cos, divide=False)
-                visited = int(tile_taps.sum()) * kernels.LANES
-                sun = None
-                if bright_taps is not no_bright:
-                    sun, tile_taps = kernels.filter_level(
-                        no_bright[0], np.zeros(1, np.int64), np.zeros(1), 0.0, cubemap.FACE_AXES, size,
-                        1.0 / size - 1.0, 2.0 / size, *args, *bright_taps, class_cos, divide=False)
-                    visited += int(tile_taps.sum()) * kernels.LANES
-                out = kernels.divide_level(interpolate_sums(coarse, size, factor, apron, add_to=sun))
-            else:
-                out, tile_taps = kernels.filter_level(
-                    taps, starts, edges, margin, cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size, *args,
-                    *bright_taps, class_cos)
-                visited = int(tile_taps.sum()) * kernels.LANES
+                tap_sets[lp.blocks] = _tap_set(plan, sums, texels, lp)
+            bright = _level_bright(plan, lp, bright_sets)
+            out, visited = filter_level(tap_sets[lp.blocks], lp, bright)
             chain.append(out)
         if stats is not None:
             stats.append(dict(size=lp.size, exponent=lp.exponent, blocks=lp.blocks,
                               interpolate=lp.interpolate, taps=visited))
     return chain
+
+
+def _tap_set(plan: ChainPlan, sums, texels: InputTexels, lp: LevelPlan) -> TapSet:
+    """The taps level ``lp`` reads: the input's texels as points, or its block set's moments."""
+    if lp.points:
+        records, starts = point_taps(texels, plan.point_cells, plan.bright)
+        return TapSet(records, starts, block_edges(plan.point_cells), 0.0)
+    records, starts = block_taps(sums.sets[lp.blocks])
+    return TapSet(records, starts, block_edges(lp.blocks), sums.margins[lp.blocks])
+
+
+def _level_bright(plan: ChainPlan, lp: LevelPlan, made: dict):
+    """(bright taps (records, cells, cell_starts), class_cos (CUT_CLASSES,)) of level ``lp``:
+    the plan's bright texels in blocks (made once per block size, in ``made``), each cell in its
+    cutoff class; no bright taps when the plan has none."""
+    from .kernels.prefilter import CUT_CLASSES
+
+    if plan.bright is None:
+        return no_bright_taps(), np.full(CUT_CLASSES, lp.bright_cos_cut)
+    # wide lobes (the band form of the expansion, at the horizon) keep point taps
+    block = 1 if lp.wide else bright_block_size(plan.bright_grid, lp.exponent)
+    if block not in made:
+        made[block] = _bright_taps(plan.bright, plan.bright_grid, block)
+    records, cells, cell_starts = made[block]
+    cells, class_cos = bright_classes(plan.bright, cells, lp.exponent)
+    return (records, cells, cell_starts), class_cos
+
+
+def filter_level(taps: TapSet, lp: LevelPlan, bright=None) -> tuple[np.ndarray, int]:
+    """One level (6, size, size, 3) float32 (the normalized lobe sum N / A, see
+    :func:`cubebake.kernels.prefilter.filter_level`) and the number of taps visited: the lobe sum
+    over ``taps`` and the bright taps ``bright`` ((records, cells,
+    cell_starts), class_cos) at every output texel centre, or, with ``lp.interpolate`` = F > 1,
+    at every F-th texel (with an apron of INTERPOLATE_POINTS / 2 samples) and interpolated in
+    between (:func:`interpolate_sums`), the bright taps then summed at every texel."""
+    from .kernels import prefilter as kernels
+    from .kernels.prefilter import CUT_CLASSES
+
+    no_bright = no_bright_taps()
+    bright_taps, class_cos = bright if bright is not None else (no_bright, np.full(CUT_CLASSES, lp.bright_cos_cut))
+    args = (lp.exponent, lp.cos_cut, lp.wide, lp.moments)
+    size, factor = lp.size, lp.interpolate
+    if factor <= 1:
+        out, tile_taps = kernels.filter_level(
+            taps.records, taps.starts, taps.edges, taps.margin, cubemap.FACE_AXES, size, 1.0 / size - 1.0,
+            2.0 / size, *args, *bright_taps, class_cos)
+        return out, int(tile_taps.sum()) * kernels.LANES
+    apron = INTERPOLATE_POINTS // 2
+    coarse, tile_taps = kernels.filter_level(
+        taps.records, taps.starts, taps.edges, taps.margin, cubemap.FACE_AXES, -(-size // factor) + 2 * apron,
+        1.0 / size - 1.0 - apron * factor * 2.0 / size, factor * 2.0 / size, *args, *no_bright,
+        class_cos, divide=False)
+    visited = int(tile_taps.sum()) * kernels.LANES
+    sun = None
+    if bright_taps is not no_bright:
+        sun, tile_taps = kernels.filter_level(
+            no_bright[0], np.zeros(1, np.int64), np.zeros(1), 0.0, cubemap.FACE_AXES, size,
+            1.0 / size - 1.0, 2.0 / size, *args, *bright_taps, class_cos, divide=False)
+        visited += int(tile_taps.sum()) * kernels.LANES
+    return divide_sums(interpolate_sums(coarse, size, factor, apron, add_to=sun)), visited
+
+
+def divide_sums(sums: np.ndarray) -> np.ndarray:
+    """(6, n, n, 3) float32 N / A of a level's lobe sums N (RGB) and A (6, n, n, SUMS) float32
+    (0 where A = 0: no tap within the cutoff)."""
+    from .kernels import prefilter as kernels
+
+    return kernels.divide_level(sums)
 
 
 def _lagrange_weights(points: int, factor: int) -> np.ndarray:

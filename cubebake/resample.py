@@ -257,6 +257,8 @@ def _latlong_tables(n, inverse, q) -> tuple:
     faces up to a longitude offset, and on +-Y up to a mirror), which saves the per-sample
     atan2 / asin. ``inverse`` is (M R_y(theta))^T; the input longitude is sigma lon - theta.
     """
+    from .kernels._threads import thread_count
+
     forward = inverse.T  # M R_y(theta)
     sigma = -1.0 if np.linalg.det(forward) < 0 else 1.0
     rot = forward * np.array([[sigma], [1.0], [1.0]])  # R_y(theta)
@@ -274,12 +276,12 @@ def _latlong_tables(n, inverse, q) -> tuple:
 
     def top_latitudes_and_weights():
         lat_top = np.ascontiguousarray(np.arctan2(1.0, np.sqrt(s * s + t * t)))
-        corner = cubemap._corner_area(edges[None, :], edges[:, None])
+        corner = cubemap.corner_area(edges[None, :], edges[:, None])
         weights = np.ascontiguousarray(corner[1:, 1:] - corner[1:, :-1] - corner[:-1, 1:] + corner[:-1, :-1])
         return lat_top, weights
 
     # two independent halves of the tables; numpy releases the GIL, so a large grid uses 2 threads
-    if g >= 256 and _thread_limit() > 1:
+    if g >= 256 and thread_count() > 1:
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(1) as pool:
@@ -290,13 +292,6 @@ def _latlong_tables(n, inverse, q) -> tuple:
         lat_side, lon_top = side_and_top_longitudes()
         lat_top, weights = top_latitudes_and_weights()
     return sigma, theta, lon_side, lat_side, lon_top, lat_top, weights
-
-
-def _thread_limit() -> int:
-    """numba's thread count for this thread (the bake's --threads limit), which numpy helpers respect."""
-    import numba
-
-    return numba.get_num_threads()
 
 
 SAMPLE_BUFFER = 1 << 23
@@ -310,21 +305,22 @@ BRIGHT_FACTOR = 8.0
 PREREDUCE = 16
 """Inputs finer than PREREDUCE texels per output texel are first reduced exactly (see to_cube)."""
 
-def _lookup(px: np.ndarray, kind: str, dirs: np.ndarray) -> np.ndarray:
-    """Input texel values at directions (K, 3): (K, 3) float64 (nearest texel)."""
-    if kind == "cube":
-        m = px.shape[1]
-        f, s, t = cubemap.direction_to_face_uv(dirs)
-        return px[f, cubemap.face_coordinate_to_index(t, m), cubemap.face_coordinate_to_index(s, m)]
-    h, w = px.shape[:2]
-    if kind == "latlong":
-        u, v = cubemap.direction_to_latlong(dirs)
-    else:
-        a, b = cubemap.direction_to_probe(dirs)
-        u, v = (a + 1.0) / 2.0, (1.0 - b) / 2.0
-    i = np.clip(np.floor(u * w).astype(np.int64), 0, w - 1)
-    j = np.clip(np.floor(v * h).astype(np.int64), 0, h - 1)
-    return px[j, i]
+def reduce_cube(faces: np.ndarray, size: int) -> np.ndarray:
+    """A cube (6, M, M, C) float32 (any C) at face size ``size`` by the exact overlap of the
+    texels' areas on each face (face coordinates: each output texel is the mean of the input
+    texels' parts it covers; for size <= M the usual box reduction, exact for any ratio)."""
+    from .kernels import resample as kernels
+
+    return kernels.cube_overlap(np.ascontiguousarray(faces, dtype=np.float32), _check_size(size))
+
+
+def reduce_latlong(pixels: np.ndarray, height: int, width: int) -> np.ndarray:
+    """A lat-long image (H, W, C) float32 at height x width texels by the exact overlap of the
+    texels' rectangles in (longitude, latitude) (each output texel the solid-angle-weighted mean
+    of the input texels' parts it covers)."""
+    from .kernels import resample as kernels
+
+    return kernels.latlong_overlap(np.ascontiguousarray(pixels, dtype=np.float32), int(height), int(width))
 
 
 def cube_to_latlong(faces: np.ndarray, height: int) -> np.ndarray:

@@ -30,7 +30,7 @@ axis, Y_lm ~ cos(m phi) for m > 0 and sin(|m| phi) for m < 0 with phi measured f
 Typical use (the bake: one pass over the input's texels, cubebake.texels.bin_texels)
 -------------------------------------------------------------------------------------
     sums = bin_texels(texels, irradiance_size=FINE_SOURCE_SIZE, sh_order=order, bright=...)
-    coeffs = sums.sh                                         # L_lm of the NOT normalized input
+    coeffs = coefficients(sums)                              # L_lm of the NOT normalized input
     average = sums.average                                   # = coeffs[0] * Y00 (sum Omega = 4 pi)
     e_lm = irradiance_sh(coeffs, window, window_param)
     stats = compare_irradiance(irradiance_from_sums(sums, size), irradiance_cube_from_sh(e_lm, size))
@@ -180,6 +180,73 @@ def _check_cube(faces) -> np.ndarray:
 # Projection
 
 
+@functools.lru_cache(maxsize=8)
+def sh_of_moments(order: int) -> np.ndarray:
+    """(n_coeffs, P) float64 C with Y_lm(d) = sum_k C[lm, k] d^powers[k] for unit d.
+
+    Each real SH of band l <= order is a polynomial of degree l in the direction's components,
+    so L_lm = sum_j L_j Omega_j Y_lm(d_j) = sum_k C[lm, k] M_k with the moments
+    M_k = sum_j L_j Omega_j d_j^powers[k], exactly (to float64 rounding). C is built by running
+    the recurrences of cubebake.kernels.sh.sh_basis_into on polynomials (dicts of exponents to
+    coefficients) instead of numbers: (x + i y)^m for sin^m(theta) (cos m phi, sin m phi) and the
+    three-term recurrence of Pbar_l^m(z), times the normalization K_lm (sqrt 2 K_lm for m != 0)."""
+    from .texels import sh_powers
+
+    def times(p, q):
+        out = {}
+        for (a1, b1, c1), u in p.items():
+            for (a2, b2, c2), v in q.items():
+                key = (a1 + a2, b1 + b2, c1 + c2)
+                out[key] = out.get(key, 0.0) + u * v
+        return out
+
+    def plus(p, q, u=1.0, v=1.0):
+        out = {k: u * c for k, c in p.items()}
+        for k, c in q.items():
+            out[k] = out.get(k, 0.0) + v * c
+        return out
+
+    x, y, z = {(1, 0, 0): 1.0}, {(0, 1, 0): 1.0}, {(0, 0, 1): 1.0}
+    norm = _normalization(order)
+    rows = [None] * n_coeffs(order)
+    cm, sm, pmm = {(0, 0, 0): 1.0}, {}, 1.0
+    for m in range(order + 1):
+        if m > 0:
+            cm, sm = plus(times(x, cm), times(y, sm), 1.0, -1.0), plus(times(x, sm), times(y, cm))
+            pmm *= 2.0 * m - 1.0
+        p1 = p2 = {}
+        for l in range(m, order + 1):
+            if l == m:
+                p = {(0, 0, 0): pmm}
+            elif l == m + 1:
+                p = {(0, 0, 1): (2.0 * m + 1.0) * pmm}
+            else:
+                p = plus(times(z, p1), p2, (2.0 * l - 1.0) / (l - m), -(l + m - 1.0) / (l - m))
+            if m == 0:
+                rows[sh_index(l, 0)] = {k: norm[sh_index(l, 0)] * c for k, c in p.items()}
+            else:
+                rows[sh_index(l, m)] = {k: norm[sh_index(l, m)] * c for k, c in times(p, cm).items()}
+                rows[sh_index(l, -m)] = {k: norm[sh_index(l, -m)] * c for k, c in times(p, sm).items()}
+            p2, p1 = p1, p
+    index = {tuple(int(v) for v in e): k for k, e in enumerate(sh_powers(order))}
+    matrix = np.zeros((len(rows), len(index)))
+    for r, poly in enumerate(rows):
+        for key, c in poly.items():
+            matrix[r, index[key]] += c
+    matrix.setflags(write=False)
+    return matrix
+
+
+def coefficients(sums) -> np.ndarray:
+    """Radiance SH coefficients L_lm (n_coeffs, 3) float64 from the monomial moments that
+    :func:`cubebake.texels.bin_texels` summed (``sh_order`` >= 0): L_lm = sum_k C[lm, k] M_k
+    (see :func:`sh_of_moments`)."""
+    if sums.sh_moments is None:
+        raise ValueError("these sums hold no SH moments: bin_texels was called without sh_order")
+    matrix = sh_of_moments(sums.sh_order)
+    return (matrix[:, :, None] * sums.sh_moments[None, :, :]).sum(axis=1)
+
+
 def project_sh(source, order: int = 2) -> np.ndarray:
     """Radiance SH coefficients L_lm of an input's texels: shape (n_coeffs, 3) float64.
 
@@ -203,7 +270,7 @@ def project_sh(source, order: int = 2) -> np.ndarray:
     order = _check_order(order)
     from .texels import bin_texels
 
-    return bin_texels(_as_texels(source), sh_order=order).sh
+    return coefficients(bin_texels(_as_texels(source), sh_order=order))
 
 
 def eval_sh(coeffs, directions) -> np.ndarray:
@@ -574,7 +641,7 @@ def irradiance_from_sums(sums, size: int) -> np.ndarray:
         raise ValueError("the texel sums hold no irradiance grid (bin_texels(..., irradiance_size=F))")
     e = _cosine_convolve(sums.irradiance, int(size))
     if sums.bright is not None and len(sums.bright.index):
-        from .kernels import texels as kernels
+        from .kernels import sh as kernels
         from .kernels._threads import run_rows
 
         energy, direction = _bright_irradiance_sources(sums.bright)

@@ -193,6 +193,18 @@ def texels_of(kind: str, pixels: np.ndarray, transform: np.ndarray) -> InputTexe
     return InputTexels(kind, flat, shape, w, no_table, no_table, grid, transform, 2.0 * np.pi / min(h, w))
 
 
+def block_edges(blocks: int) -> np.ndarray:
+    """Boundaries (blocks + 1,) float64 in face coordinates of equal-angle blocks: tan(-pi/4 + b pi / (2 blocks)).
+
+    Along a face axis the angle a block subtends, at most atan(s1) - atan(s0) (on the face's
+    middle row; less towards its corners), is then pi / (2 blocks) everywhere, where a regular grid's
+    texels shrink threefold in angle from the centre to the border.
+    """
+    edges = np.tan(-0.25 * math.pi + np.arange(blocks + 1) * (0.5 * math.pi / blocks))
+    edges[0], edges[-1] = -1.0, 1.0
+    return edges
+
+
 @dataclass(frozen=True, eq=False)
 class BrightTexels:
     """The brightest texels, split into a clamped rest and their excess (see prefilter.split_bright).
@@ -221,7 +233,9 @@ class TexelSums:
     margins : {blocks B: how far (face coordinates) a texel of a block may lie outside it: 0 for
         the finest set, binned from the texels, half a unit for the sets cut from it (CUT)};
     irradiance : (6, F, F, 3, 3) float64 per cell and channel sum L_c Omega d of the rest, or None;
-    sh : (n_coeffs, 3) float64 L_lm of the full radiance, or None;
+    sh_moments : (P, 3) float64 moments sum_j L_j Omega_j d_j^powers[k] of the full radiance for
+        the monomials of sh_powers(sh_order), or None (cubebake.sh.coefficients turns them into L_lm);
+    sh_order : the band the moments reach (-1 when there are none);
     energy : (3,) float64 sum L Omega; solid_angle : sum Omega (about 4 pi);
     bright : the BrightTexels the rest was clamped by, or None.
     """
@@ -229,7 +243,8 @@ class TexelSums:
     sets: dict
     margins: dict
     irradiance: np.ndarray | None
-    sh: np.ndarray | None
+    sh_moments: np.ndarray | None
+    sh_order: int
     energy: np.ndarray
     solid_angle: float
     bright: BrightTexels | None
@@ -266,13 +281,12 @@ def bin_texels(texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_
     """One pass over the input's texels (see the module docstring).
 
     block_sets : block counts B per face side: the raw moment sums of the clamped rest in the
-        quarters of B x B equal-angle blocks (prefilter.block_edges) per face (see block_taps);
+        quarters of B x B equal-angle blocks (block_edges) per face (see block_taps);
     irradiance_size : F > 0 for the irradiance moments of the rest on an F x F regular grid per face;
     sh_order : >= 0 for the SH projection of the full radiance up to that band;
     bright : the split whose rest the blocks and the irradiance grid hold (None: the full radiance).
     Faces on threads; each cell summed in input order by one call: bit-identical at any thread count.
     """
-    from . import prefilter
     from .kernels import texels as kernels
     from .kernels._threads import run_rows
     block_sets = sorted(set(int(b) for b in block_sets))
@@ -286,7 +300,7 @@ def bin_texels(texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_
     set_nb = np.array([2 * b for b in binned], dtype=np.int64)
     set_offsets = np.zeros(len(binned) + 1, dtype=np.int64)
     for t, b in enumerate(binned):  # each set as the quarters of its blocks (see block_taps)
-        set_edges[t, :2 * b + 1] = prefilter.block_edges(2 * b)
+        set_edges[t, :2 * b + 1] = block_edges(2 * b)
         set_offsets[t + 1] = set_offsets[t] + 6 * 4 * b * b * kernels.RAW_FIELDS
     set_out = np.zeros(max(int(set_offsets[-1]), 1))
     irr_out = np.zeros(max(6 * irradiance_size * irradiance_size * kernels.IRRADIANCE_FIELDS, 1))
@@ -312,13 +326,10 @@ def bin_texels(texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_
             # of it (at most tan(pi / (4 g)) in face coordinates, the widest unit being central)
             margins[b] = math.tan(0.25 * math.pi / g) * (1.0 + 1e-9)
     irradiance = (irr_out.reshape(6, irradiance_size, irradiance_size, 3, 3) if irradiance_size > 0 else None)
-    sh = None
-    if len(powers):  # the moments summed over the faces in face order, then onto the basis
-        moments = sh_out.sum(axis=0)
-        matrix = _sh_of_moments(sh_order)
-        sh = (matrix[:, :, None] * moments[None, :, :]).sum(axis=1)
+    sh_moments = sh_out.sum(axis=0) if len(powers) else None  # summed over the faces in face order
     total = totals.sum(axis=0)
-    return TexelSums(sets=sets, margins=margins, irradiance=irradiance, sh=sh, energy=total[:3],
+    return TexelSums(sets=sets, margins=margins, irradiance=irradiance, sh_moments=sh_moments, sh_order=int(sh_order) if len(powers) else -1,
+                     energy=total[:3],
                      solid_angle=float(total[3]), bright=bright)
 
 
@@ -329,63 +340,6 @@ def sh_powers(order: int) -> np.ndarray:
         return np.zeros((0, 3), dtype=np.int64)
     return np.array([(a, b, t - a - b) for t in range(order + 1) for a in range(t, -1, -1) for b in range(t - a, -1, -1)],
                     dtype=np.int64)
-
-
-@functools.lru_cache(maxsize=8)
-def _sh_of_moments(order: int) -> np.ndarray:
-    """(n_coeffs, P) float64 C with Y_lm(d) = sum_k C[lm, k] d^powers[k] for unit d.
-
-    Each real SH of band l <= order is a polynomial of degree l in the direction's components,
-    so L_lm = sum_j L_j Omega_j Y_lm(d_j) = sum_k C[lm, k] M_k with the moments
-    M_k = sum_j L_j Omega_j d_j^powers[k], exactly (to float64 rounding). C is built by running
-    the recurrences of cubebake.kernels.sh.sh_basis_into on polynomials (dicts of exponents to
-    coefficients) instead of numbers: (x + i y)^m for sin^m(theta) (cos m phi, sin m phi) and the
-    three-term recurrence of Pbar_l^m(z), times the normalization K_lm (sqrt 2 K_lm for m != 0)."""
-    from .sh import _normalization, n_coeffs, sh_index
-
-    def times(p, q):
-        out = {}
-        for (a1, b1, c1), u in p.items():
-            for (a2, b2, c2), v in q.items():
-                key = (a1 + a2, b1 + b2, c1 + c2)
-                out[key] = out.get(key, 0.0) + u * v
-        return out
-
-    def plus(p, q, u=1.0, v=1.0):
-        out = {k: u * c for k, c in p.items()}
-        for k, c in q.items():
-            out[k] = out.get(k, 0.0) + v * c
-        return out
-
-    x, y, z = {(1, 0, 0): 1.0}, {(0, 1, 0): 1.0}, {(0, 0, 1): 1.0}
-    norm = _normalization(order)
-    rows = [None] * n_coeffs(order)
-    cm, sm, pmm = {(0, 0, 0): 1.0}, {}, 1.0
-    for m in range(order + 1):
-        if m > 0:
-            cm, sm = plus(times(x, cm), times(y, sm), 1.0, -1.0), plus(times(x, sm), times(y, cm))
-            pmm *= 2.0 * m - 1.0
-        p1 = p2 = {}
-        for l in range(m, order + 1):
-            if l == m:
-                p = {(0, 0, 0): pmm}
-            elif l == m + 1:
-                p = {(0, 0, 1): (2.0 * m + 1.0) * pmm}
-            else:
-                p = plus(times(z, p1), p2, (2.0 * l - 1.0) / (l - m), -(l + m - 1.0) / (l - m))
-            if m == 0:
-                rows[sh_index(l, 0)] = {k: norm[sh_index(l, 0)] * c for k, c in p.items()}
-            else:
-                rows[sh_index(l, m)] = {k: norm[sh_index(l, m)] * c for k, c in times(p, cm).items()}
-                rows[sh_index(l, -m)] = {k: norm[sh_index(l, -m)] * c for k, c in times(p, sm).items()}
-            p2, p1 = p1, p
-    index = {tuple(int(v) for v in e): k for k, e in enumerate(sh_powers(order))}
-    matrix = np.zeros((len(rows), len(index)))
-    for r, poly in enumerate(rows):
-        for key, c in poly.items():
-            matrix[r, index[key]] += c
-    matrix.setflags(write=False)
-    return matrix
 
 
 CUT = """Every block set but the finest is cut from the finest set's quarters ("units"): a unit
@@ -421,13 +375,12 @@ def point_taps(texels: InputTexels, cells: int, bright: BrightTexels | None = No
     without), grouped by the cells x cells equal-angle cells per face holding their centres:
     (taps (K', TAP_FIELDS) float32, starts (6 cells^2 + 1,) int64; cell c's taps at starts[c] ..
     starts[c + 1], in input order)."""
-    from . import prefilter
     from .kernels import texels as kernels
     from .kernels._threads import run_rows
 
     _, order, starts = texels.located
     geometry = texels.kernel_geometry()
-    edges = prefilter.block_edges(cells)
+    edges = block_edges(cells)
     cell_of = np.empty(order.shape[0], dtype=np.int64)
     run_rows(kernels.point_cells_rows, 6, *geometry, order, starts, edges, cell_of)
     rank = np.empty(order.shape[0], dtype=np.int64)

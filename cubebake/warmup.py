@@ -155,23 +155,23 @@ def write_stamp() -> pathlib.Path:
 
 def _filter_group() -> None:
     """The prefilter's tap kernel (filter_rows and its callees)."""
-    from . import cubemap, prefilter
-    from .kernels import prefilter as kernels
+    from . import prefilter, texels
     from .kernels.texels import TAP_FIELDS
 
     blocks = 2
-    taps = np.zeros((6 * blocks * blocks, TAP_FIELDS), dtype=np.float32)
-    taps[:, 3] = 1.0  # unit mean directions (along +x), zero energy
+    records = np.zeros((6 * blocks * blocks, TAP_FIELDS), dtype=np.float32)
+    records[:, 3] = 1.0  # unit mean directions (along +x), zero energy
     starts = np.arange(6 * blocks * blocks + 1, dtype=np.int64)
-    kernels.filter_level(taps, starts, prefilter.block_edges(blocks), 0.0, cubemap.FACE_AXES, 4, -0.75, 0.5, 8.0,
-                         0.1, False, True, *prefilter.no_bright_taps(), np.full(kernels.CUT_CLASSES, 0.1))
+    level = prefilter.LevelPlan(size=4, exponent=8.0, cos_cut=0.1, blocks=blocks, wide=False, moments=True,
+                                bright_cos_cut=0.1)
+    prefilter.filter_level(prefilter.TapSet(records, starts, texels.block_edges(blocks), 0.0), level)
 
 
 def _texels_group() -> None:
     """The one pass over the input's texels (lat-long, cube and probe inputs), the tap records,
     the bright split, the interpolation of smooth levels and the bright irradiance."""
     from . import prefilter, sh, texels
-    from .kernels import prefilter as kernels
+    from .kernels.prefilter import SUMS
 
     pixels = np.ones((8, 16, 3), dtype=np.float32)
     pixels[3, 5] = 1e4  # a bright texel: the split, bright taps, exact bright irradiance
@@ -186,9 +186,8 @@ def _texels_group() -> None:
         if bright is not None:
             sh.irradiance_from_sums(sums, 2)
         source.directions(np.arange(2))
-    coarse = np.ones((6, 8, 8, kernels.SUMS), dtype=np.float32)
-    level = prefilter.interpolate_sums(coarse, 4, 2, 3, add_to=np.zeros((6, 4, 4, kernels.SUMS), dtype=np.float32))
-    kernels.divide_level(level)
+    coarse = np.ones((6, 8, 8, SUMS), dtype=np.float32)
+    prefilter.divide_sums(prefilter.interpolate_sums(coarse, 4, 2, 3, add_to=np.zeros((6, 4, 4, SUMS), dtype=np.float32)))
 
 
 def _resample_group() -> None:

@@ -10,7 +10,8 @@ import pytest
 
 from cubebake import cubemap, lobes
 from cubebake.layouts import EnvMap
-from cubebake.prefilter import block_edges, block_plan, plan_chain, prefilter_chain
+from cubebake.prefilter import block_plan, plan_chain, prefilter_chain
+from cubebake.texels import block_edges
 from cubebake.settings import full_chain_length, level_sizes
 from cubebake.texels import input_texels
 from tests import reference

@@ -21,7 +21,7 @@ from ._threads import run_rows
 
 @njit(**JIT)
 def _corner(x, y):
-    # Solid angle of the face rectangle [0, x] x [0, y] at unit distance (cubemap._corner_area).
+    # Solid angle of the face rectangle [0, x] x [0, y] at unit distance (cubemap.corner_area).
     return math.atan2(x * y, math.sqrt(x * x + y * y + 1.0))
 
 

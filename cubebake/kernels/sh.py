@@ -360,3 +360,26 @@ def refine_minima(coeffs, order, norm, starts, step, levels):
         where[c, 1] = dy
         where[c, 2] = dz
     return values, where
+
+
+@njit(**JIT)
+def bright_irradiance_rows(normals, energy, directions, out, row0, row1):
+    """out[q, c] += sum_b energy[b, c] max(n_q . d_b, 0) for normals q in row0 .. row1 - 1
+    (the bright excess's exact irradiance; normals (Q, 3), energy (B, 3), directions (B, 3),
+    out (Q, 3) float64)."""
+    for q in range(row0, row1):
+        nx = normals[q, 0]
+        ny = normals[q, 1]
+        nz = normals[q, 2]
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for b in range(energy.shape[0]):
+            c = nx * directions[b, 0] + ny * directions[b, 1] + nz * directions[b, 2]
+            if c > 0.0:
+                a0 += energy[b, 0] * c
+                a1 += energy[b, 1] * c
+                a2 += energy[b, 2] * c
+        out[q, 0] += a0
+        out[q, 1] += a1
+        out[q, 2] += a2
