@@ -12,7 +12,7 @@ FRESH := .venv-constraints
 SAMPLE := sample_envmaps/sun_sky.hdr
 OUT := out
 
-.PHONY: bake test test-latest constraints samples bench clean
+.PHONY: bake test test-fast test-latest constraints samples figures bench clean
 
 $(VENV)/.installed: pyproject.toml $(CONSTRAINTS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -21,6 +21,7 @@ $(VENV)/.installed: pyproject.toml $(CONSTRAINTS)
 	touch $@
 
 bake: $(VENV)/.installed
+	$(VENV)/bin/cubebake warmup
 	$(VENV)/bin/cubebake bake $(SAMPLE) -o $(OUT)
 
 # The kernels compiled once per machine (cubebake warmup: in parallel; nothing when up to date),
@@ -28,6 +29,12 @@ bake: $(VENV)/.installed
 test: $(VENV)/.installed
 	$(VENV)/bin/cubebake warmup
 	$(PY) -m pytest -q tests
+
+# Everyday work: every test but those marked slow (the accuracy matrix beyond 16 faces, cold
+# compiles in fresh processes, the browser); under a minute on 2 cores once the kernels are warm.
+test-fast: $(VENV)/.installed
+	$(VENV)/bin/cubebake warmup -q
+	$(PY) -m pytest -q -m "not slow" tests
 
 # The newest release of every dependency, no constraints, in a venv of its own (with its own numba
 # cache, so that .venv's stays warm). Run it before `make constraints`, and monthly / before a release.
@@ -59,6 +66,9 @@ constraints:
 
 samples: $(VENV)/.installed
 	$(PY) sample_envmaps/generate.py
+
+figures: $(VENV)/.installed
+	$(PY) docs/figures.py
 
 bench: $(VENV)/.installed
 	$(PY) bench/run.py

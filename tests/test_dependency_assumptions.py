@@ -298,6 +298,7 @@ print(json.dumps(report))
 """
 
 
+@pytest.mark.slow
 def test_numba_cache_persists_across_processes_in_numba_cache_dir(tmp_path):
     """C1: cubebake.warmup relies on numba's documented cache: ``cache=True`` functions compiled by
     one process (the warm-up's children) are loaded by the next from the folder NUMBA_CACHE_DIR

@@ -35,6 +35,8 @@ from tests.js import harness
 from tests.test_shader import sh_sum
 from tests.tolerances import GPU_LEVEL_FROM_ALPHA, GPU_TRILINEAR_LOD, GPU_SH_IRRADIANCE, GPU_SRGB_DECODE, GPU_TEXEL, GPU_INCLUDE_DECODE
 
+pytestmark = pytest.mark.slow  # a browser per module: make test only
+
 CONTAINERS = ("dds", "ktx2")
 TRILINEAR_GRIDS = (12, 6)  # pixels per face edge over a 16-texel face: LOD 0.415 and 1.415
 INCLUDE_CHAINS = ("8", "16")  # the include tests: M = 4 (rgb10a2 keeps the level in alpha) and M = 5

@@ -53,6 +53,7 @@ sys.stdout.write((faces.tobytes() + coeffs.tobytes() + values.tobytes() + lows).
 """
 
 
+@pytest.mark.slow
 def test_cold_compiled_and_cached_kernels_give_the_same_bytes(tmp_path):
     """The first process compiles the resample and SH kernels into an empty cache, the second
     loads them from it. (A helper called from a kernel once made the two differ in the last bits

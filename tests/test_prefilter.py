@@ -125,7 +125,12 @@ def check_chain(chain, exponents, truth, rng, rms_bound=PREFILTER_FAST_RMS, max_
 
 
 def _size_marks(sizes):
-    return [pytest.param(s, marks=pytest.mark.slow) if s >= 128 else s for s in sizes]
+    return [pytest.param(s, marks=pytest.mark.slow) if s > 16 else s for s in sizes]
+
+
+def _synthetic_marks(names):
+    """The 2048 x 1024 disc sun's reference is the costliest: make test only."""
+    return [pytest.param(n, marks=pytest.mark.slow) if n == "disc-sun-2048" else n for n in names]
 
 
 @pytest.mark.parametrize("lobe", ["phong", "blinn"])
@@ -139,7 +144,7 @@ def test_fast_chain_within_the_target_on_photographed_maps(name, size, lobe, rng
 
 @pytest.mark.parametrize("lobe", ["phong", "blinn"])
 @pytest.mark.parametrize("size", _size_marks(SIZES))
-@pytest.mark.parametrize("name", list(SYNTHETIC))
+@pytest.mark.parametrize("name", _synthetic_marks(SYNTHETIC))
 def test_fast_chain_within_the_target_next_to_small_suns(name, size, lobe, rng):
     texels, truth = texels_of(name)
     exponents, sizes = full_chain(size, lobe)
@@ -181,7 +186,7 @@ EXACT_CASES = {
 
 
 @pytest.mark.parametrize("lobe", ["phong", "blinn"])
-@pytest.mark.parametrize("size", [8, 16, 32])
+@pytest.mark.parametrize("size", [8, 16, pytest.param(32, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("case", list(EXACT_CASES))
 def test_exact_matches_the_reference_everywhere(case, size, lobe):
     make, rotate_y, mirror_x = EXACT_CASES[case]
@@ -253,6 +258,7 @@ def edge_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(here), np.concatenate(there)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("lobe", ["phong", "blinn"])
 def test_no_seams_across_cube_edges(lobe):
     texels, truth = texels_of("sun-on-edge")
@@ -570,6 +576,7 @@ sys.stdout.write(kernels.divide_level(level).tobytes().hex())
 """
 
 
+@pytest.mark.slow
 def test_interpolation_cold_and_cached_give_the_same_bytes(tmp_path):
     """interpolate_level and divide_level compiled into an empty numba cache (first process) and
     loaded from it (second): the same bytes (see tests/test_kernel_threads.py)."""

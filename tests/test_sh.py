@@ -344,7 +344,8 @@ def test_latlong_irradiance_is_the_texel_sum_within_the_horizon_band(rng):
     assert np.all(np.abs(cube - want) <= bound + tol.EXACT_STORAGE * want.max())
 
 
-@pytest.mark.parametrize("n, fine, size", [(15, 15, 5), (30, 30, 7), (24, 24, 9), (64, 16, 6), (64, 64, 13)])
+@pytest.mark.parametrize("n, fine, size", [(15, 15, 5), (30, 30, 7), (24, 24, 9), (64, 16, 6),
+                                           pytest.param(64, 64, 13, marks=pytest.mark.slow)])
 def test_tiled_walk_is_the_brute_force_sum_in_float64(rng, n, fine, size):
     # quadtrees of 1 (15), 2 (30), 4 (24 12 6 3), 5 (16 .. 1) and 7 (64 .. 1) levels; output sizes
     # that leave partial tiles; 64 -> 16 gives fine moments whose channels point different ways

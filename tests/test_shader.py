@@ -95,7 +95,8 @@ CASES = [(enc, m, sep) for enc in ENCODINGS for m in (3, 5) for sep in (False, T
          if sep or not needs_miplevel_cube(enc, m)]
 
 
-@pytest.mark.parametrize("encoding,mips,separate", CASES)
+@pytest.mark.parametrize("encoding,mips,separate",
+                         [c if k == 0 else pytest.param(*c, marks=pytest.mark.slow) for k, c in enumerate(CASES)])
 def test_include_compiles(tmp_path, rng, encoding, mips, separate):
     harness.require("glslang")
     coeffs = sample_coeffs(rng)

@@ -41,6 +41,7 @@ def test_512_bit_vectors_where_the_host_has_avx512():
     assert in_config == repr(from_env)
 
 
+@pytest.mark.slow
 def test_user_settings_win():
     assert _probe(CUBEBAKE_PREFER_256_BIT="1")[1:] == ("<unset>", "None")
     assert _probe(NUMBA_CPU_FEATURES="+sse2")[1:] == ("+sse2", "'+sse2'")

@@ -160,6 +160,7 @@ def machine(tmp_path_factory) -> pathlib.Path:
     return tmp_path_factory.mktemp("machine")
 
 
+@pytest.mark.slow
 def test_a_cold_machine_warms_up_once_and_every_bake_then_loads_the_same_code(machine):
     """Into an empty numba cache: the first `cubebake bake` says that it compiles, writes the
     stamp, and writes the same bytes as a second bake; bakes of lat-long, cube and probe inputs
@@ -190,6 +191,7 @@ def test_a_cold_machine_warms_up_once_and_every_bake_then_loads_the_same_code(ma
     assert json.loads(run.stdout.strip().splitlines()[-1]) == [], "compiled in a bake, not by the warm-up's groups"
 
 
+@pytest.mark.slow
 def test_the_warmup_command_on_a_warm_machine_says_so_and_compiles_nothing(machine):
     env = _cold_env(machine)
     stamps = sorted(machine.glob("numba-cache/cubebake-kernels-*.json"))
@@ -204,6 +206,7 @@ def test_the_warmup_command_on_a_warm_machine_says_so_and_compiles_nothing(machi
     assert [p.stat().st_mtime_ns for p in stamps] == before
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_killing_a_warmup_leaves_no_compiling_child(tmp_path):
     env = _cold_env(tmp_path)
@@ -275,6 +278,7 @@ print(json.dumps([before == after_import, before == after_bake,
 """
 
 
+@pytest.mark.slow
 def test_importing_and_baking_change_nothing_in_the_host_process(machine):
     """A host that already uses numba (its own thread count, gc on) imports cubebake and bakes
     (warming up first where its CPU settings differ from the command line's): its environment,
