@@ -275,3 +275,69 @@ def test_cubebake_key_that_is_not_json_is_a_format_error(rng, tmp_path):
         ktx2.write_ktx2(path, encoded_chain(rng, "rgba8", n=2, count=1), "rgba8", {"cubebake": value})
         with pytest.raises(FormatError, match="JSON"):
             ktx2.read_ktx2(path)
+
+
+# -- The cubebake key: every field checked ------------------------------------------------------
+
+def _meta(**changes) -> str:
+    """The cubebake key of a 3-level rgba8 file with ``changes`` (None deletes a key), as JSON text."""
+    meta = json.loads(ktx2.cubebake_metadata("rgba8", 4.0, 3, role="specular", mip_level_in="alpha"))
+    for key, value in changes.items():
+        if value is None:
+            del meta[key]
+        else:
+            meta[key] = value
+    return json.dumps(meta)
+
+
+@pytest.mark.parametrize("value,message", [
+    (_meta(encoding=["rgba8"]), "'encoding' is a list"),
+    (_meta(encoding={"a": 1}), "'encoding' is an object"),
+    (_meta(encoding="rgba9"), "'encoding' is 'rgba9'"),
+    (_meta(encoding="rgb9e5"), r"'encoding' is 'rgb9e5' \(VK_FORMAT_E5B9G9R9_UFLOAT_PACK32\), the file is VK_FORMAT_R8G8B8A8_UNORM"),
+    (_meta(encoding=None), "'encoding' is missing"),
+    (_meta(range="4"), "'range' is a string"),
+    (_meta(range=True), "'range' is a boolean"),
+    (_meta(range=[4]), "'range' is a list"),
+    (_meta(range=0), "'range' is 0"),
+    (_meta(range=-2.5), "'range' is -2.5"),
+    (_meta(range=1e39), "'range' is 1e\\+39"),
+    (_meta(range=10 ** 400), "'range' is 1000000"),
+    (_meta(range=None), "'range' is missing"),
+    (_meta().replace('"range": 4.0', '"range": 1e999'), "1e999"),
+    (_meta().replace('"range": 4.0', '"range": Infinity'), "Infinity"),
+    (_meta().replace('"range": 4.0', '"range": NaN'), "NaN"),
+    (_meta().replace('"range": 4.0', '"range": -Infinity'), "-Infinity"),
+    (_meta(mip_count=2), "'mip_count' is 2, the file has 3 levels"),
+    (_meta(mip_count=3.0), "'mip_count' is 3.0"),
+    (_meta(mip_count="3"), "'mip_count' is a string"),
+    (_meta(mip_count=None), "'mip_count' is missing"),
+    (_meta(transfer="srgb"), "'transfer' is 'srgb', rgba8 is 'gamma2.2'"),
+    (_meta(transfer=7), "'transfer' is a number"),
+    (_meta(alpha="multiplier"), "'alpha' is 'multiplier', rgba8 is 'level'"),
+    (_meta(role="diffuse"), "'role' is 'diffuse'"),
+    (_meta(role=["specular"]), "'role' is a list"),
+    (_meta(mip_level_in=3), "'mip_level_in' is a number"),
+    (_meta(mip_level_in=""), "'mip_level_in' is an empty string"),
+    ('{"range": 4.0, "range": 5.0}', "'range' appears twice"),
+    ("[]", "not a JSON object"),
+    ('"rgba8"', "not a JSON object"),
+    ("4", "not a JSON object"),
+    (b"\xff\xfe{}\0", "not NUL-terminated UTF-8 text"),
+    (b"{}", "not NUL-terminated UTF-8 text"),
+])
+def test_cubebake_key_fields_are_checked(rng, tmp_path, value, message):
+    path = tmp_path / "meta.ktx2"
+    ktx2.write_ktx2(path, encoded_chain(rng, "rgba8", n=4, count=3), "rgba8", {"cubebake": value})
+    with pytest.raises(FormatError, match=message) as info:
+        ktx2.read_ktx2(path)
+    text = str(info.value)
+    assert text.startswith(f"{path}: the 'cubebake' key") and "\n" not in text and "write the file again" in text
+
+
+def test_cubebake_key_extra_fields_are_kept(rng, tmp_path):
+    path = tmp_path / "meta.ktx2"
+    ktx2.write_ktx2(path, encoded_chain(rng, "rgba8", n=4, count=3), "rgba8",
+                    {"cubebake": _meta(future={"x": [1, None]})})
+    tex = ktx2.read_ktx2(path)
+    assert tex.metadata["future"] == {"x": [1, None]} and tex.metadata["range"] == 4.0

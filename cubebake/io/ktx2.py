@@ -40,6 +40,7 @@ from ..encode import ALL_SPECS, EncodingSpec
 from ..errors import FormatError
 from ..settings import level_sizes
 from .atomic import write_bytes_atomic
+from .metadata import MetadataError, about, check_ktx2_key
 from .texture import MAX_DIMENSION, TextureFile, check_levels, parse_strictly
 
 IDENTIFIER = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
@@ -288,17 +289,16 @@ def _parse(data: bytes, path: str) -> TextureFile:
         offset = entries[m][0]
         levels.append(np.frombuffer(data, np.uint8, count=6 * n * n * bpt, offset=offset).reshape(6, n, n, bpt).copy())
 
-    meta = key_values.get(CUBEBAKE_KEY)
-    if isinstance(meta, str):
+    metadata = None
+    if CUBEBAKE_KEY in key_values:
         try:
-            named = json.loads(meta).get("encoding")
-        except (ValueError, AttributeError, RecursionError):
-            raise _fail(path, "the 'cubebake' key is not a valid JSON object") from None
-        if named in ALL_SPECS and ALL_SPECS[named].vk_format == vk:
-            encoding = named
+            metadata = check_ktx2_key(key_values[CUBEBAKE_KEY], vk, spec.vk_name, count)
+        except MetadataError as exc:
+            raise _fail(path, about(f"the '{CUBEBAKE_KEY}' key", exc)) from None
+        encoding = metadata["encoding"]  # rgbm and rgba8 share R8G8B8A8_UNORM: the key tells them apart
     return TextureFile(path=path, container="ktx2", encoding=encoding, dxgi_format=ALL_SPECS[encoding].dxgi_format,
                        vk_format=vk, face_size=width, mip_count=count, is_cube=True, levels=levels,
-                       key_values=key_values, legacy=False)
+                       key_values=key_values, legacy=False, metadata=metadata)
 
 
 def _parse_kvd(kvd: bytes, path: str) -> dict:

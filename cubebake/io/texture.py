@@ -32,6 +32,8 @@ class TextureFile:
     key_values : KTX2 key/value data (str for NUL-terminated UTF-8 values, bytes otherwise);
         empty for DDS.
     legacy : DDS only: the file has a pre-DX10 header.
+    metadata : KTX2 only: the ``cubebake`` key as checked by io.metadata.check_ktx2_key (encoding,
+        range, mip_count, transfer, alpha, ...), or None when the file has no such key.
     """
 
     path: str
@@ -45,6 +47,7 @@ class TextureFile:
     levels: list
     key_values: dict = field(default_factory=dict)
     legacy: bool = False
+    metadata: dict | None = None
 
     @property
     def spec(self) -> EncodingSpec:
