@@ -8,6 +8,11 @@ carries it in its ``cubebake`` key; for a DDS file it is read from the bake's si
 the file (``<name>.json``, where ``<name>`` is the file's stem without a trailing ``_irradiance`` or
 ``_miplevel``), from the entry of its ``outputs`` list whose ``path`` is the file's name. Without R
 the statistics are of the raw stored values (UNORM codes / (2**bits - 1)), and the report says so.
+Files are read by the readers of :mod:`cubebake.io` (``texture.read_texture``,
+``sidecar.find_output_entry``), which check every metadata field they use: a broken KTX2 key or
+sidecar, or a sidecar entry that does not describe the file (format, container, level count), is
+a FormatError naming the file. A ``<name>.json`` that is not a cubebake sidecar at all (not JSON,
+or no ``cubebake`` key) is ignored with a note.
 EXR files are read through OpenImageIO, every subimage and every MIP level explicitly.
 
 Statistics are per level and per channel over all texels of all faces: min, max and the mean,
@@ -26,10 +31,6 @@ import pathlib
 import numpy as np
 
 from .errors import FormatError, InputError
-
-_DDS_MAGIC = b"DDS "
-_KTX2_MAGIC = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
-_EXR_MAGIC = bytes([0x76, 0x2F, 0x31, 0x01])
 
 _ALPHA_TEXT = {
     "level": "MIP level m / (M - 1)",
@@ -58,24 +59,32 @@ def _stats(values: np.ndarray) -> dict:
             "mean_weighting": weighting}
 
 
-def _sidecar_range(path: pathlib.Path) -> tuple[float | None, str | None, str | None]:
-    """(range, encoding, sidecar name) for a DDS file from the sidecar beside it, or Nones."""
-    stem = path.stem
-    candidates = [stem] + [stem[: -len(s)] for s in ("_irradiance", "_miplevel") if stem.endswith(s)]
-    for name in candidates:
-        sidecar = path.with_name(f"{name}.json")
-        if not sidecar.is_file():
-            continue
-        try:
-            data = json.loads(sidecar.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            return None, None, None
-        for entry in data.get("outputs", []) if isinstance(data, dict) else []:
-            if isinstance(entry, dict) and entry.get("path") == path.name:
-                value = entry.get("range")
-                if isinstance(value, (int, float)) and value > 0:
-                    return float(value), entry.get("encoding"), sidecar.name
-    return None, None, None
+def _sidecar_entry(path: pathlib.Path, tex) -> tuple[dict | None, str | None, list[str]]:
+    """(entry, sidecar name, notes) for a DDS file from the bake's sidecar beside it, or Nones.
+
+    The entry (io.sidecar.find_output_entry: every field checked) must describe this file: its
+    format, and its container and level count where it gives them; FormatError naming the
+    sidecar otherwise.
+    """
+    from .encode import ALL_SPECS
+    from .io.sidecar import find_output_entry
+
+    entry, sidecar, notes = find_output_entry(path)
+    if entry is None:
+        return None, None, notes
+    spec = ALL_SPECS[entry["encoding"]]
+    fix = "bake again (the sidecar and the file are not from the same bake)"
+    if spec.dxgi_format != tex.dxgi_format:
+        file_spec = ALL_SPECS[tex.encoding]
+        raise FormatError(f"says {path.name} is {spec.name} ({spec.dxgi_name}), the file is {file_spec.dxgi_name}",
+                          path=sidecar, fix=fix)
+    if entry.get("container", tex.container) != tex.container:
+        raise FormatError(f"says {path.name} is a {entry['container']} file, it is a {tex.container} file",
+                          path=sidecar, fix=fix)
+    if entry.get("levels", tex.mip_count) != tex.mip_count:
+        raise FormatError(f"says {path.name} has {entry['levels']} levels, the file has {tex.mip_count}",
+                          path=sidecar, fix=fix)
+    return entry, sidecar.name, notes
 
 
 def _oiio_error(text: str) -> str:
@@ -86,6 +95,8 @@ def _oiio_error(text: str) -> str:
 
 
 def _sniff(path: pathlib.Path) -> str:
+    from .io.texture import container_of
+
     try:
         with open(path, "rb") as fh:
             head = fh.read(12)
@@ -95,14 +106,11 @@ def _sniff(path: pathlib.Path) -> str:
         raise InputError("is a folder, not a file", path=path, fix="pass one output file of a bake") from None
     except OSError as exc:
         raise InputError(f"cannot read the file ({exc.strerror})", path=path, fix="check its permissions") from None
-    if head[:4] == _DDS_MAGIC:
-        return "dds"
-    if head == _KTX2_MAGIC:
-        return "ktx2"
-    if head[:4] == _EXR_MAGIC:
-        return "exr"
-    raise FormatError("not a DDS, KTX2 or EXR file (unknown first bytes)", path=path,
-                      fix="inspect a file written by cubebake")
+    kind = container_of(head)
+    if kind is None:
+        raise FormatError("not a DDS, KTX2 or EXR file (unknown first bytes)", path=path,
+                          fix="inspect a file written by cubebake")
+    return kind
 
 
 def inspect_file(path: str | os.PathLike) -> dict:
@@ -111,34 +119,25 @@ def inspect_file(path: str | os.PathLike) -> dict:
     kind = _sniff(path)
     if kind == "exr":
         return _inspect_exr(path)
-    return _inspect_texture(path, kind)
+    return _inspect_texture(path)
 
 
-def _inspect_texture(path: pathlib.Path, kind: str) -> dict:
+def _inspect_texture(path: pathlib.Path) -> dict:
     from .encode import ALL_SPECS, decode_level, stored_values
+    from .io.texture import read_texture
 
-    if kind == "dds":
-        from .io.dds import read_dds
-
-        tex = read_dds(path)
-    else:
-        from .io.ktx2 import read_ktx2
-
-        tex = read_ktx2(path)
+    tex = read_texture(path)
+    kind = tex.container
     notes = []
     range_, source, encoding = None, None, tex.encoding
     if kind == "ktx2":
-        meta = tex.key_values.get("cubebake")
-        if isinstance(meta, str):
-            info = json.loads(meta)  # read_ktx2 has checked it is JSON
-            if isinstance(info, dict) and isinstance(info.get("range"), (int, float)) and info["range"] > 0:
-                range_, source = float(info["range"]), "KTX2 'cubebake' key"
+        if tex.metadata is not None:  # read_ktx2 has checked every field and chosen the encoding
+            range_, source = float(tex.metadata["range"]), "KTX2 'cubebake' key"
     else:
-        range_, named, sidecar = _sidecar_range(path)
-        if range_ is not None:
-            source = f"sidecar {sidecar}"
-            if named in ALL_SPECS and ALL_SPECS[named].dxgi_format == tex.dxgi_format:
-                encoding = named
+        entry, sidecar, notes = _sidecar_entry(path, tex)
+        if entry is not None:
+            encoding, source = entry["encoding"], f"sidecar {sidecar}"
+            range_ = None if entry["range"] is None else float(entry["range"])
     spec = ALL_SPECS[encoding]
     if encoding == "rgba8" and kind == "dds" and source is None:
         notes.append("R8G8B8A8_UNORM may also be rgbm; no sidecar says which")

@@ -156,3 +156,95 @@ def test_truncated_exr_is_a_clean_error(tmp_path, keep):
         inspect_file(path)
     result = CliRunner().invoke(main, ["inspect", str(path)])
     assert result.exit_code == 1 and len(result.output.strip().splitlines()) == 1
+
+
+# -- The sidecar beside a DDS: every field checked ---------------------------------------------
+
+def _sidecar_text(folder, **changes) -> str:
+    """env.json of the ``baked`` fixture with the env.dds entry's fields changed (None deletes)."""
+    data = json.loads((folder / "env.json").read_text())
+    entry = data["outputs"][0]
+    for key, value in changes.items():
+        if value is None:
+            del entry[key]
+        else:
+            entry[key] = value
+    return json.dumps(data)
+
+
+def _top(**changes) -> str:
+    data = {"cubebake": "0.1.0", "outputs": []}
+    data.update(changes)
+    return json.dumps(data)
+
+
+SIDECAR_CASES = [
+    (_top(outputs=None), r"sidecar's 'outputs' is null; it must be a list"),
+    (_top(outputs=5), r"sidecar's 'outputs' is 5; it must be a list"),
+    (_top(outputs="env.dds"), r"sidecar's 'outputs' is 'env.dds'; it must be a list"),
+    (_top(outputs={"path": "env.dds"}), r"sidecar's 'outputs' is an object; it must be a list"),
+    (_top(outputs=[5]), r"sidecar outputs\[0\] is 5, not an object"),
+    (_top(cubebake=5), r"sidecar's 'cubebake' is a number \(5\)"),
+    ("encoding", ["rgba8"], r"outputs\[0\]'s 'encoding' is a list"),
+    ("encoding", "rgba9", r"outputs\[0\]'s 'encoding' is 'rgba9'"),
+    ("encoding", None, r"outputs\[0\]'s 'encoding' is missing"),
+    ("range", "4", r"outputs\[0\]'s 'range' is a string"),
+    ("range", -1, r"outputs\[0\]'s 'range' is -1; it must be a finite number in \(0, "),
+    ("range", 0, r"outputs\[0\]'s 'range' is 0;"),
+    ("range", 1e300, r"outputs\[0\]'s 'range' is 1e\+300;"),
+    ("range", True, r"outputs\[0\]'s 'range' is a boolean"),
+    ("range", None, r"outputs\[0\]'s 'range' is missing"),
+    ("range", "1e999", r"sidecar is not valid JSON \(number 1e999 is out of range\)"),
+    ("range", "Infinity", r"sidecar is not valid JSON \(Infinity is not a JSON number\)"),
+    ("range", "NaN", r"sidecar is not valid JSON \(NaN is not a JSON number\)"),
+    ("path", None, r"outputs\[0\]'s 'path' is missing"),
+    ("path", 7, r"outputs\[0\]'s 'path' is a number \(7\)"),
+    ("container", "png", r"outputs\[0\]'s 'container' is 'png'"),
+    ("levels", 2.5, r"outputs\[0\]'s 'levels' is 2.5"),
+    ("levels", 3, r"says env.dds has 3 levels, the file has 4"),
+    ("encoding", "rgb9e5", r"says env.dds is rgb9e5 \(DXGI_FORMAT_R9G9B9E5_SHAREDEXP\), the file is "
+                           r"DXGI_FORMAT_R8G8B8A8_UNORM"),
+    ("container", "ktx2", r"says env.dds is a ktx2 file"),
+]
+
+
+def _write_case(folder, case):
+    if len(case) == 2:
+        data = json.loads(case[0])
+        if data["outputs"] == []:  # keep the real entry where the case does not replace outputs
+            data["outputs"] = json.loads((folder / "env.json").read_text())["outputs"]
+        text = json.dumps(data)
+    else:
+        key, value = case[0], case[1]
+        if isinstance(value, str) and value in ("1e999", "Infinity", "NaN"):
+            text = _sidecar_text(folder, range=123456.5).replace("123456.5", value)
+        else:
+            text = _sidecar_text(folder, **{key: value})
+    (folder / "env.json").write_text(text)
+    return case[-1]
+
+
+@pytest.mark.parametrize("case", SIDECAR_CASES, ids=lambda case: " ".join(str(c)[:24] for c in case[:-1]))
+def test_sidecar_fields_are_checked(baked, case):
+    folder = baked[0]
+    message = _write_case(folder, case)
+    with pytest.raises(FormatError, match=message) as info:
+        inspect_file(folder / "env.dds")
+    assert str(info.value).startswith(f"{folder / 'env.json'}: ") and "bake again" in str(info.value)
+    result = CliRunner().invoke(main, ["inspect", str(folder / "env.dds")])
+    lines = result.output.strip().splitlines()
+    assert result.exit_code == 1 and len(lines) == 1 and lines[0].startswith("cubebake: error: ")
+
+
+@pytest.mark.parametrize("text,why", [
+    ("{ nope", "sidecar is not valid JSON"),
+    ("[" * 100000 + "]" * 100000, "nested too deeply"),
+    ('{"outputs": null}', "not a cubebake sidecar"),
+    ("[1, 2]", "not a cubebake sidecar"),
+])
+def test_json_that_is_no_sidecar_is_ignored_with_a_note(baked, text, why):
+    folder = baked[0]
+    (folder / "env.json").write_text(text)
+    info = inspect_file(folder / "env.dds")
+    assert info["values"] == "raw" and info["range"] is None
+    assert any(note.startswith("env.json beside it is ignored: ") and why in note for note in info["notes"])

@@ -41,9 +41,9 @@ from ..errors import FormatError
 from ..settings import level_sizes
 from .atomic import write_bytes_atomic
 from .metadata import MetadataError, about, check_ktx2_key
-from .texture import MAX_DIMENSION, TextureFile, check_levels, parse_strictly
+from .texture import KTX2_IDENTIFIER, MAX_DIMENSION, TextureFile, check_levels, parse_strictly
 
-IDENTIFIER = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
+IDENTIFIER = KTX2_IDENTIFIER
 HEADER_SIZE = 80  # identifier + 9 UInt32 + 4 UInt32 + 2 UInt64
 LEVEL_ENTRY = 24
 ORIENTATION = "rd"

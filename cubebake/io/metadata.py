@@ -215,21 +215,25 @@ def check_ktx2_key(value, vk_format: int, vk_name: str, level_count: int) -> dic
 def check_output_entry(entry) -> dict:
     """One entry of the sidecar's ``outputs`` list (README, Sidecar schema).
 
-    Required: ``path`` (non-empty string), ``container``, ``role``, ``encoding`` (known values),
-    ``levels`` (1 .. MAX_LEVELS), and for the image containers (exr, dds, ktx2) ``range``: a finite
-    number > 0, or null for the R8 MIP-level cube (never for a scaled encoding). Checked when
-    present: ``format`` (string), ``transfer`` (the encoding's; linear for EXR), ``mip_level_in``
-    (string or null), the clipped fractions (in [0, 1]) and ``decode`` (an object of strings).
-    Returns the entry.
+    Required, as readers use them: ``path`` (a non-empty string), ``encoding`` (a known name) and,
+    unless the entry is a shader (hlsl, glsl), ``range``: a finite number in (0, MAX_RANGE], or
+    null for the R8 MIP-level cube only. Checked when present: ``container`` and ``role`` (known
+    values), ``levels`` (1 .. MAX_LEVELS), ``format`` (string), ``transfer`` (the encoding's;
+    linear for EXR), ``mip_level_in`` (string or null), the clipped fractions (in [0, 1]) and
+    ``decode`` (an object of strings). Returns the entry (every key, known or not).
     """
     if not isinstance(entry, dict):
         raise MetadataError(f"is {describe(entry)}, not an object")
     check_text(get(entry, "path"), "path")
-    container = check_choice(get(entry, "container"), "container", OUTPUT_CONTAINERS)
-    check_choice(get(entry, "role"), "role", OUTPUT_ROLES)
     spec = check_encoding(get(entry, "encoding"))
-    check_integer(get(entry, "levels"), "levels", 1, MAX_LEVELS)
-    if container in ("exr", "dds", "ktx2"):
+    container = None
+    if "container" in entry:
+        container = check_choice(entry["container"], "container", OUTPUT_CONTAINERS)
+    if "role" in entry:
+        check_choice(entry["role"], "role", OUTPUT_ROLES)
+    if "levels" in entry:
+        check_integer(entry["levels"], "levels", 1, MAX_LEVELS)
+    if container not in ("hlsl", "glsl"):
         range_ = get(entry, "range")
         if range_ is not None:
             check_range(range_)
@@ -241,8 +245,7 @@ def check_output_entry(entry) -> dict:
         wanted = "linear" if container == "exr" else spec.transfer
         got = entry["transfer"]
         if got != wanted:
-            raise MetadataError(f"'transfer' is {_named(got)}, "
-                                f"{spec.name} in {container} is '{wanted}'")
+            raise MetadataError(f"'transfer' is {_named(got)}, {spec.name} in {container or 'its container'} is '{wanted}'")
     if "mip_level_in" in entry:
         check_text(entry["mip_level_in"], "mip_level_in", nullable=True)
     for key in ("clipped_texel_fraction", "clipped_energy_fraction"):

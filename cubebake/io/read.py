@@ -309,25 +309,21 @@ def read_dds_cube(path: str | os.PathLike) -> tuple[np.ndarray, int] | None:
 
 def _refuse_scaled_cubebake_dds(path: str) -> None:
     """InputError when a cubebake sidecar beside ``path`` says the DDS holds a scaled encoding
-    (c / R with gamma 2.2, sRGB or RGBM): read as linear UNORM it would be silently wrong."""
-    import json
+    (c / R with gamma 2.2, sRGB or RGBM): read as linear UNORM it would be silently wrong.
 
+    The sidecar is read by :func:`cubebake.io.sidecar.find_output_entry`: a broken one is an
+    InputError naming it (not a FormatError, which the DDS fallback of layouts.load_envmap takes
+    for "not a DDS cube this reader knows"); a JSON file that is no cubebake sidecar is ignored.
+    """
+    from ..errors import FormatError
     from ..settings import SCALED_ENCODINGS
+    from .sidecar import find_output_entry
 
-    folder, name = os.path.split(path)
-    stem = os.path.splitext(name)[0]
-    for suffix in ("", "_irradiance", "_miplevel"):
-        if suffix and not stem.endswith(suffix):
-            continue
-        sidecar = os.path.join(folder, f"{stem[:len(stem) - len(suffix)]}.json")
-        try:
-            with open(sidecar, encoding="utf-8") as fh:
-                outputs = json.load(fh).get("outputs", [])
-        except (OSError, ValueError, AttributeError):
-            continue
-        for entry in outputs if isinstance(outputs, list) else []:
-            if isinstance(entry, dict) and entry.get("path") == name and (
-                    entry.get("encoding") in SCALED_ENCODINGS or entry.get("role") == "miplevel"):
-                raise InputError(f"is a cubebake {entry.get('encoding')} output ({entry.get('role')}; "
-                                 f"{os.path.basename(sidecar)} says so), not linear radiance", path=path,
-                                 fix="bake from the .exr of that bake, or from an rgba16f / rgba32f / rgb9e5 DDS")
+    try:
+        entry, sidecar, _notes = find_output_entry(path)
+    except FormatError as exc:
+        raise InputError(exc.problem, path=exc.path, fix=exc.fix) from None
+    if entry is not None and (entry["encoding"] in SCALED_ENCODINGS or entry.get("role") == "miplevel"):
+        raise InputError(f"is a cubebake {entry['encoding']} output ({entry.get('role')}; "
+                         f"{sidecar.name} says so), not linear radiance", path=path,
+                         fix="bake from the .exr of that bake, or from an rgba16f / rgba32f / rgb9e5 DDS")

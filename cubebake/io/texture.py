@@ -14,6 +14,21 @@ from ..errors import FormatError
 MAX_DIMENSION = 1 << 16
 """Largest face size a reader accepts (guards allocations on corrupt headers)."""
 
+DDS_MAGIC = b"DDS "
+KTX2_IDENTIFIER = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
+EXR_MAGIC = bytes([0x76, 0x2F, 0x31, 0x01])
+
+
+def container_of(head: bytes) -> str | None:
+    """"dds", "ktx2" or "exr" from a file's first 12 (or more) bytes, or None for anything else."""
+    if head[:4] == DDS_MAGIC:
+        return "dds"
+    if head[:12] == KTX2_IDENTIFIER:
+        return "ktx2"
+    if head[:4] == EXR_MAGIC:
+        return "exr"
+    return None
+
 
 @dataclass(frozen=True)
 class TextureFile:
@@ -74,11 +89,11 @@ def check_levels(levels, encoding: str) -> tuple[EncodingSpec, int]:
     return spec, n0
 
 
-def read_file_bytes(path: str | os.PathLike, what: str) -> bytes:
-    """The whole file, or FormatError naming it when it cannot be read."""
+def read_file_bytes(path: str | os.PathLike, what: str, size: int = -1) -> bytes:
+    """The whole file (or its first ``size`` bytes), or FormatError naming it when it cannot be read."""
     try:
         with open(path, "rb") as fh:
-            return fh.read()
+            return fh.read(size)
     except FileNotFoundError:
         raise FormatError(f"{what} file not found", path=path, fix="check the path and the current folder") from None
     except IsADirectoryError:
@@ -123,13 +138,13 @@ def write_texture(path: str | os.PathLike, levels, encoding: str, container: str
 
 def read_texture(path: str | os.PathLike) -> TextureFile:
     """Read a DDS or KTX2 cube map, recognized by its first bytes; FormatError for anything else."""
-    head = read_file_bytes(path, "texture")[:12]
-    if head[:4] == b"DDS ":
+    kind = container_of(read_file_bytes(path, "texture", 12))
+    if kind == "dds":
         from .dds import read_dds
 
         return read_dds(path)
-    from .ktx2 import IDENTIFIER, read_ktx2
+    if kind == "ktx2":
+        from .ktx2 import read_ktx2
 
-    if head == IDENTIFIER:
         return read_ktx2(path)
     raise FormatError("not a DDS or KTX2 file (unknown first bytes)", path=path, fix="pass a DDS or KTX2 file")
