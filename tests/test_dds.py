@@ -164,6 +164,8 @@ def test_truncation_at_every_offset_is_a_format_error(good_file, tmp_path):
     (132, 4, "resource dimension"),
     (136, 0, "TEXTURECUBE"),
     (140, 2, "array size"),
+    (144, 5, "alpha mode"),
+    (144, 0x80000000, "alpha mode"),
 ])
 def test_flipped_header_fields_are_format_errors(good_file, tmp_path, offset, value, message):
     data = bytearray(good_file.read_bytes())

@@ -34,9 +34,9 @@ from ..encode import ALL_SPECS
 from ..errors import FormatError, SettingsError
 from ..settings import level_sizes
 from .atomic import write_bytes_atomic
-from .texture import MAX_DIMENSION, TextureFile, check_levels, parse_strictly
+from .texture import DDS_MAGIC, MAX_DIMENSION, TextureFile, check_levels, parse_strictly
 
-MAGIC = b"DDS "
+MAGIC = DDS_MAGIC
 HEADER_SIZE = 124
 PIXELFORMAT_SIZE = 32
 DX10_SIZE = 20
@@ -103,7 +103,7 @@ def write_dds(path: str | os.PathLike, levels, encoding: str, legacy: bool = Fal
 def read_dds(path: str | os.PathLike) -> TextureFile:
     """Read a DDS cube map written by cubebake (or any uncompressed cube in our formats), strictly.
 
-    Every inconsistency (magic, sizes, flags, format, mip count, file size) raises FormatError
+    Every inconsistency (magic, sizes, flags, format, DX10 fields, mip count, file size) raises FormatError
     with a one-line message naming the file.
     """
     return parse_strictly(path, "DDS", _parse)
@@ -152,7 +152,7 @@ def _parse(data: bytes, path: str) -> TextureFile:
             raise _fail(path, f"unsupported DDS FourCC {fourcc!r} (only uncompressed DX10 formats are read)")
         if len(data) < offset + DX10_SIZE:
             raise _fail(path, "DDS file is truncated inside its DX10 header")
-        dxgi, dimension, misc, array_size, _alpha_mode = struct.unpack_from("<5I", data, offset)
+        dxgi, dimension, misc, array_size, alpha_mode = struct.unpack_from("<5I", data, offset)
         offset += DX10_SIZE
         encoding = _BY_DXGI.get(dxgi)
         if encoding is None:
@@ -163,6 +163,8 @@ def _parse(data: bytes, path: str) -> TextureFile:
             raise _fail(path, "DX10 header lacks DDS_RESOURCE_MISC_TEXTURECUBE although caps2 says cube map")
         if array_size != 1:
             raise _fail(path, f"DX10 array size is {array_size}; only a single cube (1) is supported")
+        if alpha_mode > DDS_ALPHA_MODE_CUSTOM:
+            raise _fail(path, f"DX10 alpha mode (miscFlags2) is {alpha_mode}; the known modes are 0 .. {DDS_ALPHA_MODE_CUSTOM}")
     else:
         key = (pf_flags & (DDPF_RGB | DDPF_ALPHAPIXELS | DDPF_LUMINANCE), bits, rmask, gmask, bmask, amask)
         if key == _LEGACY_RGBA8:
