@@ -223,6 +223,10 @@ def _inspect_exr(path: pathlib.Path) -> dict:
             notes.append(f"{len(levels) - len(cube_levels)} trailing MIP level(s) are not cube levels "
                          "(height != 6 x width) and are left out")
         levels = cube_levels
+        if not levels:
+            raise FormatError(f"is marked as a cube map (textureformat {first['textureformat']!r}) but none of its "
+                              f"{len(first['levels'])} level(s) is 6 x as tall as wide", path=path,
+                              fix="write it again as a cube map (faces stacked top to bottom)")
     return {
         "path": str(path),
         "container": "exr",

@@ -142,3 +142,46 @@ def test_write_exr_and_hdr(tmp_path, rng):
     np.testing.assert_array_equal(read_image(tmp_path / "a.exr").pixels, as_half(img[..., :3]))
     err = np.abs(read_image(tmp_path / "a.hdr").pixels - img[..., :3]) / img[..., :3].max(axis=-1, keepdims=True)
     assert err.max() <= 2 ** -7
+
+
+# -- The cubebake:levels attribute read back is checked ------------------------------------------
+
+@pytest.mark.parametrize("value,message", [
+    ("many", r"cubebake:levels is 'many'; it must be an integer in 1 .. 4"),
+    (2.0, r"cubebake:levels is 2.0; it must be an integer in 1 .. 4"),
+    (0, r"cubebake:levels is 0; it must be an integer in 1 .. 4"),
+    (-3, r"cubebake:levels is -3; it must be an integer in 1 .. 4"),
+    (9, r"cubebake:levels is 9; it must be an integer in 1 .. 4"),
+])
+def test_levels_attribute_is_checked(tmp_path, rng, value, message):
+    import OpenImageIO as oiio
+
+    path = tmp_path / "c.exr"
+    write_exr_cube(path, chain(rng, 8, 4, 4))
+    # the same file with the attribute replaced: copied level by level through OpenImageIO
+    inp = oiio.ImageInput.open(str(path))
+    out = oiio.ImageOutput.create(str(tmp_path / "d.exr"))
+    m = 0
+    while inp.seek_subimage(0, m):
+        spec = inp.spec()
+        pixels = inp.read_image(0, m, 0, spec.nchannels, "float")
+        spec.attribute("cubebake:levels", value)
+        assert out.open(str(tmp_path / "d.exr"), spec, "create" if m == 0 else "appendmiplevel")
+        assert out.write_image(pixels)
+        m += 1
+    out.close()
+    inp.close()
+    with pytest.raises(FormatError, match=message) as info:
+        read_exr_cube(tmp_path / "d.exr")
+    assert str(info.value).startswith(str(tmp_path / "d.exr"))
+
+
+def test_cube_flag_on_an_image_that_is_no_cube(tmp_path):
+    from cubebake.inspect import inspect_file
+
+    path = tmp_path / "flat.exr"
+    write_exr(path, np.ones((4, 4, 3), np.float32), attributes={"textureformat": "CubeFace Environment"})
+    with pytest.raises(FormatError, match=r"flat.exr: is marked as a cube map .* but none of its 1 level"):
+        inspect_file(path)
+    with pytest.raises(FormatError, match=r"flat.exr: is marked as a cube map"):
+        read_exr_cube(path)

@@ -35,7 +35,7 @@ import pathlib
 
 import numpy as np
 
-from ..errors import FormatError, InputError, OutputError
+from ..errors import FormatError, OutputError
 from .atomic import atomic_path
 
 TILE = 64
@@ -217,7 +217,8 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
 
     Returns a list of ndarray (6, n_m, n_m, C) float32 (C = the file's 3 or 4 channels): the
     ``cubebake:levels`` levels when the file has that attribute, else every level whose face is
-    at least 1 x 1. Raises InputError / FormatError for a missing file or one that is not a cube.
+    at least 1 x 1. Raises InputError / FormatError for a missing file, one that is not a cube, and a
+    ``cubebake:levels`` that is not an integer in 1 .. the file's cube levels.
     """
     from ..layouts import exr_stack_to_faces
     from .read import mip_level_count, open_input
@@ -232,22 +233,34 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
         if nch not in (3, 4):
             raise FormatError(f"cube map has {nch} channels, expected RGB or RGBA", path=path)
         given = spec.getattribute(LEVELS_ATTRIBUTE)
-        levels = []
-        for m in range(mip_level_count(inp)):  # counted, not read from oiio:miplevels (not in OpenImageIO 3.1)
+        shapes = []  # (width, height) of the cube levels: those whose face is at least 1 x 1
+        total = mip_level_count(inp)  # counted, not read from oiio:miplevels (not in OpenImageIO 3.1)
+        for m in range(total):
             if not inp.seek_subimage(0, m):
                 raise FormatError(f"cannot seek to MIP level {m} ({inp.geterror()})", path=path)
             s = inp.spec()
-            n = min(s.width, s.height // 6)
-            if n < 1 or (given is not None and m >= int(given)):
+            if min(s.width, s.height // 6) < 1:
                 break
+            shapes.append((s.width, s.height))
+        if not shapes:
+            raise FormatError(f"is marked as a cube map (textureformat {spec.getattribute('textureformat')!r}) but "
+                              f"none of its {total} level(s) can hold six faces (fewer than 6 rows)", path=path,
+                              fix="write it again as a cube map (faces stacked top to bottom)")
+        if given is not None:
+            if not isinstance(given, int) or isinstance(given, bool) or not 1 <= given <= len(shapes):
+                raise FormatError(f"{LEVELS_ATTRIBUTE} is {given!r}; it must be an integer in 1 .. {len(shapes)} "
+                                  f"(the file's cube levels)", path=path, fix="the file is damaged: write it again")
+            shapes = shapes[:given]
+        levels = []
+        for m, (width, height) in enumerate(shapes):
+            if not inp.seek_subimage(0, m):
+                raise FormatError(f"cannot seek to MIP level {m} ({inp.geterror()})", path=path)
             # pass subimage and miplevel explicitly: read_image(chbegin, chend, format) reads level 0
             data = inp.read_image(0, m, 0, nch, "float")
             if data is None:
                 raise FormatError(f"cannot read MIP level {m} ({inp.geterror()})", path=path,
                                   fix="the file is truncated or damaged; write it again")
-            levels.append(np.ascontiguousarray(exr_stack_to_faces(np.asarray(data, np.float32).reshape(s.height, s.width, nch))))
+            levels.append(np.ascontiguousarray(exr_stack_to_faces(np.asarray(data, np.float32).reshape(height, width, nch))))
     finally:
         inp.close()
-    if not levels:
-        raise InputError("cube map has no readable level", path=path)
     return levels
