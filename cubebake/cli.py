@@ -129,9 +129,9 @@ def inspect_command(path, as_json):
     except CubebakeError as err:
         _fail(err)
     if as_json:
-        import json
+        from .inspect import to_json
 
-        click.echo(json.dumps(info, sort_keys=True, indent=2))
+        click.echo(to_json(info))  # strict JSON: NaN and infinities as strings
     else:
         click.echo(format_report(info))
 

@@ -25,6 +25,7 @@ mean. ``mean_weighting`` says which.
 from __future__ import annotations
 
 import json
+import math
 import os
 import pathlib
 
@@ -245,6 +246,27 @@ def _inspect_exr(path: pathlib.Path) -> dict:
         "subimages": subimages,
         "notes": notes,
     }
+
+
+NON_FINITE_JSON = {"nan": "NaN", "inf": "Infinity", "-inf": "-Infinity"}
+"""How :func:`to_json` writes numbers that JSON cannot: as these strings (a tool tells +inf, -inf and
+NaN apart, and ``float()`` in Python or ``Number()`` in JavaScript reads them back)."""
+
+
+def _json_ready(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return NON_FINITE_JSON[repr(value)]
+    if isinstance(value, dict):
+        return {key: _json_ready(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(item) for item in value]
+    return value
+
+
+def to_json(info: dict) -> str:
+    """:func:`inspect_file`'s result as strict JSON text (``cubebake inspect --json``): sorted keys,
+    two-space indentation, NaN and infinities as the strings of NON_FINITE_JSON."""
+    return json.dumps(_json_ready(info), sort_keys=True, indent=2, allow_nan=False)
 
 
 def format_report(info: dict) -> str:

@@ -248,3 +248,39 @@ def test_json_that_is_no_sidecar_is_ignored_with_a_note(baked, text, why):
     info = inspect_file(folder / "env.dds")
     assert info["values"] == "raw" and info["range"] is None
     assert any(note.startswith("env.json beside it is ignored: ") and why in note for note in info["notes"])
+
+
+# -- --json is strict JSON ----------------------------------------------------------------------
+
+def _strict_json(text: str):
+    def refuse(name):
+        raise ValueError(f"{name} is not JSON")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_json_output_is_strict_with_non_finite_texels(tmp_path):
+    """A float file holding NaN and infinities: min / mean / max are not finite, and --json says
+    so with the strings "NaN", "Infinity" and "-Infinity" (JSON has no such numbers)."""
+    level = np.ones((6, 2, 2, 4), np.float16)
+    level[0, 0, 0, 0] = np.inf
+    level[1, 0, 0, 1] = -np.inf
+    level[2, 0, 0, 2] = np.nan
+    write_dds(tmp_path / "odd.dds", [level.view(np.uint8).reshape(6, 2, 2, 8)], "rgba16f")
+    result = CliRunner().invoke(main, ["inspect", "--json", str(tmp_path / "odd.dds")])
+    assert result.exit_code == 0, result.output
+    info = _strict_json(result.output)
+    row = info["levels"][0]
+    assert row["max"][:3] == ["Infinity", 1.0, "NaN"] and row["min"][:3] == [1.0, "-Infinity", "NaN"]
+    assert row["mean"][3] == 1.0 and row["mean"][0] == "Infinity"
+    # the library's dict keeps floats; the text report prints them as Python does
+    assert np.isnan(inspect_file(tmp_path / "odd.dds")["levels"][0]["max"][2])
+    assert "inf" in format_report(inspect_file(tmp_path / "odd.dds"))
+
+
+def test_json_output_of_a_normal_file_is_unchanged(baked):
+    from cubebake.inspect import to_json
+
+    info = inspect_file(baked[0] / "env.ktx2")
+    assert to_json(info) == json.dumps(info, sort_keys=True, indent=2)
+    assert _strict_json(to_json(info)) == json.loads(json.dumps(info))
