@@ -181,27 +181,35 @@ def _inspect_texture(path: pathlib.Path) -> dict:
     }
 
 
+def _text(value: str) -> str:
+    """A header string from OpenImageIO as printable UTF-8: bytes that were not UTF-8 (which it
+    hands out as lone surrogates) become U+FFFD."""
+    return value.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
+
+
 def _inspect_exr(path: pathlib.Path) -> dict:
     import OpenImageIO as oiio
 
+    from .io.read import oiio_error
+
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise FormatError(f"OpenImageIO cannot open the EXR file ({_oiio_error(oiio.geterror())})", path=path,
+        raise FormatError(f"OpenImageIO cannot open the EXR file ({_oiio_error(oiio_error(oiio))})", path=path,
                           fix="the file is broken: write it again")
     try:
         subimages = []
         sub = 0
         while inp.seek_subimage(sub, 0):
             spec = inp.spec()
-            channels = list(spec.channelnames)
-            texture = spec.get_string_attribute("textureformat")
+            channels = [_text(name) for name in spec.channelnames]
+            texture = _text(spec.get_string_attribute("textureformat"))
             levels = []
             mip = 0
             while inp.seek_subimage(sub, mip):
                 level_spec = inp.spec()
                 pixels = inp.read_image(sub, mip, 0, level_spec.nchannels, "float")
                 if pixels is None:
-                    raise FormatError(f"cannot read EXR subimage {sub} level {mip} ({_oiio_error(inp.geterror())})",
+                    raise FormatError(f"cannot read EXR subimage {sub} level {mip} ({_oiio_error(oiio_error(inp))})",
                                       path=path, fix="the file is truncated or damaged: write it again")
                 pixels = np.asarray(pixels).reshape(level_spec.height, level_spec.width, level_spec.nchannels)
                 levels.append({"level": mip, "width": level_spec.width, "height": level_spec.height,

@@ -185,3 +185,31 @@ def test_cube_flag_on_an_image_that_is_no_cube(tmp_path):
         inspect_file(path)
     with pytest.raises(FormatError, match=r"flat.exr: is marked as a cube map"):
         read_exr_cube(path)
+
+
+def _patched_attribute(data: bytes, name: bytes, type_name: bytes, value: bytes, size: int | None = None) -> bytes:
+    """The EXR ``data`` with attribute ``name`` rewritten as type_name / size / value."""
+    import struct
+
+    at = data.index(name + b"\0")
+    type_end = data.index(b"\0", at + len(name) + 1)
+    old_size, = struct.unpack_from("<i", data, type_end + 1)
+    end = type_end + 5 + old_size
+    size = len(value) if size is None else size
+    return data[:at] + name + b"\0" + type_name + b"\0" + struct.pack("<i", size) + value + data[end:]
+
+
+def test_openimageio_messages_that_are_not_utf8(tmp_path, rng):
+    """OpenImageIO quotes a broken header's bytes in its message, and its binding then raises
+    UnicodeDecodeError from geterror(): every reader still gives one FormatError / InputError."""
+    from cubebake.errors import InputError
+    from cubebake.inspect import inspect_file
+    from cubebake.layouts import load_envmap
+
+    write_exr_cube(tmp_path / "c.exr", chain(rng, 8, 4, 4))
+    path = tmp_path / "bad.exr"
+    path.write_bytes(_patched_attribute((tmp_path / "c.exr").read_bytes(), b"cubebake:levels", b"\xb3nt",
+                                        b"\4\0\0\0", size=1000))
+    for read in (read_exr_cube, inspect_file, load_envmap):
+        with pytest.raises(InputError, match=r"bad.exr: .*EXR Error"):
+            read(path)

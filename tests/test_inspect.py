@@ -284,3 +284,17 @@ def test_json_output_of_a_normal_file_is_unchanged(baked):
     info = inspect_file(baked[0] / "env.ktx2")
     assert to_json(info) == json.dumps(info, sort_keys=True, indent=2)
     assert _strict_json(to_json(info)) == json.loads(json.dumps(info))
+
+
+def test_exr_header_text_that_is_not_utf8_is_printable(tmp_path):
+    """OpenImageIO hands out header strings that are not UTF-8 with lone surrogates, which stdout
+    cannot encode: inspect prints U+FFFD for them."""
+    from cubebake.io.exr import write_exr
+
+    write_exr(tmp_path / "a.exr", np.ones((2, 2, 4), np.float32))
+    data = (tmp_path / "a.exr").read_bytes()
+    at = data.index(b"A\0", data.index(b"channels\0chlist\0"))
+    (tmp_path / "b.exr").write_bytes(data[:at] + b"\xb3" + data[at + 1:])
+    info = inspect_file(tmp_path / "b.exr")
+    assert info["channels"] == ["R", "G", "B", "\ufffd"]
+    format_report(info).encode("utf-8")  # strict: no lone surrogate left

@@ -221,7 +221,7 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
     ``cubebake:levels`` that is not an integer in 1 .. the file's cube levels.
     """
     from ..layouts import exr_stack_to_faces
-    from .read import mip_level_count, open_input
+    from .read import mip_level_count, oiio_error, open_input
 
     path = os.fspath(path)
     inp, spec = open_input(path)
@@ -237,7 +237,7 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
         total = mip_level_count(inp)  # counted, not read from oiio:miplevels (not in OpenImageIO 3.1)
         for m in range(total):
             if not inp.seek_subimage(0, m):
-                raise FormatError(f"cannot seek to MIP level {m} ({inp.geterror()})", path=path)
+                raise FormatError(f"cannot seek to MIP level {m} ({oiio_error(inp)})", path=path)
             s = inp.spec()
             if min(s.width, s.height // 6) < 1:
                 break
@@ -254,11 +254,11 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
         levels = []
         for m, (width, height) in enumerate(shapes):
             if not inp.seek_subimage(0, m):
-                raise FormatError(f"cannot seek to MIP level {m} ({inp.geterror()})", path=path)
+                raise FormatError(f"cannot seek to MIP level {m} ({oiio_error(inp)})", path=path)
             # pass subimage and miplevel explicitly: read_image(chbegin, chend, format) reads level 0
             data = inp.read_image(0, m, 0, nch, "float")
             if data is None:
-                raise FormatError(f"cannot read MIP level {m} ({inp.geterror()})", path=path,
+                raise FormatError(f"cannot read MIP level {m} ({oiio_error(inp)})", path=path,
                                   fix="the file is truncated or damaged; write it again")
             levels.append(np.ascontiguousarray(exr_stack_to_faces(np.asarray(data, np.float32).reshape(height, width, nch))))
     finally:

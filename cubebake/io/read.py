@@ -116,11 +116,23 @@ def check_file(path: str) -> bytes:
     return head
 
 
+def oiio_error(source) -> str:
+    """``source.geterror()`` (an ImageInput, or the OpenImageIO module for the global error).
+
+    OpenImageIO quotes bytes of a broken header in some messages, and its Python binding then
+    raises UnicodeDecodeError instead of returning the message: those bytes are replaced by U+FFFD.
+    """
+    try:
+        return source.geterror() or ""
+    except UnicodeDecodeError as exc:
+        return exc.object.decode("utf-8", "replace") if isinstance(exc.object, bytes) else "(message not UTF-8)"
+
+
 def _open_oiio(path: str):
     oiio = _oiio()
     inp = oiio.ImageInput.open(path)
     if inp is None:
-        msg = oiio.geterror() or "unknown OpenImageIO error"
+        msg = oiio_error(oiio) or "unknown OpenImageIO error"
         raise InputError(f"cannot read the image ({_short(msg, path)})", path=path,
                          fix="pass an .hdr, .exr, .pfm, .tif, .dds, .png, .jpg or .tga image that opens in an image viewer")
     return inp, inp.spec()
@@ -192,7 +204,7 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
         metadata["srgb_decoded"] = bool(srgb)
         data = inp.read_image(0, 0, 0, nch, "float")
         if data is None or inp.has_error:
-            msg = inp.geterror() or _oiio().geterror() or "read failed"
+            msg = oiio_error(inp) or oiio_error(_oiio()) or "read failed"
             raise InputError(f"cannot read the pixels, the file is truncated or damaged ({_short(msg, path)})",
                              path=path, fix="export or download the file again")
     finally:
