@@ -206,3 +206,24 @@ def test_random_byte_flips_never_crash(good_file, tmp_path):
             dds.read_dds(_write(tmp_path, bytes(broken)))
         except FormatError as err:
             assert "\n" not in str(err)
+
+
+def test_huge_mip_count_in_a_file_openimageio_reads(rng, tmp_path):
+    """OpenImageIO's DDS reader lets one seek to MIP level 2**31 of a legacy file claiming that
+    many: counting levels by seeking stops at the most a w x h image can have."""
+    import time
+
+    from cubebake.io.read import read_image
+    from cubebake.layouts import load_envmap
+
+    path = tmp_path / "many.dds"
+    dds.write_dds(path, encoded_chain(rng, "rgba8", n=4, count=1), "rgba8", legacy=True)
+    data = bytearray(path.read_bytes())
+    struct.pack_into("<I", data, 28, 1 << 31)
+    path.write_bytes(bytes(data))
+    began = time.perf_counter()
+    assert read_image(path).metadata["miplevels"] <= 23 .bit_length() + 1  # 4 x 24: the six faces stacked
+    with pytest.raises(FormatError, match="mip count"):
+        dds.read_dds(path)
+    load_envmap(path)
+    assert time.perf_counter() - began < 5

@@ -213,3 +213,19 @@ def test_openimageio_messages_that_are_not_utf8(tmp_path, rng):
     for read in (read_exr_cube, inspect_file, load_envmap):
         with pytest.raises(InputError, match=r"bad.exr: .*EXR Error"):
             read(path)
+
+
+def test_textureformat_of_another_type(tmp_path, rng):
+    """A header whose textureformat has a type OpenImageIO does not know: it hands out the value
+    as a uint8 array, which is no string."""
+    from cubebake.inspect import inspect_file
+    from cubebake.layouts import load_envmap
+
+    write_exr_cube(tmp_path / "c.exr", chain(rng, 8, 4, 4))
+    path = tmp_path / "odd.exr"
+    path.write_bytes(_patched_attribute((tmp_path / "c.exr").read_bytes(), b"textureformat", b"strinq",
+                                        b"CubeFace Environment"))
+    with pytest.raises(FormatError, match="odd.exr: is not an OpenEXR cube map"):
+        read_exr_cube(path)
+    assert load_envmap(path).layout == "vstrip"  # no longer marked as a cube: its 1:6 shape decides
+    assert not inspect_file(path)["is_cube"]

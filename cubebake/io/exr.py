@@ -226,7 +226,8 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
     path = os.fspath(path)
     inp, spec = open_input(path)
     try:
-        if not str(spec.getattribute("textureformat") or "").startswith("CubeFace"):
+        textureformat = spec.get_string_attribute("textureformat")  # "" when not a string
+        if not textureformat.startswith("CubeFace"):
             raise FormatError("is not an OpenEXR cube map (no envmap = cube header)", path=path,
                               fix="pass a file written by write_exr_cube or maketx --envcube")
         nch = int(spec.nchannels)
@@ -243,7 +244,7 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
                 break
             shapes.append((s.width, s.height))
         if not shapes:
-            raise FormatError(f"is marked as a cube map (textureformat {spec.getattribute('textureformat')!r}) but "
+            raise FormatError(f"is marked as a cube map (textureformat {textureformat!r}) but "
                               f"none of its {total} level(s) can hold six faces (fewer than 6 rows)", path=path,
                               fix="write it again as a cube map (faces stacked top to bottom)")
         if given is not None:

@@ -178,8 +178,9 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
         check_size(width, height, path, texels_before)
         names = tuple(spec.channelnames)
         channels = _pick_channels(names, nch, path)
-        textureformat = str(spec.getattribute("textureformat") or "")
-        dds_cube = file_format == "dds" and bool(spec.getattribute("dds:CubeMapSides"))
+        # typed getters: a header attribute of an unknown type comes back as a uint8 array
+        textureformat = spec.get_string_attribute("textureformat")
+        dds_cube = file_format == "dds" and bool(spec.get_string_attribute("dds:CubeMapSides"))
         if textureformat.startswith("CubeFace"):
             envmap = "cube"
         elif textureformat.startswith("LatLong"):
@@ -192,11 +193,11 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
             "textureformat": textureformat or None,
             "dds_cube": dds_cube,
             "miplevels": mip_level_count(inp),
-            "subimages": int(spec.getattribute("oiio:subimages") or 1),
+            "subimages": max(spec.get_int_attribute("oiio:subimages", 1), 1),
             "channels": names,
             "pixel_type": pixel_type,
         }
-        colorspace = str(spec.getattribute("oiio:ColorSpace") or "").lower()
+        colorspace = spec.get_string_attribute("oiio:ColorSpace").lower()
         integer = spec.format.basetype not in (_oiio().FLOAT, _oiio().HALF, _oiio().DOUBLE)
         srgb = integer and (file_format in _SRGB_FORMATS or "srgb" in colorspace)
         if integer and file_format == "dds":
@@ -217,10 +218,15 @@ def mip_level_count(inp) -> int:
     """The MIP levels of subimage 0 of the open ImageInput ``inp``, which is left at level 0.
 
     Counted by seeking: OpenImageIO 3.2 also reports them as ``oiio:miplevels``, 3.1 does not
-    (docs/dependencies.md); seeking past the last level fails without an error in both.
+    (docs/dependencies.md); seeking past the last level fails without an error in both. At most
+    the levels of a w x h image rounding sizes up, (max(w, h) - 1).bit_length() + 1 (no fewer
+    than rounding down): OpenImageIO's DDS reader lets one seek to every level a corrupt header
+    claims (2**31 of them).
     """
+    spec = inp.spec()
+    most = (max(int(spec.width), int(spec.height), 1) - 1).bit_length() + 1
     count = 1
-    while inp.seek_subimage(0, count):
+    while count < most and inp.seek_subimage(0, count):
         count += 1
     inp.seek_subimage(0, 0)
     return count
