@@ -190,7 +190,7 @@ def _text(value: str) -> str:
 def _inspect_exr(path: pathlib.Path) -> dict:
     import OpenImageIO as oiio
 
-    from .io.read import oiio_error
+    from .io.read import check_tiles, oiio_error
 
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
@@ -201,6 +201,7 @@ def _inspect_exr(path: pathlib.Path) -> dict:
         sub = 0
         while inp.seek_subimage(sub, 0):
             spec = inp.spec()
+            check_tiles(spec, str(path))
             channels = [_text(name) for name in spec.channelnames]
             texture = _text(spec.get_string_attribute("textureformat"))
             levels = []

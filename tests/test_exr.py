@@ -229,3 +229,23 @@ def test_textureformat_of_another_type(tmp_path, rng):
         read_exr_cube(path)
     assert load_envmap(path).layout == "vstrip"  # no longer marked as a cube: its 1:6 shape decides
     assert not inspect_file(path)["is_cube"]
+
+
+def test_absurd_tile_size_is_refused_before_reading(tmp_path, rng):
+    """A tile of 64 x 2**20 texels for a 4 x 24 image: OpenImageIO would allocate a 1 GiB tile
+    buffer and take seconds; every reader refuses it from the header."""
+    import struct
+    import time
+
+    from cubebake.inspect import inspect_file
+    from cubebake.layouts import load_envmap
+
+    write_exr_cube(tmp_path / "c.exr", chain(rng, 4, 3, 3))
+    path = tmp_path / "tiles.exr"
+    path.write_bytes(_patched_attribute((tmp_path / "c.exr").read_bytes(), b"tiles", b"tiledesc",
+                                        struct.pack("<IIB", 64, 1 << 20, 1)))
+    began = time.perf_counter()
+    for read in (read_exr_cube, inspect_file, load_envmap):
+        with pytest.raises(FormatError, match=r"tiles.exr: tiles of 64 x 1048576 texels for a 4 x 24 image"):
+            read(path)
+    assert time.perf_counter() - began < 1.0

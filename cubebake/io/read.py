@@ -88,7 +88,8 @@ def _oiio():
 
 
 def open_input(path: str | os.PathLike):
-    """Open ``path`` with OpenImageIO; InputError (naming the file) when missing or unreadable.
+    """Open ``path`` with OpenImageIO; InputError (naming the file) when missing, unreadable or
+    with absurd tiles (:func:`check_tiles`).
 
     Returns (ImageInput, ImageSpec). The caller closes the input.
     """
@@ -135,7 +136,13 @@ def _open_oiio(path: str):
         msg = oiio_error(oiio) or "unknown OpenImageIO error"
         raise InputError(f"cannot read the image ({_short(msg, path)})", path=path,
                          fix="pass an .hdr, .exr, .pfm, .tif, .dds, .png, .jpg or .tga image that opens in an image viewer")
-    return inp, inp.spec()
+    spec = inp.spec()
+    try:
+        check_tiles(spec, path)
+    except InputError:
+        inp.close()
+        raise
+    return inp, spec
 
 
 def _short(msg: str, path: str) -> str:
@@ -147,6 +154,19 @@ def _short(msg: str, path: str) -> str:
     if "could not find a format reader" in msg:
         return "no reader knows this file's format"
     return msg.rstrip(".")
+
+
+def check_tiles(spec, path: str) -> None:
+    """FormatError for tiles absurdly larger than the image (OpenImageIO allocates a buffer of one
+    tile before it reads any: 64 x 2**20 texels took seconds and a GiB). Allowed: up to 4 times
+    the image's texels, and always up to 1024 x 1024."""
+    from ..errors import FormatError
+
+    tile_width, tile_height = int(spec.tile_width), int(spec.tile_height)
+    tile = tile_width * tile_height * max(int(spec.tile_depth), 1)
+    if tile > max(4 * int(spec.width) * int(spec.height), 1 << 20):
+        raise FormatError(f"tiles of {tile_width} x {tile_height} texels for a {spec.width} x {spec.height} image",
+                          path=path, fix="the header is damaged: write or export the file again")
 
 
 def check_size(width: int, height: int, path: str, texels_before: int = 0) -> None:
