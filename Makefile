@@ -12,7 +12,11 @@ FRESH := .venv-constraints
 SAMPLE := sample_envmaps/sun_sky.hdr
 OUT := out
 
-.PHONY: bake test test-latest constraints samples bench clean
+FUZZ := .fuzz
+FUZZ_SECONDS ?= 1800
+ATHERIS := atheris==3.0.0
+
+.PHONY: bake test test-latest constraints samples bench fuzz clean
 
 $(VENV)/.installed: pyproject.toml $(CONSTRAINTS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -59,6 +63,16 @@ samples: $(VENV)/.installed
 
 bench: $(VENV)/.installed
 	$(PY) bench/run.py
+
+# Coverage-guided fuzzing of the readers (tests/fuzz/fuzz_readers.py, docs/fuzzing.md) for
+# FUZZ_SECONDS (default 30 minutes) on one core; atheris goes into .venv only, it is no dependency.
+# Inputs that make a reader misbehave are saved in .fuzz/crashes/; the corpus grows in .fuzz/corpus.
+fuzz: $(VENV)/.installed
+	$(PY) -m pip install --quiet $(ATHERIS)
+	$(PY) tests/fuzz/fuzz_readers.py --make-corpus $(FUZZ)/corpus
+	mkdir -p $(FUZZ)/crashes
+	$(PY) tests/fuzz/fuzz_readers.py $(FUZZ)/corpus -max_total_time=$(FUZZ_SECONDS) -timeout=30 \
+		-rss_limit_mb=4096 -max_len=65536 -artifact_prefix=$(FUZZ)/crashes/ -print_final_stats=1
 
 clean:
 	rm -rf $(OUT)
