@@ -88,7 +88,7 @@ def _sidecar_entry(path: pathlib.Path, tex) -> tuple[dict | None, str | None, li
     return entry, sidecar.name, notes
 
 
-def _oiio_error(text: str) -> str:
+def _first_line(text: str) -> str:
     """The first line of an OpenImageIO error, at most 200 characters."""
     lines = [line.strip() for line in (text or "").splitlines() if line.strip()]
     first = lines[0] if lines else "unknown error"
@@ -194,7 +194,7 @@ def _inspect_exr(path: pathlib.Path) -> dict:
 
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise FormatError(f"OpenImageIO cannot open the EXR file ({_oiio_error(oiio_error(oiio))})", path=path,
+        raise FormatError(f"OpenImageIO cannot open the EXR file ({_first_line(oiio_error(oiio))})", path=path,
                           fix="the file is broken: write it again")
     try:
         subimages = []
@@ -210,7 +210,7 @@ def _inspect_exr(path: pathlib.Path) -> dict:
                 level_spec = inp.spec()
                 pixels = inp.read_image(sub, mip, 0, level_spec.nchannels, "float")
                 if pixels is None:
-                    raise FormatError(f"cannot read EXR subimage {sub} level {mip} ({_oiio_error(oiio_error(inp))})",
+                    raise FormatError(f"cannot read EXR subimage {sub} level {mip} ({_first_line(oiio_error(inp))})",
                                       path=path, fix="the file is truncated or damaged: write it again")
                 pixels = np.asarray(pixels).reshape(level_spec.height, level_spec.width, level_spec.nchannels)
                 levels.append({"level": mip, "width": level_spec.width, "height": level_spec.height,

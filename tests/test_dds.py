@@ -208,22 +208,30 @@ def test_random_byte_flips_never_crash(good_file, tmp_path):
             assert "\n" not in str(err)
 
 
-def test_huge_mip_count_in_a_file_openimageio_reads(rng, tmp_path):
-    """OpenImageIO's DDS reader lets one seek to MIP level 2**31 of a legacy file claiming that
-    many: counting levels by seeking stops at the most a w x h image can have."""
+@pytest.mark.parametrize("encoding,legacy", [("rgba8", True), ("rgba8-srgb", False)])
+def test_huge_mip_count_in_a_file_openimageio_reads(rng, tmp_path, encoding, legacy):
+    """OpenImageIO's DDS reader lets one seek to MIP level 2**31 of a file claiming that many
+    levels, and walks them all when reading (seconds): such a header is refused before it, and
+    counting levels by seeking stops at the most a w x h image can have."""
     import time
 
-    from cubebake.io.read import read_image
+    import OpenImageIO as oiio
+
+    from cubebake.errors import InputError
+    from cubebake.io.read import mip_level_count
     from cubebake.layouts import load_envmap
 
     path = tmp_path / "many.dds"
-    dds.write_dds(path, encoded_chain(rng, "rgba8", n=4, count=1), "rgba8", legacy=True)
+    dds.write_dds(path, encoded_chain(rng, encoding, n=8, count=4), encoding, legacy=legacy)
     data = bytearray(path.read_bytes())
-    struct.pack_into("<I", data, 28, 1 << 31)
+    struct.pack_into("<I", data, 28, 1414831606)
     path.write_bytes(bytes(data))
     began = time.perf_counter()
-    assert read_image(path).metadata["miplevels"] <= 23 .bit_length() + 1  # 4 x 24: the six faces stacked
     with pytest.raises(FormatError, match="mip count"):
         dds.read_dds(path)
-    load_envmap(path)
-    assert time.perf_counter() - began < 5
+    with pytest.raises(InputError, match="many.dds: DDS header claims 1414831606 MIP levels, a 8 x 8 image has at most 4"):
+        load_envmap(path)
+    inp = oiio.ImageInput.open(str(path))
+    assert mip_level_count(inp) <= 47 .bit_length() + 1  # 8 x 48: OpenImageIO stacks the six faces
+    inp.close()
+    assert time.perf_counter() - began < 1

@@ -100,7 +100,7 @@ def open_input(path: str | os.PathLike):
 
 def check_file(path: str) -> bytes:
     """InputError (naming the file) unless ``path`` is a non-empty regular file that is not a KTX2
-    file; returns its first 12 bytes."""
+    file nor a DDS file claiming more MIP levels than its size has; returns its first 12 bytes."""
     if not os.path.exists(path):
         raise InputError("file not found", path=path, fix="check the path and the current folder")
     if os.path.isdir(path):
@@ -110,11 +110,25 @@ def check_file(path: str) -> bytes:
     if os.path.getsize(path) == 0:
         raise InputError("file is empty (0 bytes)", path=path, fix="export or download the file again")
     with open(path, "rb") as fh:
-        head = fh.read(12)
-    if head == _KTX2_IDENTIFIER:
+        head = fh.read(32)
+    if head[:12] == _KTX2_IDENTIFIER:
         raise InputError("is a KTX2 file, which cubebake writes but does not read", path=path,
                          fix="bake from the .exr (or a DDS / OpenEXR cube map) of the same environment")
-    return head
+    if head[:4] == b"DDS " and len(head) == 32:
+        _check_dds_mip_count(head, path)
+    return head[:12]
+
+
+def _check_dds_mip_count(head: bytes, path: str) -> None:
+    """InputError for a DDS header that claims more MIP levels than its size has, before
+    OpenImageIO sees it: its DDS reader walks every claimed level (1.4e9 of them took 3 s)."""
+    import struct
+
+    flags, height, width, _pitch, depth, count = struct.unpack_from("<6I", head, 8)
+    most = max(width, height, depth, 1).bit_length()
+    if flags & 0x20000 and count > most:  # DDSD_MIPMAPCOUNT
+        raise InputError(f"DDS header claims {count} MIP levels, a {width} x {height} image has at most {most}",
+                         path=path, fix="the file is damaged: export or download it again")
 
 
 def oiio_error(source) -> str:
