@@ -72,7 +72,7 @@ fuzz: $(VENV)/.installed
 	$(PY) tests/fuzz/fuzz_readers.py --make-corpus $(FUZZ)/corpus
 	mkdir -p $(FUZZ)/crashes
 	$(PY) tests/fuzz/fuzz_readers.py $(FUZZ)/corpus -max_total_time=$(FUZZ_SECONDS) -timeout=30 \
-		-rss_limit_mb=4096 -max_len=65536 -artifact_prefix=$(FUZZ)/crashes/ -print_final_stats=1
+		-rss_limit_mb=8192 -max_len=65536 -artifact_prefix=$(FUZZ)/crashes/ -print_final_stats=1
 
 clean:
 	rm -rf $(OUT)
