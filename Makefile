@@ -12,11 +12,7 @@ FRESH := .venv-constraints
 SAMPLE := sample_envmaps/sun_sky.hdr
 OUT := out
 
-FUZZ := .fuzz
-FUZZ_SECONDS ?= 1800
-ATHERIS := atheris==3.0.0
-
-.PHONY: bake test test-latest constraints samples bench fuzz clean
+.PHONY: bake test test-latest constraints samples bench clean
 
 $(VENV)/.installed: pyproject.toml $(CONSTRAINTS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -67,6 +63,11 @@ bench: $(VENV)/.installed
 # Coverage-guided fuzzing of the readers (tests/fuzz/fuzz_readers.py, docs/fuzzing.md) for
 # FUZZ_SECONDS (default 30 minutes) on one core; atheris goes into .venv only, it is no dependency.
 # Inputs that make a reader misbehave are saved in .fuzz/crashes/; the corpus grows in .fuzz/corpus.
+FUZZ := .fuzz
+FUZZ_SECONDS ?= 1800
+ATHERIS := atheris==3.0.0
+
+.PHONY: fuzz
 fuzz: $(VENV)/.installed
 	$(PY) -m pip install --quiet $(ATHERIS)
 	$(PY) tests/fuzz/fuzz_readers.py --make-corpus $(FUZZ)/corpus
