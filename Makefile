@@ -73,5 +73,20 @@ figures: $(VENV)/.installed
 bench: $(VENV)/.installed
 	$(PY) bench/run.py
 
+# Coverage-guided fuzzing of the readers (tests/fuzz/fuzz_readers.py, docs/fuzzing.md) for
+# FUZZ_SECONDS (default 30 minutes) on one core; atheris goes into .venv only, it is no dependency.
+# Inputs that make a reader misbehave are saved in .fuzz/crashes/; the corpus grows in .fuzz/corpus.
+FUZZ := .fuzz
+FUZZ_SECONDS ?= 1800
+ATHERIS := atheris==3.0.0
+
+.PHONY: fuzz
+fuzz: $(VENV)/.installed
+	$(PY) -m pip install --quiet $(ATHERIS)
+	$(PY) tests/fuzz/fuzz_readers.py --make-corpus $(FUZZ)/corpus
+	mkdir -p $(FUZZ)/crashes
+	$(PY) tests/fuzz/fuzz_readers.py $(FUZZ)/corpus -max_total_time=$(FUZZ_SECONDS) -timeout=30 \
+		-rss_limit_mb=8192 -max_len=65536 -artifact_prefix=$(FUZZ)/crashes/ -print_final_stats=1
+
 clean:
 	rm -rf $(OUT)

@@ -142,3 +142,110 @@ def test_write_exr_and_hdr(tmp_path, rng):
     np.testing.assert_array_equal(read_image(tmp_path / "a.exr").pixels, as_half(img[..., :3]))
     err = np.abs(read_image(tmp_path / "a.hdr").pixels - img[..., :3]) / img[..., :3].max(axis=-1, keepdims=True)
     assert err.max() <= 2 ** -7
+
+
+# -- The cubebake:levels attribute read back is checked ------------------------------------------
+
+@pytest.mark.parametrize("value,message", [
+    ("many", r"cubebake:levels is 'many'; it must be an integer in 1 .. 4"),
+    (2.0, r"cubebake:levels is 2.0; it must be an integer in 1 .. 4"),
+    (0, r"cubebake:levels is 0; it must be an integer in 1 .. 4"),
+    (-3, r"cubebake:levels is -3; it must be an integer in 1 .. 4"),
+    (9, r"cubebake:levels is 9; it must be an integer in 1 .. 4"),
+])
+def test_levels_attribute_is_checked(tmp_path, rng, value, message):
+    import OpenImageIO as oiio
+
+    path = tmp_path / "c.exr"
+    write_exr_cube(path, chain(rng, 8, 4, 4))
+    # the same file with the attribute replaced: copied level by level through OpenImageIO
+    inp = oiio.ImageInput.open(str(path))
+    out = oiio.ImageOutput.create(str(tmp_path / "d.exr"))
+    m = 0
+    while inp.seek_subimage(0, m):
+        spec = inp.spec()
+        pixels = inp.read_image(0, m, 0, spec.nchannels, "float")
+        spec.attribute("cubebake:levels", value)
+        assert out.open(str(tmp_path / "d.exr"), spec, "create" if m == 0 else "appendmiplevel")
+        assert out.write_image(pixels)
+        m += 1
+    out.close()
+    inp.close()
+    with pytest.raises(FormatError, match=message) as info:
+        read_exr_cube(tmp_path / "d.exr")
+    assert str(info.value).startswith(str(tmp_path / "d.exr"))
+
+
+def test_cube_flag_on_an_image_that_is_no_cube(tmp_path):
+    from cubebake.inspect import inspect_file
+
+    path = tmp_path / "flat.exr"
+    write_exr(path, np.ones((4, 4, 3), np.float32), attributes={"textureformat": "CubeFace Environment"})
+    with pytest.raises(FormatError, match=r"flat.exr: is marked as a cube map .* but none of its 1 level"):
+        inspect_file(path)
+    with pytest.raises(FormatError, match=r"flat.exr: is marked as a cube map"):
+        read_exr_cube(path)
+
+
+def _patched_attribute(data: bytes, name: bytes, type_name: bytes, value: bytes, size: int | None = None) -> bytes:
+    """The EXR ``data`` with attribute ``name`` rewritten as type_name / size / value."""
+    import struct
+
+    at = data.index(name + b"\0")
+    type_end = data.index(b"\0", at + len(name) + 1)
+    old_size, = struct.unpack_from("<i", data, type_end + 1)
+    end = type_end + 5 + old_size
+    size = len(value) if size is None else size
+    return data[:at] + name + b"\0" + type_name + b"\0" + struct.pack("<i", size) + value + data[end:]
+
+
+def test_openimageio_messages_that_are_not_utf8(tmp_path, rng):
+    """OpenImageIO quotes a broken header's bytes in its message, and its binding then raises
+    UnicodeDecodeError from geterror(): every reader still gives one FormatError / InputError."""
+    from cubebake.errors import InputError
+    from cubebake.inspect import inspect_file
+    from cubebake.layouts import load_envmap
+
+    write_exr_cube(tmp_path / "c.exr", chain(rng, 8, 4, 4))
+    path = tmp_path / "bad.exr"
+    path.write_bytes(_patched_attribute((tmp_path / "c.exr").read_bytes(), b"cubebake:levels", b"\xb3nt",
+                                        b"\4\0\0\0", size=1000))
+    for read in (read_exr_cube, inspect_file, load_envmap):
+        with pytest.raises(InputError, match=r"bad.exr: .*EXR Error"):
+            read(path)
+
+
+def test_textureformat_of_another_type(tmp_path, rng):
+    """A header whose textureformat has a type OpenImageIO does not know: it hands out the value
+    as a uint8 array, which is no string."""
+    from cubebake.inspect import inspect_file
+    from cubebake.layouts import load_envmap
+
+    write_exr_cube(tmp_path / "c.exr", chain(rng, 8, 4, 4))
+    path = tmp_path / "odd.exr"
+    path.write_bytes(_patched_attribute((tmp_path / "c.exr").read_bytes(), b"textureformat", b"strinq",
+                                        b"CubeFace Environment"))
+    with pytest.raises(FormatError, match="odd.exr: is not an OpenEXR cube map"):
+        read_exr_cube(path)
+    assert load_envmap(path).layout == "vstrip"  # no longer marked as a cube: its 1:6 shape decides
+    assert not inspect_file(path)["is_cube"]
+
+
+def test_absurd_tile_size_is_refused_before_reading(tmp_path, rng):
+    """A tile of 64 x 2**20 texels for a 4 x 24 image: OpenImageIO would allocate a 1 GiB tile
+    buffer and take seconds; every reader refuses it from the header."""
+    import struct
+    import time
+
+    from cubebake.inspect import inspect_file
+    from cubebake.layouts import load_envmap
+
+    write_exr_cube(tmp_path / "c.exr", chain(rng, 4, 3, 3))
+    path = tmp_path / "tiles.exr"
+    path.write_bytes(_patched_attribute((tmp_path / "c.exr").read_bytes(), b"tiles", b"tiledesc",
+                                        struct.pack("<IIB", 64, 1 << 20, 1)))
+    began = time.perf_counter()
+    for read in (read_exr_cube, inspect_file, load_envmap):
+        with pytest.raises(FormatError, match=r"tiles.exr: tiles of 64 x 1048576 texels for a 4 x 24 image"):
+            read(path)
+    assert time.perf_counter() - began < 1.0

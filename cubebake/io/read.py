@@ -88,7 +88,8 @@ def _oiio():
 
 
 def open_input(path: str | os.PathLike):
-    """Open ``path`` with OpenImageIO; InputError (naming the file) when missing or unreadable.
+    """Open ``path`` with OpenImageIO; InputError (naming the file) when missing, unreadable or
+    with absurd tiles (:func:`check_tiles`).
 
     Returns (ImageInput, ImageSpec). The caller closes the input.
     """
@@ -99,7 +100,7 @@ def open_input(path: str | os.PathLike):
 
 def check_file(path: str) -> bytes:
     """InputError (naming the file) unless ``path`` is a non-empty regular file that is not a KTX2
-    file; returns its first 12 bytes."""
+    file nor a DDS file claiming more MIP levels than its size has; returns its first 12 bytes."""
     if not os.path.exists(path):
         raise InputError("file not found", path=path, fix="check the path and the current folder")
     if os.path.isdir(path):
@@ -109,21 +110,53 @@ def check_file(path: str) -> bytes:
     if os.path.getsize(path) == 0:
         raise InputError("file is empty (0 bytes)", path=path, fix="export or download the file again")
     with open(path, "rb") as fh:
-        head = fh.read(12)
-    if head == _KTX2_IDENTIFIER:
+        head = fh.read(32)
+    if head[:12] == _KTX2_IDENTIFIER:
         raise InputError("is a KTX2 file, which cubebake writes but does not read", path=path,
                          fix="bake from the .exr (or a DDS / OpenEXR cube map) of the same environment")
-    return head
+    if head[:4] == b"DDS " and len(head) == 32:
+        _check_dds_mip_count(head, path)
+    return head[:12]
+
+
+def _check_dds_mip_count(head: bytes, path: str) -> None:
+    """InputError for a DDS header that claims more MIP levels than its size has, before
+    OpenImageIO sees it: its DDS reader walks every claimed level (1.4e9 of them took 3 s)."""
+    import struct
+
+    flags, height, width, _pitch, depth, count = struct.unpack_from("<6I", head, 8)
+    most = max(width, height, depth, 1).bit_length()
+    if flags & 0x20000 and count > most:  # DDSD_MIPMAPCOUNT
+        raise InputError(f"DDS header claims {count} MIP levels, a {width} x {height} image has at most {most}",
+                         path=path, fix="the file is damaged: export or download it again")
+
+
+def oiio_error(source) -> str:
+    """``source.geterror()`` (an ImageInput, or the OpenImageIO module for the global error).
+
+    OpenImageIO quotes bytes of a broken header in some messages, and its Python binding then
+    raises UnicodeDecodeError instead of returning the message: those bytes are replaced by U+FFFD.
+    """
+    try:
+        return source.geterror() or ""
+    except UnicodeDecodeError as exc:
+        return exc.object.decode("utf-8", "replace") if isinstance(exc.object, bytes) else "(message not UTF-8)"
 
 
 def _open_oiio(path: str):
     oiio = _oiio()
     inp = oiio.ImageInput.open(path)
     if inp is None:
-        msg = oiio.geterror() or "unknown OpenImageIO error"
+        msg = oiio_error(oiio) or "unknown OpenImageIO error"
         raise InputError(f"cannot read the image ({_short(msg, path)})", path=path,
                          fix="pass an .hdr, .exr, .pfm, .tif, .dds, .png, .jpg or .tga image that opens in an image viewer")
-    return inp, inp.spec()
+    spec = inp.spec()
+    try:
+        check_tiles(spec, path)
+    except InputError:
+        inp.close()
+        raise
+    return inp, spec
 
 
 def _short(msg: str, path: str) -> str:
@@ -135,6 +168,19 @@ def _short(msg: str, path: str) -> str:
     if "could not find a format reader" in msg:
         return "no reader knows this file's format"
     return msg.rstrip(".")
+
+
+def check_tiles(spec, path: str) -> None:
+    """FormatError for tiles absurdly larger than the image (OpenImageIO allocates a buffer of one
+    tile before it reads any: 64 x 2**20 texels took seconds and a GiB). Allowed: up to 4 times
+    the image's texels, and always up to 1024 x 1024."""
+    from ..errors import FormatError
+
+    tile_width, tile_height = int(spec.tile_width), int(spec.tile_height)
+    tile = tile_width * tile_height * max(int(spec.tile_depth), 1)
+    if tile > max(4 * int(spec.width) * int(spec.height), 1 << 20):
+        raise FormatError(f"tiles of {tile_width} x {tile_height} texels for a {spec.width} x {spec.height} image",
+                          path=path, fix="the header is damaged: write or export the file again")
 
 
 def check_size(width: int, height: int, path: str, texels_before: int = 0) -> None:
@@ -166,8 +212,9 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
         check_size(width, height, path, texels_before)
         names = tuple(spec.channelnames)
         channels = _pick_channels(names, nch, path)
-        textureformat = str(spec.getattribute("textureformat") or "")
-        dds_cube = file_format == "dds" and bool(spec.getattribute("dds:CubeMapSides"))
+        # typed getters: a header attribute of an unknown type comes back as a uint8 array
+        textureformat = spec.get_string_attribute("textureformat")
+        dds_cube = file_format == "dds" and bool(spec.get_string_attribute("dds:CubeMapSides"))
         if textureformat.startswith("CubeFace"):
             envmap = "cube"
         elif textureformat.startswith("LatLong"):
@@ -180,11 +227,11 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
             "textureformat": textureformat or None,
             "dds_cube": dds_cube,
             "miplevels": mip_level_count(inp),
-            "subimages": int(spec.getattribute("oiio:subimages") or 1),
+            "subimages": max(spec.get_int_attribute("oiio:subimages", 1), 1),
             "channels": names,
             "pixel_type": pixel_type,
         }
-        colorspace = str(spec.getattribute("oiio:ColorSpace") or "").lower()
+        colorspace = spec.get_string_attribute("oiio:ColorSpace").lower()
         integer = spec.format.basetype not in (_oiio().FLOAT, _oiio().HALF, _oiio().DOUBLE)
         srgb = integer and (file_format in _SRGB_FORMATS or "srgb" in colorspace)
         if integer and file_format == "dds":
@@ -192,7 +239,7 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
         metadata["srgb_decoded"] = bool(srgb)
         data = inp.read_image(0, 0, 0, nch, "float")
         if data is None or inp.has_error:
-            msg = inp.geterror() or _oiio().geterror() or "read failed"
+            msg = oiio_error(inp) or oiio_error(_oiio()) or "read failed"
             raise InputError(f"cannot read the pixels, the file is truncated or damaged ({_short(msg, path)})",
                              path=path, fix="export or download the file again")
     finally:
@@ -205,10 +252,15 @@ def mip_level_count(inp) -> int:
     """The MIP levels of subimage 0 of the open ImageInput ``inp``, which is left at level 0.
 
     Counted by seeking: OpenImageIO 3.2 also reports them as ``oiio:miplevels``, 3.1 does not
-    (docs/dependencies.md); seeking past the last level fails without an error in both.
+    (docs/dependencies.md); seeking past the last level fails without an error in both. At most
+    the levels of a w x h image rounding sizes up, (max(w, h) - 1).bit_length() + 1 (no fewer
+    than rounding down): OpenImageIO's DDS reader lets one seek to every level a corrupt header
+    claims (2**31 of them).
     """
+    spec = inp.spec()
+    most = (max(int(spec.width), int(spec.height), 1) - 1).bit_length() + 1
     count = 1
-    while inp.seek_subimage(0, count):
+    while count < most and inp.seek_subimage(0, count):
         count += 1
     inp.seek_subimage(0, 0)
     return count
@@ -309,25 +361,21 @@ def read_dds_cube(path: str | os.PathLike) -> tuple[np.ndarray, int] | None:
 
 def _refuse_scaled_cubebake_dds(path: str) -> None:
     """InputError when a cubebake sidecar beside ``path`` says the DDS holds a scaled encoding
-    (c / R with gamma 2.2, sRGB or RGBM): read as linear UNORM it would be silently wrong."""
-    import json
+    (c / R with gamma 2.2, sRGB or RGBM): read as linear UNORM it would be silently wrong.
 
+    The sidecar is read by :func:`cubebake.io.sidecar.find_output_entry`: a broken one is an
+    InputError naming it (not a FormatError, which the DDS fallback of layouts.load_envmap takes
+    for "not a DDS cube this reader knows"); a JSON file that is no cubebake sidecar is ignored.
+    """
+    from ..errors import FormatError
     from ..settings import SCALED_ENCODINGS
+    from .sidecar import find_output_entry
 
-    folder, name = os.path.split(path)
-    stem = os.path.splitext(name)[0]
-    for suffix in ("", "_irradiance", "_miplevel"):
-        if suffix and not stem.endswith(suffix):
-            continue
-        sidecar = os.path.join(folder, f"{stem[:len(stem) - len(suffix)]}.json")
-        try:
-            with open(sidecar, encoding="utf-8") as fh:
-                outputs = json.load(fh).get("outputs", [])
-        except (OSError, ValueError, AttributeError):
-            continue
-        for entry in outputs if isinstance(outputs, list) else []:
-            if isinstance(entry, dict) and entry.get("path") == name and (
-                    entry.get("encoding") in SCALED_ENCODINGS or entry.get("role") == "miplevel"):
-                raise InputError(f"is a cubebake {entry.get('encoding')} output ({entry.get('role')}; "
-                                 f"{os.path.basename(sidecar)} says so), not linear radiance", path=path,
-                                 fix="bake from the .exr of that bake, or from an rgba16f / rgba32f / rgb9e5 DDS")
+    try:
+        entry, sidecar, _notes = find_output_entry(path)
+    except FormatError as exc:
+        raise InputError(exc.problem, path=exc.path, fix=exc.fix) from None
+    if entry is not None and (entry["encoding"] in SCALED_ENCODINGS or entry.get("role") == "miplevel"):
+        raise InputError(f"is a cubebake {entry['encoding']} output ({entry.get('role')}; "
+                         f"{sidecar.name} says so), not linear radiance", path=path,
+                         fix="bake from the .exr of that bake, or from an rgba16f / rgba32f / rgb9e5 DDS")
