@@ -269,7 +269,7 @@ def load_envmap(path: str | os.PathLike, layout: str | None = None) -> EnvMap:
     Raises InputError (bad file, shape that fits no layout or not the forced one, missing face
     file) or SettingsError (unknown layout name).
     """
-    from .io.read import read_dds_cube, read_image
+    from .io.read import read_dds_cube, read_image, replace_bad_texels
 
     path = os.fspath(path)
     if layout is not None and layout not in LAYOUTS:
@@ -295,10 +295,13 @@ def load_envmap(path: str | os.PathLike, layout: str | None = None) -> EnvMap:
             own = None
         if own is None:
             raise err from None
-        faces, replaced = own
         if layout not in (None, "dds"):
             raise InputError(f"is a DDS cube map, not --layout {layout}", path=path,
                              fix="omit --layout or pass --layout dds") from None
+        from .encode import decode_level
+
+        faces = np.ascontiguousarray(decode_level(own.levels[0], own.encoding, None)[..., :3], dtype=np.float32)
+        replaced = replace_bad_texels(faces, path)
         n = faces.shape[1]
         return EnvMap(kind="cube", pixels=faces, layout="dds", path=path, width=n, height=6 * n, replaced=replaced)
     h, w = image.pixels.shape[:2]

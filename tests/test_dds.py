@@ -136,6 +136,7 @@ def _read_bytes_as_dds(tmp_path, data: bytes):
     return dds.read_dds(path)
 
 
+@pytest.mark.slow
 def test_truncation_at_every_offset_is_a_format_error(good_file, tmp_path):
     data = good_file.read_bytes()
     for cut in range(len(data)):

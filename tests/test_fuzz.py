@@ -39,6 +39,7 @@ def test_the_seed_corpus_reads_cleanly(corpus_folder, tmp_path):
             assert outcome == want, (seed.label, seed.name, reader, outcome)
 
 
+@pytest.mark.slow
 def test_mutated_files_give_only_cubebake_errors(corpus_folder, tmp_path):
     report = run_many(corpus_folder, tmp_path, 0, CASES, processes=2, timeout=300)
     shown = "\n\n".join(report["failures"][:8])

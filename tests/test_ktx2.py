@@ -145,6 +145,7 @@ def _read(tmp_path, data: bytes):
     return ktx2.read_ktx2(path)
 
 
+@pytest.mark.slow
 def test_truncation_at_every_offset_is_a_format_error(good_file, tmp_path):
     data = good_file.read_bytes()
     for cut in range(len(data)):
@@ -216,6 +217,7 @@ def test_broken_descriptor_and_key_values(good_file, tmp_path):
         _read(tmp_path, bytes(broken))
 
 
+@pytest.mark.slow
 def test_any_header_or_index_word_garbage_never_crashes(good_file, tmp_path):
     data = good_file.read_bytes()
     dfd_off, dfd_len, kvd_off, kvd_len = struct.unpack_from("<4I", data, 48)

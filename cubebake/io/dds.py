@@ -34,7 +34,7 @@ from ..encode import ALL_SPECS
 from ..errors import FormatError, SettingsError
 from ..settings import level_sizes
 from .atomic import write_bytes_atomic
-from .texture import DDS_MAGIC, MAX_DIMENSION, TextureFile, check_levels, parse_strictly
+from .texfile import DDS_MAGIC, MAX_DIMENSION, TextureFile, check_levels, parse_strictly
 
 MAGIC = DDS_MAGIC
 HEADER_SIZE = 124

@@ -41,7 +41,7 @@ from ..errors import FormatError
 from ..settings import level_sizes
 from .atomic import write_bytes_atomic
 from .metadata import MetadataError, about, check_ktx2_key
-from .texture import KTX2_IDENTIFIER, MAX_DIMENSION, TextureFile, check_levels, parse_strictly
+from .texfile import KTX2_IDENTIFIER, MAX_DIMENSION, TextureFile, check_levels, parse_strictly
 
 IDENTIFIER = KTX2_IDENTIFIER
 HEADER_SIZE = 80  # identifier + 9 UInt32 + 4 UInt32 + 2 UInt64

@@ -25,7 +25,7 @@ MAX_RANGE = float(np.finfo(np.float32).max)
 """Largest range R accepted: decoded texels (R times a value in [0, 1]) stay finite in float32."""
 
 MAX_LEVELS = 17
-"""Most MIP levels a cube can have (a face of io.texture.MAX_DIMENSION = 65536 texels)."""
+"""Most MIP levels a cube can have (a face of io.texfile.MAX_DIMENSION = 65536 texels)."""
 
 OUTPUT_CONTAINERS = ("exr", "dds", "ktx2", "hlsl", "glsl")
 OUTPUT_ROLES = ("specular", "irradiance", "irradiance-sh", "miplevel", "shader")

@@ -329,17 +329,16 @@ def replace_bad_texels(rgb: np.ndarray, path: str) -> int:
     return count
 
 
-def read_dds_cube(path: str | os.PathLike) -> tuple[np.ndarray, int] | None:
+def read_dds_cube(path: str | os.PathLike):
     """A DDS cube map that OpenImageIO cannot read (DX10 R16G16B16A16_FLOAT, R32G32B32A32_FLOAT,
     R9G9B9E5_SHAREDEXP: what cubebake and other bakers write), through cubebake's own reader.
 
-    Returns (faces, replaced): level 0 as ndarray (6, N, N, 3) float32 linear radiance in the face
-    table (DDS stores faces +X -X +Y -Y +Z -Z exactly as the table; alpha is dropped) and the
-    number of bad texels set to 0; or None when ``path`` is not a DDS file. InputError when the
-    DDS is a cube of a format that needs a range R (8-bit and 10-bit UNORM: OpenImageIO reads the
-    plain ones) or of the R8 MIP-level cube.
+    Returns the :class:`~cubebake.io.texfile.TextureFile` (its level 0 holds the faces in the
+    face table order: DDS stores +X -X +Y -Y +Z -Z exactly as the table; the caller decodes it,
+    :func:`cubebake.encode.decode_level`), or None when ``path`` is not a DDS file. InputError
+    when the DDS is a cube of a format that needs a range R (8-bit and 10-bit UNORM: OpenImageIO
+    reads the plain ones) or of the R8 MIP-level cube.
     """
-    from ..encode import decode_level
     from .dds import read_dds
 
     path = os.fspath(path)
@@ -354,9 +353,7 @@ def read_dds_cube(path: str | os.PathLike) -> tuple[np.ndarray, int] | None:
     if tex.spec.scaled:
         raise InputError(f"stores {tex.spec.name} texels scaled by a range R that the file does not record",
                          path=path, fix="bake from the .exr, or a float (rgba16f, rgba32f, rgb9e5) DDS")
-    rgb = np.ascontiguousarray(decode_level(tex.levels[0], tex.encoding, None)[..., :3], dtype=np.float32)
-    replaced = replace_bad_texels(rgb, path)
-    return rgb, replaced
+    return tex
 
 
 def _refuse_scaled_cubebake_dds(path: str) -> None:
