@@ -142,6 +142,18 @@ def main() -> None:
     """Prefilter HDR environment maps into engine-ready cubemaps."""
 
 
+def _given_flags() -> set[str]:
+    """The BakeSettings fields whose flags were given (on the command line or in the environment,
+    not left at click's default): a flag that has no effect there is an error even when its value
+    is the default (``--alpha-max 2048 --gloss-scale 10``)."""
+    from click.core import ParameterSource
+
+    ctx = click.get_current_context()
+    typed = {name for name in ctx.params
+             if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, ParameterSource.DEFAULT_MAP, None)}
+    return {"range" if name == "range_" else name for name in typed}
+
+
 def _range(value: str) -> float | None:
     if value == "auto":
         return None
@@ -237,6 +249,7 @@ def bake(input_path, output_dir, size, mips, lobe, alpha_max, gloss_scale, gloss
             sh_window_param=sh_window_param, irradiance_size=irradiance_size, encoding=encoding,
             formats=tuple(formats) or ("exr",), range=_range(range_), dds_legacy=dds_legacy,
             emit_shader=tuple(emit_shader))
+        settings.check_given(bake_settings, _given_flags())
         from .pipeline import bake as run_bake
 
         with _reported_warnings():

@@ -111,26 +111,22 @@ class BakeSettings:
     emit_shader: tuple[str, ...] = field(default=())
 
     def __post_init__(self) -> None:
-        # one name or a list from Python callers -> the tuple the dataclass hashes and compares
-        for name in ("formats", "emit_shader"):
-            value = getattr(self, name)
-            object.__setattr__(self, name, (value,) if isinstance(value, str) else tuple(value))
-        for name in ("size", "mips", "threads", "sh_order", "irradiance_size"):
-            if isinstance(getattr(self, name), bool):
-                raise SettingsError(f"--{name.replace('_', '-')} must be a whole number, got {getattr(self, name)!r}",
-                                    fix="pass a number, not True / False")
-        if not isinstance(self.size, int) or self.size < 1:
+        # Types first (one SettingsError per wrong value, never a TypeError from deeper down), each
+        # value stored as the type the sidecar writes (an int 2048 and a float 2048.0 give the same
+        # bytes), then ranges, then the exponents every level gets, then conflicting values.
+        for name, kind in _FIELD_KINDS.items():
+            object.__setattr__(self, name, _coerce(name, kind, getattr(self, name)))
+        if self.size < 1:
             raise SettingsError(f"--size must be a positive whole number, got {self.size!r}",
                                 fix="pass --size N with N >= 1")
         if self.size > MAX_FACE_SIZE:
             raise SettingsError(f"--size {self.size} is larger than the limit {MAX_FACE_SIZE}",
                                 fix=f"pass --size N with N <= {MAX_FACE_SIZE}")
         chain = full_chain_length(self.size)
-        if self.mips is not None:
-            if not isinstance(self.mips, int) or self.mips < 1 or self.mips > chain:
-                raise SettingsError(
-                    f"--mips {self.mips} does not fit a {self.size}-texel face, whose full chain has {chain} levels",
-                    fix=f"pass --mips between 1 and {chain}")
+        if self.mips is not None and not 1 <= self.mips <= chain:
+            raise SettingsError(
+                f"--mips {self.mips} does not fit a {self.size}-texel face, whose full chain has {chain} levels",
+                fix=f"pass --mips between 1 and {chain}")
         _check_choice("lobe", self.lobe, LOBES)
         _check_choice("mapping", self.mapping, MAPPINGS)
         if not (math.isfinite(self.alpha_max) and self.alpha_max >= 1.0):
@@ -138,15 +134,15 @@ class BakeSettings:
                                 fix="pass e.g. --alpha-max 2048")
         for name in ("gloss_scale", "gloss_bias", "rotate_y", "sh_window_param"):
             if not math.isfinite(getattr(self, name)):
-                flag = "--" + name.replace("_", "-")
+                flag = _flag(name)
                 raise SettingsError(f"{flag} must be a finite number, got {getattr(self, name)!r}",
                                     fix=f"pass a number to {flag}, or drop it for the default")
-        if self.threads is not None and (not isinstance(self.threads, int) or self.threads < 1):
+        if self.threads is not None and self.threads < 1:
             raise SettingsError(f"--threads must be a positive whole number, got {self.threads!r}",
                                 fix="pass --threads 1 or more, or drop it to use every core")
         if self.layout is not None:
             _check_choice("layout", self.layout, LAYOUTS)
-        if not isinstance(self.sh_order, int) or not 0 <= self.sh_order <= MAX_SH_ORDER:
+        if not 0 <= self.sh_order <= MAX_SH_ORDER:
             raise SettingsError(f"--sh-order must be 0 .. {MAX_SH_ORDER}, got {self.sh_order!r}",
                                 fix="pass --sh-order 2 (9 coefficients) or another order up to "
                                     f"{MAX_SH_ORDER}")
@@ -154,10 +150,7 @@ class BakeSettings:
         if self.sh_window_param < 0:
             raise SettingsError(f"--sh-window-param must be >= 0, got {self.sh_window_param!r}",
                                 fix="pass 0 for the automatic width or a width W > 0 in bands")
-        if self.sh_window == "none" and self.sh_window_param != 0:
-            raise SettingsError(f"--sh-window-param {self.sh_window_param:g} was given without a window",
-                                fix="pass --sh-window hann or lanczos, or drop --sh-window-param")
-        if not isinstance(self.irradiance_size, int) or not 0 <= self.irradiance_size <= MAX_FACE_SIZE:
+        if not 0 <= self.irradiance_size <= MAX_FACE_SIZE:
             raise SettingsError(f"--irradiance-size must be 0 .. {MAX_FACE_SIZE}, got {self.irradiance_size!r}",
                                 fix="pass e.g. --irradiance-size 32, or 0 to skip the irradiance cube")
         _check_choice("encoding", self.encoding, ENCODINGS)
@@ -171,10 +164,6 @@ class BakeSettings:
         if self.range is not None and not (math.isfinite(self.range) and self.range > 0):
             raise SettingsError(f"--range must be a positive number or 'auto', got {self.range!r}",
                                 fix="pass e.g. --range 4, or --range auto")
-        if self.range is not None and self.encoding not in SCALED_ENCODINGS:
-            raise SettingsError(f"--range applies to the scaled encodings ({', '.join(SCALED_ENCODINGS)}), "
-                                f"not to {self.encoding}, which stores radiance as it is",
-                                fix="drop --range or pick a scaled --encoding")
         if self.dds_legacy and self.encoding not in DDS_LEGACY_ENCODINGS:
             raise SettingsError(f"--dds-legacy cannot describe the {self.encoding} encoding (legacy DDS headers "
                                 "hold 8-bit RGBA only)", fix="drop --dds-legacy or use --encoding rgba8 or rgbm")
@@ -182,6 +171,10 @@ class BakeSettings:
             raise SettingsError("--dds-legacy needs --format dds", fix="add --format dds or drop --dds-legacy")
         for lang in self.emit_shader:
             _check_choice("shader language", lang, ("hlsl", "glsl"))
+        _check_exponents(self)
+        # from Python a value is "given" when it differs from the default (the CLI knows which
+        # flags were typed and calls check_given itself)
+        check_given(self, {f.name for f in dataclasses.fields(self) if getattr(self, f.name) != _default(f)})
 
     @property
     def mip_count(self) -> int:
@@ -191,6 +184,166 @@ class BakeSettings:
     def replace(self, **changes) -> "BakeSettings":
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
+
+
+MIN_EXPONENT = 2.0 ** -20
+"""Smallest lobe exponent e of a level: below it max(R.L, 0) ** e is the hemisphere's step to
+1e-5 (x ** e = exp(e ln x) and e |ln x| < 1.4e-5 for x >= 1e-6), so a smaller e changes nothing
+but risks 1 / e overflowing in the cutoff cosines (``--gloss-bias -2000`` gave e = 0)."""
+
+MAX_EXPONENT = 2.0 ** 23
+"""Largest lobe exponent e: a lobe about 1 / sqrt(e) = 3.5e-4 rad wide, one texel of the largest
+lat-long cubebake reads (16384 wide: 2 pi / 16384 = 3.8e-4 rad), so no input resolves a sharper
+one (the level would be a point sample of the input, black between its texel centres); beyond it
+the exponents of absurd gloss settings overflow (``--gloss-scale 2000``: 2 ** 2001)."""
+
+_FIELD_KINDS = {
+    "size": "int", "mips": "int?", "lobe": "str", "alpha_max": "float", "mapping": "str",
+    "gloss_scale": "float", "gloss_bias": "float", "keep_base": "bool", "normalize": "bool",
+    "exact": "bool", "threads": "int?", "rotate_y": "float", "mirror_x": "bool", "layout": "str?",
+    "sh_order": "int", "sh_window": "str", "sh_window_param": "float", "irradiance_size": "int",
+    "encoding": "str", "formats": "names", "range": "float?", "dds_legacy": "bool", "emit_shader": "names",
+}
+"""How each BakeSettings field is checked and stored: int, float, bool, str (a registry name),
+names (a tuple of them; one name is accepted for one), and ? for None allowed."""
+
+_CHOICES = {"lobe": LOBES, "mapping": MAPPINGS, "layout": LAYOUTS, "sh_window": SH_WINDOWS,
+            "encoding": ENCODINGS, "formats": CONTAINERS, "emit_shader": ("hlsl", "glsl")}
+
+_FLAGS = {"formats": "--format"}
+
+
+def _flag(name: str) -> str:
+    """The CLI flag of a BakeSettings field (the name messages use, from the API too)."""
+    return _FLAGS.get(name, "--" + name.replace("_", "-"))
+
+
+def _coerce(name: str, kind: str, value):
+    """``value`` as the type of its field (int, float, bool, str or a tuple of str), or a
+    SettingsError naming the flag. numpy scalars are accepted; bools are not numbers here and
+    numbers are not bools; a float is not a whole number even when it is integral."""
+    import numbers
+
+    flag = _flag(name)
+    optional = kind.endswith("?")
+    kind = kind.rstrip("?")
+    if value is None and optional:
+        return None
+    # numpy.bool_ (named "bool" in numpy 2) without importing numpy here
+    is_bool = isinstance(value, bool) or (type(value).__module__ == "numpy" and type(value).__name__ in ("bool", "bool_"))
+    if kind == "int":
+        if isinstance(value, numbers.Integral) and not is_bool:
+            return int(value)
+        raise SettingsError(f"{flag} must be a whole number{' or None' if optional else ''}, got {value!r}",
+                            fix=f"pass {name}=N with N a whole number (not a string, float or True / False)")
+    if kind == "float":
+        if isinstance(value, numbers.Real) and not is_bool:
+            return float(value)
+        what = "a positive number or None (auto)" if name == "range" else "a number"
+        raise SettingsError(f"{flag} must be {what}, got {value!r}",
+                            fix=f"pass {name}={'None for auto, or ' if name == 'range' else ''}a number such as "
+                                f"{_default_of(name) if name != 'range' else 4.0!r}, not a string or True / False")
+    if kind == "bool":
+        if is_bool:
+            return bool(value)
+        raise SettingsError(f"{flag} must be True or False, got {value!r}", fix=f"pass {name}=True or False")
+    choices = _CHOICES[name]
+    if kind == "str":
+        if isinstance(value, str):
+            return value
+        raise SettingsError(f"{flag} must be one of {', '.join(choices)}{' or None' if optional else ''}, "
+                            f"got {value!r}", fix=f"pass {name}={choices[0]!r}")
+    # names: one name, or an iterable of names
+    if isinstance(value, str):
+        return (value,)
+    what = "a container name" if name == "formats" else "a shader language"
+    try:
+        names = tuple(value)
+    except TypeError:
+        names = None
+    if names is None or not all(isinstance(v, str) for v in names):
+        raise SettingsError(f"{flag} must be {what} or a list of them, got {value!r}",
+                            fix=f"pass {name}=({', '.join(repr(c) for c in choices[:2])}) or one name")
+    return names
+
+
+def _default(f: dataclasses.Field):
+    return f.default_factory() if f.default is dataclasses.MISSING else f.default
+
+
+def _default_of(name: str):
+    return _default(next(f for f in dataclasses.fields(BakeSettings) if f.name == name))
+
+
+def _check_exponents(s: "BakeSettings") -> None:
+    """SettingsError unless every level's lobe exponent e lies in MIN_EXPONENT .. MAX_EXPONENT.
+
+    Computed in log2 (e = k 2 ** x, k the lobe's scale), so that an absurd mapping cannot overflow
+    before it is reported; the message names the level farthest outside and the flags that set it.
+    """
+    from .lobes import LOBE_EXPONENT_SCALE, roughness_of_level
+
+    count = s.mip_count
+    k = math.log2(LOBE_EXPONENT_SCALE[s.lobe])
+    lo, hi = math.log2(MIN_EXPONENT), math.log2(MAX_EXPONENT)
+    log_e = []
+    for m in range(count):
+        g = float(roughness_of_level(m, count))
+        x = s.gloss_scale * g + s.gloss_bias if s.mapping == "gloss" else g * math.log2(s.alpha_max)
+        log_e.append(x + k)
+    outside = [(max(lo - v, v - hi), m) for m, v in enumerate(log_e) if not lo <= v <= hi]
+    if not outside:
+        return
+    _, m = max(outside)
+    shown = f"2^{log_e[m]:.4g}"
+    limits = f"outside 2^{lo:g} .. 2^{hi:g} ({MIN_EXPONENT:.3g} .. {MAX_EXPONENT:.3g})"
+    blinn = " (a quarter of alpha_p for --lobe blinn)" if s.lobe == "blinn" else ""
+    if s.mapping == "gloss":
+        raise SettingsError(
+            f"--gloss-scale {s.gloss_scale:g} with --gloss-bias {s.gloss_bias:g} gives level {m} the lobe "
+            f"exponent {shown}{blinn}, {limits}",
+            fix=f"keep --gloss-bias and --gloss-scale + --gloss-bias between {lo - k:g} and {hi - k:g} "
+                "(alpha_p = 2 ** (scale g + bias), g from 0 to 1)")
+    raise SettingsError(f"--alpha-max {s.alpha_max:g} gives level 0 the lobe exponent {shown}{blinn}, {limits}",
+                        fix=f"pass --alpha-max {2.0 ** (hi - k):g} or less")
+
+
+_EXR_ENCODINGS = ("rgba16f", "rgba32f")
+"""Encodings that decide something about the EXR files too (half, or float for rgba32f); the
+others only apply to DDS and KTX2."""
+
+
+def check_given(s: "BakeSettings", given) -> None:
+    """SettingsError when a setting that was given has no effect or contradicts another.
+
+    given : the names of the BakeSettings fields that were set on purpose: the flags typed on
+        the command line (the CLI asks click which ones), or, from Python, the fields whose
+        value differs from the default (so defaults never conflict, only explicit values do).
+    """
+    given = set(given)
+    if "alpha_max" in given and s.mapping == "gloss":
+        raise SettingsError("--alpha-max has no effect with the gloss mapping (--gloss-scale / --gloss-bias), "
+                            "whose powers are 2 ** (scale g + bias)",
+                            fix="drop --alpha-max, or drop --gloss-scale and --gloss-bias to use alpha_max ** s")
+    for name in ("gloss_scale", "gloss_bias"):
+        if name in given and s.mapping != "gloss":
+            raise SettingsError(f"{_flag(name)} applies to the gloss mapping only, and the mapping is "
+                                f"{s.mapping!r} (alpha_max ** s)",
+                                fix=f"pass mapping='gloss' (what the CLI's {_flag(name)} means), or drop {name}")
+    if "range" in given and s.encoding not in SCALED_ENCODINGS:
+        raise SettingsError(f"--range applies to the scaled encodings ({', '.join(SCALED_ENCODINGS)}), "
+                            f"not to {s.encoding}, which stores radiance as it is",
+                            fix="drop --range or pick a scaled --encoding")
+    if "encoding" in given and s.encoding not in _EXR_ENCODINGS and not {"dds", "ktx2"} & set(s.formats):
+        raise SettingsError(f"--encoding {s.encoding} applies to DDS and KTX2 outputs, and only EXR is written "
+                            "(EXR stores half floats, or floats for rgba32f)",
+                            fix="add --format dds or --format ktx2, or drop --encoding")
+    if "sh_window_param" in given and s.sh_window == "none":
+        raise SettingsError(f"--sh-window-param {s.sh_window_param:g} was given without a window",
+                            fix="pass --sh-window hann or lanczos, or drop --sh-window-param")
+    if "sh_window" in given and s.sh_order == 0 and s.sh_window != "none":
+        raise SettingsError(f"--sh-window {s.sh_window} has no effect at --sh-order 0 (one coefficient, the "
+                            "mean, which no window changes)", fix="drop --sh-window, or raise --sh-order")
 
 
 def full_chain_length(size: int) -> int:
