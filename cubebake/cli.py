@@ -210,11 +210,12 @@ _BAKE_SECTIONS = (
                                                "PlayCanvas, left-handed engines: see docs/conventions.md).")
 @click.option("--sh-order", metavar="L", type=int, default=2, show_default=True,
               help=f"Spherical-harmonic order L (0..{settings.MAX_SH_ORDER}); (L+1)^2 coefficients.")
-@click.option("--sh-window", type=click.Choice(settings.SH_WINDOWS), default="none", show_default=True,
-              help="Deringing window for the SH irradiance.")
+@click.option("--sh-window", type=click.Choice(settings.SH_WINDOWS), default="auto", show_default=True,
+              help="Deringing window for the SH irradiance; auto: none where the irradiance stays non-negative "
+                   "without one, else the weakest hann that keeps it non-negative.")
 @click.option("--sh-window-param", metavar="W", type=float, default=0.0, show_default=True,
-              help="Window width W in bands; 0 picks the weakest window that keeps this map's SH "
-                   "irradiance non-negative.")
+              help="Width W in bands of a hann or lanczos window; 0 picks the weakest window that keeps this "
+                   "map's SH irradiance non-negative.")
 @click.option("--irradiance-size", metavar="N", type=int, default=32, show_default=True,
               help="Face size of the diffuse irradiance cube (0 to skip it).")
 @click.option("--encoding", type=click.Choice(settings.ENCODINGS), default="rgba16f", show_default=True,
@@ -265,8 +266,9 @@ def bake(input_path, output_dir, size, mips, lobe, alpha_max, gloss_scale, gloss
     sh = result.sidecar["sh"]
     if sh.get("irradiance_negative"):
         low = ", ".join(f"{v:.4g}" for v in sh["min_irradiance"])
-        click.echo(f"cubebake: warning: {input_path}: SH irradiance goes negative (minimum RGB {low}); "
-                   "pass --sh-window hann or lanczos to dering it", err=True)
+        click.echo(f"cubebake: warning: {input_path}: the SH irradiance rings below zero (minimum RGB {low}), so a "
+                   "shader that evaluates it gets negative diffuse light on surfaces facing away from the brightest "
+                   "light; pass --sh-window auto (the default) or hann / lanczos to dering it", err=True)
 
 
 def _report_bake(result) -> None:
@@ -284,14 +286,30 @@ def _report_bake(result) -> None:
         exponent = "  (base)" if row["exponent"] is None else f"{row['exponent']:9.3f}"
         click.echo(f"  {row['level']:5d} {row['size']:5d} {row['s']:6.3f} {row['alpha_p']:9.3f} {exponent} {mean:8.4f}",
                    err=True)
-    sh = side["sh"]
-    if sh.get("irradiance_vs_exact"):
-        cmp = sh["irradiance_vs_exact"]
-        click.echo(f"  SH order {sh['order']} irradiance vs exact cosine convolution: largest difference "
-                   f"{100 * cmp['max_relative_to_mean']:.2f}% of the mean irradiance (per-texel relative: mean "
-                   f"{100 * cmp['mean_relative']:.2f}%, max {100 * cmp['max_relative']:.2f}%)", err=True)
+    click.echo(_sh_line(side["sh"]), err=True)
     for path in result.outputs:
         click.echo(f"wrote {path}", err=True)
+
+
+def _sh_line(sh: dict) -> str:
+    """The report's line on the diffuse SH: how many coefficients, which window and why, and how
+    far the SH irradiance is from the exact irradiance cube, as fractions of the mean irradiance
+    (the solid-angle-weighted mean and the largest difference): unlike a per-texel relative
+    difference they stay meaningful where the irradiance itself is near 0."""
+    window = sh["window"]
+    if window["name"] == "none":
+        how = "no window"
+    else:
+        how = f"{window['name']} window W = {window['param']:.3g}"
+        if window["requested_param"] == 0:
+            how += ", the weakest that keeps it non-negative"
+    count = (sh["order"] + 1) ** 2
+    line = f"  diffuse light: {count} SH coefficient{'s' if count != 1 else ''} (order {sh['order']}, {how})"
+    cmp = sh.get("irradiance_vs_exact")
+    if cmp:
+        line += (f" differ from the exact irradiance cube by {100 * cmp['mean_relative_to_mean']:.2f}% of the mean "
+                 f"irradiance on average, {100 * cmp['max_relative_to_mean']:.2f}% at most")
+    return line
 
 
 @main.command(short_help="Convert a map to another layout (.exr or .hdr).")

@@ -59,7 +59,22 @@ def _default_size(env, out_layout: str) -> int:
     return max(1, round(math.pi * env.pixels.shape[1] / 8))
 
 
-def _check_output(out: str, out_layout: str) -> None:
+def _check_not_input(targets: list[str], input_path: str) -> None:
+    """SettingsError when an output file is an input file (the same file by any spelling): the
+    converted map would replace the map it is made from."""
+    from .layouts import FACE_PLACEHOLDER, face_paths
+
+    inputs = face_paths(input_path) if FACE_PLACEHOLDER in input_path else [input_path]
+    for target in targets:
+        for source in inputs:
+            same = (os.path.samefile(target, source) if os.path.exists(target) and os.path.exists(source)
+                    else os.path.realpath(target) == os.path.realpath(source))
+            if same:
+                raise SettingsError(f"{target}: this output would overwrite the input file",
+                                    fix="pass another output path")
+
+
+def _check_output(out: str, out_layout: str, input_path: str) -> None:
     from .layouts import FACE_PLACEHOLDER, face_paths
 
     ext = pathlib.Path(out).suffix.lower()
@@ -75,12 +90,13 @@ def _check_output(out: str, out_layout: str) -> None:
     if out_layout != "faces" and has:
         raise SettingsError(f"{out}: {FACE_PLACEHOLDER} in the output path needs --out-layout faces",
                             fix="pass --out-layout faces or a plain file name")
+    targets = face_paths(out) if has else [out]
+    _check_not_input(targets, input_path)
     folder = pathlib.Path(out).parent
     if str(folder) and not folder.is_dir():
         if folder.exists():
             raise SettingsError(f"{out}: {folder} is a file, not a folder", fix="pass an output path in a folder")
         raise SettingsError(f"{out}: output folder {folder} does not exist", fix="create it first")
-    targets = face_paths(out) if has else [out]
     for target in targets:
         if os.path.isdir(target):
             raise SettingsError(f"{target}: the output is an existing folder", fix="pass a file name")
@@ -110,11 +126,11 @@ def convert(input_path: str | os.PathLike, output_path: str | os.PathLike, layou
     transform = orientation_matrix(rotate_y, mirror_x)
     identity = np.array_equal(transform, np.eye(3))
     if out_layout is not None:
-        _check_output(output_path, out_layout)
+        _check_output(output_path, out_layout, input_path)
     env = load_envmap(input_path, layout)
     if out_layout is None:
         out_layout = env.layout if env.layout in OUT_LAYOUTS else "latlong"
-        _check_output(output_path, out_layout)
+        _check_output(output_path, out_layout, input_path)
     n = size if size is not None else _default_size(env, out_layout)
 
     if out_layout == "latlong":

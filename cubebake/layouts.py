@@ -171,6 +171,9 @@ def detect_layout(width: int, height: int, metadata: dict | None = None, path: s
         return "exrcube"
     if metadata.get("envmap") == "latlong":
         return "latlong"
+    if width == height == 1:  # fits the probe's 1:1, but is a constant colour far more often than a probe
+        raise InputError("a 1 x 1 image is one colour, not an angular probe", path=path,
+                         fix="pass --layout probe to bake it as one, or a 2 x 1 lat-long for a constant environment")
     for layout in ("latlong", "hcross", "vcross", "hstrip", "vstrip", "probe"):
         if _fits(layout, width, height):
             return layout
@@ -335,11 +338,15 @@ def _load_faces(pattern: str) -> EnvMap:
         img = read_image(p, texels_before=texels)
         texels += img.width * img.height
         images.append(img)
+    for img in images:
+        if img.width != img.height:
+            raise InputError(f"face is {img.width} x {img.height} texels (width x height), but a cube face must be "
+                             "square", path=img.path, fix="export all six faces at one square size")
     n = images[0].width
     for img in images:
-        if img.width != img.height or img.width != n:
-            raise InputError(f"face is {img.width} x {img.height}, but every face must be square and the same size "
-                             f"as {os.path.basename(paths[0])} ({n} x {n})", path=img.path,
+        if img.width != n:
+            raise InputError(f"face is {img.width} x {img.height} texels, but {os.path.basename(paths[0])} is {n} x {n}: "
+                             "every face must have the same size", path=img.path,
                              fix="export all six faces at one square size")
     faces = np.ascontiguousarray(np.stack([img.pixels for img in images]))
     return EnvMap(kind="cube", pixels=faces, layout="faces", path=pattern, width=n, height=n,

@@ -285,11 +285,12 @@ def _finish(input_path: str, env, texels, settings: BakeSettings, levels: list[d
     ``outputs``). Returns (irradiance coefficients, irradiance, irradiance_from_sh, sidecar)."""
     irradiance = irradiance_from_sh = stats = None
     with _stage(timings, "irradiance_sh"):
-        from .sh import irradiance_sh
+        from .sh import irradiance_sh, resolve_window
 
         # E_lm of the normalized input (windowed): the irradiance cube's SH reconstruction and the
-        # shader include both use these
-        coeffs = irradiance_sh(sh_radiance / divisor, settings.sh_window, settings.sh_window_param)
+        # shader include both use these; "auto" is resolved once, here
+        window, width = resolve_window(sh_radiance / divisor, settings.sh_window, settings.sh_window_param)
+        coeffs = irradiance_sh(sh_radiance / divisor, window, width)
     if settings.irradiance_size:
         with _stage(timings, "irradiance"):
             from .sh import irradiance_from_sums
@@ -304,8 +305,8 @@ def _finish(input_path: str, env, texels, settings: BakeSettings, levels: list[d
     with _stage(timings, "sh_sidecar"):
         from .sh import sh_sidecar
 
-        sh_entry = sh_sidecar(sh_radiance, average, settings.sh_order, settings.sh_window,
-                              settings.sh_window_param, irradiance_stats=stats)
+        sh_entry = sh_sidecar(sh_radiance, average, settings.sh_order, window, width, irradiance_stats=stats,
+                              requested=(settings.sh_window, settings.sh_window_param))
     with _stage(timings, "sha256"):
         digest = input_digest(input_path)
 

@@ -41,8 +41,10 @@ DDS_LEGACY_ENCODINGS = ("rgba8", "rgbm")
 CONTAINERS = ("exr", "dds", "ktx2")
 """Output containers (``--format``, repeatable)."""
 
-SH_WINDOWS = ("none", "hann", "lanczos")
-"""Deringing windows for SH irradiance (``--sh-window``)."""
+SH_WINDOWS = ("auto", "none", "hann", "lanczos")
+"""Deringing windows for SH irradiance (``--sh-window``): auto (the default) is none where the
+irradiance stays non-negative without one, else the weakest hann that keeps it so
+(:func:`cubebake.sh.resolve_window`)."""
 
 MAX_FACE_SIZE = 8192
 """Largest face size accepted (a 8192^2 x 6 RGBA float32 cube is 6 GiB)."""
@@ -101,7 +103,7 @@ class BakeSettings:
     mirror_x: bool = False
     layout: str | None = None
     sh_order: int = 2
-    sh_window: str = "none"
+    sh_window: str = "auto"
     sh_window_param: float = 0.0
     irradiance_size: int = 32
     encoding: str = "rgba16f"
@@ -338,10 +340,10 @@ def check_given(s: "BakeSettings", given) -> None:
         raise SettingsError(f"--encoding {s.encoding} applies to DDS and KTX2 outputs, and only EXR is written "
                             "(EXR stores half floats, or floats for rgba32f)",
                             fix="add --format dds or --format ktx2, or drop --encoding")
-    if "sh_window_param" in given and s.sh_window == "none":
+    if "sh_window_param" in given and s.sh_window in ("none", "auto"):
         raise SettingsError(f"--sh-window-param {s.sh_window_param:g} was given without a window",
                             fix="pass --sh-window hann or lanczos, or drop --sh-window-param")
-    if "sh_window" in given and s.sh_order == 0 and s.sh_window != "none":
+    if "sh_window" in given and s.sh_order == 0 and s.sh_window not in ("none", "auto"):
         raise SettingsError(f"--sh-window {s.sh_window} has no effect at --sh-order 0 (one coefficient, the "
                             "mean, which no window changes)", fix="drop --sh-window, or raise --sh-order")
 

@@ -402,10 +402,34 @@ def _check_window(window: str, window_param) -> float:
     if not math.isfinite(param) or param < 0:
         raise SettingsError(f"SH window parameter must be finite and >= 0, got {window_param!r}",
                             fix="pass 0 for the automatic width or a width W > 0 in bands")
-    if window == "none" and param != 0.0:
+    if window in ("none", "auto") and param != 0.0:
         raise SettingsError(f"an SH window parameter ({param:g}) was given without a window",
                             fix="pass --sh-window hann or lanczos, or drop --sh-window-param")
     return param
+
+
+AUTO_WINDOW = "hann"
+"""The window ``auto`` applies when the unwindowed irradiance rings below zero."""
+
+
+def resolve_window(L_lm, window: str = "auto", window_param: float = 0.0) -> tuple[str, float]:
+    """The window and width (W in bands) a window setting means for this environment.
+
+    window "auto": no window when the unwindowed SH irradiance is non-negative everywhere (every
+    channel, :func:`min_irradiance`), else the weakest AUTO_WINDOW (hann) that makes it so
+    (:func:`resolve_window_param` with width 0): the weakest window that keeps the irradiance
+    non-negative, and none at all for maps that need none. Any other window: itself, with
+    :func:`resolve_window_param`'s width. The sign of the minimum does not depend on a positive
+    scale per channel, so the normalized and the raw coefficients give the same answer.
+    """
+    param = _check_window(window, window_param)
+    if window != "auto":
+        return window, resolve_window_param(L_lm, window, param)
+    coeffs = np.asarray(L_lm, dtype=np.float64)
+    order = _order_of(coeffs)
+    if order == 0 or np.all(min_irradiance(_apply_bands(coeffs, lambert_band_factors(order))) >= 0.0):
+        return "none", 0.0
+    return AUTO_WINDOW, resolve_window_param(coeffs, AUTO_WINDOW, 0.0)
 
 
 def sh_window_weights(order: int, window: str = "none", width: float = 0.0) -> np.ndarray:
@@ -423,6 +447,9 @@ def sh_window_weights(order: int, window: str = "none", width: float = 0.0) -> n
     """
     order = _check_order(order)
     width = _check_window(window, width)
+    if window == "auto":
+        raise SettingsError("the auto SH window depends on the environment",
+                            fix="resolve it first with resolve_window(L_lm, 'auto')")
     if window == "none":
         return np.ones(order + 1)
     if width <= 0:
@@ -441,6 +468,8 @@ def resolve_window_param(L_lm, window: str = "none", window_param: float = 0.0) 
     already non-negative gets W = 8 (order + 1), i.e. almost no smoothing.
     """
     param = _check_window(window, window_param)
+    if window == "auto":
+        return resolve_window(L_lm, window, param)[1]
     if window == "none" or param > 0:
         return param
     coeffs = np.asarray(L_lm, dtype=np.float64)
@@ -473,13 +502,14 @@ def irradiance_sh(L_lm, window: str = "none", window_param: float = 0.0) -> np.n
     L_lm : (n_coeffs, C) radiance coefficients from :func:`project_sh`.
     A_l : :func:`lambert_band_factors` (RH2001 eq. 9).
     window, window_param : deringing window and its width W in bands (0: automatic, see
-        :func:`resolve_window_param`); w_l from :func:`sh_window_weights`.
+        :func:`resolve_window_param`; window "auto": see :func:`resolve_window`); w_l from
+        :func:`sh_window_weights`.
     E(n) = sum E_lm Y_lm(n) is the irradiance (radiance x sr) at normal n; a constant radiance c
     gives E = pi c with any window.
     """
     coeffs = np.asarray(L_lm, dtype=np.float64)
     order = _order_of(coeffs)
-    width = resolve_window_param(coeffs, window, window_param)
+    window, width = resolve_window(coeffs, window, window_param)
     return _apply_bands(coeffs, lambert_band_factors(order) * sh_window_weights(order, window, width))
 
 
@@ -507,7 +537,7 @@ def irradiance_matrices(L_lm, window: str = "none", window_param: float = 0.0) -
     order = _order_of(coeffs)
     padded = np.zeros((9, coeffs.shape[1]))
     padded[: min(9, coeffs.shape[0])] = coeffs[:9]
-    width = resolve_window_param(coeffs, window, window_param)
+    window, width = resolve_window(coeffs, window, window_param)
     w = np.ones(3)
     w[: order + 1] = sh_window_weights(order, window, width)[:3]
     if order < 2:
@@ -791,6 +821,10 @@ def compare_irradiance(exact, approx) -> dict:
         mean_relative         sum Omega r / sum Omega               (an "average error" as in RH2001)
         max_relative          max r                                 (a "maximum error" as in RH2001)
         max_relative_to_mean  max |approx - exact| / mean irradiance of the channel
+        mean_relative_to_mean sum Omega |approx - exact| / sum Omega exact   (mean over channels)
+
+    The last two measure the difference against the mean irradiance, so they stay meaningful
+    where the exact irradiance is near 0 (surfaces facing away from a sun), where r is huge.
     """
     e = np.asarray(exact, dtype=np.float64)
     a = np.asarray(approx, dtype=np.float64)
@@ -809,6 +843,8 @@ def compare_irradiance(exact, approx) -> dict:
         "mean_relative": float(np.sum(weight * r) / np.sum(weight)),
         "max_relative": float(np.max(r)),
         "max_relative_to_mean": float(np.max(np.max(diff, axis=(0, 1, 2)) / mean_e)),
+        "mean_relative_to_mean": float(np.mean(np.sum(diff * omega, axis=(0, 1, 2))
+                                               / (6.0 * omega.sum()) / mean_e)),
     }
 
 
@@ -822,7 +858,7 @@ def _plain(array) -> list:
 
 
 def sh_sidecar(L_lm, average_rgb, order: int, window: str = "none", window_param: float = 0.0,
-               irradiance_stats: dict | None = None) -> dict:
+               irradiance_stats: dict | None = None, requested: tuple[str, float] | None = None) -> dict:
     """The sidecar's ``sh`` object: plain lists, floats, strings (JSON-serializable).
 
     L_lm : (n_coeffs, 3) radiance coefficients of the NOT normalized environment, order ``order``.
@@ -830,10 +866,15 @@ def sh_sidecar(L_lm, average_rgb, order: int, window: str = "none", window_param
         which equals L_00 Y_00; ``normalized_radiance`` is L_lm / average_rgb per channel, or None
         when a channel's average is not positive.
     irradiance_stats : the :func:`compare_irradiance` dict of the exact vs SH irradiance cube, or None.
+    requested : (window, window_param) as the settings gave them, when ``window`` and
+        ``window_param`` are what :func:`resolve_window` made of them (the bake resolves once);
+        None when they are the settings themselves.
 
     Keys: basis {name, formulas, row}, order, radiance, irradiance (E_lm with the window),
     normalized_radiance, average_rgb, irradiance_matrix (per channel R, G, B: 4 x 4, n = (x,y,z,1)),
-    window {name, requested_param, param (the W used, see resolve_window_param), band_weights},
+    window {requested (the setting, e.g. "auto"), name (the window applied: requested, or for
+    "auto" "none" or "hann", see resolve_window), requested_param, param (the W used, see
+    resolve_window_param), band_weights},
     min_irradiance [r, g, b],
     irradiance_negative, irradiance_vs_exact.
     """
@@ -844,7 +885,8 @@ def sh_sidecar(L_lm, average_rgb, order: int, window: str = "none", window_param
     avg = np.asarray(average_rgb, dtype=np.float64).reshape(-1)
     if avg.shape != (3,) or not np.isfinite(avg).all():
         raise ValueError(f"average_rgb must be 3 finite numbers, got {average_rgb!r}")
-    width = resolve_window_param(coeffs, window, window_param)
+    requested_window, requested_param = (window, window_param) if requested is None else requested
+    window, width = resolve_window(coeffs, window, window_param)
     e_lm = irradiance_sh(coeffs, window, width)
     minima = min_irradiance(e_lm)
     stats = None
@@ -863,8 +905,9 @@ def sh_sidecar(L_lm, average_rgb, order: int, window: str = "none", window_param
         "average_rgb": _plain(avg),
         "irradiance_matrix": _plain(irradiance_matrices(coeffs, window, width)),
         "window": {
+            "requested": requested_window,
             "name": window,
-            "requested_param": float(window_param),
+            "requested_param": float(requested_param),
             "param": float(width),
             "band_weights": _plain(sh_window_weights(order, window, width)),
         },

@@ -208,7 +208,7 @@ def test_faces_pattern_with_a_missing_face(tmp_path):
 def test_faces_of_different_sizes(tmp_path):
     for k, name in enumerate(cubemap.FACE_NAMES):
         write_exr(tmp_path / f"s_{name}.exr", np.ones((4, 4 if k else 5, 3), np.float32))
-    with pytest.raises(InputError, match=r"s_px\.exr: face is 5 x 4, but every face must be square"):
+    with pytest.raises(InputError, match=r"s_px\.exr: face is 5 x 4 texels \(width x height\), but a cube face must be square"):
         load_envmap(str(tmp_path / "s_{face}.exr"))
 
 

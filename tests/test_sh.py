@@ -387,7 +387,8 @@ def test_default_grid_changes_irradiance_by_a_tiny_amount():
 def test_compare_irradiance():
     exact = np.full((6, 4, 4, 3), 2.0, np.float32)
     same = sh.compare_irradiance(exact, exact)
-    assert same == {"rms_relative": 0.0, "mean_relative": 0.0, "max_relative": 0.0, "max_relative_to_mean": 0.0}
+    assert same == {"rms_relative": 0.0, "mean_relative": 0.0, "max_relative": 0.0, "max_relative_to_mean": 0.0,
+                    "mean_relative_to_mean": 0.0}
     approx = exact.copy()
     approx[2, 1, 1, 0] = 2.2
     stats = sh.compare_irradiance(exact, approx)
@@ -396,6 +397,8 @@ def test_compare_irradiance():
     assert stats["mean_relative"] == pytest.approx(0.1 * omega[1, 1] / (3 * 4 * math.pi), rel=1e-6)
     assert stats["rms_relative"] == pytest.approx(math.sqrt(0.01 * omega[1, 1] / (3 * 4 * math.pi)), rel=1e-6)
     assert stats["max_relative_to_mean"] == pytest.approx(0.1, rel=1e-6)
+    # channel R differs by 0.2 at one texel: mean |diff| / mean exact = 0.2 omega / (4 pi 2), a third of it over RGB
+    assert stats["mean_relative_to_mean"] == pytest.approx(0.2 * omega[1, 1] / (4 * math.pi * 2) / 3, rel=1e-6)
     with pytest.raises(ValueError):
         sh.compare_irradiance(exact, exact[:, :2, :2])
 
@@ -424,7 +427,7 @@ def test_sidecar_object():
     np.testing.assert_allclose(back["normalized_radiance"], coeffs / average, rtol=1e-15)
     np.testing.assert_allclose(np.array(back["normalized_radiance"])[0] * Y00, 1.0, rtol=tol.AVERAGE_VS_L00)
     width = sh.resolve_window_param(coeffs, "hann", 0)
-    assert back["window"] == {"name": "hann", "requested_param": 0.0, "param": width,
+    assert back["window"] == {"requested": "hann", "name": "hann", "requested_param": 0.0, "param": width,
                               "band_weights": sh.sh_window_weights(2, "hann", width).tolist()}
     np.testing.assert_array_equal(back["irradiance"], sh.irradiance_sh(coeffs, "hann", 0))
     np.testing.assert_array_equal(back["irradiance_matrix"], sh.irradiance_matrices(coeffs, "hann", width))
@@ -542,3 +545,21 @@ def test_analytic_delta_light(rng):
     minima, where = sh.min_irradiance(e_lm, return_direction=True)
     np.testing.assert_allclose(minima, -19 / 480 * power, rtol=tol.SH_MIN_IRRADIANCE)
     np.testing.assert_allclose(where @ light, -8 / 15, atol=1e-6)
+
+
+def test_auto_window_is_the_weakest_that_keeps_the_irradiance_non_negative():
+    """``auto`` (the bake's default): no window where nothing rings, else hann at the width that
+    resolve_window_param finds, whose irradiance is non-negative."""
+    ringing = sh.project_sh(sun_and_sky(12, [0.3, 0.8, 0.5], 1000.0, 0.99))
+    assert np.any(sh.min_irradiance(sh.irradiance_sh(ringing)) < 0)
+    window, width = sh.resolve_window(ringing, "auto")
+    assert (window, width) == ("hann", sh.resolve_window_param(ringing, "hann", 0))
+    assert np.all(sh.min_irradiance(sh.irradiance_sh(ringing, "auto")) >= 0)
+    np.testing.assert_array_equal(sh.irradiance_sh(ringing, "auto"), sh.irradiance_sh(ringing, "hann", width))
+    smooth = sh.project_sh(sun_and_sky(12, [0.3, 0.8, 0.5], 2.0, 0.9))
+    assert sh.resolve_window(smooth, "auto") == ("none", 0.0)
+    np.testing.assert_array_equal(sh.irradiance_sh(smooth, "auto"), sh.irradiance_sh(smooth, "none"))
+    with pytest.raises(SettingsError, match="resolve it first"):
+        sh.sh_window_weights(2, "auto")
+    side = sh.sh_sidecar(ringing, np.ones(3), 2, "hann", width, requested=("auto", 0.0))
+    assert side["window"]["requested"] == "auto" and side["window"]["name"] == "hann"

@@ -9,6 +9,7 @@ file the message must start with and a pattern of the problem.
 
 from __future__ import annotations
 
+import json
 import os
 import pathlib
 import re
@@ -53,6 +54,12 @@ def work(tmp_path_factory):
     for face in ("px", "nx", "py", "ny", "pz"):  # nz is missing
         write_oiio(faces / f"env_{face}.exr", rng.uniform(0.1, 1.0, (8, 8, 3)).astype(np.float32))
     (case("folder_input") / "env.exr").mkdir()
+    write_oiio(case("one_texel") / "env.exr", np.full((1, 1, 3), 0.5, np.float32))
+    tall = case("faces_tall")  # px is 8 wide and 12 high, the others 8 x 8
+    mixed = case("faces_mixed")  # nz is 4 x 4, the others 8 x 8
+    for face in ("px", "nx", "py", "ny", "pz", "nz"):
+        write_oiio(tall / f"env_{face}.exr", rng.uniform(0.1, 1.0, (12 if face == "px" else 8, 8, 3)).astype(np.float32))
+        write_oiio(mixed / f"env_{face}.exr", rng.uniform(0.1, 1.0, (4, 4, 3) if face == "nz" else (8, 8, 3)).astype(np.float32))
     (case("not_a_texture") / "env.ktx2").write_text("not a KTX2 file")
     ktx2_identifier = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
     (case("ktx2_input") / "env.ktx2").write_bytes(ktx2_identifier + bytes(100))
@@ -107,6 +114,13 @@ CASES = [
      r"a 30 x 20 image fits no environment-map layout; use one of the aspect ratios 2:1 lat-long"),
     ("face file missing", ["bake", "{root}/faces/env_{{face}}.exr", "-o", O], 1, "{root}/faces/env_{{face}}.exr",
      r"face file\(s\) missing: env_nz\.exr; provide all six faces"),
+    ("1 x 1 image", ["bake", "{root}/one_texel/env.exr", "-o", O, "--size", "8"], 1, "{root}/one_texel/env.exr",
+     r"a 1 x 1 image is one colour, not an angular probe; pass --layout probe to bake it as one"),
+    ("face not square", ["bake", "{root}/faces_tall/env_{{face}}.exr", "-o", O], 1, "{root}/faces_tall/env_px.exr",
+     r"face is 8 x 12 texels \(width x height\), but a cube face must be square; export all six faces at one square size"),
+    ("faces of two sizes", ["bake", "{root}/faces_mixed/env_{{face}}.exr", "-o", O], 1,
+     "{root}/faces_mixed/env_nz.exr",
+     r"face is 4 x 4 texels, but env_px\.exr is 8 x 8: every face must have the same size; export all six faces at one"),
     ("all black", ["bake", "{root}/black/env.exr", "-o", O, "--size", "8"], 1, "{root}/black/env.exr",
      r"the environment's mean is zero in channel R, so it cannot be normalized .*; pass --no-normalize"),
     ("all NaN", ["bake", "{root}/all_nan/env.exr", "-o", O, "--size", "8"], 1, "{root}/all_nan/env.exr",
@@ -161,6 +175,13 @@ CASES = [
      r"the output is an existing folder; pass a file name"),
     ("convert into a file", ["convert", G, "{root}/a_file/x.exr"], 2, "{root}/a_file/x.exr",
      r".*a_file is a file, not a folder; pass an output path in a folder"),
+    ("convert onto its input", ["convert", G, G], 2, G,
+     r"this output would overwrite the input file; pass another output path"),
+    ("convert onto its input, spelt otherwise", ["convert", G, "{root}/good/../good/env.exr", "--out-layout", "hcross"],
+     2, "{root}/good/../good/env.exr", r"this output would overwrite the input file; pass another output path"),
+    ("convert onto an input face", ["convert", "{root}/faces_mixed/env_{{face}}.exr", "{root}/faces_mixed/env_{{face}}.exr",
+                                    "--out-layout", "faces"], 2, "{root}/faces_mixed/env_px.exr",
+     r"this output would overwrite the input file; pass another output path"),
     ("convert layout mismatch", ["convert", G, "{out}/x.exr", "--layout", "vcross"], 1, G,
      r"does not fit --layout vcross"),
     ("convert size 0", ["convert", G, "{out}/x.exr", "--size", "0"], 2, None,
@@ -282,7 +303,9 @@ def test_nan_texels_are_one_warning_and_the_bake_succeeds(tmp_path):
                                        "--irradiance-size", "4", "-q"])
     assert result.exit_code == 0, result.output
     assert result.stderr.splitlines() == [
-        f"cubebake: warning: {tmp_path / 'env.exr'}: 3 texel(s) with NaN, infinite or negative values were set to 0"]
+        f"cubebake: warning: {tmp_path / 'env.exr'}: 3 texel(s) with NaN, infinite or negative values were set to 0 "
+        "(black), and the bake used them so; if they should have a colour, fix them where the map was made and "
+        "export it again"]
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
         "env.exr", "env.json", "env_irradiance.exr", "env_irradiance_sh.exr"]
 
@@ -299,12 +322,48 @@ def test_real_entry_point_prints_one_line(work):
 
 
 def test_quiet_keeps_warnings(tmp_path):
-    """-q drops the report, not the warnings: the SH ringing of a map with a sun is one line."""
+    """-q drops the report, not the warnings: the SH ringing of a map with a sun (without the
+    default window, which keeps it non-negative) is one line saying what it means and what to do."""
     sun = ROOT / "sample_envmaps" / "sun_sky.hdr"
     result = CliRunner().invoke(main, ["bake", str(sun), "-o", str(tmp_path), "--size", "8", "--irradiance-size", "4",
-                                       "-q"])
+                                       "--sh-window", "none", "-q"])
     assert result.exit_code == 0, result.output
     assert result.stdout == ""
     [line] = result.stderr.splitlines()
-    assert line.startswith(f"cubebake: warning: {sun}: SH irradiance goes negative (minimum RGB -")
-    assert line.endswith("; pass --sh-window hann or lanczos to dering it")
+    assert line.startswith(f"cubebake: warning: {sun}: the SH irradiance rings below zero (minimum RGB -")
+    assert "negative diffuse light" in line
+    assert line.endswith("; pass --sh-window auto (the default) or hann / lanczos to dering it")
+
+
+def test_the_sample_bakes_without_a_warning(tmp_path):
+    """``make bake`` on the bundled sample: its sun makes the unwindowed SH ring below zero, so
+    the default window (auto) is the weakest hann that keeps it non-negative, and the sidecar
+    says so; the report's SH line says what its numbers are."""
+    sun = ROOT / "sample_envmaps" / "sun_sky.hdr"
+    result = CliRunner().invoke(main, ["bake", str(sun), "-o", str(tmp_path), "--size", "16", "--irradiance-size", "8"])
+    assert result.exit_code == 0, result.output
+    assert "warning" not in result.stderr, result.stderr
+    window = json.loads((tmp_path / "sun_sky.json").read_text())["sh"]["window"]
+    assert window["requested"] == "auto" and window["name"] == "hann" and window["param"] > 0
+    sidecar = json.loads((tmp_path / "sun_sky.json").read_text())
+    assert min(sidecar["sh"]["min_irradiance"]) >= 0 and not sidecar["sh"]["irradiance_negative"]
+    [line] = [line for line in result.stderr.splitlines() if "SH" in line]
+    assert re.fullmatch(r"  diffuse light: 9 SH coefficients \(order 2, hann window W = [0-9.]+, the weakest that keeps "
+                        r"it non-negative\) differ from the exact irradiance cube by [0-9.]+% of the mean "
+                        r"irradiance on average, [0-9.]+% at most", line), line
+
+
+def test_auto_window_is_no_window_where_nothing_rings(work, tmp_path):
+    result = CliRunner().invoke(main, ["bake", str(work / "good" / "env.exr"), "-o", str(tmp_path), "--size", "8",
+                                       "--irradiance-size", "4"])
+    assert result.exit_code == 0, result.output
+    window = json.loads((tmp_path / "env.json").read_text())["sh"]["window"]
+    assert window == {"requested": "auto", "name": "none", "requested_param": 0.0, "param": 0.0,
+                      "band_weights": [1.0, 1.0, 1.0]}
+    assert "(order 2, no window)" in result.stderr
+
+
+def test_one_texel_bakes_as_a_probe_when_asked(work, tmp_path):
+    result = CliRunner().invoke(main, ["bake", str(work / "one_texel" / "env.exr"), "-o", str(tmp_path), "--size", "8",
+                                       "--layout", "probe", "-q"])
+    assert result.exit_code == 0, result.output

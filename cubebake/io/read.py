@@ -324,7 +324,9 @@ def replace_bad_texels(rgb: np.ndarray, path: str) -> int:
     count = int(np.count_nonzero(bad))
     if count:
         rgb[bad] = 0.0
-        warnings.warn(f"{path}: {count} texel(s) with NaN, infinite or negative values were set to 0",
+        warnings.warn(f"{path}: {count} texel(s) with NaN, infinite or negative values were set to 0 (black), and "
+                      "the bake used them so; if they should have a colour, fix them where the map was made and "
+                      "export it again",
                       ReplacedTexelsWarning, stacklevel=3)
     return count
 
