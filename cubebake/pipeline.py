@@ -29,6 +29,7 @@ import numpy as np
 from . import __version__
 from .errors import InputError, OutputError, SettingsError
 from .io.atomic import make_folder, writing
+from .io.publish import publish, sha256_of
 from .settings import BakeSettings, level_sizes
 
 @dataclass(frozen=True)
@@ -99,14 +100,6 @@ def output_name(input_path: str | os.PathLike) -> str:
     return stem or "envmap"
 
 
-def _sha256(path: pathlib.Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def _input_files(input_path: str) -> list[pathlib.Path]:
     """The files a bake reads: the input, or its six face files for a ``{face}`` pattern."""
     from .cubemap import FACE_NAMES
@@ -120,10 +113,10 @@ def input_digest(input_path: str | os.PathLike) -> str:
     """sha256 of the input file (of the six face files' digests, in face order, for a pattern)."""
     files = _input_files(os.fspath(input_path))
     if len(files) == 1:
-        return _sha256(files[0])
+        return sha256_of(files[0])
     digest = hashlib.sha256()
     for f in files:
-        digest.update(_sha256(f).encode())
+        digest.update(sha256_of(f).encode())
     return digest.hexdigest()
 
 
@@ -264,12 +257,14 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
             if settings.emit_shader:
                 with _stage(timings, "write_shaders"):
                     files += _write_shaders(stage, name, coeffs, files, settings)
-            sidecar["outputs"] = [entry for _, entry in files]
             with _stage(timings, "sidecar"):
+                for path, entry in files:
+                    entry["sha256"] = sha256_of(path)
+                sidecar["outputs"] = [entry for _, entry in files]
                 write_sidecar(stage / f"{name}.json", sidecar)
             staged = [path for path, _ in files] + [stage / f"{name}.json"]
             with _stage(timings, "publish"):
-                written = tuple(_publish(staged, out_dir, _input_files(input_path)))
+                written = tuple(publish(staged, out_dir, _input_files(input_path), name))
     except BaseException:
         if created is not None:
             _remove_empty_folders(out_dir, created)
@@ -394,28 +389,6 @@ def _staging(out_dir: pathlib.Path, name: str):
         yield stage
     finally:
         shutil.rmtree(stage, ignore_errors=True)
-
-
-def _publish(staged: list[pathlib.Path], out_dir: pathlib.Path, inputs: list[pathlib.Path]) -> list[pathlib.Path]:
-    """Rename the staged files into ``out_dir`` (same file system: each rename is atomic), sidecar last.
-
-    Nothing is renamed when any destination is a folder or one of the ``inputs`` (baking
-    ``baked/sky.exr`` into ``baked/`` would replace the source with its own bake).
-    """
-    for path in staged:
-        dest = out_dir / path.name
-        if dest.is_dir():
-            raise OutputError("is a folder, not a file", path=dest, fix="remove or rename the folder")
-        if dest.exists() and any(src.exists() and os.path.samefile(dest, src) for src in inputs):
-            raise SettingsError("this output would overwrite the input file", path=dest,
-                                fix="pass another -o folder, or rename the input")
-    published = []
-    for path in staged:
-        dest = out_dir / path.name
-        with writing(dest):
-            os.replace(path, dest)
-        published.append(dest)
-    return published
 
 
 def _write_outputs(out_dir: pathlib.Path, name: str, chain: list[np.ndarray], irradiance: np.ndarray | None,

@@ -159,7 +159,7 @@ TOP_KEYS = {"cubebake", "input", "face_size", "mip_count", "lobe", "mapping", "a
 SH_KEYS = {"basis", "order", "radiance", "irradiance", "normalized_radiance", "irradiance_matrix", "window",
            "min_irradiance", "irradiance_negative", "irradiance_vs_exact"}
 TEXTURE_ENTRY = {"path", "container", "role", "format", "levels", "encoding", "transfer", "range", "mip_level_in",
-                 "clipped_texel_fraction", "clipped_energy_fraction", "decode"}
+                 "clipped_texel_fraction", "clipped_energy_fraction", "decode", "sha256"}
 
 
 @pytest.mark.parametrize("encoding,order", [("rgb9e5", 3), ("rgbm", 0), ("rgba8", 4)])
@@ -189,6 +189,7 @@ def test_sidecar_has_every_documented_key_and_lists_exactly_the_files(tmp_path, 
     roles = set()
     for entry in side["outputs"]:
         roles.add(entry["role"])
+        assert len(entry["sha256"]) == 64, entry["path"]
         if entry["container"] in ("dds", "ktx2"):
             assert set(entry) >= TEXTURE_ENTRY, entry["path"]
             assert set(entry["decode"]) == {"math", "hlsl", "glsl"}
