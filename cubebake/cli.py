@@ -15,11 +15,13 @@ import warnings
 import click
 
 from . import __version__, settings
-from .errors import CubebakeError, CubebakeWarning
+from .errors import CubebakeError, CubebakeWarning, Interrupted, request_stop, stop_requested
 from .settings import LAYOUTS, MAX_FACE_SIZE, OUT_LAYOUTS
 
 
 def _fail(err: CubebakeError) -> None:
+    if stop_requested() is not None:  # the error is the interrupt's doing: report the interrupt
+        raise Interrupted(stop_requested())
     click.echo(f"cubebake: error: {err}", err=True)
     sys.exit(err.exit_code)
 
@@ -62,7 +64,53 @@ class _Group(click.Group):
         except click.Abort:
             click.echo("cubebake: error: interrupted; outputs already in place were left as they were", err=True)
             sys.exit(130)
+        except Interrupted as err:
+            _report_interrupt(err.signum)
+            sys.exit(128 + err.signum)
+        except Exception:
+            # a signal that landed in a numba call comes out as a SystemError (or another error)
+            if stop_requested() is None:
+                raise
+            _report_interrupt(stop_requested())
+            sys.exit(128 + stop_requested())
         sys.exit(code if isinstance(code, int) else 0)
+
+
+STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+"""Signals that the ``cubebake`` process ends like an interrupt (:func:`run`): the current
+command stops where it is, removes its staging folder and temporary files and ends with one line
+and exit code 128 + the signal's number (SIGINT 130, SIGTERM 143, SIGHUP 129: what a shell
+reports for a process the signal ended)."""
+
+
+def _report_interrupt(signum: int) -> None:
+    import signal
+
+    name = signal.Signals(signum).name
+    click.echo(f"cubebake: error: interrupted by {name}; outputs already in place were left as they were, and "
+               "this bake's staged files were removed", err=True)
+
+
+def _stop_on_signals() -> list:
+    """Install the handlers of STOP_SIGNALS (those this platform has); returns the signals.
+
+    The first signal raises :class:`~cubebake.errors.Interrupted` in the main thread (between two
+    Python steps: a numba kernel running there finishes its rows first); later ones are ignored
+    while the command cleans up.
+    """
+    import signal
+
+    wanted = [getattr(signal, name) for name in STOP_SIGNALS if hasattr(signal, name)]
+
+    def stop(signum, frame):
+        for s in wanted:
+            signal.signal(s, signal.SIG_IGN)
+        request_stop(signum)
+        raise Interrupted(signum)
+
+    for s in wanted:
+        signal.signal(s, stop)
+    return wanted
 
 
 class _SectionedCommand(click.Command):
@@ -370,7 +418,8 @@ def warmup(threads, force, quiet):
 
 def run() -> None:
     """The ``cubebake`` console command and ``python -m cubebake``: :func:`main` in a process that
-    ends with the command (tests and library users call :func:`main` itself).
+    ends with the command (tests and library users call :func:`main` itself). SIGTERM and SIGHUP
+    end it like SIGINT (:data:`STOP_SIGNALS`).
 
     Such a process skips work that only matters to a long-lived interpreter. Python's cyclic
     garbage collector is off: numpy arrays are freed by reference counting as before, and the
@@ -386,16 +435,24 @@ def run() -> None:
     """
     import gc
     import os
+    import signal
 
     from .kernels import prefer_wide_vectors
 
     prefer_wide_vectors()  # before numba compiles or loads anything (see cubebake.kernels)
     gc.disable()
+    stops = []
     try:
+        stops = _stop_on_signals()
         main(prog_name="cubebake")
         code = 0
     except SystemExit as done:
         code = done.code
+    except Interrupted as err:  # outside the command (before it started or after it ended)
+        code = 128 + err.signum
+    finally:
+        for s in stops:  # the command is over: a signal now must not raise in the flush below
+            signal.signal(s, signal.SIG_IGN)
     if code is None:
         code = 0
     elif not isinstance(code, int):  # sys.exit("message"): printed, exit status 1, as Python does

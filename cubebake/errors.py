@@ -58,6 +58,43 @@ class OutputError(CubebakeError):
     exit_code = 1
 
 
+class Interrupted(BaseException):
+    """The process was asked to stop (SIGINT, SIGTERM, SIGHUP: the CLI's handlers raise it).
+
+    A BaseException like KeyboardInterrupt, so that ``except Exception`` does not swallow it and
+    every ``finally`` (staging folders, temporary files) runs on the way out. signum : the signal.
+    """
+
+    def __init__(self, signum: int):
+        self.signum = int(signum)
+        super().__init__(signum)
+
+
+_stop_signal: int | None = None
+
+
+def request_stop(signum: int) -> None:
+    """Record that the process was asked to stop (the CLI's signal handlers call it before they
+    raise :class:`Interrupted`). A signal that lands inside a numba call can come out of it as a
+    SystemError, or be swallowed by an ``except Exception``; the record lets the pipeline stop at
+    its next stage (:func:`raise_if_stopped`) and the CLI report an interrupt whatever the
+    exception became."""
+    global _stop_signal
+    if _stop_signal is None:
+        _stop_signal = int(signum)
+
+
+def stop_requested() -> int | None:
+    """The signal that asked the process to stop, or None."""
+    return _stop_signal
+
+
+def raise_if_stopped() -> None:
+    """Raise :class:`Interrupted` when the process was asked to stop."""
+    if _stop_signal is not None:
+        raise Interrupted(_stop_signal)
+
+
 class CubebakeWarning(UserWarning):
     """Base class of cubebake's warnings: something was repaired or is worth a look, but the
     result is usable (the CLI prints these as one line each)."""

@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from . import __version__
-from .errors import InputError, OutputError, SettingsError
+from .errors import InputError, SettingsError, raise_if_stopped
 from .io.atomic import make_folder, writing
 from .io.publish import publish, sha256_of
 from .settings import BakeSettings, level_sizes
@@ -65,15 +65,19 @@ STAGES = ("read", "warmup", "bin", "prefilter", "irradiance", "irradiance_sh",
 
 @contextlib.contextmanager
 def _stage(timings: dict | None, name: str):
-    """Add the wall time (seconds) of the block to ``timings[name]`` when timings is a dict."""
+    """Add the wall time (seconds) of the block to ``timings[name]`` when timings is a dict. A
+    stage neither starts nor ends once the process was asked to stop (errors.request_stop)."""
+    raise_if_stopped()
     if timings is None:
         yield
+        raise_if_stopped()
         return
     start = time.perf_counter()
     try:
         yield
     finally:
         timings[name] = timings.get(name, 0.0) + (time.perf_counter() - start)
+    raise_if_stopped()
 
 
 @contextlib.contextmanager
@@ -378,17 +382,17 @@ def _staging(out_dir: pathlib.Path, name: str):
 
     A bake that fails or is interrupted leaves the user's previous outputs untouched: nothing
     reaches ``out_dir`` until every file (sidecar included) has been written. The folder is
-    removed in every case.
+    removed in every case; the folders of killed bakes are removed by the next bake into
+    ``out_dir`` (:mod:`cubebake.io.staging`).
     """
-    import shutil
-    import tempfile
+    from .io.staging import StagingFolder
 
     with writing(out_dir):
-        stage = pathlib.Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=".cubebake-tmp", dir=out_dir))
+        stage = StagingFolder.create(out_dir, name)
     try:
-        yield stage
+        yield stage.path
     finally:
-        shutil.rmtree(stage, ignore_errors=True)
+        stage.remove()
 
 
 def _write_outputs(out_dir: pathlib.Path, name: str, chain: list[np.ndarray], irradiance: np.ndarray | None,

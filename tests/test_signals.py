@@ -1,0 +1,189 @@
+"""Interrupted and killed bakes, for real: a ``python -m cubebake`` process is stopped by a signal
+at a known moment (the test polls for its staging folder and the files in it, never sleeps
+blindly). SIGTERM and SIGHUP end it like SIGINT: one line, exit code 128 + the signal, staging
+removed. A SIGKILL leaves its staging folder, which the next bake removes; a running bake's
+folder is never removed. The previous outputs stay as they were in every case."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from click.testing import CliRunner
+
+from cubebake.cli import main
+from cubebake.io import staging
+from tests.conftest import ROOT, SAMPLES
+
+SUN = SAMPLES / "sun_sky.hdr"
+SLOW = ["--size", "256", "--format", "exr", "--format", "dds", "--format", "ktx2", "--encoding", "rgba8"]
+"""A bake of the sample that stages for about half a second: the EXR chain, then the 8-bit DDS and
+KTX2 chains (about 0.4 s on 2 cores) before it publishes."""
+
+pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="POSIX signals only")
+
+
+def _env() -> dict:
+    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+
+
+def _snapshot(folder: pathlib.Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+
+
+def _stages(folder: pathlib.Path) -> list[pathlib.Path]:
+    return [p for p in folder.iterdir() if p.name.endswith(staging.STAGING_SUFFIX)]
+
+
+@pytest.fixture
+def baked(tmp_path) -> pathlib.Path:
+    """An output folder holding a previous (small) bake of the sample."""
+    out = tmp_path / "baked"
+    result = CliRunner().invoke(main, ["bake", str(SUN), "-o", str(out), "--size", "8", "--irradiance-size", "4",
+                                       "--format", "exr", "--format", "dds", "-q"])
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def _start(out: pathlib.Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "cubebake", "bake", str(SUN), "-o", str(out), *SLOW, "-q"],
+                            env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for(proc: subprocess.Popen, out: pathlib.Path, moment: str, timeout: float = 120.0) -> pathlib.Path:
+    """Poll until the bake's staging folder is owned ("staged") or holds the finished chain EXR
+    ("writing"); returns the folder. Fails if the bake ends first."""
+    deadline = time.monotonic() + timeout
+    want = staging.OWNER_FILE if moment == "staged" else "sun_sky.exr"
+    while time.monotonic() < deadline:
+        for stage in _stages(out):
+            if (stage / want).exists():
+                return stage
+        assert proc.poll() is None, f"the bake ended before {moment}: {proc.communicate()}"
+        time.sleep(0.001)
+    proc.kill()
+    raise AssertionError(f"no staging folder reached {moment} in {timeout} s")
+
+
+def _finish(proc: subprocess.Popen) -> tuple[int, str]:
+    _, err = proc.communicate(timeout=120)
+    return proc.returncode, err
+
+
+@pytest.mark.parametrize("signum,moment", [(signal.SIGTERM, "staged"), (signal.SIGTERM, "writing"),
+                                           (signal.SIGHUP, "writing")],
+                         ids=["TERM-staged", "TERM-writing", "HUP-writing"])
+def test_term_and_hup_end_a_bake_like_an_interrupt(baked, signum, moment):
+    before = _snapshot(baked)
+    proc = _start(baked)
+    _wait_for(proc, baked, moment)
+    proc.send_signal(signum)
+    code, err = _finish(proc)
+    assert code == 128 + signum, err
+    name = signal.Signals(signum).name
+    assert err.splitlines() == [f"cubebake: error: interrupted by {name}; outputs already in place were left as they "
+                                "were, and this bake's staged files were removed"]
+    assert _stages(baked) == []
+    assert _snapshot(baked) == before
+
+
+@pytest.mark.parametrize("moment", ["staged", "writing"])
+def test_a_killed_bake_leaves_staging_that_the_next_bake_removes(baked, moment):
+    before = _snapshot(baked)
+    proc = _start(baked)
+    stage = _wait_for(proc, baked, moment)
+    proc.kill()
+    code, _ = _finish(proc)
+    assert code == -signal.SIGKILL
+    assert _stages(baked) == [stage]  # no process could remove it
+    assert _snapshot(baked) == before  # the previous bake is untouched
+    result = CliRunner().invoke(main, ["bake", str(SUN), "-o", str(baked), "--size", "8", "--irradiance-size", "4",
+                                       "-q"])
+    assert result.exit_code == 0, result.output
+    assert _stages(baked) == []
+
+
+def test_a_running_bake_keeps_its_staging(baked, tmp_path):
+    """A bake frozen (SIGSTOP) after staging is alive: another bake into the same folder leaves its
+    staging folder alone, and the frozen bake, continued, publishes its files."""
+    proc = _start(baked)
+    stage = _wait_for(proc, baked, "writing")
+    proc.send_signal(signal.SIGSTOP)
+    try:
+        other = tmp_path / "other.hdr"
+        shutil.copy(SUN, other)
+        result = CliRunner().invoke(main, ["bake", str(other), "-o", str(baked), "--size", "8", "-q"])
+        assert result.exit_code == 0, result.output
+        assert stage.is_dir() and (stage / "sun_sky.exr").is_file()
+    finally:
+        proc.send_signal(signal.SIGCONT)
+    code, err = _finish(proc)
+    assert code == 0, err
+    assert _stages(baked) == []
+    assert {"sun_sky.ktx2", "sun_sky.dds", "other.json"} <= {p.name for p in baked.iterdir()}
+
+
+# -- the ownership rules, one by one -------------------------------------------------------------
+
+def _folder(out: pathlib.Path, record: str | None, age: float = 0.0) -> pathlib.Path:
+    folder = out / f".sky.test{len(list(out.iterdir()))}{staging.STAGING_SUFFIX}"
+    folder.mkdir()
+    if record is not None:
+        (folder / staging.OWNER_FILE).write_text(record)
+    then = time.time() - age
+    os.utime(folder, (then, then))
+    return folder
+
+
+def test_ownership_without_flock(tmp_path, monkeypatch):
+    """Where flock is missing the owner record decides: this host, a pid that is dead or that
+    started at another time is stale; a live pid with its start time, this process, another
+    host, a broken record are not."""
+    monkeypatch.setattr(staging, "fcntl", None)
+    host = staging.socket.gethostname()
+    parent = os.getppid()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
+    assert staging.is_stale(_folder(tmp_path, f"{dead} - {host}\n"))
+    assert staging.is_stale(_folder(tmp_path, f"{parent} 1 {host}\n"))  # the pid was reused since
+    assert not staging.is_stale(_folder(tmp_path, f"{parent} {staging._start_token(parent) or '-'} {host}\n"))
+    assert not staging.is_stale(_folder(tmp_path, f"{os.getpid()} - {host}\n"))
+    assert not staging.is_stale(_folder(tmp_path, f"{dead} - another-host\n"))
+    assert not staging.is_stale(_folder(tmp_path, "garbage"))
+
+
+def test_unowned_folders_are_stale_only_when_old(tmp_path):
+    young = _folder(tmp_path, None, age=5.0)
+    old = _folder(tmp_path, None, age=staging.UNOWNED_GRACE + 60.0)
+    assert not staging.is_stale(young) and staging.is_stale(old)
+    assert staging.remove_stale_staging(tmp_path) == [old]
+    assert young.is_dir()
+
+
+def test_a_lock_held_by_a_live_process_is_respected(tmp_path):
+    with staging.staging_folder(tmp_path, "sky") as stage:
+        assert not staging.is_stale(stage)  # this process holds its lock
+        assert staging.remove_stale_staging(tmp_path) == []
+        assert stage.is_dir()
+    assert not stage.exists()
+    dead = _folder(tmp_path, "1 - elsewhere\n")  # unlocked: its owner is gone, whatever it says
+    assert staging.is_stale(dead)
+
+
+def test_only_staging_folders_are_considered(tmp_path):
+    (tmp_path / ".sky.x.cubebake-tmp.txt").write_text("a file")
+    (tmp_path / "sky.x.cubebake-tmp").mkdir()  # not hidden
+    target = tmp_path / "elsewhere"
+    target.mkdir()
+    os.symlink(target, tmp_path / f".sky.link{staging.STAGING_SUFFIX}")
+    old = time.time() - staging.UNOWNED_GRACE - 60
+    for p in tmp_path.iterdir():
+        os.utime(p, (old, old), follow_symlinks=False)
+    assert staging.remove_stale_staging(tmp_path) == []
+    assert len(list(tmp_path.iterdir())) == 4
