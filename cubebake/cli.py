@@ -218,7 +218,7 @@ _BAKE_SECTIONS = (
                             "normalize", "exact")),
     ("Diffuse (spherical harmonics, irradiance cube)", ("sh_order", "sh_window", "sh_window_param",
                                                         "irradiance_size")),
-    ("Run", ("threads", "as_json", "quiet", "help")),
+    ("Run", ("threads", "max_memory", "as_json", "quiet", "help")),
 )
 
 
@@ -276,11 +276,14 @@ _BAKE_SECTIONS = (
 @click.option("--dds-legacy", is_flag=True, help="Write the pre-DX10 DDS header (rgba8 and rgbm only).")
 @click.option("--emit-shader", type=click.Choice(["hlsl", "glsl"]), multiple=True,
               help="Also write a shader include matching the bake; repeat for both.")
+@click.option("--max-memory", metavar="SIZE", default=None,
+              help="Refuse the bake when it would need more memory than SIZE (e.g. 4GB, 512MiB), by cubebake's "
+                   "estimate, made before the pixels are read.  [default: the machine's available memory]")
 @click.option("--json", "as_json", is_flag=True, help="Print the sidecar on stdout.")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
 def bake(input_path, output_dir, size, mips, lobe, alpha_max, gloss_scale, gloss_bias, keep_base, normalize,
          exact, threads, layout, rotate_y, mirror_x, sh_order, sh_window, sh_window_param, irradiance_size,
-         encoding, formats, range_, dds_legacy, emit_shader, as_json, quiet):
+         encoding, formats, range_, dds_legacy, emit_shader, max_memory, as_json, quiet):
     """Prefilter the environment map IN into a MIP chain, SH coefficients and an irradiance cube.
 
     IN is a lat-long, cross, strip, angular probe, OpenEXR or DDS cube map, or a six-file pattern
@@ -297,7 +300,7 @@ def bake(input_path, output_dir, size, mips, lobe, alpha_max, gloss_scale, gloss
             rotate_y=rotate_y, mirror_x=mirror_x, sh_order=sh_order, sh_window=sh_window,
             sh_window_param=sh_window_param, irradiance_size=irradiance_size, encoding=encoding,
             formats=tuple(formats) or ("exr",), range=_range(range_), dds_legacy=dds_legacy,
-            emit_shader=tuple(emit_shader))
+            emit_shader=tuple(emit_shader), max_memory=max_memory)
         settings.check_given(bake_settings, _given_flags())
         from .pipeline import bake as run_bake
 

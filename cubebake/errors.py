@@ -58,6 +58,13 @@ class OutputError(CubebakeError):
     exit_code = 1
 
 
+class MemoryLimitError(CubebakeError):
+    """A bake needs more memory than the machine has available or ``--max-memory`` allows
+    (estimated before its pixels are read, or a MemoryError met while baking)."""
+
+    exit_code = 1
+
+
 class Interrupted(BaseException):
     """The process was asked to stop (SIGINT, SIGTERM, SIGHUP: the CLI's handlers raise it).
 

@@ -259,6 +259,66 @@ def assemble(faces: np.ndarray, layout: str, height: int | None = None):
 # Loading
 
 
+@dataclass(frozen=True)
+class InputExtent:
+    """The size of an input as its headers tell it, before any pixel is read.
+
+    kind : "cube", "latlong" or "probe"; layout : the layout it will be read as;
+    image_texels : texels decoded from the file(s) (width x height, summed over a pattern's six);
+    channels : channels per texel in the file (the largest over a pattern's six);
+    texels : texels of the EnvMap's pixel array (width x height, or 6 N^2 for a cube);
+    width, height : the image's size (one face's for a pattern); face_size : N of a cube (0 otherwise).
+    """
+
+    kind: str
+    layout: str
+    image_texels: int
+    channels: int
+    texels: int
+    width: int
+    height: int
+    face_size: int = 0
+
+
+def input_extent(path: str | os.PathLike, layout: str | None = None) -> InputExtent | None:
+    """The :class:`InputExtent` of an input from its headers only, or None when the headers do
+    not tell it cheaply (a file OpenImageIO cannot open, such as a DX10 float DDS cube, or one
+    whose shape fits no layout): reading it then says what is wrong, or gives the size."""
+    from .errors import CubebakeError
+    from .io.read import read_header
+
+    path = os.fspath(path)
+    try:
+        if FACE_PLACEHOLDER in path:
+            if layout not in (None, "faces"):
+                return None
+            headers = [read_header(p) for p in face_paths(path)]
+            n = headers[0].width
+            return InputExtent("cube", "faces", sum(h.width * h.height for h in headers),
+                               max(h.channels for h in headers), 6 * n * n, n, headers[0].height, n)
+        header = read_header(path)
+        w, h = header.width, header.height
+        metadata = dict(header.metadata, file_format=header.file_format)
+        if layout is None:
+            layout = detect_layout(w, h, metadata, path)
+        elif layout == "faces" or (layout == "dds" and header.file_format != "dds"):
+            return None
+        else:
+            _check_forced(layout, w, h, path)
+    except CubebakeError:
+        return None
+    if layout in ("latlong", "probe"):
+        return InputExtent(layout, layout, w * h, header.channels, w * h, w, h)
+    n = {"hcross": w // 4, "vcross": w // 3, "hstrip": h}.get(layout, w)
+    return InputExtent("cube", layout, w * h, header.channels, 6 * n * n, w, h, n)
+
+
+def envmap_extent(env: EnvMap) -> InputExtent:
+    """The :class:`InputExtent` of a map already read (for inputs whose headers did not tell it)."""
+    texels = int(np.prod(env.pixels.shape[:-1]))
+    return InputExtent(env.kind, env.layout, texels, 3, texels, env.width, env.height, env.face_size)
+
+
 def face_paths(pattern: str) -> list[str]:
     """The six paths of a ``{face}`` pattern, in face-table order (px nx py ny pz nz)."""
     return [pattern.replace(FACE_PLACEHOLDER, name) for name in cubemap.FACE_NAMES]

@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from . import __version__
-from .errors import InputError, SettingsError, raise_if_stopped
+from .errors import InputError, MemoryLimitError, SettingsError, raise_if_stopped
 from .io.atomic import make_folder, writing
 from .io.publish import publish, sha256_of
 from .settings import BakeSettings, level_sizes
@@ -202,18 +202,47 @@ def bake(input_path: str | os.PathLike, output_dir: str | os.PathLike,
         where = "exists and is not a folder" if existing == out_dir else f"is inside {existing}, which is a file"
         raise SettingsError(f"output path {where}", path=out_dir, fix="pass -o with a folder")
 
-    with _numba_threads(settings.threads):
-        return _bake(input_path, out_dir, settings, timings, notify)
+    budget: dict = {}
+    try:
+        with _numba_threads(settings.threads):
+            return _bake(input_path, out_dir, settings, timings, notify, budget)
+    except MemoryError:
+        # no partial output: the staging folder and temporary files were removed on the way out
+        raise _out_of_memory(input_path, settings, budget) from None
+
+
+def _out_of_memory(input_path: str, settings: BakeSettings, budget: dict) -> MemoryLimitError:
+    """The one-line error of a MemoryError met while baking (``budget``: what the bake estimated)."""
+    from .memory import format_bytes
+
+    estimate = budget.get("estimate")
+    known = "" if estimate is None else f" (cubebake's estimate: about {format_bytes(estimate.peak)})"
+    return MemoryLimitError(f"ran out of memory while baking{known}; no output was written", path=input_path,
+                            fix=f"lower --size (now {settings.size}) or --irradiance-size, close other programs, "
+                                "or bake on a machine with more memory")
+
+
+def _check_memory(input_path: str, settings: BakeSettings, extent, budget: dict) -> None:
+    """Estimate the bake's peak memory and refuse it when it does not fit (cubebake.memory)."""
+    from .memory import check, estimate
+
+    budget["estimate"] = estimate(extent, settings)
+    check(budget["estimate"], settings, extent, input_path)
 
 
 def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timings: dict | None,
-          notify: Callable[[str], None] | None) -> BakeResult:
+          notify: Callable[[str], None] | None, budget: dict) -> BakeResult:
     from .io.sidecar import write_sidecar
 
     with _stage(timings, "read"):
-        from .layouts import load_envmap
+        from .layouts import envmap_extent, input_extent, load_envmap
 
+        extent = input_extent(input_path, settings.layout)  # from the headers: before any pixel is read
+        if extent is not None:
+            _check_memory(input_path, settings, extent, budget)
         env = load_envmap(input_path, settings.layout)
+        if extent is None:  # headers that did not tell the size (e.g. a DX10 DDS cube): now it is known
+            _check_memory(input_path, settings, envmap_extent(env), budget)
     levels = level_table(settings)
     filtered = [row for row in levels if row["filtered"]]
     with _stage(timings, "warmup"):  # the kernels compiled once per machine (cubebake.warmup), in parallel

@@ -47,7 +47,9 @@ irradiance stays non-negative without one, else the weakest hann that keeps it s
 (:func:`cubebake.sh.resolve_window`)."""
 
 MAX_FACE_SIZE = 8192
-"""Largest face size accepted (a 8192^2 x 6 RGBA float32 cube is 6 GiB)."""
+"""Largest face size accepted. Not every machine can bake it: a full chain at 8192 faces needs about
+20 GiB (24 GiB with DDS and KTX2 outputs), 4096 faces 5.4 to 7 GiB, by the estimate that
+:mod:`cubebake.memory` checks against the available memory before any pixel is read."""
 
 MAX_SH_ORDER = 4
 
@@ -86,6 +88,9 @@ class BakeSettings:
     encoding, formats, range : output encoding, containers and range R (None = auto).
     dds_legacy : write the pre-DX10 DDS header (RGBA8 only).
     emit_shader : shader languages for the matching include ("hlsl", "glsl").
+    max_memory : refuse the bake when its estimated peak memory is larger (bytes, or a size such
+        as "4GB" or "512MiB", see :func:`parse_memory`; None: only the machine's available memory
+        limits it). It changes no output byte. See :mod:`cubebake.memory`.
     """
 
     size: int = 256
@@ -111,6 +116,7 @@ class BakeSettings:
     range: float | None = None
     dds_legacy: bool = False
     emit_shader: tuple[str, ...] = field(default=())
+    max_memory: int | None = None
 
     def __post_init__(self) -> None:
         # Types first (one SettingsError per wrong value, never a TypeError from deeper down), each
@@ -205,6 +211,7 @@ _FIELD_KINDS = {
     "exact": "bool", "threads": "int?", "rotate_y": "float", "mirror_x": "bool", "layout": "str?",
     "sh_order": "int", "sh_window": "str", "sh_window_param": "float", "irradiance_size": "int",
     "encoding": "str", "formats": "names", "range": "float?", "dds_legacy": "bool", "emit_shader": "names",
+    "max_memory": "memory?",
 }
 """How each BakeSettings field is checked and stored: int, float, bool, str (a registry name),
 names (a tuple of them; one name is accepted for one), and ? for None allowed."""
@@ -245,6 +252,13 @@ def _coerce(name: str, kind: str, value):
         raise SettingsError(f"{flag} must be {what}, got {value!r}",
                             fix=f"pass {name}={'None for auto, or ' if name == 'range' else ''}a number such as "
                                 f"{_default_of(name) if name != 'range' else 4.0!r}, not a string or True / False")
+    if kind == "memory":
+        if isinstance(value, str):
+            return parse_memory(value)
+        if isinstance(value, numbers.Integral) and not is_bool and value > 0:
+            return int(value)
+        raise SettingsError(f"{flag} must be a size such as 4GB or 512MiB (or bytes), got {value!r}",
+                            fix=f"pass {flag} 4GB, or drop it to let the available memory decide")
     if kind == "bool":
         if is_bool:
             return bool(value)
@@ -267,6 +281,27 @@ def _coerce(name: str, kind: str, value):
         raise SettingsError(f"{flag} must be {what} or a list of them, got {value!r}",
                             fix=f"pass {name}=({', '.join(repr(c) for c in choices[:2])}) or one name")
     return names
+
+
+_MEMORY_UNITS = {"": 1, "b": 1, "k": 1 << 10, "kib": 1 << 10, "kb": 10 ** 3, "m": 1 << 20, "mib": 1 << 20,
+                 "mb": 10 ** 6, "g": 1 << 30, "gib": 1 << 30, "gb": 10 ** 9, "t": 1 << 40, "tib": 1 << 40,
+                 "tb": 10 ** 12}
+
+
+def parse_memory(text: str) -> int:
+    """Bytes of a size such as "4GB", "4 GiB", "512M", "1.5g" or "1000000": KB, MB, GB, TB are
+    powers of 1000, KiB, MiB, GiB, TiB and the bare K, M, G, T powers of 1024 (as ``ulimit`` and
+    container runtimes read them). SettingsError for anything else, or a size that is not positive."""
+    import re
+
+    match = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][0-9]+)?)\s*([a-zA-Z]*)\s*", text)
+    unit = match and _MEMORY_UNITS.get(match[2].lower())
+    value = float(match[1]) * unit if unit else 0.0
+    if not (match and unit and math.isfinite(value) and value >= 1):
+        raise SettingsError(f"--max-memory must be a size such as 4GB or 512MiB, got {text!r}",
+                            fix="pass a number with KB, MB, GB (powers of 1000) or KiB, MiB, GiB, K, M, G "
+                                "(powers of 1024)")
+    return int(value)
 
 
 def _default(f: dataclasses.Field):

@@ -212,20 +212,9 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
         check_size(width, height, path, texels_before)
         names = tuple(spec.channelnames)
         channels = _pick_channels(names, nch, path)
-        # typed getters: a header attribute of an unknown type comes back as a uint8 array
-        textureformat = spec.get_string_attribute("textureformat")
-        dds_cube = file_format == "dds" and bool(spec.get_string_attribute("dds:CubeMapSides"))
-        if textureformat.startswith("CubeFace"):
-            envmap = "cube"
-        elif textureformat.startswith("LatLong"):
-            envmap = "latlong"
-        else:
-            envmap = None
         pixel_type = str(spec.format)
         metadata = {
-            "envmap": envmap,
-            "textureformat": textureformat or None,
-            "dds_cube": dds_cube,
+            **_layout_metadata(spec, file_format),
             "miplevels": mip_level_count(inp),
             "subimages": max(spec.get_int_attribute("oiio:subimages", 1), 1),
             "channels": names,
@@ -246,6 +235,53 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
         inp.close()
     data = np.asarray(data, dtype=np.float32).reshape(height, width, nch)
     return _image(data, channels, srgb, path, file_format, metadata)
+
+
+@dataclass(frozen=True)
+class Header:
+    """What an image file's header says, without its pixels: ``width``, ``height``, ``channels``,
+    ``file_format`` and the ``metadata`` layout detection reads (the keys of :class:`Image`'s
+    that come from the header: envmap, textureformat, dds_cube)."""
+
+    width: int
+    height: int
+    channels: int
+    file_format: str
+    metadata: dict
+
+
+def read_header(path: str | os.PathLike) -> Header:
+    """The header of ``path`` (opened and closed again; no pixel is read). Raises InputError as
+    :func:`read_image` does for a missing, unreadable or absurdly large file."""
+    path = os.fspath(path)
+    if pfm.is_pfm(check_file(path)):
+        with open(path, "rb") as fh:
+            header = pfm.read_header(fh, path)
+        check_size(header.width, header.height, path)
+        return Header(header.width, header.height, header.channels, "pnm",
+                      {"envmap": None, "textureformat": None, "dds_cube": False})
+    inp, spec = _open_oiio(path)
+    try:
+        file_format = inp.format_name()
+        width, height = int(spec.width), int(spec.height)
+        check_size(width, height, path)
+        return Header(width, height, int(spec.nchannels), file_format, _layout_metadata(spec, file_format))
+    finally:
+        inp.close()
+
+
+def _layout_metadata(spec, file_format: str) -> dict:
+    """envmap ("cube", "latlong" or None), textureformat and dds_cube of an OpenImageIO spec."""
+    # typed getters: a header attribute of an unknown type comes back as a uint8 array
+    textureformat = spec.get_string_attribute("textureformat")
+    if textureformat.startswith("CubeFace"):
+        envmap = "cube"
+    elif textureformat.startswith("LatLong"):
+        envmap = "latlong"
+    else:
+        envmap = None
+    return {"envmap": envmap, "textureformat": textureformat or None,
+            "dds_cube": file_format == "dds" and bool(spec.get_string_attribute("dds:CubeMapSides"))}
 
 
 def mip_level_count(inp) -> int:
