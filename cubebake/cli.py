@@ -272,7 +272,7 @@ _BAKE_SECTIONS = (
               help="Output container; repeat for several.  [default: exr]")
 @click.option("--range", "range_", metavar="R|auto", default="auto", show_default=True,
               help="Range R of the scaled encodings (rgb10a2, rgba8, rgba8-srgb, rgbm) in multiples of "
-                   "display white; auto clips at most 1e-4 of the energy.")
+                   "display white; auto makes the worst level's 99th-percentile decode error smallest.")
 @click.option("--dds-legacy", is_flag=True, help="Write the pre-DX10 DDS header (rgba8 and rgbm only).")
 @click.option("--emit-shader", type=click.Choice(["hlsl", "glsl"]), multiple=True,
               help="Also write a shader include matching the bake; repeat for both.")
@@ -331,15 +331,39 @@ def _report_bake(result) -> None:
                f"{side['lobe']} lobe; average RGB {avg}{' divided out' if side['normalized'] else ''}", err=True)
     from .cubemap import luminance, solid_angle_weighted_mean
 
-    click.echo("  level  size      s   alpha_p  exponent  mean luminance (solid-angle weighted)", err=True)
-    for row, level in zip(side["levels"], result.chain):
+    scaled = next((e for e in side["outputs"] if e["role"] == "specular" and e.get("decode_error")), None)
+    header = "  level  size      s   alpha_p  exponent  mean luminance (solid-angle weighted)"
+    if scaled is not None:
+        header += f"  {scaled['encoding']} decode error: median   p99"
+    click.echo(header, err=True)
+    for m, (row, level) in enumerate(zip(side["levels"], result.chain)):
         mean = float(luminance(solid_angle_weighted_mean(level[..., :3])))
         exponent = "  (base)" if row["exponent"] is None else f"{row['exponent']:9.3f}"
-        click.echo(f"  {row['level']:5d} {row['size']:5d} {row['s']:6.3f} {row['alpha_p']:9.3f} {exponent} {mean:8.4f}",
-                   err=True)
+        line = f"  {row['level']:5d} {row['size']:5d} {row['s']:6.3f} {row['alpha_p']:9.3f} {exponent} {mean:8.4f}"
+        if scaled is not None:
+            error = scaled["decode_error"][m]
+            line += f"{'':30}{100 * error['median']:6.2f}% {100 * error['p99']:6.2f}%"
+        click.echo(line, err=True)
+    if scaled is not None:
+        click.echo(_range_line(side, scaled), err=True)
     click.echo(_sh_line(side["sh"]), err=True)
     for path in result.outputs:
         click.echo(f"wrote {path}", err=True)
+
+
+def _range_line(side: dict, entry: dict) -> str:
+    """The report's line on a scaled encoding's range R: how it was chosen and what it clips
+    (the decode error per level is in the table above it)."""
+    choice = entry["range_choice"]
+    containers = ", ".join(e["container"].upper() for e in side["outputs"]
+                           if e["role"] == "specular" and e["container"] in ("dds", "ktx2"))
+    worst = f"{100 * choice['value']:.2f}%"
+    how = (f"given with --range (the worst level's 99th-percentile decode error is {worst})"
+           if choice["method"] == "given" else
+           f"chosen to make the worst level's 99th-percentile decode error smallest ({worst})")
+    return (f"  {entry['encoding']} ({containers}): range R = {entry['range']:g}, {how}; it clips "
+            f"{100 * entry['clipped_energy_fraction']:.2f}% of the chain's energy in "
+            f"{100 * entry['clipped_texel_fraction']:.2f}% of its texels")
 
 
 def _sh_line(sh: dict) -> str:

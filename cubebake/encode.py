@@ -52,15 +52,48 @@ Quantization is round-to-nearest (floor(x + 0.5) on non-negative values, IEEE ro
 for the float formats), so encode -> decode is within half a step of the (clipped) input; all
 arithmetic is float64 numpy on fixed shapes, hence deterministic.
 
+The decode error (``decode_errors``)
+-----------------------------------
+What a scaled encoding loses, per level, against the float chain it encodes. With f the float RGB
+of a texel (the chain as the bake computed it, float32) and d its decoded RGB,
+
+    r = max_c |d_c - f_c| / max(max_c f_c, floor),   floor = ERROR_FLOOR x mean_level(max_c f_c)
+
+the error of the texel's worst channel relative to its brightest one (a dark channel of a
+saturated colour is measured against the colour's brightness, not against itself), with a floor
+of 1e-3 of the level's solid-angle-weighted mean brightness so that black texels count as
+absolute errors. The sidecar records per level the median and the 99th percentile of r over the
+level's texels weighted by their solid angle (the value below which that fraction of the sphere
+lies; a texel clipped at R has r = 1 - R / max_c f_c, nearly 1 for a clipped sun), over every
+texel of levels up to REPORT_SAMPLES texels, every k-th of larger ones. A level whose
+median is above MEDIAN_ERROR_WARNING (5%) is warned about: the encoding bands visibly there.
+
 The range R (``choose_range``)
 ------------------------------
-Auto range (the default of the scaled encodings rgb10a2, rgba8, rgba8-srgb, rgbm): the smallest R on
-the ladder {1, 1.25, 1.5, 2, 2.5, 3, 4, 5, 6, 8} x 10**k whose clipped energy is at most
-``AUTO_CLIP_ENERGY`` = 1e-4 of the chain's energy. Energy is the solid-angle-weighted sum over levels,
-texels and RGB channels, E = sum_m sum_texels sum_c max(c, 0) Omega_texel (every level carries about
-the same energy, 4 pi x mean); clipped energy is sum max(c - R, 0) Omega. Because the result is
-a ladder value, tiny input changes give the same R. The float encodings (rgba16f, rgba32f, rgb9e5)
-use R = 1 and clip only at their largest finite value.
+Auto range (the default of the scaled encodings rgb10a2, rgba8, rgba8-srgb, rgbm) minimizes the
+objective
+
+    J(R) = max over levels of the 99th percentile of r (as above)
+
+over the ladder {1, 1.25, 1.5, 2, 2.5, 3, 4, 5, 6, 8} x 10**k, from the largest weighted median
+texel brightness of the levels (clipping half a level's sphere is never better) up to the first
+ladder value at or above the chain's peak (which clips nothing): at every third ladder value,
+then at every one around the best of those (J has one valley: it falls while a larger R clips
+less and rises as the steps coarsen). It takes the largest R whose J is within
+AUTO_OBJECTIVE_SLACK (2%) of the minimum found (less clipping for a difference one cannot see,
+and a choice that tiny input changes do not flip). J is evaluated on at most ERROR_SAMPLES texels
+per level (every k-th texel, k coprime with the face size: deterministic).
+A larger R keeps more of a sun but makes every step of the 8 or 10 bits coarser (the relative
+step of gamma 2.2 grows as R ** (1 / 2.2)); R just above the peak keeps all the energy (the
+clip-energy rule cubebake used before chose about that) and left rooitou_park's levels at a
+17% median error in rgba8. Under J a sun may clip in the sharp levels, where it covers less than
+1% of the sphere, when that buys precision everywhere else; the blurred levels, where its glow
+covers more, keep it. The chosen R, J and what R clips (``clipped_texel_fraction``,
+``clipped_energy_fraction``: solid-angle-weighted energy above R over the chain's energy,
+E = sum_m sum_texels sum_c max(c, 0) Omega_texel) are recorded. An explicit R (``--range``) that
+clips at least REFUSED_CLIP_FRACTION (90%) of the chain's texels is refused (SettingsError): the
+stored levels would be flat at R. The float encodings (rgba16f, rgba32f, rgb9e5) use R = 1 and
+clip only at their largest finite value.
 
 References: D3D11.3 functional spec 3.2.2 / EXT_texture_shared_exponent (RGB9E5); IEC 61966-2-1
 (sRGB); Khronos Data Format Specification 1.3, chapter 13 (transfer functions); Microsoft
@@ -80,8 +113,33 @@ from .settings import ENCODINGS
 GAMMA = 2.2
 """Exponent of the gamma transfer of rgb10a2 and rgba8: stored = x ** (1 / GAMMA)."""
 
-AUTO_CLIP_ENERGY = 1e-4
-"""Largest fraction of the chain's solid-angle-weighted energy the auto range may clip."""
+ERROR_FLOOR = 1e-3
+"""Floor of the relative decode error's denominator, a fraction of the level's mean brightness."""
+
+ERROR_QUANTILES = (0.5, 0.99)
+"""The quantiles of the decode error the sidecar records per level (median, 99th percentile)."""
+
+MEDIAN_ERROR_WARNING = 0.05
+"""A level whose median decode error is above this is warned about."""
+
+ERROR_SAMPLES = 8192
+"""Texels per level (at most) on which the auto range's objective is evaluated."""
+
+REPORT_SAMPLES = 1 << 19
+"""Texels per level (at most) on which the recorded decode error is measured: every texel up to
+256-texel faces (393216), every k-th of larger levels (quantiles within about 0.2% of all texels')."""
+
+AUTO_COARSE_STEP = 3
+"""The auto range evaluates every third ladder value, then every one around the best of those."""
+
+AUTO_OBJECTIVE_SLACK = 0.02
+"""The auto range takes the largest R whose objective is within this fraction of the minimum."""
+
+REFUSED_CLIP_FRACTION = 0.9
+"""An explicit range that clips at least this fraction of the chain's texels is refused."""
+
+OBJECTIVE = "max over levels of the 99th percentile of the solid-angle-weighted relative decode error"
+"""The auto range's objective, in words (recorded in the sidecar)."""
 
 RANGE_LADDER = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
 """Mantissas of the stable range values m x 10**k."""
@@ -408,11 +466,16 @@ class RangeInfo:
         encodable maximum (R, or the float format's largest value).
     clipped_energy_fraction : clipped energy / energy, solid-angle weighted, summed over levels
         (see the module docstring).
+    method : "auto" (chosen by the objective), "given" (an explicit R) or "fixed" (a float
+        encoding's R = 1).
+    objective : J(R) of the module docstring for a scaled encoding (on the sampled texels), else None.
     """
 
     range: float
     clipped_texel_fraction: float
     clipped_energy_fraction: float
+    method: str = "fixed"
+    objective: float | None = None
 
 
 def _ladder(low: float, high: float) -> list[float]:
@@ -425,52 +488,141 @@ def _ladder(low: float, high: float) -> list[float]:
     return values[start:stop + 1]
 
 
-def _clipped_energy(levels: list[np.ndarray], limit: float) -> float:
-    """sum over levels, texels and RGB of max(c - limit, 0) Omega_texel (float64)."""
-    from .cubemap import texel_solid_angles
-
-    clipped = 0.0
-    for level in levels:
-        omega = texel_solid_angles(level.shape[1])
-        for f in range(6):
-            over = np.maximum(level[f, ..., :3].astype(np.float64) - limit, 0.0)
-            clipped += float(np.einsum("jic,ji->", over, omega))
-    return clipped
-
-
 def _clip_stats(levels: list[np.ndarray], limit: float) -> tuple[float, float, int, int, float]:
-    """(energy, clipped energy, texels, clipped texels, max) of the RGB of a chain for a clip limit."""
+    """(energy, clipped energy, texels, clipped texels, max) of the RGB of a chain for a clip limit.
+
+    Channel planes one at a time (a reduction over the last axis of 3 or 4 is several times
+    slower in numpy), float32 differences, float64 sums over the solid angles."""
     from .cubemap import texel_solid_angles
 
     energy = clipped = 0.0
     texels = clipped_texels = 0
     peak = 0.0
+    limit32 = np.float32(min(limit, float(np.finfo(np.float32).max)))
     for level in levels:
         n = level.shape[1]
         omega = texel_solid_angles(n)
         for f in range(6):
-            rgb = level[f, ..., :3].astype(np.float64)
-            pos = np.maximum(rgb, 0.0)
-            energy += float(np.einsum("jic,ji->", pos, omega))
-            over = np.maximum(rgb - limit, 0.0)
-            clipped += float(np.einsum("jic,ji->", over, omega))
+            over_any = np.zeros((n, n), bool)
+            for c in range(3):
+                plane = level[f, :, :, c]
+                energy += float(np.einsum("ji,ji->", np.maximum(plane, 0), omega))
+                clipped += float(np.einsum("ji,ji->", np.maximum(plane - limit32, 0), omega))
+                over_any |= plane > limit32
+                peak = max(peak, float(plane.max(initial=0.0)))
             texels += n * n
-            clipped_texels += int(np.count_nonzero((rgb > limit).any(axis=-1)))
-            peak = max(peak, float(rgb.max(initial=0.0)))
+            clipped_texels += int(np.count_nonzero(over_any))
     return energy, clipped, texels, clipped_texels, peak
 
 
-def choose_range(levels: list[np.ndarray], encoding: str, range_: float | None = None, *,
-                 clip_energy: float = AUTO_CLIP_ENERGY) -> RangeInfo:
+def weighted_quantiles(values: np.ndarray, weights: np.ndarray, qs) -> list[float]:
+    """The q-quantiles of ``values`` weighted by ``weights`` (1-D, same length, weights >= 0), for
+    each q of ``qs``: the smallest value v such that the values <= v hold at least the fraction q
+    of the total weight (one sort for all of them)."""
+    order = np.argsort(values, kind="stable")
+    cumulative = np.cumsum(weights[order], dtype=np.float64)
+    picks = np.minimum(np.searchsorted(cumulative, np.asarray(qs, np.float64) * cumulative[-1]), len(order) - 1)
+    return [float(v) for v in values[order[picks]]]
+
+
+def relative_errors(reference: np.ndarray, decoded: np.ndarray, floor) -> np.ndarray:
+    """r = max_c |d_c - f_c| / max(max_c f_c, floor) per texel (module docstring): reference f and
+    decoded d (..., >= 3) -> (...) float64; floor a number or an array of the texels' shape."""
+    f = reference[..., :3].astype(np.float64)
+    d = decoded[..., :3].astype(np.float64)
+    return np.abs(d - f).max(axis=-1) / np.maximum(f.max(axis=-1), floor)
+
+
+def _floor(level: np.ndarray, omega: np.ndarray) -> float:
+    """ERROR_FLOOR x the solid-angle-weighted mean of max_c f_c of a level (a positive number)."""
+    brightness = np.maximum(np.maximum(level[..., 0], level[..., 1]), level[..., 2])  # (6, n, n)
+    mean = float(np.einsum("fji,ji->", brightness, omega) / (6.0 * omega.sum()))
+    return ERROR_FLOOR * mean if mean > 0 else ERROR_FLOOR
+
+
+@dataclass(frozen=True)
+class LevelError:
+    """The decode error of one encoded level against the float level (module docstring).
+
+    level : m; median, p99 : the solid-angle-weighted median and 99th percentile of r.
+    """
+
+    level: int
+    median: float
+    p99: float
+
+
+def decode_errors(levels: list[np.ndarray], encoded: list[np.ndarray], encoding: str, range_: float) -> list[LevelError]:
+    """:class:`LevelError` of every level: ``levels`` the float chain (M arrays (6, n, n, 3 or 4)
+    float32), ``encoded`` the same levels encoded (:func:`encode_level`), over all their texels
+    (levels of more than REPORT_SAMPLES texels: over every k-th, see :func:`_sample`)."""
+    spec = encoding_spec(encoding)
+    out = []
+    for m, (level, data) in enumerate(zip(levels, encoded)):
+        pick, weights, floor = _sample(level, REPORT_SAMPLES)
+        reference = level.reshape(-1, level.shape[-1])[pick]
+        decoded = _decode_face(data.reshape(-1, 1, data.shape[-1])[pick], spec, range_)[:, 0]
+        r = relative_errors(reference, decoded, floor).astype(np.float32)
+        median, p99 = weighted_quantiles(r, weights, ERROR_QUANTILES)
+        out.append(LevelError(m, median, p99))
+    return out
+
+
+def _sample(level: np.ndarray, wanted: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """(flat texel indices, their solid angles, the level's floor) of the texels of a level
+    (6, n, n, C) that the decode error is measured on: all of them, or every k-th when there are
+    more than ``wanted``, k coprime with n so that the samples do not line up with the grid."""
+    from .cubemap import texel_solid_angles
+
+    n = level.shape[1]
+    omega = texel_solid_angles(n)
+    count = 6 * n * n
+    step = max(1, -(-count // wanted))
+    while math.gcd(step, n) != 1:
+        step += 1
+    pick = np.arange(0, count, step)
+    return pick, omega.reshape(-1)[pick % (n * n)], _floor(level, omega)
+
+
+class _Samples:
+    """The texels of a chain on which the auto range's objective is evaluated: per level at most
+    ERROR_SAMPLES texels (every k-th, :func:`_stride`), their float RGBA, solid angles and floors."""
+
+    def __init__(self, levels: list[np.ndarray]):
+        texels, weights, floors, self.bounds = [], [], [], [0]
+        for level in levels:
+            pick, omega, floor = _sample(level, ERROR_SAMPLES)
+            rgba = np.zeros((len(pick), 4), np.float64)
+            rgba[:, :3] = level.reshape(-1, level.shape[-1])[pick, :3]
+            texels.append(rgba)
+            weights.append(omega)
+            floors.append(np.full(len(pick), floor))
+            self.bounds.append(self.bounds[-1] + len(pick))
+        self.rgba = np.concatenate(texels)[:, None, :]  # a (T, 1, 4) "face" for the per-face coders
+        self.weights = np.concatenate(weights)
+        self.floors = np.concatenate(floors)
+
+    def level_median_brightness(self) -> float:
+        """The largest weighted median over the levels of max_c f_c of the sampled texels."""
+        brightness = self.rgba[:, 0, :3].max(axis=-1)
+        return max(weighted_quantiles(brightness[a:b], self.weights[a:b], (0.5,))[0]
+                   for a, b in zip(self.bounds[:-1], self.bounds[1:]))
+
+    def objective(self, spec: EncodingSpec, range_: float) -> float:
+        """J(R): the largest over levels of the weighted 99th percentile of r on the samples."""
+        decoded = _decode_face(_encode_face(self.rgba, spec, range_), spec, range_)
+        r = relative_errors(self.rgba[:, 0], decoded[:, 0], self.floors).astype(np.float32)
+        return max(weighted_quantiles(r[a:b], self.weights[a:b], (0.99,))[0]
+                   for a, b in zip(self.bounds[:-1], self.bounds[1:]))
+
+
+def choose_range(levels: list[np.ndarray], encoding: str, range_: float | None = None) -> RangeInfo:
     """The range R for encoding the chain ``levels`` (M arrays (6, n, n, 3 or 4) float32).
 
-    range_ : None for auto (see the module docstring), or an explicit R for the scaled encodings.
-    clip_energy : the auto range's budget, a fraction of the chain's energy (default 1e-4). A sun
-        that holds more than this fraction of a sharp level's energy makes R reach the sun's peak.
+    range_ : None for auto (the objective of the module docstring), or an explicit R for the
+        scaled encodings (a SettingsError when it clips REFUSED_CLIP_FRACTION of the texels).
     The float encodings always use R = 1; an explicit range for them is a SettingsError.
     """
-    if not 0.0 <= clip_energy < 1.0:
-        raise ValueError(f"clip_energy must be in [0, 1), got {clip_energy!r}")
     spec = encoding_spec(encoding)
     if not levels:
         raise ValueError("empty chain")
@@ -481,31 +633,38 @@ def choose_range(levels: list[np.ndarray], encoding: str, range_: float | None =
         limit = {"rgba16f": HALF_MAX, "rgb9e5": RGB9E5_MAX}.get(spec.name, float(np.finfo(np.float32).max))
         energy, clipped, texels, clipped_texels, _ = _clip_stats(levels, limit)
         return RangeInfo(1.0, clipped_texels / texels, clipped / energy if energy > 0 else 0.0)
+    samples = _Samples(levels)
     if range_ is not None:
         if not (math.isfinite(range_) and range_ > 0):
             raise SettingsError(f"--range must be a positive number, got {range_!r}")
-        r = float(range_)
+        r, method = float(range_), "given"
+        energy, clipped, texels, clipped_texels, _ = _clip_stats(levels, r)
+        if clipped_texels >= REFUSED_CLIP_FRACTION * texels:
+            raise SettingsError(
+                f"--range {r:g} clips {100 * clipped_texels / texels:.0f}% of the chain's texels and "
+                f"{100 * (clipped / energy if energy > 0 else 0):.0f}% of its energy: the {encoding} levels would be "
+                "flat at R", fix="pass a larger --range, or --range auto to let cubebake choose it")
     else:
-        energy, _, _, _, peak = _clip_stats(levels, math.inf)
-        if energy <= 0.0 or peak <= 0.0:
+        method = "auto"
+        _, _, _, _, peak = _clip_stats(levels, math.inf)
+        if peak <= 0.0:
             r = 1.0
         else:
-            budget = clip_energy * energy
-            # clipped(L) >= energy - L * W with W = 3 * 4 pi * M (the weights of all samples), so no
-            # L below (energy - budget) / W fits the budget: the search starts there.
-            weights = 3.0 * 4.0 * math.pi * len(levels)
-            low = min(max((energy - budget) / weights, peak * 1e-12), peak)
+            low = min(max(samples.level_median_brightness(), peak * 1e-12), peak)
             candidates = _ladder(low, peak)
-            lo, hi = 0, len(candidates) - 1  # clipped(candidates[hi]) == 0 <= budget
-            while lo < hi:  # smallest index whose clipped energy fits the budget (monotone)
-                mid = (lo + hi) // 2
-                if _clipped_energy(levels, candidates[mid]) <= budget:
-                    hi = mid
-                else:
-                    lo = mid + 1
-            r = candidates[lo]
-    energy, clipped, texels, clipped_texels, _ = _clip_stats(levels, r)
-    return RangeInfo(r, clipped_texels / texels, clipped / energy if energy > 0 else 0.0)
+            # every AUTO_COARSE_STEP-th ladder value, then every one around the best of those
+            # (J falls while R clips less and rises as the steps coarsen: one valley)
+            values = {k: samples.objective(spec, candidates[k])
+                      for k in sorted({*range(0, len(candidates), AUTO_COARSE_STEP), len(candidates) - 1})}
+            coarse = min(values, key=lambda k: (values[k], -k))
+            for k in range(max(0, coarse - AUTO_COARSE_STEP + 1), min(len(candidates), coarse + AUTO_COARSE_STEP)):
+                if k not in values:
+                    values[k] = samples.objective(spec, candidates[k])
+            best = min(values.values())
+            r = candidates[max(k for k, v in values.items() if v <= best * (1.0 + AUTO_OBJECTIVE_SLACK))]
+        energy, clipped, texels, clipped_texels, _ = _clip_stats(levels, r)
+    return RangeInfo(r, clipped_texels / texels, clipped / energy if energy > 0 else 0.0, method,
+                     samples.objective(spec, r))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -520,19 +679,22 @@ class EncodedChain:
     range_info : the RangeInfo used.
     levels : M arrays (6, n_m, n_m, B) uint8, largest first.
     miplevel : M arrays (6, n_m, n_m, 1) uint8 of the separate R8 MIP-level cube, or None.
+    errors : the :class:`LevelError` of every level for the scaled encodings (None for the others).
     """
 
     encoding: str
     range_info: RangeInfo
     levels: list
     miplevel: list | None
+    errors: list | None = None
 
 
 def encode_chain(levels: list[np.ndarray], encoding: str, range_: float | None = None) -> EncodedChain:
     """Encode a MIP chain (M arrays (6, n_m, n_m, 4) float32, alpha = m / (M - 1)).
 
     Chooses R (:func:`choose_range`), encodes every level, and builds the R8 MIP-level cube when
-    :func:`needs_miplevel_cube`; rgb10a2 then stores alpha = 1.
+    :func:`needs_miplevel_cube`; rgb10a2 then stores alpha = 1. For the scaled encodings the
+    decode error of every level is measured (:func:`decode_errors`).
     """
     info = choose_range(levels, encoding, range_)
     count = len(levels)
@@ -545,7 +707,8 @@ def encode_chain(levels: list[np.ndarray], encoding: str, range_: float | None =
     miplevel = None
     if separate:
         miplevel = [encode_level(lv, "r8", None) for lv in miplevel_levels([lv.shape[1] for lv in levels], count)]
-    return EncodedChain(encoding, info, encoded, miplevel)
+    errors = decode_errors(levels, encoded, encoding, info.range) if ENCODING_SPECS[encoding].scaled else None
+    return EncodedChain(encoding, info, encoded, miplevel, errors)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from . import __version__
-from .errors import InputError, MemoryLimitError, SettingsError, raise_if_stopped
+from .errors import CubebakeWarning, InputError, MemoryLimitError, SettingsError, raise_if_stopped
 from .io.atomic import make_folder, writing
 from .io.publish import publish, sha256_of
 from .settings import BakeSettings, level_sizes
@@ -287,6 +287,7 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
                     input_path, env, texels, settings, levels, sums, sh_radiance, average, divisor, chain, timings)
             files = chain_exr + _write_outputs(stage, name, chain, irradiance, irradiance_from_sh, settings, timings,
                                                chain_exr_written=bool(chain_exr))
+            _warn_about_losses(out_dir, [entry for _, entry in files], settings)
             if settings.emit_shader:
                 with _stage(timings, "write_shaders"):
                     files += _write_shaders(stage, name, coeffs, files, settings)
@@ -448,6 +449,37 @@ def _write_outputs(out_dir: pathlib.Path, name: str, chain: list[np.ndarray], ir
             files += write_texture_outputs(out_dir, name, chain, irradiance, settings.encoding, settings.formats,
                                            range_=settings.range, legacy=settings.dds_legacy)
     return files
+
+
+class EncodingLossWarning(CubebakeWarning):
+    """A scaled encoding loses more than MEDIAN_ERROR_WARNING of some level (median decode error)."""
+
+
+def _warn_about_losses(out_dir: pathlib.Path, entries: list[dict], settings: BakeSettings) -> None:
+    """One warning per encoded cube (specular, irradiance) whose median decode error of some level
+    is above encode.MEDIAN_ERROR_WARNING, naming its files, the worst level and what to do."""
+    import warnings
+
+    from .encode import MEDIAN_ERROR_WARNING
+
+    for role in ("specular", "irradiance"):
+        same = [e for e in entries if e["role"] == role and e.get("decode_error")]
+        if not same:
+            continue
+        levels = same[0]["decode_error"]
+        over = [lv for lv in levels if lv["median"] > MEDIAN_ERROR_WARNING]
+        if not over:
+            continue
+        worst = max(over, key=lambda lv: lv["median"])
+        names = " and ".join(str(out_dir / e["path"]) for e in same)
+        where = f"level {worst['level']}" if len(levels) > 1 else "its one level"
+        more = f" ({len(over)} of {len(levels)} levels are over {MEDIAN_ERROR_WARNING:.0%})" if len(levels) > 1 else ""
+        fix = "use --encoding rgb9e5 or rgba16f, which keep HDR precision"
+        if settings.range is not None:
+            fix += ", or --range auto"
+        warnings.warn(f"{names}: {settings.encoding} with range R = {same[0]['range']:g} loses precision: decoded, "
+                      f"{where} differs from the float chain by a median {worst['median']:.1%}{more}, which shows "
+                      f"as banding; {fix}", EncodingLossWarning, stacklevel=2)
 
 
 def _exr_kind(settings: BakeSettings) -> tuple[str, str]:

@@ -103,6 +103,7 @@ def test_average_is_sh_band_zero(baked):
     np.testing.assert_allclose(result.average_rgb, result.sh_radiance[0] * y00, rtol=1e-6)
 
 
+@pytest.mark.filterwarnings("ignore::cubebake.pipeline.EncodingLossWarning")  # rgba8 of a sun at 8 faces
 def test_same_bytes_at_one_and_two_threads(tmp_path):
     runs = []
     for threads in (1, 2):

@@ -203,18 +203,90 @@ def _clipped_energy(levels, r):
     return clipped / energy
 
 
+def _naive_quantile(values, weights, q):
+    """Weighted quantile the slow way: the smallest value whose cumulative weight reaches q."""
+    pairs = sorted(zip(values.tolist(), weights.tolist()))
+    total, running = sum(w for _, w in pairs), 0.0
+    for v, w in pairs:
+        running += w
+        if running >= q * total:
+            return v
+    return pairs[-1][0]
+
+
+def _naive_level_error(level, encoding, r):
+    """(median, p99) of the decode error of one level by the definition in encode.py's docstring."""
+    f = level[..., :3].astype(np.float64)
+    d = E.decode_level(E.encode_level(level, encoding, r), encoding, r)[..., :3].astype(np.float64)
+    omega = np.broadcast_to(texel_solid_angles(level.shape[1]), level.shape[:3])
+    brightness = f.max(axis=-1)
+    floor = E.ERROR_FLOOR * (brightness * omega).sum() / omega.sum()
+    err = np.abs(d - f).max(axis=-1) / np.maximum(brightness, floor)
+    return [_naive_quantile(err.reshape(-1), omega.reshape(-1), q) for q in (0.5, 0.99)]
+
+
 @pytest.mark.parametrize("encoding", SCALED)
-def test_auto_range_is_the_smallest_ladder_value_within_budget(encoding, rng):
+def test_decode_errors_follow_their_definition(encoding, rng):
+    levels = _chain(rng, n=8, count=4)
+    r = 6.0
+    errors = E.decode_errors(levels, [E.encode_level(lv, encoding, r) for lv in levels], encoding, r)
+    for m, (level, got) in enumerate(zip(levels, errors)):
+        median, p99 = _naive_level_error(level, encoding, r)
+        assert got.level == m
+        # the reference decodes to float32 (decode_level): |d - f| differs by float32 rounding of d
+        assert got.median == pytest.approx(median, abs=1e-6) and got.p99 == pytest.approx(p99, abs=1e-6)
+
+
+@pytest.mark.parametrize("encoding", SCALED)
+def test_auto_range_minimizes_the_stated_objective(encoding, rng):
+    """R is a ladder value; its objective (the worst level's weighted 99th percentile of the decode
+    error) is within the slack of the best ladder value's, and no larger R within it was passed over."""
     levels = _chain(rng)
     info = E.choose_range(levels, encoding)
     mantissa = info.range / 10 ** math.floor(math.log10(info.range))
     assert any(math.isclose(mantissa, m) for m in E.RANGE_LADDER)
-    assert info.clipped_energy_fraction <= E.AUTO_CLIP_ENERGY
-    assert math.isclose(info.clipped_energy_fraction, _clipped_energy(levels, info.range), rel_tol=1e-9, abs_tol=1e-15)
-    ladder = sorted(m * 10.0 ** k for k in range(-3, 5) for m in E.RANGE_LADDER)
-    below = max(v for v in ladder if v < info.range * (1 - 1e-9))
-    assert _clipped_energy(levels, below) > E.AUTO_CLIP_ENERGY
-    assert 0 <= info.clipped_texel_fraction < 0.01
+    assert info.method == "auto"
+    samples = E._Samples(levels)
+    spec = E.ENCODING_SPECS[encoding]
+    peak = max(float(lv[..., :3].max()) for lv in levels)
+    every = {c: samples.objective(spec, c) for c in E._ladder(samples.level_median_brightness(), peak)}
+    assert info.objective == every[info.range]
+    assert info.objective <= min(every.values()) * (1 + E.AUTO_OBJECTIVE_SLACK) * (1 + 1e-12)
+    # brute force over the whole ladder gives the same R (the coarse-then-fine search misses nothing here)
+    best = min(every.values())
+    assert info.range == max(c for c, v in every.items() if v <= best * (1 + E.AUTO_OBJECTIVE_SLACK))
+    energy, clipped, texels, clipped_texels, _ = E._clip_stats(levels, info.range)
+    assert info.clipped_energy_fraction == pytest.approx(_clipped_energy(levels, info.range), rel=1e-6, abs=1e-12)
+    assert info.clipped_texel_fraction == clipped_texels / texels
+
+
+def test_a_small_sun_clips_in_the_sharp_levels_to_buy_precision(rng):
+    """One texel of 2000 in the sharpest level only (a sun the blur spreads out): auto clips it,
+    and every level's median decode error is smaller than with an R that keeps the sun."""
+    levels = []
+    for m in range(5):
+        n = 32 >> m
+        x = (0.2 + rng.random((6, n, n, 4))).astype(np.float32)
+        x[..., 3] = m / 4
+        levels.append(x)
+    levels[0][4, 16, 16, :3] = 2000.0
+    levels[1][4, 8, 8, :3] = 2000.0 / 4 ** 2
+    info = E.choose_range(levels, "rgba8")
+    keep = E.choose_range(levels, "rgba8", 2000.0)
+    assert info.range < 10 and info.clipped_energy_fraction > 0.05 and keep.clipped_energy_fraction == 0.0
+    auto = E.encode_chain(levels, "rgba8")
+    kept = E.encode_chain(levels, "rgba8", 2000.0)
+    assert all(a.median < k.median / 4 for a, k in zip(auto.errors, kept.errors))
+    assert max(e.median for e in auto.errors) < E.MEDIAN_ERROR_WARNING < min(e.median for e in kept.errors)
+
+
+def test_an_explicit_range_that_clips_nearly_everything_is_refused(rng):
+    levels = _chain(rng)
+    with pytest.raises(SettingsError, match=r"--range 1e-30 clips 100% of the chain's texels and 100% of its "
+                                            r"energy: the rgba8 levels would be flat at R; pass a larger --range"):
+        E.choose_range(levels, "rgba8", 1e-30)
+    info = E.choose_range(levels, "rgba8", 0.3)  # clips most, but not 90% of the texels: allowed (and warned of)
+    assert info.method == "given" and info.clipped_texel_fraction < E.REFUSED_CLIP_FRACTION
 
 
 def test_auto_range_is_stable_under_tiny_changes(rng):
@@ -274,11 +346,3 @@ def test_float_formats_report_what_they_clip():
         info = E.choose_range([x], encoding)
         assert info.range == 1.0 and info.clipped_texel_fraction == 1 / 24 and info.clipped_energy_fraction > 0
     assert E.choose_range([x], "rgba32f").clipped_texel_fraction == 0
-
-
-def test_a_larger_clip_budget_gives_a_smaller_range(rng):
-    levels = _chain(rng)
-    strict = E.choose_range(levels, "rgba8")
-    loose = E.choose_range(levels, "rgba8", clip_energy=0.05)
-    assert loose.range < strict.range and loose.clipped_energy_fraction <= 0.05
-    assert E.choose_range(levels, "rgba8", clip_energy=0.0).clipped_energy_fraction == 0.0

@@ -147,6 +147,10 @@ CASES = [
      r"invalid value for '--lobe': 'ggx' is not one of 'phong', 'blinn'; see 'cubebake bake --help'"),
     ("range with rgba16f", ["bake", G, "-o", O, "--range", "4"], 2, None,
      r"--range applies to the scaled encodings .*, not to rgba16f.*; drop --range or pick a scaled --encoding"),
+    ("range that clips everything", ["bake", G, "-o", O, "--encoding", "rgba8", "--format", "dds", "--range", "1e-30",
+                                     "--size", "8"], 2, None,
+     r"--range 1e-30 clips 100% of the chain's texels and 100% of its energy: the rgba8 levels would be flat at R; "
+     r"pass a larger --range, or --range auto"),
     ("range not a number", ["bake", G, "-o", O, "--encoding", "rgba8", "--range", "bright"], 2, None,
      r"invalid value: 'bright' is neither 'auto' nor a number; see 'cubebake bake --help'"),
     ("dds-legacy with rgb10a2", ["bake", G, "-o", O, "--encoding", "rgb10a2", "--format", "dds", "--dds-legacy"],

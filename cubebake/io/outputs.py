@@ -20,7 +20,7 @@ import pathlib
 
 import numpy as np
 
-from ..encode import ALL_SPECS, EncodedChain, decode_expressions, encode_chain
+from ..encode import ALL_SPECS, OBJECTIVE, EncodedChain, decode_expressions, encode_chain
 from ..errors import SettingsError
 from .dds import LEGACY_ENCODINGS
 from .ktx2 import cubebake_metadata
@@ -55,6 +55,13 @@ def _entry(path: pathlib.Path, container: str, role: str, encoding: str, levels:
     entry["clipped_texel_fraction"] = 0.0 if chain is None else chain.range_info.clipped_texel_fraction
     entry["clipped_energy_fraction"] = 0.0 if chain is None else chain.range_info.clipped_energy_fraction
     entry["decode"] = decode_expressions(encoding, range_)
+    # how R was chosen and what the scaled encodings lose per level (encode.py's module docstring)
+    info = None if chain is None else chain.range_info
+    entry["range_choice"] = (None if info is None else
+                             {"method": info.method, "objective": OBJECTIVE if info.objective is not None else None,
+                              "value": info.objective})
+    entry["decode_error"] = (None if chain is None or chain.errors is None else
+                             [{"level": e.level, "median": e.median, "p99": e.p99} for e in chain.errors])
     return entry
 
 
