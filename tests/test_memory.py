@@ -157,6 +157,7 @@ def test_sizes_parse_as_documented():
     assert result.exit_code == 2 and "--max-memory must be a size such as 4GB" in result.stderr
 
 
+@pytest.mark.slow  # a 1024-face bake process
 def test_the_estimate_stays_above_a_real_bake(tmp_path):
     """The calibration, at one point where the chain dominates: a 1024-face bake of a 1k lat-long
     (measured 624 MiB, estimated 701 MiB when this was written; bench/bench_memory.py has more)."""

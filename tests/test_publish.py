@@ -80,14 +80,13 @@ def test_only_files_the_old_sidecar_safely_names_are_removed(sky, tmp_path):
     (out / "old_changed.txt").write_text("changed since")
     (out / "old_unchanged.txt").write_text("as written")
     (out / "old_without_sha.txt").write_text("from an older cubebake")
+    template = {k: v for k, v in sidecar["outputs"][0].items() if k != "sha256"}  # a valid entry
+    written = hashlib.sha256(b"as written").hexdigest()
     sidecar["outputs"] += [
-        {"path": "../outside.txt"}, {"path": str(tmp_path / "outside.txt")}, {"path": "sub/deep.txt"},
-        {"path": "sub"}, {"path": "link.txt"}, {"path": "missing.dds"},
-        {"path": ".."}, {"path": ""}, {"path": 7}, "not an object",
-        {"path": "old_changed.txt", "sha256": hashlib.sha256(b"as written").hexdigest()},
-        {"path": "old_unchanged.txt", "sha256": hashlib.sha256(b"as written").hexdigest()},
-        {"path": "old_without_sha.txt"},
-    ]
+        dict(template, path=path, **extra) for path, extra in [
+            ("../outside.txt", {}), (str(tmp_path / "outside.txt"), {}), ("sub/deep.txt", {}), ("sub", {}),
+            ("link.txt", {}), ("missing.dds", {}), ("..", {}), ("old_changed.txt", {"sha256": written}),
+            ("old_unchanged.txt", {"sha256": written}), ("old_without_sha.txt", {})]]
     (out / "sky.json").write_text(json.dumps(sidecar))
     result = CliRunner().invoke(main, ["bake", str(sky), "-o", str(out), "--size", "8", "--irradiance-size", "4",
                                        "-q"])
@@ -110,17 +109,24 @@ def test_an_input_the_old_sidecar_lists_is_never_removed(tmp_path):
     out.mkdir()
     source = out / "sky_src.exr"
     write_oiio(source, np.random.default_rng(6).uniform(0.1, 1.0, (16, 32, 3)).astype(np.float32))
-    (out / "sky_src.json").write_text(json.dumps({"cubebake": "0", "outputs": [{"path": "sky_src.exr"}]}))
+    (out / "sky_src.json").write_text(json.dumps({"cubebake": "0", "outputs": [
+        {"path": "sky_src.exr", "container": "exr", "role": "specular", "encoding": "rgba16f", "range": 1.0}]}))
     before = source.read_bytes()
     result = CliRunner().invoke(main, ["bake", str(source), "-o", str(out), "--size", "8", "--format", "dds", "-q"])
     assert result.exit_code == 0, result.output
     assert source.read_bytes() == before
 
 
-def test_a_broken_old_sidecar_removes_nothing(sky, tmp_path):
+@pytest.mark.parametrize("damage", ["{ not json", "entry not an object", "entry without path"])
+def test_a_broken_old_sidecar_removes_nothing(sky, tmp_path, damage):
     out = tmp_path / "baked"
     _bake(sky, "-o", out, "--emit-shader", "hlsl")
-    (out / "sky.json").write_text("{ not json")
+    if damage.startswith("{"):
+        (out / "sky.json").write_text(damage)
+    else:
+        sidecar = json.loads((out / "sky.json").read_text())
+        sidecar["outputs"].append("not an object" if "object" in damage else {"encoding": "rgba16f", "range": 1.0})
+        (out / "sky.json").write_text(json.dumps(sidecar))
     _bake(sky, "-o", out)
     assert (out / "sky.hlsl").exists()  # nobody can tell it was ours: kept
     sidecar, present = _listed_and_present(out)

@@ -26,7 +26,7 @@ SLOW = ["--size", "256", "--format", "exr", "--format", "dds", "--format", "ktx2
 """A bake of the sample that stages for about half a second: the EXR chain, then the 8-bit DDS and
 KTX2 chains (about 0.4 s on 2 cores) before it publishes."""
 
-pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="POSIX signals only")
+pytestmark = [pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="POSIX signals only")]
 
 
 def _env() -> dict:
@@ -76,6 +76,7 @@ def _finish(proc: subprocess.Popen) -> tuple[int, str]:
     return proc.returncode, err
 
 
+@pytest.mark.slow  # a bake process of about a second
 @pytest.mark.parametrize("signum,moment", [(signal.SIGTERM, "staged"), (signal.SIGTERM, "writing"),
                                            (signal.SIGHUP, "writing")],
                          ids=["TERM-staged", "TERM-writing", "HUP-writing"])
@@ -93,6 +94,7 @@ def test_term_and_hup_end_a_bake_like_an_interrupt(baked, signum, moment):
     assert _snapshot(baked) == before
 
 
+@pytest.mark.slow  # a bake process of about a second
 @pytest.mark.parametrize("moment", ["staged", "writing"])
 def test_a_killed_bake_leaves_staging_that_the_next_bake_removes(baked, moment):
     before = _snapshot(baked)
@@ -109,6 +111,7 @@ def test_a_killed_bake_leaves_staging_that_the_next_bake_removes(baked, moment):
     assert _stages(baked) == []
 
 
+@pytest.mark.slow  # a bake process of about a second
 def test_a_running_bake_keeps_its_staging(baked, tmp_path):
     """A bake frozen (SIGSTOP) after staging is alive: another bake into the same folder leaves its
     staging folder alone, and the frozen bake, continued, publishes its files."""

@@ -14,7 +14,8 @@ The order, and what a crash at each point leaves
    leaves some of them behind: files no sidecar lists, which nothing reads. Removing them before
    the new sidecar instead would leave, after a crash, a sidecar that names missing files.
 
-What is removed in 4: only an entry of the previous sidecar's ``outputs`` whose ``path`` is a plain
+What is removed in 4: only an entry of the previous sidecar (read by io.sidecar.read_sidecar; a
+damaged one removes nothing) whose ``path`` is a plain
 file name (no folder part, no ``..``, not absolute), that is a regular file (not a link, not a
 folder) in the output folder, is not an input of this bake and not written by it, and whose content
 still has the sha256 the sidecar recorded (a file changed since is kept, with a warning; entries of
@@ -24,13 +25,12 @@ older sidecars without a sha256 are removed).
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import pathlib
 import stat
 import warnings
 
-from ..errors import CubebakeWarning, OutputError, SettingsError
+from ..errors import CubebakeError, CubebakeWarning, OutputError, SettingsError
 from .atomic import writing
 
 
@@ -55,17 +55,19 @@ def _plain_name(path) -> bool:
 
 def previous_outputs(sidecar: pathlib.Path) -> list[tuple[str, str | None]]:
     """(file name, recorded sha256 or None) of each output a previous sidecar lists by a plain
-    file name; [] when there is no sidecar or it is not a readable cubebake sidecar."""
-    try:
-        with open(sidecar, encoding="utf-8") as fh:
-            data = json.load(fh)
-    except (OSError, ValueError):
+    file name; [] when there is no sidecar or it is not one that :func:`cubebake.io.sidecar.read_sidecar`
+    accepts (a damaged sidecar cannot say which files were its bake's: all are kept)."""
+    from .sidecar import read_sidecar
+
+    if not sidecar.is_file():
         return []
-    if not isinstance(data, dict) or "cubebake" not in data or not isinstance(data.get("outputs"), list):
+    try:
+        data = read_sidecar(sidecar)
+    except CubebakeError:
         return []
     listed = []
-    for entry in data["outputs"]:
-        if isinstance(entry, dict) and _plain_name(entry.get("path")):
+    for entry in data.get("outputs", []):
+        if _plain_name(entry["path"]):
             sha = entry.get("sha256")
             listed.append((entry["path"], sha if isinstance(sha, str) else None))
     return listed
