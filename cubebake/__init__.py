@@ -18,6 +18,8 @@ _API = {
     "SettingsError": "cubebake.errors",
     "FormatError": "cubebake.errors",
     "OutputError": "cubebake.errors",
+    "MemoryLimitError": "cubebake.errors",
+    "estimate_memory": "cubebake.memory",
     "read_image": "cubebake.io.read",
     "Image": "cubebake.io.read",
     "load_envmap": "cubebake.layouts",

@@ -49,22 +49,22 @@ Python 3.11), against the estimate with a fresh process's base; ``python bench/b
 prints the table (the 4096-face row by hand, it takes a minute):
 
     input (rooitou_park)            faces  options                          measured  estimate
-    1k (1024 x 512 .hdr)                8                                    296 MiB   331 MiB
-    1k                                256                                    342 MiB   384 MiB
-    1k                                512                                    399 MiB   455 MiB
-    1k                               1024                                    624 MiB   701 MiB
-    1k                               2048                                   1408 MiB  1667 MiB
+    1k (1024 x 512 .hdr)                8                                    298 MiB   331 MiB
+    1k                                256                                    343 MiB   384 MiB
+    1k                                512                                    403 MiB   455 MiB
+    1k                               1024                                    631 MiB   701 MiB
+    1k                               2048                                   1406 MiB  1667 MiB
     1k                               4096                                   4491 MiB  5519 MiB
-    1k                               2048  EXR + DDS + KTX2, rgba16f        1700 MiB  1877 MiB
+    1k                               2048  EXR + DDS + KTX2, rgba16f        1699 MiB  1877 MiB
     1k                               2048  DDS, rgba32f                     2380 MiB  2389 MiB
     1k                                256  --exact                           310 MiB   346 MiB
-    1k                                  8  --irradiance-size 1024           1187 MiB  1216 MiB
-    resized to 4096 x 2048            256                                    513 MiB   541 MiB
+    1k                                  8  --irradiance-size 1024           1190 MiB  1216 MiB
+    resized to 4096 x 2048            256                                    508 MiB   541 MiB
     4096 x 2048                      1024                                    790 MiB   858 MiB
-    4096 x 2048                      2048                                   1567 MiB  1824 MiB
-    4096 x 2048                        64  --exact                          1577 MiB  1625 MiB
-    resized to 8192 x 4096              8                                   1024 MiB  1136 MiB
-    8192 x 4096                      2048                                   2092 MiB  2328 MiB
+    4096 x 2048                      2048                                   1566 MiB  1824 MiB
+    4096 x 2048                        64  --exact                          1576 MiB  1625 MiB
+    resized to 8192 x 4096              8                                   1022 MiB  1136 MiB
+    8192 x 4096                      2048                                   2091 MiB  2328 MiB
 
 (the resized maps: OpenImageIO's resize of the 1k map, written as .hdr, as bench/run.py makes
 them). The estimate is 1.00 to 1.23 times the measured peak. Extrapolated, a full chain at 8192
@@ -217,6 +217,15 @@ def estimate(extent, settings, base: int | None = None) -> MemoryEstimate:
         "encode": kept + encode,
     }
     return MemoryEstimate(peak=max(moments.values()), moments=moments, terms=terms, base=base)
+
+
+def estimate_memory(input_path: str, settings) -> MemoryEstimate | None:
+    """The :class:`MemoryEstimate` of baking ``input_path`` with ``settings`` (BakeSettings), from
+    the input's headers only, or None when they do not tell its size (see layouts.input_extent)."""
+    from .layouts import input_extent
+
+    extent = input_extent(input_path, settings.layout)
+    return None if extent is None else estimate(extent, settings)
 
 
 def format_bytes(count: float) -> str:

@@ -174,3 +174,10 @@ def test_the_estimate_stays_above_a_real_bake(tmp_path):
     assert measured <= memory.SAFETY * guess, (measured / 2 ** 20, guess / 2 ** 20)
     assert guess <= 1.5 * measured, (measured / 2 ** 20, guess / 2 ** 20)
     shutil.rmtree(tmp_path, ignore_errors=True)
+
+
+def test_the_estimate_from_python():
+    settings = BakeSettings(size=128, formats=("exr", "ktx2"), encoding="rgbm")
+    got = cubebake.estimate_memory(str(SUN), settings)
+    assert got.peak == memory.estimate(input_extent(str(SUN)), settings, base=got.base).peak
+    assert cubebake.estimate_memory(str(SAMPLES / "no_such_file.hdr"), settings) is None
