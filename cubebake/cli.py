@@ -15,7 +15,7 @@ import warnings
 import click
 
 from . import __version__, settings
-from .errors import CubebakeError, CubebakeWarning, Interrupted, request_stop, stop_requested
+from .errors import CubebakeError, CubebakeWarning, Interrupted, request_stop, stop_is_deferred, stop_requested
 from .settings import LAYOUTS, MAX_FACE_SIZE, OUT_LAYOUTS
 
 
@@ -95,8 +95,9 @@ def _stop_on_signals() -> list:
     """Install the handlers of STOP_SIGNALS (those this platform has); returns the signals.
 
     The first signal raises :class:`~cubebake.errors.Interrupted` in the main thread (between two
-    Python steps: a numba kernel running there finishes its rows first); later ones are ignored
-    while the command cleans up.
+    Python steps: a numba kernel running there finishes its rows first), or, while a bake
+    publishes its files (errors.stop_deferred), once they are all renamed; later signals are
+    ignored while the command cleans up.
     """
     import signal
 
@@ -106,7 +107,8 @@ def _stop_on_signals() -> list:
         for s in wanted:
             signal.signal(s, signal.SIG_IGN)
         request_stop(signum)
-        raise Interrupted(signum)
+        if not stop_is_deferred():  # else it is raised when the deferring block (publishing) ends
+            raise Interrupted(signum)
 
     for s in wanted:
         signal.signal(s, stop)

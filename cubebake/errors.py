@@ -8,6 +8,7 @@ settings (usage errors). Library callers catch :class:`CubebakeError`.
 
 from __future__ import annotations
 
+import contextlib
 import os
 
 
@@ -100,6 +101,27 @@ def raise_if_stopped() -> None:
     """Raise :class:`Interrupted` when the process was asked to stop."""
     if _stop_signal is not None:
         raise Interrupted(_stop_signal)
+
+
+_deferring = 0
+
+
+@contextlib.contextmanager
+def stop_deferred():
+    """A block that a stop request does not cut short (publishing a bake: its renames are all
+    done, or none): the request is recorded and :class:`Interrupted` raised when the block ends."""
+    global _deferring
+    _deferring += 1
+    try:
+        yield
+    finally:
+        _deferring -= 1
+    raise_if_stopped()
+
+
+def stop_is_deferred() -> bool:
+    """True inside :func:`stop_deferred` (the CLI's signal handlers then only record the request)."""
+    return _deferring > 0
 
 
 class CubebakeWarning(UserWarning):

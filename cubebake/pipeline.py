@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from . import __version__
-from .errors import CubebakeWarning, InputError, MemoryLimitError, SettingsError, raise_if_stopped
+from .errors import CubebakeWarning, InputError, MemoryLimitError, SettingsError, raise_if_stopped, stop_deferred
 from .io.atomic import make_folder, writing
 from .io.publish import publish, sha256_of
 from .settings import BakeSettings, level_sizes
@@ -297,7 +297,7 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
                 sidecar["outputs"] = [entry for _, entry in files]
                 write_sidecar(stage / f"{name}.json", sidecar)
             staged = [path for path, _ in files] + [stage / f"{name}.json"]
-            with _stage(timings, "publish"):
+            with _stage(timings, "publish"), stop_deferred():  # a signal waits until every rename is done
                 written = tuple(publish(staged, out_dir, _input_files(input_path), name))
     except BaseException:
         if created is not None:
@@ -417,12 +417,14 @@ def _staging(out_dir: pathlib.Path, name: str):
     """
     from .io.staging import StagingFolder
 
-    with writing(out_dir):
-        stage = StagingFolder.create(out_dir, name)
-    try:
+    stage = None
+    try:  # the folder is removed whatever interrupts the block, even as soon as it exists
+        with writing(out_dir):
+            stage = StagingFolder.create(out_dir, name)
         yield stage.path
     finally:
-        stage.remove()
+        if stage is not None:
+            stage.remove()
 
 
 def _write_outputs(out_dir: pathlib.Path, name: str, chain: list[np.ndarray], irradiance: np.ndarray | None,

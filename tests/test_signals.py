@@ -6,6 +6,7 @@ folder is never removed. The previous outputs stay as they were in every case.""
 
 from __future__ import annotations
 
+import json
 import os
 import pathlib
 import shutil
@@ -190,3 +191,37 @@ def test_only_staging_folders_are_considered(tmp_path):
         os.utime(p, (old, old), follow_symlinks=False)
     assert staging.remove_stale_staging(tmp_path) == []
     assert len(list(tmp_path.iterdir())) == 4
+
+
+def test_a_signal_while_publishing_waits_for_the_last_rename(monkeypatch, baked, tmp_path):
+    """SIGTERM raised by the real handler in the middle of publishing: every new file and the
+    sidecar are renamed into place before the bake stops (no half-published bake), and the bake
+    then ends as interrupted."""
+    from cubebake import errors, pipeline
+    from cubebake.cli import _stop_on_signals
+    from cubebake.io import publish as publishing
+
+    real_replace = os.replace
+    renamed = []
+
+    def replace(src, dst):  # os.replace everywhere (the module is shared): count the publishing renames
+        if pathlib.Path(dst).parent == baked:
+            renamed.append(pathlib.Path(dst).name)
+            if len(renamed) == 1:
+                os.kill(os.getpid(), signal.SIGTERM)  # handled at the next Python step, mid-publish
+        real_replace(src, dst)
+
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    monkeypatch.setattr(errors, "_stop_signal", None)
+    try:
+        _stop_on_signals()
+        monkeypatch.setattr(publishing.os, "replace", replace)
+        with pytest.raises(errors.Interrupted):
+            pipeline.bake(SUN, baked, size=8, irradiance_size=4, formats=("exr", "dds"))
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    assert renamed[-1] == "sun_sky.json" and len(renamed) == 6  # all five files, then the sidecar
+    assert _stages(baked) == []
+    side = json.loads((baked / "sun_sky.json").read_text())
+    assert side["face_size"] == 8 and {e["path"] for e in side["outputs"]} | {"sun_sky.json"} == set(_snapshot(baked))

@@ -140,7 +140,7 @@ class Listener(event.Listener):
 
 runs = [("sun_sky.hdr", dict(size=16)), ("sun_sky.hdr", dict(size=256, mips=2, irradiance_size=0)),
         ("studio.exr", dict(size=8, exact=True, lobe="blinn")), ("studio.exr", dict(size=8, keep_base=True)),
-        ("labelled_faces.exr", dict(size=16)), ("labelled_faces.exr", dict(size=64, encoding="rgbm")),
+        ("labelled_faces.exr", dict(size=16)), ("labelled_faces.exr", dict(size=64, encoding="rgbm", formats=("exr", "ktx2"))),
         (f"{out}-probe.exr", dict(size=16, layout="probe"))]
 with event.install_listener("numba:compile", Listener()):
     for k, (name, kw) in enumerate(runs):

@@ -79,19 +79,21 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
         raise OutputError(problem, path=folder, fix="create it or pass another output path")
     if dest.is_dir():
         raise OutputError("is a folder, not a file", path=dest, fix="pass a file name, or remove the folder")
-    with writing(dest):
-        fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=dest.suffix if suffix is None else suffix,
-                                   dir=folder)
-    os.close(fd)
-    tmp_path = pathlib.Path(tmp)
-    try:
+    tmp_path = None
+    try:  # the temporary file is removed whatever interrupts the block, even as soon as it exists
+        with writing(dest):
+            fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=dest.suffix if suffix is None else suffix,
+                                       dir=folder)
+            tmp_path = pathlib.Path(tmp)
+            os.close(fd)
         yield tmp_path
         with writing(dest):
             os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; give the file ordinary permissions
             os.replace(tmp_path, dest)
     except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp_path.unlink()
+        if tmp_path is not None:
+            with contextlib.suppress(FileNotFoundError):
+                tmp_path.unlink()
         raise
 
 

@@ -201,8 +201,10 @@ class StagingFolder:
 @contextlib.contextmanager
 def staging_folder(out_dir: str | os.PathLike, name: str) -> Iterator[pathlib.Path]:
     """:class:`StagingFolder` as a block: yields its path, removes it when the block ends."""
-    stage = StagingFolder.create(out_dir, name)
+    stage = None
     try:
+        stage = StagingFolder.create(out_dir, name)
         yield stage.path
     finally:
-        stage.remove()
+        if stage is not None:
+            stage.remove()
