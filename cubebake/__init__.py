@@ -29,7 +29,7 @@ _API = {
     "to_cube": "cubebake.resample",
     "cube_to_latlong": "cubebake.resample",
     "write_exr": "cubebake.io.exr",
-    "write_exr_cube": "cubebake.io.exr",
+    "write_exr_cube": "cubebake.outputs",
     "read_exr_cube": "cubebake.io.exr",
     "convert": "cubebake.convert",
     "bake": "cubebake.pipeline",

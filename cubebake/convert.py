@@ -5,7 +5,7 @@ Any input layout (:data:`cubebake.settings.LAYOUTS`) to any output layout
 (:mod:`cubebake.layouts`), resampled area-correctly to a cube (:mod:`cubebake.resample`), and
 assembled. Pure layout changes between cube layouts at the same face size are exact, texel for
 texel. Output: OpenEXR (half) or Radiance .hdr by extension; ``exrcube`` writes a tiled,
-MIP-mapped OpenEXR cube (:func:`cubebake.io.exr.write_exr_cube`, its MIP levels are area
+MIP-mapped OpenEXR cube (:func:`cubebake.outputs.write_exr_cube`, its MIP levels are area
 averages of the face level); ``faces`` writes six files from a ``{face}`` pattern.
 
 Default sizes (``size=None``), "matching the input resolution":
@@ -114,15 +114,16 @@ def convert(input_path: str | os.PathLike, output_path: str | os.PathLike, layou
     Nothing is written when any error is raised (InputError, SettingsError, OutputError).
     """
     from .io.atomic import atomic_path
-    from .io.exr import write_exr_cube, write_image_to
+    from .io.exr import write_image_to
+    from .outputs import write_exr_cube
     from .layouts import assemble, face_paths, load_envmap
-    from .resample import _check_size, cube_to_latlong, orientation_matrix, reduce_latlong, to_cube
+    from .resample import check_size, cube_to_latlong, orientation_matrix, reduce_latlong, to_cube
 
     input_path, output_path = os.fspath(input_path), os.fspath(output_path)
     if out_layout is not None and out_layout not in OUT_LAYOUTS:
         raise SettingsError(f"unknown output layout {out_layout!r}", fix=f"use one of: {', '.join(OUT_LAYOUTS)}")
     if size is not None:
-        _check_size(size)
+        check_size(size)
     transform = orientation_matrix(rotate_y, mirror_x)
     identity = np.array_equal(transform, np.eye(3))
     if out_layout is not None:

@@ -64,6 +64,7 @@ import numpy as np
 
 from . import cubemap
 from .errors import FormatError, InputError, SettingsError
+from .io.exr import exr_stack_to_faces, faces_to_exr_stack
 from .settings import LAYOUTS, OUT_LAYOUTS
 
 ASPECTS = {
@@ -86,10 +87,6 @@ FACE_PLACEHOLDER = "{face}"
 HCROSS_CELLS = ((1, 2), (1, 0), (0, 1), (2, 1), (1, 1), (1, 3))
 VCROSS_CELLS = ((1, 2), (1, 0), (0, 1), (2, 1), (1, 1), (3, 1))
 _VCROSS_ROTATED = 5  # -Z is rotated 180 degrees in the vertical cross
-
-# OpenEXR in-face orientation relative to the face table: "h" mirrors columns, "v" flips rows.
-EXR_FACE_FLIP = ("h", "h", "v", "v", "h", "h")
-
 
 @dataclass(frozen=True)
 class EnvMap:
@@ -116,38 +113,6 @@ class EnvMap:
     def face_size(self) -> int:
         """N of a cube (0 for lat-long and probe maps)."""
         return int(self.pixels.shape[1]) if self.kind == "cube" else 0
-
-
-# ---------------------------------------------------------------------------------------------
-# OpenEXR face orientation
-
-
-def exr_block_to_face(block: np.ndarray, face: int) -> np.ndarray:
-    """An OpenEXR cube block (N, N, C) of ``face`` -> the same face in the face table (a view).
-
-    The mapping is its own inverse, so :func:`face_to_exr_block` is the same operation.
-    """
-    return block[:, ::-1] if EXR_FACE_FLIP[face] == "h" else block[::-1, :]
-
-
-def face_to_exr_block(face_pixels: np.ndarray, face: int) -> np.ndarray:
-    """A face-table face (N, N, C) -> OpenEXR's orientation of the same face (a view)."""
-    return exr_block_to_face(face_pixels, face)
-
-
-def exr_stack_to_faces(stack: np.ndarray) -> np.ndarray:
-    """An OpenEXR cube image (>= 6N rows, N columns, C) -> faces (6, N, N, C), face table.
-
-    Rows below 6N (present in MIP levels of non-power-of-two cubes) are ignored, as in
-    ``Imf::CubeMap::sizeOfFace``.
-    """
-    n = min(stack.shape[1], stack.shape[0] // 6)
-    return np.stack([exr_block_to_face(stack[f * n:(f + 1) * n, :n], f) for f in range(6)])
-
-
-def faces_to_exr_stack(faces: np.ndarray) -> np.ndarray:
-    """Faces (6, N, N, C) in the face table -> OpenEXR cube image (6N, N, C)."""
-    return np.ascontiguousarray(np.concatenate([face_to_exr_block(faces[f], f) for f in range(6)], axis=0))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -53,12 +53,7 @@ import math
 
 import numpy as np
 
-from .settings import LOBES, MAPPINGS
-
-LOBE_EXPONENT_SCALE = {"phong": 1.0, "blinn": 0.25}
-"""e = scale * alpha_p for each lobe of settings.LOBES (see the module docstring)."""
-
-assert tuple(LOBE_EXPONENT_SCALE) == LOBES
+from .settings import LOBE_EXPONENT_SCALE, LOBES, MAPPINGS
 
 
 def roughness_of_level(level, mip_count: int) -> np.ndarray:

@@ -277,26 +277,27 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
         chain = with_mip_alpha(chain_rgb)
         del chain_rgb
 
+    state = _Chain(input_path, env, texels, settings, levels, sums, sh_radiance, average, divisor, chain)
     name = output_name(input_path)
     created = make_folder(out_dir)  # the outermost folder this bake created, or None
     try:
         with _staging(out_dir, name) as stage:
             # the chain's EXR (zip compression on one core) is written while the rest is computed
             with _chain_exr_in_background(stage, name, chain, settings, timings) as chain_exr:
-                coeffs, irradiance, irradiance_from_sh, sidecar = _finish(
-                    input_path, env, texels, settings, levels, sums, sh_radiance, average, divisor, chain, timings)
-            files = chain_exr + _write_outputs(stage, name, chain, irradiance, irradiance_from_sh, settings, timings,
-                                               chain_exr_written=bool(chain_exr))
-            _warn_about_losses(out_dir, [entry for _, entry in files], settings)
+                diffuse = _diffuse(state, timings)
+                sidecar = _sidecar(state, diffuse, timings)
+            outputs = chain_exr + _write_outputs(stage, name, chain, diffuse, settings, timings)
+            _warn_about_losses(out_dir, outputs, settings)
             if settings.emit_shader:
                 with _stage(timings, "write_shaders"):
-                    files += _write_shaders(stage, name, coeffs, files, settings)
+                    from .outputs import write_shaders
+
+                    outputs += write_shaders(stage, name, settings.emit_shader, diffuse.coeffs, outputs)
             with _stage(timings, "sidecar"):
-                for path, entry in files:
-                    entry["sha256"] = sha256_of(path)
-                sidecar["outputs"] = [entry for _, entry in files]
+                outputs = [dataclasses.replace(o, sha256=sha256_of(o.path)) for o in outputs]
+                sidecar["outputs"] = [o.entry() for o in outputs]
                 write_sidecar(stage / f"{name}.json", sidecar)
-            staged = [path for path, _ in files] + [stage / f"{name}.json"]
+            staged = [o.path for o in outputs] + [stage / f"{name}.json"]
             with _stage(timings, "publish"), stop_deferred():  # a signal waits until every rename is done
                 written = tuple(publish(staged, out_dir, _input_files(input_path), name))
     except BaseException:
@@ -305,46 +306,79 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
         raise
     sidecar_path = out_dir / f"{name}.json"
     return BakeResult(sidecar=sidecar, sidecar_path=sidecar_path, outputs=written, chain=chain,
-                      irradiance=irradiance, irradiance_sh=irradiance_from_sh, sh_radiance=sh_radiance, average_rgb=average)
+                      irradiance=diffuse.irradiance, irradiance_sh=diffuse.from_sh, sh_radiance=sh_radiance,
+                      average_rgb=average)
 
 
-def _finish(input_path: str, env, texels, settings: BakeSettings, levels: list[dict], sums,
-            sh_radiance: np.ndarray, average: np.ndarray, divisor: np.ndarray, chain: list, timings: dict | None):
-    """The steps after the chain: SH irradiance, irradiance cubes, the sidecar dictionary (without
-    ``outputs``). Returns (irradiance coefficients, irradiance, irradiance_from_sh, sidecar)."""
-    irradiance = irradiance_from_sh = stats = None
+@dataclass(frozen=True)
+class _Chain:
+    """A bake once its chain is filtered: what the diffuse terms, the sidecar and the files need."""
+
+    input_path: str
+    env: object  # layouts.EnvMap
+    texels: object  # texels.InputTexels
+    settings: BakeSettings
+    levels: list  # level_table rows
+    sums: object  # texels.TexelSums
+    sh_radiance: np.ndarray  # L_lm of the unnormalized input
+    average: np.ndarray
+    divisor: np.ndarray
+    chain: list
+
+
+@dataclass(frozen=True)
+class _Diffuse:
+    """The diffuse terms of a bake: the windowed irradiance SH of the normalized input (E_lm, what
+    the irradiance cube's SH reconstruction and the shader include use), the irradiance cubes
+    (None without --irradiance-size) and the sidecar's ``sh`` object."""
+
+    coeffs: np.ndarray
+    irradiance: np.ndarray | None
+    from_sh: np.ndarray | None
+    sh_entry: dict
+
+
+def _diffuse(state: _Chain, timings: dict | None) -> _Diffuse:
+    """SH irradiance (the window resolved once, here), the exact irradiance cube and its SH
+    reconstruction, and how far they differ."""
+    settings = state.settings
+    irradiance = from_sh = stats = None
+    normalized = state.sh_radiance / state.divisor
     with _stage(timings, "irradiance_sh"):
         from .sh import irradiance_sh, resolve_window
 
-        # E_lm of the normalized input (windowed): the irradiance cube's SH reconstruction and the
-        # shader include both use these; "auto" is resolved once, here
-        window, width = resolve_window(sh_radiance / divisor, settings.sh_window, settings.sh_window_param)
-        coeffs = irradiance_sh(sh_radiance / divisor, window, width)
+        window, width = resolve_window(normalized, settings.sh_window, settings.sh_window_param)
+        coeffs = irradiance_sh(normalized, window, width)
     if settings.irradiance_size:
         with _stage(timings, "irradiance"):
             from .sh import irradiance_from_sums
 
-            irradiance = irradiance_from_sums(sums, settings.irradiance_size)
-            irradiance /= divisor.astype(np.float32)
+            irradiance = irradiance_from_sums(state.sums, settings.irradiance_size)
+            irradiance /= state.divisor.astype(np.float32)
         with _stage(timings, "irradiance_sh"):
             from .sh import compare_irradiance, irradiance_cube_from_sh
 
-            irradiance_from_sh = irradiance_cube_from_sh(coeffs, settings.irradiance_size)
-            stats = compare_irradiance(irradiance, irradiance_from_sh)
+            from_sh = irradiance_cube_from_sh(coeffs, settings.irradiance_size)
+            stats = compare_irradiance(irradiance, from_sh)
     with _stage(timings, "sh_sidecar"):
         from .sh import sh_sidecar
 
-        sh_entry = sh_sidecar(sh_radiance, average, settings.sh_order, window, width, irradiance_stats=stats,
-                              requested=(settings.sh_window, settings.sh_window_param))
-    with _stage(timings, "sha256"):
-        digest = input_digest(input_path)
+        sh_entry = sh_sidecar(state.sh_radiance, state.average, settings.sh_order, window, width,
+                              irradiance_stats=stats, requested=(settings.sh_window, settings.sh_window_param))
+    return _Diffuse(coeffs, irradiance, from_sh, sh_entry)
 
-    sidecar = {
+
+def _sidecar(state: _Chain, diffuse: _Diffuse, timings: dict | None) -> dict:
+    """The sidecar dictionary, without ``outputs`` (docs/sidecar.md)."""
+    settings, env = state.settings, state.env
+    with _stage(timings, "sha256"):
+        digest = input_digest(state.input_path)
+    return {
         "cubebake": __version__,
-        "input": {"path": input_path, "sha256": digest, "layout": env.layout,
-                  "width": env.width, "height": env.height, "texels": int(len(texels.located[1]))},
+        "input": {"path": state.input_path, "sha256": digest, "layout": env.layout,
+                  "width": env.width, "height": env.height, "texels": int(len(state.texels.located[1]))},
         "face_size": settings.size,
-        "mip_count": len(chain),
+        "mip_count": len(state.chain),
         "lobe": settings.lobe,
         "mapping": settings.mapping,
         "alpha_max": settings.alpha_max,
@@ -352,14 +386,13 @@ def _finish(input_path: str, env, texels, settings: BakeSettings, levels: list[d
                   if settings.mapping == "gloss" else None),
         "keep_base": settings.keep_base,
         "exact": settings.exact,
-        "levels": levels,
+        "levels": state.levels,
         "normalized": settings.normalize,
-        "average_rgb": [float(v) for v in average],
+        "average_rgb": [float(v) for v in state.average],
         "orientation": {"rotate_y": settings.rotate_y, "mirror_x": settings.mirror_x},
-        "sh": sh_entry,
+        "sh": diffuse.sh_entry,
         "irradiance_size": settings.irradiance_size,
     }
-    return coeffs, irradiance, irradiance_from_sh, sidecar
 
 
 @contextlib.contextmanager
@@ -375,13 +408,15 @@ def _chain_exr_in_background(stage: pathlib.Path, name: str, chain: list, settin
         return
     from concurrent.futures import ThreadPoolExecutor
 
-    files: list[tuple[pathlib.Path, dict]] = []
+    from .outputs import write_chain_exr
+
+    files: list = []
 
     def write():
         # numba's thread limit is per thread: the writer keeps --threads too (a short chain is
         # completed by the cube overlap kernel, whose rows run on threads)
         with _numba_threads(settings.threads), _stage(timings, "write_exr"):
-            files.append(_write_chain_exr(stage, name, chain, settings))
+            files.append(write_chain_exr(stage, name, chain, settings.encoding))
 
     with ThreadPoolExecutor(1) as pool:
         future = pool.submit(write)
@@ -427,37 +462,30 @@ def _staging(out_dir: pathlib.Path, name: str):
             stage.remove()
 
 
-def _write_outputs(out_dir: pathlib.Path, name: str, chain: list[np.ndarray], irradiance: np.ndarray | None,
-                   irradiance_from_sh: np.ndarray | None, settings: BakeSettings,
-                   timings: dict | None = None, chain_exr_written: bool = False) -> list[tuple[pathlib.Path, dict]]:
-    """Write every requested container; returns [(path, sidecar ``outputs`` entry)] in write order
-    (without the chain's EXR when ``chain_exr_written``: the caller wrote it and lists it first).
+def _write_outputs(folder: pathlib.Path, name: str, chain: list[np.ndarray], diffuse: _Diffuse,
+                   settings: BakeSettings, timings: dict | None = None) -> list:
+    """The irradiance EXR files and the DDS / KTX2 outputs (the chain's EXR is written beside the
+    bake, :func:`_chain_exr_in_background`): their :class:`cubebake.outputs.Output` records in
+    write order. EXR stores floats whatever the encoding (half, or float32 for ``rgba32f``); the
+    SH reconstruction of the irradiance cube (for comparison) is written as EXR only."""
+    from .outputs import write_irradiance_exr, write_texture_outputs
 
-    EXR stores floats whatever the encoding: half, or float32 for ``rgba32f``; DDS and KTX2 store
-    ``settings.encoding`` (see :mod:`cubebake.io.outputs`). The SH reconstruction of the irradiance
-    cube (role ``irradiance-sh``, for validation and comparison) is written as EXR only.
-    """
-    files: list[tuple[pathlib.Path, dict]] = []
-    if "exr" in settings.formats:
+    outputs = []
+    if "exr" in settings.formats and diffuse.irradiance is not None:
         with _stage(timings, "write_exr"):
-            if not chain_exr_written:
-                files.append(_write_chain_exr(out_dir, name, chain, settings))
-            files += _write_irradiance_exr(out_dir, name, irradiance, irradiance_from_sh, settings)
-    textures = [c for c in settings.formats if c != "exr"]
-    if textures:
+            outputs += write_irradiance_exr(folder, name, diffuse.irradiance, diffuse.from_sh, settings.encoding)
+    if any(c != "exr" for c in settings.formats):
         with _stage(timings, "write_textures"):
-            from .io.outputs import write_texture_outputs
-
-            files += write_texture_outputs(out_dir, name, chain, irradiance, settings.encoding, settings.formats,
-                                           range_=settings.range, legacy=settings.dds_legacy)
-    return files
+            outputs += write_texture_outputs(folder, name, chain, diffuse.irradiance, settings.encoding,
+                                             settings.formats, range_=settings.range, legacy=settings.dds_legacy)
+    return outputs
 
 
 class EncodingLossWarning(CubebakeWarning):
     """A scaled encoding loses more than MEDIAN_ERROR_WARNING of some level (median decode error)."""
 
 
-def _warn_about_losses(out_dir: pathlib.Path, entries: list[dict], settings: BakeSettings) -> None:
+def _warn_about_losses(out_dir: pathlib.Path, outputs: list, settings: BakeSettings) -> None:
     """One warning per encoded cube (specular, irradiance) whose median decode error of some level
     is above encode.MEDIAN_ERROR_WARNING, naming its files, the worst level and what to do."""
     import warnings
@@ -465,91 +493,20 @@ def _warn_about_losses(out_dir: pathlib.Path, entries: list[dict], settings: Bak
     from .encode import MEDIAN_ERROR_WARNING
 
     for role in ("specular", "irradiance"):
-        same = [e for e in entries if e["role"] == role and e.get("decode_error")]
+        same = [o for o in outputs if o.role == role and o.decode_error]
         if not same:
             continue
-        levels = same[0]["decode_error"]
+        levels = same[0].decode_error
         over = [lv for lv in levels if lv["median"] > MEDIAN_ERROR_WARNING]
         if not over:
             continue
         worst = max(over, key=lambda lv: lv["median"])
-        names = " and ".join(str(out_dir / e["path"]) for e in same)
+        names = " and ".join(str(out_dir / o.path.name) for o in same)
         where = f"level {worst['level']}" if len(levels) > 1 else "its one level"
         more = f" ({len(over)} of {len(levels)} levels are over {MEDIAN_ERROR_WARNING:.0%})" if len(levels) > 1 else ""
         fix = "use --encoding rgb9e5 or rgba16f, which keep HDR precision"
         if settings.range is not None:
             fix += ", or --range auto"
-        warnings.warn(f"{names}: {settings.encoding} with range R = {same[0]['range']:g} loses precision: decoded, "
+        warnings.warn(f"{names}: {settings.encoding} with range R = {same[0].range:g} loses precision: decoded, "
                       f"{where} differs from the float chain by a median {worst['median']:.1%}{more}, which shows "
                       f"as banding; {fix}", EncodingLossWarning, stacklevel=2)
-
-
-def _exr_kind(settings: BakeSettings) -> tuple[str, str]:
-    """(encoding, "half" | "float") of the EXR files: float32 for ``rgba32f``, else half."""
-    exr_encoding = "rgba32f" if settings.encoding == "rgba32f" else "rgba16f"
-    return exr_encoding, "float" if exr_encoding == "rgba32f" else "half"
-
-
-def _write_chain_exr(out_dir: pathlib.Path, name: str, chain: list[np.ndarray],
-                     settings: BakeSettings) -> tuple[pathlib.Path, dict]:
-    """The chain's EXR cube file and its sidecar entry."""
-    from .io.exr import write_exr_cube
-
-    exr_encoding, kind = _exr_kind(settings)
-    path = out_dir / f"{name}.exr"
-    write_exr_cube(path, chain, half=kind == "half")
-    return (path, {"path": path.name, "container": "exr", "role": "specular",
-                   "format": f"RGBA {kind}", "levels": len(chain), "mip_level_in": "alpha",
-                   "encoding": exr_encoding, "transfer": "linear", "range": 1.0})
-
-
-def _write_irradiance_exr(out_dir: pathlib.Path, name: str, irradiance: np.ndarray | None,
-                          irradiance_from_sh: np.ndarray | None,
-                          settings: BakeSettings) -> list[tuple[pathlib.Path, dict]]:
-    """The irradiance EXR files (the cube and its SH reconstruction) and their sidecar entries."""
-    from .io.exr import write_exr_cube
-
-    files: list[tuple[pathlib.Path, dict]] = []
-    exr_encoding, kind = _exr_kind(settings)
-    if irradiance is not None:
-        ipath = out_dir / f"{name}_irradiance.exr"
-        write_exr_cube(ipath, [irradiance], half=kind == "half")
-        files.append((ipath, {"path": ipath.name, "container": "exr", "role": "irradiance",
-                              "format": f"RGB {kind}", "levels": 1, "mip_level_in": None,
-                              "encoding": exr_encoding, "transfer": "linear", "range": 1.0}))
-        spath = out_dir / f"{name}_irradiance_sh.exr"
-        write_exr_cube(spath, [irradiance_from_sh], half=kind == "half")
-        files.append((spath, {"path": spath.name, "container": "exr", "role": "irradiance-sh",
-                              "format": f"RGB {kind}", "levels": 1, "mip_level_in": None,
-                              "encoding": exr_encoding, "transfer": "linear", "range": 1.0}))
-    return files
-
-
-def _write_shaders(stage: pathlib.Path, name: str, irradiance_coeffs: np.ndarray,
-                   files: list[tuple[pathlib.Path, dict]], settings: BakeSettings) -> list[tuple[pathlib.Path, dict]]:
-    """Write ``<name>.hlsl`` / ``<name>.glsl`` includes matching the written textures.
-
-    The include decodes the engine container's encoding (DDS / KTX2 when written, else the EXR's
-    float encoding) and evaluates the *normalized* SH irradiance (E_lm divided by average_rgb, like
-    the stored maps; only bands up to 2 are written into the include).
-    """
-    from .io.atomic import write_bytes_atomic
-    from .shader import emit_shader
-
-    entries = [entry for _, entry in files]
-    textures = [e for e in entries if e["container"] in ("dds", "ktx2")] or entries
-    specular = next(e for e in textures if e["role"] == "specular")
-    irradiance = next((e for e in textures if e["role"] == "irradiance"), None)
-    count = min(len(irradiance_coeffs), 9)
-    count = 9 if count >= 9 else (4 if count >= 4 else 1)
-    out = []
-    for language in settings.emit_shader:
-        text = emit_shader(language, specular["encoding"], float(specular["range"]), specular["levels"],
-                           irradiance_coeffs[:count], miplevel_separate=specular["mip_level_in"] != "alpha",
-                           irradiance_range=None if irradiance is None else float(irradiance["range"]))
-        path = stage / f"{name}.{language}"
-        write_bytes_atomic(path, text.encode("utf-8"))
-        out.append((path, {"path": path.name, "container": language, "role": "shader",
-                           "encoding": specular["encoding"], "levels": specular["levels"],
-                           "mip_level_in": specular["mip_level_in"]}))
-    return out

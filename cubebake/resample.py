@@ -51,7 +51,9 @@ from .settings import MAX_FACE_SIZE
 _MIN_EXTENT = math.sqrt(2.0) / 3.0  # smallest angular extent of a texel, in units of 2 / N
 
 
-def _check_size(size, what="face size") -> int:
+def check_size(size, what="face size") -> int:
+    """``size`` as an int when it is a whole number in 1 .. MAX_FACE_SIZE, else SettingsError
+    naming ``what`` (the --size flag's rule)."""
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
         raise SettingsError(f"{what} must be a positive whole number, got {size!r}", fix="pass --size N with N >= 1")
     if size > MAX_FACE_SIZE:
@@ -111,7 +113,7 @@ def to_cube(envmap, size: int, rotate_y: float = 0.0, mirror_x: bool = False) ->
     """
     from .kernels import resample as kernels
 
-    n = _check_size(size)
+    n = check_size(size)
     transform = orientation_matrix(rotate_y, mirror_x)
     src = np.ascontiguousarray(envmap.pixels, dtype=np.float32)
     kind = envmap.kind
@@ -311,7 +313,19 @@ def reduce_cube(faces: np.ndarray, size: int) -> np.ndarray:
     texels' parts it covers; for size <= M the usual box reduction, exact for any ratio)."""
     from .kernels import resample as kernels
 
-    return kernels.cube_overlap(np.ascontiguousarray(faces, dtype=np.float32), _check_size(size))
+    return kernels.cube_overlap(np.ascontiguousarray(faces, dtype=np.float32), check_size(size))
+
+
+def complete_chain(levels) -> list[np.ndarray]:
+    """A cube MIP chain completed down to 1 x 1 faces: ``levels`` (6, max(N >> m, 1), ..., C)
+    float32, then each missing level the exact area average (:func:`reduce_cube`) of the one above
+    (a 2 x 2 box weighted by the texels' areas for even sizes). What OpenEXR's MIP-mapped cube
+    file needs below a short chain (cubebake.io.exr)."""
+    faces = [np.ascontiguousarray(level, dtype=np.float32) for level in levels]
+    n = faces[0].shape[1]
+    while len(faces) < int(n).bit_length():
+        faces.append(reduce_cube(faces[-1], max(faces[-1].shape[1] >> 1, 1)))
+    return faces
 
 
 def reduce_latlong(pixels: np.ndarray, height: int, width: int) -> np.ndarray:
@@ -334,7 +348,7 @@ def cube_to_latlong(faces: np.ndarray, height: int) -> np.ndarray:
     """
     from .kernels import resample as kernels
 
-    h = _check_size(height, "lat-long height")
+    h = check_size(height, "lat-long height")
     faces = np.ascontiguousarray(faces, dtype=np.float32)
     if faces.ndim != 4 or faces.shape[0] != 6 or faces.shape[1] != faces.shape[2]:
         raise ValueError(f"cube_to_latlong: faces must have shape (6, N, N, C), got {faces.shape}")

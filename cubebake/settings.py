@@ -23,7 +23,11 @@ LAYOUTS = ("latlong", "hcross", "vcross", "hstrip", "vstrip", "faces", "probe", 
 
 OUT_LAYOUTS = ("latlong", "hcross", "vcross", "hstrip", "vstrip", "faces", "exrcube")
 
-LOBES = ("phong", "blinn")
+LOBE_EXPONENT_SCALE = {"phong": 1.0, "blinn": 0.25}
+"""The prefilter lobes (``--lobe``) and the exponent e = scale * alpha_p each filters with (the
+derivation is in :mod:`cubebake.lobes`)."""
+
+LOBES = tuple(LOBE_EXPONENT_SCALE)
 """Prefilter lobes (``--lobe``): see :mod:`cubebake.lobes`."""
 
 MAPPINGS = ("hoffman", "gloss")
@@ -318,14 +322,12 @@ def _check_exponents(s: "BakeSettings") -> None:
     Computed in log2 (e = k 2 ** x, k the lobe's scale), so that an absurd mapping cannot overflow
     before it is reported; the message names the level farthest outside and the flags that set it.
     """
-    from .lobes import LOBE_EXPONENT_SCALE, roughness_of_level
-
     count = s.mip_count
     k = math.log2(LOBE_EXPONENT_SCALE[s.lobe])
     lo, hi = math.log2(MIN_EXPONENT), math.log2(MAX_EXPONENT)
     log_e = []
     for m in range(count):
-        g = float(roughness_of_level(m, count))
+        g = 1.0 - m / (count - 1) if count > 1 else 1.0  # the level's s (lobes.roughness_of_level)
         x = s.gloss_scale * g + s.gloss_bias if s.mapping == "gloss" else g * math.log2(s.alpha_max)
         log_e.append(x + k)
     outside = [(max(lo - v, v - hi), m) for m, v in enumerate(log_e) if not lo <= v <= hi]

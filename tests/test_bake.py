@@ -142,7 +142,7 @@ def test_failed_write_keeps_previous_outputs(tmp_path, monkeypatch):
     def broken(*args, **kwargs):
         raise InputError("disk full (simulated)")
 
-    monkeypatch.setattr("cubebake.io.outputs.write_texture_outputs", broken)
+    monkeypatch.setattr("cubebake.outputs.write_texture_outputs", broken)
     with pytest.raises(InputError, match="simulated"):
         cubebake.bake(SUN, tmp_path, size=SIZE, irradiance_size=0, alpha_max=64, formats=("exr", "dds"))
     after = {p.name: p.read_bytes() for p in tmp_path.iterdir()}

@@ -19,7 +19,8 @@ from importlib.metadata import version
 import numpy as np
 import pytest
 
-from cubebake.io.exr import exr_level_shapes, write_exr, write_exr_cube
+from cubebake.io.exr import exr_level_shapes, write_exr
+from cubebake.outputs import write_exr_cube
 from tests.conftest import ROOT, SHARED_ENVMAPS
 from tests.imagefiles import truncate, write_dds_cube_rgba8, write_oiio
 

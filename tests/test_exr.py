@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from cubebake.errors import FormatError, OutputError
-from cubebake.io.exr import exr_cube_level_images, exr_level_shapes, read_exr_cube, write_exr, write_exr_cube
-from cubebake.kernels.resample import cube_overlap
-from cubebake.layouts import faces_to_exr_stack
+from cubebake.io.exr import exr_cube_level_images, exr_level_shapes, exr_stack_to_faces, faces_to_exr_stack, read_exr_cube, write_exr
+from cubebake.outputs import write_exr_cube
+from cubebake.resample import complete_chain, reduce_cube
 from tests.conftest import SAMPLES, shared_envmap
 
 
@@ -56,16 +56,14 @@ def test_cube_chain_round_trip(tmp_path, rng, n, count, c):
         np.testing.assert_array_equal(stored[m][:k], as_half(faces_to_exr_stack(want)))
         np.testing.assert_array_equal(stored[m][k:], 0.0)  # ROUND_DOWN padding rows of odd sizes
     # the completion of a short chain: solid-angle area averages of the level above
-    full = exr_cube_level_images(levels)
+    full = exr_cube_level_images(complete_chain(levels))
     for m in range(count, n.bit_length()):
         prev = np.stack([f for f in read_exr_cube_level(full, m - 1)])
         np.testing.assert_allclose(stored[m][: 6 * max(n >> m, 1)],
-                                   as_half(faces_to_exr_stack(cube_overlap(prev, max(n >> m, 1)))), rtol=2e-3)
+                                   as_half(faces_to_exr_stack(reduce_cube(prev, max(n >> m, 1)))), rtol=2e-3)
 
 
 def read_exr_cube_level(images, m):
-    from cubebake.layouts import exr_stack_to_faces
-
     return exr_stack_to_faces(images[m])
 
 

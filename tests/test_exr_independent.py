@@ -17,7 +17,8 @@ import pytest
 
 import cubebake
 from cubebake import cubemap
-from cubebake.io.exr import write_exr, write_exr_cube
+from cubebake.io.exr import write_exr
+from cubebake.outputs import write_exr_cube
 from cubebake.io.read import read_image
 from cubebake.layouts import load_envmap
 from tests.conftest import SAMPLES

@@ -8,8 +8,8 @@ import pytest
 from cubebake import cubemap
 from cubebake.errors import InputError, SettingsError
 from cubebake.io.exr import write_exr
-from cubebake.layouts import (ACCEPTED_ASPECTS, assemble, detect_layout, exr_stack_to_faces, face_paths,
-                              faces_to_exr_stack, load_envmap, slice_image)
+from cubebake.io.exr import exr_stack_to_faces, faces_to_exr_stack
+from cubebake.layouts import ACCEPTED_ASPECTS, assemble, detect_layout, face_paths, load_envmap, slice_image
 from cubebake.settings import LAYOUTS, OUT_LAYOUTS
 from tests.conftest import SAMPLES, shared_envmap
 from tests.imagefiles import write_dds_cube_rgba8

@@ -87,8 +87,8 @@ def test_a_memory_error_anywhere_is_one_line_and_leaves_nothing(monkeypatch, pri
     def exhausted(*args, **kwargs):
         raise MemoryError
 
-    for target in ("cubebake.prefilter.filter_chain", "cubebake.pipeline._write_chain_exr",
-                   "cubebake.io.outputs.write_texture_outputs"):
+    for target in ("cubebake.prefilter.filter_chain", "cubebake.outputs.write_chain_exr",
+                   "cubebake.outputs.write_texture_outputs"):
         with monkeypatch.context() as patch:
             patch.setattr(target, exhausted)
             result = CliRunner().invoke(main, ["bake", str(SUN), "-o", str(prior), "--size", "16", "--format", "exr",

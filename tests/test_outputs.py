@@ -9,7 +9,7 @@ import pytest
 
 from cubebake import encode as E
 from cubebake.errors import SettingsError
-from cubebake.io.outputs import write_texture_outputs
+from cubebake.outputs import write_texture_outputs
 from cubebake.io.texture import read_texture
 
 
@@ -27,15 +27,15 @@ def test_rgbm_writes_chain_miplevel_and_irradiance_in_both_containers(rng, tmp_p
     chain = _chain(rng)
     irradiance = (rng.random((6, 4, 4, 3)) + 0.5).astype(np.float32)
     written = write_texture_outputs(tmp_path, "sky", chain, irradiance, "rgbm", ("exr", "dds", "ktx2"))
-    names = [p.name for p, _ in written]
+    names = [o.path.name for o in written]
     assert names == ["sky.dds", "sky_miplevel.dds", "sky_irradiance.dds",
                      "sky.ktx2", "sky_miplevel.ktx2", "sky_irradiance.ktx2"]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names)
-    entries = {p.name: e for p, e in written}
+    entries = {o.path.name: o.entry() for o in written}
     spec = entries["sky.ktx2"]
     assert spec["role"] == "specular" and spec["mip_level_in"] == "sky_miplevel.ktx2" and spec["levels"] == 4
     assert set(spec["decode"]) == {"math", "hlsl", "glsl"}
-    json.dumps([e for _, e in written], allow_nan=False)  # JSON-ready
+    json.dumps([o.entry() for o in written], allow_nan=False)  # JSON-ready
     r = spec["range"]
     tex = read_texture(tmp_path / "sky.ktx2")
     assert tex.encoding == "rgbm" and json.loads(tex.key_values["cubebake"])["range"] == r
@@ -52,8 +52,8 @@ def test_rgbm_writes_chain_miplevel_and_irradiance_in_both_containers(rng, tmp_p
 
 def test_level_alpha_encodings_write_no_miplevel_cube(rng, tmp_path):
     written = write_texture_outputs(tmp_path, "a", _chain(rng), None, "rgba16f", ("ktx2",))
-    assert [p.name for p, _ in written] == ["a.ktx2"]
-    assert written[0][1]["mip_level_in"] == "alpha" and written[0][1]["range"] == 1.0
+    assert [o.path.name for o in written] == ["a.ktx2"]
+    assert written[0].mip_level_in == "alpha" and written[0].range == 1.0
     assert write_texture_outputs(tmp_path, "b", _chain(rng), None, "rgba8", ("exr",)) == []
 
 
@@ -62,4 +62,4 @@ def test_legacy_refusal_happens_before_any_file(rng, tmp_path):
         write_texture_outputs(tmp_path, "c", _chain(rng), None, "rgb10a2", ("ktx2", "dds"), legacy=True)
     assert not list(tmp_path.iterdir())
     written = write_texture_outputs(tmp_path, "d", _chain(rng), None, "rgba8", ("dds",), legacy=True)
-    assert read_texture(written[0][0]).legacy
+    assert read_texture(written[0].path).legacy

@@ -8,6 +8,7 @@ import json
 import pytest
 
 import cubebake.io.exr
+import cubebake.outputs
 import cubebake.sh
 from cubebake import pipeline
 from cubebake.errors import InputError, OutputError
@@ -17,14 +18,10 @@ SUN = SAMPLES / "sun_sky.hdr"
 
 
 def test_a_failing_background_write_raises_and_leaves_no_folder(tmp_path, monkeypatch):
-    original = cubebake.io.exr.write_exr_cube
+    def failing(folder, name, chain, encoding):  # the chain's EXR, written in the background
+        raise OutputError("disk full", path=folder / f"{name}.exr")
 
-    def failing(path, levels, half=True):
-        if len(levels) > 1:  # the chain, not the one-level irradiance cubes
-            raise OutputError("disk full", path=path)
-        return original(path, levels, half)
-
-    monkeypatch.setattr(cubebake.io.exr, "write_exr_cube", failing)
+    monkeypatch.setattr(cubebake.outputs, "write_chain_exr", failing)
     with pytest.raises(OutputError, match="disk full"):
         pipeline.bake(SUN, tmp_path / "new" / "out", size=16, irradiance_size=4)
     assert not (tmp_path / "new").exists()

@@ -16,10 +16,9 @@ OpenEXR's MIP chain has levels of max(N >> m, 1) x max(6N >> m, 1) pixels down t
 * Levels given by the caller are written as they are. Level m holds 6 max(N >> m, 1) face rows;
   when ROUND_DOWN makes the EXR level taller (non-power-of-two N), the extra rows at the bottom
   are black (OpenEXR's own ``sizeOfFace`` ignores them).
-* A chain shorter than N.bit_length() levels is completed by halving the last given level:
-  each new face level is the exact solid-angle-weighted area average of the level above
-  (:func:`cubebake.resample` cube overlap; a 2 x 2 box weighted by texel solid angles for even
-  sizes).
+* The cube's own levels go down to 1 x 1 faces (N.bit_length() of them); the caller completes a
+  shorter chain (:func:`cubebake.resample.complete_chain`: each new face level the exact area
+  average of the level above) and says how many levels were its own (``given``).
 * Below a 1 x 1 face the EXR chain goes on with 1 x 3 and 1 x 1 images (for N >= 1): each is a
   2:1 vertical box average of the level above.
 
@@ -119,6 +118,41 @@ def write_image_to(tmp: pathlib.Path, image: np.ndarray, path: pathlib.Path, hal
         out.close()
 
 
+# -- OpenEXR face orientation (the cube file; cubebake/layouts.py reads vstrip images with it too)
+
+
+# OpenEXR in-face orientation relative to the face table: "h" mirrors columns, "v" flips rows.
+EXR_FACE_FLIP = ("h", "h", "v", "v", "h", "h")
+
+
+def exr_block_to_face(block: np.ndarray, face: int) -> np.ndarray:
+    """An OpenEXR cube block (N, N, C) of ``face`` -> the same face in the face table (a view).
+
+    The mapping is its own inverse, so :func:`face_to_exr_block` is the same operation.
+    """
+    return block[:, ::-1] if EXR_FACE_FLIP[face] == "h" else block[::-1, :]
+
+
+def face_to_exr_block(face_pixels: np.ndarray, face: int) -> np.ndarray:
+    """A face-table face (N, N, C) -> OpenEXR's orientation of the same face (a view)."""
+    return exr_block_to_face(face_pixels, face)
+
+
+def exr_stack_to_faces(stack: np.ndarray) -> np.ndarray:
+    """An OpenEXR cube image (>= 6N rows, N columns, C) -> faces (6, N, N, C), face table.
+
+    Rows below 6N (present in MIP levels of non-power-of-two cubes) are ignored, as in
+    ``Imf::CubeMap::sizeOfFace``.
+    """
+    n = min(stack.shape[1], stack.shape[0] // 6)
+    return np.stack([exr_block_to_face(stack[f * n:(f + 1) * n, :n], f) for f in range(6)])
+
+
+def faces_to_exr_stack(faces: np.ndarray) -> np.ndarray:
+    """Faces (6, N, N, C) in the face table -> OpenEXR cube image (6N, N, C)."""
+    return np.ascontiguousarray(np.concatenate([face_to_exr_block(faces[f], f) for f in range(6)], axis=0))
+
+
 def exr_level_shapes(n: int) -> list[tuple[int, int]]:
     """(width, height) of every level of an N x 6N ROUND_DOWN OpenEXR MIP chain."""
     return [(max(n >> m, 1), max((6 * n) >> m, 1)) for m in range((6 * n).bit_length())]
@@ -131,8 +165,9 @@ def _validate_levels(levels) -> tuple[int, int]:
     if first.ndim != 4 or first.shape[0] != 6 or first.shape[1] != first.shape[2] or first.shape[3] not in (3, 4):
         raise ValueError(f"write_exr_cube: level 0 must have shape (6, N, N, 3 | 4), got {first.shape}")
     n, c = first.shape[1], first.shape[3]
-    if len(levels) > n.bit_length():
-        raise ValueError(f"write_exr_cube: {len(levels)} levels for a {n}-texel face, whose full chain has {n.bit_length()}")
+    if len(levels) != n.bit_length():
+        raise ValueError(f"write_exr_cube: {len(levels)} levels for a {n}-texel face, whose full chain has "
+                         f"{n.bit_length()} (complete it with cubebake.resample.complete_chain)")
     for m, lvl in enumerate(levels):
         want = (6, max(n >> m, 1), max(n >> m, 1), c)
         if np.shape(lvl) != want:
@@ -141,16 +176,10 @@ def _validate_levels(levels) -> tuple[int, int]:
 
 
 def exr_cube_level_images(levels) -> list[np.ndarray]:
-    """The images (h_m, w_m, C) float32 of every OpenEXR MIP level for a cube chain (see the
-    module docstring for the completion of short chains and the tail below 1 x 1 faces)."""
-    from ..kernels.resample import cube_overlap
-    from ..layouts import faces_to_exr_stack
-
+    """The images (h_m, w_m, C) float32 of every OpenEXR MIP level for a complete cube chain
+    (N.bit_length() levels, down to 1 x 1 faces; see the module docstring for the tail below)."""
     n, c = _validate_levels(levels)
     faces = [np.ascontiguousarray(lvl, dtype=np.float32) for lvl in levels]
-    while len(faces) < n.bit_length():
-        prev = faces[-1]
-        faces.append(cube_overlap(prev, max(prev.shape[1] >> 1, 1)))
     images = []
     for m, (w, h) in enumerate(exr_level_shapes(n)):
         if m < len(faces):
@@ -165,12 +194,16 @@ def exr_cube_level_images(levels) -> list[np.ndarray]:
     return images
 
 
-def write_exr_cube(path: str | os.PathLike, levels, half: bool = True) -> None:
-    """Write a MIP chain as ONE tiled, MIP-mapped OpenEXR cube environment map, atomically.
+def write_exr_cube(path: str | os.PathLike, levels, half: bool = True, given: int | None = None) -> None:
+    """Write a complete MIP chain as ONE tiled, MIP-mapped OpenEXR cube environment map, atomically.
 
-    levels : list of ndarray (6, n_m, n_m, C) float32, C = 3 or 4, n_m = max(N >> m, 1), face
-        table order and orientation (linear radiance; alpha as given). 1 .. N.bit_length() levels.
+    levels : list of N.bit_length() ndarrays (6, n_m, n_m, C) float32, C = 3 or 4, n_m =
+        max(N >> m, 1), face table order and orientation (linear radiance; alpha as given); a
+        shorter chain is completed first by :func:`cubebake.resample.complete_chain` (which
+        :func:`cubebake.outputs.write_exr_cube` does).
     half : store half floats (default) or 32-bit floats.
+    given : how many of the levels are the caller's own (recorded as ``cubebake:levels``, what
+        :func:`read_exr_cube` returns); default all.
     Raises OutputError when the file cannot be written.
     """
     path = pathlib.Path(path)
@@ -190,7 +223,7 @@ def write_exr_cube(path: str | os.PathLike, levels, half: bool = True) -> None:
         spec.attribute("DateTime", "")  # no capDate timestamp: same arrays, same bytes
         spec.attribute("textureformat", "CubeFace Environment")
         spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN
-        spec.attribute(LEVELS_ATTRIBUTE, len(levels))
+        spec.attribute(LEVELS_ATTRIBUTE, len(levels) if given is None else int(given))
         return spec
 
     with atomic_path(path) as tmp:
@@ -220,7 +253,6 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
     at least 1 x 1. Raises InputError / FormatError for a missing file, one that is not a cube, and a
     ``cubebake:levels`` that is not an integer in 1 .. the file's cube levels.
     """
-    from ..layouts import exr_stack_to_faces
     from .read import mip_level_count, oiio_error, open_input
 
     path = os.fspath(path)

@@ -28,7 +28,7 @@ AUTO_RANGE_CHAINS = ("8",)  # these bake with the auto range: specular and irrad
 @dataclasses.dataclass
 class Case:
     """One bake: the float chain and irradiance cube, their encoding and the files that
-    cubebake.io.outputs.write_texture_outputs wrote from them."""
+    cubebake.outputs.write_texture_outputs wrote from them."""
 
     encoding: str
     label: str  # key of CHAINS
@@ -83,8 +83,8 @@ LEGACY = ("rgba8", "rgbm")  # the pre-DX10 DDS header exists for R8G8B8A8_UNORM 
 
 def bake_cases(folder: pathlib.Path, rng: np.random.Generator, encodings=ENCODINGS, chains=tuple(CHAINS)) -> list[Case]:
     """Write the DDS and KTX2 outputs of every (encoding, chain) into folder with the pipeline's
-    writer, cubebake.io.outputs.write_texture_outputs (specular, MIP-level and irradiance cubes)."""
-    from cubebake.io.outputs import write_texture_outputs
+    writer, cubebake.outputs.write_texture_outputs (specular, MIP-level and irradiance cubes)."""
+    from cubebake.outputs import write_texture_outputs
 
     cases = []
     for encoding in encodings:
@@ -97,14 +97,14 @@ def bake_cases(folder: pathlib.Path, rng: np.random.Generator, encodings=ENCODIN
             written = write_texture_outputs(folder, name, chain, irradiance, encoding, ("dds", "ktx2"), range_)
             by_role: dict = {"specular": {}, "miplevel": {}, "irradiance": {}}
             entries = {}
-            for path, entry in written:
-                by_role[entry["role"]][entry["container"]] = path
-                entries[(entry["role"], entry["container"])] = entry
+            for out in written:
+                by_role[out.role][out.container] = out.path
+                entries[(out.role, out.container)] = out.entry()
             legacy_files = {}
             if encoding in LEGACY:
-                for path, entry in write_texture_outputs(folder, f"{name}_legacy", chain, irradiance, encoding,
-                                                         ("dds",), range_, legacy=True):
-                    legacy_files[entry["role"]] = path
+                for out in write_texture_outputs(folder, f"{name}_legacy", chain, irradiance, encoding,
+                                                 ("dds",), range_, legacy=True):
+                    legacy_files[out.role] = out.path
             # the encoder is deterministic: this is what the writer encoded
             encoded = encode_chain(chain, encoding, range_)
             irr_rgba = np.concatenate([irradiance, np.zeros(irradiance.shape[:3] + (1,), np.float32)], axis=-1)
