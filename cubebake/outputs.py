@@ -28,12 +28,9 @@ import pathlib
 import numpy as np
 
 from .errors import SettingsError
+from .settings import OUTPUT_SUFFIXES as SUFFIXES
 
-ROLES = ("specular", "miplevel", "irradiance", "irradiance-sh", "shader")
-
-SUFFIXES = {"specular": "", "miplevel": "_miplevel", "irradiance": "_irradiance",
-            "irradiance-sh": "_irradiance_sh", "shader": ""}
-"""What follows the bake's name in each role's file name (before the container's extension)."""
+ROLES = tuple(SUFFIXES)
 
 TEXTURE_CONTAINERS = ("dds", "ktx2")
 SHADER_CONTAINERS = ("hlsl", "glsl")

@@ -33,6 +33,11 @@ LOBES = tuple(LOBE_EXPONENT_SCALE)
 MAPPINGS = ("hoffman", "gloss")
 """Roughness-to-power mappings: alpha_max ** s (Hoffman 2010) or 2 ** (scale g + bias) (CubeMapGen / cmft)."""
 
+OUTPUT_SUFFIXES = {"specular": "", "miplevel": "_miplevel", "irradiance": "_irradiance",
+                   "irradiance-sh": "_irradiance_sh", "shader": ""}
+"""The roles of a bake's files and what follows the bake's name in each one's file name, before
+the container's extension (cubebake.outputs)."""
+
 ENCODINGS = ("rgba16f", "rgba32f", "rgb10a2", "rgba8", "rgba8-srgb", "rgb9e5", "rgbm")
 """Texel encodings (``--encoding``): see :mod:`cubebake.encode`."""
 

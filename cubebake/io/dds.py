@@ -32,7 +32,7 @@ import numpy as np
 
 from ..encode import ALL_SPECS
 from ..errors import FormatError, SettingsError
-from ..settings import level_sizes
+from ..settings import DDS_LEGACY_ENCODINGS, level_sizes
 from .atomic import write_bytes_atomic
 from .texfile import DDS_MAGIC, MAX_DIMENSION, TextureFile, check_levels, parse_strictly
 
@@ -53,7 +53,7 @@ DDS_ALPHA_MODE_UNKNOWN, DDS_ALPHA_MODE_CUSTOM = 0, 4
 
 _LEGACY_RGBA8 = (DDPF_RGB | DDPF_ALPHAPIXELS, 32, 0x000000FF, 0x0000FF00, 0x00FF0000, 0xFF000000)
 _LEGACY_R8 = (DDPF_LUMINANCE, 8, 0xFF, 0, 0, 0)
-LEGACY_ENCODINGS = ("rgba8", "rgbm", "r8")
+LEGACY_ENCODINGS = DDS_LEGACY_ENCODINGS + ("r8",)  # and the R8 MIP-level cube
 
 # DXGI format -> the encoding a reader reports (R8G8B8A8_UNORM is rgba8 or rgbm; see TextureFile)
 _BY_DXGI = {}

@@ -14,6 +14,7 @@ import os
 import pathlib
 
 from ..errors import FormatError
+from ..settings import OUTPUT_SUFFIXES
 from .atomic import write_bytes_atomic
 from .metadata import MetadataError, about, check_output_entry, check_text, describe, loads
 
@@ -104,10 +105,10 @@ def read_sidecar(path: str | os.PathLike) -> dict:
 
 def sidecar_candidates(path: str | os.PathLike) -> list[pathlib.Path]:
     """Where the sidecar of a bake's output file can be: ``<stem>.json`` beside it, then, for
-    ``<name>_irradiance.*`` and ``<name>_miplevel.*``, ``<name>.json``."""
+    ``<name>_irradiance.*``, ``<name>_miplevel.*`` ... (settings.OUTPUT_SUFFIXES), ``<name>.json``."""
     path = pathlib.Path(path)
     stem = path.stem
-    names = [stem] + [stem[: -len(suffix)] for suffix in ("_irradiance", "_miplevel") if stem.endswith(suffix)]
+    names = [stem] + [stem[: -len(suffix)] for suffix in OUTPUT_SUFFIXES.values() if suffix and stem.endswith(suffix)]
     return [path.with_name(f"{name}.json") for name in names]
 
 
