@@ -1,7 +1,7 @@
 """A map converted with ``cubebake convert`` bakes like the original: lat-long -> every cube layout
 (hcross, vcross, hstrip, vstrip, six ``x_{face}.exr`` files, OpenEXR cube) -> bake, against
 lat-long -> bake; an angular probe made from a cube bakes like that cube. Also the sidecar of a
-bake with every container and a separate MIP-level cube against README's schema.
+bake with every container and a separate MIP-level cube against docs/sidecar.md.
 """
 
 from __future__ import annotations
@@ -152,7 +152,7 @@ def test_float_dds_output_bakes_again(tmp_path, encoding, tolerance):
     assert again.sidecar["input"]["layout"] == "dds"
 
 
-# -- the sidecar against README's schema ------------------------------------------------------------
+# -- the sidecar against docs/sidecar.md ------------------------------------------------------------
 
 TOP_KEYS = {"cubebake", "input", "face_size", "mip_count", "lobe", "mapping", "alpha_max", "gloss", "keep_base",
             "exact", "levels", "normalized", "average_rgb", "orientation", "irradiance_size", "sh", "outputs"}

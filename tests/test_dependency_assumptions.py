@@ -135,7 +135,7 @@ def test_openimageio_writes_the_mip_mapped_cube_exr(tmp_path, rng):
 
 def test_openimageio_writes_no_timestamp_when_datetime_is_empty(tmp_path):
     """A6: spec.attribute('DateTime', '') keeps OpenImageIO from writing the time of the write
-    (capDate in OpenEXR), so the same arrays give the same bytes (cubebake.io.exr; README's
+    (capDate in OpenEXR), so the same arrays give the same bytes (cubebake.io.exr; docs/cli.md's
     byte determinism)."""
     import OpenEXR
 

@@ -30,7 +30,7 @@ MAX_LEVELS = 17
 OUTPUT_CONTAINERS = ("exr", "dds", "ktx2", "hlsl", "glsl")
 OUTPUT_ROLES = ("specular", "irradiance", "irradiance-sh", "miplevel", "shader")
 TEXTURE_ROLES = ("specular", "irradiance", "miplevel")
-"""Roles of the sidecar's ``outputs`` entries and of a KTX2 file's ``cubebake`` key (README, Sidecar schema)."""
+"""Roles of the sidecar's ``outputs`` entries and of a KTX2 file's ``cubebake`` key (docs/sidecar.md)."""
 
 
 class MetadataError(ValueError):
@@ -213,7 +213,7 @@ def check_ktx2_key(value, vk_format: int, vk_name: str, level_count: int) -> dic
 
 
 def check_output_entry(entry) -> dict:
-    """One entry of the sidecar's ``outputs`` list (README, Sidecar schema).
+    """One entry of the sidecar's ``outputs`` list (docs/sidecar.md).
 
     Required, as readers use them: ``path`` (a non-empty string), ``encoding`` (a known name) and,
     unless the entry is a shader (hlsl, glsl), ``range``: a finite number in (0, MAX_RANGE], or

@@ -2,7 +2,7 @@
 
 Deterministic bytes: sorted keys, two-space indentation, floats written by Python's shortest
 round-trip repr, no timestamps, no absolute paths that the user did not give, newline at the end.
-The schema is documented in README.md ("Sidecar schema"); ``SCHEMA_VERSION`` changes whenever a
+The schema is documented in docs/sidecar.md; ``SCHEMA_VERSION`` changes whenever a
 field changes meaning.
 """
 
