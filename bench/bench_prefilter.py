@@ -126,7 +126,7 @@ def main() -> None:
     print()
     print(f"{'faces':>5} {'lobe':>6} {'levels':>6} {'first call s':>12} {'warm s':>8} {'1-thr CPU s':>11} {'Mtaps':>8} "
           f"{'peak RSS MiB':>12} {'rand RMS':>9} {'rand max':>9} {'near RMS':>9} {'near max':>9}")
-    for size, lobe, cold, warm, cpu_one, taps, peak, errs, stats, was_first in rows:
+    for size, lobe, cold, warm, cpu_one, taps, peak, errs, _stats, was_first in rows:
         note = " (incl. cache load)" if was_first else ""
         print(f"{size:5d} {lobe:>6} {len(errs):6d} {cold:12.3f} {warm:8.3f} {cpu_one:11.3f} {taps / 1e6:8.1f} "
               f"{peak:12.0f} {max(r[0] for r, _ in errs):9.2e} {max(r[1] for r, _ in errs):9.2e} "
@@ -136,7 +136,7 @@ def main() -> None:
     print("per level: face size, exponent, blocks per face side (0: the input's texels as point taps),")
     print("interpolation factor, taps, and relative error vs the input-texel reference: random texels, the 32")
     print("next to the brightest input texel (RMS / max)")
-    for size, lobe, cold, warm, cpu_one, taps, peak, errs, stats, _ in rows:
+    for size, lobe, _cold, _warm, _cpu_one, _taps, _peak, errs, stats, _ in rows:
         print(f"  {size} {lobe}")
         for s, ((r_rms, r_max), (n_rms, n_max)) in zip(stats, errs):
             print(f"    {s['size']:4d}  e={s['exponent']:8.2f}  blocks={s['blocks']:3d}  x{s['interpolate']}  "

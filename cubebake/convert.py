@@ -115,8 +115,8 @@ def convert(input_path: str | os.PathLike, output_path: str | os.PathLike, layou
     """
     from .io.atomic import atomic_path
     from .io.exr import write_image_to
-    from .outputs import write_exr_cube
     from .layouts import assemble, face_paths, load_envmap
+    from .outputs import write_exr_cube
     from .resample import check_size, cube_to_latlong, orientation_matrix, reduce_latlong, to_cube
 
     input_path, output_path = os.fspath(input_path), os.fspath(output_path)

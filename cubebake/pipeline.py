@@ -21,8 +21,8 @@ import hashlib
 import os
 import pathlib
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -31,6 +31,7 @@ from .errors import CubebakeWarning, InputError, MemoryLimitError, SettingsError
 from .io.atomic import make_folder, writing
 from .io.publish import publish, sha256_of
 from .settings import BakeSettings, level_sizes
+
 
 @dataclass(frozen=True)
 class BakeResult:

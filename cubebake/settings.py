@@ -198,7 +198,7 @@ class BakeSettings:
         """M, the number of levels in the chain."""
         return self.mips if self.mips is not None else full_chain_length(self.size)
 
-    def replace(self, **changes) -> "BakeSettings":
+    def replace(self, **changes) -> BakeSettings:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
@@ -321,7 +321,7 @@ def _default_of(name: str):
     return _default(next(f for f in dataclasses.fields(BakeSettings) if f.name == name))
 
 
-def _check_exponents(s: "BakeSettings") -> None:
+def _check_exponents(s: BakeSettings) -> None:
     """SettingsError unless every level's lobe exponent e lies in MIN_EXPONENT .. MAX_EXPONENT.
 
     Computed in log2 (e = k 2 ** x, k the lobe's scale), so that an absurd mapping cannot overflow
@@ -357,7 +357,7 @@ _EXR_ENCODINGS = ("rgba16f", "rgba32f")
 others only apply to DDS and KTX2."""
 
 
-def check_given(s: "BakeSettings", given) -> None:
+def check_given(s: BakeSettings, given) -> None:
     """SettingsError when a setting that was given has no effect or contradicts another.
 
     given : the names of the BakeSettings fields that were set on purpose: the flags typed on

@@ -105,7 +105,7 @@ def _order_of(coeffs: np.ndarray) -> int:
     return order
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _normalization(order: int) -> np.ndarray:
     """K_lm (times sqrt 2 for m != 0) per coefficient row: shape (n_coeffs,), float64, read-only."""
     norm = np.empty(n_coeffs(order))
@@ -355,7 +355,7 @@ def _kernel_minimum(weights: np.ndarray) -> float:
     return float(min(series(np.array(candidates))))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def safe_window_param(order: int, window: str) -> float:
     """The largest width W for which the windowed clamped-cosine kernel k_w is non-negative.
 

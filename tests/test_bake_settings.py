@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import subprocess
 import sys
@@ -49,7 +50,7 @@ def test_error_is_one_line(tmp_path):
 def test_settings_are_frozen_and_validated():
     s = BakeSettings(size=64)
     assert s.mip_count == 7
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         s.size = 32  # frozen
     with pytest.raises(SettingsError):
         s.replace(lobe="ggx")

@@ -18,8 +18,16 @@ from cubebake.cli import main
 from cubebake.io.exr import write_exr
 from cubebake.layouts import load_envmap
 from tests.conftest import SAMPLES
-from tests.tolerances import (HALF, QA_CONVERTED_AVERAGE, QA_CONVERTED_L1, QA_CONVERTED_MAX, QA_CONVERTED_SAME_SIZE,
-                              QA_CONVERTED_SH, QA_PROBE_L1, QA_PROBE_MAX)
+from tests.tolerances import (
+    HALF,
+    QA_CONVERTED_AVERAGE,
+    QA_CONVERTED_L1,
+    QA_CONVERTED_MAX,
+    QA_CONVERTED_SAME_SIZE,
+    QA_CONVERTED_SH,
+    QA_PROBE_L1,
+    QA_PROBE_MAX,
+)
 
 SOURCE = SAMPLES / "studio.exr"  # lat-long 256 x 128 with sharp-edged softboxes
 SIZE = 32

@@ -6,13 +6,12 @@ import struct
 
 import numpy as np
 import pytest
+from chains import encoded_chain
 
 from cubebake import encode as E
 from cubebake.errors import FormatError, SettingsError
 from cubebake.io import dds
 from cubebake.settings import ENCODINGS
-
-from chains import encoded_chain
 
 ALL = list(ENCODINGS) + ["r8"]
 

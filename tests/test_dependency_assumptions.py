@@ -21,7 +21,7 @@ import pytest
 
 from cubebake.io.exr import exr_level_shapes, write_exr
 from cubebake.outputs import write_exr_cube
-from tests.conftest import ROOT, SHARED_ENVMAPS
+from tests.conftest import SHARED_ENVMAPS
 from tests.imagefiles import truncate, write_dds_cube_rgba8, write_oiio
 
 

@@ -6,14 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from naive_encode import encode_texel
+from tolerances import ENCODE_HALF_STEP, ENCODE_SLACK, RGB9E5_SLACK_REL
 
 from cubebake import encode as E
 from cubebake.cubemap import texel_solid_angles
 from cubebake.errors import SettingsError
 from cubebake.settings import ENCODINGS
-
-from naive_encode import encode_texel
-from tolerances import ENCODE_HALF_STEP, ENCODE_SLACK, RGB9E5_SLACK_REL
 
 SCALED = [e for e in ENCODINGS if E.ENCODING_SPECS[e].scaled]
 

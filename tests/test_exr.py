@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from cubebake.errors import FormatError, OutputError
-from cubebake.io.exr import exr_cube_level_images, exr_level_shapes, exr_stack_to_faces, faces_to_exr_stack, read_exr_cube, write_exr
+from cubebake.io.exr import (
+    exr_cube_level_images,
+    exr_level_shapes,
+    exr_stack_to_faces,
+    faces_to_exr_stack,
+    read_exr_cube,
+    write_exr,
+)
 from cubebake.outputs import write_exr_cube
 from cubebake.resample import complete_chain, reduce_cube
 from tests.conftest import SAMPLES, shared_envmap

@@ -18,9 +18,9 @@ import pytest
 import cubebake
 from cubebake import cubemap
 from cubebake.io.exr import write_exr
-from cubebake.outputs import write_exr_cube
 from cubebake.io.read import read_image
 from cubebake.layouts import load_envmap
+from cubebake.outputs import write_exr_cube
 from tests.conftest import SAMPLES
 from tests.js.harness import require
 from tests.tolerances import EXR_ENVMAP_FILTER

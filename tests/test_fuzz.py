@@ -9,7 +9,6 @@ of the sidecars beside them, blind and format-aware, must only ever give success
 from __future__ import annotations
 
 import pytest
-
 from fuzz.cases import CASE_TIME_LIMIT, Case, check_file, run_many, write_case
 from fuzz.corpus import bake_corpus, load_corpus
 

@@ -6,18 +6,16 @@ import json
 
 import numpy as np
 import pytest
-
-from cubebake.cubemap import solid_angle_weighted_mean
 from click.testing import CliRunner
+from conftest import shared_envmap
 
 from cubebake import encode as E
 from cubebake.cli import main
+from cubebake.cubemap import solid_angle_weighted_mean
 from cubebake.errors import FormatError, InputError
 from cubebake.inspect import format_report, inspect_file
 from cubebake.io.dds import write_dds
 from cubebake.io.ktx2 import cubebake_metadata, write_ktx2
-
-from conftest import shared_envmap
 
 
 def _chain(rng, n=8, count=4, scale=3.0):

@@ -175,7 +175,7 @@ def test_ktx_parse_sees_our_key_values(inspected, key):
     are NUL-terminated strings (ktx-parse strips exactly the terminator); the ``cubebake`` key is a
     NUL-terminated JSON object with the encoding, range, level count and role a loader needs."""
     case, targets = _targets(inspected, key)
-    for encoding, levels, seen, role in targets:
+    for encoding, _levels, seen, role in targets:
         path, kv = seen["file"], seen["keyValue"]
         assert kv.get("KTXorientation") == {"text": "rd"}, path
         assert "text" in kv.get("KTXwriter", {}) and kv["KTXwriter"]["text"].startswith("cubebake"), path

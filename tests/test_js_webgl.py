@@ -33,7 +33,14 @@ from cubebake.settings import ENCODINGS
 from tests.js import cases as C
 from tests.js import harness
 from tests.test_shader import sh_sum
-from tests.tolerances import GPU_LEVEL_FROM_ALPHA, GPU_TRILINEAR_LOD, GPU_SH_IRRADIANCE, GPU_SRGB_DECODE, GPU_TEXEL, GPU_INCLUDE_DECODE
+from tests.tolerances import (
+    GPU_INCLUDE_DECODE,
+    GPU_LEVEL_FROM_ALPHA,
+    GPU_SH_IRRADIANCE,
+    GPU_SRGB_DECODE,
+    GPU_TEXEL,
+    GPU_TRILINEAR_LOD,
+)
 
 pytestmark = pytest.mark.slow  # a browser per module: make test only
 
@@ -242,7 +249,6 @@ def test_gpu_check_sees_swapped_faces_and_flipped_rows(gpu):
 def test_gpu_decoded_matches_the_float_chain(gpu, encoding, chain, container):
     cases, results, _ = gpu
     case = cases[f"{encoding}_{chain}"]
-    size = case.size
     res = _file_result(results, case, container)
     for m, level in enumerate(case.chain):
         got = _sampled(res, m)
@@ -266,7 +272,6 @@ def test_gpu_decoded_matches_the_float_chain(gpu, encoding, chain, container):
 def test_gpu_mip_level_from_alpha_or_the_separate_cube(gpu, encoding, chain, container):
     cases, results, _ = gpu
     case = cases[f"{encoding}_{chain}"]
-    size = case.size
     count = case.mip_count
     separate = case.encoded.miplevel is not None
     assert separate == bool(case.miplevel_files)
@@ -364,7 +369,6 @@ def _job(results, case, name, lang="glsl"):
 def test_include_decode_on_the_gpu(gpu, lang, encoding, chain):
     cases, results, _ = gpu
     case = cases[f"{encoding}_{chain}"]
-    size = case.size
     res = _file_result(results, case, "ktx2")
     for k in range(case.mip_count):
         got = _job(results, case, f"decode/{k}", lang)[..., :3]

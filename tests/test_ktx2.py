@@ -8,13 +8,12 @@ import struct
 
 import numpy as np
 import pytest
+from chains import encoded_chain
 
 from cubebake import encode as E
 from cubebake.errors import FormatError
 from cubebake.io import ktx2
 from cubebake.settings import ENCODINGS
-
-from chains import encoded_chain
 
 ALL = list(ENCODINGS) + ["r8"]
 

@@ -7,8 +7,7 @@ import pytest
 
 from cubebake import cubemap
 from cubebake.errors import InputError, SettingsError
-from cubebake.io.exr import write_exr
-from cubebake.io.exr import exr_stack_to_faces, faces_to_exr_stack
+from cubebake.io.exr import exr_stack_to_faces, faces_to_exr_stack, write_exr
 from cubebake.layouts import ACCEPTED_ASPECTS, assemble, detect_layout, face_paths, load_envmap, slice_image
 from cubebake.settings import LAYOUTS, OUT_LAYOUTS
 from tests.conftest import SAMPLES, shared_envmap

@@ -9,8 +9,8 @@ import pytest
 
 from cubebake import encode as E
 from cubebake.errors import SettingsError
-from cubebake.outputs import write_texture_outputs
 from cubebake.io.texture import read_texture
+from cubebake.outputs import write_texture_outputs
 
 
 def _chain(rng, n=8, count=4):
@@ -39,7 +39,7 @@ def test_rgbm_writes_chain_miplevel_and_irradiance_in_both_containers(rng, tmp_p
     r = spec["range"]
     tex = read_texture(tmp_path / "sky.ktx2")
     assert tex.encoding == "rgbm" and json.loads(tex.key_values["cubebake"])["range"] == r
-    for m, (level, want) in enumerate(zip(tex.levels, chain, strict=True)):
+    for level, want in zip(tex.levels, chain, strict=True):
         got = E.decode_level(level, "rgbm", r)[..., :3]
         assert np.abs(got - np.minimum(want[..., :3], r)).max() <= 0.5 * r / 255 + 1e-6
     level_cube = read_texture(tmp_path / "sky_miplevel.dds")

@@ -11,9 +11,8 @@ import pytest
 from cubebake import cubemap, lobes
 from cubebake.layouts import EnvMap
 from cubebake.prefilter import block_plan, plan_chain, prefilter_chain
-from cubebake.texels import block_edges
 from cubebake.settings import full_chain_length, level_sizes
-from cubebake.texels import input_texels
+from cubebake.texels import block_edges, input_texels
 from tests import reference
 from tests.conftest import shared_envmap
 from tests.reference import interpolate_reference, prefilter_reference
@@ -393,7 +392,9 @@ def test_block_sums_hold_every_texel_once(kind, rotate_y, mirror_x):
     # the finest set (12 x 12 blocks) holds its quarters (24 x 24) binned from the texels; the 7 x 7
     # set's quarters (14 x 14) are cut from those: each of its quarters holds the units whose
     # centre it holds
-    quarter = lambda x, b: np.clip(np.searchsorted(block_edges(b), x, "right") - 1, 0, b - 1)
+    def quarter(x, b):
+        return np.clip(np.searchsorted(block_edges(b), x, "right") - 1, 0, b - 1)
+
     unit_centre = -0.25 * np.pi + (np.arange(24) + 0.5) * np.pi / 48  # the units' centres, as angles
     to_coarse = np.clip(np.searchsorted(np.arctan(block_edges(14)), unit_centre, "right") - 1, 0, 13)
     for b in (24, 14):
@@ -405,7 +406,7 @@ def test_block_sums_hold_every_texel_once(kind, rotate_y, mirror_x):
         gap = np.minimum(np.abs(s[:, None] - edges[None, 1:-1]).min(axis=1), np.abs(t[:, None] - edges[None, 1:-1]).min(axis=1))
         assert b == 14 or gap[lit].min() > 1e-9
 
-        def total(values):
+        def total(values, cell=cell, b=b):
             return np.bincount(cell, weights=values, minlength=6 * b * b)
 
         for c in range(3):
@@ -512,7 +513,9 @@ def test_row_cells_keep_every_cell_near_a_tile(n, reach, most):
     cells = np.column_stack([axes, radius, np.cos(radius), np.sin(radius)])
     origin, spacing = 1.0 / n - 1.0, 2.0 / n
     tiles = -(-n // kernels.TILE_X)
-    centre = lambda k: 0.5 * (k * kernels.TILE_X + np.minimum(k * kernels.TILE_X + kernels.TILE_X - 1, n - 1))
+    def centre(k):
+        return 0.5 * (k * kernels.TILE_X + np.minimum(k * kernels.TILE_X + kernels.TILE_X - 1, n - 1))
+
     near = np.empty(len(cells), dtype=np.int64)
     kept_total = 0
     for f in range(6):

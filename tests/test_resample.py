@@ -11,9 +11,19 @@ from cubebake.layouts import EnvMap, load_envmap
 from cubebake.resample import cube_to_latlong, orientation_matrix, to_cube
 from tests import naive_resample as naive
 from tests.conftest import SAMPLES, shared_envmap, shared_envmap_names
-from tests.tolerances import (CONSTANT_MAP, CUBE_OVERLAP_REFERENCE, ENERGY, KERNER_DIRECTION_DEG, KERNER_MEAN,
-                              KERNER_TEXEL_MEDIAN, KERNER_TEXEL_P90, KERNER_TEXEL_P99, LATLONG_REFERENCE_MAX,
-                              LATLONG_REFERENCE_MEDIAN, ROUND_TRIP_SMOOTH)
+from tests.tolerances import (
+    CONSTANT_MAP,
+    CUBE_OVERLAP_REFERENCE,
+    ENERGY,
+    KERNER_DIRECTION_DEG,
+    KERNER_MEAN,
+    KERNER_TEXEL_MEDIAN,
+    KERNER_TEXEL_P90,
+    KERNER_TEXEL_P99,
+    LATLONG_REFERENCE_MAX,
+    LATLONG_REFERENCE_MEDIAN,
+    ROUND_TRIP_SMOOTH,
+)
 
 
 def env(kind, pixels):

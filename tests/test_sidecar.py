@@ -58,8 +58,8 @@ def test_find_output_entry_looks_beside_the_file(tmp_path):
     assert find_output_entry(tmp_path / "other.dds") == (None, None, [])
     (tmp_path / "other.json").write_text("not json")
     entry, sidecar, notes = find_output_entry(tmp_path / "other.dds")
-    assert entry is None and notes == [f"other.json beside it is ignored: sidecar is not valid JSON "
-                                       f"(Expecting value: line 1 column 1 (char 0))"]
+    assert entry is None and notes == ["other.json beside it is ignored: sidecar is not valid JSON "
+                                       "(Expecting value: line 1 column 1 (char 0))"]
 
 
 @pytest.mark.parametrize("change,message", [
@@ -92,11 +92,11 @@ def test_read_sidecar_checks_what_readers_use(tmp_path, change, message):
 
 def test_input_dds_beside_a_sidecar(rng, tmp_path):
     """A DDS given to bake: the sidecar beside it is read strictly too (it refuses scaled outputs)."""
+    from chains import encoded_chain
+
     from cubebake.errors import InputError
     from cubebake.io.dds import write_dds
     from cubebake.layouts import load_envmap
-
-    from chains import encoded_chain
 
     write_dds(tmp_path / "env.dds", encoded_chain(rng, "rgba16f", n=4, count=1), "rgba16f")
     (tmp_path / "env.json").write_text("[" * 100000 + "]" * 100000)  # not a sidecar: ignored

@@ -182,7 +182,7 @@ class StagingFolder:
         self._owner = owner
 
     @classmethod
-    def create(cls, out_dir: str | os.PathLike, name: str) -> "StagingFolder":
+    def create(cls, out_dir: str | os.PathLike, name: str) -> StagingFolder:
         remove_stale_staging(out_dir)
         stage = pathlib.Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=STAGING_SUFFIX, dir=out_dir))
         try:

@@ -103,7 +103,7 @@ def read_file_bytes(path: str | os.PathLike, what: str, size: int = -1) -> bytes
         raise FormatError(f"cannot read the {what} file ({exc.strerror})", path=path, fix="check its permissions") from None
 
 
-def parse_strictly(path: str | os.PathLike, what: str, parse) -> "TextureFile":
+def parse_strictly(path: str | os.PathLike, what: str, parse) -> TextureFile:
     """Read ``path`` and run ``parse(data, path_str)``; any error becomes one FormatError line.
 
     ``parse`` raises FormatError for every inconsistency it checks; a check it missed (a struct

@@ -33,7 +33,6 @@ cell is summed by one call in a fixed order, so results are bit-identical at any
 
 from __future__ import annotations
 
-
 import numpy as np
 from numba import njit
 

@@ -29,7 +29,7 @@ if __package__ in (None, ""):  # run as a script: tests/ on the path, like pytes
     sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
 
 from fuzz import mutators  # noqa: E402
-from fuzz.corpus import NAME, SIDECAR, Corpus, load_corpus  # noqa: E402
+from fuzz.corpus import SIDECAR, Corpus, load_corpus  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SEED = 20261214
@@ -57,7 +57,7 @@ class Case:
 def make_case(corpus: Corpus, index: int, seed: int = SEED) -> Case:
     rng = random.Random(seed * 1_000_003 + index)
     roll, total = rng.random(), 0.0
-    for kind, weight in KIND_WEIGHTS:
+    for kind, weight in KIND_WEIGHTS:  # noqa: B007 (the kind the roll lands on is used below)
         total += weight
         if roll < total:
             break
