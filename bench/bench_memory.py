@@ -24,12 +24,21 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 ENVMAP = ROOT.parent / "shared" / "envmaps" / "polyhaven_rooitou_park_1k.hdr"
 
 ROWS = [  # (input width, face size, extra flags)
-    (1024, 8, []), (1024, 256, []), (1024, 512, []), (1024, 1024, []), (1024, 2048, []),
+    (1024, 8, []),
+    (1024, 256, []),
+    (1024, 512, []),
+    (1024, 1024, []),
+    (1024, 2048, []),
     (1024, 2048, ["--format", "exr", "--format", "dds", "--format", "ktx2", "--encoding", "rgba16f"]),
     (1024, 2048, ["--format", "dds", "--encoding", "rgba32f"]),
-    (1024, 256, ["--exact"]), (1024, 8, ["--irradiance-size", "1024"]),
-    (4096, 256, []), (4096, 1024, []), (4096, 2048, []), (4096, 64, ["--exact"]),
-    (8192, 8, []), (8192, 2048, []),
+    (1024, 256, ["--exact"]),
+    (1024, 8, ["--irradiance-size", "1024"]),
+    (4096, 256, []),
+    (4096, 1024, []),
+    (4096, 2048, []),
+    (4096, 64, ["--exact"]),
+    (8192, 8, []),
+    (8192, 2048, []),
 ]
 
 
@@ -75,8 +84,19 @@ def main(argv: list[str]) -> int:
     with tempfile.TemporaryDirectory(prefix="cubebake-memory-") as tmp:
         for width, size, flags in rows:
             path = resized(width, tmp)
-            cmd = [sys.executable, "-m", "cubebake", "bake", str(path), "-o", os.path.join(tmp, "out"), "--size",
-                   str(size), "-q", *flags]
+            cmd = [
+                sys.executable,
+                "-m",
+                "cubebake",
+                "bake",
+                str(path),
+                "-o",
+                os.path.join(tmp, "out"),
+                "--size",
+                str(size),
+                "-q",
+                *flags,
+            ]
             peak_rss(cmd, env)  # the kernels this bake needs, compiled once
             measured = peak_rss(cmd, env)
             options = {}
@@ -93,8 +113,11 @@ def main(argv: list[str]) -> int:
             settings = BakeSettings(size=size, **options)
             guess = estimate(input_extent(str(path)), settings, base=BASE_BYTES).peak
             label = f"{width} x {width // 2}"
-            print(f"{label:>12} {size:6d}  {' '.join(flags):<58} {measured / 2**20:6.0f} MiB {guess / 2**20:5.0f} MiB "
-                  f"{guess / measured:6.2f}", flush=True)
+            print(
+                f"{label:>12} {size:6d}  {' '.join(flags):<58} {measured / 2**20:6.0f} MiB {guess / 2**20:5.0f} MiB "
+                f"{guess / measured:6.2f}",
+                flush=True,
+            )
     return 0
 
 

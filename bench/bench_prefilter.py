@@ -61,7 +61,7 @@ def errors(level: np.ndarray, exponent: float, truth, picks: np.ndarray) -> tupl
     want = cubemap.luminance(reference.prefilter_reference(truth, exponent, dirs))
     got = cubemap.luminance(level.reshape(-1, 3)[picks].astype(np.float64))
     rel = np.abs(got - want) / np.maximum(want, 1e-4 * float(cubemap.luminance(level).max()))
-    return float(np.sqrt(np.mean(rel ** 2))), float(rel.max())
+    return float(np.sqrt(np.mean(rel**2))), float(rel.max())
 
 
 def main() -> None:
@@ -79,8 +79,10 @@ def main() -> None:
     if args.threads:
         numba.set_num_threads(args.threads)
     print(f"machine : {cpu_model()}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}")
-    print(f"python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}, "
-          f"threads {numba.get_num_threads()}")
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}, "
+        f"threads {numba.get_num_threads()}"
+    )
     print(f"envmap  : {args.envmap}")
     envmap = layouts.load_envmap(args.envmap)
     truth = reference.input_texels(envmap)
@@ -118,19 +120,27 @@ def main() -> None:
                 random = rng.choice(len(dirs), min(len(dirs), args.samples), replace=False)
                 nearest = np.argsort(-(dirs @ near_dir))[:NEAR]
                 level_errors.append((errors(level, e, truth, random), errors(level, e, truth, nearest)))
-            rows.append((size, lobe, cold, statistics.median(warm), cpu_one, taps, peak_mib, level_errors, stats, first))
+            rows.append(
+                (size, lobe, cold, statistics.median(warm), cpu_one, taps, peak_mib, level_errors, stats, first)
+            )
             first = False
-            print(f"  done {size} {lobe}: warm {statistics.median(warm):.3f} s, one-thread CPU {cpu_one:.3f} s",
-                  flush=True)
+            print(
+                f"  done {size} {lobe}: warm {statistics.median(warm):.3f} s, one-thread CPU {cpu_one:.3f} s",
+                flush=True,
+            )
 
     print()
-    print(f"{'faces':>5} {'lobe':>6} {'levels':>6} {'first call s':>12} {'warm s':>8} {'1-thr CPU s':>11} {'Mtaps':>8} "
-          f"{'peak RSS MiB':>12} {'rand RMS':>9} {'rand max':>9} {'near RMS':>9} {'near max':>9}")
+    print(
+        f"{'faces':>5} {'lobe':>6} {'levels':>6} {'first call s':>12} {'warm s':>8} {'1-thr CPU s':>11} {'Mtaps':>8} "
+        f"{'peak RSS MiB':>12} {'rand RMS':>9} {'rand max':>9} {'near RMS':>9} {'near max':>9}"
+    )
     for size, lobe, cold, warm, cpu_one, taps, peak, errs, _stats, was_first in rows:
         note = " (incl. cache load)" if was_first else ""
-        print(f"{size:5d} {lobe:>6} {len(errs):6d} {cold:12.3f} {warm:8.3f} {cpu_one:11.3f} {taps / 1e6:8.1f} "
-              f"{peak:12.0f} {max(r[0] for r, _ in errs):9.2e} {max(r[1] for r, _ in errs):9.2e} "
-              f"{max(n[0] for _, n in errs):9.2e} {max(n[1] for _, n in errs):9.2e}{note}")
+        print(
+            f"{size:5d} {lobe:>6} {len(errs):6d} {cold:12.3f} {warm:8.3f} {cpu_one:11.3f} {taps / 1e6:8.1f} "
+            f"{peak:12.0f} {max(r[0] for r, _ in errs):9.2e} {max(r[1] for r, _ in errs):9.2e} "
+            f"{max(n[0] for _, n in errs):9.2e} {max(n[1] for _, n in errs):9.2e}{note}"
+        )
     print("(warm: median of the calls; errors: the worst level; relative luminance, floor 1e-4 of the level's max)")
     print()
     print("per level: face size, exponent, blocks per face side (0: the input's texels as point taps),")
@@ -139,9 +149,11 @@ def main() -> None:
     for size, lobe, _cold, _warm, _cpu_one, _taps, _peak, errs, stats, _ in rows:
         print(f"  {size} {lobe}")
         for s, ((r_rms, r_max), (n_rms, n_max)) in zip(stats, errs):
-            print(f"    {s['size']:4d}  e={s['exponent']:8.2f}  blocks={s['blocks']:3d}  x{s['interpolate']}  "
-                  f"taps={s['taps'] / 1e6:7.2f}M  random {100 * r_rms:.3f}% / {100 * r_max:.3f}%  "
-                  f"near {100 * n_rms:.3f}% / {100 * n_max:.3f}%")
+            print(
+                f"    {s['size']:4d}  e={s['exponent']:8.2f}  blocks={s['blocks']:3d}  x{s['interpolate']}  "
+                f"taps={s['taps'] / 1e6:7.2f}M  random {100 * r_rms:.3f}% / {100 * r_max:.3f}%  "
+                f"near {100 * n_rms:.3f}% / {100 * n_max:.3f}%"
+            )
 
 
 if __name__ == "__main__":

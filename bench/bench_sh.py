@@ -38,9 +38,11 @@ def machine() -> str:
     except OSError:
         pass
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (f"machine: {model}; {os.cpu_count()} logical CPUs; load average {load:.2f}; "
-            f"Python {platform.python_version()}; numpy {np.__version__}; numba {numba.__version__} "
-            f"({numba.get_num_threads()} threads)")
+    return (
+        f"machine: {model}; {os.cpu_count()} logical CPUs; load average {load:.2f}; "
+        f"Python {platform.python_version()}; numpy {np.__version__}; numba {numba.__version__} "
+        f"({numba.get_num_threads()} threads)"
+    )
 
 
 def sun_and_sky(n: int) -> np.ndarray:
@@ -100,8 +102,10 @@ def main() -> int:
     print(f"irradiance_cube_from_sh          -> {m} faces:   {t_sh_cube:.4f} s")
     print(f"min_irradiance                                   {t_min:.4f} s")
     print(f"irradiance_sh hann, automatic width              {t_hann:.4f} s")
-    print(f"order-2 SH vs exact (sun 5e3 x sky): rms {stats['rms_relative']:.4f}, "
-          f"max {stats['max_relative']:.4f}, max / mean {stats['max_relative_to_mean']:.4f}")
+    print(
+        f"order-2 SH vs exact (sun 5e3 x sky): rms {stats['rms_relative']:.4f}, "
+        f"max {stats['max_relative']:.4f}, max / mean {stats['max_relative_to_mean']:.4f}"
+    )
     return 0
 
 

@@ -42,8 +42,10 @@ def machine() -> str:
         pass
     import numba
 
-    return (f"{cpu}; {os.cpu_count()} cores; Python {platform.python_version()}; numba {numba.__version__}; "
-            f"{platform.system()} {platform.release()}")
+    return (
+        f"{cpu}; {os.cpu_count()} cores; Python {platform.python_version()}; numba {numba.__version__}; "
+        f"{platform.system()} {platform.release()}"
+    )
 
 
 def _env(cache_dir: str) -> dict:
@@ -71,8 +73,20 @@ def run_measured(cmd: list[str], env: dict) -> tuple[float, float, int, str]:
 
 def time_cli(size: int, lobe: str, cache_dir: str, out: str, envmap: pathlib.Path = ENVMAP) -> tuple[float, float]:
     """Wall time (s) and peak RSS (MiB) of one `cubebake bake` process."""
-    cmd = [sys.executable, "-m", "cubebake", "bake", str(envmap), "-o", out, "--size", str(size),
-           "--lobe", lobe, "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "cubebake",
+        "bake",
+        str(envmap),
+        "-o",
+        out,
+        "--size",
+        str(size),
+        "--lobe",
+        lobe,
+        "--quiet",
+    ]
     wall, rss, code, _ = run_measured(cmd, _env(cache_dir))
     if code != 0:
         raise SystemExit(f"bench: {' '.join(cmd)} failed with exit code {code}")
@@ -95,7 +109,9 @@ def cli_table(tmp: str, sizes=(256, 512), lobes=("phong", "blinn")) -> dict:
             rss = max(r[1] for r in runs)
             print(f"{size:5d} {lobe:>6} {cold:8.2f} {warm:8.2f} {rss:13.0f}", flush=True)
             caches[(size, lobe)] = cache
-    print(f"(warm: minimum of {WARM_RUNS} runs; peak RSS: the largest of those runs, each measured for its own process)")
+    print(
+        f"(warm: minimum of {WARM_RUNS} runs; peak RSS: the largest of those runs, each measured for its own process)"
+    )
     return caches
 
 
@@ -154,8 +170,9 @@ def _stages(size: int, cache_dir: str, runs: int, **env) -> dict:
     with tempfile.TemporaryDirectory() as out:
         best = None
         for _ in range(runs):
-            _, _, code, text = run_measured([sys.executable, "-c", _STAGES_CHILD, str(ENVMAP), out, str(size)],
-                                            dict(_env(cache_dir), **env))
+            _, _, code, text = run_measured(
+                [sys.executable, "-c", _STAGES_CHILD, str(ENVMAP), out, str(size)], dict(_env(cache_dir), **env)
+            )
             if code != 0:
                 raise SystemExit("bench: the stage breakdown child failed")
             data = json.loads(text)
@@ -168,8 +185,10 @@ def _stages(size: int, cache_dir: str, runs: int, **env) -> dict:
 def _print_stages(data: dict) -> None:
     for name, seconds in data["imports"].items():
         print(f"  import {name:<15} {seconds:7.3f}")
-    print(f"  {'stage':<22} {'first':>7} {'repeat':>7}   (first: fresh process, incl. imports and numba cache "
-          f"loads or compiles; repeat: the same bake again in that process)")
+    print(
+        f"  {'stage':<22} {'first':>7} {'repeat':>7}   (first: fresh process, incl. imports and numba cache "
+        f"loads or compiles; repeat: the same bake again in that process)"
+    )
     from cubebake.pipeline import STAGES
 
     for name in STAGES:
@@ -191,14 +210,18 @@ def cold_stage_table(size: int, tmp: str) -> None:
     by cubebake.warmup's child processes (the "warmup" stage), and with CUBEBAKE_WARMUP=0,
     every kernel compiled in the bake's process, with the wall time of each numba compilation
     (callees included in their caller's figure)."""
-    for label, env in (("kernels compiled by child processes", {}),
-                       ("CUBEBAKE_WARMUP=0: kernels compiled in the bake's process", {"CUBEBAKE_WARMUP": "0"})):
+    for label, env in (
+        ("kernels compiled by child processes", {}),
+        ("CUBEBAKE_WARMUP=0: kernels compiled in the bake's process", {"CUBEBAKE_WARMUP": "0"}),
+    ):
         cache = tempfile.mkdtemp(prefix=f"cold-stages-{size}-", dir=tmp)
         data = _stages(size, cache, 1, **env)
         print(f"\n## Stages of one cold bake at --size {size} (seconds; empty NUMBA_CACHE_DIR; {label})")
         _print_stages(data)
         compiles = sorted(data["compiles"].items(), key=lambda kv: -kv[1])
-        print(f"  numba compilations in the bake's process: {sum(s for _, s in compiles):.2f} s in {len(compiles)} kernels")
+        print(
+            f"  numba compilations in the bake's process: {sum(s for _, s in compiles):.2f} s in {len(compiles)} kernels"
+        )
         for name, seconds in compiles:
             print(f"    {name:<40} {seconds:7.2f}")
 
@@ -225,7 +248,9 @@ def large_table(tmp: str, cache: str) -> None:
         out = os.path.join(tmp, "out-large")
         time_cli(512, "phong", cache, out, path)  # the kernels this input size needs, loaded once
         runs = [time_cli(512, "phong", cache, out, path) for _ in range(WARM_RUNS)]
-        print(f"{width:>6} x {width // 2:<5} {min(r[0] for r in runs):8.2f} {max(r[1] for r in runs):13.0f}", flush=True)
+        print(
+            f"{width:>6} x {width // 2:<5} {min(r[0] for r in runs):8.2f} {max(r[1] for r in runs):13.0f}", flush=True
+        )
         path.unlink()
     print(f"(warm: minimum of {WARM_RUNS} runs)")
 

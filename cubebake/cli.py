@@ -54,8 +54,11 @@ class _Group(click.Group):
             # click 8.2.1: "No such option: --x Did you mean --y?"; 8.5: "No such option '--x'. Did you mean '--y'?"
             problem, *suggestion = _DID_YOU_MEAN.split(_one_line(err.format_message()), maxsplit=1)
             suggestion = suggestion[0] if suggestion else ""
-            fix = f"did you mean {suggestion.rstrip('?')}? (see '{command} --help')" if suggestion else \
-                f"see '{command} --help'"
+            fix = (
+                f"did you mean {suggestion.rstrip('?')}? (see '{command} --help')"
+                if suggestion
+                else f"see '{command} --help'"
+            )
             click.echo(f"cubebake: error: {problem[:1].lower()}{problem[1:]}; {fix}", err=True)
             sys.exit(2)
         except click.ClickException as err:
@@ -87,8 +90,11 @@ def _report_interrupt(signum: int) -> None:
     import signal
 
     name = signal.Signals(signum).name
-    click.echo(f"cubebake: error: interrupted by {name}; outputs already in place were left as they were, and "
-               "this bake's staged files were removed", err=True)
+    click.echo(
+        f"cubebake: error: interrupted by {name}; outputs already in place were left as they were, and "
+        "this bake's staged files were removed",
+        err=True,
+    )
 
 
 def _stop_on_signals() -> list:
@@ -186,7 +192,9 @@ def inspect_command(path, as_json):
         click.echo(format_report(info))
 
 
-@click.group("cubebake", cls=_Group, context_settings={"help_option_names": ["-h", "--help"]}, commands=[inspect_command])
+@click.group(
+    "cubebake", cls=_Group, context_settings={"help_option_names": ["-h", "--help"]}, commands=[inspect_command]
+)
 @click.version_option(__version__, prog_name="cubebake")
 def main() -> None:
     """Prefilter HDR environment maps into engine-ready cubemaps."""
@@ -199,8 +207,11 @@ def _given_flags() -> set[str]:
     from click.core import ParameterSource
 
     ctx = click.get_current_context()
-    typed = {name for name in ctx.params
-             if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, ParameterSource.DEFAULT_MAP, None)}
+    typed = {
+        name
+        for name in ctx.params
+        if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, ParameterSource.DEFAULT_MAP, None)
+    }
     return {"range" if name == "range_" else name for name in typed}
 
 
@@ -216,76 +227,211 @@ def _range(value: str) -> float | None:
 _BAKE_SECTIONS = (
     ("Output", ("output_dir", "formats", "encoding", "range_", "dds_legacy", "emit_shader")),
     ("Input", ("layout", "rotate_y", "mirror_x")),
-    ("Specular MIP chain", ("size", "mips", "lobe", "alpha_max", "gloss_scale", "gloss_bias", "keep_base",
-                            "normalize", "exact")),
-    ("Diffuse (spherical harmonics, irradiance cube)", ("sh_order", "sh_window", "sh_window_param",
-                                                        "irradiance_size")),
+    (
+        "Specular MIP chain",
+        ("size", "mips", "lobe", "alpha_max", "gloss_scale", "gloss_bias", "keep_base", "normalize", "exact"),
+    ),
+    ("Diffuse (spherical harmonics, irradiance cube)", ("sh_order", "sh_window", "sh_window_param", "irradiance_size")),
     ("Run", ("threads", "max_memory", "as_json", "quiet", "help")),
 )
 
 
-@main.command(cls=_SectionedCommand, sections=_BAKE_SECTIONS,
-              short_help="Prefilter a map into a MIP chain, SH and an irradiance cube.")
+@main.command(
+    cls=_SectionedCommand,
+    sections=_BAKE_SECTIONS,
+    short_help="Prefilter a map into a MIP chain, SH and an irradiance cube.",
+)
 @click.argument("input_path", metavar="IN")
-@click.option("-o", "--output", "output_dir", metavar="DIR", required=True,
-              help="Folder for the outputs (created if missing); outputs of an earlier bake of the same name "
-                   "are replaced only when the whole bake succeeds.")
-@click.option("--size", metavar="N", type=int, default=256, show_default=True,
-              help=f"Face size of MIP level 0 in texels (1..{MAX_FACE_SIZE}).")
-@click.option("--mips", metavar="M", type=int, default=None,
-              help="Number of MIP levels.  [default: full chain down to 1x1]")
-@click.option("--lobe", type=click.Choice(settings.LOBES), default="phong", show_default=True,
-              help="Prefilter lobe: phong max(R.L,0)^alpha_p, or blinn (the reflection lobe of a "
-                   "Blinn-Phong highlight of power alpha_p, exponent alpha_p/4).")
-@click.option("--alpha-max", metavar="P", type=float, default=2048.0, show_default=True,
-              help="Specular power of the sharpest level (>= 1): alpha_p = alpha_max ** s.")
-@click.option("--gloss-scale", metavar="A", type=float, default=None,
-              help="Use the CubeMapGen/cmft gloss mapping alpha_p = 2 ** (A g + B) instead of --alpha-max.  "
-                   "[default: 10 when --gloss-bias is given]")
-@click.option("--gloss-bias", metavar="B", type=float, default=None,
-              help="Bias B of the gloss mapping (see --gloss-scale).  [default: 1 when --gloss-scale is given]")
+@click.option(
+    "-o",
+    "--output",
+    "output_dir",
+    metavar="DIR",
+    required=True,
+    help="Folder for the outputs (created if missing); outputs of an earlier bake of the same name "
+    "are replaced only when the whole bake succeeds.",
+)
+@click.option(
+    "--size",
+    metavar="N",
+    type=int,
+    default=256,
+    show_default=True,
+    help=f"Face size of MIP level 0 in texels (1..{MAX_FACE_SIZE}).",
+)
+@click.option(
+    "--mips", metavar="M", type=int, default=None, help="Number of MIP levels.  [default: full chain down to 1x1]"
+)
+@click.option(
+    "--lobe",
+    type=click.Choice(settings.LOBES),
+    default="phong",
+    show_default=True,
+    help="Prefilter lobe: phong max(R.L,0)^alpha_p, or blinn (the reflection lobe of a "
+    "Blinn-Phong highlight of power alpha_p, exponent alpha_p/4).",
+)
+@click.option(
+    "--alpha-max",
+    metavar="P",
+    type=float,
+    default=2048.0,
+    show_default=True,
+    help="Specular power of the sharpest level (>= 1): alpha_p = alpha_max ** s.",
+)
+@click.option(
+    "--gloss-scale",
+    metavar="A",
+    type=float,
+    default=None,
+    help="Use the CubeMapGen/cmft gloss mapping alpha_p = 2 ** (A g + B) instead of --alpha-max.  "
+    "[default: 10 when --gloss-bias is given]",
+)
+@click.option(
+    "--gloss-bias",
+    metavar="B",
+    type=float,
+    default=None,
+    help="Bias B of the gloss mapping (see --gloss-scale).  [default: 1 when --gloss-scale is given]",
+)
 @click.option("--keep-base", is_flag=True, help="Keep level 0 unfiltered (the resampled source, a mirror).")
-@click.option("--normalize/--no-normalize", default=True, show_default=True,
-              help="Divide every level by the solid-angle-weighted mean RGB of the input (recorded in the "
-                   "sidecar as average_rgb).")
-@click.option("--exact", is_flag=True, help="Filter every level from the full-resolution source (slow, reference "
-                                            "quality).")
-@click.option("--threads", metavar="T", type=int, default=None,
-              help="Limit the number of CPU threads (the output bytes do not depend on it).  [default: all cores]")
-@click.option("--layout", type=click.Choice(settings.LAYOUTS), default=None,
-              help="Force the input layout.  [default: detect from the header and the aspect ratio]")
-@click.option("--rotate-y", metavar="DEG", type=float, default=0.0, show_default=True,
-              help="Rotate the environment about +Y by DEG degrees (+Z turns towards +X).")
-@click.option("--mirror-x", is_flag=True, help="Mirror the environment in x, after --rotate-y (three.js, "
-                                               "PlayCanvas, left-handed engines: see docs/conventions.md).")
-@click.option("--sh-order", metavar="L", type=int, default=2, show_default=True,
-              help=f"Spherical-harmonic order L (0..{settings.MAX_SH_ORDER}); (L+1)^2 coefficients.")
-@click.option("--sh-window", type=click.Choice(settings.SH_WINDOWS), default="auto", show_default=True,
-              help="Deringing window for the SH irradiance; auto: none where the irradiance stays non-negative "
-                   "without one, else the weakest hann that keeps it non-negative.")
-@click.option("--sh-window-param", metavar="W", type=float, default=0.0, show_default=True,
-              help="Width W in bands of a hann or lanczos window; 0 picks the weakest window that keeps this "
-                   "map's SH irradiance non-negative.")
-@click.option("--irradiance-size", metavar="N", type=int, default=32, show_default=True,
-              help="Face size of the diffuse irradiance cube (0 to skip it).")
-@click.option("--encoding", type=click.Choice(settings.ENCODINGS), default="rgba16f", show_default=True,
-              help="Texel encoding of the DDS / KTX2 outputs (EXR stores half, or float for rgba32f).")
-@click.option("--format", "formats", type=click.Choice(settings.CONTAINERS), multiple=True,
-              help="Output container; repeat for several.  [default: exr]")
-@click.option("--range", "range_", metavar="R|auto", default="auto", show_default=True,
-              help="Range R of the scaled encodings (rgb10a2, rgba8, rgba8-srgb, rgbm) in multiples of "
-                   "display white; auto makes the worst level's 99th-percentile decode error smallest.")
+@click.option(
+    "--normalize/--no-normalize",
+    default=True,
+    show_default=True,
+    help="Divide every level by the solid-angle-weighted mean RGB of the input (recorded in the "
+    "sidecar as average_rgb).",
+)
+@click.option(
+    "--exact", is_flag=True, help="Filter every level from the full-resolution source (slow, reference quality)."
+)
+@click.option(
+    "--threads",
+    metavar="T",
+    type=int,
+    default=None,
+    help="Limit the number of CPU threads (the output bytes do not depend on it).  [default: all cores]",
+)
+@click.option(
+    "--layout",
+    type=click.Choice(settings.LAYOUTS),
+    default=None,
+    help="Force the input layout.  [default: detect from the header and the aspect ratio]",
+)
+@click.option(
+    "--rotate-y",
+    metavar="DEG",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Rotate the environment about +Y by DEG degrees (+Z turns towards +X).",
+)
+@click.option(
+    "--mirror-x",
+    is_flag=True,
+    help="Mirror the environment in x, after --rotate-y (three.js, "
+    "PlayCanvas, left-handed engines: see docs/conventions.md).",
+)
+@click.option(
+    "--sh-order",
+    metavar="L",
+    type=int,
+    default=2,
+    show_default=True,
+    help=f"Spherical-harmonic order L (0..{settings.MAX_SH_ORDER}); (L+1)^2 coefficients.",
+)
+@click.option(
+    "--sh-window",
+    type=click.Choice(settings.SH_WINDOWS),
+    default="auto",
+    show_default=True,
+    help="Deringing window for the SH irradiance; auto: none where the irradiance stays non-negative "
+    "without one, else the weakest hann that keeps it non-negative.",
+)
+@click.option(
+    "--sh-window-param",
+    metavar="W",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Width W in bands of a hann or lanczos window; 0 picks the weakest window that keeps this "
+    "map's SH irradiance non-negative.",
+)
+@click.option(
+    "--irradiance-size",
+    metavar="N",
+    type=int,
+    default=32,
+    show_default=True,
+    help="Face size of the diffuse irradiance cube (0 to skip it).",
+)
+@click.option(
+    "--encoding",
+    type=click.Choice(settings.ENCODINGS),
+    default="rgba16f",
+    show_default=True,
+    help="Texel encoding of the DDS / KTX2 outputs (EXR stores half, or float for rgba32f).",
+)
+@click.option(
+    "--format",
+    "formats",
+    type=click.Choice(settings.CONTAINERS),
+    multiple=True,
+    help="Output container; repeat for several.  [default: exr]",
+)
+@click.option(
+    "--range",
+    "range_",
+    metavar="R|auto",
+    default="auto",
+    show_default=True,
+    help="Range R of the scaled encodings (rgb10a2, rgba8, rgba8-srgb, rgbm) in multiples of "
+    "display white; auto makes the worst level's 99th-percentile decode error smallest.",
+)
 @click.option("--dds-legacy", is_flag=True, help="Write the pre-DX10 DDS header (rgba8 and rgbm only).")
-@click.option("--emit-shader", type=click.Choice(["hlsl", "glsl"]), multiple=True,
-              help="Also write a shader include matching the bake; repeat for both.")
-@click.option("--max-memory", metavar="SIZE", default=None,
-              help="Refuse the bake when it would need more memory than SIZE (e.g. 4GB, 512MiB), by cubebake's "
-                   "estimate, made before the pixels are read.  [default: the machine's available memory]")
+@click.option(
+    "--emit-shader",
+    type=click.Choice(["hlsl", "glsl"]),
+    multiple=True,
+    help="Also write a shader include matching the bake; repeat for both.",
+)
+@click.option(
+    "--max-memory",
+    metavar="SIZE",
+    default=None,
+    help="Refuse the bake when it would need more memory than SIZE (e.g. 4GB, 512MiB), by cubebake's "
+    "estimate, made before the pixels are read.  [default: the machine's available memory]",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the sidecar on stdout.")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
-def bake(input_path, output_dir, size, mips, lobe, alpha_max, gloss_scale, gloss_bias, keep_base, normalize,
-         exact, threads, layout, rotate_y, mirror_x, sh_order, sh_window, sh_window_param, irradiance_size,
-         encoding, formats, range_, dds_legacy, emit_shader, max_memory, as_json, quiet):
+def bake(
+    input_path,
+    output_dir,
+    size,
+    mips,
+    lobe,
+    alpha_max,
+    gloss_scale,
+    gloss_bias,
+    keep_base,
+    normalize,
+    exact,
+    threads,
+    layout,
+    rotate_y,
+    mirror_x,
+    sh_order,
+    sh_window,
+    sh_window_param,
+    irradiance_size,
+    encoding,
+    formats,
+    range_,
+    dds_legacy,
+    emit_shader,
+    max_memory,
+    as_json,
+    quiet,
+):
     """Prefilter the environment map IN into a MIP chain, SH coefficients and an irradiance cube.
 
     IN is a lat-long, cross, strip, angular probe, OpenEXR or DDS cube map, or a six-file pattern
@@ -294,15 +440,31 @@ def bake(input_path, output_dir, size, mips, lobe, alpha_max, gloss_scale, gloss
     gloss = gloss_scale is not None or gloss_bias is not None
     try:
         bake_settings = settings.BakeSettings(
-            size=size, mips=mips, lobe=lobe, alpha_max=alpha_max,
+            size=size,
+            mips=mips,
+            lobe=lobe,
+            alpha_max=alpha_max,
             mapping="gloss" if gloss else "hoffman",
             gloss_scale=10.0 if gloss_scale is None else gloss_scale,
             gloss_bias=1.0 if gloss_bias is None else gloss_bias,
-            keep_base=keep_base, normalize=normalize, exact=exact, threads=threads, layout=layout,
-            rotate_y=rotate_y, mirror_x=mirror_x, sh_order=sh_order, sh_window=sh_window,
-            sh_window_param=sh_window_param, irradiance_size=irradiance_size, encoding=encoding,
-            formats=tuple(formats) or ("exr",), range=_range(range_), dds_legacy=dds_legacy,
-            emit_shader=tuple(emit_shader), max_memory=max_memory)
+            keep_base=keep_base,
+            normalize=normalize,
+            exact=exact,
+            threads=threads,
+            layout=layout,
+            rotate_y=rotate_y,
+            mirror_x=mirror_x,
+            sh_order=sh_order,
+            sh_window=sh_window,
+            sh_window_param=sh_window_param,
+            irradiance_size=irradiance_size,
+            encoding=encoding,
+            formats=tuple(formats) or ("exr",),
+            range=_range(range_),
+            dds_legacy=dds_legacy,
+            emit_shader=tuple(emit_shader),
+            max_memory=max_memory,
+        )
         settings.check_given(bake_settings, _given_flags())
         from .pipeline import bake as run_bake
 
@@ -319,18 +481,24 @@ def bake(input_path, output_dir, size, mips, lobe, alpha_max, gloss_scale, gloss
     sh = result.sidecar["sh"]
     if sh.get("irradiance_negative"):
         low = ", ".join(f"{v:.4g}" for v in sh["min_irradiance"])
-        click.echo(f"cubebake: warning: {input_path}: the SH irradiance rings below zero (minimum RGB {low}), so a "
-                   "shader that evaluates it gets negative diffuse light on surfaces facing away from the brightest "
-                   "light; pass --sh-window auto (the default) or hann / lanczos to dering it", err=True)
+        click.echo(
+            f"cubebake: warning: {input_path}: the SH irradiance rings below zero (minimum RGB {low}), so a "
+            "shader that evaluates it gets negative diffuse light on surfaces facing away from the brightest "
+            "light; pass --sh-window auto (the default) or hann / lanczos to dering it",
+            err=True,
+        )
 
 
 def _report_bake(result) -> None:
     side = result.sidecar
     avg = ", ".join(f"{v:.4g}" for v in side["average_rgb"])
-    click.echo(f"baked {side['input']['path']} ({side['input']['layout']}, {side['input']['width']}x"
-               f"{side['input']['height']}) -> {side['face_size']}-texel faces, {side['mip_count']} "
-               f"level{'s' if side['mip_count'] != 1 else ''}, "
-               f"{side['lobe']} lobe; average RGB {avg}{' divided out' if side['normalized'] else ''}", err=True)
+    click.echo(
+        f"baked {side['input']['path']} ({side['input']['layout']}, {side['input']['width']}x"
+        f"{side['input']['height']}) -> {side['face_size']}-texel faces, {side['mip_count']} "
+        f"level{'s' if side['mip_count'] != 1 else ''}, "
+        f"{side['lobe']} lobe; average RGB {avg}{' divided out' if side['normalized'] else ''}",
+        err=True,
+    )
     from .cubemap import luminance, solid_angle_weighted_mean
 
     scaled = next((e for e in side["outputs"] if e["role"] == "specular" and e.get("decode_error")), None)
@@ -357,15 +525,20 @@ def _range_line(side: dict, entry: dict) -> str:
     """The report's line on a scaled encoding's range R: how it was chosen and what it clips
     (the decode error per level is in the table above it)."""
     choice = entry["range_choice"]
-    containers = ", ".join(e["container"].upper() for e in side["outputs"]
-                           if e["role"] == "specular" and e["container"] in ("dds", "ktx2"))
+    containers = ", ".join(
+        e["container"].upper() for e in side["outputs"] if e["role"] == "specular" and e["container"] in ("dds", "ktx2")
+    )
     worst = f"{100 * choice['value']:.2f}%"
-    how = (f"given with --range (the worst level's 99th-percentile decode error is {worst})"
-           if choice["method"] == "given" else
-           f"chosen to make the worst level's 99th-percentile decode error smallest ({worst})")
-    return (f"  {entry['encoding']} ({containers}): range R = {entry['range']:g}, {how}; it clips "
-            f"{100 * entry['clipped_energy_fraction']:.2f}% of the chain's energy in "
-            f"{100 * entry['clipped_texel_fraction']:.2f}% of its texels")
+    how = (
+        f"given with --range (the worst level's 99th-percentile decode error is {worst})"
+        if choice["method"] == "given"
+        else f"chosen to make the worst level's 99th-percentile decode error smallest ({worst})"
+    )
+    return (
+        f"  {entry['encoding']} ({containers}): range R = {entry['range']:g}, {how}; it clips "
+        f"{100 * entry['clipped_energy_fraction']:.2f}% of the chain's energy in "
+        f"{100 * entry['clipped_texel_fraction']:.2f}% of its texels"
+    )
 
 
 def _sh_line(sh: dict) -> str:
@@ -384,23 +557,43 @@ def _sh_line(sh: dict) -> str:
     line = f"  diffuse light: {count} SH coefficient{'s' if count != 1 else ''} (order {sh['order']}, {how})"
     cmp = sh.get("irradiance_vs_exact")
     if cmp:
-        line += (f" differ from the exact irradiance cube by {100 * cmp['mean_relative_to_mean']:.2f}% of the mean "
-                 f"irradiance on average, {100 * cmp['max_relative_to_mean']:.2f}% at most")
+        line += (
+            f" differ from the exact irradiance cube by {100 * cmp['mean_relative_to_mean']:.2f}% of the mean "
+            f"irradiance on average, {100 * cmp['max_relative_to_mean']:.2f}% at most"
+        )
     return line
 
 
 @main.command(short_help="Convert a map to another layout (.exr or .hdr).")
 @click.argument("input_path", metavar="IN")
 @click.argument("output_path", metavar="OUT")
-@click.option("--layout", type=click.Choice(LAYOUTS), default=None,
-              help="Force the input layout.  [default: detect from the header and the aspect ratio]")
-@click.option("--size", metavar="N", type=click.IntRange(1, MAX_FACE_SIZE), default=None,
-              help="Output face size, or the height of a latlong output.  "
-                   "[default: matching the input's resolution]")
-@click.option("--out-layout", type=click.Choice(OUT_LAYOUTS), default=None,
-              help="Output layout.  [default: the input's, or latlong for probe and dds inputs]")
-@click.option("--rotate-y", metavar="DEG", type=float, default=0.0, show_default=True,
-              help="Rotate the environment about +Y by DEG degrees (+Z turns towards +X).")
+@click.option(
+    "--layout",
+    type=click.Choice(LAYOUTS),
+    default=None,
+    help="Force the input layout.  [default: detect from the header and the aspect ratio]",
+)
+@click.option(
+    "--size",
+    metavar="N",
+    type=click.IntRange(1, MAX_FACE_SIZE),
+    default=None,
+    help="Output face size, or the height of a latlong output.  [default: matching the input's resolution]",
+)
+@click.option(
+    "--out-layout",
+    type=click.Choice(OUT_LAYOUTS),
+    default=None,
+    help="Output layout.  [default: the input's, or latlong for probe and dds inputs]",
+)
+@click.option(
+    "--rotate-y",
+    metavar="DEG",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Rotate the environment about +Y by DEG degrees (+Z turns towards +X).",
+)
 @click.option("--mirror-x", is_flag=True, help="Mirror x -> -x (after --rotate-y).")
 def convert(input_path, output_path, layout, size, out_layout, rotate_y, mirror_x):
     """Convert an environment map IN to another layout OUT (.exr or .hdr).
@@ -412,17 +605,26 @@ def convert(input_path, output_path, layout, size, out_layout, rotate_y, mirror_
 
     try:
         with _reported_warnings():
-            result = run(input_path, output_path, layout=layout, size=size, out_layout=out_layout,
-                         rotate_y=rotate_y, mirror_x=mirror_x)
+            result = run(
+                input_path,
+                output_path,
+                layout=layout,
+                size=size,
+                out_layout=out_layout,
+                rotate_y=rotate_y,
+                mirror_x=mirror_x,
+            )
     except CubebakeError as err:
         _fail(err)
-    click.echo(f"cubebake: {result.input_layout} -> {result.out_layout} ({result.size}): "
-               f"{', '.join(result.outputs)}", err=True)
+    click.echo(
+        f"cubebake: {result.input_layout} -> {result.out_layout} ({result.size}): {', '.join(result.outputs)}", err=True
+    )
 
 
 @main.command(short_help="Compile the kernels for this machine once (bakes do it when needed).")
-@click.option("--threads", metavar="T", type=click.IntRange(1), default=None,
-              help="Compiling processes.  [default: all cores]")
+@click.option(
+    "--threads", metavar="T", type=click.IntRange(1), default=None, help="Compiling processes.  [default: all cores]"
+)
 @click.option("--force", is_flag=True, help="Compile even when the kernels are up to date.")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
 def warmup(threads, force, quiet):
@@ -441,8 +643,9 @@ def warmup(threads, force, quiet):
     if done.how != "children":
         click.echo(f"cubebake: warning: compiled {done.how}", err=True)
     if not quiet:
-        click.echo(f"cubebake: compiled {len(done.groups)} kernel groups in {done.seconds:.1f} s; stamp {done.stamp}",
-                   err=True)
+        click.echo(
+            f"cubebake: compiled {len(done.groups)} kernel groups in {done.seconds:.1f} s; stamp {done.stamp}", err=True
+        )
 
 
 def run() -> None:

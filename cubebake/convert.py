@@ -67,11 +67,15 @@ def _check_not_input(targets: list[str], input_path: str) -> None:
     inputs = face_paths(input_path) if FACE_PLACEHOLDER in input_path else [input_path]
     for target in targets:
         for source in inputs:
-            same = (os.path.samefile(target, source) if os.path.exists(target) and os.path.exists(source)
-                    else os.path.realpath(target) == os.path.realpath(source))
+            same = (
+                os.path.samefile(target, source)
+                if os.path.exists(target) and os.path.exists(source)
+                else os.path.realpath(target) == os.path.realpath(source)
+            )
             if same:
-                raise SettingsError(f"{target}: this output would overwrite the input file",
-                                    fix="pass another output path")
+                raise SettingsError(
+                    f"{target}: this output would overwrite the input file", fix="pass another output path"
+                )
 
 
 def _check_output(out: str, out_layout: str, input_path: str) -> None:
@@ -79,17 +83,22 @@ def _check_output(out: str, out_layout: str, input_path: str) -> None:
 
     ext = pathlib.Path(out).suffix.lower()
     if ext not in (".exr", ".hdr"):
-        raise SettingsError(f"{out}: cannot write {ext or 'a file without extension'}",
-                            fix="name the output .exr or .hdr")
+        raise SettingsError(
+            f"{out}: cannot write {ext or 'a file without extension'}", fix="name the output .exr or .hdr"
+        )
     if out_layout == "exrcube" and ext != ".exr":
         raise SettingsError(f"{out}: --out-layout exrcube writes an OpenEXR file", fix="name the output .exr")
     has = FACE_PLACEHOLDER in out
     if out_layout == "faces" and not has:
-        raise SettingsError(f"{out}: --out-layout faces needs an output pattern with {FACE_PLACEHOLDER}",
-                            fix=f"pass e.g. out_{FACE_PLACEHOLDER}.exr")
+        raise SettingsError(
+            f"{out}: --out-layout faces needs an output pattern with {FACE_PLACEHOLDER}",
+            fix=f"pass e.g. out_{FACE_PLACEHOLDER}.exr",
+        )
     if out_layout != "faces" and has:
-        raise SettingsError(f"{out}: {FACE_PLACEHOLDER} in the output path needs --out-layout faces",
-                            fix="pass --out-layout faces or a plain file name")
+        raise SettingsError(
+            f"{out}: {FACE_PLACEHOLDER} in the output path needs --out-layout faces",
+            fix="pass --out-layout faces or a plain file name",
+        )
     targets = face_paths(out) if has else [out]
     _check_not_input(targets, input_path)
     folder = pathlib.Path(out).parent
@@ -102,9 +111,15 @@ def _check_output(out: str, out_layout: str, input_path: str) -> None:
             raise SettingsError(f"{target}: the output is an existing folder", fix="pass a file name")
 
 
-def convert(input_path: str | os.PathLike, output_path: str | os.PathLike, layout: str | None = None,
-            size: int | None = None, out_layout: str | None = None, rotate_y: float = 0.0,
-            mirror_x: bool = False) -> ConvertResult:
+def convert(
+    input_path: str | os.PathLike,
+    output_path: str | os.PathLike,
+    layout: str | None = None,
+    size: int | None = None,
+    out_layout: str | None = None,
+    rotate_y: float = 0.0,
+    mirror_x: bool = False,
+) -> ConvertResult:
     """Convert ``input_path`` (any layout, or a ``{face}`` pattern) to ``output_path``.
 
     layout : force the input layout (None: detect). size : output face size, or the height of
@@ -142,8 +157,7 @@ def convert(input_path: str | os.PathLike, output_path: str | os.PathLike, layou
             if env.kind == "cube" and identity:
                 cube = env.pixels
             else:
-                cube = to_cube(env, max(1, n // 2) if env.kind != "cube" else env.pixels.shape[1],
-                               rotate_y, mirror_x)
+                cube = to_cube(env, max(1, n // 2) if env.kind != "cube" else env.pixels.shape[1], rotate_y, mirror_x)
             image = cube_to_latlong(cube, n)
         images = {output_path: image}
     else:

@@ -187,26 +187,112 @@ class EncodingSpec:
 
 
 ENCODING_SPECS: dict[str, EncodingSpec] = {
-    "rgba16f": EncodingSpec("rgba16f", 8, 10, "DXGI_FORMAT_R16G16B16A16_FLOAT", 97, "VK_FORMAT_R16G16B16A16_SFLOAT",
-                            2, "linear", "level", False, "4 x float16 little-endian: R, G, B, A"),
-    "rgba32f": EncodingSpec("rgba32f", 16, 2, "DXGI_FORMAT_R32G32B32A32_FLOAT", 109, "VK_FORMAT_R32G32B32A32_SFLOAT",
-                            4, "linear", "level", False, "4 x float32 little-endian: R, G, B, A"),
-    "rgb10a2": EncodingSpec("rgb10a2", 4, 24, "DXGI_FORMAT_R10G10B10A2_UNORM", 64, "VK_FORMAT_A2B10G10R10_UNORM_PACK32",
-                            4, "gamma2.2", "level-2bit", True,
-                            "uint32 little-endian: R bits 0-9, G 10-19, B 20-29, A 30-31 (UNORM)"),
-    "rgba8": EncodingSpec("rgba8", 4, 28, "DXGI_FORMAT_R8G8B8A8_UNORM", 37, "VK_FORMAT_R8G8B8A8_UNORM",
-                          1, "gamma2.2", "level", True, "4 x uint8 UNORM: R, G, B, A"),
-    "rgba8-srgb": EncodingSpec("rgba8-srgb", 4, 29, "DXGI_FORMAT_R8G8B8A8_UNORM_SRGB", 43, "VK_FORMAT_R8G8B8A8_SRGB",
-                               1, "srgb", "level", True, "4 x uint8: R, G, B sRGB-encoded, A linear UNORM"),
-    "rgb9e5": EncodingSpec("rgb9e5", 4, 67, "DXGI_FORMAT_R9G9B9E5_SHAREDEXP", 123, "VK_FORMAT_E5B9G9R9_UFLOAT_PACK32",
-                           4, "linear", "none", False,
-                           "uint32 little-endian: R mantissa bits 0-8, G 9-17, B 18-26, shared exponent 27-31"),
-    "rgbm": EncodingSpec("rgbm", 4, 28, "DXGI_FORMAT_R8G8B8A8_UNORM", 37, "VK_FORMAT_R8G8B8A8_UNORM",
-                         1, "rgbm", "multiplier", True, "4 x uint8 UNORM: R*M, G*M, B*M (normalized), M"),
+    "rgba16f": EncodingSpec(
+        "rgba16f",
+        8,
+        10,
+        "DXGI_FORMAT_R16G16B16A16_FLOAT",
+        97,
+        "VK_FORMAT_R16G16B16A16_SFLOAT",
+        2,
+        "linear",
+        "level",
+        False,
+        "4 x float16 little-endian: R, G, B, A",
+    ),
+    "rgba32f": EncodingSpec(
+        "rgba32f",
+        16,
+        2,
+        "DXGI_FORMAT_R32G32B32A32_FLOAT",
+        109,
+        "VK_FORMAT_R32G32B32A32_SFLOAT",
+        4,
+        "linear",
+        "level",
+        False,
+        "4 x float32 little-endian: R, G, B, A",
+    ),
+    "rgb10a2": EncodingSpec(
+        "rgb10a2",
+        4,
+        24,
+        "DXGI_FORMAT_R10G10B10A2_UNORM",
+        64,
+        "VK_FORMAT_A2B10G10R10_UNORM_PACK32",
+        4,
+        "gamma2.2",
+        "level-2bit",
+        True,
+        "uint32 little-endian: R bits 0-9, G 10-19, B 20-29, A 30-31 (UNORM)",
+    ),
+    "rgba8": EncodingSpec(
+        "rgba8",
+        4,
+        28,
+        "DXGI_FORMAT_R8G8B8A8_UNORM",
+        37,
+        "VK_FORMAT_R8G8B8A8_UNORM",
+        1,
+        "gamma2.2",
+        "level",
+        True,
+        "4 x uint8 UNORM: R, G, B, A",
+    ),
+    "rgba8-srgb": EncodingSpec(
+        "rgba8-srgb",
+        4,
+        29,
+        "DXGI_FORMAT_R8G8B8A8_UNORM_SRGB",
+        43,
+        "VK_FORMAT_R8G8B8A8_SRGB",
+        1,
+        "srgb",
+        "level",
+        True,
+        "4 x uint8: R, G, B sRGB-encoded, A linear UNORM",
+    ),
+    "rgb9e5": EncodingSpec(
+        "rgb9e5",
+        4,
+        67,
+        "DXGI_FORMAT_R9G9B9E5_SHAREDEXP",
+        123,
+        "VK_FORMAT_E5B9G9R9_UFLOAT_PACK32",
+        4,
+        "linear",
+        "none",
+        False,
+        "uint32 little-endian: R mantissa bits 0-8, G 9-17, B 18-26, shared exponent 27-31",
+    ),
+    "rgbm": EncodingSpec(
+        "rgbm",
+        4,
+        28,
+        "DXGI_FORMAT_R8G8B8A8_UNORM",
+        37,
+        "VK_FORMAT_R8G8B8A8_UNORM",
+        1,
+        "rgbm",
+        "multiplier",
+        True,
+        "4 x uint8 UNORM: R*M, G*M, B*M (normalized), M",
+    ),
 }
 
-MIPLEVEL_SPEC = EncodingSpec("r8", 1, 61, "DXGI_FORMAT_R8_UNORM", 9, "VK_FORMAT_R8_UNORM",
-                             1, "linear", "none", False, "1 x uint8 UNORM: the MIP level m / (M - 1)")
+MIPLEVEL_SPEC = EncodingSpec(
+    "r8",
+    1,
+    61,
+    "DXGI_FORMAT_R8_UNORM",
+    9,
+    "VK_FORMAT_R8_UNORM",
+    1,
+    "linear",
+    "none",
+    False,
+    "1 x uint8 UNORM: the MIP level m / (M - 1)",
+)
 """The one-channel cube that holds the MIP level for encodings whose alpha cannot."""
 
 ALL_SPECS: dict[str, EncodingSpec] = {**ENCODING_SPECS, MIPLEVEL_SPEC.name: MIPLEVEL_SPEC}
@@ -401,8 +487,12 @@ def encode_level(rgba: np.ndarray, encoding: str, range_: float | None) -> np.nd
     spec = encoding_spec(encoding)
     rgba = np.asarray(rgba)
     channels = 1 if spec.name == "r8" else None
-    if rgba.ndim != 4 or rgba.shape[0] != 6 or rgba.shape[1] != rgba.shape[2] or \
-            (rgba.shape[3] not in ((1,) if channels else (3, 4))):
+    if (
+        rgba.ndim != 4
+        or rgba.shape[0] != 6
+        or rgba.shape[1] != rgba.shape[2]
+        or (rgba.shape[3] not in ((1,) if channels else (3, 4)))
+    ):
         raise ValueError(f"expected a cube (6, n, n, {'1' if channels else '3 or 4'}), got shape {rgba.shape}")
     if not np.all(np.isfinite(rgba)):
         raise ValueError("cannot encode NaN or infinite values")
@@ -426,9 +516,16 @@ def decode_level(data: np.ndarray, encoding: str, range_: float | None) -> np.nd
     """
     spec = encoding_spec(encoding)
     data = np.asarray(data)
-    if data.dtype != np.uint8 or data.ndim != 4 or data.shape[0] != 6 or data.shape[1] != data.shape[2] \
-            or data.shape[3] != spec.bytes_per_texel:
-        raise ValueError(f"expected (6, n, n, {spec.bytes_per_texel}) uint8 for {encoding}, got {data.shape} {data.dtype}")
+    if (
+        data.dtype != np.uint8
+        or data.ndim != 4
+        or data.shape[0] != 6
+        or data.shape[1] != data.shape[2]
+        or data.shape[3] != spec.bytes_per_texel
+    ):
+        raise ValueError(
+            f"expected (6, n, n, {spec.bytes_per_texel}) uint8 for {encoding}, got {data.shape} {data.dtype}"
+        )
     r = _check_range(spec, range_)
     n = data.shape[1]
     out = np.empty((6, n, n, 1 if spec.name == "r8" else 4), dtype=np.float32)
@@ -485,7 +582,7 @@ def _ladder(low: float, high: float) -> list[float]:
     values = [float(f"{m:g}e{k}") for k in range(first, last + 1) for m in RANGE_LADDER]
     start = max(i for i, v in enumerate(values) if v <= low)
     stop = min(i for i, v in enumerate(values) if v >= high)
-    return values[start:stop + 1]
+    return values[start : stop + 1]
 
 
 def _clip_stats(levels: list[np.ndarray], limit: float) -> tuple[float, float, int, int, float]:
@@ -552,7 +649,9 @@ class LevelError:
     p99: float
 
 
-def decode_errors(levels: list[np.ndarray], encoded: list[np.ndarray], encoding: str, range_: float) -> list[LevelError]:
+def decode_errors(
+    levels: list[np.ndarray], encoded: list[np.ndarray], encoding: str, range_: float
+) -> list[LevelError]:
     """:class:`LevelError` of every level: ``levels`` the float chain (M arrays (6, n, n, 3 or 4)
     float32), ``encoded`` the same levels encoded (:func:`encode_level`), over all their texels
     (levels of more than REPORT_SAMPLES texels: over every k-th, see :func:`_sample`)."""
@@ -605,15 +704,18 @@ class _Samples:
     def level_median_brightness(self) -> float:
         """The largest weighted median over the levels of max_c f_c of the sampled texels."""
         brightness = self.rgba[:, 0, :3].max(axis=-1)
-        return max(weighted_quantiles(brightness[a:b], self.weights[a:b], (0.5,))[0]
-                   for a, b in zip(self.bounds[:-1], self.bounds[1:]))
+        return max(
+            weighted_quantiles(brightness[a:b], self.weights[a:b], (0.5,))[0]
+            for a, b in zip(self.bounds[:-1], self.bounds[1:])
+        )
 
     def objective(self, spec: EncodingSpec, range_: float) -> float:
         """J(R): the largest over levels of the weighted 99th percentile of r on the samples."""
         decoded = _decode_face(_encode_face(self.rgba, spec, range_), spec, range_)
         r = relative_errors(self.rgba[:, 0], decoded[:, 0], self.floors).astype(np.float32)
-        return max(weighted_quantiles(r[a:b], self.weights[a:b], (0.99,))[0]
-                   for a, b in zip(self.bounds[:-1], self.bounds[1:]))
+        return max(
+            weighted_quantiles(r[a:b], self.weights[a:b], (0.99,))[0] for a, b in zip(self.bounds[:-1], self.bounds[1:])
+        )
 
 
 def choose_range(levels: list[np.ndarray], encoding: str, range_: float | None = None) -> RangeInfo:
@@ -628,8 +730,10 @@ def choose_range(levels: list[np.ndarray], encoding: str, range_: float | None =
         raise ValueError("empty chain")
     if not spec.scaled:
         if range_ is not None and range_ != 1.0:
-            raise SettingsError(f"--range {range_:g} does not apply to the float encoding {spec.name}",
-                                fix="drop --range or use a scaled encoding (rgb10a2, rgba8, rgba8-srgb, rgbm)")
+            raise SettingsError(
+                f"--range {range_:g} does not apply to the float encoding {spec.name}",
+                fix="drop --range or use a scaled encoding (rgb10a2, rgba8, rgba8-srgb, rgbm)",
+            )
         limit = {"rgba16f": HALF_MAX, "rgb9e5": RGB9E5_MAX}.get(spec.name, float(np.finfo(np.float32).max))
         energy, clipped, texels, clipped_texels, _ = _clip_stats(levels, limit)
         return RangeInfo(1.0, clipped_texels / texels, clipped / energy if energy > 0 else 0.0)
@@ -643,7 +747,9 @@ def choose_range(levels: list[np.ndarray], encoding: str, range_: float | None =
             raise SettingsError(
                 f"--range {r:g} clips {100 * clipped_texels / texels:.0f}% of the chain's texels and "
                 f"{100 * (clipped / energy if energy > 0 else 0):.0f}% of its energy: the {encoding} levels would be "
-                "flat at R", fix="pass a larger --range, or --range auto to let cubebake choose it")
+                "flat at R",
+                fix="pass a larger --range, or --range auto to let cubebake choose it",
+            )
     else:
         method = "auto"
         _, _, _, _, peak = _clip_stats(levels, math.inf)
@@ -654,8 +760,10 @@ def choose_range(levels: list[np.ndarray], encoding: str, range_: float | None =
             candidates = _ladder(low, peak)
             # every AUTO_COARSE_STEP-th ladder value, then every one around the best of those
             # (J falls while R clips less and rises as the steps coarsen: one valley)
-            values = {k: samples.objective(spec, candidates[k])
-                      for k in sorted({*range(0, len(candidates), AUTO_COARSE_STEP), len(candidates) - 1})}
+            values = {
+                k: samples.objective(spec, candidates[k])
+                for k in sorted({*range(0, len(candidates), AUTO_COARSE_STEP), len(candidates) - 1})
+            }
             coarse = min(values, key=lambda k: (values[k], -k))
             for k in range(max(0, coarse - AUTO_COARSE_STEP + 1), min(len(candidates), coarse + AUTO_COARSE_STEP)):
                 if k not in values:
@@ -663,8 +771,9 @@ def choose_range(levels: list[np.ndarray], encoding: str, range_: float | None =
             best = min(values.values())
             r = candidates[max(k for k, v in values.items() if v <= best * (1.0 + AUTO_OBJECTIVE_SLACK))]
         energy, clipped, texels, clipped_texels, _ = _clip_stats(levels, r)
-    return RangeInfo(r, clipped_texels / texels, clipped / energy if energy > 0 else 0.0, method,
-                     samples.objective(spec, r))
+    return RangeInfo(
+        r, clipped_texels / texels, clipped / energy if energy > 0 else 0.0, method, samples.objective(spec, r)
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -744,13 +853,21 @@ def decode_expressions(encoding: str, range_: float | None) -> dict[str, str]:
     if spec.transfer == "linear":
         return {"math": f"rgb = s.rgb; {alpha}", "hlsl": "s.rgb", "glsl": "s.rgb"}
     if spec.transfer == "gamma2.2":
-        return {"math": f"rgb = {lit} * s.rgb ^ {g}; {alpha}",
-                "hlsl": f"{lit} * pow(s.rgb, float3({g}, {g}, {g}))",
-                "glsl": f"{lit} * pow(s.rgb, vec3({g}))"}
+        return {
+            "math": f"rgb = {lit} * s.rgb ^ {g}; {alpha}",
+            "hlsl": f"{lit} * pow(s.rgb, float3({g}, {g}, {g}))",
+            "glsl": f"{lit} * pow(s.rgb, vec3({g}))",
+        }
     if spec.transfer == "srgb":
-        return {"math": f"rgb = {lit} * s.rgb (s.rgb sRGB-decoded by the sampler); {alpha}",
-                "hlsl": f"{lit} * s.rgb", "glsl": f"{lit} * s.rgb"}
+        return {
+            "math": f"rgb = {lit} * s.rgb (s.rgb sRGB-decoded by the sampler); {alpha}",
+            "hlsl": f"{lit} * s.rgb",
+            "glsl": f"{lit} * s.rgb",
+        }
     if spec.transfer == "rgbm":
-        return {"math": f"rgb = {lit} * s.rgb * s.a; {alpha}",
-                "hlsl": f"{lit} * s.rgb * s.a", "glsl": f"{lit} * s.rgb * s.a"}
+        return {
+            "math": f"rgb = {lit} * s.rgb * s.a; {alpha}",
+            "hlsl": f"{lit} * s.rgb * s.a",
+            "glsl": f"{lit} * s.rgb * s.a",
+        }
     raise AssertionError(spec.transfer)

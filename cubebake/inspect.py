@@ -56,8 +56,12 @@ def _stats(values: np.ndarray) -> dict:
         mean, weighting = solid_angle_weighted_mean(cube).tolist(), "solid-angle"
     else:
         mean, weighting = flat.mean(axis=0).tolist(), "plain"
-    return {"min": flat.min(axis=0).tolist(), "mean": mean, "max": flat.max(axis=0).tolist(),
-            "mean_weighting": weighting}
+    return {
+        "min": flat.min(axis=0).tolist(),
+        "mean": mean,
+        "max": flat.max(axis=0).tolist(),
+        "mean_weighting": weighting,
+    }
 
 
 def _sidecar_entry(path: pathlib.Path, tex) -> tuple[dict | None, str | None, list[str]]:
@@ -77,14 +81,19 @@ def _sidecar_entry(path: pathlib.Path, tex) -> tuple[dict | None, str | None, li
     fix = "bake again (the sidecar and the file are not from the same bake)"
     if spec.dxgi_format != tex.dxgi_format:
         file_spec = ALL_SPECS[tex.encoding]
-        raise FormatError(f"says {path.name} is {spec.name} ({spec.dxgi_name}), the file is {file_spec.dxgi_name}",
-                          path=sidecar, fix=fix)
+        raise FormatError(
+            f"says {path.name} is {spec.name} ({spec.dxgi_name}), the file is {file_spec.dxgi_name}",
+            path=sidecar,
+            fix=fix,
+        )
     if entry.get("container", tex.container) != tex.container:
-        raise FormatError(f"says {path.name} is a {entry['container']} file, it is a {tex.container} file",
-                          path=sidecar, fix=fix)
+        raise FormatError(
+            f"says {path.name} is a {entry['container']} file, it is a {tex.container} file", path=sidecar, fix=fix
+        )
     if entry.get("levels", tex.mip_count) != tex.mip_count:
-        raise FormatError(f"says {path.name} has {entry['levels']} levels, the file has {tex.mip_count}",
-                          path=sidecar, fix=fix)
+        raise FormatError(
+            f"says {path.name} has {entry['levels']} levels, the file has {tex.mip_count}", path=sidecar, fix=fix
+        )
     return entry, sidecar.name, notes
 
 
@@ -109,8 +118,9 @@ def _sniff(path: pathlib.Path) -> str:
         raise InputError(f"cannot read the file ({exc.strerror})", path=path, fix="check its permissions") from None
     kind = container_of(head)
     if kind is None:
-        raise FormatError("not a DDS, KTX2 or EXR file (unknown first bytes)", path=path,
-                          fix="inspect a file written by cubebake")
+        raise FormatError(
+            "not a DDS, KTX2 or EXR file (unknown first bytes)", path=path, fix="inspect a file written by cubebake"
+        )
     return kind
 
 
@@ -152,8 +162,11 @@ def _inspect_texture(path: pathlib.Path) -> dict:
         values = decode_level(level, encoding, range_) if decoded else stored_values(level, encoding)
         levels.append({"level": m, "size": int(level.shape[1]), **_stats(values)})
     if spec.alpha == "level-2bit":
-        alpha = ("MIP level m / (M - 1) in 2 bits" if 3 % max(tex.mip_count - 1, 1) == 0
-                 else "unused (1); MIP level in the _miplevel cube")
+        alpha = (
+            "MIP level m / (M - 1) in 2 bits"
+            if 3 % max(tex.mip_count - 1, 1) == 0
+            else "unused (1); MIP level in the _miplevel cube"
+        )
     elif encoding == "r8":
         alpha = "none; R is the MIP level m / (M - 1)"
     else:
@@ -194,8 +207,11 @@ def _inspect_exr(path: pathlib.Path) -> dict:
 
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise FormatError(f"OpenImageIO cannot open the EXR file ({_first_line(oiio_error(oiio))})", path=path,
-                          fix="the file is broken: write it again")
+        raise FormatError(
+            f"OpenImageIO cannot open the EXR file ({_first_line(oiio_error(oiio))})",
+            path=path,
+            fix="the file is broken: write it again",
+        )
     try:
         subimages = []
         sub = 0
@@ -210,14 +226,23 @@ def _inspect_exr(path: pathlib.Path) -> dict:
                 level_spec = inp.spec()
                 pixels = inp.read_image(sub, mip, 0, level_spec.nchannels, "float")
                 if pixels is None:
-                    raise FormatError(f"cannot read EXR subimage {sub} level {mip} ({_first_line(oiio_error(inp))})",
-                                      path=path, fix="the file is truncated or damaged: write it again")
+                    raise FormatError(
+                        f"cannot read EXR subimage {sub} level {mip} ({_first_line(oiio_error(inp))})",
+                        path=path,
+                        fix="the file is truncated or damaged: write it again",
+                    )
                 pixels = np.asarray(pixels).reshape(level_spec.height, level_spec.width, level_spec.nchannels)
-                levels.append({"level": mip, "width": level_spec.width, "height": level_spec.height,
-                               **_stats(pixels)})
+                levels.append({"level": mip, "width": level_spec.width, "height": level_spec.height, **_stats(pixels)})
                 mip += 1
-            subimages.append({"subimage": sub, "channels": channels, "format": str(spec.format),
-                              "textureformat": texture or None, "levels": levels})
+            subimages.append(
+                {
+                    "subimage": sub,
+                    "channels": channels,
+                    "format": str(spec.format),
+                    "textureformat": texture or None,
+                    "levels": levels,
+                }
+            )
             sub += 1
     finally:
         inp.close()
@@ -230,13 +255,18 @@ def _inspect_exr(path: pathlib.Path) -> dict:
     if is_cube:  # faces stacked vertically: cube levels are those with height = 6 x width
         cube_levels = [row for row in levels if row["height"] == 6 * row["width"]]
         if len(cube_levels) < len(levels):
-            notes.append(f"{len(levels) - len(cube_levels)} trailing MIP level(s) are not cube levels "
-                         "(height != 6 x width) and are left out")
+            notes.append(
+                f"{len(levels) - len(cube_levels)} trailing MIP level(s) are not cube levels "
+                "(height != 6 x width) and are left out"
+            )
         levels = cube_levels
         if not levels:
-            raise FormatError(f"is marked as a cube map (textureformat {first['textureformat']!r}) but none of its "
-                              f"{len(first['levels'])} level(s) is 6 x as tall as wide", path=path,
-                              fix="write it again as a cube map (faces stacked top to bottom)")
+            raise FormatError(
+                f"is marked as a cube map (textureformat {first['textureformat']!r}) but none of its "
+                f"{len(first['levels'])} level(s) is 6 x as tall as wide",
+                path=path,
+                fix="write it again as a cube map (faces stacked top to bottom)",
+            )
     return {
         "path": str(path),
         "container": "exr",
@@ -284,8 +314,10 @@ def format_report(info: dict) -> str:
     what = "cube map" if info.get("is_cube") else "image"
     enc = f" ({info['encoding']}, {info['transfer']})" if info.get("encoding") else ""
     size = f"{info['face_size']}-texel faces, " if info.get("face_size") else ""
-    lines.append(f"{info['path']}: {info['container'].upper()} {what}, {info['format']}{enc}, "
-                 f"{size}{info['mip_count']} level{'s' if info['mip_count'] != 1 else ''}")
+    lines.append(
+        f"{info['path']}: {info['container'].upper()} {what}, {info['format']}{enc}, "
+        f"{size}{info['mip_count']} level{'s' if info['mip_count'] != 1 else ''}"
+    )
     if info["values"] == "decoded":
         r = f"range R = {info['range']:g} ({info['range_source']}); " if info.get("range") is not None else ""
         lines.append(f"  {r}values: decoded")
@@ -295,13 +327,17 @@ def format_report(info: dict) -> str:
     for note in info.get("notes", []):
         lines.append(f"  note: {note}")
     channels = info["channels"]
-    lines.append(f"  level  size   {'min':>{9 * len(channels)}}   {'mean':>{9 * len(channels)}}   "
-                 f"{'max':>{9 * len(channels)}}   ({' '.join(channels)})")
+    lines.append(
+        f"  level  size   {'min':>{9 * len(channels)}}   {'mean':>{9 * len(channels)}}   "
+        f"{'max':>{9 * len(channels)}}   ({' '.join(channels)})"
+    )
     for row in info["levels"]:
         size = row.get("size", f"{row.get('width')}x{row.get('height')}")
 
         def cells(values):
             return " ".join(f"{v:8.4g}" for v in values)
 
-        lines.append(f"  {row['level']:5d} {str(size):>5}   {cells(row['min'])}   {cells(row['mean'])}   {cells(row['max'])}")
+        lines.append(
+            f"  {row['level']:5d} {str(size):>5}   {cells(row['min'])}   {cells(row['mean'])}   {cells(row['max'])}"
+        )
     return "\n".join(lines)

@@ -88,6 +88,7 @@ HCROSS_CELLS = ((1, 2), (1, 0), (0, 1), (2, 1), (1, 1), (1, 3))
 VCROSS_CELLS = ((1, 2), (1, 0), (0, 1), (2, 1), (1, 1), (3, 1))
 _VCROSS_ROTATED = 5  # -Z is rotated 180 degrees in the vertical cross
 
+
 @dataclass(frozen=True)
 class EnvMap:
     """An input environment map, sliced into the convention of :mod:`cubebake.cubemap`.
@@ -137,22 +138,31 @@ def detect_layout(width: int, height: int, metadata: dict | None = None, path: s
     if metadata.get("envmap") == "latlong":
         return "latlong"
     if width == height == 1:  # fits the probe's 1:1, but is a constant colour far more often than a probe
-        raise InputError("a 1 x 1 image is one colour, not an angular probe", path=path,
-                         fix="pass --layout probe to bake it as one, or a 2 x 1 lat-long for a constant environment")
+        raise InputError(
+            "a 1 x 1 image is one colour, not an angular probe",
+            path=path,
+            fix="pass --layout probe to bake it as one, or a 2 x 1 lat-long for a constant environment",
+        )
     for layout in ("latlong", "hcross", "vcross", "hstrip", "vstrip", "probe"):
         if _fits(layout, width, height):
             return layout
-    raise InputError(f"a {width} x {height} image fits no environment-map layout", path=path,
-                     fix=f"use one of the aspect ratios {ACCEPTED_ASPECTS}, six files with a {FACE_PLACEHOLDER} pattern, "
-                         "or an OpenEXR / DDS cube map")
+    raise InputError(
+        f"a {width} x {height} image fits no environment-map layout",
+        path=path,
+        fix=f"use one of the aspect ratios {ACCEPTED_ASPECTS}, six files with a {FACE_PLACEHOLDER} pattern, "
+        "or an OpenEXR / DDS cube map",
+    )
 
 
 def _check_forced(layout: str, width: int, height: int, path: str) -> None:
     if not _fits(layout, width, height):
         aw, ah = ASPECTS[layout]
-        raise InputError(f"a {width} x {height} image does not fit --layout {layout}, which needs an "
-                         f"aspect ratio of {aw}:{ah} with a whole number of texels per face", path=path,
-                         fix="pass the layout the image is in, or omit --layout to detect it")
+        raise InputError(
+            f"a {width} x {height} image does not fit --layout {layout}, which needs an "
+            f"aspect ratio of {aw}:{ah} with a whole number of texels per face",
+            path=path,
+            fix="pass the layout the image is in, or omit --layout to detect it",
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -167,17 +177,17 @@ def slice_image(pixels: np.ndarray, layout: str) -> np.ndarray:
     h, w = pixels.shape[:2]
     if layout == "hcross":
         n = w // 4
-        faces = [pixels[r * n:(r + 1) * n, c * n:(c + 1) * n] for r, c in HCROSS_CELLS]
+        faces = [pixels[r * n : (r + 1) * n, c * n : (c + 1) * n] for r, c in HCROSS_CELLS]
     elif layout == "vcross":
         n = w // 3
-        faces = [pixels[r * n:(r + 1) * n, c * n:(c + 1) * n] for r, c in VCROSS_CELLS]
+        faces = [pixels[r * n : (r + 1) * n, c * n : (c + 1) * n] for r, c in VCROSS_CELLS]
         faces[_VCROSS_ROTATED] = faces[_VCROSS_ROTATED][::-1, ::-1]
     elif layout == "hstrip":
         n = h
-        faces = [pixels[:, f * n:(f + 1) * n] for f in range(6)]
+        faces = [pixels[:, f * n : (f + 1) * n] for f in range(6)]
     elif layout in ("vstrip", "dds"):
         n = w
-        faces = [pixels[f * n:(f + 1) * n, :] for f in range(6)]
+        faces = [pixels[f * n : (f + 1) * n, :] for f in range(6)]
     elif layout == "exrcube":
         return np.ascontiguousarray(exr_stack_to_faces(pixels))
     else:
@@ -216,7 +226,7 @@ def assemble(faces: np.ndarray, layout: str, height: int | None = None):
     out = np.zeros((rows * n, cols * n, c), dtype=faces.dtype)
     for f, (r, col) in enumerate(cells):
         block = faces[f][::-1, ::-1] if (layout == "vcross" and f == _VCROSS_ROTATED) else faces[f]
-        out[r * n:(r + 1) * n, col * n:(col + 1) * n] = block
+        out[r * n : (r + 1) * n, col * n : (col + 1) * n] = block
     return out
 
 
@@ -259,8 +269,16 @@ def input_extent(path: str | os.PathLike, layout: str | None = None) -> InputExt
                 return None
             headers = [read_header(p) for p in face_paths(path)]
             n = headers[0].width
-            return InputExtent("cube", "faces", sum(h.width * h.height for h in headers),
-                               max(h.channels for h in headers), 6 * n * n, n, headers[0].height, n)
+            return InputExtent(
+                "cube",
+                "faces",
+                sum(h.width * h.height for h in headers),
+                max(h.channels for h in headers),
+                6 * n * n,
+                n,
+                headers[0].height,
+                n,
+            )
         header = read_header(path)
         w, h = header.width, header.height
         metadata = dict(header.metadata, file_format=header.file_format)
@@ -304,11 +322,17 @@ def load_envmap(path: str | os.PathLike, layout: str | None = None) -> EnvMap:
         raise SettingsError(f"unknown layout {layout!r}", fix=f"use one of: {', '.join(LAYOUTS)}")
     is_pattern = FACE_PLACEHOLDER in path
     if layout == "faces" and not is_pattern:
-        raise InputError(f"--layout faces needs a file pattern containing {FACE_PLACEHOLDER}", path=path,
-                         fix=f"pass e.g. sky_{FACE_PLACEHOLDER}.hdr for sky_px.hdr ... sky_nz.hdr")
+        raise InputError(
+            f"--layout faces needs a file pattern containing {FACE_PLACEHOLDER}",
+            path=path,
+            fix=f"pass e.g. sky_{FACE_PLACEHOLDER}.hdr for sky_px.hdr ... sky_nz.hdr",
+        )
     if is_pattern and layout not in (None, "faces"):
-        raise InputError(f"a path with {FACE_PLACEHOLDER} is a six-file pattern, not --layout {layout}", path=path,
-                         fix="omit --layout or pass --layout faces")
+        raise InputError(
+            f"a path with {FACE_PLACEHOLDER} is a six-file pattern, not --layout {layout}",
+            path=path,
+            fix="omit --layout or pass --layout faces",
+        )
     if is_pattern:
         return _load_faces(path)
 
@@ -324,8 +348,9 @@ def load_envmap(path: str | os.PathLike, layout: str | None = None) -> EnvMap:
         if own is None:
             raise err from None
         if layout not in (None, "dds"):
-            raise InputError(f"is a DDS cube map, not --layout {layout}", path=path,
-                             fix="omit --layout or pass --layout dds") from None
+            raise InputError(
+                f"is a DDS cube map, not --layout {layout}", path=path, fix="omit --layout or pass --layout dds"
+            ) from None
         from .encode import decode_level
 
         faces = np.ascontiguousarray(decode_level(own.levels[0], own.encoding, None)[..., :3], dtype=np.float32)
@@ -337,13 +362,17 @@ def load_envmap(path: str | os.PathLike, layout: str | None = None) -> EnvMap:
     if layout is None:
         layout = detect_layout(w, h, metadata, path)
     elif layout == "dds" and image.file_format != "dds":
-        raise InputError(f"--layout dds needs a DDS file, this is {image.file_format}", path=path,
-                         fix="omit --layout, or pass vstrip for a 1:6 image with the faces as DDS stores them")
+        raise InputError(
+            f"--layout dds needs a DDS file, this is {image.file_format}",
+            path=path,
+            fix="omit --layout, or pass vstrip for a 1:6 image with the faces as DDS stores them",
+        )
     else:
         _check_forced(layout, w, h, path)
     if layout in ("latlong", "probe"):
-        return EnvMap(kind=layout, pixels=image.pixels, layout=layout, path=path, width=w, height=h,
-                      replaced=image.replaced)
+        return EnvMap(
+            kind=layout, pixels=image.pixels, layout=layout, path=path, width=w, height=h, replaced=image.replaced
+        )
     faces = slice_image(image.pixels, layout)
     return EnvMap(kind="cube", pixels=faces, layout=layout, path=path, width=w, height=h, replaced=image.replaced)
 
@@ -355,8 +384,11 @@ def _load_faces(pattern: str) -> EnvMap:
     missing = [p for p in paths if not os.path.isfile(p)]
     if missing:
         names = ", ".join(os.path.basename(p) for p in missing)
-        raise InputError(f"face file(s) missing: {names}", path=pattern,
-                         fix=f"provide all six faces {', '.join(cubemap.FACE_NAMES)} for the {FACE_PLACEHOLDER} pattern")
+        raise InputError(
+            f"face file(s) missing: {names}",
+            path=pattern,
+            fix=f"provide all six faces {', '.join(cubemap.FACE_NAMES)} for the {FACE_PLACEHOLDER} pattern",
+        )
     images = []
     texels = 0
     for p in paths:
@@ -365,14 +397,27 @@ def _load_faces(pattern: str) -> EnvMap:
         images.append(img)
     for img in images:
         if img.width != img.height:
-            raise InputError(f"face is {img.width} x {img.height} texels (width x height), but a cube face must be "
-                             "square", path=img.path, fix="export all six faces at one square size")
+            raise InputError(
+                f"face is {img.width} x {img.height} texels (width x height), but a cube face must be square",
+                path=img.path,
+                fix="export all six faces at one square size",
+            )
     n = images[0].width
     for img in images:
         if img.width != n:
-            raise InputError(f"face is {img.width} x {img.height} texels, but {os.path.basename(paths[0])} is {n} x {n}: "
-                             "every face must have the same size", path=img.path,
-                             fix="export all six faces at one square size")
+            raise InputError(
+                f"face is {img.width} x {img.height} texels, but {os.path.basename(paths[0])} is {n} x {n}: "
+                "every face must have the same size",
+                path=img.path,
+                fix="export all six faces at one square size",
+            )
     faces = np.ascontiguousarray(np.stack([img.pixels for img in images]))
-    return EnvMap(kind="cube", pixels=faces, layout="faces", path=pattern, width=n, height=n,
-                  replaced=sum(img.replaced for img in images))
+    return EnvMap(
+        kind="cube",
+        pixels=faces,
+        layout="faces",
+        path=pattern,
+        width=n,
+        height=n,
+        replaced=sum(img.replaced for img in images),
+    )

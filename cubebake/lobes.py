@@ -74,8 +74,13 @@ def level_of_roughness(s, mip_count: int) -> np.ndarray:
     return (1.0 - np.asarray(s, dtype=np.float64)) * (mip_count - 1)
 
 
-def specular_powers(mip_count: int, mapping: str = "hoffman", alpha_max: float = 2048.0,
-                    gloss_scale: float = 10.0, gloss_bias: float = 1.0) -> np.ndarray:
+def specular_powers(
+    mip_count: int,
+    mapping: str = "hoffman",
+    alpha_max: float = 2048.0,
+    gloss_scale: float = 10.0,
+    gloss_bias: float = 1.0,
+) -> np.ndarray:
     """Blinn-Phong specular power alpha_p of every level: shape (M,), float64, > 0.
 
     mapping "hoffman": alpha_max ** s_m (alpha_max >= 1); "gloss": 2 ** (gloss_scale s_m + gloss_bias).
@@ -110,9 +115,14 @@ def lobe_exponent(alpha_p, lobe: str) -> np.ndarray:
     return LOBE_EXPONENT_SCALE[lobe] * np.asarray(alpha_p, dtype=np.float64)
 
 
-def level_exponents(mip_count: int, lobe: str = "phong", mapping: str = "hoffman",
-                    alpha_max: float = 2048.0, gloss_scale: float = 10.0,
-                    gloss_bias: float = 1.0) -> np.ndarray:
+def level_exponents(
+    mip_count: int,
+    lobe: str = "phong",
+    mapping: str = "hoffman",
+    alpha_max: float = 2048.0,
+    gloss_scale: float = 10.0,
+    gloss_bias: float = 1.0,
+) -> np.ndarray:
     """The lobe exponent each level is filtered with (the sidecar's ``exponent``): (M,) float64, > 0."""
     return lobe_exponent(specular_powers(mip_count, mapping, alpha_max, gloss_scale, gloss_bias), lobe)
 
@@ -123,8 +133,14 @@ def settings_exponents(settings) -> np.ndarray:
     With ``settings.keep_base`` level 0 is the unfiltered source (a mirror); its entry is still
     the nominal exponent of s = 1, which the caller may report as such or drop.
     """
-    return level_exponents(settings.mip_count, settings.lobe, settings.mapping, settings.alpha_max,
-                           settings.gloss_scale, settings.gloss_bias)
+    return level_exponents(
+        settings.mip_count,
+        settings.lobe,
+        settings.mapping,
+        settings.alpha_max,
+        settings.gloss_scale,
+        settings.gloss_bias,
+    )
 
 
 def lobe_integral(e) -> np.ndarray:

@@ -196,7 +196,7 @@ def estimate(extent, settings, base: int | None = None) -> MemoryEstimate:
         "blocks": sum(6 * (2 * b) ** 2 * 32 * 8 for b in sets),
         "taps": (152 * k if points else 0) + sum(6 * b * b * 4 * 128 for b in sets),
         "chain": 28 * chain + 16 * 6 * n0 * n0,
-        "irradiance": 152 * 6 * settings.irradiance_size ** 2,
+        "irradiance": 152 * 6 * settings.irradiance_size**2,
     }
     exr = 16 * chain if "exr" in settings.formats else 0
     finish = 16 * chain + exr + terms["irradiance"]
@@ -274,20 +274,26 @@ def check(estimate_: MemoryEstimate, settings, extent, path: str) -> None:
     available = available_memory()
 
     def fits(peak: float) -> bool:
-        return ((settings.max_memory is None or SAFETY * peak <= settings.max_memory)
-                and (available is None or SAFETY * peak - held <= available))
+        return (settings.max_memory is None or SAFETY * peak <= settings.max_memory) and (
+            available is None or SAFETY * peak - held <= available
+        )
 
     if fits(estimate_.peak):
         return
     if settings.max_memory is not None and need > settings.max_memory:
         what, more = f"the --max-memory limit of {format_bytes(settings.max_memory)}", "raise --max-memory"
     else:
-        what, more = f"the {format_bytes(available)} this machine has available (MemAvailable)", \
-            "free memory (close other programs)"
+        what, more = (
+            f"the {format_bytes(available)} this machine has available (MemAvailable)",
+            "free memory (close other programs)",
+        )
     advice = _advice(estimate_, settings, extent, fits)
-    raise MemoryLimitError(f"this bake needs about {format_bytes(need)} of memory (cubebake's estimate for a "
-                           f"{_describe(extent)} input at --size {settings.size}), more than {what}",
-                           path=path, fix=f"{advice}, or {more}" if advice else more)
+    raise MemoryLimitError(
+        f"this bake needs about {format_bytes(need)} of memory (cubebake's estimate for a "
+        f"{_describe(extent)} input at --size {settings.size}), more than {what}",
+        path=path,
+        fix=f"{advice}, or {more}" if advice else more,
+    )
 
 
 def _describe(extent) -> str:

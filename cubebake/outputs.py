@@ -74,14 +74,24 @@ class Output:
 
     def entry(self) -> dict:
         """The file's object in the sidecar's ``outputs`` list."""
-        out = {"path": self.path.name, "container": self.container, "role": self.role, "encoding": self.encoding,
-               "levels": self.levels, "mip_level_in": self.mip_level_in}
+        out = {
+            "path": self.path.name,
+            "container": self.container,
+            "role": self.role,
+            "encoding": self.encoding,
+            "levels": self.levels,
+            "mip_level_in": self.mip_level_in,
+        }
         if self.container not in SHADER_CONTAINERS:
             out.update(format=self.format, transfer=self.transfer, range=self.range)
         if self.container in TEXTURE_CONTAINERS:
-            out.update(clipped_texel_fraction=self.clipped_texel_fraction,
-                       clipped_energy_fraction=self.clipped_energy_fraction, decode=self.decode,
-                       range_choice=self.range_choice, decode_error=self.decode_error)
+            out.update(
+                clipped_texel_fraction=self.clipped_texel_fraction,
+                clipped_energy_fraction=self.clipped_energy_fraction,
+                decode=self.decode,
+                range_choice=self.range_choice,
+                decode_error=self.decode_error,
+            )
         if self.sha256 is not None:
             out["sha256"] = self.sha256
         return out
@@ -107,8 +117,10 @@ def write_exr_cube(path: str | os.PathLike, levels, half: bool = True) -> None:
         raise ValueError("write_exr_cube: levels must be a non-empty list of (6, n, n, C) arrays")
     first = np.shape(levels[0])
     if len(first) != 4 or first[0] != 6 or first[1] != first[2] or len(levels) > int(first[1]).bit_length():
-        raise ValueError(f"write_exr_cube: {len(levels)} levels of shape {first}: a chain of (6, N, N, C) faces "
-                         "has at most N.bit_length() levels")
+        raise ValueError(
+            f"write_exr_cube: {len(levels)} levels of shape {first}: a chain of (6, N, N, C) faces "
+            "has at most N.bit_length() levels"
+        )
     write(path, complete_chain(levels), half=half, given=len(levels))
 
 
@@ -117,12 +129,14 @@ def write_chain_exr(folder: pathlib.Path, name: str, chain: list[np.ndarray], en
     enc, half = exr_encoding(encoding)
     path = folder / file_name(name, "specular", "exr")
     write_exr_cube(path, chain, half=half)
-    return Output(path, "exr", "specular", f"RGBA {'half' if half else 'float'}", len(chain), enc, "linear", 1.0,
-                  "alpha")
+    return Output(
+        path, "exr", "specular", f"RGBA {'half' if half else 'float'}", len(chain), enc, "linear", 1.0, "alpha"
+    )
 
 
-def write_irradiance_exr(folder: pathlib.Path, name: str, irradiance: np.ndarray, from_sh: np.ndarray,
-                         encoding: str) -> list[Output]:
+def write_irradiance_exr(
+    folder: pathlib.Path, name: str, irradiance: np.ndarray, from_sh: np.ndarray, encoding: str
+) -> list[Output]:
     """The irradiance cube and its SH reconstruction as ``<name>_irradiance.exr`` and
     ``<name>_irradiance_sh.exr`` (RGB, one level)."""
     enc, half = exr_encoding(encoding)
@@ -142,12 +156,15 @@ def check_output_settings(encoding: str, containers, legacy: bool) -> None:
     from .settings import DDS_LEGACY_ENCODINGS
 
     if legacy and "dds" in containers and encoding not in DDS_LEGACY_ENCODINGS:
-        raise SettingsError(f"--dds-legacy cannot describe the {encoding} encoding (legacy DDS headers hold "
-                            "8-bit RGBA only)", fix="drop --dds-legacy or use --encoding rgba8 or rgbm")
+        raise SettingsError(
+            f"--dds-legacy cannot describe the {encoding} encoding (legacy DDS headers hold 8-bit RGBA only)",
+            fix="drop --dds-legacy or use --encoding rgba8 or rgbm",
+        )
 
 
-def _texture_output(path: pathlib.Path, container: str, role: str, encoding: str, levels: int,
-                    encoded, mip_level_in) -> Output:
+def _texture_output(
+    path: pathlib.Path, container: str, role: str, encoding: str, levels: int, encoded, mip_level_in
+) -> Output:
     """The record of a DDS / KTX2 file holding ``encoded`` (an encode.EncodedChain; None for the
     R8 MIP-level cube, which holds m / (M - 1) in [0, 1] exactly and never clips)."""
     from .encode import ALL_SPECS, OBJECTIVE, decode_expressions
@@ -156,21 +173,45 @@ def _texture_output(path: pathlib.Path, container: str, role: str, encoding: str
     info = None if encoded is None else encoded.range_info
     range_ = None if info is None else info.range
     return Output(
-        path, container, role, spec.dxgi_name if container == "dds" else spec.vk_name, levels, encoding,
-        spec.transfer, range_, mip_level_in,
+        path,
+        container,
+        role,
+        spec.dxgi_name if container == "dds" else spec.vk_name,
+        levels,
+        encoding,
+        spec.transfer,
+        range_,
+        mip_level_in,
         clipped_texel_fraction=0.0 if info is None else info.clipped_texel_fraction,
         clipped_energy_fraction=0.0 if info is None else info.clipped_energy_fraction,
         decode=decode_expressions(encoding, range_),
-        range_choice=(None if info is None else
-                      {"method": info.method, "objective": OBJECTIVE if info.objective is not None else None,
-                       "value": info.objective}),
-        decode_error=(None if encoded is None or encoded.errors is None else
-                      [{"level": e.level, "median": e.median, "p99": e.p99} for e in encoded.errors]))
+        range_choice=(
+            None
+            if info is None
+            else {
+                "method": info.method,
+                "objective": OBJECTIVE if info.objective is not None else None,
+                "value": info.objective,
+            }
+        ),
+        decode_error=(
+            None
+            if encoded is None or encoded.errors is None
+            else [{"level": e.level, "median": e.median, "p99": e.p99} for e in encoded.errors]
+        ),
+    )
 
 
-def write_texture_outputs(folder: str | os.PathLike, name: str, chain: list[np.ndarray],
-                          irradiance: np.ndarray | None, encoding: str, containers,
-                          range_: float | None = None, legacy: bool = False) -> list[Output]:
+def write_texture_outputs(
+    folder: str | os.PathLike,
+    name: str,
+    chain: list[np.ndarray],
+    irradiance: np.ndarray | None,
+    encoding: str,
+    containers,
+    range_: float | None = None,
+    legacy: bool = False,
+) -> list[Output]:
     """Encode the chain (and the irradiance cube, and the MIP-level cube when needed) once and
     write them in every requested texture container; returns the records in write order.
 
@@ -208,8 +249,13 @@ def write_texture_outputs(folder: str | os.PathLike, name: str, chain: list[np.n
             path = folder / file_name(name, role, container)
             mip_level_in = (level_file if specular.miplevel is not None else "alpha") if role == "specular" else None
             record = _texture_output(path, container, role, enc, mips, encoded, mip_level_in)
-            meta = cubebake_metadata(enc, 1.0 if record.range is None else record.range, mips, role=role,
-                                     **({"mip_level_in": mip_level_in} if role == "specular" else {}))
+            meta = cubebake_metadata(
+                enc,
+                1.0 if record.range is None else record.range,
+                mips,
+                role=role,
+                **({"mip_level_in": mip_level_in} if role == "specular" else {}),
+            )
             write_texture(path, levels, enc, container, legacy=legacy, key_values={"cubebake": meta})
             written.append(record)
     return written
@@ -218,8 +264,9 @@ def write_texture_outputs(folder: str | os.PathLike, name: str, chain: list[np.n
 # -- shader includes --------------------------------------------------------------------------------
 
 
-def write_shaders(folder: pathlib.Path, name: str, languages, irradiance_coeffs: np.ndarray,
-                  written: list[Output]) -> list[Output]:
+def write_shaders(
+    folder: pathlib.Path, name: str, languages, irradiance_coeffs: np.ndarray, written: list[Output]
+) -> list[Output]:
     """``<name>.hlsl`` / ``<name>.glsl`` includes matching the written textures: they decode the
     engine container's encoding (DDS / KTX2 when written, else the EXR's float encoding) and
     evaluate the *normalized* SH irradiance ``irradiance_coeffs`` (E_lm divided by average_rgb,
@@ -234,11 +281,20 @@ def write_shaders(folder: pathlib.Path, name: str, languages, irradiance_coeffs:
     count = 9 if count >= 9 else (4 if count >= 4 else 1)
     outputs = []
     for language in languages:
-        text = emit_shader(language, specular.encoding, float(specular.range), specular.levels,
-                           irradiance_coeffs[:count], miplevel_separate=specular.mip_level_in != "alpha",
-                           irradiance_range=None if irradiance is None else float(irradiance.range))
+        text = emit_shader(
+            language,
+            specular.encoding,
+            float(specular.range),
+            specular.levels,
+            irradiance_coeffs[:count],
+            miplevel_separate=specular.mip_level_in != "alpha",
+            irradiance_range=None if irradiance is None else float(irradiance.range),
+        )
         path = folder / file_name(name, "shader", language)
         write_bytes_atomic(path, text.encode("utf-8"))
-        outputs.append(Output(path, language, "shader", None, specular.levels, specular.encoding, None, None,
-                              specular.mip_level_in))
+        outputs.append(
+            Output(
+                path, language, "shader", None, specular.levels, specular.encoding, None, None, specular.mip_level_in
+            )
+        )
     return outputs

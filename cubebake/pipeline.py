@@ -59,8 +59,21 @@ class BakeResult:
     average_rgb: np.ndarray
 
 
-STAGES = ("read", "warmup", "bin", "prefilter", "irradiance", "irradiance_sh",
-          "sh_sidecar", "sha256", "write_exr", "write_textures", "write_shaders", "sidecar", "publish")
+STAGES = (
+    "read",
+    "warmup",
+    "bin",
+    "prefilter",
+    "irradiance",
+    "irradiance_sh",
+    "sh_sidecar",
+    "sha256",
+    "write_exr",
+    "write_textures",
+    "write_shaders",
+    "sidecar",
+    "publish",
+)
 """Names of the stages that ``bake(..., timings=...)`` reports, in pipeline order."""
 
 
@@ -135,7 +148,9 @@ def normalization(average: np.ndarray, path: str, normalize: bool) -> np.ndarray
         channel = "RGB"[int(np.argmin(average))]
         raise InputError(
             f"the environment's mean is zero in channel {channel}, so it cannot be normalized by its average",
-            path=path, fix="pass --no-normalize")
+            path=path,
+            fix="pass --no-normalize",
+        )
     return average
 
 
@@ -150,14 +165,16 @@ def level_table(settings: BakeSettings) -> list[dict]:
     rows = []
     for m in range(count):
         base_kept = settings.keep_base and m == 0
-        rows.append({
-            "level": m,
-            "size": sizes[m],
-            "s": float(roughness_of_level(m, count)),
-            "alpha_p": float(powers[m]),
-            "exponent": None if base_kept else float(exponents[m]),
-            "filtered": not base_kept,
-        })
+        rows.append(
+            {
+                "level": m,
+                "size": sizes[m],
+                "s": float(roughness_of_level(m, count)),
+                "alpha_p": float(powers[m]),
+                "exponent": None if base_kept else float(exponents[m]),
+                "filtered": not base_kept,
+            }
+        )
     return rows
 
 
@@ -176,9 +193,15 @@ def with_mip_alpha(levels: list[np.ndarray]) -> list[np.ndarray]:
     return out
 
 
-def bake(input_path: str | os.PathLike, output_dir: str | os.PathLike,
-         settings: BakeSettings | None = None, *, timings: dict | None = None,
-         notify: Callable[[str], None] | None = None, **overrides) -> BakeResult:
+def bake(
+    input_path: str | os.PathLike,
+    output_dir: str | os.PathLike,
+    settings: BakeSettings | None = None,
+    *,
+    timings: dict | None = None,
+    notify: Callable[[str], None] | None = None,
+    **overrides,
+) -> BakeResult:
     """Bake one environment map into ``output_dir``.
 
     input_path : an environment map in any supported layout (see ``cubebake.layouts``), or a
@@ -218,9 +241,12 @@ def _out_of_memory(input_path: str, settings: BakeSettings, budget: dict) -> Mem
 
     estimate = budget.get("estimate")
     known = "" if estimate is None else f" (cubebake's estimate: about {format_bytes(estimate.peak)})"
-    return MemoryLimitError(f"ran out of memory while baking{known}; no output was written", path=input_path,
-                            fix=f"lower --size (now {settings.size}) or --irradiance-size, close other programs, "
-                                "or bake on a machine with more memory")
+    return MemoryLimitError(
+        f"ran out of memory while baking{known}; no output was written",
+        path=input_path,
+        fix=f"lower --size (now {settings.size}) or --irradiance-size, close other programs, "
+        "or bake on a machine with more memory",
+    )
 
 
 def _check_memory(input_path: str, settings: BakeSettings, extent, budget: dict) -> None:
@@ -231,8 +257,14 @@ def _check_memory(input_path: str, settings: BakeSettings, extent, budget: dict)
     check(budget["estimate"], settings, extent, input_path)
 
 
-def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timings: dict | None,
-          notify: Callable[[str], None] | None, budget: dict) -> BakeResult:
+def _bake(
+    input_path: str,
+    out_dir: pathlib.Path,
+    settings: BakeSettings,
+    timings: dict | None,
+    notify: Callable[[str], None] | None,
+    budget: dict,
+) -> BakeResult:
     from .io.sidecar import write_sidecar
 
     with _stage(timings, "read"):
@@ -257,10 +289,16 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
         from .texels import bin_texels, input_texels
 
         texels = input_texels(env, rotate_y=settings.rotate_y, mirror_x=settings.mirror_x)
-        plan = plan_chain(texels, [row["exponent"] for row in filtered], [row["size"] for row in filtered],
-                          exact=settings.exact)
-        sums = bin_texels(texels, plan.block_sets, irradiance_size=FINE_SOURCE_SIZE if settings.irradiance_size else 0,
-                          sh_order=settings.sh_order, bright=plan.bright)
+        plan = plan_chain(
+            texels, [row["exponent"] for row in filtered], [row["size"] for row in filtered], exact=settings.exact
+        )
+        sums = bin_texels(
+            texels,
+            plan.block_sets,
+            irradiance_size=FINE_SOURCE_SIZE if settings.irradiance_size else 0,
+            sh_order=settings.sh_order,
+            bright=plan.bright,
+        )
         average = sums.average
         divisor = normalization(average, input_path, settings.normalize)
         sh_radiance = coefficients(sums) if sums.sh_moments is not None else None
@@ -306,9 +344,16 @@ def _bake(input_path: str, out_dir: pathlib.Path, settings: BakeSettings, timing
             _remove_empty_folders(out_dir, created)
         raise
     sidecar_path = out_dir / f"{name}.json"
-    return BakeResult(sidecar=sidecar, sidecar_path=sidecar_path, outputs=written, chain=chain,
-                      irradiance=diffuse.irradiance, irradiance_sh=diffuse.from_sh, sh_radiance=sh_radiance,
-                      average_rgb=average)
+    return BakeResult(
+        sidecar=sidecar,
+        sidecar_path=sidecar_path,
+        outputs=written,
+        chain=chain,
+        irradiance=diffuse.irradiance,
+        irradiance_sh=diffuse.from_sh,
+        sh_radiance=sh_radiance,
+        average_rgb=average,
+    )
 
 
 @dataclass(frozen=True)
@@ -364,8 +409,15 @@ def _diffuse(state: _Chain, timings: dict | None) -> _Diffuse:
     with _stage(timings, "sh_sidecar"):
         from .sh import sh_sidecar
 
-        sh_entry = sh_sidecar(state.sh_radiance, state.average, settings.sh_order, window, width,
-                              irradiance_stats=stats, requested=(settings.sh_window, settings.sh_window_param))
+        sh_entry = sh_sidecar(
+            state.sh_radiance,
+            state.average,
+            settings.sh_order,
+            window,
+            width,
+            irradiance_stats=stats,
+            requested=(settings.sh_window, settings.sh_window_param),
+        )
     return _Diffuse(coeffs, irradiance, from_sh, sh_entry)
 
 
@@ -376,15 +428,22 @@ def _sidecar(state: _Chain, diffuse: _Diffuse, timings: dict | None) -> dict:
         digest = input_digest(state.input_path)
     return {
         "cubebake": __version__,
-        "input": {"path": state.input_path, "sha256": digest, "layout": env.layout,
-                  "width": env.width, "height": env.height, "texels": int(len(state.texels.located[1]))},
+        "input": {
+            "path": state.input_path,
+            "sha256": digest,
+            "layout": env.layout,
+            "width": env.width,
+            "height": env.height,
+            "texels": int(len(state.texels.located[1])),
+        },
         "face_size": settings.size,
         "mip_count": len(state.chain),
         "lobe": settings.lobe,
         "mapping": settings.mapping,
         "alpha_max": settings.alpha_max,
-        "gloss": ({"scale": settings.gloss_scale, "bias": settings.gloss_bias}
-                  if settings.mapping == "gloss" else None),
+        "gloss": (
+            {"scale": settings.gloss_scale, "bias": settings.gloss_bias} if settings.mapping == "gloss" else None
+        ),
         "keep_base": settings.keep_base,
         "exact": settings.exact,
         "levels": state.levels,
@@ -397,8 +456,7 @@ def _sidecar(state: _Chain, diffuse: _Diffuse, timings: dict | None) -> dict:
 
 
 @contextlib.contextmanager
-def _chain_exr_in_background(stage: pathlib.Path, name: str, chain: list, settings: BakeSettings,
-                             timings: dict | None):
+def _chain_exr_in_background(stage: pathlib.Path, name: str, chain: list, settings: BakeSettings, timings: dict | None):
     """Write the chain's EXR into ``stage`` on a second thread while the block runs (OpenImageIO
     releases the GIL while it compresses); yields the list that holds its (path, entry) once the
     block is left (empty when EXR is not among the formats). The writer is always waited for; its
@@ -463,8 +521,14 @@ def _staging(out_dir: pathlib.Path, name: str):
             stage.remove()
 
 
-def _write_outputs(folder: pathlib.Path, name: str, chain: list[np.ndarray], diffuse: _Diffuse,
-                   settings: BakeSettings, timings: dict | None = None) -> list:
+def _write_outputs(
+    folder: pathlib.Path,
+    name: str,
+    chain: list[np.ndarray],
+    diffuse: _Diffuse,
+    settings: BakeSettings,
+    timings: dict | None = None,
+) -> list:
     """The irradiance EXR files and the DDS / KTX2 outputs (the chain's EXR is written beside the
     bake, :func:`_chain_exr_in_background`): their :class:`cubebake.outputs.Output` records in
     write order. EXR stores floats whatever the encoding (half, or float32 for ``rgba32f``); the
@@ -477,8 +541,16 @@ def _write_outputs(folder: pathlib.Path, name: str, chain: list[np.ndarray], dif
             outputs += write_irradiance_exr(folder, name, diffuse.irradiance, diffuse.from_sh, settings.encoding)
     if any(c != "exr" for c in settings.formats):
         with _stage(timings, "write_textures"):
-            outputs += write_texture_outputs(folder, name, chain, diffuse.irradiance, settings.encoding,
-                                             settings.formats, range_=settings.range, legacy=settings.dds_legacy)
+            outputs += write_texture_outputs(
+                folder,
+                name,
+                chain,
+                diffuse.irradiance,
+                settings.encoding,
+                settings.formats,
+                range_=settings.range,
+                legacy=settings.dds_legacy,
+            )
     return outputs
 
 
@@ -508,6 +580,10 @@ def _warn_about_losses(out_dir: pathlib.Path, outputs: list, settings: BakeSetti
         fix = "use --encoding rgb9e5 or rgba16f, which keep HDR precision"
         if settings.range is not None:
             fix += ", or --range auto"
-        warnings.warn(f"{names}: {settings.encoding} with range R = {same[0].range:g} loses precision: decoded, "
-                      f"{where} differs from the float chain by a median {worst['median']:.1%}{more}, which shows "
-                      f"as banding; {fix}", EncodingLossWarning, stacklevel=2)
+        warnings.warn(
+            f"{names}: {settings.encoding} with range R = {same[0].range:g} loses precision: decoded, "
+            f"{where} differs from the float chain by a median {worst['median']:.1%}{more}, which shows "
+            f"as banding; {fix}",
+            EncodingLossWarning,
+            stacklevel=2,
+        )

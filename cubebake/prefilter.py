@@ -204,21 +204,42 @@ def plan_chain(texels: InputTexels, exponents, sizes, keep_base: bool = False, e
         interpolate = 1
         if not exact and n >= INTERPOLATE_MIN_SIZE:
             lobe_texels = (1.0 / math.sqrt(e)) / (2.0 / n)
-            while (2 * interpolate <= INTERPOLATE_MAX_FACTOR
-                   and lobe_texels / (2 * interpolate) >= INTERPOLATE_SIGMA_TEXELS):
+            while (
+                2 * interpolate <= INTERPOLATE_MAX_FACTOR
+                and lobe_texels / (2 * interpolate) >= INTERPOLATE_SIGMA_TEXELS
+            ):
                 interpolate *= 2
-        levels.append(LevelPlan(size=int(n), exponent=e, cos_cut=cos_cut, blocks=blocks, wide=wide,
-                                moments=blocks > 0, copy=bool(keep_base and m == 0),
-                                bright_cos_cut=bright_cos_cut, interpolate=interpolate))
+        levels.append(
+            LevelPlan(
+                size=int(n),
+                exponent=e,
+                cos_cut=cos_cut,
+                blocks=blocks,
+                wide=wide,
+                moments=blocks > 0,
+                copy=bool(keep_base and m == 0),
+                bright_cos_cut=bright_cos_cut,
+                interpolate=interpolate,
+            )
+        )
     used = [lp for lp in levels if not lp.copy]
     block_sets = tuple(sorted({lp.blocks for lp in used if lp.blocks > 0}))
     cells = point_cells(count) if any(lp.points for lp in used) else 0
-    return ChainPlan(levels=tuple(levels), block_sets=block_sets, point_cells=cells, bright=bright,
-                     bright_grid=bright_grid(texels))
+    return ChainPlan(
+        levels=tuple(levels), block_sets=block_sets, point_cells=cells, bright=bright, bright_grid=bright_grid(texels)
+    )
 
 
-def prefilter_chain(source, exponents, sizes, *, keep_base: bool = False, exact: bool = False,
-                    threads: int | None = None, stats: list | None = None) -> list[np.ndarray]:
+def prefilter_chain(
+    source,
+    exponents,
+    sizes,
+    *,
+    keep_base: bool = False,
+    exact: bool = False,
+    threads: int | None = None,
+    stats: list | None = None,
+) -> list[np.ndarray]:
     """The prefiltered specular MIP chain of an input's texels.
 
     source : an :class:`~cubebake.texels.InputTexels` (``texels.input_texels(envmap, ...)``), or
@@ -265,8 +286,9 @@ class TapSet:
     margin: float
 
 
-def filter_chain(plan: ChainPlan, sums, texels: InputTexels, base: np.ndarray | None = None,
-                 stats: list | None = None) -> list[np.ndarray]:
+def filter_chain(
+    plan: ChainPlan, sums, texels: InputTexels, base: np.ndarray | None = None, stats: list | None = None
+) -> list[np.ndarray]:
     """The levels of ``plan`` from the block sums of :func:`cubebake.texels.bin_texels` (which
     must hold ``plan.block_sets``, summed with ``plan.bright``); point taps are made from
     ``texels`` when a level needs them; ``base``: the cube a kept level 0 copies."""
@@ -284,8 +306,9 @@ def filter_chain(plan: ChainPlan, sums, texels: InputTexels, base: np.ndarray | 
             out, visited = filter_level(tap_sets[lp.blocks], lp, bright)
             chain.append(out)
         if stats is not None:
-            stats.append(dict(size=lp.size, exponent=lp.exponent, blocks=lp.blocks,
-                              interpolate=lp.interpolate, taps=visited))
+            stats.append(
+                dict(size=lp.size, exponent=lp.exponent, blocks=lp.blocks, interpolate=lp.interpolate, taps=visited)
+            )
     return chain
 
 
@@ -331,20 +354,51 @@ def filter_level(taps: TapSet, lp: LevelPlan, bright=None) -> tuple[np.ndarray, 
     size, factor = lp.size, lp.interpolate
     if factor <= 1:
         out, tile_taps = kernels.filter_level(
-            taps.records, taps.starts, taps.edges, taps.margin, cubemap.FACE_AXES, size, 1.0 / size - 1.0,
-            2.0 / size, *args, *bright_taps, class_cos)
+            taps.records,
+            taps.starts,
+            taps.edges,
+            taps.margin,
+            cubemap.FACE_AXES,
+            size,
+            1.0 / size - 1.0,
+            2.0 / size,
+            *args,
+            *bright_taps,
+            class_cos,
+        )
         return out, int(tile_taps.sum()) * kernels.LANES
     apron = INTERPOLATE_POINTS // 2
     coarse, tile_taps = kernels.filter_level(
-        taps.records, taps.starts, taps.edges, taps.margin, cubemap.FACE_AXES, -(-size // factor) + 2 * apron,
-        1.0 / size - 1.0 - apron * factor * 2.0 / size, factor * 2.0 / size, *args, *no_bright,
-        class_cos, divide=False)
+        taps.records,
+        taps.starts,
+        taps.edges,
+        taps.margin,
+        cubemap.FACE_AXES,
+        -(-size // factor) + 2 * apron,
+        1.0 / size - 1.0 - apron * factor * 2.0 / size,
+        factor * 2.0 / size,
+        *args,
+        *no_bright,
+        class_cos,
+        divide=False,
+    )
     visited = int(tile_taps.sum()) * kernels.LANES
     sun = None
     if bright_taps is not no_bright:
         sun, tile_taps = kernels.filter_level(
-            no_bright[0], np.zeros(1, np.int64), np.zeros(1), 0.0, cubemap.FACE_AXES, size,
-            1.0 / size - 1.0, 2.0 / size, *args, *bright_taps, class_cos, divide=False)
+            no_bright[0],
+            np.zeros(1, np.int64),
+            np.zeros(1),
+            0.0,
+            cubemap.FACE_AXES,
+            size,
+            1.0 / size - 1.0,
+            2.0 / size,
+            *args,
+            *bright_taps,
+            class_cos,
+            divide=False,
+        )
         visited += int(tile_taps.sum()) * kernels.LANES
     return divide_sums(interpolate_sums(coarse, size, factor, apron, add_to=sun)), visited
 
@@ -452,12 +506,12 @@ def split_bright(texels: InputTexels) -> BrightTexels | None:
         keys = flat
     part = np.partition(keys, middle)
     values = part.view(np.float32)
-    median = float(values[middle]) if size % 2 else 0.5 * (float(values[middle]) + float(values[middle + 1:].min()))
+    median = float(values[middle]) if size % 2 else 0.5 * (float(values[middle]) + float(values[middle + 1 :].min()))
     median = max(median, 0.0)
     threshold = BRIGHT_RATIO * median
     highest = size - cap - 1
     if highest > middle:
-        above = part[middle + 1:]
+        above = part[middle + 1 :]
         above.partition(highest - middle - 1)
         y_cap = float(above.view(np.float32)[highest - middle - 1])
     else:
@@ -485,9 +539,15 @@ def split_bright(texels: InputTexels) -> BrightTexels | None:
     cutoff = CUTOFF
     if threshold > 0.0:
         cutoff = max(CUTOFF, min(RESIDUAL_MAX_CUTOFF, CUTOFF * y_max / threshold, RESIDUAL_DROP * median / threshold))
-    return BrightTexels(index=index.astype(np.int64), scale=scale, energy=energy,
-                        direction=texels.directions(index), threshold=float(threshold), median=median,
-                        cutoff=float(cutoff))
+    return BrightTexels(
+        index=index.astype(np.int64),
+        scale=scale,
+        energy=energy,
+        direction=texels.directions(index),
+        threshold=float(threshold),
+        median=median,
+        cutoff=float(cutoff),
+    )
 
 
 def _solid_angles_at(texels: InputTexels, index: np.ndarray) -> np.ndarray:
@@ -513,8 +573,7 @@ def bright_block_size(grid: int, exponent: float) -> int:
 def _grid_keys(direction: np.ndarray, grid: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(face, row, column) int64 of the cells of a regular grid-face cube holding directions (T, 3)."""
     face, s, t = cubemap.direction_to_face_uv(direction)
-    return (face.astype(np.int64), cubemap.face_coordinate_to_index(t, grid),
-            cubemap.face_coordinate_to_index(s, grid))
+    return (face.astype(np.int64), cubemap.face_coordinate_to_index(t, grid), cubemap.face_coordinate_to_index(s, grid))
 
 
 def _bright_taps(bright: BrightTexels, grid: int, block: int):
@@ -569,8 +628,9 @@ def _bright_taps(bright: BrightTexels, grid: int, block: int):
     block_row = (keys // per_side) % per_side
     block_column = keys % per_side
     cells_per_side = (grid + BRIGHT_CELL - 1) // BRIGHT_CELL
-    cell = ((face * cells_per_side + block_row * block // BRIGHT_CELL) * cells_per_side
-            + block_column * block // BRIGHT_CELL)
+    cell = (
+        face * cells_per_side + block_row * block // BRIGHT_CELL
+    ) * cells_per_side + block_column * block // BRIGHT_CELL
     order = np.argsort(cell, kind="stable")
     records = records[order]
     unit = records[:, 3:6] / np.linalg.norm(records[:, 3:6], axis=1, keepdims=True)
@@ -579,8 +639,8 @@ def _bright_taps(bright: BrightTexels, grid: int, block: int):
     cells = np.zeros((len(cell_keys), 8))
     largest = cubemap.luminance(records[:, 0:3])
     for c in range(len(cell_keys)):
-        cells[c, 7] = largest[cell_starts[c]:cell_starts[c + 1]].max()
-        members = unit[cell_starts[c]:cell_starts[c + 1]]
+        cells[c, 7] = largest[cell_starts[c] : cell_starts[c + 1]].max()
+        members = unit[cell_starts[c] : cell_starts[c + 1]]
         axis = members.sum(axis=0)
         axis /= np.linalg.norm(axis)
         cells[c, 0:3] = axis

@@ -57,8 +57,9 @@ def check_size(size, what="face size") -> int:
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
         raise SettingsError(f"{what} must be a positive whole number, got {size!r}", fix="pass --size N with N >= 1")
     if size > MAX_FACE_SIZE:
-        raise SettingsError(f"{what} {size} is larger than the limit {MAX_FACE_SIZE}",
-                            fix=f"pass --size N with N <= {MAX_FACE_SIZE}")
+        raise SettingsError(
+            f"{what} {size} is larger than the limit {MAX_FACE_SIZE}", fix=f"pass --size N with N <= {MAX_FACE_SIZE}"
+        )
     return int(size)
 
 
@@ -69,7 +70,9 @@ def orientation_matrix(rotate_y: float = 0.0, mirror_x: bool = False) -> np.ndar
     to +X); M = diag(-1, 1, 1) when mirror_x. Exact for multiples of 90 degrees.
     """
     if not math.isfinite(rotate_y):
-        raise SettingsError(f"--rotate-y must be finite, got {rotate_y!r}", fix="pass an angle in degrees, e.g. --rotate-y 90")
+        raise SettingsError(
+            f"--rotate-y must be finite, got {rotate_y!r}", fix="pass an angle in degrees, e.g. --rotate-y 90"
+        )
     q = float(rotate_y) % 360.0
     exact = {0.0: (1.0, 0.0), 90.0: (0.0, 1.0), 180.0: (-1.0, 0.0), 270.0: (0.0, -1.0)}
     c, s = exact.get(q, (math.cos(math.radians(q)), math.sin(math.radians(q))))
@@ -183,14 +186,16 @@ def project(src: np.ndarray, kind: str, n: int, transform: np.ndarray) -> np.nda
     q0 = max(2, int(math.ceil(2.0 * largest / input_extent - 1e-9)))
     inverse = np.ascontiguousarray(transform.T)
     axes = cubemap.FACE_AXES
-    faces = _gather(background, scale_source=omega_flat, code=code, src_h=src_h, src_w=src_w, n=n,
-                    inverse=inverse, q=q0)
+    faces = _gather(
+        background, scale_source=omega_flat, code=code, src_h=src_h, src_w=src_w, n=n, inverse=inverse, q=q0
+    )
     if bright.size:
         k = max(1, int(math.ceil(8.0 * largest_input / (2.0 * _MIN_EXTENT / n) - 1e-9)))
         acc = np.zeros((6, n, n, 3), dtype=np.float64)
         hit = np.zeros(6 * n * n, dtype=np.uint8)
-        kernels.scatter_bright(excess, bright.astype(np.int64), code, src_h, src_w, k,
-                               np.ascontiguousarray(transform), axes, n, acc, hit)
+        kernels.scatter_bright(
+            excess, bright.astype(np.int64), code, src_h, src_w, k, np.ascontiguousarray(transform), axes, n, acc, hit
+        )
         # add E(T) / Omega(T) where energy landed (elsewhere faces + 0 = faces exactly)
         acc_flat = acc.reshape(-1, 3)
         touched = np.flatnonzero(hit)
@@ -222,8 +227,24 @@ def _gather(background, scale_source, code, src_h, src_w, n, inverse, q):
         index = np.int32 if src_h * src_w < 2**31 else np.int64  # flat input texel indices
         row_side, k_top, k_bottom = (np.empty((g, g), dtype=index) for _ in range(3))
         column_side = np.empty((4, g), dtype=index)
-        kernels.latlong_index_coverage(src_h, src_w, sigma, theta, lon_side, lat_side, lon_top, lat_top, n, q,
-                                       weights, row_side, column_side, k_top, k_bottom, cov)
+        kernels.latlong_index_coverage(
+            src_h,
+            src_w,
+            sigma,
+            theta,
+            lon_side,
+            lat_side,
+            lon_top,
+            lat_top,
+            n,
+            q,
+            weights,
+            row_side,
+            column_side,
+            k_top,
+            k_bottom,
+            cov,
+        )
         indices = (src_w, row_side, column_side, k_top, k_bottom, weights)
         scale = np.divide(scale_source, cov, out=np.zeros_like(cov), where=cov > 0.0)
         run_rows(kernels.latlong_reduce_rows, rows, background, scale, n, q, *indices, out, min_rows=4)
@@ -236,8 +257,22 @@ def _gather(background, scale_source, code, src_h, src_w, n, inverse, q):
     spans = [(r, min(r + chunk, rows)) for r in range(0, rows, chunk)]
 
     def sample(r0, r1):
-        run_rows(kernels.sample_rows, rows, code, src_h, src_w, n, inverse, q, axes, r0, kbuf, wbuf,
-                 min_rows=4, row_range=(r0, r1))
+        run_rows(
+            kernels.sample_rows,
+            rows,
+            code,
+            src_h,
+            src_w,
+            n,
+            inverse,
+            q,
+            axes,
+            r0,
+            kbuf,
+            wbuf,
+            min_rows=4,
+            row_range=(r0, r1),
+        )
 
     for r0, r1 in spans:
         sample(r0, r1)
@@ -246,8 +281,9 @@ def _gather(background, scale_source, code, src_h, src_w, n, inverse, q):
     for r0, r1 in spans:
         if len(spans) > 1:
             sample(r0, r1)
-        run_rows(kernels.reduce_rows, rows, background, scale, kbuf, wbuf, n, q, r0, out,
-                 min_rows=4, row_range=(r0, r1))
+        run_rows(
+            kernels.reduce_rows, rows, background, scale, kbuf, wbuf, n, q, r0, out, min_rows=4, row_range=(r0, r1)
+        )
     return out
 
 
@@ -307,6 +343,7 @@ BRIGHT_FACTOR = 8.0
 PREREDUCE = 16
 """Inputs finer than PREREDUCE texels per output texel are first reduced exactly (see to_cube)."""
 
+
 def reduce_cube(faces: np.ndarray, size: int) -> np.ndarray:
     """A cube (6, M, M, C) float32 (any C) at face size ``size`` by the exact overlap of the
     texels' areas on each face (face coordinates: each output texel is the mean of the input
@@ -356,8 +393,9 @@ def cube_to_latlong(faces: np.ndarray, height: int) -> np.ndarray:
     m = faces.shape[1]
     smallest = 2.0 * _MIN_EXTENT / m
     my = max(1, int(math.ceil(np.pi / h / smallest - 1e-9)))
-    mx_rows = np.array([max(1, int(math.ceil(2.0 * np.pi / w * c / smallest - 1e-9))) for c in _row_max_cos(h)],
-                       dtype=np.int64)
+    mx_rows = np.array(
+        [max(1, int(math.ceil(2.0 * np.pi / w * c / smallest - 1e-9))) for c in _row_max_cos(h)], dtype=np.int64
+    )
     sub_omega = _sub_omega(h * my, w, int(mx_rows.max()))
     # background / bright split as in project(): the bright excess is scattered exactly
     c = faces.shape[3]

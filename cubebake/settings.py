@@ -33,8 +33,13 @@ LOBES = tuple(LOBE_EXPONENT_SCALE)
 MAPPINGS = ("hoffman", "gloss")
 """Roughness-to-power mappings: alpha_max ** s (Hoffman 2010) or 2 ** (scale g + bias) (CubeMapGen / cmft)."""
 
-OUTPUT_SUFFIXES = {"specular": "", "miplevel": "_miplevel", "irradiance": "_irradiance",
-                   "irradiance-sh": "_irradiance_sh", "shader": ""}
+OUTPUT_SUFFIXES = {
+    "specular": "",
+    "miplevel": "_miplevel",
+    "irradiance": "_irradiance",
+    "irradiance-sh": "_irradiance_sh",
+    "shader": "",
+}
 """The roles of a bake's files and what follows the bake's name in each one's file name, before
 the container's extension (cubebake.outputs)."""
 
@@ -134,56 +139,75 @@ class BakeSettings:
         for name, kind in _FIELD_KINDS.items():
             object.__setattr__(self, name, _coerce(name, kind, getattr(self, name)))
         if self.size < 1:
-            raise SettingsError(f"--size must be a positive whole number, got {self.size!r}",
-                                fix="pass --size N with N >= 1")
+            raise SettingsError(
+                f"--size must be a positive whole number, got {self.size!r}", fix="pass --size N with N >= 1"
+            )
         if self.size > MAX_FACE_SIZE:
-            raise SettingsError(f"--size {self.size} is larger than the limit {MAX_FACE_SIZE}",
-                                fix=f"pass --size N with N <= {MAX_FACE_SIZE}")
+            raise SettingsError(
+                f"--size {self.size} is larger than the limit {MAX_FACE_SIZE}",
+                fix=f"pass --size N with N <= {MAX_FACE_SIZE}",
+            )
         chain = full_chain_length(self.size)
         if self.mips is not None and not 1 <= self.mips <= chain:
             raise SettingsError(
                 f"--mips {self.mips} does not fit a {self.size}-texel face, whose full chain has {chain} levels",
-                fix=f"pass --mips between 1 and {chain}")
+                fix=f"pass --mips between 1 and {chain}",
+            )
         _check_choice("lobe", self.lobe, LOBES)
         _check_choice("mapping", self.mapping, MAPPINGS)
         if not (math.isfinite(self.alpha_max) and self.alpha_max >= 1.0):
-            raise SettingsError(f"--alpha-max must be a finite number >= 1, got {self.alpha_max!r}",
-                                fix="pass e.g. --alpha-max 2048")
+            raise SettingsError(
+                f"--alpha-max must be a finite number >= 1, got {self.alpha_max!r}", fix="pass e.g. --alpha-max 2048"
+            )
         for name in ("gloss_scale", "gloss_bias", "rotate_y", "sh_window_param"):
             if not math.isfinite(getattr(self, name)):
                 flag = _flag(name)
-                raise SettingsError(f"{flag} must be a finite number, got {getattr(self, name)!r}",
-                                    fix=f"pass a number to {flag}, or drop it for the default")
+                raise SettingsError(
+                    f"{flag} must be a finite number, got {getattr(self, name)!r}",
+                    fix=f"pass a number to {flag}, or drop it for the default",
+                )
         if self.threads is not None and self.threads < 1:
-            raise SettingsError(f"--threads must be a positive whole number, got {self.threads!r}",
-                                fix="pass --threads 1 or more, or drop it to use every core")
+            raise SettingsError(
+                f"--threads must be a positive whole number, got {self.threads!r}",
+                fix="pass --threads 1 or more, or drop it to use every core",
+            )
         if self.layout is not None:
             _check_choice("layout", self.layout, LAYOUTS)
         if not 0 <= self.sh_order <= MAX_SH_ORDER:
-            raise SettingsError(f"--sh-order must be 0 .. {MAX_SH_ORDER}, got {self.sh_order!r}",
-                                fix="pass --sh-order 2 (9 coefficients) or another order up to "
-                                    f"{MAX_SH_ORDER}")
+            raise SettingsError(
+                f"--sh-order must be 0 .. {MAX_SH_ORDER}, got {self.sh_order!r}",
+                fix=f"pass --sh-order 2 (9 coefficients) or another order up to {MAX_SH_ORDER}",
+            )
         _check_choice("SH window", self.sh_window, SH_WINDOWS)
         if self.sh_window_param < 0:
-            raise SettingsError(f"--sh-window-param must be >= 0, got {self.sh_window_param!r}",
-                                fix="pass 0 for the automatic width or a width W > 0 in bands")
+            raise SettingsError(
+                f"--sh-window-param must be >= 0, got {self.sh_window_param!r}",
+                fix="pass 0 for the automatic width or a width W > 0 in bands",
+            )
         if not 0 <= self.irradiance_size <= MAX_FACE_SIZE:
-            raise SettingsError(f"--irradiance-size must be 0 .. {MAX_FACE_SIZE}, got {self.irradiance_size!r}",
-                                fix="pass e.g. --irradiance-size 32, or 0 to skip the irradiance cube")
+            raise SettingsError(
+                f"--irradiance-size must be 0 .. {MAX_FACE_SIZE}, got {self.irradiance_size!r}",
+                fix="pass e.g. --irradiance-size 32, or 0 to skip the irradiance cube",
+            )
         _check_choice("encoding", self.encoding, ENCODINGS)
         if not self.formats:
             raise SettingsError("no output format given", fix=f"pass --format with one of: {', '.join(CONTAINERS)}")
         for f in self.formats:
             _check_choice("format", f, CONTAINERS)
         if len(set(self.formats)) != len(self.formats):
-            raise SettingsError(f"--format repeats a container: {', '.join(self.formats)}",
-                                fix="give each --format once")
+            raise SettingsError(
+                f"--format repeats a container: {', '.join(self.formats)}", fix="give each --format once"
+            )
         if self.range is not None and not (math.isfinite(self.range) and self.range > 0):
-            raise SettingsError(f"--range must be a positive number or 'auto', got {self.range!r}",
-                                fix="pass e.g. --range 4, or --range auto")
+            raise SettingsError(
+                f"--range must be a positive number or 'auto', got {self.range!r}",
+                fix="pass e.g. --range 4, or --range auto",
+            )
         if self.dds_legacy and self.encoding not in DDS_LEGACY_ENCODINGS:
-            raise SettingsError(f"--dds-legacy cannot describe the {self.encoding} encoding (legacy DDS headers "
-                                "hold 8-bit RGBA only)", fix="drop --dds-legacy or use --encoding rgba8 or rgbm")
+            raise SettingsError(
+                f"--dds-legacy cannot describe the {self.encoding} encoding (legacy DDS headers hold 8-bit RGBA only)",
+                fix="drop --dds-legacy or use --encoding rgba8 or rgbm",
+            )
         if self.dds_legacy and "dds" not in self.formats:
             raise SettingsError("--dds-legacy needs --format dds", fix="add --format dds or drop --dds-legacy")
         for lang in self.emit_shader:
@@ -203,30 +227,55 @@ class BakeSettings:
         return dataclasses.replace(self, **changes)
 
 
-MIN_EXPONENT = 2.0 ** -20
+MIN_EXPONENT = 2.0**-20
 """Smallest lobe exponent e of a level: below it max(R.L, 0) ** e is the hemisphere's step to
 1e-5 (x ** e = exp(e ln x) and e |ln x| < 1.4e-5 for x >= 1e-6), so a smaller e changes nothing
 but risks 1 / e overflowing in the cutoff cosines (``--gloss-bias -2000`` gave e = 0)."""
 
-MAX_EXPONENT = 2.0 ** 23
+MAX_EXPONENT = 2.0**23
 """Largest lobe exponent e: a lobe about 1 / sqrt(e) = 3.5e-4 rad wide, one texel of the largest
 lat-long cubebake reads (16384 wide: 2 pi / 16384 = 3.8e-4 rad), so no input resolves a sharper
 one (the level would be a point sample of the input, black between its texel centres); beyond it
 the exponents of absurd gloss settings overflow (``--gloss-scale 2000``: 2 ** 2001)."""
 
 _FIELD_KINDS = {
-    "size": "int", "mips": "int?", "lobe": "str", "alpha_max": "float", "mapping": "str",
-    "gloss_scale": "float", "gloss_bias": "float", "keep_base": "bool", "normalize": "bool",
-    "exact": "bool", "threads": "int?", "rotate_y": "float", "mirror_x": "bool", "layout": "str?",
-    "sh_order": "int", "sh_window": "str", "sh_window_param": "float", "irradiance_size": "int",
-    "encoding": "str", "formats": "names", "range": "float?", "dds_legacy": "bool", "emit_shader": "names",
+    "size": "int",
+    "mips": "int?",
+    "lobe": "str",
+    "alpha_max": "float",
+    "mapping": "str",
+    "gloss_scale": "float",
+    "gloss_bias": "float",
+    "keep_base": "bool",
+    "normalize": "bool",
+    "exact": "bool",
+    "threads": "int?",
+    "rotate_y": "float",
+    "mirror_x": "bool",
+    "layout": "str?",
+    "sh_order": "int",
+    "sh_window": "str",
+    "sh_window_param": "float",
+    "irradiance_size": "int",
+    "encoding": "str",
+    "formats": "names",
+    "range": "float?",
+    "dds_legacy": "bool",
+    "emit_shader": "names",
     "max_memory": "memory?",
 }
 """How each BakeSettings field is checked and stored: int, float, bool, str (a registry name),
 names (a tuple of them; one name is accepted for one), and ? for None allowed."""
 
-_CHOICES = {"lobe": LOBES, "mapping": MAPPINGS, "layout": LAYOUTS, "sh_window": SH_WINDOWS,
-            "encoding": ENCODINGS, "formats": CONTAINERS, "emit_shader": ("hlsl", "glsl")}
+_CHOICES = {
+    "lobe": LOBES,
+    "mapping": MAPPINGS,
+    "layout": LAYOUTS,
+    "sh_window": SH_WINDOWS,
+    "encoding": ENCODINGS,
+    "formats": CONTAINERS,
+    "emit_shader": ("hlsl", "glsl"),
+}
 
 _FLAGS = {"formats": "--format"}
 
@@ -248,26 +297,34 @@ def _coerce(name: str, kind: str, value):
     if value is None and optional:
         return None
     # numpy.bool_ (named "bool" in numpy 2) without importing numpy here
-    is_bool = isinstance(value, bool) or (type(value).__module__ == "numpy" and type(value).__name__ in ("bool", "bool_"))
+    is_bool = isinstance(value, bool) or (
+        type(value).__module__ == "numpy" and type(value).__name__ in ("bool", "bool_")
+    )
     if kind == "int":
         if isinstance(value, numbers.Integral) and not is_bool:
             return int(value)
-        raise SettingsError(f"{flag} must be a whole number{' or None' if optional else ''}, got {value!r}",
-                            fix=f"pass {name}=N with N a whole number (not a string, float or True / False)")
+        raise SettingsError(
+            f"{flag} must be a whole number{' or None' if optional else ''}, got {value!r}",
+            fix=f"pass {name}=N with N a whole number (not a string, float or True / False)",
+        )
     if kind == "float":
         if isinstance(value, numbers.Real) and not is_bool:
             return float(value)
         what = "a positive number or None (auto)" if name == "range" else "a number"
-        raise SettingsError(f"{flag} must be {what}, got {value!r}",
-                            fix=f"pass {name}={'None for auto, or ' if name == 'range' else ''}a number such as "
-                                f"{_default_of(name) if name != 'range' else 4.0!r}, not a string or True / False")
+        raise SettingsError(
+            f"{flag} must be {what}, got {value!r}",
+            fix=f"pass {name}={'None for auto, or ' if name == 'range' else ''}a number such as "
+            f"{_default_of(name) if name != 'range' else 4.0!r}, not a string or True / False",
+        )
     if kind == "memory":
         if isinstance(value, str):
             return parse_memory(value)
         if isinstance(value, numbers.Integral) and not is_bool and value > 0:
             return int(value)
-        raise SettingsError(f"{flag} must be a size such as 4GB or 512MiB (or bytes), got {value!r}",
-                            fix=f"pass {flag} 4GB, or drop it to let the available memory decide")
+        raise SettingsError(
+            f"{flag} must be a size such as 4GB or 512MiB (or bytes), got {value!r}",
+            fix=f"pass {flag} 4GB, or drop it to let the available memory decide",
+        )
     if kind == "bool":
         if is_bool:
             return bool(value)
@@ -276,8 +333,10 @@ def _coerce(name: str, kind: str, value):
     if kind == "str":
         if isinstance(value, str):
             return value
-        raise SettingsError(f"{flag} must be one of {', '.join(choices)}{' or None' if optional else ''}, "
-                            f"got {value!r}", fix=f"pass {name}={choices[0]!r}")
+        raise SettingsError(
+            f"{flag} must be one of {', '.join(choices)}{' or None' if optional else ''}, got {value!r}",
+            fix=f"pass {name}={choices[0]!r}",
+        )
     # names: one name, or an iterable of names
     if isinstance(value, str):
         return (value,)
@@ -287,14 +346,29 @@ def _coerce(name: str, kind: str, value):
     except TypeError:
         names = None
     if names is None or not all(isinstance(v, str) for v in names):
-        raise SettingsError(f"{flag} must be {what} or a list of them, got {value!r}",
-                            fix=f"pass {name}=({', '.join(repr(c) for c in choices[:2])}) or one name")
+        raise SettingsError(
+            f"{flag} must be {what} or a list of them, got {value!r}",
+            fix=f"pass {name}=({', '.join(repr(c) for c in choices[:2])}) or one name",
+        )
     return names
 
 
-_MEMORY_UNITS = {"": 1, "b": 1, "k": 1 << 10, "kib": 1 << 10, "kb": 10 ** 3, "m": 1 << 20, "mib": 1 << 20,
-                 "mb": 10 ** 6, "g": 1 << 30, "gib": 1 << 30, "gb": 10 ** 9, "t": 1 << 40, "tib": 1 << 40,
-                 "tb": 10 ** 12}
+_MEMORY_UNITS = {
+    "": 1,
+    "b": 1,
+    "k": 1 << 10,
+    "kib": 1 << 10,
+    "kb": 10**3,
+    "m": 1 << 20,
+    "mib": 1 << 20,
+    "mb": 10**6,
+    "g": 1 << 30,
+    "gib": 1 << 30,
+    "gb": 10**9,
+    "t": 1 << 40,
+    "tib": 1 << 40,
+    "tb": 10**12,
+}
 
 
 def parse_memory(text: str) -> int:
@@ -307,9 +381,10 @@ def parse_memory(text: str) -> int:
     unit = match and _MEMORY_UNITS.get(match[2].lower())
     value = float(match[1]) * unit if unit else 0.0
     if not (match and unit and math.isfinite(value) and value >= 1):
-        raise SettingsError(f"--max-memory must be a size such as 4GB or 512MiB, got {text!r}",
-                            fix="pass a number with KB, MB, GB (powers of 1000) or KiB, MiB, GiB, K, M, G "
-                                "(powers of 1024)")
+        raise SettingsError(
+            f"--max-memory must be a size such as 4GB or 512MiB, got {text!r}",
+            fix="pass a number with KB, MB, GB (powers of 1000) or KiB, MiB, GiB, K, M, G (powers of 1024)",
+        )
     return int(value)
 
 
@@ -347,9 +422,12 @@ def _check_exponents(s: BakeSettings) -> None:
             f"--gloss-scale {s.gloss_scale:g} with --gloss-bias {s.gloss_bias:g} gives level {m} the lobe "
             f"exponent {shown}{blinn}, {limits}",
             fix=f"keep --gloss-bias and --gloss-scale + --gloss-bias between {lo - k:g} and {hi - k:g} "
-                "(alpha_p = 2 ** (scale g + bias), g from 0 to 1)")
-    raise SettingsError(f"--alpha-max {s.alpha_max:g} gives level 0 the lobe exponent {shown}{blinn}, {limits}",
-                        fix=f"pass --alpha-max {2.0 ** (hi - k):g} or less")
+            "(alpha_p = 2 ** (scale g + bias), g from 0 to 1)",
+        )
+    raise SettingsError(
+        f"--alpha-max {s.alpha_max:g} gives level 0 the lobe exponent {shown}{blinn}, {limits}",
+        fix=f"pass --alpha-max {2.0 ** (hi - k):g} or less",
+    )
 
 
 _EXR_ENCODINGS = ("rgba16f", "rgba32f")
@@ -366,28 +444,40 @@ def check_given(s: BakeSettings, given) -> None:
     """
     given = set(given)
     if "alpha_max" in given and s.mapping == "gloss":
-        raise SettingsError("--alpha-max has no effect with the gloss mapping (--gloss-scale / --gloss-bias), "
-                            "whose powers are 2 ** (scale g + bias)",
-                            fix="drop --alpha-max, or drop --gloss-scale and --gloss-bias to use alpha_max ** s")
+        raise SettingsError(
+            "--alpha-max has no effect with the gloss mapping (--gloss-scale / --gloss-bias), "
+            "whose powers are 2 ** (scale g + bias)",
+            fix="drop --alpha-max, or drop --gloss-scale and --gloss-bias to use alpha_max ** s",
+        )
     for name in ("gloss_scale", "gloss_bias"):
         if name in given and s.mapping != "gloss":
-            raise SettingsError(f"{_flag(name)} applies to the gloss mapping only, and the mapping is "
-                                f"{s.mapping!r} (alpha_max ** s)",
-                                fix=f"pass mapping='gloss' (what the CLI's {_flag(name)} means), or drop {name}")
+            raise SettingsError(
+                f"{_flag(name)} applies to the gloss mapping only, and the mapping is {s.mapping!r} (alpha_max ** s)",
+                fix=f"pass mapping='gloss' (what the CLI's {_flag(name)} means), or drop {name}",
+            )
     if "range" in given and s.encoding not in SCALED_ENCODINGS:
-        raise SettingsError(f"--range applies to the scaled encodings ({', '.join(SCALED_ENCODINGS)}), "
-                            f"not to {s.encoding}, which stores radiance as it is",
-                            fix="drop --range or pick a scaled --encoding")
+        raise SettingsError(
+            f"--range applies to the scaled encodings ({', '.join(SCALED_ENCODINGS)}), "
+            f"not to {s.encoding}, which stores radiance as it is",
+            fix="drop --range or pick a scaled --encoding",
+        )
     if "encoding" in given and s.encoding not in _EXR_ENCODINGS and not {"dds", "ktx2"} & set(s.formats):
-        raise SettingsError(f"--encoding {s.encoding} applies to DDS and KTX2 outputs, and only EXR is written "
-                            "(EXR stores half floats, or floats for rgba32f)",
-                            fix="add --format dds or --format ktx2, or drop --encoding")
+        raise SettingsError(
+            f"--encoding {s.encoding} applies to DDS and KTX2 outputs, and only EXR is written "
+            "(EXR stores half floats, or floats for rgba32f)",
+            fix="add --format dds or --format ktx2, or drop --encoding",
+        )
     if "sh_window_param" in given and s.sh_window in ("none", "auto"):
-        raise SettingsError(f"--sh-window-param {s.sh_window_param:g} was given without a window",
-                            fix="pass --sh-window hann or lanczos, or drop --sh-window-param")
+        raise SettingsError(
+            f"--sh-window-param {s.sh_window_param:g} was given without a window",
+            fix="pass --sh-window hann or lanczos, or drop --sh-window-param",
+        )
     if "sh_window" in given and s.sh_order == 0 and s.sh_window not in ("none", "auto"):
-        raise SettingsError(f"--sh-window {s.sh_window} has no effect at --sh-order 0 (one coefficient, the "
-                            "mean, which no window changes)", fix="drop --sh-window, or raise --sh-order")
+        raise SettingsError(
+            f"--sh-window {s.sh_window} has no effect at --sh-order 0 (one coefficient, the "
+            "mean, which no window changes)",
+            fix="drop --sh-window, or raise --sh-order",
+        )
 
 
 def full_chain_length(size: int) -> int:

@@ -91,8 +91,10 @@ def sh_index(l: int, m: int) -> int:
 
 def _check_order(order) -> int:
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 0 <= order <= MAX_SH_ORDER:
-        raise SettingsError(f"SH order must be a whole number 0 .. {MAX_SH_ORDER}, got {order!r}",
-                            fix=f"pass --sh-order between 0 and {MAX_SH_ORDER}")
+        raise SettingsError(
+            f"SH order must be a whole number 0 .. {MAX_SH_ORDER}, got {order!r}",
+            fix=f"pass --sh-order between 0 and {MAX_SH_ORDER}",
+        )
     return int(order)
 
 
@@ -100,8 +102,9 @@ def _order_of(coeffs: np.ndarray) -> int:
     count = coeffs.shape[0]
     order = math.isqrt(count) - 1
     if coeffs.ndim != 2 or n_coeffs(order) != count or order > MAX_SH_ORDER:
-        raise ValueError(f"SH coefficients must have shape ((order + 1)^2, C) with order <= {MAX_SH_ORDER}, "
-                         f"got {coeffs.shape}")
+        raise ValueError(
+            f"SH coefficients must have shape ((order + 1)^2, C) with order <= {MAX_SH_ORDER}, got {coeffs.shape}"
+        )
     return order
 
 
@@ -171,8 +174,9 @@ def _check_cube(faces) -> np.ndarray:
         raise ValueError(f"faces must be floating point (float32), got {arr.dtype}")
     arr = np.ascontiguousarray(arr, dtype=np.float32)
     if not np.isfinite(arr).all():
-        raise InputError("the environment contains NaN or infinite texels",
-                         fix="repair the source image (or clamp it) before baking")
+        raise InputError(
+            "the environment contains NaN or infinite texels", fix="repair the source image (or clamp it) before baking"
+        )
     return arr
 
 
@@ -322,8 +326,14 @@ def lambert_band_factors(order: int) -> np.ndarray:
             a[l] = 2.0 * math.pi / 3.0
         elif l % 2 == 0:
             h = l // 2
-            a[l] = (2.0 * math.pi * (-1.0) ** (h - 1) / ((l + 2) * (l - 1))
-                    * math.factorial(l) / (2.0 ** l * math.factorial(h) ** 2))
+            a[l] = (
+                2.0
+                * math.pi
+                * (-1.0) ** (h - 1)
+                / ((l + 2) * (l - 1))
+                * math.factorial(l)
+                / (2.0**l * math.factorial(h) ** 2)
+            )
     return a
 
 
@@ -347,7 +357,8 @@ def _kernel_minimum(weights: np.ndarray) -> float:
     """
     order = len(weights) - 1
     series = np.polynomial.legendre.Legendre(
-        weights * lambert_band_factors(order) * (2 * np.arange(order + 1) + 1) / (4 * np.pi))
+        weights * lambert_band_factors(order) * (2 * np.arange(order + 1) + 1) / (4 * np.pi)
+    )
     candidates = [-1.0, 1.0]
     if order >= 2:
         roots = series.deriv().roots()
@@ -400,11 +411,15 @@ def _check_window(window: str, window_param) -> float:
     except (TypeError, ValueError):
         raise SettingsError(f"SH window parameter must be a number, got {window_param!r}") from None
     if not math.isfinite(param) or param < 0:
-        raise SettingsError(f"SH window parameter must be finite and >= 0, got {window_param!r}",
-                            fix="pass 0 for the automatic width or a width W > 0 in bands")
+        raise SettingsError(
+            f"SH window parameter must be finite and >= 0, got {window_param!r}",
+            fix="pass 0 for the automatic width or a width W > 0 in bands",
+        )
     if window in ("none", "auto") and param != 0.0:
-        raise SettingsError(f"an SH window parameter ({param:g}) was given without a window",
-                            fix="pass --sh-window hann or lanczos, or drop --sh-window-param")
+        raise SettingsError(
+            f"an SH window parameter ({param:g}) was given without a window",
+            fix="pass --sh-window hann or lanczos, or drop --sh-window-param",
+        )
     return param
 
 
@@ -448,8 +463,9 @@ def sh_window_weights(order: int, window: str = "none", width: float = 0.0) -> n
     order = _check_order(order)
     width = _check_window(window, width)
     if window == "auto":
-        raise SettingsError("the auto SH window depends on the environment",
-                            fix="resolve it first with resolve_window(L_lm, 'auto')")
+        raise SettingsError(
+            "the auto SH window depends on the environment", fix="resolve it first with resolve_window(L_lm, 'auto')"
+        )
     if window == "none":
         return np.ones(order + 1)
     if width <= 0:
@@ -541,7 +557,7 @@ def irradiance_matrices(L_lm, window: str = "none", window_param: float = 0.0) -
     w = np.ones(3)
     w[: order + 1] = sh_window_weights(order, window, width)[:3]
     if order < 2:
-        w[order + 1:] = 0.0
+        w[order + 1 :] = 0.0
     L00 = padded[0]
     L1m1, L10, L11 = w[1] * padded[1], w[1] * padded[2], w[1] * padded[3]
     L2m2, L2m1, L20, L21, L22 = (w[2] * padded[k] for k in range(4, 9))
@@ -581,8 +597,9 @@ def min_irradiance(E_lm, return_direction: bool = False):
     starts = np.ascontiguousarray(dirs[np.argmin(values, axis=0)])
     from .kernels import sh as kernels
 
-    minima, where = kernels.refine_minima(coeffs, order, _normalization(order), starts,
-                                          0.5 * (0.5 * np.pi / MIN_SEARCH_SIZE), 32)
+    minima, where = kernels.refine_minima(
+        coeffs, order, _normalization(order), starts, 0.5 * (0.5 * np.pi / MIN_SEARCH_SIZE), 32
+    )
     return (minima, where) if return_direction else minima
 
 
@@ -616,8 +633,10 @@ def irradiance_cube(source, size: int = 32, fine_size: int = FINE_SOURCE_SIZE) -
     through the binned moments (:func:`irradiance_from_sums`).
     """
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
-        raise SettingsError(f"irradiance cube size must be a positive whole number, got {size!r}",
-                            fix="pass --irradiance-size N with N >= 1 (or 0 to skip the cube)")
+        raise SettingsError(
+            f"irradiance cube size must be a positive whole number, got {size!r}",
+            fix="pass --irradiance-size N with N >= 1 (or 0 to skip the cube)",
+        )
     if isinstance(fine_size, bool) or not isinstance(fine_size, (int, np.integer)) or fine_size < 1:
         raise ValueError(f"fine_size must be a positive whole number, got {fine_size!r}")
     from .prefilter import split_bright
@@ -725,8 +744,20 @@ def _cosine_convolve(fine: np.ndarray, size: int) -> np.ndarray:
     tile = IRRADIANCE_TILE
     rows = 6 * (-(-size // tile))
     e = np.empty((normals.shape[0], 3))
-    run_rows(kernels.cosine_convolve_tiles, rows, normals, size, tile, geometry, moments, fine_w, offsets,
-             stop, e, min_rows=1)
+    run_rows(
+        kernels.cosine_convolve_tiles,
+        rows,
+        normals,
+        size,
+        tile,
+        geometry,
+        moments,
+        fine_w,
+        offsets,
+        stop,
+        e,
+        min_rows=1,
+    )
     return e
 
 
@@ -744,8 +775,7 @@ def _moment_quadtree(fine: np.ndarray):
     the band; fine_w holds the fine moments run by run, each run as a structure of arrays.
     """
     size = fine.shape[1]
-    geometry, orders, offsets = (_quadtree_geometry_cached(size) if size <= CACHE_LIMIT
-                                 else _quadtree_geometry(size))
+    geometry, orders, offsets = _quadtree_geometry_cached(size) if size <= CACHE_LIMIT else _quadtree_geometry(size)
     levels = len(orders)
     k = levels - 1
     s0 = size >> k
@@ -761,7 +791,7 @@ def _moment_quadtree(fine: np.ndarray):
         if level < levels - 1:
             level_w = level_w.reshape(-1, 4, 9).sum(axis=1)
         if level <= stop:
-            moments[offsets[level]:offsets[level + 1]] = level_w
+            moments[offsets[level] : offsets[level + 1]] = level_w
     return geometry[:walked], moments, fine_w, offsets, stop
 
 
@@ -843,8 +873,7 @@ def compare_irradiance(exact, approx) -> dict:
         "mean_relative": float(np.sum(weight * r) / np.sum(weight)),
         "max_relative": float(np.max(r)),
         "max_relative_to_mean": float(np.max(np.max(diff, axis=(0, 1, 2)) / mean_e)),
-        "mean_relative_to_mean": float(np.mean(np.sum(diff * omega, axis=(0, 1, 2))
-                                               / (6.0 * omega.sum()) / mean_e)),
+        "mean_relative_to_mean": float(np.mean(np.sum(diff * omega, axis=(0, 1, 2)) / (6.0 * omega.sum()) / mean_e)),
     }
 
 
@@ -857,8 +886,15 @@ def _plain(array) -> list:
     return np.asarray(array, dtype=np.float64).tolist()
 
 
-def sh_sidecar(L_lm, average_rgb, order: int, window: str = "none", window_param: float = 0.0,
-               irradiance_stats: dict | None = None, requested: tuple[str, float] | None = None) -> dict:
+def sh_sidecar(
+    L_lm,
+    average_rgb,
+    order: int,
+    window: str = "none",
+    window_param: float = 0.0,
+    irradiance_stats: dict | None = None,
+    requested: tuple[str, float] | None = None,
+) -> dict:
     """The sidecar's ``sh`` object: plain lists, floats, strings (JSON-serializable).
 
     L_lm : (n_coeffs, 3) radiance coefficients of the NOT normalized environment, order ``order``.

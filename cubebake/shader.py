@@ -66,8 +66,10 @@ def sh_irradiance_matrices(sh_coeffs) -> np.ndarray:
     """
     e = np.asarray(sh_coeffs, dtype=np.float64)
     if e.ndim != 2 or e.shape[1] != 3 or e.shape[0] not in (1, 4, 9):
-        raise SettingsError(f"SH coefficients must have shape (1|4|9, 3), got {e.shape}",
-                            fix="pass the irradiance coefficients E_lm of bands l <= 2")
+        raise SettingsError(
+            f"SH coefficients must have shape (1|4|9, 3), got {e.shape}",
+            fix="pass the irradiance coefficients E_lm of bands l <= 2",
+        )
     if not np.all(np.isfinite(e)):
         raise SettingsError("SH coefficients contain NaN or infinity")
     c = np.zeros((9, 3), dtype=np.float64)
@@ -112,8 +114,15 @@ def _matrix_literal(language: str, mat: np.ndarray) -> str:
     return f"{ctor}(\n    {inner})"
 
 
-def emit_shader(language: str, encoding: str, range_: float, mip_count: int, sh_coeffs,
-                miplevel_separate: bool, irradiance_range: float | None = None) -> str:
+def emit_shader(
+    language: str,
+    encoding: str,
+    range_: float,
+    mip_count: int,
+    sh_coeffs,
+    miplevel_separate: bool,
+    irradiance_range: float | None = None,
+) -> str:
     """The text of the include (HLSL or GLSL) that matches one bake.
 
     language : "hlsl" or "glsl" (GLSL that compiles as ``#version 300 es`` and desktop 330+; the
@@ -138,8 +147,10 @@ def emit_shader(language: str, encoding: str, range_: float, mip_count: int, sh_
     from .encode import needs_miplevel_cube
 
     if not miplevel_separate and needs_miplevel_cube(encoding, int(mip_count)):
-        raise SettingsError(f"the MIP level of {encoding} with {mip_count} levels cannot live in alpha",
-                            fix="pass miplevel_separate=True and bind the <name>_miplevel cube")
+        raise SettingsError(
+            f"the MIP level of {encoding} with {mip_count} levels cannot live in alpha",
+            fix="pass miplevel_separate=True and bind the <name>_miplevel cube",
+        )
     coeffs = np.asarray(sh_coeffs, dtype=np.float64)
     matrices = coeffs if coeffs.shape == (3, 4, 4) else sh_irradiance_matrices(coeffs)
     if not np.all(np.isfinite(matrices)):
@@ -147,22 +158,37 @@ def emit_shader(language: str, encoding: str, range_: float, mip_count: int, sh_
     decode = _decode_source(language, encoding, float(range_))
     irradiance_cube = ""
     if irradiance_range is not None:
-        if not (isinstance(irradiance_range, (int, float)) and math.isfinite(irradiance_range) and irradiance_range > 0):
+        if not (
+            isinstance(irradiance_range, (int, float)) and math.isfinite(irradiance_range) and irradiance_range > 0
+        ):
             raise SettingsError(f"irradiance range must be a positive finite number, got {irradiance_range!r}")
         irradiance_cube = _IRRADIANCE_CUBE[language].format(
-            range=_float(irradiance_range), range_repr=repr(float(irradiance_range)),
-            decode=_decode_source(language, encoding, float(irradiance_range)))
+            range=_float(irradiance_range),
+            range_repr=repr(float(irradiance_range)),
+            decode=_decode_source(language, encoding, float(irradiance_range)),
+        )
     body = _GLSL if language == "glsl" else _HLSL
-    levels_note = ("the R channel of the separate <name>_miplevel cube (R8)" if miplevel_separate
-                   else "the alpha channel of the specular cube")
+    levels_note = (
+        "the R channel of the separate <name>_miplevel cube (R8)"
+        if miplevel_separate
+        else "the alpha channel of the specular cube"
+    )
     lvl = _LEVEL_SEPARATE if miplevel_separate else _LEVEL_ALPHA
     text = body.format(
-        encoding=encoding, range=_float(range_), range_repr=repr(float(range_)), mips=int(mip_count),
-        mips_f=_float(mip_count), levels_note=levels_note, decode=decode,
-        level_fn=lvl[language], spec_params=_SPEC_PARAMS[language][miplevel_separate],
+        encoding=encoding,
+        range=_float(range_),
+        range_repr=repr(float(range_)),
+        mips=int(mip_count),
+        mips_f=_float(mip_count),
+        levels_note=levels_note,
+        decode=decode,
+        level_fn=lvl[language],
+        spec_params=_SPEC_PARAMS[language][miplevel_separate],
         spec_args=_SPEC_ARGS[language][miplevel_separate],
-        m_r=_matrix_literal(language, matrices[0]), m_g=_matrix_literal(language, matrices[1]),
-        m_b=_matrix_literal(language, matrices[2]), irradiance_cube=irradiance_cube,
+        m_r=_matrix_literal(language, matrices[0]),
+        m_g=_matrix_literal(language, matrices[1]),
+        m_b=_matrix_literal(language, matrices[2]),
+        irradiance_cube=irradiance_cube,
     )
     return text
 

@@ -102,8 +102,14 @@ class InputTexels:
         from .kernels._threads import run_rows
 
         out = np.empty(self.count, dtype=np.float32)
-        run_rows(kernels.luminance_rows, -(-self.count // 1024), self.pixels,
-                 cubemap.LUMINANCE_WEIGHTS.astype(np.float32), out, min_rows=64)
+        run_rows(
+            kernels.luminance_rows,
+            -(-self.count // 1024),
+            self.pixels,
+            cubemap.LUMINANCE_WEIGHTS.astype(np.float32),
+            out,
+            min_rows=64,
+        )
         return out
 
     def solid_angles(self) -> np.ndarray:
@@ -161,8 +167,9 @@ def texels_of(kind: str, pixels: np.ndarray, transform: np.ndarray) -> InputTexe
     pixels = np.asarray(pixels)
     shape = pixels.shape[:-1]
     if pixels.ndim != (4 if kind == "cube" else 3) or pixels.shape[-1] != 3 or min(shape) < 1:
-        raise ValueError(f"{kind} pixels must have shape {'(6, N, N, 3)' if kind == 'cube' else '(H, W, 3)'}, "
-                         f"got {pixels.shape}")
+        raise ValueError(
+            f"{kind} pixels must have shape {'(6, N, N, 3)' if kind == 'cube' else '(H, W, 3)'}, got {pixels.shape}"
+        )
     if kind == "cube" and (shape[0] != 6 or shape[1] != shape[2]):
         raise ValueError(f"cube pixels must have shape (6, N, N, 3), got {pixels.shape}")
     flat = np.ascontiguousarray(pixels, dtype=np.float32).reshape(-1, 3)
@@ -173,8 +180,9 @@ def texels_of(kind: str, pixels: np.ndarray, transform: np.ndarray) -> InputTexe
         lon = np.pi * (1.0 - 2.0 * (np.arange(w) + 0.5) / w)
         rows = np.stack([np.sin(lat), np.cos(lat), cubemap.latlong_solid_angles(h, w)], axis=1)
         cols = np.stack([np.sin(lon), np.cos(lon), np.zeros(w)], axis=1)
-        return InputTexels(kind, flat, shape, w, rows, cols, np.zeros((1, 1, 4)), transform,
-                           max(np.pi / h, 2.0 * np.pi / w))
+        return InputTexels(
+            kind, flat, shape, w, rows, cols, np.zeros((1, 1, 4)), transform, max(np.pi / h, 2.0 * np.pi / w)
+        )
     if kind == "cube":
         n = shape[1]
         c = cubemap.texel_centers(n)
@@ -272,12 +280,16 @@ def _bright_lists(texels: InputTexels, bright: BrightTexels | None):
     faces = texels.located[0][bright.index]
     order = np.argsort(faces, kind="stable")
     starts = np.searchsorted(faces[order], np.arange(7)).astype(np.int64)
-    return (np.ascontiguousarray(bright.index[order], dtype=np.int64),
-            np.ascontiguousarray(bright.scale[order], dtype=np.float32), starts)
+    return (
+        np.ascontiguousarray(bright.index[order], dtype=np.int64),
+        np.ascontiguousarray(bright.scale[order], dtype=np.float32),
+        starts,
+    )
 
 
-def bin_texels(texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_order: int = -1,
-               bright: BrightTexels | None = None) -> TexelSums:
+def bin_texels(
+    texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_order: int = -1, bright: BrightTexels | None = None
+) -> TexelSums:
     """One pass over the input's texels (see the module docstring).
 
     block_sets : block counts B per face side: the raw moment sums of the clamped rest in the
@@ -289,6 +301,7 @@ def bin_texels(texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_
     """
     from .kernels import texels as kernels
     from .kernels._threads import run_rows
+
     block_sets = sorted(set(int(b) for b in block_sets))
     # the finest set is binned from the texels, every other one cut from its quarters (see
     # cut_sets: memory-bound, independent of the input's size and of the number of levels)
@@ -300,7 +313,7 @@ def bin_texels(texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_
     set_nb = np.array([2 * b for b in binned], dtype=np.int64)
     set_offsets = np.zeros(len(binned) + 1, dtype=np.int64)
     for t, b in enumerate(binned):  # each set as the quarters of its blocks (see block_taps)
-        set_edges[t, :2 * b + 1] = block_edges(2 * b)
+        set_edges[t, : 2 * b + 1] = block_edges(2 * b)
         set_offsets[t + 1] = set_offsets[t] + 6 * 4 * b * b * kernels.RAW_FIELDS
     set_out = np.zeros(max(int(set_offsets[-1]), 1))
     irr_out = np.zeros(max(6 * irradiance_size * irradiance_size * kernels.IRRADIANCE_FIELDS, 1))
@@ -308,12 +321,32 @@ def bin_texels(texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_
     sh_out = np.zeros((6, max(len(powers), 1), 3))
     totals = np.zeros((6, 4))
     bright_k, scale, bright_starts = _bright_lists(texels, bright)
-    run_rows(kernels.bin_faces_rows, 6, texels.pixels, *texels.kernel_geometry(), order, starts,
-             bright_k, scale, bright_starts, cubemap.LUMINANCE_WEIGHTS, luminance_floor(texels),
-             set_edges, set_nb, set_offsets, set_out, int(irradiance_size), irr_out,
-             powers, sh_out, totals)
-    sets = {b: set_out[set_offsets[t]:set_offsets[t + 1]].reshape(6, 2 * b, 2 * b, kernels.RAW_FIELDS)
-            for t, b in enumerate(binned)}
+    run_rows(
+        kernels.bin_faces_rows,
+        6,
+        texels.pixels,
+        *texels.kernel_geometry(),
+        order,
+        starts,
+        bright_k,
+        scale,
+        bright_starts,
+        cubemap.LUMINANCE_WEIGHTS,
+        luminance_floor(texels),
+        set_edges,
+        set_nb,
+        set_offsets,
+        set_out,
+        int(irradiance_size),
+        irr_out,
+        powers,
+        sh_out,
+        totals,
+    )
+    sets = {
+        b: set_out[set_offsets[t] : set_offsets[t + 1]].reshape(6, 2 * b, 2 * b, kernels.RAW_FIELDS)
+        for t, b in enumerate(binned)
+    }
     margins = {b: 0.0 for b in binned}  # binned by their centres, the texels lie in their quarters
     cut = [b for b in block_sets if b not in sets]
     if cut:
@@ -325,12 +358,19 @@ def bin_texels(texels: InputTexels, block_sets=(), irradiance_size: int = 0, sh_
             # a unit belongs to the quarter holding its centre: its texels lie within half a unit
             # of it (at most tan(pi / (4 g)) in face coordinates, the widest unit being central)
             margins[b] = math.tan(0.25 * math.pi / g) * (1.0 + 1e-9)
-    irradiance = (irr_out.reshape(6, irradiance_size, irradiance_size, 3, 3) if irradiance_size > 0 else None)
+    irradiance = irr_out.reshape(6, irradiance_size, irradiance_size, 3, 3) if irradiance_size > 0 else None
     sh_moments = sh_out.sum(axis=0) if len(powers) else None  # summed over the faces in face order
     total = totals.sum(axis=0)
-    return TexelSums(sets=sets, margins=margins, irradiance=irradiance, sh_moments=sh_moments, sh_order=int(sh_order) if len(powers) else -1,
-                     energy=total[:3],
-                     solid_angle=float(total[3]), bright=bright)
+    return TexelSums(
+        sets=sets,
+        margins=margins,
+        irradiance=irradiance,
+        sh_moments=sh_moments,
+        sh_order=int(sh_order) if len(powers) else -1,
+        energy=total[:3],
+        solid_angle=float(total[3]),
+        bright=bright,
+    )
 
 
 def sh_powers(order: int) -> np.ndarray:
@@ -338,8 +378,10 @@ def sh_powers(order: int) -> np.ndarray:
     order < 0), in a fixed order: the moments bin_texels sums for the SH projection."""
     if order < 0:
         return np.zeros((0, 3), dtype=np.int64)
-    return np.array([(a, b, t - a - b) for t in range(order + 1) for a in range(t, -1, -1) for b in range(t - a, -1, -1)],
-                    dtype=np.int64)
+    return np.array(
+        [(a, b, t - a - b) for t in range(order + 1) for a in range(t, -1, -1) for b in range(t - a, -1, -1)],
+        dtype=np.int64,
+    )
 
 
 CUT = """Every block set but the finest is cut from the finest set's quarters ("units"): a unit
@@ -365,9 +407,16 @@ def cut_sets(units: np.ndarray, targets) -> list[np.ndarray]:
     offsets = np.zeros(len(targets) + 1, dtype=np.int64)
     offsets[1:] = np.cumsum(6 * sizes * sizes * kernels.RAW_FIELDS)
     out = np.zeros(int(offsets[-1]))
-    run_rows(kernels.cut_rows, 6, np.ascontiguousarray(units).reshape(6, g, g * kernels.RAW_FIELDS), firsts, sizes,
-             offsets, out)
-    return [out[offsets[t]:offsets[t + 1]].reshape(6, n, n, kernels.RAW_FIELDS) for t, (_, n) in enumerate(targets)]
+    run_rows(
+        kernels.cut_rows,
+        6,
+        np.ascontiguousarray(units).reshape(6, g, g * kernels.RAW_FIELDS),
+        firsts,
+        sizes,
+        offsets,
+        out,
+    )
+    return [out[offsets[t] : offsets[t + 1]].reshape(6, n, n, kernels.RAW_FIELDS) for t, (_, n) in enumerate(targets)]
 
 
 def point_taps(texels: InputTexels, cells: int, bright: BrightTexels | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -100,9 +100,13 @@ def _cpu() -> dict:
         features = ll.get_host_cpu_features().flatten()
     except RuntimeError:  # LLVM cannot tell on this host
         features = ""
-    return {"name": ll.get_host_cpu_name(), "features": features, "llvmlite": llvmlite.__version__,
-            "NUMBA_CPU_NAME": os.environ.get("NUMBA_CPU_NAME", ""),
-            "NUMBA_CPU_FEATURES": os.environ.get("NUMBA_CPU_FEATURES", "")}
+    return {
+        "name": ll.get_host_cpu_name(),
+        "features": features,
+        "llvmlite": llvmlite.__version__,
+        "NUMBA_CPU_NAME": os.environ.get("NUMBA_CPU_NAME", ""),
+        "NUMBA_CPU_FEATURES": os.environ.get("NUMBA_CPU_FEATURES", ""),
+    }
 
 
 def current_stamp() -> dict:
@@ -115,10 +119,21 @@ def current_stamp() -> dict:
     for path in kernel_sources():
         data = path.read_bytes()
         info = path.stat()
-        sources.append({"file": path.name, "size": info.st_size, "mtime_ns": info.st_mtime_ns,
-                        "sha256": hashlib.sha256(data).hexdigest()})
-    return {"cubebake": __version__, "numba": numba.__version__, "python": platform.python_version(),
-            "cpu": _cpu(), "sources": sources}
+        sources.append(
+            {
+                "file": path.name,
+                "size": info.st_size,
+                "mtime_ns": info.st_mtime_ns,
+                "sha256": hashlib.sha256(data).hexdigest(),
+            }
+        )
+    return {
+        "cubebake": __version__,
+        "numba": numba.__version__,
+        "python": platform.python_version(),
+        "cpu": _cpu(),
+        "sources": sources,
+    }
 
 
 def read_stamp() -> dict | None:
@@ -162,8 +177,9 @@ def _filter_group() -> None:
     records = np.zeros((6 * blocks * blocks, TAP_FIELDS), dtype=np.float32)
     records[:, 3] = 1.0  # unit mean directions (along +x), zero energy
     starts = np.arange(6 * blocks * blocks + 1, dtype=np.int64)
-    level = prefilter.LevelPlan(size=4, exponent=8.0, cos_cut=0.1, blocks=blocks, wide=False, moments=True,
-                                bright_cos_cut=0.1)
+    level = prefilter.LevelPlan(
+        size=4, exponent=8.0, cos_cut=0.1, blocks=blocks, wide=False, moments=True, bright_cos_cut=0.1
+    )
     prefilter.filter_level(prefilter.TapSet(records, starts, texels.block_edges(blocks), 0.0), level)
 
 
@@ -177,8 +193,11 @@ def _texels_group() -> None:
     pixels[3, 5] = 1e4  # a bright texel: the split, bright taps, exact bright irradiance
     cube = np.ones((6, 4, 4, 3), dtype=np.float32)
     probe = np.ones((8, 8, 3), dtype=np.float32)
-    for source in (texels.texels_of("latlong", pixels, np.eye(3)), texels.cube_texels(cube),
-                   texels.texels_of("probe", probe, np.eye(3))):
+    for source in (
+        texels.texels_of("latlong", pixels, np.eye(3)),
+        texels.cube_texels(cube),
+        texels.texels_of("probe", probe, np.eye(3)),
+    ):
         bright = prefilter.split_bright(source)
         sums = texels.bin_texels(source, (1, 3), irradiance_size=2, sh_order=2, bright=bright)  # 1: cut from 3
         texels.block_taps(sums.sets[1])
@@ -187,7 +206,9 @@ def _texels_group() -> None:
             sh.irradiance_from_sums(sums, 2)
         source.directions(np.arange(2))
     coarse = np.ones((6, 8, 8, SUMS), dtype=np.float32)
-    prefilter.divide_sums(prefilter.interpolate_sums(coarse, 4, 2, 3, add_to=np.zeros((6, 4, 4, SUMS), dtype=np.float32)))
+    prefilter.divide_sums(
+        prefilter.interpolate_sums(coarse, 4, 2, 3, add_to=np.zeros((6, 4, 4, SUMS), dtype=np.float32))
+    )
 
 
 def _resample_group() -> None:
@@ -286,8 +307,10 @@ def ensure_warm(workers: int | None = None, notify: Callable[[str], None] | None
     if os.environ.get(SWITCH, "1") == "0" or is_warm():
         return None
     notify = notify or (lambda line: print(line, file=sys.stderr, flush=True))
-    notify(f"cubebake: compiling the kernels for this machine, once (usually {SECONDS_HINT}; "
-           f"later bakes load them at once)")
+    notify(
+        f"cubebake: compiling the kernels for this machine, once (usually {SECONDS_HINT}; "
+        f"later bakes load them at once)"
+    )
     done = warm_up(workers)
     if done.how != "children":
         notify(f"cubebake: warning: compiled {done.how}")
@@ -305,8 +328,13 @@ def _in_children(names: list[str], workers: int) -> str:
     try:
         for batch in split(names, workers):
             log = tempfile.TemporaryFile()
-            child = subprocess.Popen([python, "-m", "cubebake.warmup", _CHILD_FLAG, str(os.getpid()), *batch], env=env,
-                                     stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
+            child = subprocess.Popen(
+                [python, "-m", "cubebake.warmup", _CHILD_FLAG, str(os.getpid()), *batch],
+                env=env,
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+            )
             children.append((child, log))
         deadline = time.monotonic() + CHILD_TIMEOUT
         for child, log in children:
@@ -362,8 +390,7 @@ def main(argv) -> int:
     """``python -m cubebake.warmup --child PARENT_PID GROUP ...``: compile those groups (a warm-up's
     child)."""
     if len(argv) < 2 or argv[0] != _CHILD_FLAG or not argv[1].isdigit():
-        print("cubebake.warmup: run `cubebake warmup`; this module's entry point is for its children",
-              file=sys.stderr)
+        print("cubebake.warmup: run `cubebake warmup`; this module's entry point is for its children", file=sys.stderr)
         return 2
     unknown = [name for name in argv[2:] if name not in GROUPS]
     if unknown:

@@ -39,8 +39,9 @@ def bilinear(level: np.ndarray, directions: np.ndarray) -> np.ndarray:
     x1, y1 = np.minimum(x0 + 1, n - 1), np.minimum(y0 + 1, n - 1)
     fx, fy = (x - x0)[:, None], (y - y0)[:, None]
     rgb = level[..., :3].astype(np.float64)
-    out = ((1 - fy) * ((1 - fx) * rgb[face, y0, x0] + fx * rgb[face, y0, x1])
-           + fy * ((1 - fx) * rgb[face, y1, x0] + fx * rgb[face, y1, x1]))
+    out = (1 - fy) * ((1 - fx) * rgb[face, y0, x0] + fx * rgb[face, y0, x1]) + fy * (
+        (1 - fx) * rgb[face, y1, x0] + fx * rgb[face, y1, x1]
+    )
     return out.reshape(directions.shape[:-1] + (3,))
 
 
@@ -52,8 +53,9 @@ def main() -> int:
     from cubebake import cubemap
 
     with tempfile.TemporaryDirectory() as folder:
-        result = cubebake.bake(ROOT / "sample_envmaps" / "sun_sky.hdr", folder, size=128, irradiance_size=0,
-                               notify=lambda line: None)
+        result = cubebake.bake(
+            ROOT / "sample_envmaps" / "sun_sky.hdr", folder, size=128, irradiance_size=0, notify=lambda line: None
+        )
     directions = cubemap.latlong_directions(HEIGHT, 2 * HEIGHT)
     views = [bilinear(level, directions) for level in result.chain[:LEVELS]]
     rows = -(-len(views) // COLUMNS)
@@ -62,8 +64,9 @@ def main() -> int:
     for k, view in enumerate(views):
         y, x = divmod(k, COLUMNS)
         exposed = 0.7 * view
-        sheet[y * (HEIGHT + GAP):y * (HEIGHT + GAP) + HEIGHT, x * (width + GAP):x * (width + GAP) + width] = \
-            srgb(exposed / (1.0 + exposed))
+        sheet[y * (HEIGHT + GAP) : y * (HEIGHT + GAP) + HEIGHT, x * (width + GAP) : x * (width + GAP) + width] = srgb(
+            exposed / (1.0 + exposed)
+        )
     pixels = np.clip(np.round(sheet * 255.0), 0, 255).astype(np.uint8)
     OUT.parent.mkdir(parents=True, exist_ok=True)
     out = oiio.ImageOutput.create(str(OUT))

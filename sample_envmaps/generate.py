@@ -32,13 +32,19 @@ def latlong_supersampled(height: int, radiance) -> np.ndarray:
     values = radiance(sub)
     omega = cubemap.latlong_solid_angles(height * SUPER, width * SUPER)[:, None, None]
     weighted = (values * omega).reshape(height, SUPER, width, SUPER, 3).sum(axis=(1, 3))
-    total = np.broadcast_to(omega, (height * SUPER, width * SUPER, 1)).reshape(height, SUPER, width, SUPER, 1).sum(axis=(1, 3))
+    total = (
+        np.broadcast_to(omega, (height * SUPER, width * SUPER, 1))
+        .reshape(height, SUPER, width, SUPER, 1)
+        .sum(axis=(1, 3))
+    )
     return (weighted / total).astype(np.float32)
 
 
 def sun_sky(d: np.ndarray) -> np.ndarray:
     y = d[..., 1:2]
-    sky = np.array([0.25, 0.45, 0.9]) * (0.4 + 0.6 * np.clip(y, 0, 1)) + np.array([0.35, 0.3, 0.25]) * np.exp(-8 * np.abs(y))
+    sky = np.array([0.25, 0.45, 0.9]) * (0.4 + 0.6 * np.clip(y, 0, 1)) + np.array([0.35, 0.3, 0.25]) * np.exp(
+        -8 * np.abs(y)
+    )
     ground = np.array([0.08, 0.07, 0.06]) * np.ones_like(y)
     out = np.where(y >= 0, sky, ground)
     cos_angle = d @ (SUN_DIRECTION / np.linalg.norm(SUN_DIRECTION))
@@ -71,14 +77,17 @@ def single_texel(n: int = 32) -> np.ndarray:
     return assemble(faces, "hstrip")
 
 
-FACE_COLOURS = np.array([
-    [0.8, 0.1, 0.1],  # +X red
-    [0.1, 0.6, 0.6],  # -X cyan
-    [0.1, 0.7, 0.1],  # +Y green
-    [0.6, 0.1, 0.6],  # -Y magenta
-    [0.1, 0.2, 0.9],  # +Z blue
-    [0.7, 0.7, 0.1],  # -Z yellow
-], np.float32)
+FACE_COLOURS = np.array(
+    [
+        [0.8, 0.1, 0.1],  # +X red
+        [0.1, 0.6, 0.6],  # -X cyan
+        [0.1, 0.7, 0.1],  # +Y green
+        [0.6, 0.1, 0.6],  # -Y magenta
+        [0.1, 0.2, 0.9],  # +Z blue
+        [0.7, 0.7, 0.1],  # -Z yellow
+    ],
+    np.float32,
+)
 
 
 def labelled_faces(n: int = 32) -> np.ndarray:
@@ -87,8 +96,8 @@ def labelled_faces(n: int = 32) -> np.ndarray:
     texel at (j, i) = (0, 0)."""
     faces = np.broadcast_to(FACE_COLOURS[:, None, None, :], (6, n, n, 3)).copy()
     c = n // 2
-    faces[:, c, c:n - 2] = 1.0
-    faces[:, c:c + n // 4, c] = 0.4
+    faces[:, c, c : n - 2] = 1.0
+    faces[:, c : c + n // 4, c] = 0.4
     faces[:, 0, 0] = 1.0
     return assemble(faces, "hcross")
 

@@ -45,8 +45,10 @@ def cold_and_cached_output(child: str, tmp_path: pathlib.Path) -> tuple[str, str
     cache: the first process compiles into it, the second loads from it. Returns both stdouts;
     fails if a process fails or the first wrote no cache."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
-    runs = [subprocess.run([sys.executable, "-c", child, str(ROOT)], env=env, capture_output=True, text=True,
-                           timeout=300) for _ in range(2)]
+    runs = [
+        subprocess.run([sys.executable, "-c", child, str(ROOT)], env=env, capture_output=True, text=True, timeout=300)
+        for _ in range(2)
+    ]
     for run in runs:
         assert run.returncode == 0, run.stderr[-2000:]
     assert any((tmp_path / "numba-cache").rglob("*.nbi")), "the first process wrote no cache"

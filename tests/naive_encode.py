@@ -25,19 +25,19 @@ def _srgb(x: float) -> float:
 def rgb9e5_word(r: float, g: float, b: float) -> int:
     """EXT_texture_shared_exponent, section "RGB9E5 encoding", step by step."""
     n, bias, emax = 9, 15, 31
-    sharedexp_max = (2 ** n - 1) / 2 ** n * 2 ** (emax - bias)
+    sharedexp_max = (2**n - 1) / 2**n * 2 ** (emax - bias)
     rc, gc, bc = (max(0.0, min(sharedexp_max, c)) for c in (r, g, b))
     max_c = max(rc, gc, bc)
     floor_log2 = math.floor(math.log2(max_c)) if max_c > 0 else -bias - 1
     # guard log2 rounding: make 2**floor_log2 <= max_c < 2**(floor_log2 + 1) hold exactly
     if max_c > 0:
-        while 2.0 ** floor_log2 > max_c:
+        while 2.0**floor_log2 > max_c:
             floor_log2 -= 1
         while 2.0 ** (floor_log2 + 1) <= max_c:
             floor_log2 += 1
     exp_p = max(-bias - 1, floor_log2) + 1 + bias
     max_s = math.floor(max_c / 2.0 ** (exp_p - bias - n) + 0.5)
-    exp_shared = exp_p + 1 if max_s == 2 ** n else exp_p
+    exp_shared = exp_p + 1 if max_s == 2**n else exp_p
     scale = 2.0 ** (exp_shared - bias - n)
     rs, gs, bs = (int(math.floor(c / scale + 0.5)) for c in (rc, gc, bc))
     return rs | (gs << 9) | (bs << 18) | (exp_shared << 27)

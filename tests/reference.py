@@ -29,14 +29,17 @@ import numpy as np
 from numba import njit, prange
 
 # (c, u, v) of each face: direction(s, t) = c + s u + t v (the D3D / OpenGL table, written out again)
-_FACES = np.array([
-    [[1, 0, 0], [0, 0, -1], [0, -1, 0]],
-    [[-1, 0, 0], [0, 0, 1], [0, -1, 0]],
-    [[0, 1, 0], [1, 0, 0], [0, 0, 1]],
-    [[0, -1, 0], [1, 0, 0], [0, 0, -1]],
-    [[0, 0, 1], [1, 0, 0], [0, -1, 0]],
-    [[0, 0, -1], [-1, 0, 0], [0, -1, 0]],
-], dtype=np.float64)
+_FACES = np.array(
+    [
+        [[1, 0, 0], [0, 0, -1], [0, -1, 0]],
+        [[-1, 0, 0], [0, 0, 1], [0, -1, 0]],
+        [[0, 1, 0], [1, 0, 0], [0, 0, 1]],
+        [[0, -1, 0], [1, 0, 0], [0, 0, -1]],
+        [[0, 0, 1], [1, 0, 0], [0, -1, 0]],
+        [[0, 0, -1], [-1, 0, 0], [0, -1, 0]],
+    ],
+    dtype=np.float64,
+)
 
 
 @dataclass(frozen=True)
@@ -64,8 +67,11 @@ def orientation(rotate_y: float = 0.0, mirror_x: bool = False) -> np.ndarray:
 def cube_directions(n: int) -> np.ndarray:
     """(6, n, n, 3) unit texel-centre directions of an n-face cube."""
     c = (np.arange(n) + 0.5) * 2.0 / n - 1.0
-    d = _FACES[:, None, None, 0] + c[None, None, :, None] * _FACES[:, None, None, 1] \
+    d = (
+        _FACES[:, None, None, 0]
+        + c[None, None, :, None] * _FACES[:, None, None, 1]
         + c[None, :, None, None] * _FACES[:, None, None, 2]
+    )
     return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
 
@@ -88,6 +94,7 @@ def _probe(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
     theta = np.pi * np.minimum(r, 1.0)
     k = np.where(r > 0, np.sin(theta) / np.where(r > 0, r, 1.0), np.pi)
     d = np.stack([k * aa, k * bb, np.cos(theta)], axis=-1)
+
     def density_sum(rows, cols, m):  # midpoint sums of the density over the texels (rows, cols), m x m each
         sub = (np.arange(m) + 0.5) / m
         total = np.zeros(len(rows))
@@ -97,8 +104,9 @@ def _probe(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
                 x = -1.0 + (cols + q) * 2.0 / w
                 y = 1.0 - (rows + p) * 2.0 / h
                 rr = np.hypot(x, y)
-                dens = np.where(rr > 0, np.pi * np.sin(np.pi * np.minimum(rr, 1.0)) / np.where(rr > 0, rr, 1.0),
-                                np.pi ** 2)
+                dens = np.where(
+                    rr > 0, np.pi * np.sin(np.pi * np.minimum(rr, 1.0)) / np.where(rr > 0, rr, 1.0), np.pi**2
+                )
                 total += np.where(rr <= 1.0, dens, 0.0)
                 inside += rr <= 1.0
         return total * (2.0 / w) * (2.0 / h) / (m * m), inside / (m * m)
@@ -132,8 +140,11 @@ def input_texels(source, rotate_y: float = 0.0, mirror_x: bool = False) -> Texel
         omega = omega.reshape(-1)
     d = d.reshape(-1, 3) @ orientation(rotate_y, mirror_x).T
     keep = omega > 0
-    return Texels(np.ascontiguousarray(d[keep]), np.ascontiguousarray(omega[keep]),
-                  np.ascontiguousarray(pixels.reshape(-1, 3)[keep]))
+    return Texels(
+        np.ascontiguousarray(d[keep]),
+        np.ascontiguousarray(omega[keep]),
+        np.ascontiguousarray(pixels.reshape(-1, 3)[keep]),
+    )
 
 
 def _texels(source) -> Texels:
@@ -155,8 +166,17 @@ def prefilter_reference(source, exponent: float, directions: np.ndarray) -> np.n
     lat, order = _by_latitude(tx)
     out = np.empty((len(directions), 3))
     cut = 1e-20 ** (1.0 / exponent)
-    _lobe_sums(directions, lat, tx.directions[order], tx.solid_angles[order], tx.radiance[order],
-               float(exponent), cut, float(np.arccos(max(cut, 0.0))), out)
+    _lobe_sums(
+        directions,
+        lat,
+        tx.directions[order],
+        tx.solid_angles[order],
+        tx.radiance[order],
+        float(exponent),
+        cut,
+        float(np.arccos(max(cut, 0.0))),
+        out,
+    )
     return out
 
 
@@ -185,7 +205,7 @@ def _lobe_sums(directions, latitudes, texel_directions, solid_angles, radiance, 
         for j in range(first, end):
             c = rx * texel_directions[j, 0] + ry * texel_directions[j, 1] + rz * texel_directions[j, 2]
             if c > cut:
-                w = solid_angles[j] * c ** exponent
+                w = solid_angles[j] * c**exponent
                 n0 += w * radiance[j, 0]
                 n1 += w * radiance[j, 1]
                 n2 += w * radiance[j, 2]
@@ -212,8 +232,9 @@ def irradiance_reference(source, normals: np.ndarray) -> np.ndarray:
     normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
     energy = tx.radiance * tx.solid_angles[:, None]
     chunk = max(1, (1 << 22) // len(tx.solid_angles))
-    return np.concatenate([np.maximum(normals[s:s + chunk] @ tx.directions.T, 0.0) @ energy
-                           for s in range(0, len(normals), chunk)])
+    return np.concatenate(
+        [np.maximum(normals[s : s + chunk] @ tx.directions.T, 0.0) @ energy for s in range(0, len(normals), chunk)]
+    )
 
 
 def interpolate_reference(coarse: np.ndarray, size: int, factor: int, apron: int, weights: np.ndarray) -> np.ndarray:

@@ -46,7 +46,7 @@ def basis_cartesian(directions) -> np.ndarray:
         0.75 * SQRT(35 / (2 * PI)) * y * z * (3 * x * x - y * y),
         0.75 * SQRT(5 / PI) * x * y * (7 * z * z - 1),
         0.75 * SQRT(5 / (2 * PI)) * y * z * (7 * z * z - 3),
-        3 / 16 * SQRT(1 / PI) * (35 * z ** 4 - 30 * z * z + 3),
+        3 / 16 * SQRT(1 / PI) * (35 * z**4 - 30 * z * z + 3),
         0.75 * SQRT(5 / (2 * PI)) * x * z * (7 * z * z - 3),
         3 / 8 * SQRT(5 / PI) * (x * x - y * y) * (7 * z * z - 1),
         0.75 * SQRT(35 / (2 * PI)) * x * z * (x * x - 3 * y * y),
@@ -168,8 +168,10 @@ def band2_matrix(coeffs) -> np.ndarray:
     h = 0.5 * SQRT(15 / (4 * PI))
     a = SQRT(5 / (16 * PI))
     b = SQRT(15 / (16 * PI))
-    return np.array([
-        [-a * l20 + b * l22, h * l2m2, h * l21],
-        [h * l2m2, -a * l20 - b * l22, h * l2m1],
-        [h * l21, h * l2m1, 2 * a * l20],
-    ])
+    return np.array(
+        [
+            [-a * l20 + b * l22, h * l2m2, h * l21],
+            [h * l2m2, -a * l20 - b * l22, h * l2m1],
+            [h * l21, h * l2m1, 2 * a * l20],
+        ]
+    )

@@ -15,6 +15,7 @@ def test_write_replaces_and_leaves_no_temporary(tmp_path):
     assert target.read_bytes() == b"new"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.bin"]
     import os
+
     mask = os.umask(0)
     os.umask(mask)
     assert target.stat().st_mode & 0o777 == 0o666 & ~mask

@@ -23,8 +23,9 @@ SIZE = 16
 @pytest.fixture(scope="module")
 def baked(tmp_path_factory):
     out = tmp_path_factory.mktemp("bake")
-    settings = cubebake.BakeSettings(size=SIZE, formats=("exr", "dds", "ktx2"), emit_shader=("glsl", "hlsl"),
-                                     irradiance_size=8)
+    settings = cubebake.BakeSettings(
+        size=SIZE, formats=("exr", "dds", "ktx2"), emit_shader=("glsl", "hlsl"), irradiance_size=8
+    )
     return cubebake.bake(SUN, out, settings), out
 
 
@@ -36,15 +37,35 @@ def test_outputs_are_the_files_the_sidecar_lists(baked):
     on_disk = json.loads((out / "sun_sky.json").read_text())
     assert on_disk == json.loads(dumps(result.sidecar))
     roles = {(e["container"], e["role"]) for e in result.sidecar["outputs"]}
-    assert {("exr", "specular"), ("exr", "irradiance"), ("dds", "specular"), ("ktx2", "specular"),
-            ("dds", "irradiance"), ("ktx2", "irradiance"), ("glsl", "shader"), ("hlsl", "shader")} <= roles
+    assert {
+        ("exr", "specular"),
+        ("exr", "irradiance"),
+        ("dds", "specular"),
+        ("ktx2", "specular"),
+        ("dds", "irradiance"),
+        ("ktx2", "irradiance"),
+        ("glsl", "shader"),
+        ("hlsl", "shader"),
+    } <= roles
 
 
 def test_sidecar_contract(baked):
     result, out = baked
     side = json.loads((out / "sun_sky.json").read_text())
-    for key in ("cubebake", "input", "face_size", "mip_count", "lobe", "alpha_max", "levels", "normalized",
-                "average_rgb", "orientation", "outputs", "sh"):
+    for key in (
+        "cubebake",
+        "input",
+        "face_size",
+        "mip_count",
+        "lobe",
+        "alpha_max",
+        "levels",
+        "normalized",
+        "average_rgb",
+        "orientation",
+        "outputs",
+        "sh",
+    ):
         assert key in side, key
     assert side["cubebake"] == cubebake.__version__
     assert side["input"]["layout"] == "latlong" and (side["input"]["width"], side["input"]["height"]) == (256, 128)
@@ -57,8 +78,17 @@ def test_sidecar_contract(baked):
     assert side["sh"]["order"] == 2 and len(side["sh"]["radiance"]) == 9
     for entry in side["outputs"]:
         if entry["role"] in ("specular", "irradiance", "miplevel"):
-            assert {"path", "container", "format", "levels", "mip_level_in", "role", "encoding", "transfer",
-                    "range"} <= set(entry)
+            assert {
+                "path",
+                "container",
+                "format",
+                "levels",
+                "mip_level_in",
+                "role",
+                "encoding",
+                "transfer",
+                "range",
+            } <= set(entry)
 
 
 def test_chain_is_normalized_and_alpha_is_the_level(baked):
@@ -108,8 +138,9 @@ def test_same_bytes_at_one_and_two_threads(tmp_path):
     runs = []
     for threads in (1, 2):
         out = tmp_path / f"t{threads}"
-        cubebake.bake(SUN, out, size=SIZE, threads=threads, formats=("exr", "dds", "ktx2"), irradiance_size=8,
-                      encoding="rgba8")
+        cubebake.bake(
+            SUN, out, size=SIZE, threads=threads, formats=("exr", "dds", "ktx2"), irradiance_size=8, encoding="rgba8"
+        )
         runs.append({p.name: p.read_bytes() for p in sorted(out.iterdir())})
     assert runs[0].keys() == runs[1].keys()
     for name in runs[0]:

@@ -65,10 +65,12 @@ def test_chain_sizes():
 
 
 def test_help_is_fast_and_imports_nothing_heavy():
-    code = ("import sys, cubebake.cli; from click.testing import CliRunner; "
-            "r = CliRunner().invoke(cubebake.cli.main, ['bake', '--help']); assert r.exit_code == 0; "
-            "heavy = [m for m in ('numba', 'OpenImageIO', 'OpenEXR') if m in sys.modules]; "
-            "assert not heavy, heavy")
+    code = (
+        "import sys, cubebake.cli; from click.testing import CliRunner; "
+        "r = CliRunner().invoke(cubebake.cli.main, ['bake', '--help']); assert r.exit_code == 0; "
+        "heavy = [m for m in ('numba', 'OpenImageIO', 'OpenEXR') if m in sys.modules]; "
+        "assert not heavy, heavy"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
@@ -82,11 +84,14 @@ def test_settings_registry_agrees_with_the_encoders():
     assert set(DDS_LEGACY_ENCODINGS) == set(LEGACY_ENCODINGS) - {"r8"}
 
 
-@pytest.mark.parametrize("kwargs,message", [
-    (dict(encoding="rgba16f", range=4.0), "--range applies to the scaled encodings"),
-    (dict(encoding="rgb10a2", formats=("dds",), dds_legacy=True), "--dds-legacy cannot describe the rgb10a2"),
-    (dict(encoding="rgba8", dds_legacy=True), "--dds-legacy needs --format dds"),
-])
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        (dict(encoding="rgba16f", range=4.0), "--range applies to the scaled encodings"),
+        (dict(encoding="rgb10a2", formats=("dds",), dds_legacy=True), "--dds-legacy cannot describe the rgb10a2"),
+        (dict(encoding="rgba8", dds_legacy=True), "--dds-legacy needs --format dds"),
+    ],
+)
 def test_inconsistent_output_settings(kwargs, message):
     with pytest.raises(SettingsError, match=message):
         BakeSettings(**kwargs)
@@ -147,17 +152,27 @@ def test_wrongly_typed_values_are_settings_errors(kwargs, message):
 def test_values_are_stored_as_the_types_the_sidecar_writes():
     import numpy as np
 
-    s = BakeSettings(size=np.int64(64), alpha_max=512, rotate_y=np.float32(90.0), keep_base=np.bool_(True),
-                     formats=["exr", "dds"], encoding="rgba8")
+    s = BakeSettings(
+        size=np.int64(64),
+        alpha_max=512,
+        rotate_y=np.float32(90.0),
+        keep_base=np.bool_(True),
+        formats=["exr", "dds"],
+        encoding="rgba8",
+    )
     assert type(s.size) is int and type(s.alpha_max) is float and s.alpha_max == 512.0
     assert type(s.rotate_y) is float and type(s.keep_base) is bool and s.formats == ("exr", "dds")
-    assert s == BakeSettings(size=64, alpha_max=512.0, rotate_y=90.0, keep_base=True, formats=("exr", "dds"),
-                             encoding="rgba8")
+    assert s == BakeSettings(
+        size=64, alpha_max=512.0, rotate_y=90.0, keep_base=True, formats=("exr", "dds"), encoding="rgba8"
+    )
 
 
 DERIVED = [
-    (dict(mapping="gloss", gloss_scale=2000.0), r"--gloss-scale 2000 with --gloss-bias 1 gives level 0 the lobe "
-                                                r"exponent 2\^2001, outside 2\^-20 \.\. 2\^23"),
+    (
+        dict(mapping="gloss", gloss_scale=2000.0),
+        r"--gloss-scale 2000 with --gloss-bias 1 gives level 0 the lobe "
+        r"exponent 2\^2001, outside 2\^-20 \.\. 2\^23",
+    ),
     (dict(mapping="gloss", gloss_bias=-2000.0), r"gives level 8 the lobe exponent 2\^-2000, outside"),
     (dict(mapping="gloss", gloss_scale=20.0, gloss_bias=4.0), r"level 0 the lobe exponent 2\^24"),
     (dict(mapping="gloss", lobe="blinn", gloss_scale=30.0, gloss_bias=-4.0), r"level 0 the lobe exponent 2\^24"),
@@ -172,7 +187,7 @@ def test_absurd_exponents_are_settings_errors(kwargs, message):
 
 
 def test_exponents_at_the_limits_are_accepted():
-    BakeSettings(alpha_max=2.0 ** 23)
+    BakeSettings(alpha_max=2.0**23)
     BakeSettings(mapping="gloss", gloss_scale=43.0, gloss_bias=-20.0)
     BakeSettings(mapping="gloss", lobe="blinn", gloss_scale=25.0, gloss_bias=0.0)
 
@@ -181,8 +196,11 @@ CONFLICTS = [
     (dict(mapping="gloss", alpha_max=4096.0), r"--alpha-max has no effect with the gloss mapping.*; drop --alpha-max"),
     (dict(gloss_scale=12.0), r"--gloss-scale applies to the gloss mapping only.*; pass mapping='gloss'"),
     (dict(gloss_bias=0.0), r"--gloss-bias applies to the gloss mapping only"),
-    (dict(encoding="rgbm"), r"--encoding rgbm applies to DDS and KTX2 outputs, and only EXR is written .*; add "
-                            r"--format dds or --format ktx2, or drop --encoding"),
+    (
+        dict(encoding="rgbm"),
+        r"--encoding rgbm applies to DDS and KTX2 outputs, and only EXR is written .*; add "
+        r"--format dds or --format ktx2, or drop --encoding",
+    ),
     (dict(encoding="rgb9e5", formats="exr"), r"--encoding rgb9e5 applies to DDS and KTX2 outputs"),
     (dict(sh_order=0, sh_window="hann"), r"--sh-window hann has no effect at --sh-order 0"),
 ]
@@ -202,8 +220,11 @@ def test_defaults_never_conflict_from_python():
 
 
 CLI_CONFLICTS = [
-    (["--alpha-max", "2048", "--gloss-scale", "10"], r"--alpha-max has no effect with the gloss mapping "
-                                                      r"\(--gloss-scale / --gloss-bias\).*; drop --alpha-max"),
+    (
+        ["--alpha-max", "2048", "--gloss-scale", "10"],
+        r"--alpha-max has no effect with the gloss mapping "
+        r"\(--gloss-scale / --gloss-bias\).*; drop --alpha-max",
+    ),
     (["--alpha-max", "512", "--gloss-bias", "2"], r"--alpha-max has no effect"),
     (["--encoding", "rgbm"], r"--encoding rgbm applies to DDS and KTX2 outputs, and only EXR is written"),
     (["--encoding", "rgba8", "--format", "exr"], r"--encoding rgba8 applies to DDS and KTX2 outputs"),
@@ -233,8 +254,13 @@ def test_flags_that_matter_are_accepted(tmp_path):
     """The same flags where they do something: the bake reads the input (and fails on it, exit 1)."""
     source = tmp_path / "in.hdr"
     source.write_bytes(b"not an image")
-    for args in (["--gloss-scale", "10"], ["--alpha-max", "512"], ["--encoding", "rgbm", "--format", "dds"],
-                 ["--encoding", "rgba32f"], ["--range", "auto", "--encoding", "rgba8", "--format", "ktx2"],
-                 ["--encoding", "rgba16f"]):
+    for args in (
+        ["--gloss-scale", "10"],
+        ["--alpha-max", "512"],
+        ["--encoding", "rgbm", "--format", "dds"],
+        ["--encoding", "rgba32f"],
+        ["--range", "auto", "--encoding", "rgba8", "--format", "ktx2"],
+        ["--encoding", "rgba16f"],
+    ):
         result = CliRunner().invoke(main, ["bake", str(source), "-o", str(tmp_path / "out"), *args])
         assert result.exit_code == 1, (args, result.output)

@@ -41,8 +41,13 @@ def test_every_option_is_explained(name):
 def test_bake_options_are_grouped():
     result = CliRunner().invoke(main, ["bake", "--help"])
     headings = [line for line in result.output.splitlines() if line and not line.startswith(" ")]
-    assert headings[-5:] == ["Output:", "Input:", "Specular MIP chain:",
-                             "Diffuse (spherical harmonics, irradiance cube):", "Run:"]
+    assert headings[-5:] == [
+        "Output:",
+        "Input:",
+        "Specular MIP chain:",
+        "Diffuse (spherical harmonics, irradiance cube):",
+        "Run:",
+    ]
     assert "Other options:" not in result.output  # every option has its section
     assert "[default: 256]" in result.output and "[default: phong]" in result.output
 
@@ -50,7 +55,8 @@ def test_bake_options_are_grouped():
 def test_bake_report_counts_one_level(tmp_path):
     from tests.conftest import SAMPLES
 
-    result = CliRunner().invoke(main, ["bake", str(SAMPLES / "studio.exr"), "-o", str(tmp_path), "--size", "1",
-                                       "--irradiance-size", "0"])
+    result = CliRunner().invoke(
+        main, ["bake", str(SAMPLES / "studio.exr"), "-o", str(tmp_path), "--size", "1", "--irradiance-size", "0"]
+    )
     assert result.exit_code == 0, result.output
     assert "-> 1-texel faces, 1 level, phong lobe;" in result.stderr.splitlines()[0]

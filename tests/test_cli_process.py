@@ -13,8 +13,9 @@ from tests.conftest import ROOT, SAMPLES
 
 def cubebake(*args: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    return subprocess.run([sys.executable, "-m", "cubebake", *args], env=env, capture_output=True, text=True,
-                          timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "cubebake", *args], env=env, capture_output=True, text=True, timeout=300
+    )
 
 
 def test_exit_codes_and_messages():
@@ -28,8 +29,9 @@ def test_exit_codes_and_messages():
 
 
 def test_a_bake_flushes_its_output_and_leaves_complete_files(tmp_path):
-    done = cubebake("bake", str(SAMPLES / "sun_sky.hdr"), "-o", str(tmp_path), "--size", "8",
-                    "--irradiance-size", "4", "--json")
+    done = cubebake(
+        "bake", str(SAMPLES / "sun_sky.hdr"), "-o", str(tmp_path), "--size", "8", "--irradiance-size", "4", "--json"
+    )
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)  # the whole JSON reached stdout before the process ended
     sidecar = json.loads((tmp_path / "sun_sky.json").read_text())

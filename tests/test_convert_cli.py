@@ -67,7 +67,9 @@ def test_latlong_to_cube_to_latlong(tmp_path):
 def test_default_sizes_and_layout(tmp_path):
     r = run(SAMPLES / "sun_sky.hdr", tmp_path / "a.exr")
     assert r.exit_code == 0 and "latlong -> latlong (128)" in r.output
-    np.testing.assert_allclose(read_image(tmp_path / "a.exr").pixels, read_image(SAMPLES / "sun_sky.hdr").pixels, rtol=HALF)
+    np.testing.assert_allclose(
+        read_image(tmp_path / "a.exr").pixels, read_image(SAMPLES / "sun_sky.hdr").pixels, rtol=HALF
+    )
     r = run(SAMPLES / "sun_sky.hdr", tmp_path / "b.exr", "--out-layout", "hstrip")
     assert r.exit_code == 0 and "(64)" in r.output  # W / 4
 
@@ -106,41 +108,78 @@ def test_truncated_input(tmp_path):
     write_exr(tmp_path / "full.exr", np.random.default_rng(1).uniform(0, 1, (256, 512, 3)).astype(np.float32))
     truncate(tmp_path / "full.exr", tmp_path / "t.exr", 0.5)
     (tmp_path / "full.exr").unlink()
-    check_error(run(tmp_path / "t.exr", tmp_path / "o.exr"), 1, r"t\.exr: cannot read the pixels, the file is truncated",
-                tmp_path, ["t.exr"])
+    check_error(
+        run(tmp_path / "t.exr", tmp_path / "o.exr"),
+        1,
+        r"t\.exr: cannot read the pixels, the file is truncated",
+        tmp_path,
+        ["t.exr"],
+    )
 
 
 def test_zero_and_absurd_size(tmp_path, monkeypatch):
     write_radiance_header(tmp_path / "z.hdr", 0, 0)
     check_error(run(tmp_path / "z.hdr", tmp_path / "o.exr"), 1, r"z\.hdr: ", tmp_path, ["z.hdr"])
     monkeypatch.setattr("cubebake.io.read.MAX_INPUT_TEXELS", 1000)
-    check_error(run(SAMPLES / "sun_sky.hdr", tmp_path / "o.exr"), 1, r"larger than the limit of 1000 texels", tmp_path, ["z.hdr"])
+    check_error(
+        run(SAMPLES / "sun_sky.hdr", tmp_path / "o.exr"),
+        1,
+        r"larger than the limit of 1000 texels",
+        tmp_path,
+        ["z.hdr"],
+    )
 
 
 def test_wrong_channel_count(tmp_path):
     write_oiio(tmp_path / "two.exr", np.ones((8, 16, 2), np.float32))
-    check_error(run(tmp_path / "two.exr", tmp_path / "o.exr"), 1, r"two\.exr: image has 2 channels", tmp_path, ["two.exr"])
+    check_error(
+        run(tmp_path / "two.exr", tmp_path / "o.exr"), 1, r"two\.exr: image has 2 channels", tmp_path, ["two.exr"]
+    )
 
 
 def test_layout_mismatch_and_no_layout(tmp_path):
     write_exr(tmp_path / "w.exr", np.ones((10, 17, 3), np.float32))
-    check_error(run(tmp_path / "w.exr", tmp_path / "o.exr"), 1, r"a 17 x 10 image fits no environment-map layout; use one of the aspect ratios",
-                tmp_path, ["w.exr"])
-    check_error(run(SAMPLES / "sun_sky.hdr", tmp_path / "o.exr", "--layout", "hcross"), 1,
-                r"sun_sky\.hdr: a 256 x 128 image does not fit --layout hcross", tmp_path, ["w.exr"])
+    check_error(
+        run(tmp_path / "w.exr", tmp_path / "o.exr"),
+        1,
+        r"a 17 x 10 image fits no environment-map layout; use one of the aspect ratios",
+        tmp_path,
+        ["w.exr"],
+    )
+    check_error(
+        run(SAMPLES / "sun_sky.hdr", tmp_path / "o.exr", "--layout", "hcross"),
+        1,
+        r"sun_sky\.hdr: a 256 x 128 image does not fit --layout hcross",
+        tmp_path,
+        ["w.exr"],
+    )
 
 
 def test_faces_pattern_with_a_missing_face(tmp_path):
     for name in cubemap.FACE_NAMES[1:]:
         write_exr(tmp_path / f"s_{name}.exr", np.ones((4, 4, 3), np.float32))
     before = files(tmp_path)
-    check_error(run(tmp_path / "s_{face}.exr", tmp_path / "o.exr"), 1, r"face file\(s\) missing: s_px\.exr", tmp_path, before)
+    check_error(
+        run(tmp_path / "s_{face}.exr", tmp_path / "o.exr"), 1, r"face file\(s\) missing: s_px\.exr", tmp_path, before
+    )
 
 
 def test_usage_errors_exit_2(tmp_path):
     check_error(run(SAMPLES / "sun_sky.hdr", tmp_path / "o.png"), 2, r"o\.png: cannot write \.png", tmp_path, [])
-    check_error(run(SAMPLES / "sun_sky.hdr", tmp_path / "o.hdr", "--out-layout", "exrcube"), 2, "writes an OpenEXR file", tmp_path, [])
-    check_error(run(SAMPLES / "sun_sky.hdr", tmp_path / "o.exr", "--out-layout", "faces"), 2, r"needs an output pattern with \{face\}", tmp_path, [])
+    check_error(
+        run(SAMPLES / "sun_sky.hdr", tmp_path / "o.hdr", "--out-layout", "exrcube"),
+        2,
+        "writes an OpenEXR file",
+        tmp_path,
+        [],
+    )
+    check_error(
+        run(SAMPLES / "sun_sky.hdr", tmp_path / "o.exr", "--out-layout", "faces"),
+        2,
+        r"needs an output pattern with \{face\}",
+        tmp_path,
+        [],
+    )
     r = run(SAMPLES / "sun_sky.hdr", tmp_path / "o.exr", "--layout", "cubic")
     assert r.exit_code == 2 and "invalid value for '--layout'" in r.output and files(tmp_path) == []
     r = run(SAMPLES / "sun_sky.hdr", tmp_path / "o.exr", "--size", 0)
@@ -154,13 +193,18 @@ def test_nan_and_negative_texels_warn_and_convert(tmp_path):
     write_oiio(tmp_path / "n.exr", px)
     r = run(tmp_path / "n.exr", tmp_path / "o.exr")
     assert r.exit_code == 0
-    assert r"cubebake: warning: " in r.output and "n.exr: 2 texel(s) with NaN, infinite or negative values were set to 0" in r.output
+    assert (
+        r"cubebake: warning: " in r.output
+        and "n.exr: 2 texel(s) with NaN, infinite or negative values were set to 0" in r.output
+    )
     out = read_image(tmp_path / "o.exr").pixels
     assert np.all(np.isfinite(out)) and out[1, 1].max() == 0
 
 
 def test_help_imports_no_heavy_modules():
     code = "import cubebake.cli, sys; assert 'numba' not in sys.modules and 'OpenImageIO' not in sys.modules"
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    subprocess.run(
+        [sys.executable, "-c", code], check=True, cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
+    )
     r = CliRunner().invoke(main, ["convert", "--help"])
     assert r.exit_code == 0 and "--out-layout" in r.output and "exrcube" in r.output

@@ -150,32 +150,99 @@ def test_probe_bakes_like_the_cube_it_was_made_from(tmp_path):
 def test_float_dds_output_bakes_again(tmp_path, encoding, tolerance):
     """A float DDS cube (what cubebake and other bakers write; OpenImageIO 3.2 cannot read DX10 float
     DDS) is read by cubebake's own reader as layout dds: level 0 comes back as baked."""
-    first = cubebake.bake(SOURCE, tmp_path / "first", size=16, irradiance_size=0, formats=("dds",),
-                          encoding=encoding)
+    first = cubebake.bake(SOURCE, tmp_path / "first", size=16, irradiance_size=0, formats=("dds",), encoding=encoding)
     env = load_envmap(tmp_path / "first" / "studio.dds")
     assert env.layout == "dds" and env.pixels.shape == (6, 16, 16, 3)
     want = first.chain[0][..., :3]
-    np.testing.assert_allclose(env.pixels, want, rtol=tolerance, atol=tolerance * want.max() * 2.0 ** -14)
+    np.testing.assert_allclose(env.pixels, want, rtol=tolerance, atol=tolerance * want.max() * 2.0**-14)
     again = cubebake.bake(tmp_path / "first" / "studio.dds", tmp_path / "again", size=16, irradiance_size=0)
     assert again.sidecar["input"]["layout"] == "dds"
 
 
 # -- the sidecar against docs/sidecar.md ------------------------------------------------------------
 
-TOP_KEYS = {"cubebake", "input", "face_size", "mip_count", "lobe", "mapping", "alpha_max", "gloss", "keep_base",
-            "exact", "levels", "normalized", "average_rgb", "orientation", "irradiance_size", "sh", "outputs"}
-SH_KEYS = {"basis", "order", "radiance", "irradiance", "normalized_radiance", "irradiance_matrix", "window",
-           "min_irradiance", "irradiance_negative", "irradiance_vs_exact"}
-TEXTURE_ENTRY = {"path", "container", "role", "format", "levels", "encoding", "transfer", "range", "mip_level_in",
-                 "clipped_texel_fraction", "clipped_energy_fraction", "decode", "sha256"}
+TOP_KEYS = {
+    "cubebake",
+    "input",
+    "face_size",
+    "mip_count",
+    "lobe",
+    "mapping",
+    "alpha_max",
+    "gloss",
+    "keep_base",
+    "exact",
+    "levels",
+    "normalized",
+    "average_rgb",
+    "orientation",
+    "irradiance_size",
+    "sh",
+    "outputs",
+}
+SH_KEYS = {
+    "basis",
+    "order",
+    "radiance",
+    "irradiance",
+    "normalized_radiance",
+    "irradiance_matrix",
+    "window",
+    "min_irradiance",
+    "irradiance_negative",
+    "irradiance_vs_exact",
+}
+TEXTURE_ENTRY = {
+    "path",
+    "container",
+    "role",
+    "format",
+    "levels",
+    "encoding",
+    "transfer",
+    "range",
+    "mip_level_in",
+    "clipped_texel_fraction",
+    "clipped_energy_fraction",
+    "decode",
+    "sha256",
+}
 
 
 @pytest.mark.parametrize("encoding,order", [("rgb9e5", 3), ("rgbm", 0), ("rgba8", 4)])
 def test_sidecar_has_every_documented_key_and_lists_exactly_the_files(tmp_path, encoding, order):
     out = tmp_path / "baked"
-    args = ["bake", str(SOURCE), "-o", str(out), "--size", "16", "--irradiance-size", "4", "--encoding", encoding,
-            "--format", "exr", "--format", "dds", "--format", "ktx2", "--emit-shader", "hlsl", "--emit-shader",
-            "glsl", "--sh-order", str(order), "--rotate-y", "90", "--mirror-x", "--gloss-bias", "2", "-q", "--json"]
+    args = [
+        "bake",
+        str(SOURCE),
+        "-o",
+        str(out),
+        "--size",
+        "16",
+        "--irradiance-size",
+        "4",
+        "--encoding",
+        encoding,
+        "--format",
+        "exr",
+        "--format",
+        "dds",
+        "--format",
+        "ktx2",
+        "--emit-shader",
+        "hlsl",
+        "--emit-shader",
+        "glsl",
+        "--sh-order",
+        str(order),
+        "--rotate-y",
+        "90",
+        "--mirror-x",
+        "--gloss-bias",
+        "2",
+        "-q",
+        "--json",
+    ]
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 0, result.output
     side = json.loads((out / "studio.json").read_text())
@@ -189,8 +256,9 @@ def test_sidecar_has_every_documented_key_and_lists_exactly_the_files(tmp_path, 
     assert set(side["sh"]) >= SH_KEYS and side["sh"]["order"] == order
     for key in ("radiance", "irradiance", "normalized_radiance"):
         assert len(side["sh"][key]) == (order + 1) ** 2
-    np.testing.assert_allclose(side["average_rgb"], np.array(side["sh"]["radiance"][0]) * 0.5 / np.sqrt(np.pi),
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        side["average_rgb"], np.array(side["sh"]["radiance"][0]) * 0.5 / np.sqrt(np.pi), rtol=1e-6
+    )
     listed = [entry["path"] for entry in side["outputs"]]
     assert sorted(listed + ["studio.json"]) == sorted(p.name for p in out.iterdir())
     assert all("/" not in path and "\\" not in path for path in listed)

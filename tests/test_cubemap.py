@@ -20,8 +20,12 @@ def test_texel_solid_angles_sum_to_4pi(n):
 def test_face_table_matches_the_documented_formulas():
     s, t = 0.3, -0.7
     want = {
-        0: (1, -t, -s), 1: (-1, -t, s), 2: (s, 1, t),
-        3: (s, -1, -t), 4: (s, -t, 1), 5: (-s, -t, -1),
+        0: (1, -t, -s),
+        1: (-1, -t, s),
+        2: (s, 1, t),
+        3: (s, -1, -t),
+        4: (s, -t, 1),
+        5: (-s, -t, -1),
     }
     for face, d in want.items():
         d = np.array(d, float) / np.linalg.norm(d)
@@ -97,5 +101,7 @@ def test_luminance_is_the_rec709_sum_in_the_input_dtype(dtype, rng):
     got = cubemap.luminance(rgb)
     assert got.dtype == dtype and got.shape == (5, 7)
     want = 0.2126 * rgb[..., 0].astype(np.float64) + 0.7152 * rgb[..., 1] + 0.0722 * rgb[..., 2]
-    np.testing.assert_allclose(got, want, rtol=LUMINANCE_FLOAT32 if dtype == np.float32 else 1e-15, atol=10 * LUMINANCE_FLOAT32)
+    np.testing.assert_allclose(
+        got, want, rtol=LUMINANCE_FLOAT32 if dtype == np.float32 else 1e-15, atol=10 * LUMINANCE_FLOAT32
+    )
     assert cubemap.luminance(np.array([1.0, 1.0, 1.0])) == pytest.approx(1.0, abs=1e-15)

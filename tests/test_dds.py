@@ -67,19 +67,20 @@ def test_header_fields(rng, tmp_path):
     assert len(data) == 148 + 6 * 8 * (64 + 16 + 4 + 1)
     # face-major data: face 1 starts after all four levels of face 0
     tex = dds.read_dds(path)
-    face1 = data[148 + 8 * 85: 148 + 8 * 85 + 8 * 64]
+    face1 = data[148 + 8 * 85 : 148 + 8 * 85 + 8 * 64]
     assert face1 == tex.levels[0][1].tobytes()
 
 
 def test_single_level_omits_the_mipmap_cap(rng, tmp_path):
     path = tmp_path / "one.dds"
     dds.write_dds(path, encoded_chain(rng, "rgba8", n=4, count=1), "rgba8")
-    caps, = struct.unpack_from("<I", path.read_bytes(), 108)
+    (caps,) = struct.unpack_from("<I", path.read_bytes(), 108)
     assert caps == 0x8 | 0x1000
     assert dds.read_dds(path).mip_count == 1
 
 
 # -- OpenImageIO's own DDS reader ----------------------------------------------------------------
+
 
 def _oiio_level0(path, n):
     oiio = pytest.importorskip("OpenImageIO")
@@ -98,7 +99,9 @@ def _oiio_level0(path, n):
     return np.asarray(pixels).reshape(6, n, n, 4)
 
 
-@pytest.mark.parametrize("encoding,legacy", [("rgba8", False), ("rgba8", True), ("rgba8-srgb", False), ("rgb10a2", False)])
+@pytest.mark.parametrize(
+    "encoding,legacy", [("rgba8", False), ("rgba8", True), ("rgba8-srgb", False), ("rgb10a2", False)]
+)
 def test_openimageio_reads_our_cube_faces(encoding, legacy, rng, tmp_path):
     n = 16
     levels = encoded_chain(rng, encoding, n=n, count=5)
@@ -115,6 +118,7 @@ def test_openimageio_reads_our_cube_faces(encoding, legacy, rng, tmp_path):
 
 
 # -- Broken files ---------------------------------------------------------------------------------
+
 
 @pytest.fixture
 def good_file(rng, tmp_path):
@@ -145,31 +149,34 @@ def test_truncation_at_every_offset_is_a_format_error(good_file, tmp_path):
         _read_bytes_as_dds(tmp_path, data + b"\0")
 
 
-@pytest.mark.parametrize("offset,value,message", [
-    (0, b"DDX ", "not a DDS"),
-    (4, 100, "header size"),
-    (8, 0x1000, "flags"),
-    (12, 5, "square"),
-    (16, 0, "square"),
-    (16, 1 << 20, "square"),
-    (20, 7, "pitch"),
-    (28, 9, "mip count"),
-    (28, 2, "truncated|after the last level"),
-    (76, 31, "pixel format size"),
-    (84, b"DXT5", "FourCC"),
-    (112, 0x1000, "not a cube map"),
-    (112, 0x200 | 0x400, "lacks faces"),
-    (112, 0x200 | 0xFC00 | 0x200000, "volume"),
-    (128, 999, "DXGI format"),
-    (132, 4, "resource dimension"),
-    (136, 0, "TEXTURECUBE"),
-    (140, 2, "array size"),
-    (144, 5, "alpha mode"),
-    (144, 0x80000000, "alpha mode"),
-])
+@pytest.mark.parametrize(
+    "offset,value,message",
+    [
+        (0, b"DDX ", "not a DDS"),
+        (4, 100, "header size"),
+        (8, 0x1000, "flags"),
+        (12, 5, "square"),
+        (16, 0, "square"),
+        (16, 1 << 20, "square"),
+        (20, 7, "pitch"),
+        (28, 9, "mip count"),
+        (28, 2, "truncated|after the last level"),
+        (76, 31, "pixel format size"),
+        (84, b"DXT5", "FourCC"),
+        (112, 0x1000, "not a cube map"),
+        (112, 0x200 | 0x400, "lacks faces"),
+        (112, 0x200 | 0xFC00 | 0x200000, "volume"),
+        (128, 999, "DXGI format"),
+        (132, 4, "resource dimension"),
+        (136, 0, "TEXTURECUBE"),
+        (140, 2, "array size"),
+        (144, 5, "alpha mode"),
+        (144, 0x80000000, "alpha mode"),
+    ],
+)
 def test_flipped_header_fields_are_format_errors(good_file, tmp_path, offset, value, message):
     data = bytearray(good_file.read_bytes())
-    data[offset:offset + 4] = value if isinstance(value, bytes) else struct.pack("<I", value)
+    data[offset : offset + 4] = value if isinstance(value, bytes) else struct.pack("<I", value)
     with pytest.raises(FormatError, match=message):
         _read_bytes_as_dds(tmp_path, bytes(data))
 
@@ -179,7 +186,7 @@ def test_any_header_word_garbage_never_crashes(good_file, tmp_path):
     for offset in range(0, 148, 4):
         for value in (0, 0xFFFFFFFF, 0x80000000, 1):
             broken = bytearray(data)
-            broken[offset:offset + 4] = struct.pack("<I", value)
+            broken[offset : offset + 4] = struct.pack("<I", value)
             try:
                 tex = _read_bytes_as_dds(tmp_path, bytes(broken))
             except FormatError as err:
@@ -229,9 +236,11 @@ def test_huge_mip_count_in_a_file_openimageio_reads(rng, tmp_path, encoding, leg
     began = time.perf_counter()
     with pytest.raises(FormatError, match="mip count"):
         dds.read_dds(path)
-    with pytest.raises(InputError, match="many.dds: DDS header claims 1414831606 MIP levels, a 8 x 8 image has at most 4"):
+    with pytest.raises(
+        InputError, match="many.dds: DDS header claims 1414831606 MIP levels, a 8 x 8 image has at most 4"
+    ):
         load_envmap(path)
     inp = oiio.ImageInput.open(str(path))
-    assert mip_level_count(inp) <= 47 .bit_length() + 1  # 8 x 48: OpenImageIO stacks the six faces
+    assert mip_level_count(inp) <= (47).bit_length() + 1  # 8 x 48: OpenImageIO stacks the six faces
     inp.close()
     assert time.perf_counter() - began < 1

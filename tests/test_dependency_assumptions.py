@@ -38,6 +38,7 @@ def oiio():
 
 # -- OpenImageIO ----------------------------------------------------------------------------------
 
+
 def test_openimageio_reports_a_failed_open_as_none_and_geterror(tmp_path):
     """A1: ImageInput.open returns None and leaves the reason in OpenImageIO.geterror()
     (cubebake.io.read, cubebake.inspect); an unknown format's reason says 'could not find a
@@ -48,19 +49,24 @@ def test_openimageio_reports_a_failed_open_as_none_and_geterror(tmp_path):
     message = oiio().geterror()
     assert message, about("OpenImageIO", "a failed ImageInput.open leaves no message in geterror()")
     assert "could not find a format reader" in message, about(
-        "OpenImageIO", f"an unknown format is now reported as {message!r}: read._short passes that text through "
-                       "(still one line) and test_user_errors' 'unknown format' case needs the new wording")
+        "OpenImageIO",
+        f"an unknown format is now reported as {message!r}: read._short passes that text through "
+        "(still one line) and test_user_errors' 'unknown format' case needs the new wording",
+    )
 
 
 def test_openimageio_reports_a_failed_write_as_none_or_false_and_geterror(tmp_path):
     """A2: ImageOutput.create returns None (message in OpenImageIO.geterror()) and open /
     write_image return False (message in out.geterror()) (cubebake.io.exr)."""
     assert oiio().ImageOutput.create(str(tmp_path / "x.notaformat")) is None, about(
-        "OpenImageIO", "ImageOutput.create of an unknown extension no longer returns None")
+        "OpenImageIO", "ImageOutput.create of an unknown extension no longer returns None"
+    )
     assert oiio().geterror(), about("OpenImageIO", "a failed ImageOutput.create leaves no message in geterror()")
     out = oiio().ImageOutput.create(str(tmp_path / "x.exr"))
     opened = out.open(str(tmp_path / "no" / "such" / "folder" / "x.exr"), oiio().ImageSpec(2, 2, 3, "float"))
-    assert opened is False, about("OpenImageIO", f"ImageOutput.open into a missing folder returned {opened!r}, not False")
+    assert opened is False, about(
+        "OpenImageIO", f"ImageOutput.open into a missing folder returned {opened!r}, not False"
+    )
     assert out.geterror(), about("OpenImageIO", "a failed ImageOutput.open leaves no message in out.geterror()")
 
 
@@ -76,8 +82,10 @@ def test_openimageio_read_image_takes_subimage_and_miplevel_explicitly(tmp_path)
         assert inp.seek_subimage(0, 1), about("OpenImageIO", "seek_subimage(0, 1) failed on a MIP-mapped EXR")
         data = inp.read_image(0, 1, 0, 4, "float")
         assert data is not None and np.shape(data) == (12, 2, 4), about(
-            "OpenImageIO", f"read_image(0, 1, 0, 4, 'float') gave {None if data is None else np.shape(data)}, not level 1 "
-                           "(12, 2, 4): the argument order (subimage, miplevel, chbegin, chend, format) changed")
+            "OpenImageIO",
+            f"read_image(0, 1, 0, 4, 'float') gave {None if data is None else np.shape(data)}, not level 1 "
+            "(12, 2, 4): the argument order (subimage, miplevel, chbegin, chend, format) changed",
+        )
         assert np.all(np.asarray(data)[:12] == 2.0), about("OpenImageIO", "read_image(0, 1, ...) did not read level 1")
     finally:
         inp.close()
@@ -93,7 +101,9 @@ def test_openimageio_flags_a_truncated_read(tmp_path, rng):
     try:
         data = inp.read_image(0, 0, 0, 3, "float")
         assert data is None or inp.has_error, about(
-            "OpenImageIO", "read_image of a truncated EXR returned pixels without has_error: damaged files would be baked")
+            "OpenImageIO",
+            "read_image of a truncated EXR returned pixels without has_error: damaged files would be baked",
+        )
         assert inp.geterror() or oiio().geterror(), about("OpenImageIO", "a failed read_image leaves no message")
     finally:
         inp.close()
@@ -114,8 +124,11 @@ def test_openimageio_writes_the_mip_mapped_cube_exr(tmp_path, rng):
     assert inp is not None, about("OpenImageIO", f"the cube EXR it wrote does not open ({oiio().geterror()})")
     try:
         spec = inp.spec()
-        got = {"textureformat": spec.getattribute("textureformat"), "compression": spec.getattribute("compression"),
-               "tile": (spec.tile_width, spec.tile_height)}
+        got = {
+            "textureformat": spec.getattribute("textureformat"),
+            "compression": spec.getattribute("compression"),
+            "tile": (spec.tile_width, spec.tile_height),
+        }
         want = {"textureformat": "CubeFace Environment", "compression": "zip", "tile": (64, 64)}
         assert got == want, about("OpenImageIO", f"the cube EXR reads back as {got}, not {want}")
         shapes = []
@@ -123,12 +136,17 @@ def test_openimageio_writes_the_mip_mapped_cube_exr(tmp_path, rng):
             m = len(shapes)
             shapes.append((inp.spec().width, inp.spec().height))
             assert inp.read_image(0, m, 0, 4, "float") is not None, about(
-                "OpenImageIO", f"level {m} of the cube EXR it wrote cannot be read: the file is incomplete after close()")
+                "OpenImageIO",
+                f"level {m} of the cube EXR it wrote cannot be read: the file is incomplete after close()",
+            )
         assert not inp.has_error and not inp.geterror(), about(
-            "OpenImageIO", "seeking past the last MIP level now leaves an error: read.mip_level_count's reads "
-                           "would report the file as damaged")
+            "OpenImageIO",
+            "seeking past the last MIP level now leaves an error: read.mip_level_count's reads "
+            "would report the file as damaged",
+        )
         assert shapes == exr_level_shapes(12), about(
-            "OpenImageIO", f"'openexr:roundingmode' 0 gave levels {shapes}, not ROUND_DOWN's {exr_level_shapes(12)}")
+            "OpenImageIO", f"'openexr:roundingmode' 0 gave levels {shapes}, not ROUND_DOWN's {exr_level_shapes(12)}"
+        )
     finally:
         inp.close()
 
@@ -142,15 +160,24 @@ def test_openimageio_writes_no_timestamp_when_datetime_is_empty(tmp_path):
     write_exr(tmp_path / "a.exr", np.ones((2, 2, 3), np.float32))
     header = OpenEXR.File(str(tmp_path / "a.exr")).parts[0].header
     stamps = sorted(k for k in header if k.lower() in ("capdate", "datetime"))
-    assert stamps == [], about("OpenImageIO", f"an EXR written with DateTime '' has the timestamp(s) {stamps}: "
-                                              "outputs would differ from bake to bake")
+    assert stamps == [], about(
+        "OpenImageIO",
+        f"an EXR written with DateTime '' has the timestamp(s) {stamps}: outputs would differ from bake to bake",
+    )
 
 
-@pytest.mark.parametrize("name,fmt,pixel,want", [
-    ("a.png", "png", "uint8", "png"), ("a.jpg", "jpeg", "uint8", "jpeg"), ("a.tga", "targa", "uint8", "targa"),
-    ("a.ppm", "pnm", "uint8", "pnm"), ("a.tif", "tiff", "float", "tiff"), ("a.exr", "openexr", "half", "openexr"),
-    ("a.hdr", "hdr", "float", "hdr"),
-])
+@pytest.mark.parametrize(
+    "name,fmt,pixel,want",
+    [
+        ("a.png", "png", "uint8", "png"),
+        ("a.jpg", "jpeg", "uint8", "jpeg"),
+        ("a.tga", "targa", "uint8", "targa"),
+        ("a.ppm", "pnm", "uint8", "pnm"),
+        ("a.tif", "tiff", "float", "tiff"),
+        ("a.exr", "openexr", "half", "openexr"),
+        ("a.hdr", "hdr", "float", "hdr"),
+    ],
+)
 def test_openimageio_format_names(tmp_path, name, fmt, pixel, want):
     """A7: format_name() strings and the TypeDesc basetypes that cubebake.io.read uses to decide
     sRGB decoding (_SRGB_FORMATS: integer pixels of png, jpeg, targa, ...) and DDS handling."""
@@ -158,10 +185,13 @@ def test_openimageio_format_names(tmp_path, name, fmt, pixel, want):
     inp = oiio().ImageInput.open(str(tmp_path / name))
     try:
         assert inp.format_name() == want, about(
-            "OpenImageIO", f"{name} is now format {inp.format_name()!r}, not {want!r}: read._SRGB_FORMATS needs it")
+            "OpenImageIO", f"{name} is now format {inp.format_name()!r}, not {want!r}: read._SRGB_FORMATS needs it"
+        )
         base = inp.spec().format.basetype
         floats = (oiio().FLOAT, oiio().HALF, oiio().DOUBLE)
-        assert (base in floats) == (pixel != "uint8"), about("OpenImageIO", f"{name}'s basetype {base} is not as written")
+        assert (base in floats) == (pixel != "uint8"), about(
+            "OpenImageIO", f"{name}'s basetype {base} is not as written"
+        )
     finally:
         inp.close()
 
@@ -181,13 +211,17 @@ def test_openimageio_reads_a_dds_cube_as_six_stacked_faces(tmp_path):
         spec = inp.spec()
         assert inp.format_name() == "dds", about("OpenImageIO", f"a DDS file is now format {inp.format_name()!r}")
         assert (spec.width, spec.height) == (n, 6 * n), about(
-            "OpenImageIO", f"a DDS cube of {n}-texel faces reads as {spec.width} x {spec.height}, not {n} x {6 * n}")
+            "OpenImageIO", f"a DDS cube of {n}-texel faces reads as {spec.width} x {spec.height}, not {n} x {6 * n}"
+        )
         assert spec.getattribute("dds:CubeMapSides"), about("OpenImageIO", "'dds:CubeMapSides' is no longer set")
         assert str(spec.getattribute("textureformat") or "").startswith("CubeFace"), about(
-            "OpenImageIO", f"a DDS cube's textureformat is {spec.getattribute('textureformat')!r}")
+            "OpenImageIO", f"a DDS cube's textureformat is {spec.getattribute('textureformat')!r}"
+        )
         red = np.asarray(inp.read_image(0, 0, 0, 4, "uint8")).reshape(6, n, n, 4)[:, 0, 0, 0]
         assert red.tolist() == [round(k * 51) for k in range(6)], about(
-            "OpenImageIO", f"the faces of a DDS cube come in the order {red.tolist()}, not +X -X +Y -Y +Z -Z from the top")
+            "OpenImageIO",
+            f"the faces of a DDS cube come in the order {red.tolist()}, not +X -X +Y -Y +Z -Z from the top",
+        )
     finally:
         inp.close()
 
@@ -214,8 +248,11 @@ def test_dx10_float_dds_cubes_load_whichever_reader_takes_them(tmp_path, rng, en
     else:
         inp.close()
     reader = "cubebake's reader" if inp is None else "OpenImageIO, which now reads this format"
-    np.testing.assert_array_equal(env.pixels, want, err_msg=about(
-        "OpenImageIO", f"a DX10 {encoding} DDS cube read by {reader} differs from its encoded texels"))
+    np.testing.assert_array_equal(
+        env.pixels,
+        want,
+        err_msg=about("OpenImageIO", f"a DX10 {encoding} DDS cube read by {reader} differs from its encoded texels"),
+    )
 
 
 def test_pfm_does_not_go_through_openimageio(tmp_path, monkeypatch):
@@ -228,10 +265,16 @@ def test_pfm_does_not_go_through_openimageio(tmp_path, monkeypatch):
     px = np.arange(2 * 3 * 3, dtype=np.float32).reshape(2, 3, 3)
     write_oiio(tmp_path / "o.pfm", px, "float")
     data = (tmp_path / "o.pfm").read_bytes()
-    rows = np.frombuffer(data[len(data) - px.nbytes:], "<f4" if b"-" in data[:16] else ">f4").reshape(px.shape)
-    np.testing.assert_array_equal(rows[::-1], px, err_msg=about(
-        "OpenImageIO", "its PFM writer no longer stores the rows bottom to top: "
-                       "test_read's OpenImageIO-written PFM tests need another writer"))
+    rows = np.frombuffer(data[len(data) - px.nbytes :], "<f4" if b"-" in data[:16] else ">f4").reshape(px.shape)
+    np.testing.assert_array_equal(
+        rows[::-1],
+        px,
+        err_msg=about(
+            "OpenImageIO",
+            "its PFM writer no longer stores the rows bottom to top: "
+            "test_read's OpenImageIO-written PFM tests need another writer",
+        ),
+    )
     monkeypatch.setattr(read, "_oiio", lambda: pytest.fail("read_image asked OpenImageIO for a PFM"))
     np.testing.assert_array_equal(read.read_image(tmp_path / "o.pfm").pixels, px)
 
@@ -259,10 +302,13 @@ def test_openimageio_reads_openexr_envmap_headers():
         inp = oiio().ImageInput.open(str(SHARED_ENVMAPS / name))
         texture = str(inp.spec().getattribute("textureformat") or "")
         inp.close()
-        assert texture.startswith(prefix), about("OpenImageIO", f"{name} (envmap {prefix}) reads as textureformat {texture!r}")
+        assert texture.startswith(prefix), about(
+            "OpenImageIO", f"{name} (envmap {prefix}) reads as textureformat {texture!r}"
+        )
 
 
 # -- OpenEXR's Python bindings (tests only) --------------------------------------------------------
+
 
 def test_openexr_bindings_read_level_0_and_the_tiled_header(tmp_path, rng):
     """B1: OpenEXR.File(path).parts[0] gives the header (envmap, tiles with xSize / ySize / mode /
@@ -270,7 +316,9 @@ def test_openexr_bindings_read_level_0_and_the_tiled_header(tmp_path, rng):
     (tests/test_exr.py checks the other levels with OpenImageIO)."""
     import OpenEXR
 
-    assert hasattr(OpenEXR, "File"), about("OpenEXR", "no OpenEXR.File (the 3.3 bindings' API); tests/test_exr.py needs it")
+    assert hasattr(OpenEXR, "File"), about(
+        "OpenEXR", "no OpenEXR.File (the 3.3 bindings' API); tests/test_exr.py needs it"
+    )
     levels = [rng.uniform(0, 4, (6, n, n, 4)).astype(np.float32) for n in (8, 4)]
     write_exr_cube(tmp_path / "c.exr", levels)
     part = OpenEXR.File(str(tmp_path / "c.exr")).parts[0]
@@ -278,10 +326,12 @@ def test_openexr_bindings_read_level_0_and_the_tiled_header(tmp_path, rng):
     tiles = header["tiles"]
     got = (header["envmap"], tiles.xSize, tiles.ySize, tiles.mode, tiles.roundingMode)
     assert got == (OpenEXR.ENVMAP_CUBE, 64, 64, OpenEXR.MIPMAP_LEVELS, OpenEXR.ROUND_DOWN), about(
-        "OpenEXR", f"the cube's header reads as {got}")
+        "OpenEXR", f"the cube's header reads as {got}"
+    )
     pixels = part.channels["RGBA"].pixels
     assert pixels.dtype == np.float16 and pixels.shape == (48, 8, 4), about(
-        "OpenEXR", f"channels['RGBA'].pixels is {pixels.dtype} {pixels.shape}, not level 0 as float16 (48, 8, 4)")
+        "OpenEXR", f"channels['RGBA'].pixels is {pixels.dtype} {pixels.shape}, not level 0 as float16 (48, 8, 4)"
+    )
 
 
 # -- numba and llvmlite -----------------------------------------------------------------------------
@@ -309,30 +359,40 @@ def test_numba_cache_persists_across_processes_in_numba_cache_dir(tmp_path):
     first compiles, the second loads. If this breaks, a warmed-up bake compiles in-process again
     (slower, and its float32 chain differs from later bakes' in the last bits)."""
     (tmp_path / "probe").mkdir()
-    (tmp_path / "probe" / "probe_kernel.py").write_text(textwrap.dedent("""
+    (tmp_path / "probe" / "probe_kernel.py").write_text(
+        textwrap.dedent("""
         import numba
 
         @numba.njit(cache=True)
         def add_one(x):
             return x + 1.0
-    """))
+    """)
+    )
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
     import json
 
     runs = []
     for _ in range(2):
-        run = subprocess.run([sys.executable, "-c", _CACHE_PROBE, str(tmp_path / "probe")], env=env,
-                             capture_output=True, text=True, timeout=300)
+        run = subprocess.run(
+            [sys.executable, "-c", _CACHE_PROBE, str(tmp_path / "probe")],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert run.returncode == 0, about("numba", f"the cache probe failed: {run.stderr[-1500:]}")
         runs.append(json.loads(run.stdout.strip().splitlines()[-1]))
     cold, warm = runs
     assert cold["dispatcher"], about("numba", "an njit function is no longer a numba.core.registry.CPUDispatcher")
     assert cold["cache_dir"] == str(tmp_path / "cache"), about(
-        "numba", f"numba.config.CACHE_DIR is {cold['cache_dir']!r}, not NUMBA_CACHE_DIR")
+        "numba", f"numba.config.CACHE_DIR is {cold['cache_dir']!r}, not NUMBA_CACHE_DIR"
+    )
     assert list((tmp_path / "cache").rglob("*.nbi")), about("numba", "no *.nbi index file in NUMBA_CACHE_DIR")
     assert (cold["misses"], warm["hits"], warm["misses"]) == (1, 1, 0), about(
-        "numba", f"stats.cache_misses / cache_hits are {cold['misses']}, {warm['hits']} / {warm['misses']}, "
-                 "not 1 miss then 1 hit: the cache did not carry over to the next process")
+        "numba",
+        f"stats.cache_misses / cache_hits are {cold['misses']}, {warm['hits']} / {warm['misses']}, "
+        "not 1 miss then 1 hit: the cache did not carry over to the next process",
+    )
 
 
 _CONFIG_PROBE = """
@@ -356,10 +416,12 @@ def test_numba_config_reload_and_llvmlite_host_features():
     sees it. Without reload_config the setting would silently not apply."""
     clean = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CPU_FEATURES", "NUMBA_CPU_NAME")}
     run = subprocess.run([sys.executable, "-c", _CONFIG_PROBE], env=clean, capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, about("numba", f"llvmlite {version('llvmlite')}: the CPU-feature probe failed: "
-                                               f"{run.stderr[-1500:]}")
+    assert run.returncode == 0, about(
+        "numba", f"llvmlite {version('llvmlite')}: the CPU-feature probe failed: {run.stderr[-1500:]}"
+    )
     assert run.stdout.strip() == "'+sse2'", about(
-        "numba", f"config.reload_config() did not pick up NUMBA_CPU_FEATURES (CPU_FEATURES = {run.stdout.strip()})")
+        "numba", f"config.reload_config() did not pick up NUMBA_CPU_FEATURES (CPU_FEATURES = {run.stdout.strip()})"
+    )
 
 
 def test_numba_thread_count_is_per_calling_thread():
@@ -380,11 +442,14 @@ def test_numba_thread_count_is_per_calling_thread():
     thread.start()
     thread.join()
     assert seen["other"] == 1 and numba.get_num_threads() == before, about(
-        "numba", f"set_num_threads(1) in another thread changed this thread's count from {before} to "
-                 f"{numba.get_num_threads()}: concurrent bakes would take each other's --threads")
+        "numba",
+        f"set_num_threads(1) in another thread changed this thread's count from {before} to "
+        f"{numba.get_num_threads()}: concurrent bakes would take each other's --threads",
+    )
 
 
 # -- click -----------------------------------------------------------------------------------------
+
 
 def test_click_usage_errors_and_the_test_runner():
     """D1: cubebake.cli catches click.exceptions.NoArgsIsHelpError (click 8.2+; without it the
@@ -398,11 +463,15 @@ def test_click_usage_errors_and_the_test_runner():
     from cubebake.cli import main
 
     assert issubclass(getattr(click.exceptions, "NoArgsIsHelpError", click.UsageError), click.UsageError), about(
-        "click", "NoArgsIsHelpError is no longer a UsageError")
+        "click", "NoArgsIsHelpError is no longer a UsageError"
+    )
     result = CliRunner().invoke(main, ["bake", "x.exr", "-o", "out", "--sizee", "8"])
-    assert result.exit_code == 2 and result.stdout == "", about("click", f"a usage error gave {result.exit_code} / "
-                                                                         f"{result.stdout!r}")
+    assert result.exit_code == 2 and result.stdout == "", about(
+        "click", f"a usage error gave {result.exit_code} / {result.stdout!r}"
+    )
     pattern = r"cubebake: error: no such option:? '?--sizee'?; did you mean '?--size'?\? \(see 'cubebake bake --help'\)"
     assert re.fullmatch(pattern, result.stderr.strip()), about(
-        "click", f"the usage error for --sizee now reads {result.stderr.strip()!r}: cli._Group's split of click's "
-                 "message at '[.] Did you mean ' needs the new wording")
+        "click",
+        f"the usage error for --sizee now reads {result.stderr.strip()!r}: cli._Group's split of click's "
+        "message at '[.] Did you mean ' needs the new wording",
+    )

@@ -25,7 +25,7 @@ def _test_cube(rng, n: int = 6, range_: float = 8.0) -> np.ndarray:
     x[0, 0, 1] = [range_, range_, range_, 1]
     x[0, 0, 2] = [np.nextafter(np.float32(range_), np.float32(np.inf)), 0, range_ / 2, 0.5]
     x[0, 1, 0] = [65504.0, 70000.0, 65408.0, 1 / 3]
-    x[0, 1, 1] = [1e-30, 2.0 ** -24, 2.0 ** -14, 2 / 3]
+    x[0, 1, 1] = [1e-30, 2.0**-24, 2.0**-14, 2 / 3]
     x[0, 1, 2] = [range_ * 0.999, range_ * 0.001, 0.0, 0.25]
     return x
 
@@ -58,7 +58,7 @@ def test_encoding_is_deterministic(encoding, rng):
 def _half_ulp(v: np.ndarray) -> np.ndarray:
     """Spacing of float16 at |v| (subnormal spacing 2**-24 below 2**-14)."""
     a = np.abs(v.astype(np.float64))
-    _, e = np.frexp(np.maximum(a, 2.0 ** -14))
+    _, e = np.frexp(np.maximum(a, 2.0**-14))
     return np.ldexp(1.0, e - 11)
 
 
@@ -83,7 +83,7 @@ def test_decode_is_within_half_a_step(encoding, rng):
         exponent = (data.view("<u4")[..., 0] >> 27).astype(np.int64)
         step = np.ldexp(1.0, exponent - 24)
         # ... which is the smallest exponent that holds the largest channel
-        _, e = np.frexp(np.maximum(want.max(axis=-1), 2.0 ** -16))  # max = f 2**e, f in [0.5, 1)
+        _, e = np.frexp(np.maximum(want.max(axis=-1), 2.0**-16))  # max = f 2**e, f in [0.5, 1)
         assert np.all((exponent == e + 15) | (exponent == e + 16))
         assert np.all(np.abs(y[..., :3] - want) <= h * step[..., None] * (1 + RGB9E5_SLACK_REL))
         assert np.all(y[..., 3] == 1)
@@ -174,8 +174,10 @@ def test_level_alpha_and_the_separate_cube():
     for m, level in enumerate(enc.levels):
         assert np.all(E.decode_level(level, "rgb10a2", 1.0)[..., 3] == np.float32(m / 3))
     # M = 3: alpha is 1, the level goes to the R8 cube, 0 / 128 / 255
-    chain3 = [np.concatenate([np.ones((6, n, n, 3), np.float32), lv], axis=-1)
-              for n, lv in zip([4, 2, 1], E.miplevel_levels([4, 2, 1], 3))]
+    chain3 = [
+        np.concatenate([np.ones((6, n, n, 3), np.float32), lv], axis=-1)
+        for n, lv in zip([4, 2, 1], E.miplevel_levels([4, 2, 1], 3))
+    ]
     enc3 = E.encode_chain(chain3, "rgb10a2", 1.0)
     assert all(np.all(E.decode_level(lv, "rgb10a2", 1.0)[..., 3] == 1) for lv in enc3.levels)
     assert [int(lv[0, 0, 0, 0]) for lv in enc3.miplevel] == [0, 128, 255]
@@ -269,7 +271,7 @@ def test_a_small_sun_clips_in_the_sharp_levels_to_buy_precision(rng):
         x[..., 3] = m / 4
         levels.append(x)
     levels[0][4, 16, 16, :3] = 2000.0
-    levels[1][4, 8, 8, :3] = 2000.0 / 4 ** 2
+    levels[1][4, 8, 8, :3] = 2000.0 / 4**2
     info = E.choose_range(levels, "rgba8")
     keep = E.choose_range(levels, "rgba8", 2000.0)
     assert info.range < 10 and info.clipped_energy_fraction > 0.05 and keep.clipped_energy_fraction == 0.0
@@ -281,8 +283,11 @@ def test_a_small_sun_clips_in_the_sharp_levels_to_buy_precision(rng):
 
 def test_an_explicit_range_that_clips_nearly_everything_is_refused(rng):
     levels = _chain(rng)
-    with pytest.raises(SettingsError, match=r"--range 1e-30 clips 100% of the chain's texels and 100% of its "
-                                            r"energy: the rgba8 levels would be flat at R; pass a larger --range"):
+    with pytest.raises(
+        SettingsError,
+        match=r"--range 1e-30 clips 100% of the chain's texels and 100% of its "
+        r"energy: the rgba8 levels would be flat at R; pass a larger --range",
+    ):
         E.choose_range(levels, "rgba8", 1e-30)
     info = E.choose_range(levels, "rgba8", 0.3)  # clips most, but not 90% of the texels: allowed (and warned of)
     assert info.method == "given" and info.clipped_texel_fraction < E.REFUSED_CLIP_FRACTION

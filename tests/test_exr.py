@@ -66,8 +66,9 @@ def test_cube_chain_round_trip(tmp_path, rng, n, count, c):
     full = exr_cube_level_images(complete_chain(levels))
     for m in range(count, n.bit_length()):
         prev = np.stack([f for f in read_exr_cube_level(full, m - 1)])
-        np.testing.assert_allclose(stored[m][: 6 * max(n >> m, 1)],
-                                   as_half(faces_to_exr_stack(reduce_cube(prev, max(n >> m, 1)))), rtol=2e-3)
+        np.testing.assert_allclose(
+            stored[m][: 6 * max(n >> m, 1)], as_half(faces_to_exr_stack(reduce_cube(prev, max(n >> m, 1)))), rtol=2e-3
+        )
 
 
 def read_exr_cube_level(images, m):
@@ -146,18 +147,22 @@ def test_write_exr_and_hdr(tmp_path, rng):
     write_exr(tmp_path / "a.hdr", img)
     np.testing.assert_array_equal(read_image(tmp_path / "a.exr").pixels, as_half(img[..., :3]))
     err = np.abs(read_image(tmp_path / "a.hdr").pixels - img[..., :3]) / img[..., :3].max(axis=-1, keepdims=True)
-    assert err.max() <= 2 ** -7
+    assert err.max() <= 2**-7
 
 
 # -- The cubebake:levels attribute read back is checked ------------------------------------------
 
-@pytest.mark.parametrize("value,message", [
-    ("many", r"cubebake:levels is 'many'; it must be an integer in 1 .. 4"),
-    (2.0, r"cubebake:levels is 2.0; it must be an integer in 1 .. 4"),
-    (0, r"cubebake:levels is 0; it must be an integer in 1 .. 4"),
-    (-3, r"cubebake:levels is -3; it must be an integer in 1 .. 4"),
-    (9, r"cubebake:levels is 9; it must be an integer in 1 .. 4"),
-])
+
+@pytest.mark.parametrize(
+    "value,message",
+    [
+        ("many", r"cubebake:levels is 'many'; it must be an integer in 1 .. 4"),
+        (2.0, r"cubebake:levels is 2.0; it must be an integer in 1 .. 4"),
+        (0, r"cubebake:levels is 0; it must be an integer in 1 .. 4"),
+        (-3, r"cubebake:levels is -3; it must be an integer in 1 .. 4"),
+        (9, r"cubebake:levels is 9; it must be an integer in 1 .. 4"),
+    ],
+)
 def test_levels_attribute_is_checked(tmp_path, rng, value, message):
     import OpenImageIO as oiio
 
@@ -198,7 +203,7 @@ def _patched_attribute(data: bytes, name: bytes, type_name: bytes, value: bytes,
 
     at = data.index(name + b"\0")
     type_end = data.index(b"\0", at + len(name) + 1)
-    old_size, = struct.unpack_from("<i", data, type_end + 1)
+    (old_size,) = struct.unpack_from("<i", data, type_end + 1)
     end = type_end + 5 + old_size
     size = len(value) if size is None else size
     return data[:at] + name + b"\0" + type_name + b"\0" + struct.pack("<i", size) + value + data[end:]
@@ -213,8 +218,9 @@ def test_openimageio_messages_that_are_not_utf8(tmp_path, rng):
 
     write_exr_cube(tmp_path / "c.exr", chain(rng, 8, 4, 4))
     path = tmp_path / "bad.exr"
-    path.write_bytes(_patched_attribute((tmp_path / "c.exr").read_bytes(), b"cubebake:levels", b"\xb3nt",
-                                        b"\4\0\0\0", size=1000))
+    path.write_bytes(
+        _patched_attribute((tmp_path / "c.exr").read_bytes(), b"cubebake:levels", b"\xb3nt", b"\4\0\0\0", size=1000)
+    )
     for read in (read_exr_cube, inspect_file, load_envmap):
         with pytest.raises(InputError, match=r"bad.exr: .*EXR Error"):
             read(path)
@@ -228,8 +234,9 @@ def test_textureformat_of_another_type(tmp_path, rng):
 
     write_exr_cube(tmp_path / "c.exr", chain(rng, 8, 4, 4))
     path = tmp_path / "odd.exr"
-    path.write_bytes(_patched_attribute((tmp_path / "c.exr").read_bytes(), b"textureformat", b"strinq",
-                                        b"CubeFace Environment"))
+    path.write_bytes(
+        _patched_attribute((tmp_path / "c.exr").read_bytes(), b"textureformat", b"strinq", b"CubeFace Environment")
+    )
     with pytest.raises(FormatError, match="odd.exr: is not an OpenEXR cube map"):
         read_exr_cube(path)
     assert load_envmap(path).layout == "vstrip"  # no longer marked as a cube: its 1:6 shape decides
@@ -247,8 +254,11 @@ def test_absurd_tile_size_is_refused_before_reading(tmp_path, rng):
 
     write_exr_cube(tmp_path / "c.exr", chain(rng, 4, 3, 3))
     path = tmp_path / "tiles.exr"
-    path.write_bytes(_patched_attribute((tmp_path / "c.exr").read_bytes(), b"tiles", b"tiledesc",
-                                        struct.pack("<IIB", 64, 1 << 20, 1)))
+    path.write_bytes(
+        _patched_attribute(
+            (tmp_path / "c.exr").read_bytes(), b"tiles", b"tiledesc", struct.pack("<IIB", 64, 1 << 20, 1)
+        )
+    )
     began = time.perf_counter()
     for read in (read_exr_cube, inspect_file, load_envmap):
         with pytest.raises(FormatError, match=r"tiles.exr: tiles of 64 x 1048576 texels for a 4 x 24 image"):

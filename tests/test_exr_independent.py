@@ -73,7 +73,9 @@ def test_baked_chain_unwraps_to_the_input(tmp_path):
     lum_want = want @ cubemap.LUMINANCE_WEIGHTS
     mean_got = np.einsum("hw,hwk->k", lum_got * omega, dirs)
     mean_want = np.einsum("hw,hwk->k", lum_want * omega, dirs)
-    angle = np.degrees(np.arccos(np.clip(mean_got @ mean_want / np.linalg.norm(mean_got) / np.linalg.norm(mean_want), -1, 1)))
+    angle = np.degrees(
+        np.arccos(np.clip(mean_got @ mean_want / np.linalg.norm(mean_got) / np.linalg.norm(mean_want), -1, 1))
+    )
     assert angle < 2.0
     assert np.corrcoef(lum_got.ravel(), lum_want.ravel())[0, 1] > 0.95
 

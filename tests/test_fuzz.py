@@ -31,8 +31,9 @@ def test_the_seed_corpus_reads_cleanly(corpus_folder, tmp_path):
         path = write_case(Case(0, seed.kind, seed.label, seed.name, seed.data, sidecar, ()), tmp_path)
         failures, outcomes = check_file(path, seed.kind, with_cli=True, time_limit=CASE_TIME_LIMIT)
         assert not failures, failures
-        refused = seed.kind == "ktx2" or (seed.kind == "dds" and (seed.label not in ("float", "float32", "rgb9e5")
-                                                                  or "miplevel" in seed.name))
+        refused = seed.kind == "ktx2" or (
+            seed.kind == "dds" and (seed.label not in ("float", "float32", "rgb9e5") or "miplevel" in seed.name)
+        )
         for reader, outcome in outcomes:
             want = "InputError" if reader == "load_envmap" and refused else "ok"
             assert outcome == want, (seed.label, seed.name, reader, outcome)
@@ -42,8 +43,9 @@ def test_the_seed_corpus_reads_cleanly(corpus_folder, tmp_path):
 def test_mutated_files_give_only_cubebake_errors(corpus_folder, tmp_path):
     report = run_many(corpus_folder, tmp_path, 0, CASES, processes=2, timeout=300)
     shown = "\n\n".join(report["failures"][:8])
-    assert not report["failures"], f"{len(report['failures'])} failures; reproduce one with " \
-                                    f"python tests/fuzz/cases.py --show N\n{shown}"
+    assert not report["failures"], (
+        f"{len(report['failures'])} failures; reproduce one with python tests/fuzz/cases.py --show N\n{shown}"
+    )
     assert report["cases"] == CASES and min(report["by_kind"].values()) > CASES // 5
     outcomes = report["outcomes"]
     # the mutations reach both sides: many files are refused, and many still read

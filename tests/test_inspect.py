@@ -38,7 +38,10 @@ def baked(rng, tmp_path):
     write_ktx2(tmp_path / "env.ktx2", enc.levels, "rgba8", {"cubebake": cubebake_metadata("rgba8", r, 4)})
     rgbm = E.encode_chain(chain, "rgbm")
     write_dds(tmp_path / "env_miplevel.dds", rgbm.miplevel, "r8")
-    sidecar = {"cubebake": "0.1.0", "outputs": [{"path": "env.dds", "container": "dds", "encoding": "rgba8", "range": r}]}
+    sidecar = {
+        "cubebake": "0.1.0",
+        "outputs": [{"path": "env.dds", "container": "dds", "encoding": "rgba8", "range": r}],
+    }
     (tmp_path / "env.json").write_text(json.dumps(sidecar))
     return tmp_path, chain, enc
 
@@ -82,7 +85,7 @@ def test_float_encodings_need_no_range(rng, tmp_path):
     write_ktx2(tmp_path / "e.ktx2", enc.levels, "rgb9e5")
     info = inspect_file(tmp_path / "e.ktx2")
     assert info["values"] == "decoded" and info["range"] == 1.0 and info["alpha"].startswith("none")
-    assert info["levels"][0]["max"][:3] == pytest.approx(chain[0][..., :3].reshape(-1, 3).max(axis=0), rel=2 ** -9)
+    assert info["levels"][0]["max"][:3] == pytest.approx(chain[0][..., :3].reshape(-1, 3).max(axis=0), rel=2**-9)
 
 
 def test_exr_cube_every_level(tmp_path):
@@ -118,12 +121,15 @@ def test_cli_prints_report_and_json(baked):
     assert info["container"] == "dds" and len(info["levels"]) == 4
 
 
-@pytest.mark.parametrize("name,content,message", [
-    ("cut.dds", "truncate", "truncated"),
-    ("cut.ktx2", "truncate", "truncated"),
-    ("junk.dds", b"hello world, not an image", "not a DDS, KTX2 or EXR"),
-    ("empty.ktx2", b"", "not a DDS, KTX2 or EXR"),
-])
+@pytest.mark.parametrize(
+    "name,content,message",
+    [
+        ("cut.dds", "truncate", "truncated"),
+        ("cut.ktx2", "truncate", "truncated"),
+        ("junk.dds", b"hello world, not an image", "not a DDS, KTX2 or EXR"),
+        ("empty.ktx2", b"", "not a DDS, KTX2 or EXR"),
+    ],
+)
 def test_cli_broken_files_exit_1_with_one_line(baked, name, content, message):
     folder = baked[0]
     if content == "truncate":
@@ -157,6 +163,7 @@ def test_truncated_exr_is_a_clean_error(tmp_path, keep):
 
 
 # -- The sidecar beside a DDS: every field checked ---------------------------------------------
+
 
 def _sidecar_text(folder, **changes) -> str:
     """env.json of the ``baked`` fixture with the env.dds entry's fields changed (None deletes)."""
@@ -200,8 +207,12 @@ SIDECAR_CASES = [
     ("container", "png", r"outputs\[0\]'s 'container' is 'png'"),
     ("levels", 2.5, r"outputs\[0\]'s 'levels' is 2.5"),
     ("levels", 3, r"says env.dds has 3 levels, the file has 4"),
-    ("encoding", "rgb9e5", r"says env.dds is rgb9e5 \(DXGI_FORMAT_R9G9B9E5_SHAREDEXP\), the file is "
-                           r"DXGI_FORMAT_R8G8B8A8_UNORM"),
+    (
+        "encoding",
+        "rgb9e5",
+        r"says env.dds is rgb9e5 \(DXGI_FORMAT_R9G9B9E5_SHAREDEXP\), the file is "
+        r"DXGI_FORMAT_R8G8B8A8_UNORM",
+    ),
     ("container", "ktx2", r"says env.dds is a ktx2 file"),
 ]
 
@@ -234,12 +245,15 @@ def test_sidecar_fields_are_checked(baked, case):
     assert result.exit_code == 1 and len(lines) == 1 and lines[0].startswith("cubebake: error: ")
 
 
-@pytest.mark.parametrize("text,why", [
-    ("{ nope", "sidecar is not valid JSON"),
-    ("[" * 100000 + "]" * 100000, "nested too deeply"),
-    ('{"outputs": null}', "not a cubebake sidecar"),
-    ("[1, 2]", "not a cubebake sidecar"),
-])
+@pytest.mark.parametrize(
+    "text,why",
+    [
+        ("{ nope", "sidecar is not valid JSON"),
+        ("[" * 100000 + "]" * 100000, "nested too deeply"),
+        ('{"outputs": null}', "not a cubebake sidecar"),
+        ("[1, 2]", "not a cubebake sidecar"),
+    ],
+)
 def test_json_that_is_no_sidecar_is_ignored_with_a_note(baked, text, why):
     folder = baked[0]
     (folder / "env.json").write_text(text)
@@ -249,6 +263,7 @@ def test_json_that_is_no_sidecar_is_ignored_with_a_note(baked, text, why):
 
 
 # -- --json is strict JSON ----------------------------------------------------------------------
+
 
 def _strict_json(text: str):
     def refuse(name):
@@ -292,7 +307,7 @@ def test_exr_header_text_that_is_not_utf8_is_printable(tmp_path):
     write_exr(tmp_path / "a.exr", np.ones((2, 2, 4), np.float32))
     data = (tmp_path / "a.exr").read_bytes()
     at = data.index(b"A\0", data.index(b"channels\0chlist\0"))
-    (tmp_path / "b.exr").write_bytes(data[:at] + b"\xb3" + data[at + 1:])
+    (tmp_path / "b.exr").write_bytes(data[:at] + b"\xb3" + data[at + 1 :])
     info = inspect_file(tmp_path / "b.exr")
     assert info["channels"] == ["R", "G", "B", "\ufffd"]
     format_report(info).encode("utf-8")  # strict: no lone surrogate left

@@ -31,8 +31,14 @@ F32_ONE, F32_MINUS_ONE = 0x3F800000, 0xBF800000
 
 
 def _sample(offset, bits, channel, lower, upper):
-    return dict(bitOffset=offset, bitLength=bits - 1, channelType=channel, samplePosition=[0, 0, 0, 0],
-                sampleLower=lower, sampleUpper=upper)
+    return dict(
+        bitOffset=offset,
+        bitLength=bits - 1,
+        channelType=channel,
+        samplePosition=[0, 0, 0, 0],
+        sampleLower=lower,
+        sampleUpper=upper,
+    )
 
 
 def expected_dfd(vk_format: int) -> dict:
@@ -41,18 +47,26 @@ def expected_dfd(vk_format: int) -> dict:
     if vk_format in (97, 109):  # R16G16B16A16_SFLOAT, R32G32B32A32_SFLOAT
         size = 2 if vk_format == 97 else 4
         q = Q_FLOAT | Q_SIGNED
-        samples = [_sample(8 * size * i, 8 * size, ch | q, F32_MINUS_ONE, F32_ONE)
-                   for i, ch in enumerate((CH_R, CH_G, CH_B, CH_A))]
+        samples = [
+            _sample(8 * size * i, 8 * size, ch | q, F32_MINUS_ONE, F32_ONE)
+            for i, ch in enumerate((CH_R, CH_G, CH_B, CH_A))
+        ]
         planes = 4 * size
     elif vk_format == 64:  # A2B10G10R10_UNORM_PACK32: R bits 0-9 ... A 30-31
-        samples = [_sample(0, 10, CH_R, 0, 1023), _sample(10, 10, CH_G, 0, 1023),
-                   _sample(20, 10, CH_B, 0, 1023), _sample(30, 2, CH_A, 0, 3)]
+        samples = [
+            _sample(0, 10, CH_R, 0, 1023),
+            _sample(10, 10, CH_G, 0, 1023),
+            _sample(20, 10, CH_B, 0, 1023),
+            _sample(30, 2, CH_A, 0, 3),
+        ]
         planes = 4
     elif vk_format in (37, 43):  # R8G8B8A8_UNORM / _SRGB (sRGB alpha is linear)
         srgb = vk_format == 43
         transfer = TRANSFER_SRGB if srgb else TRANSFER_LINEAR
-        samples = [_sample(8 * i, 8, ch | (Q_LINEAR if srgb and ch == CH_A else 0), 0, 255)
-                   for i, ch in enumerate((CH_R, CH_G, CH_B, CH_A))]
+        samples = [
+            _sample(8 * i, 8, ch | (Q_LINEAR if srgb and ch == CH_A else 0), 0, 255)
+            for i, ch in enumerate((CH_R, CH_G, CH_B, CH_A))
+        ]
         planes = 4
     elif vk_format == 123:  # E5B9G9R9_UFLOAT_PACK32: mantissa, then the shared exponent, per channel
         samples = []
@@ -65,9 +79,18 @@ def expected_dfd(vk_format: int) -> dict:
         planes = 1
     else:
         raise AssertionError(vk_format)
-    return dict(vendorId=0, descriptorType=0, versionNumber=2, colorModel=MODEL_RGBSDA,
-                colorPrimaries=PRIMARIES_BT709, transferFunction=transfer, flags=0,
-                texelBlockDimension=[0, 0, 0, 0], bytesPlane=[planes, 0, 0, 0, 0, 0, 0, 0], samples=samples)
+    return dict(
+        vendorId=0,
+        descriptorType=0,
+        versionNumber=2,
+        colorModel=MODEL_RGBSDA,
+        colorPrimaries=PRIMARIES_BT709,
+        transferFunction=transfer,
+        flags=0,
+        texelBlockDimension=[0, 0, 0, 0],
+        bytesPlane=[planes, 0, 0, 0, 0, 0, 0, 0],
+        samples=samples,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -106,8 +129,9 @@ def _targets(inspected, key):
     out = [(case.encoding, case.encoded.levels, by_path[str(case.files["ktx2"])], "specular")]
     if "ktx2" in case.miplevel_files:
         out.append(("r8", case.encoded.miplevel, by_path[str(case.miplevel_files["ktx2"])], "miplevel"))
-    out.append((case.encoding, case.irradiance_encoded.levels, by_path[str(case.irradiance_files["ktx2"])],
-                "irradiance"))
+    out.append(
+        (case.encoding, case.irradiance_encoded.levels, by_path[str(case.irradiance_files["ktx2"])], "irradiance")
+    )
     return case, out
 
 
@@ -116,7 +140,9 @@ def test_controls_are_caught(inspected):
     trailing = next(r for p, r in by_path.items() if p.endswith("control_trailing.ktx2"))
     assert not trailing["identical"] and trailing["rewrittenLength"] == trailing["ourLength"] - 4
     transfer = next(r for p, r in by_path.items() if p.endswith("control_transfer.ktx2"))
-    assert transfer["dfd"]["transferFunction"] == TRANSFER_SRGB != expected_dfd(transfer["vkFormat"])["transferFunction"]
+    assert (
+        transfer["dfd"]["transferFunction"] == TRANSFER_SRGB != expected_dfd(transfer["vkFormat"])["transferFunction"]
+    )
 
 
 KEYS = [f"{enc}_{chain}" for enc in ENCODINGS for chain in C.CHAINS]
@@ -152,7 +178,7 @@ def test_ktx_parse_level_data_is_our_texels(inspected, key):
     for _encoding, levels, seen, _role in targets:
         data = open(seen["file"], "rb").read()
         for m, (level, info) in enumerate(zip(levels, seen["levels"])):
-            chunk = data[info["byteOffset"]: info["byteOffset"] + info["byteLength"]]
+            chunk = data[info["byteOffset"] : info["byteOffset"] + info["byteLength"]]
             assert chunk == np.ascontiguousarray(level).tobytes(), f"{seen['file']} level {m}"
 
 
@@ -164,9 +190,12 @@ def test_ktx_parse_rewrites_our_file_byte_for_byte(inspected, key):
             ours = open(seen["file"], "rb").read()
             theirs = open(seen["rewritten"], "rb").read()
             at = seen["firstDifference"]
-            pytest.fail(f"{seen['file']}: write(read(file)) differs from our file at byte {at} "
-                        f"(ours {len(ours)} bytes: {ours[at:at + 16].hex()}, "
-                        f"ktx-parse {len(theirs)} bytes: {theirs[at:at + 16].hex()})", pytrace=False)
+            pytest.fail(
+                f"{seen['file']}: write(read(file)) differs from our file at byte {at} "
+                f"(ours {len(ours)} bytes: {ours[at : at + 16].hex()}, "
+                f"ktx-parse {len(theirs)} bytes: {theirs[at : at + 16].hex()})",
+                pytrace=False,
+            )
 
 
 @pytest.mark.parametrize("key", KEYS)

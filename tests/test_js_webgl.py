@@ -60,36 +60,87 @@ def baked(tmp_path_factory):
 def _include_jobs(case: C.Case, sh_coeffs: np.ndarray) -> list[dict]:
     """Page jobs running the GLSL include on the KTX2 textures of one case."""
     separate = case.encoded.miplevel is not None
-    include = shader.emit_shader("glsl", case.encoding, case.range, case.mip_count, sh_coeffs, separate,
-                                 irradiance_range=case.irradiance_encoded.range_info.range)
+    include = shader.emit_shader(
+        "glsl",
+        case.encoding,
+        case.range,
+        case.mip_count,
+        sh_coeffs,
+        separate,
+        irradiance_range=case.irradiance_encoded.range_info.range,
+    )
     textures = [f"{case.key}_ktx2"] + ([f"{case.key}_ktx2_miplevel"] if separate else [])
     level_src = "cube2" if separate else "cube"
     jobs = []
     count = case.mip_count
     for k in range(count):
-        jobs.append(dict(id=f"{case.key}/decode/{k}", textures=textures, prelude=include, k=k, lod=k,
-                         expr="vec4(cubebake_sample_level(cube, dir, lod), 1.0)"))
+        jobs.append(
+            dict(
+                id=f"{case.key}/decode/{k}",
+                textures=textures,
+                prelude=include,
+                k=k,
+                lod=k,
+                expr="vec4(cubebake_sample_level(cube, dir, lod), 1.0)",
+            )
+        )
     for k in range(count):
         if max(case.size >> k, 1) < 2:
             continue  # a 1-texel grid: its 2 x 2 pixel quads straddle faces, derivatives are meaningless
-        jobs.append(dict(id=f"{case.key}/hwlevel/{k}", textures=textures, prelude=include, k=k,
-                         expr=f"vec4(cubebake_hardware_level({level_src}, dir))"))
+        jobs.append(
+            dict(
+                id=f"{case.key}/hwlevel/{k}",
+                textures=textures,
+                prelude=include,
+                k=k,
+                expr=f"vec4(cubebake_hardware_level({level_src}, dir))",
+            )
+        )
         for wanted in sorted({0, 1, count - 1}):
             s = 1.0 - wanted / (count - 1)
             args = "cube, cube2, dir, s_param" if separate else "cube, dir, s_param"
-            jobs.append(dict(id=f"{case.key}/specular/{k}/{wanted}", textures=textures, prelude=include, k=k,
-                             s=s, expr=f"vec4(cubebake_specular({args}), 1.0)"))
+            jobs.append(
+                dict(
+                    id=f"{case.key}/specular/{k}/{wanted}",
+                    textures=textures,
+                    prelude=include,
+                    k=k,
+                    s=s,
+                    expr=f"vec4(cubebake_specular({args}), 1.0)",
+                )
+            )
     if case.size == 16:
         # Trilinear, as an engine binds the cubes: on a grid of m pixels per face edge the GPU picks
         # the fractional LOD log2(16 / m), and the interpolated level channel must return it.
         for m in TRILINEAR_GRIDS:
-            jobs.append(dict(id=f"{case.key}/hwlevel_trilinear/{m}", textures=textures, prelude=include,
-                             gridSize=m, filter="trilinear",
-                             expr=f"vec4(cubebake_hardware_level({level_src}, dir))"))
-    jobs.append(dict(id=f"{case.key}/irradiance_cube", textures=[f"{case.key}_ktx2_irradiance"], prelude=include,
-                     k=0, expr="vec4(cubebake_irradiance_cube(cube, dir), 1.0)"))
-    jobs.append(dict(id=f"{case.key}/irradiance", textures=textures, prelude=include, k=0,
-                     expr="vec4(cubebake_irradiance(normalize(dir)), 1.0)"))
+            jobs.append(
+                dict(
+                    id=f"{case.key}/hwlevel_trilinear/{m}",
+                    textures=textures,
+                    prelude=include,
+                    gridSize=m,
+                    filter="trilinear",
+                    expr=f"vec4(cubebake_hardware_level({level_src}, dir))",
+                )
+            )
+    jobs.append(
+        dict(
+            id=f"{case.key}/irradiance_cube",
+            textures=[f"{case.key}_ktx2_irradiance"],
+            prelude=include,
+            k=0,
+            expr="vec4(cubebake_irradiance_cube(cube, dir), 1.0)",
+        )
+    )
+    jobs.append(
+        dict(
+            id=f"{case.key}/irradiance",
+            textures=textures,
+            prelude=include,
+            k=0,
+            expr="vec4(cubebake_irradiance(normalize(dir)), 1.0)",
+        )
+    )
     return jobs
 
 
@@ -122,18 +173,31 @@ float4 main(float4 pos : SV_Position) : SV_Target
 def _hlsl_jobs(case: C.Case, sh_coeffs: np.ndarray, folder) -> list[dict]:
     """The include jobs again, with the HLSL include: HLSL -> SPIR-V (glslang) -> GLSL ES (spirv-cross)."""
     separate = case.encoded.miplevel is not None
-    include = shader.emit_shader("hlsl", case.encoding, case.range, case.mip_count, sh_coeffs, separate,
-                                 irradiance_range=case.irradiance_encoded.range_info.range)
-    source = HLSL_GRID.format(include=include, miplevel_arg="cube2, " if separate else "",
-                              level_src="cube2" if separate else "cube")
+    include = shader.emit_shader(
+        "hlsl",
+        case.encoding,
+        case.range,
+        case.mip_count,
+        sh_coeffs,
+        separate,
+        irradiance_range=case.irradiance_encoded.range_info.range,
+    )
+    source = HLSL_GRID.format(
+        include=include, miplevel_arg="cube2, " if separate else "", level_src="cube2" if separate else "cube"
+    )
     fragment = harness.hlsl_to_essl(source, folder, f"include_{case.key}")
     axes = np.concatenate([cubemap.FACE_AXES.reshape(18, 3), np.zeros((18, 1))], axis=1).ravel().tolist()
     textures = [f"{case.key}_ktx2"] + ([f"{case.key}_ktx2_miplevel"] if separate else [])
     count = case.mip_count
 
     def job(name, m, values, tex=textures):
-        return dict(id=f"{case.key}/hlsl/{name}", textures=tex, fragment=fragment, gridSize=m,
-                    vec4s={"CubebakeJob": list(values) + axes})
+        return dict(
+            id=f"{case.key}/hlsl/{name}",
+            textures=tex,
+            fragment=fragment,
+            gridSize=m,
+            vec4s={"CubebakeJob": list(values) + axes},
+        )
 
     jobs = [job(f"decode/{k}", max(case.size >> k, 1), (k, 0, max(case.size >> k, 1), 0)) for k in range(count)]
     for k in range(count):
@@ -144,7 +208,9 @@ def _hlsl_jobs(case: C.Case, sh_coeffs: np.ndarray, folder) -> list[dict]:
         for wanted in sorted({0, 1, count - 1}):
             jobs.append(job(f"specular/{k}/{wanted}", m, (0, 1.0 - wanted / (count - 1), m, 1)))
     jobs.append(job("irradiance", case.size, (0, 0, case.size, 3)))
-    jobs.append(job("irradiance_cube", C.IRRADIANCE_SIZE, (0, 0, C.IRRADIANCE_SIZE, 4), [f"{case.key}_ktx2_irradiance"]))
+    jobs.append(
+        job("irradiance_cube", C.IRRADIANCE_SIZE, (0, 0, C.IRRADIANCE_SIZE, 4), [f"{case.key}_ktx2_irradiance"])
+    )
     return jobs
 
 
@@ -186,10 +252,23 @@ def gpu(baked):
     # the same irradiance given to emit_shader as cubebake.sh's quadratic-form matrices
     first = cases[f"{ENCODINGS[0]}_{INCLUDE_CHAINS[0]}"]
     if "ktx2" in first.files:
-        include = shader.emit_shader("glsl", first.encoding, first.range, first.mip_count,
-                                     sh.irradiance_matrices(radiance_sh), first.encoded.miplevel is not None)
-        jobs.append(dict(id=f"{first.key}/irradiance_matrices", textures=[f"{first.key}_ktx2"], prelude=include,
-                         k=0, expr="vec4(cubebake_irradiance(normalize(dir)), 1.0)"))
+        include = shader.emit_shader(
+            "glsl",
+            first.encoding,
+            first.range,
+            first.mip_count,
+            sh.irradiance_matrices(radiance_sh),
+            first.encoded.miplevel is not None,
+        )
+        jobs.append(
+            dict(
+                id=f"{first.key}/irradiance_matrices",
+                textures=[f"{first.key}_ktx2"],
+                prelude=include,
+                k=0,
+                expr="vec4(cubebake_irradiance(normalize(dir)), 1.0)",
+            )
+        )
     manifest = folder / "manifest.json"
     manifest.write_text(json.dumps(dict(axes=C.face_axes_flat(), files=files, jobs=jobs)))
     out = folder / "gpu.json"
@@ -222,12 +301,20 @@ def test_gpu_reads_the_exact_texels(gpu, encoding, chain, container):
         got = _sampled(res, m)
         assert got.shape == want.shape
         if encoding == "rgba8-srgb":  # hardware sRGB decode: GL allows a small conversion error
-            np.testing.assert_allclose(got[..., :3], want[..., :3], rtol=0, atol=GPU_SRGB_DECODE,
-                                       err_msg=f"{container} level {m}: sRGB decode")
-            np.testing.assert_allclose(got[..., 3], want[..., 3], rtol=0, atol=GPU_TEXEL, err_msg=f"{container} level {m} alpha")
+            np.testing.assert_allclose(
+                got[..., :3], want[..., :3], rtol=0, atol=GPU_SRGB_DECODE, err_msg=f"{container} level {m}: sRGB decode"
+            )
+            np.testing.assert_allclose(
+                got[..., 3], want[..., 3], rtol=0, atol=GPU_TEXEL, err_msg=f"{container} level {m} alpha"
+            )
         else:
-            np.testing.assert_allclose(got, want, rtol=GPU_TEXEL, atol=GPU_TEXEL,
-                                       err_msg=f"{container} {encoding} level {m}: GPU texel != format definition of our bytes")
+            np.testing.assert_allclose(
+                got,
+                want,
+                rtol=GPU_TEXEL,
+                atol=GPU_TEXEL,
+                err_msg=f"{container} {encoding} level {m}: GPU texel != format definition of our bytes",
+            )
 
 
 def test_gpu_check_sees_swapped_faces_and_flipped_rows(gpu):
@@ -261,11 +348,17 @@ def test_gpu_decoded_matches_the_float_chain(gpu, encoding, chain, container):
         worst = np.unravel_index(np.argmax(err - bound), err.shape)
         assert np.all(err <= bound), (
             f"{container} {encoding} level {m}: |decoded - input| {err[worst]:.3g} > step bound {bound[worst]:.3g} "
-            f"at {worst} (input {want[worst]:.6g}, decoded {decoded[worst]:.6g})")
+            f"at {worst} (input {want[worst]:.6g}, decoded {decoded[worst]:.6g})"
+        )
         # and cubebake's own decoder agrees with the GPU on the same bytes
         ours = decode_level(case.encoded.levels[m], encoding, case.range).astype(np.float64)[..., :3]
-        np.testing.assert_allclose(decoded, ours, rtol=GPU_INCLUDE_DECODE, atol=GPU_INCLUDE_DECODE * case.range,
-                                   err_msg=f"{container} {encoding} level {m}: cubebake.encode.decode_level")
+        np.testing.assert_allclose(
+            decoded,
+            ours,
+            rtol=GPU_INCLUDE_DECODE,
+            atol=GPU_INCLUDE_DECODE * case.range,
+            err_msg=f"{container} {encoding} level {m}: cubebake.encode.decode_level",
+        )
 
 
 @pytest.mark.parametrize("encoding,chain,container", PARAMS)
@@ -286,12 +379,15 @@ def test_gpu_mip_level_from_alpha_or_the_separate_cube(gpu, encoding, chain, con
     else:
         res = _file_result(results, case, container)
         channel = 3
-        step = {"rgba16f": 2.0 ** -11, "rgba32f": 1e-7, "rgb10a2": 1e-7, "rgba8": 1 / 255, "rgba8-srgb": 1 / 255}[encoding]
+        step = {"rgba16f": 2.0**-11, "rgba32f": 1e-7, "rgb10a2": 1e-7, "rgba8": 1 / 255, "rgba8-srgb": 1 / 255}[
+            encoding
+        ]
     assert res["mipCount"] == count
     for m in range(count):
         level = _sampled(res, m)[..., channel] * (count - 1)
         assert np.all(np.abs(level - m) <= (0.5 * step + GPU_LEVEL_FROM_ALPHA) * (count - 1)), (
-            f"{container} {encoding} M={count} level {m}: sampled level {np.unique(level)[:4]}")
+            f"{container} {encoding} M={count} level {m}: sampled level {np.unique(level)[:4]}"
+        )
 
 
 @pytest.mark.parametrize("encoding,chain,container", PARAMS)
@@ -328,8 +424,13 @@ def test_gpu_reads_the_legacy_dds_header(gpu, encoding, chain):
         assert res["info"]["dx10"] is None and res["mipCount"] == len(levels), role
         name = "r8" if role == "miplevel" else encoding
         for m, data in enumerate(levels):
-            np.testing.assert_allclose(_sampled(res, m), C.sampled_values(data, name), rtol=GPU_TEXEL, atol=GPU_TEXEL,
-                                       err_msg=f"legacy {role} level {m}")
+            np.testing.assert_allclose(
+                _sampled(res, m),
+                C.sampled_values(data, name),
+                rtol=GPU_TEXEL,
+                atol=GPU_TEXEL,
+                err_msg=f"legacy {role} level {m}",
+            )
 
 
 def test_dds_headers_as_the_page_parsed_them(gpu):
@@ -373,8 +474,13 @@ def test_include_decode_on_the_gpu(gpu, lang, encoding, chain):
     for k in range(case.mip_count):
         got = _job(results, case, f"decode/{k}", lang)[..., :3]
         want = C.decode_sampled(_sampled(res, k), encoding, case.range)
-        np.testing.assert_allclose(got, want, rtol=GPU_INCLUDE_DECODE, atol=GPU_INCLUDE_DECODE * case.range,
-                                   err_msg=f"include cubebake_decode, {encoding} level {k}")
+        np.testing.assert_allclose(
+            got,
+            want,
+            rtol=GPU_INCLUDE_DECODE,
+            atol=GPU_INCLUDE_DECODE * case.range,
+            err_msg=f"include cubebake_decode, {encoding} level {k}",
+        )
 
 
 @pytest.mark.parametrize("lang,encoding,chain", INCLUDE_PARAMS)
@@ -391,15 +497,22 @@ def test_include_level_selection_on_the_gpu(gpu, lang, encoding, chain):
         if m < 2:
             continue
         hw = _job(results, case, f"hwlevel/{k}", lang)[..., 0]
-        assert np.all(np.abs(hw - k) <= 0.01 * (count - 1) + 1e-4), f"{encoding} grid {k}: hardware level {np.unique(hw)[:4]}"
+        assert np.all(np.abs(hw - k) <= 0.01 * (count - 1) + 1e-4), (
+            f"{encoding} grid {k}: hardware level {np.unique(hw)[:4]}"
+        )
         for wanted in sorted({0, 1, count - 1}):
             got = _job(results, case, f"specular/{k}/{wanted}", lang)[..., :3]
             level = max(wanted, k)
             ratio = 1 << (level - k)
             src = C.decode_sampled(_sampled(res, level), encoding, case.range)  # (6, n_l, n_l, 3)
             want = src[:, np.arange(m)[:, None] // ratio, np.arange(m)[None, :] // ratio]
-            np.testing.assert_allclose(got, want, rtol=GPU_INCLUDE_DECODE, atol=GPU_INCLUDE_DECODE * case.range,
-                                       err_msg=f"{encoding} grid {k}, wanted level {wanted}: expected level {level}")
+            np.testing.assert_allclose(
+                got,
+                want,
+                rtol=GPU_INCLUDE_DECODE,
+                atol=GPU_INCLUDE_DECODE * case.range,
+                err_msg=f"{encoding} grid {k}, wanted level {wanted}: expected level {level}",
+            )
 
 
 @pytest.mark.parametrize("lang,encoding,chain", INCLUDE_PARAMS)
@@ -426,17 +539,20 @@ def test_include_hardware_level_with_trilinear_filtering(gpu, encoding):
     case = cases[f"{encoding}_16"]
     reference = cases["rgba32f_16"]
     count = case.mip_count
-    step = 1 / 255 if case.encoded.miplevel is not None or encoding in ("rgba8", "rgba8-srgb") else 2.0 ** -11
+    step = 1 / 255 if case.encoded.miplevel is not None or encoding in ("rgba8", "rgba8-srgb") else 2.0**-11
     if encoding == "rgba32f":
         step = 0.0
     for m in TRILINEAR_GRIDS:
         hw = _job(results, case, f"hwlevel_trilinear/{m}")[..., 0]
         exact = _job(results, reference, f"hwlevel_trilinear/{m}")[..., 0]
         lod = np.log2(16 / m)
-        assert np.abs(exact - lod).max() <= GPU_TRILINEAR_LOD, f"grid {m}: GPU LOD {np.unique(exact)[:4]}, log2 {lod:.4f}"
+        assert np.abs(exact - lod).max() <= GPU_TRILINEAR_LOD, (
+            f"grid {m}: GPU LOD {np.unique(exact)[:4]}, log2 {lod:.4f}"
+        )
         err = np.abs(hw - exact).max()
         assert err <= 0.5 * step * (count - 1) + GPU_LEVEL_FROM_ALPHA * 10, (
-            f"{encoding} grid {m}: level channel gives {np.unique(hw)[:4]}, the GPU's LOD is {np.unique(exact)[:4]}")
+            f"{encoding} grid {m}: level channel gives {np.unique(hw)[:4]}, the GPU's LOD is {np.unique(exact)[:4]}"
+        )
 
 
 @pytest.mark.parametrize("lang,encoding,chain", [p for p in INCLUDE_PARAMS if p[1] == ENCODINGS[0]])

@@ -61,16 +61,16 @@ def test_header_index_and_level_layout(rng, tmp_path):
         n = 8 >> m
         assert length == uncompressed == 6 * n * n * 16
         assert offset % math.lcm(16, 4) == 0
-        assert data[offset:offset + length] == levels[m].tobytes()  # faces +X..-Z in order
+        assert data[offset : offset + length] == levels[m].tobytes()  # faces +X..-Z in order
     assert entries[3][0] < entries[2][0] < entries[1][0] < entries[0][0]  # smallest first
     assert entries[3][0] >= kvd_off + kvd_len and entries[3][0] - (kvd_off + kvd_len) < 16
     assert entries[0][0] + entries[0][1] == len(data)
     # key/value data: sorted keys, NUL-terminated strings, 4-byte padding
-    kvd = data[kvd_off:kvd_off + kvd_len]
+    kvd = data[kvd_off : kvd_off + kvd_len]
     keys, pos = [], 0
     while pos < len(kvd):
-        length, = struct.unpack_from("<I", kvd, pos)
-        body = kvd[pos + 4:pos + 4 + length]
+        (length,) = struct.unpack_from("<I", kvd, pos)
+        body = kvd[pos + 4 : pos + 4 + length]
         keys.append(body.split(b"\0")[0])
         assert body.endswith(b"\0")
         pos += 4 + length + (-length % 4)
@@ -84,20 +84,117 @@ def _words(dfd: bytes) -> list[int]:
 
 def test_descriptors_match_libktx_vk2dfd():
     # written out by hand from KTX-Software lib/dfdutils/createdfd.c (writeHeader / writeSample)
-    srgb = [92, 0, 0x00580002, 0x00020101, 0, 4, 0,
-            0x00070000, 0, 0, 255, 0x01070008, 0, 0, 255, 0x02070010, 0, 0, 255, 0x1F070018, 0, 0, 255]
+    srgb = [
+        92,
+        0,
+        0x00580002,
+        0x00020101,
+        0,
+        4,
+        0,
+        0x00070000,
+        0,
+        0,
+        255,
+        0x01070008,
+        0,
+        0,
+        255,
+        0x02070010,
+        0,
+        0,
+        255,
+        0x1F070018,
+        0,
+        0,
+        255,
+    ]
     assert _words(ktx2.data_format_descriptor("rgba8-srgb")) == srgb
-    e5 = [124, 0, 0x00780002, 0x00010101, 0, 4, 0,
-          0x00080000, 0, 0, 8448, 0x2004001B, 0, 15, 31,
-          0x01080009, 0, 0, 8448, 0x2104001B, 0, 15, 31,
-          0x02080012, 0, 0, 8448, 0x2204001B, 0, 15, 31]
+    e5 = [
+        124,
+        0,
+        0x00780002,
+        0x00010101,
+        0,
+        4,
+        0,
+        0x00080000,
+        0,
+        0,
+        8448,
+        0x2004001B,
+        0,
+        15,
+        31,
+        0x01080009,
+        0,
+        0,
+        8448,
+        0x2104001B,
+        0,
+        15,
+        31,
+        0x02080012,
+        0,
+        0,
+        8448,
+        0x2204001B,
+        0,
+        15,
+        31,
+    ]
     assert _words(ktx2.data_format_descriptor("rgb9e5")) == e5
-    half = [92, 0, 0x00580002, 0x00010101, 0, 8, 0,
-            0xC00F0000, 0, 0xBF800000, 0x3F800000, 0xC10F0010, 0, 0xBF800000, 0x3F800000,
-            0xC20F0020, 0, 0xBF800000, 0x3F800000, 0xCF0F0030, 0, 0xBF800000, 0x3F800000]
+    half = [
+        92,
+        0,
+        0x00580002,
+        0x00010101,
+        0,
+        8,
+        0,
+        0xC00F0000,
+        0,
+        0xBF800000,
+        0x3F800000,
+        0xC10F0010,
+        0,
+        0xBF800000,
+        0x3F800000,
+        0xC20F0020,
+        0,
+        0xBF800000,
+        0x3F800000,
+        0xCF0F0030,
+        0,
+        0xBF800000,
+        0x3F800000,
+    ]
     assert _words(ktx2.data_format_descriptor("rgba16f")) == half
-    a2b10 = [92, 0, 0x00580002, 0x00010101, 0, 4, 0,
-             0x00090000, 0, 0, 1023, 0x0109000A, 0, 0, 1023, 0x02090014, 0, 0, 1023, 0x0F01001E, 0, 0, 3]
+    a2b10 = [
+        92,
+        0,
+        0x00580002,
+        0x00010101,
+        0,
+        4,
+        0,
+        0x00090000,
+        0,
+        0,
+        1023,
+        0x0109000A,
+        0,
+        0,
+        1023,
+        0x02090014,
+        0,
+        0,
+        1023,
+        0x0F01001E,
+        0,
+        0,
+        3,
+    ]
     assert _words(ktx2.data_format_descriptor("rgb10a2")) == a2b10
     assert _words(ktx2.data_format_descriptor("r8")) == [44, 0, 0x00280002, 0x00010101, 0, 1, 0, 0x00070000, 0, 0, 255]
     assert ktx2.data_format_descriptor("rgbm") == ktx2.data_format_descriptor("rgba8")
@@ -124,11 +221,13 @@ def test_writer_refuses_reserved_keys_and_other_orientations(rng, tmp_path):
 
 # -- Broken files ---------------------------------------------------------------------------------
 
+
 @pytest.fixture
 def good_file(rng, tmp_path):
     path = tmp_path / "good.ktx2"
-    ktx2.write_ktx2(path, encoded_chain(rng, "rgba8", n=4, count=3), "rgba8",
-                    {"cubebake": ktx2.cubebake_metadata("rgba8", 4.0, 3)})
+    ktx2.write_ktx2(
+        path, encoded_chain(rng, "rgba8", n=4, count=3), "rgba8", {"cubebake": ktx2.cubebake_metadata("rgba8", 4.0, 3)}
+    )
     return path
 
 
@@ -154,30 +253,33 @@ def test_truncation_at_every_offset_is_a_format_error(good_file, tmp_path):
         _read(tmp_path, data + b"\0\0\0\0")
 
 
-@pytest.mark.parametrize("offset,value,message", [
-    (0, 0x58544B00, "identifier"),
-    (12, 44, "vkFormat"),
-    (16, 4, "typeSize"),
-    (20, 0, "square"),
-    (24, 5, "square"),
-    (28, 1, "depth"),
-    (32, 2, "layerCount"),
-    (36, 1, "cube"),
-    (40, 7, "levelCount"),
-    (40, 2, "dfdByteOffset"),
-    (44, 1, "supercompression"),
-    (48, 100, "dfdByteOffset"),
-    (52, 40, "dfdByteLength"),
-    (56, 4, "kvdByteOffset"),
-    (60, 8, "key/value"),
-    (64, 1, "global data"),
-    (80, 1, "byteOffset"),
-    (88, 7, "byteLength"),
-    (96, 7, "uncompressedByteLength"),
-])
+@pytest.mark.parametrize(
+    "offset,value,message",
+    [
+        (0, 0x58544B00, "identifier"),
+        (12, 44, "vkFormat"),
+        (16, 4, "typeSize"),
+        (20, 0, "square"),
+        (24, 5, "square"),
+        (28, 1, "depth"),
+        (32, 2, "layerCount"),
+        (36, 1, "cube"),
+        (40, 7, "levelCount"),
+        (40, 2, "dfdByteOffset"),
+        (44, 1, "supercompression"),
+        (48, 100, "dfdByteOffset"),
+        (52, 40, "dfdByteLength"),
+        (56, 4, "kvdByteOffset"),
+        (60, 8, "key/value"),
+        (64, 1, "global data"),
+        (80, 1, "byteOffset"),
+        (88, 7, "byteLength"),
+        (96, 7, "uncompressedByteLength"),
+    ],
+)
 def test_flipped_header_fields_are_format_errors(good_file, tmp_path, offset, value, message):
     data = bytearray(good_file.read_bytes())
-    data[offset:offset + 4] = struct.pack("<I", value)
+    data[offset : offset + 4] = struct.pack("<I", value)
     with pytest.raises(FormatError, match=message):
         _read(tmp_path, bytes(data))
 
@@ -198,20 +300,20 @@ def test_broken_descriptor_and_key_values(good_file, tmp_path):
     allowed[dfd_off + 13] = 0  # colour primaries unspecified: still R8G8B8A8_UNORM
     assert _read(tmp_path, bytes(allowed)).encoding == "rgba8"
     broken = bytearray(data)
-    broken[dfd_off:dfd_off + 4] = struct.pack("<I", 200)
+    broken[dfd_off : dfd_off + 4] = struct.pack("<I", 200)
     with pytest.raises(FormatError, match="dfdTotalSize"):
         _read(tmp_path, bytes(broken))
     # the first key renamed so that it sorts after the second
     broken = bytearray(data)
-    broken[kvd_off + 4:kvd_off + 5] = b"z"
+    broken[kvd_off + 4 : kvd_off + 5] = b"z"
     with pytest.raises(FormatError, match="sorted"):
         _read(tmp_path, bytes(broken))
     broken = bytearray(data)
-    broken[kvd_off:kvd_off + 4] = struct.pack("<I", 1 << 30)
+    broken[kvd_off : kvd_off + 4] = struct.pack("<I", 1 << 30)
     with pytest.raises(FormatError, match="impossible length"):
         _read(tmp_path, bytes(broken))
     broken = bytearray(data)
-    broken[kvd_off + 4 + 15:kvd_off + 4 + 17] = b"ru"
+    broken[kvd_off + 4 + 15 : kvd_off + 4 + 17] = b"ru"
     with pytest.raises(FormatError, match="KTXorientation"):
         _read(tmp_path, bytes(broken))
 
@@ -223,7 +325,7 @@ def test_any_header_or_index_word_garbage_never_crashes(good_file, tmp_path):
     for offset in range(0, kvd_off + kvd_len, 4):
         for value in (0, 0xFFFFFFFF, 0x80000000, 1, 3):
             broken = bytearray(data)
-            broken[offset:offset + 4] = struct.pack("<I", value)
+            broken[offset : offset + 4] = struct.pack("<I", value)
             try:
                 tex = _read(tmp_path, bytes(broken))
             except FormatError as err:
@@ -280,6 +382,7 @@ def test_cubebake_key_that_is_not_json_is_a_format_error(rng, tmp_path):
 
 # -- The cubebake key: every field checked ------------------------------------------------------
 
+
 def _meta(**changes) -> str:
     """The cubebake key of a 3-level rgba8 file with ``changes`` (None deletes a key), as JSON text."""
     meta = json.loads(ktx2.cubebake_metadata("rgba8", 4.0, 3, role="specular", mip_level_in="alpha"))
@@ -291,42 +394,48 @@ def _meta(**changes) -> str:
     return json.dumps(meta)
 
 
-@pytest.mark.parametrize("value,message", [
-    (_meta(encoding=["rgba8"]), "'encoding' is a list"),
-    (_meta(encoding={"a": 1}), "'encoding' is an object"),
-    (_meta(encoding="rgba9"), "'encoding' is 'rgba9'"),
-    (_meta(encoding="rgb9e5"), r"'encoding' is 'rgb9e5' \(VK_FORMAT_E5B9G9R9_UFLOAT_PACK32\), the file is VK_FORMAT_R8G8B8A8_UNORM"),
-    (_meta(encoding=None), "'encoding' is missing"),
-    (_meta(range="4"), "'range' is a string"),
-    (_meta(range=True), "'range' is a boolean"),
-    (_meta(range=[4]), "'range' is a list"),
-    (_meta(range=0), "'range' is 0"),
-    (_meta(range=-2.5), "'range' is -2.5"),
-    (_meta(range=1e39), "'range' is 1e\\+39"),
-    (_meta(range=10 ** 400), "'range' is 1000000"),
-    (_meta(range=None), "'range' is missing"),
-    (_meta().replace('"range": 4.0', '"range": 1e999'), "1e999"),
-    (_meta().replace('"range": 4.0', '"range": Infinity'), "Infinity"),
-    (_meta().replace('"range": 4.0', '"range": NaN'), "NaN"),
-    (_meta().replace('"range": 4.0', '"range": -Infinity'), "-Infinity"),
-    (_meta(mip_count=2), "'mip_count' is 2, the file has 3 levels"),
-    (_meta(mip_count=3.0), "'mip_count' is 3.0"),
-    (_meta(mip_count="3"), "'mip_count' is a string"),
-    (_meta(mip_count=None), "'mip_count' is missing"),
-    (_meta(transfer="srgb"), "'transfer' is 'srgb', rgba8 is 'gamma2.2'"),
-    (_meta(transfer=7), "'transfer' is a number"),
-    (_meta(alpha="multiplier"), "'alpha' is 'multiplier', rgba8 is 'level'"),
-    (_meta(role="diffuse"), "'role' is 'diffuse'"),
-    (_meta(role=["specular"]), "'role' is a list"),
-    (_meta(mip_level_in=3), "'mip_level_in' is a number"),
-    (_meta(mip_level_in=""), "'mip_level_in' is an empty string"),
-    ('{"range": 4.0, "range": 5.0}', "'range' appears twice"),
-    ("[]", "not a JSON object"),
-    ('"rgba8"', "not a JSON object"),
-    ("4", "not a JSON object"),
-    (b"\xff\xfe{}\0", "not NUL-terminated UTF-8 text"),
-    (b"{}", "not NUL-terminated UTF-8 text"),
-])
+@pytest.mark.parametrize(
+    "value,message",
+    [
+        (_meta(encoding=["rgba8"]), "'encoding' is a list"),
+        (_meta(encoding={"a": 1}), "'encoding' is an object"),
+        (_meta(encoding="rgba9"), "'encoding' is 'rgba9'"),
+        (
+            _meta(encoding="rgb9e5"),
+            r"'encoding' is 'rgb9e5' \(VK_FORMAT_E5B9G9R9_UFLOAT_PACK32\), the file is VK_FORMAT_R8G8B8A8_UNORM",
+        ),
+        (_meta(encoding=None), "'encoding' is missing"),
+        (_meta(range="4"), "'range' is a string"),
+        (_meta(range=True), "'range' is a boolean"),
+        (_meta(range=[4]), "'range' is a list"),
+        (_meta(range=0), "'range' is 0"),
+        (_meta(range=-2.5), "'range' is -2.5"),
+        (_meta(range=1e39), "'range' is 1e\\+39"),
+        (_meta(range=10**400), "'range' is 1000000"),
+        (_meta(range=None), "'range' is missing"),
+        (_meta().replace('"range": 4.0', '"range": 1e999'), "1e999"),
+        (_meta().replace('"range": 4.0', '"range": Infinity'), "Infinity"),
+        (_meta().replace('"range": 4.0', '"range": NaN'), "NaN"),
+        (_meta().replace('"range": 4.0', '"range": -Infinity'), "-Infinity"),
+        (_meta(mip_count=2), "'mip_count' is 2, the file has 3 levels"),
+        (_meta(mip_count=3.0), "'mip_count' is 3.0"),
+        (_meta(mip_count="3"), "'mip_count' is a string"),
+        (_meta(mip_count=None), "'mip_count' is missing"),
+        (_meta(transfer="srgb"), "'transfer' is 'srgb', rgba8 is 'gamma2.2'"),
+        (_meta(transfer=7), "'transfer' is a number"),
+        (_meta(alpha="multiplier"), "'alpha' is 'multiplier', rgba8 is 'level'"),
+        (_meta(role="diffuse"), "'role' is 'diffuse'"),
+        (_meta(role=["specular"]), "'role' is a list"),
+        (_meta(mip_level_in=3), "'mip_level_in' is a number"),
+        (_meta(mip_level_in=""), "'mip_level_in' is an empty string"),
+        ('{"range": 4.0, "range": 5.0}', "'range' appears twice"),
+        ("[]", "not a JSON object"),
+        ('"rgba8"', "not a JSON object"),
+        ("4", "not a JSON object"),
+        (b"\xff\xfe{}\0", "not NUL-terminated UTF-8 text"),
+        (b"{}", "not NUL-terminated UTF-8 text"),
+    ],
+)
 def test_cubebake_key_fields_are_checked(rng, tmp_path, value, message):
     path = tmp_path / "meta.ktx2"
     ktx2.write_ktx2(path, encoded_chain(rng, "rgba8", n=4, count=3), "rgba8", {"cubebake": value})
@@ -338,7 +447,8 @@ def test_cubebake_key_fields_are_checked(rng, tmp_path, value, message):
 
 def test_cubebake_key_extra_fields_are_kept(rng, tmp_path):
     path = tmp_path / "meta.ktx2"
-    ktx2.write_ktx2(path, encoded_chain(rng, "rgba8", n=4, count=3), "rgba8",
-                    {"cubebake": _meta(future={"x": [1, None]})})
+    ktx2.write_ktx2(
+        path, encoded_chain(rng, "rgba8", n=4, count=3), "rgba8", {"cubebake": _meta(future={"x": [1, None]})}
+    )
     tex = ktx2.read_ktx2(path)
     assert tex.metadata["future"] == {"x": [1, None]} and tex.metadata["range"] == 4.0

@@ -77,7 +77,7 @@ def test_no_import_cycle():
         stack.append(node)
         for nxt in edges[node]:
             if state.get(nxt) == "open":
-                cycles.append(" -> ".join(stack[stack.index(nxt):] + [nxt]))
+                cycles.append(" -> ".join(stack[stack.index(nxt) :] + [nxt]))
             elif nxt not in state:
                 visit(nxt)
         stack.pop()
@@ -149,22 +149,38 @@ def test_no_module_uses_another_modules_private_names():
                     if alias.name.startswith("cubebake"):
                         bound[alias.asname or alias.name.split(".")[0]] = alias.name
         for node in ast.walk(tree):
-            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in bound
-                    and node.attr.startswith("_") and not node.attr.startswith("__")):
+            if (
+                isinstance(node, ast.Attribute)
+                and isinstance(node.value, ast.Name)
+                and node.value.id in bound
+                and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+            ):
                 wrong.append(f"{name}:{node.lineno} uses {node.value.id}.{node.attr}")
     assert wrong == []
 
 
-@pytest.mark.parametrize("rule", [test_io_only_serializes, test_kernels_are_reached_through_their_wrapper_module,
-                                  test_no_module_uses_another_modules_private_names, test_no_import_cycle])
+@pytest.mark.parametrize(
+    "rule",
+    [
+        test_io_only_serializes,
+        test_kernels_are_reached_through_their_wrapper_module,
+        test_no_module_uses_another_modules_private_names,
+        test_no_import_cycle,
+    ],
+)
 def test_each_rule_catches_what_it_forbids(rule, monkeypatch):
     """The rules fail on a module that breaks them (so that they are not passing vacuously)."""
     broken = {
         "test_io_only_serializes": ("cubebake.io.sidecar", [("cubebake.resample", "to_cube", 1)]),
         "test_kernels_are_reached_through_their_wrapper_module": (
-            "cubebake.convert", [("cubebake.kernels.resample", "latlong_overlap", 1)]),
+            "cubebake.convert",
+            [("cubebake.kernels.resample", "latlong_overlap", 1)],
+        ),
         "test_no_module_uses_another_modules_private_names": (
-            "cubebake.convert", [("cubebake.resample", "_private", 1)]),
+            "cubebake.convert",
+            [("cubebake.resample", "_private", 1)],
+        ),
         "test_no_import_cycle": ("cubebake.cubemap", [("cubebake.pipeline", "*", 1)]),
     }[rule.__name__]
     monkeypatch.setitem(GRAPH, broken[0], GRAPH[broken[0]] + broken[1])

@@ -28,8 +28,17 @@ def test_registry_names_are_the_settings_names():
     assert set(OUT_LAYOUTS) <= set(LAYOUTS)
 
 
-@pytest.mark.parametrize("layout,shape", [("latlong", (64, 128)), ("hcross", (48, 64)), ("vcross", (64, 48)),
-                                          ("hstrip", (16, 96)), ("vstrip", (96, 16)), ("probe", (50, 50))])
+@pytest.mark.parametrize(
+    "layout,shape",
+    [
+        ("latlong", (64, 128)),
+        ("hcross", (48, 64)),
+        ("vcross", (64, 48)),
+        ("hstrip", (16, 96)),
+        ("vstrip", (96, 16)),
+        ("probe", (50, 50)),
+    ],
+)
 def test_detect_by_aspect(layout, shape):
     assert detect_layout(shape[1], shape[0]) == layout
 
@@ -41,7 +50,10 @@ def test_detect_from_headers():
 
 
 def test_shape_that_fits_no_layout_lists_the_ratios():
-    with pytest.raises(InputError, match=r"x\.exr: a 100 x 70 image fits no environment-map layout; use one of the aspect ratios 2:1 lat-long, 4:3"):
+    with pytest.raises(
+        InputError,
+        match=r"x\.exr: a 100 x 70 image fits no environment-map layout; use one of the aspect ratios 2:1 lat-long, 4:3",
+    ):
         detect_layout(100, 70, path="x.exr")
     assert "1:1 angular probe" in ACCEPTED_ASPECTS
 
@@ -74,8 +86,8 @@ def _max_step_across(image: np.ndarray, cells: list[tuple[tuple[int, int], tuple
     """Largest angle (in texels of arc) between neighbouring texels across the given cell edges."""
     worst = 0.0
     for (r0, c0), (r1, c1), side in cells:
-        a = image[r0 * n:(r0 + 1) * n, c0 * n:(c0 + 1) * n]
-        b = image[r1 * n:(r1 + 1) * n, c1 * n:(c1 + 1) * n]
+        a = image[r0 * n : (r0 + 1) * n, c0 * n : (c0 + 1) * n]
+        b = image[r1 * n : (r1 + 1) * n, c1 * n : (c1 + 1) * n]
         if side == "right":  # b is right of a
             pa, pb = a[:, -1], b[:, 0]
         else:  # b is below a
@@ -91,16 +103,30 @@ def test_cross_neighbours_share_edges():
     n = 16
     faces = direction_faces(n)
     h = assemble(faces, "hcross")
-    hcells = [((1, 0), (1, 1), "right"), ((1, 1), (1, 2), "right"), ((1, 2), (1, 3), "right"),
-              ((0, 1), (1, 1), "below"), ((1, 1), (2, 1), "below")]
+    hcells = [
+        ((1, 0), (1, 1), "right"),
+        ((1, 1), (1, 2), "right"),
+        ((1, 2), (1, 3), "right"),
+        ((0, 1), (1, 1), "below"),
+        ((1, 1), (2, 1), "below"),
+    ]
     assert _max_step_across(h, hcells, n) < 1.6
     v = assemble(faces, "vcross")
-    vcells = [((1, 0), (1, 1), "right"), ((1, 1), (1, 2), "right"), ((0, 1), (1, 1), "below"),
-              ((1, 1), (2, 1), "below"), ((2, 1), (3, 1), "below")]
+    vcells = [
+        ((1, 0), (1, 1), "right"),
+        ((1, 1), (1, 2), "right"),
+        ((0, 1), (1, 1), "below"),
+        ((1, 1), (2, 1), "below"),
+        ((2, 1), (3, 1), "below"),
+    ]
     assert _max_step_across(v, vcells, n) < 1.6
     # the wrap-around edge of the horizontal cross: right of -Z is -X
-    assert _max_step_across(np.concatenate([h[n:2 * n, 3 * n:], h[n:2 * n, :n]], axis=1),
-                            [((0, 0), (0, 1), "right")], n) < 1.6
+    assert (
+        _max_step_across(
+            np.concatenate([h[n : 2 * n, 3 * n :], h[n : 2 * n, :n]], axis=1), [((0, 0), (0, 1), "right")], n
+        )
+        < 1.6
+    )
 
 
 def test_cross_positions():
@@ -147,7 +173,9 @@ def test_load_every_layout_from_files(tmp_path, rng):
         env = load_envmap(tmp_path / f"{layout}.exr")
         assert env.kind == "cube" and env.layout == layout
         np.testing.assert_array_equal(env.pixels, faces)
-    write_exr(tmp_path / "c.exr", faces_to_exr_stack(faces), half=False, attributes={"textureformat": "CubeFace Environment"})
+    write_exr(
+        tmp_path / "c.exr", faces_to_exr_stack(faces), half=False, attributes={"textureformat": "CubeFace Environment"}
+    )
     env = load_envmap(tmp_path / "c.exr")
     assert env.layout == "exrcube"
     np.testing.assert_array_equal(env.pixels, faces)
@@ -185,9 +213,12 @@ def test_dds_cube_is_read_in_face_table_order(tmp_path, rng):
 def test_forced_layout(tmp_path, rng):
     faces = rng.uniform(0, 1, (6, 4, 4, 3)).astype(np.float32)
     write_exr(tmp_path / "s.exr", assemble(faces, "vstrip"), half=False)
-    np.testing.assert_array_equal(load_envmap(tmp_path / "s.exr", "exrcube").pixels,
-                                  exr_stack_to_faces(assemble(faces, "vstrip")))
-    with pytest.raises(InputError, match=r"s\.exr: a 4 x 24 image does not fit --layout hcross, which needs an aspect ratio of 4:3"):
+    np.testing.assert_array_equal(
+        load_envmap(tmp_path / "s.exr", "exrcube").pixels, exr_stack_to_faces(assemble(faces, "vstrip"))
+    )
+    with pytest.raises(
+        InputError, match=r"s\.exr: a 4 x 24 image does not fit --layout hcross, which needs an aspect ratio of 4:3"
+    ):
         load_envmap(tmp_path / "s.exr", "hcross")
     with pytest.raises(InputError, match="--layout dds needs a DDS file"):
         load_envmap(tmp_path / "s.exr", "dds")
@@ -200,14 +231,18 @@ def test_forced_layout(tmp_path, rng):
 def test_faces_pattern_with_a_missing_face(tmp_path):
     for name in cubemap.FACE_NAMES[:4]:
         write_exr(tmp_path / f"sky_{name}.exr", np.ones((4, 4, 3), np.float32))
-    with pytest.raises(InputError, match=r"sky_\{face\}\.exr: face file\(s\) missing: sky_pz\.exr, sky_nz\.exr; provide all six faces"):
+    with pytest.raises(
+        InputError, match=r"sky_\{face\}\.exr: face file\(s\) missing: sky_pz\.exr, sky_nz\.exr; provide all six faces"
+    ):
         load_envmap(str(tmp_path / "sky_{face}.exr"))
 
 
 def test_faces_of_different_sizes(tmp_path):
     for k, name in enumerate(cubemap.FACE_NAMES):
         write_exr(tmp_path / f"s_{name}.exr", np.ones((4, 4 if k else 5, 3), np.float32))
-    with pytest.raises(InputError, match=r"s_px\.exr: face is 5 x 4 texels \(width x height\), but a cube face must be square"):
+    with pytest.raises(
+        InputError, match=r"s_px\.exr: face is 5 x 4 texels \(width x height\), but a cube face must be square"
+    ):
         load_envmap(str(tmp_path / "s_{face}.exr"))
 
 
@@ -218,7 +253,9 @@ def test_face_paths():
 def test_labelled_sample_faces_are_where_the_table_says():
     env = load_envmap(SAMPLES / "labelled_faces.exr")
     assert env.layout == "hcross" and env.pixels.shape == (6, 32, 32, 3)
-    colours = np.array([[0.8, 0.1, 0.1], [0.1, 0.6, 0.6], [0.1, 0.7, 0.1], [0.6, 0.1, 0.6], [0.1, 0.2, 0.9], [0.7, 0.7, 0.1]])
+    colours = np.array(
+        [[0.8, 0.1, 0.1], [0.1, 0.6, 0.6], [0.1, 0.7, 0.1], [0.6, 0.1, 0.6], [0.1, 0.2, 0.9], [0.7, 0.7, 0.1]]
+    )
     for f in range(6):
         np.testing.assert_allclose(env.pixels[f, 4, 28], colours[f], atol=1e-3)
         assert env.pixels[f, 16, 20].min() > 0.99  # the +s bar, right of the centre

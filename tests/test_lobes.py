@@ -20,11 +20,15 @@ def test_roughness_level_round_trip(mip_count):
     if mip_count > 1:
         assert s[-1] == 0.0
         assert np.all(np.diff(s) < 0)
-    np.testing.assert_allclose(lobes.level_of_roughness(s, mip_count), levels if mip_count > 1 else 0.0,
-                               atol=LOBE_MAPPING)
+    np.testing.assert_allclose(
+        lobes.level_of_roughness(s, mip_count), levels if mip_count > 1 else 0.0, atol=LOBE_MAPPING
+    )
     s_any = np.linspace(0, 1, 17)
-    np.testing.assert_allclose(lobes.roughness_of_level(lobes.level_of_roughness(s_any, mip_count), mip_count),
-                               s_any if mip_count > 1 else 1.0, atol=LOBE_MAPPING)
+    np.testing.assert_allclose(
+        lobes.roughness_of_level(lobes.level_of_roughness(s_any, mip_count), mip_count),
+        s_any if mip_count > 1 else 1.0,
+        atol=LOBE_MAPPING,
+    )
 
 
 def test_hoffman_powers_and_their_inverse():
@@ -64,7 +68,7 @@ def test_blinn_exponent_matches_the_half_vector_lobe_to_second_order():
     for theta in (0.01, 0.02, 0.04):
         half = math.cos(theta / 2) ** a
         refl = math.cos(theta) ** (a / 4)
-        assert abs(math.log(half / refl)) < a * theta ** 4  # a theta^4 / 64 in fact
+        assert abs(math.log(half / refl)) < a * theta**4  # a theta^4 / 64 in fact
 
 
 @pytest.mark.parametrize("e", [0.25, 1.0, 7.3, 64.0, 2048.0])

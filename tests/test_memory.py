@@ -42,8 +42,7 @@ def _snapshot(folder: pathlib.Path) -> dict:
 @pytest.fixture
 def prior(tmp_path) -> pathlib.Path:
     out = tmp_path / "baked"
-    result = CliRunner().invoke(main, ["bake", str(SUN), "-o", str(out), "--size", "8", "--irradiance-size", "4",
-                                       "-q"])
+    result = CliRunner().invoke(main, ["bake", str(SUN), "-o", str(out), "--size", "8", "--irradiance-size", "4", "-q"])
     assert result.exit_code == 0, result.output
     return out
 
@@ -55,12 +54,16 @@ def test_max_memory_is_checked_before_the_pixels_are_read(tmp_path, prior):
     write_oiio(whole, np.random.default_rng(1).uniform(0.1, 1, (64, 128, 3)).astype(np.float32))
     truncate(whole, tmp_path / "sky.exr", 0.5)
     before = _snapshot(prior)
-    result = CliRunner().invoke(main, ["bake", str(tmp_path / "sky.exr"), "-o", str(prior), "--size", "512",
-                                       "--max-memory", "200MB"])
+    result = CliRunner().invoke(
+        main, ["bake", str(tmp_path / "sky.exr"), "-o", str(prior), "--size", "512", "--max-memory", "200MB"]
+    )
     line = _one_error_line(result, 1)
-    assert re.fullmatch(rf"cubebake: error: {re.escape(str(tmp_path / 'sky.exr'))}: this bake needs about [0-9.]+ "
-                        r"MiB of memory \(cubebake's estimate for a 128 x 64 lat-long input at --size 512\), more "
-                        r"than the --max-memory limit of 191 MiB; .*raise --max-memory", line), line
+    assert re.fullmatch(
+        rf"cubebake: error: {re.escape(str(tmp_path / 'sky.exr'))}: this bake needs about [0-9.]+ "
+        r"MiB of memory \(cubebake's estimate for a 128 x 64 lat-long input at --size 512\), more "
+        r"than the --max-memory limit of 191 MiB; .*raise --max-memory",
+        line,
+    ), line
     assert _snapshot(prior) == before
     result = CliRunner().invoke(main, ["bake", str(tmp_path / "sky.exr"), "-o", str(prior), "--size", "512"])
     assert "truncated" in _one_error_line(result, 1)  # without the limit the reader speaks
@@ -69,7 +72,7 @@ def test_max_memory_is_checked_before_the_pixels_are_read(tmp_path, prior):
 def test_too_little_available_memory_names_what_to_lower(monkeypatch, tmp_path):
     rooitou = shared_envmap("polyhaven_rooitou_park_1k.hdr")
     held = memory.process_rss() or 0
-    monkeypatch.setattr(memory, "available_memory", lambda: 900 * 2 ** 20)
+    monkeypatch.setattr(memory, "available_memory", lambda: 900 * 2**20)
     base = max(memory.BASE_BYTES, held + memory.HEADROOM_BYTES)
     result = CliRunner().invoke(main, ["bake", str(rooitou), "-o", str(tmp_path / "o"), "--size", "4096"])
     line = _one_error_line(result, 1)
@@ -77,7 +80,7 @@ def test_too_little_available_memory_names_what_to_lower(monkeypatch, tmp_path):
     sizes = [int(s) for s in re.findall(r"lower --size \(--size (\d+) needs about", line)]
     assert len(sizes) == 1 and sizes[0] < 4096, line
     fits = memory.estimate(input_extent(str(rooitou)), BakeSettings(size=sizes[0]), base=base)
-    assert memory.SAFETY * fits.peak - held <= 900 * 2 ** 20
+    assert memory.SAFETY * fits.peak - held <= 900 * 2**20
     assert not (tmp_path / "o").exists()
 
 
@@ -87,16 +90,22 @@ def test_a_memory_error_anywhere_is_one_line_and_leaves_nothing(monkeypatch, pri
     def exhausted(*args, **kwargs):
         raise MemoryError
 
-    for target in ("cubebake.prefilter.filter_chain", "cubebake.outputs.write_chain_exr",
-                   "cubebake.outputs.write_texture_outputs"):
+    for target in (
+        "cubebake.prefilter.filter_chain",
+        "cubebake.outputs.write_chain_exr",
+        "cubebake.outputs.write_texture_outputs",
+    ):
         with monkeypatch.context() as patch:
             patch.setattr(target, exhausted)
-            result = CliRunner().invoke(main, ["bake", str(SUN), "-o", str(prior), "--size", "16", "--format", "exr",
-                                               "--format", "dds"])
+            result = CliRunner().invoke(
+                main, ["bake", str(SUN), "-o", str(prior), "--size", "16", "--format", "exr", "--format", "dds"]
+            )
         line = _one_error_line(result, 1)
         assert line.startswith(f"cubebake: error: {SUN}: ran out of memory while baking (cubebake's estimate: about ")
-        assert line.endswith("no output was written; lower --size (now 16) or --irradiance-size, close other "
-                             "programs, or bake on a machine with more memory"), line
+        assert line.endswith(
+            "no output was written; lower --size (now 16) or --irradiance-size, close other "
+            "programs, or bake on a machine with more memory"
+        ), line
         assert _snapshot(prior) == before, target
 
 
@@ -144,7 +153,7 @@ def test_face_patterns_and_crosses_from_their_headers(tmp_path):
 
 
 def test_sizes_parse_as_documented():
-    assert parse_memory("4GB") == 4 * 10 ** 9 and parse_memory("4GiB") == parse_memory("4g") == 4 << 30
+    assert parse_memory("4GB") == 4 * 10**9 and parse_memory("4GiB") == parse_memory("4g") == 4 << 30
     assert parse_memory("512 MiB") == 512 << 20 and parse_memory("1.5K") == 1536 and parse_memory("100") == 100
     for bad in ("lots", "0", "-1GB", "4 XB", ""):
         with pytest.raises(SettingsError, match="--max-memory must be a size such as 4GB"):
@@ -171,8 +180,8 @@ def test_the_estimate_stays_above_a_real_bake(tmp_path):
     assert os.waitstatus_to_exitcode(status) == 0, proc.stderr.read()
     measured = usage.ru_maxrss * 1024
     guess = memory.estimate(input_extent(str(rooitou)), BakeSettings(size=1024), base=memory.BASE_BYTES).peak
-    assert measured <= memory.SAFETY * guess, (measured / 2 ** 20, guess / 2 ** 20)
-    assert guess <= 1.5 * measured, (measured / 2 ** 20, guess / 2 ** 20)
+    assert measured <= memory.SAFETY * guess, (measured / 2**20, guess / 2**20)
+    assert guess <= 1.5 * measured, (measured / 2**20, guess / 2**20)
     shutil.rmtree(tmp_path, ignore_errors=True)
 
 

@@ -17,8 +17,24 @@ import pytest
 
 PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "cubebake"
 
-BLAS_CALLS = {"dot", "vdot", "inner", "matmul", "tensordot", "solve", "lstsq", "inv", "pinv", "eig", "eigh", "svd",
-              "cholesky", "qr", "multi_dot", "matrix_power"}
+BLAS_CALLS = {
+    "dot",
+    "vdot",
+    "inner",
+    "matmul",
+    "tensordot",
+    "solve",
+    "lstsq",
+    "inv",
+    "pinv",
+    "eig",
+    "eigh",
+    "svd",
+    "cholesky",
+    "qr",
+    "multi_dot",
+    "matrix_power",
+}
 
 
 def _blas_uses(path: pathlib.Path) -> list[str]:
@@ -37,10 +53,16 @@ def _blas_uses(path: pathlib.Path) -> list[str]:
 
 def test_the_scan_finds_blas_calls(tmp_path):
     sample = tmp_path / "sample.py"
-    sample.write_text("import numpy as np\ny = a @ w\nz = np.dot(a, b)\nb @= c\nq = np.einsum('ij,j', a, b, optimize=True)\n"
-                      "r = np.einsum('ij,j', a, b)\n")
+    sample.write_text(
+        "import numpy as np\ny = a @ w\nz = np.dot(a, b)\nb @= c\nq = np.einsum('ij,j', a, b, optimize=True)\n"
+        "r = np.einsum('ij,j', a, b)\n"
+    )
     assert [use.split(": ", 1)[1] for use in _blas_uses(sample)] == [
-        "the @ operator", "dot()", "the @ operator", "einsum(optimize=...) (tensordot, BLAS)"]
+        "the @ operator",
+        "dot()",
+        "the @ operator",
+        "einsum(optimize=...) (tensordot, BLAS)",
+    ]
 
 
 @pytest.mark.parametrize("path", sorted(PACKAGE.rglob("*.py")), ids=lambda p: str(p.relative_to(PACKAGE)))

@@ -28,8 +28,14 @@ def test_rgbm_writes_chain_miplevel_and_irradiance_in_both_containers(rng, tmp_p
     irradiance = (rng.random((6, 4, 4, 3)) + 0.5).astype(np.float32)
     written = write_texture_outputs(tmp_path, "sky", chain, irradiance, "rgbm", ("exr", "dds", "ktx2"))
     names = [o.path.name for o in written]
-    assert names == ["sky.dds", "sky_miplevel.dds", "sky_irradiance.dds",
-                     "sky.ktx2", "sky_miplevel.ktx2", "sky_irradiance.ktx2"]
+    assert names == [
+        "sky.dds",
+        "sky_miplevel.dds",
+        "sky_irradiance.dds",
+        "sky.ktx2",
+        "sky_miplevel.ktx2",
+        "sky_irradiance.ktx2",
+    ]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names)
     entries = {o.path.name: o.entry() for o in written}
     spec = entries["sky.ktx2"]

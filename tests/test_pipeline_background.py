@@ -44,7 +44,11 @@ def test_outputs_are_listed_in_write_order(tmp_path):
     result = pipeline.bake(SUN, tmp_path, size=16, irradiance_size=4, formats=("exr", "dds"), timings=timings)
     sidecar = json.loads(result.sidecar_path.read_text())
     assert [(e["container"], e["role"]) for e in sidecar["outputs"]] == [
-        ("exr", "specular"), ("exr", "irradiance"), ("exr", "irradiance-sh"), ("dds", "specular"),
-        ("dds", "irradiance")]
+        ("exr", "specular"),
+        ("exr", "irradiance"),
+        ("exr", "irradiance-sh"),
+        ("dds", "specular"),
+        ("dds", "irradiance"),
+    ]
     assert timings["write_exr"] > 0.0
     assert all(p.is_file() for p in result.outputs)

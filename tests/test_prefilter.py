@@ -27,8 +27,12 @@ from tests.tolerances import (
     PREFILTER_PROFILE,
 )
 
-PHOTOGRAPHED = ("polyhaven_rooitou_park_1k.hdr", "polyhaven_kiara_1_dawn_1k.hdr",
-                "polyhaven_studio_small_03_1k.hdr", "polyhaven_st_fagans_interior_1k.hdr")
+PHOTOGRAPHED = (
+    "polyhaven_rooitou_park_1k.hdr",
+    "polyhaven_kiara_1_dawn_1k.hdr",
+    "polyhaven_studio_small_03_1k.hdr",
+    "polyhaven_st_fagans_interior_1k.hdr",
+)
 SIZES = (16, 32, 64, 128, 256, 512)
 NEAR = 32  # the output texels nearest the brightest input texel, in every level's sample
 RANDOM = 48  # random output texels per level (all of them for levels of fewer)
@@ -42,8 +46,12 @@ def full_chain(n, lobe, alpha_max=2048.0):
 def sky(h: int, w: int) -> np.ndarray:
     """A smooth coloured sky with some ripple, (h, w, 3) float32 lat-long."""
     d = cubemap.latlong_directions(h, w)
-    return (0.5 + 0.4 * d[..., 1:2] * np.array([0.6, 0.8, 1.0]) + 0.1 * np.sin(5.0 * d[..., 0:1])
-            + 0.05 * np.cos(9.0 * d[..., 2:3])).astype(np.float32)
+    return (
+        0.5
+        + 0.4 * d[..., 1:2] * np.array([0.6, 0.8, 1.0])
+        + 0.1 * np.sin(5.0 * d[..., 0:1])
+        + 0.05 * np.cos(9.0 * d[..., 2:3])
+    ).astype(np.float32)
 
 
 def nearest_latlong_texel(h: int, w: int, direction) -> tuple[int, int]:
@@ -115,9 +123,10 @@ def check_chain(chain, exponents, truth, rng, rms_bound=PREFILTER_FAST_RMS, max_
     near = truth.brightest()
     for level, e in zip(chain, exponents):
         rel = level_errors(level, e, truth, sample(level.shape[1], near, rng))
-        rms, worst = float(np.sqrt(np.mean(rel ** 2))), float(rel.max())
+        rms, worst = float(np.sqrt(np.mean(rel**2))), float(rel.max())
         assert rms <= rms_bound and worst <= max_bound, (
-            f"level of {level.shape[1]} faces, e = {e:.2f}: RMS {100 * rms:.3f}%, max {100 * worst:.3f}%")
+            f"level of {level.shape[1]} faces, e = {e:.2f}: RMS {100 * rms:.3f}%, max {100 * worst:.3f}%"
+        )
 
 
 # -- the accuracy target: every level, every size, both lobes ---------------------------------------
@@ -152,9 +161,11 @@ def test_fast_chain_within_the_target_next_to_small_suns(name, size, lobe, rng):
 
 def test_the_suns_sit_where_the_cases_say():
     """The one-texel suns land next to a cube corner, on an edge and at a face centre."""
-    for name, check in (("sun-near-corner", lambda d: np.sort(np.abs(d))[0] > 0.95 * np.abs(d).max()),
-                        ("sun-on-edge", lambda d: abs(abs(d[0]) - abs(d[2])) < 0.01 * abs(d[0])),
-                        ("sun-at-face-centre", lambda d: abs(d[2]) > 0.9999)):
+    for name, check in (
+        ("sun-near-corner", lambda d: np.sort(np.abs(d))[0] > 0.95 * np.abs(d).max()),
+        ("sun-on-edge", lambda d: abs(abs(d[0]) - abs(d[2])) < 0.01 * abs(d[0])),
+        ("sun-at-face-centre", lambda d: abs(d[2]) > 0.9999),
+    ):
         _, truth = texels_of(name)
         assert check(truth.brightest()), name
 
@@ -244,7 +255,12 @@ def edge_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
     here, there = [], []
     beyond = 1.0 + 1.0 / n  # half a texel past the edge, on the face's own plane
     for f in range(6):
-        for s, t in [(np.full(n, beyond), c), (np.full(n, -beyond), c), (c, np.full(n, beyond)), (c, np.full(n, -beyond))]:
+        for s, t in [
+            (np.full(n, beyond), c),
+            (np.full(n, -beyond), c),
+            (c, np.full(n, beyond)),
+            (c, np.full(n, -beyond)),
+        ]:
             axes = cubemap.FACE_AXES[f]
             d = axes[0] + s[:, None] * axes[1] + t[:, None] * axes[2]
             g, s2, t2 = cubemap.direction_to_face_uv(d)
@@ -358,8 +374,10 @@ def test_blocks_follow_the_rule():
 # -- the parts ------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("kind, rotate_y, mirror_x", [("latlong", 0.0, False), ("latlong", 37.0, True),
-                                                      ("cube", 90.0, False), ("probe", 17.0, True)])
+@pytest.mark.parametrize(
+    "kind, rotate_y, mirror_x",
+    [("latlong", 0.0, False), ("latlong", 37.0, True), ("cube", 90.0, False), ("probe", 17.0, True)],
+)
 def test_block_sums_hold_every_texel_once(kind, rotate_y, mirror_x):
     """bin_texels against a dense float64 sum: every texel goes to the block quarter of its face
     holding its centre (the finest set) or the quarter holding the centre of the finest set's
@@ -389,6 +407,7 @@ def test_block_sums_hold_every_texel_once(kind, rotate_y, mirror_x):
     f, s, t = cubemap.direction_to_face_uv(truth.directions)
     lit = truth.radiance.max(axis=1) > 0
     energy = truth.radiance * truth.solid_angles[:, None]
+
     # the finest set (12 x 12 blocks) holds its quarters (24 x 24) binned from the texels; the 7 x 7
     # set's quarters (14 x 14) are cut from those: each of its quarters holds the units whose
     # centre it holds
@@ -403,7 +422,9 @@ def test_block_sums_hold_every_texel_once(kind, rotate_y, mirror_x):
         uj, ui = quarter(t, 24), quarter(s, 24)
         cell = (f * 24 + uj) * 24 + ui if b == 24 else (f * 14 + to_coarse[uj]) * 14 + to_coarse[ui]
 
-        gap = np.minimum(np.abs(s[:, None] - edges[None, 1:-1]).min(axis=1), np.abs(t[:, None] - edges[None, 1:-1]).min(axis=1))
+        gap = np.minimum(
+            np.abs(s[:, None] - edges[None, 1:-1]).min(axis=1), np.abs(t[:, None] - edges[None, 1:-1]).min(axis=1)
+        )
         assert b == 14 or gap[lit].min() > 1e-9
 
         def total(values, cell=cell, b=b):
@@ -412,12 +433,20 @@ def test_block_sums_hold_every_texel_once(kind, rotate_y, mirror_x):
         for c in range(3):
             np.testing.assert_allclose(raw[:, 1 + c], total(energy[:, c]), rtol=rtol, atol=1e-15)
             for a in range(3):
-                np.testing.assert_allclose(raw[:, 14 + 3 * c + a], total(energy[:, c] * truth.directions[:, a]),
-                                           rtol=max(rtol, 1e-10), atol=1e-14)
+                np.testing.assert_allclose(
+                    raw[:, 14 + 3 * c + a],
+                    total(energy[:, c] * truth.directions[:, a]),
+                    rtol=max(rtol, 1e-10),
+                    atol=1e-14,
+                )
         np.testing.assert_allclose(raw[:, 4], total(truth.solid_angles), rtol=rtol, atol=1e-15 + slack)
         for a in range(3):
-            np.testing.assert_allclose(raw[:, 23 + a], total(truth.solid_angles * truth.directions[:, a]),
-                                       rtol=max(rtol, 1e-10), atol=1e-14 + slack)
+            np.testing.assert_allclose(
+                raw[:, 23 + a],
+                total(truth.solid_angles * truth.directions[:, a]),
+                rtol=max(rtol, 1e-10),
+                atol=1e-14 + slack,
+            )
     from cubebake.texels import block_taps
 
     for b in (7, 12):
@@ -446,21 +475,23 @@ def test_bright_split_conserves_the_energy_and_clamps_the_rest():
     rest = texels.pixels[bright.index] * bright.scale[:, None]
     assert cubemap.luminance(rest.astype(np.float64)).max() <= threshold * (1 + 1e-5)
     omega = texels.solid_angles()[bright.index]
-    np.testing.assert_allclose(bright.energy + rest.astype(np.float64) * omega[:, None],
-                               texels.pixels[bright.index].astype(np.float64) * omega[:, None], rtol=1e-7)
+    np.testing.assert_allclose(
+        bright.energy + rest.astype(np.float64) * omega[:, None],
+        texels.pixels[bright.index].astype(np.float64) * omega[:, None],
+        rtol=1e-7,
+    )
     np.testing.assert_allclose(bright.direction, texels.directions(bright.index), atol=1e-15)
     assert prefilter.CUTOFF <= bright.cutoff <= prefilter.RESIDUAL_MAX_CUTOFF
     grid = prefilter.bright_grid(texels)
     for block in (1, 2, 4):
         records, cells, starts = prefilter._bright_taps(bright, grid, block)
         # merged blocks keep the energy; every record's direction lies within its cell's cone
-        np.testing.assert_allclose(records[:, :3].astype(np.float64).sum(axis=0), bright.energy.sum(axis=0),
-                                   rtol=1e-6)
+        np.testing.assert_allclose(records[:, :3].astype(np.float64).sum(axis=0), bright.energy.sum(axis=0), rtol=1e-6)
         assert np.all(records[:, 22:] == 0.0)  # no solid angle: the bright taps add to N only
         assert starts[0] == 0 and starts[-1] == len(records) and np.all(np.diff(starts) > 0)
         assert len(cells) == len(starts) - 1
         for c in range(len(cells)):
-            members = records[starts[c]:starts[c + 1], 3:6].astype(np.float64)
+            members = records[starts[c] : starts[c + 1], 3:6].astype(np.float64)
             members /= np.linalg.norm(members, axis=1, keepdims=True)
             assert np.arccos(np.clip(members @ cells[c, :3], -1, 1)).max() <= cells[c, 3] + 1e-6
     assert len(prefilter._bright_taps(bright, grid, 1)[0]) == len(bright.index)
@@ -480,8 +511,9 @@ def test_bright_split_picks_the_sorted_thresholds(kind):
     pixels = {
         "sun": lambda: one_texel_sun(h, w, ON_EDGE, 1e4).pixels,
         "signed": lambda: rng.standard_normal((h, w, 3)) * 3.0,
-        "ties": lambda: rng.integers(1, 5, (h, w, 1)) * np.where(rng.random((h, w, 1)) < 0.02, 1e3, 1.0)
-        * np.ones(3),  # more than cap bright texels, of four values: the threshold rises to a tie
+        "ties": lambda: (
+            rng.integers(1, 5, (h, w, 1)) * np.where(rng.random((h, w, 1)) < 0.02, 1e3, 1.0) * np.ones(3)
+        ),  # more than cap bright texels, of four values: the threshold rises to a tie
         "sparse": lambda: np.where(rng.random((h, w, 1)) < 0.003, 500.0, 0.0) * np.ones(3),
     }[kind]().astype(np.float32)
     texels = input_texels(EnvMap("latlong", pixels, "latlong", "x", w, h))
@@ -513,6 +545,7 @@ def test_row_cells_keep_every_cell_near_a_tile(n, reach, most):
     cells = np.column_stack([axes, radius, np.cos(radius), np.sin(radius)])
     origin, spacing = 1.0 / n - 1.0, 2.0 / n
     tiles = -(-n // kernels.TILE_X)
+
     def centre(k):
         return 0.5 * (k * kernels.TILE_X + np.minimum(k * kernels.TILE_X + kernels.TILE_X - 1, n - 1))
 
@@ -558,7 +591,7 @@ def test_interpolation_matches_the_reference(size, factor):
     assert np.abs(one - want).max() <= PREFILTER_INTERPOLATE * np.abs(want).max()
     assert np.array_equal(one, two)
     # texels on the coarse grid are the coarse samples themselves
-    assert np.array_equal(one[:, ::factor, ::factor], coarse[:, apron:m - apron, apron:m - apron])
+    assert np.array_equal(one[:, ::factor, ::factor], coarse[:, apron : m - apron, apron : m - apron])
     # added in place to another level (the bright taps): the same as adding the two
     other = np.random.default_rng(4).random(one.shape).astype(np.float32)
     added = kernels.interpolate_level(coarse, size, factor, apron, weights, add_to=other.copy())

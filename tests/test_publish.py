@@ -83,13 +83,22 @@ def test_only_files_the_old_sidecar_safely_names_are_removed(sky, tmp_path):
     template = {k: v for k, v in sidecar["outputs"][0].items() if k != "sha256"}  # a valid entry
     written = hashlib.sha256(b"as written").hexdigest()
     sidecar["outputs"] += [
-        dict(template, path=path, **extra) for path, extra in [
-            ("../outside.txt", {}), (str(tmp_path / "outside.txt"), {}), ("sub/deep.txt", {}), ("sub", {}),
-            ("link.txt", {}), ("missing.dds", {}), ("..", {}), ("old_changed.txt", {"sha256": written}),
-            ("old_unchanged.txt", {"sha256": written}), ("old_without_sha.txt", {})]]
+        dict(template, path=path, **extra)
+        for path, extra in [
+            ("../outside.txt", {}),
+            (str(tmp_path / "outside.txt"), {}),
+            ("sub/deep.txt", {}),
+            ("sub", {}),
+            ("link.txt", {}),
+            ("missing.dds", {}),
+            ("..", {}),
+            ("old_changed.txt", {"sha256": written}),
+            ("old_unchanged.txt", {"sha256": written}),
+            ("old_without_sha.txt", {}),
+        ]
+    ]
     (out / "sky.json").write_text(json.dumps(sidecar))
-    result = CliRunner().invoke(main, ["bake", str(sky), "-o", str(out), "--size", "8", "--irradiance-size", "4",
-                                       "-q"])
+    result = CliRunner().invoke(main, ["bake", str(sky), "-o", str(out), "--size", "8", "--irradiance-size", "4", "-q"])
     assert result.exit_code == 0, result.output
     assert (tmp_path / "outside.txt").read_text() == "not cubebake's"
     assert (out / "sub" / "deep.txt").exists() and (out / "mine.txt").exists() and (out / "link.txt").is_symlink()
@@ -97,9 +106,11 @@ def test_only_files_the_old_sidecar_safely_names_are_removed(sky, tmp_path):
     assert not (out / "old_unchanged.txt").exists() and not (out / "old_without_sha.txt").exists()
     assert not (out / "sky.hlsl").exists()
     [warning] = result.stderr.splitlines()
-    assert warning == (f"cubebake: warning: {out / 'old_changed.txt'}: an earlier bake of sky wrote this file, but "
-                       "it changed since (its sha256 is not the one sky.json recorded), so it was kept; delete it "
-                       "yourself if you no longer need it")
+    assert warning == (
+        f"cubebake: warning: {out / 'old_changed.txt'}: an earlier bake of sky wrote this file, but "
+        "it changed since (its sha256 is not the one sky.json recorded), so it was kept; delete it "
+        "yourself if you no longer need it"
+    )
 
 
 def test_an_input_the_old_sidecar_lists_is_never_removed(tmp_path):
@@ -109,8 +120,16 @@ def test_an_input_the_old_sidecar_lists_is_never_removed(tmp_path):
     out.mkdir()
     source = out / "sky_src.exr"
     write_oiio(source, np.random.default_rng(6).uniform(0.1, 1.0, (16, 32, 3)).astype(np.float32))
-    (out / "sky_src.json").write_text(json.dumps({"cubebake": "0", "outputs": [
-        {"path": "sky_src.exr", "container": "exr", "role": "specular", "encoding": "rgba16f", "range": 1.0}]}))
+    (out / "sky_src.json").write_text(
+        json.dumps(
+            {
+                "cubebake": "0",
+                "outputs": [
+                    {"path": "sky_src.exr", "container": "exr", "role": "specular", "encoding": "rgba16f", "range": 1.0}
+                ],
+            }
+        )
+    )
     before = source.read_bytes()
     result = CliRunner().invoke(main, ["bake", str(source), "-o", str(out), "--size", "8", "--format", "dds", "-q"])
     assert result.exit_code == 0, result.output

@@ -31,7 +31,7 @@ def test_hdr_round_trip_to_rgbe_precision(tmp_path, rng):
     assert img.file_format == "hdr"
     # RGBE: one shared exponent, 8-bit mantissas: error relative to the texel's largest channel
     err = np.abs(img.pixels - px) / px.max(axis=-1, keepdims=True)
-    assert err.max() <= 2 ** -7
+    assert err.max() <= 2**-7
 
 
 def test_float_tiff_is_linear(tmp_path, rng):
@@ -74,14 +74,18 @@ def test_pfm_written_by_openimageio_is_read_top_row_first(tmp_path, rng, channel
     np.testing.assert_array_equal(got.pixels, read_image(tmp_path / "oiio.exr").pixels)
 
 
-@pytest.mark.parametrize("header", [
-    b"PF 6 4 -1\n",                                  # one line
-    b"PF\t6\t4\t-1.000000\n",                        # tabs
-    b"PF\r\n6 4\r\n-1.0\r\n",                         # CR LF line ends
-    b"PF\n# written by hand\n6 4 # width height\n-1\n",  # netpbm-style comments
-    b"PF\n  6\n\n 4\n-2.5 ",                           # blank lines, a scale of -2.5, one space
-    b"PF\n6 4\n-1e0\x0c",                              # exponent form, form feed
-], ids=["one-line", "tabs", "crlf", "comments", "blanks", "exponent"])
+@pytest.mark.parametrize(
+    "header",
+    [
+        b"PF 6 4 -1\n",  # one line
+        b"PF\t6\t4\t-1.000000\n",  # tabs
+        b"PF\r\n6 4\r\n-1.0\r\n",  # CR LF line ends
+        b"PF\n# written by hand\n6 4 # width height\n-1\n",  # netpbm-style comments
+        b"PF\n  6\n\n 4\n-2.5 ",  # blank lines, a scale of -2.5, one space
+        b"PF\n6 4\n-1e0\x0c",  # exponent form, form feed
+    ],
+    ids=["one-line", "tabs", "crlf", "comments", "blanks", "exponent"],
+)
 def test_pfm_header_variants(tmp_path, rng, header):
     px = rng.uniform(0, 100, (4, 6, 3)).astype(np.float32)
     (tmp_path / "v.pfm").write_bytes(pfm_bytes(px, header=header))
@@ -119,24 +123,30 @@ def test_truncated_pfm(tmp_path):
         elif cut == header - 1:
             pattern = r"cut\.pfm: PFM header is broken: the file ends within the scale .*before any pixel data"
         else:
-            pattern = (rf"cut\.pfm: PFM pixel data is truncated: {cut - header} bytes after the header, where "
-                       r"6 x 4 texels of 3 float32 channel\(s\) need 288")
+            pattern = (
+                rf"cut\.pfm: PFM pixel data is truncated: {cut - header} bytes after the header, where "
+                r"6 x 4 texels of 3 float32 channel\(s\) need 288"
+            )
         with pytest.raises(InputError, match=pattern + ".*" + fix):
             read_image(tmp_path / "cut.pfm")
     (tmp_path / "long.pfm").write_bytes(data + b"trailing bytes are ignored")
     np.testing.assert_array_equal(read_image(tmp_path / "long.pfm").pixels, 1.0)
 
 
-@pytest.mark.parametrize("header,problem", [
-    (b"PF\nsix 4\n-1\n", r"the width 'six' is not a whole number"),
-    (b"PF\n6 -4\n-1\n", r"the height '-4' is not a whole number"),
-    (b"PF\n6 4.5\n-1\n", r"the height '4\.5' is not a whole number"),
-    (b"PF\n6 4\nlittle\n", r"the scale 'little' is not a number"),
-    (b"PF\n6 4\n0.0\n", r"the scale is '0\.0'; its sign must give the byte order"),
-    (b"PF\n6 4\nnan\n", r"the scale is 'nan'; its sign must give the byte order"),
-    (b"PF\n6 4\n-1#x\n", r"the scale must be followed by one whitespace character"),
-    (b"PF\n" + b"#" * 5000 + b"\n6 4\n-1\n", r"no complete header in the first 4096 bytes"),
-], ids=["width", "negative", "fraction", "scale-word", "scale-zero", "scale-nan", "comment-after-scale", "too-long"])
+@pytest.mark.parametrize(
+    "header,problem",
+    [
+        (b"PF\nsix 4\n-1\n", r"the width 'six' is not a whole number"),
+        (b"PF\n6 -4\n-1\n", r"the height '-4' is not a whole number"),
+        (b"PF\n6 4.5\n-1\n", r"the height '4\.5' is not a whole number"),
+        (b"PF\n6 4\nlittle\n", r"the scale 'little' is not a number"),
+        (b"PF\n6 4\n0.0\n", r"the scale is '0\.0'; its sign must give the byte order"),
+        (b"PF\n6 4\nnan\n", r"the scale is 'nan'; its sign must give the byte order"),
+        (b"PF\n6 4\n-1#x\n", r"the scale must be followed by one whitespace character"),
+        (b"PF\n" + b"#" * 5000 + b"\n6 4\n-1\n", r"no complete header in the first 4096 bytes"),
+    ],
+    ids=["width", "negative", "fraction", "scale-word", "scale-zero", "scale-nan", "comment-after-scale", "too-long"],
+)
 def test_bad_pfm_header(tmp_path, header, problem):
     (tmp_path / "bad.pfm").write_bytes(header + bytes(6 * 4 * 12))
     with pytest.raises(InputError, match=r"bad\.pfm: PFM header is broken: " + problem + r".*; export or download"):
@@ -178,7 +188,9 @@ def test_nan_inf_and_negatives_are_replaced_with_a_warning(tmp_path):
     px[2, 3, 2] = -1.0
     px[3, 4] = [-np.inf, np.nan, -2]
     write_oiio(tmp_path / "bad.exr", px, "float")
-    with pytest.warns(ReplacedTexelsWarning, match=r"bad\.exr: 4 texel\(s\) with NaN, infinite or negative values were set to 0"):
+    with pytest.warns(
+        ReplacedTexelsWarning, match=r"bad\.exr: 4 texel\(s\) with NaN, infinite or negative values were set to 0"
+    ):
         img = read_image(tmp_path / "bad.exr")
     assert img.replaced == 4
     assert np.all(np.isfinite(img.pixels)) and img.pixels.min() == 0.0
@@ -230,11 +242,17 @@ def test_zero_size(tmp_path):
 def test_absurd_size_is_refused_before_reading(tmp_path, monkeypatch):
     # OpenImageIO 3.2 refuses a huge header on a tiny file itself, 3.1 leaves it to cubebake's cap
     write_radiance_header(tmp_path / "huge.hdr", 60000, 30000, b"\0" * 64)
-    with pytest.raises(InputError, match=r"huge\.hdr: (cannot read the image \(.*(corrupt|exceed).*\)|"
-                                         r"image of 60000 x 30000 texels is larger than the limit)"):
+    with pytest.raises(
+        InputError,
+        match=r"huge\.hdr: (cannot read the image \(.*(corrupt|exceed).*\)|"
+        r"image of 60000 x 30000 texels is larger than the limit)",
+    ):
         read_image(tmp_path / "huge.hdr")
     # cubebake's own cap (a real 16k x 8k file is too slow for a unit test: lower the cap)
     assert MAX_INPUT_TEXELS == 16384 * 8192
     monkeypatch.setattr("cubebake.io.read.MAX_INPUT_TEXELS", 1000)
-    with pytest.raises(InputError, match=r"sun_sky\.hdr: image of 256 x 128 texels is larger than the limit of 1000 texels; downsample it first"):
+    with pytest.raises(
+        InputError,
+        match=r"sun_sky\.hdr: image of 256 x 128 texels is larger than the limit of 1000 texels; downsample it first",
+    ):
         read_image(SAMPLES / "sun_sky.hdr")

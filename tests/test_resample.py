@@ -28,18 +28,23 @@ from tests.tolerances import (
 
 def env(kind, pixels):
     h, w = pixels.shape[-3:-1] if kind != "cube" else (pixels.shape[1], pixels.shape[1])
-    return EnvMap(kind=kind, pixels=np.ascontiguousarray(pixels, np.float32), layout=kind, path="test", width=w, height=h)
+    return EnvMap(
+        kind=kind, pixels=np.ascontiguousarray(pixels, np.float32), layout=kind, path="test", width=w, height=h
+    )
 
 
 CONSTANT = np.array([0.25, 1.0, 3.0], np.float32)
 
 
-@pytest.mark.parametrize("kind,shape,sizes", [
-    ("latlong", (32, 64), [1, 5, 16, 33, 64]),
-    ("latlong", (45, 90), [7, 31]),
-    ("probe", (40, 40), [3, 12, 40]),
-    ("cube", (9,), [1, 4, 9, 13, 32]),
-])
+@pytest.mark.parametrize(
+    "kind,shape,sizes",
+    [
+        ("latlong", (32, 64), [1, 5, 16, 33, 64]),
+        ("latlong", (45, 90), [7, 31]),
+        ("probe", (40, 40), [3, 12, 40]),
+        ("cube", (9,), [1, 4, 9, 13, 32]),
+    ],
+)
 @pytest.mark.parametrize("rotate_y,mirror_x", [(0.0, False), (37.0, True)])
 def test_constant_map_stays_constant(kind, shape, sizes, rotate_y, mirror_x):
     if kind == "cube":
@@ -84,7 +89,7 @@ def smooth_and_sharp_latlong(h: int) -> np.ndarray:
     d = cubemap.latlong_directions(h, 2 * h)
     base = 1.0 + 0.5 * d[..., 0] + 0.25 * d[..., 1] ** 2
     px = np.stack([base, base * (1 + 0.3 * d[..., 2]), 2 - d[..., 1]], axis=-1)
-    px[h // 3: h // 3 + 2, h // 2: h // 2 + 3] = 200.0  # a small bright patch
+    px[h // 3 : h // 3 + 2, h // 2 : h // 2 + 3] = 200.0  # a small bright patch
     return px.astype(np.float32)
 
 
@@ -95,7 +100,11 @@ def test_latlong_to_cube_matches_the_float64_reference():
         want = naive.latlong_to_cube(ll, n, per_side=max(32, 512 // n))
         rel = np.abs(got - want) / want
         peak = np.abs(got - want) / want.max()  # at the patch's edges, relative to its level
-        assert np.median(rel) < LATLONG_REFERENCE_MEDIAN and peak.max() < LATLONG_REFERENCE_MAX, (n, np.median(rel), peak.max())
+        assert np.median(rel) < LATLONG_REFERENCE_MEDIAN and peak.max() < LATLONG_REFERENCE_MAX, (
+            n,
+            np.median(rel),
+            peak.max(),
+        )
 
 
 def test_smooth_latlong_cube_latlong_round_trip():
@@ -111,8 +120,11 @@ def test_smooth_latlong_cube_latlong_round_trip():
 # Energy: the sun sample at 16, 64, 512 (it is small) and one photographed map at 16, 64, 512;
 # every other shared map at 16 and 128, to keep the module fast.
 ENERGY_CASES = [("sample:sun_sky.hdr", (16, 64, 512)), ("polyhaven_rooitou_park_1k.hdr", (16, 64, 512))]
-ENERGY_CASES += [(name, (16, 128)) for name in shared_envmap_names()
-                 if name not in ("polyhaven_rooitou_park_1k.hdr",) and "Orientation" not in name]
+ENERGY_CASES += [
+    (name, (16, 128))
+    for name in shared_envmap_names()
+    if name not in ("polyhaven_rooitou_park_1k.hdr",) and "Orientation" not in name
+]
 
 
 @pytest.mark.parametrize("name,sizes", ENERGY_CASES, ids=[c[0] for c in ENERGY_CASES])
@@ -144,7 +156,9 @@ def mean_direction(faces: np.ndarray) -> np.ndarray:
 def test_kerner_cube_and_latlong_agree():
     a = to_cube(load_envmap(shared_envmap("openexr_KernerEnvLatLong.exr")), 32)
     b = to_cube(load_envmap(shared_envmap("openexr_KernerEnvCube.exr")), 32)
-    np.testing.assert_allclose(cubemap.solid_angle_weighted_mean(b), cubemap.solid_angle_weighted_mean(a), rtol=KERNER_MEAN)
+    np.testing.assert_allclose(
+        cubemap.solid_angle_weighted_mean(b), cubemap.solid_angle_weighted_mean(a), rtol=KERNER_MEAN
+    )
     angle = np.degrees(np.arccos(np.clip(np.dot(mean_direction(a), mean_direction(b)), -1, 1)))
     assert angle < KERNER_DIRECTION_DEG
     ya, yb = a @ cubemap.LUMINANCE_WEIGHTS, b @ cubemap.LUMINANCE_WEIGHTS
@@ -181,7 +195,7 @@ def test_orientation_maps_land_on_the_table_faces():
 def test_rotation_and_mirror_move_content_as_documented():
     ll = np.zeros((32, 64, 3), np.float32)
     u, v = cubemap.direction_to_latlong(np.array([0.0, 0.0, 1.0]))  # a patch at +Z
-    ll[int(v * 32) - 1: int(v * 32) + 1, int(u * 64) - 1: int(u * 64) + 1] = 1.0
+    ll[int(v * 32) - 1 : int(v * 32) + 1, int(u * 64) - 1 : int(u * 64) + 1] = 1.0
     e = env("latlong", ll)
     face_of_peak = lambda faces: int(np.argmax(faces.sum(axis=(1, 2, 3))))  # noqa: E731
     assert face_of_peak(to_cube(e, 8)) == 4  # +Z
@@ -199,8 +213,14 @@ def test_results_do_not_depend_on_the_thread_count():
     runs = []
     for threads in (1, numba.config.NUMBA_NUM_THREADS):
         numba.set_num_threads(threads)
-        runs.append((to_cube(e, 20, rotate_y=10.0), to_cube(cube, 7), to_cube(cube, 13, rotate_y=45.0),
-                     cube_to_latlong(cube.pixels, 9)))
+        runs.append(
+            (
+                to_cube(e, 20, rotate_y=10.0),
+                to_cube(cube, 7),
+                to_cube(cube, 13, rotate_y=45.0),
+                cube_to_latlong(cube.pixels, 9),
+            )
+        )
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     for x, y in zip(runs[0], runs[1]):
         assert x.tobytes() == y.tobytes()
@@ -208,7 +228,7 @@ def test_results_do_not_depend_on_the_thread_count():
 
 def test_bad_sizes():
     e = env("latlong", np.ones((4, 8, 3)))
-    for bad in (0, -3, 2.5, True, 10 ** 6):
+    for bad in (0, -3, 2.5, True, 10**6):
         with pytest.raises(SettingsError):
             to_cube(e, bad)
     with pytest.raises(SettingsError, match="finite"):

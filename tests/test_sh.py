@@ -53,24 +53,46 @@ def test_basis_matches_the_cartesian_table(rng):
 
 def test_basis_formulas_are_the_published_constants():
     assert sh.basis_formulas(2) == [
-        "Y00 = 0.282095", "Y1-1 = 0.488603 y", "Y10 = 0.488603 z", "Y11 = 0.488603 x",
-        "Y2-2 = 1.092548 xy", "Y2-1 = 1.092548 yz", "Y20 = 0.315392 (3z^2 - 1)",
-        "Y21 = 1.092548 xz", "Y22 = 0.546274 (x^2 - y^2)",
+        "Y00 = 0.282095",
+        "Y1-1 = 0.488603 y",
+        "Y10 = 0.488603 z",
+        "Y11 = 0.488603 x",
+        "Y2-2 = 1.092548 xy",
+        "Y2-1 = 1.092548 yz",
+        "Y20 = 0.315392 (3z^2 - 1)",
+        "Y21 = 1.092548 xz",
+        "Y22 = 0.546274 (x^2 - y^2)",
     ]
     assert len(sh.BASIS_FORMULAS) == 25
     # every printed constant is the table's value at a point where the polynomial part is known
     d = np.array([[0.48, 0.6, 0.64]])  # unit
     x, y, z = d[0]
     poly = {
-        "": 1, "y": y, "z": z, "x": x, "xy": x * y, "yz": y * z, "(3z^2 - 1)": 3 * z * z - 1, "xz": x * z,
-        "(x^2 - y^2)": x * x - y * y, "y (3x^2 - y^2)": y * (3 * x * x - y * y), "xyz": x * y * z,
-        "y (5z^2 - 1)": y * (5 * z * z - 1), "z (5z^2 - 3)": z * (5 * z * z - 3), "x (5z^2 - 1)": x * (5 * z * z - 1),
-        "z (x^2 - y^2)": z * (x * x - y * y), "x (x^2 - 3y^2)": x * (x * x - 3 * y * y),
-        "xy (x^2 - y^2)": x * y * (x * x - y * y), "yz (3x^2 - y^2)": y * z * (3 * x * x - y * y),
-        "xy (7z^2 - 1)": x * y * (7 * z * z - 1), "yz (7z^2 - 3)": y * z * (7 * z * z - 3),
-        "(35z^4 - 30z^2 + 3)": 35 * z ** 4 - 30 * z * z + 3, "xz (7z^2 - 3)": x * z * (7 * z * z - 3),
-        "(x^2 - y^2)(7z^2 - 1)": (x * x - y * y) * (7 * z * z - 1), "xz (x^2 - 3y^2)": x * z * (x * x - 3 * y * y),
-        "(x^4 - 6x^2y^2 + y^4)": x ** 4 - 6 * x * x * y * y + y ** 4,
+        "": 1,
+        "y": y,
+        "z": z,
+        "x": x,
+        "xy": x * y,
+        "yz": y * z,
+        "(3z^2 - 1)": 3 * z * z - 1,
+        "xz": x * z,
+        "(x^2 - y^2)": x * x - y * y,
+        "y (3x^2 - y^2)": y * (3 * x * x - y * y),
+        "xyz": x * y * z,
+        "y (5z^2 - 1)": y * (5 * z * z - 1),
+        "z (5z^2 - 3)": z * (5 * z * z - 3),
+        "x (5z^2 - 1)": x * (5 * z * z - 1),
+        "z (x^2 - y^2)": z * (x * x - y * y),
+        "x (x^2 - 3y^2)": x * (x * x - 3 * y * y),
+        "xy (x^2 - y^2)": x * y * (x * x - y * y),
+        "yz (3x^2 - y^2)": y * z * (3 * x * x - y * y),
+        "xy (7z^2 - 1)": x * y * (7 * z * z - 1),
+        "yz (7z^2 - 3)": y * z * (7 * z * z - 3),
+        "(35z^4 - 30z^2 + 3)": 35 * z**4 - 30 * z * z + 3,
+        "xz (7z^2 - 3)": x * z * (7 * z * z - 3),
+        "(x^2 - y^2)(7z^2 - 1)": (x * x - y * y) * (7 * z * z - 1),
+        "xz (x^2 - 3y^2)": x * z * (x * x - 3 * y * y),
+        "(x^4 - 6x^2y^2 + y^4)": x**4 - 6 * x * x * y * y + y**4,
     }
     values = ref.basis_cartesian(d)[0]
     for k, text in enumerate(sh.BASIS_FORMULAS):
@@ -117,15 +139,16 @@ def test_constant_environment(n):
     coeffs = sh.project_sh(faces, 4)
     np.testing.assert_allclose(coeffs[0], c * math.sqrt(4 * math.pi), rtol=tol.SH_CONSTANT_L00)
     assert np.abs(coeffs[1:16]).max() < tol.SH_CONSTANT_OTHERS * c
-    assert np.abs(coeffs[16:]).max() < tol.SH_CONSTANT_BAND4 * c / n ** 2
+    assert np.abs(coeffs[16:]).max() < tol.SH_CONSTANT_BAND4 * c / n**2
     e_lm = sh.irradiance_sh(coeffs[:9])
     normals = cubemap.texel_directions(7).reshape(-1, 3)
     np.testing.assert_allclose(sh.eval_sh(e_lm, normals), math.pi * c, rtol=tol.SH_IRRADIANCE_CONSTANT)
     assert sh.min_irradiance(e_lm) == pytest.approx(np.full(3, math.pi * c), rel=tol.SH_IRRADIANCE_CONSTANT)
     np.testing.assert_allclose(sh.irradiance_cube_from_sh(e_lm, 4), math.pi * c, rtol=1e-6)
     for window in ("hann", "lanczos"):
-        np.testing.assert_allclose(sh.eval_sh(sh.irradiance_sh(coeffs[:9], window, 0), normals), math.pi * c,
-                                   rtol=tol.SH_IRRADIANCE_CONSTANT)
+        np.testing.assert_allclose(
+            sh.eval_sh(sh.irradiance_sh(coeffs[:9], window, 0), normals), math.pi * c, rtol=tol.SH_IRRADIANCE_CONSTANT
+        )
 
 
 def test_constant_environment_exact_cube():
@@ -161,13 +184,27 @@ def test_directional_light_coefficients():
     want_exact = np.array([Y00, 0, math.sqrt(3 / (4 * math.pi)), 0, 0, 0, 2 * math.sqrt(5 / (16 * math.pi)), 0, 0])
     np.testing.assert_allclose(coeffs[:, 0] / power, want_exact, atol=1e-12)
     coeffs_x = sh.project_sh(single_texel(n, 0, c, c, power)) / power
-    want_x = np.array([Y00, 0, 0, math.sqrt(3 / (4 * math.pi)), 0, 0, -math.sqrt(5 / (16 * math.pi)), 0,
-                       math.sqrt(15 / (16 * math.pi))])
+    want_x = np.array(
+        [
+            Y00,
+            0,
+            0,
+            math.sqrt(3 / (4 * math.pi)),
+            0,
+            0,
+            -math.sqrt(5 / (16 * math.pi)),
+            0,
+            math.sqrt(15 / (16 * math.pi)),
+        ]
+    )
     np.testing.assert_allclose(coeffs_x[:, 2], want_x, atol=1e-12)
     # any texel: L_lm = power * Y_lm(d_j), the delta's analytic coefficients
     d = cubemap.texel_directions(n)[3, 2, 11]
-    np.testing.assert_allclose(sh.project_sh(single_texel(n, 3, 2, 11, power), 4)[:, 0],
-                               power * ref.basis_cartesian(d), atol=1e-12 * power * 10)
+    np.testing.assert_allclose(
+        sh.project_sh(single_texel(n, 3, 2, 11, power), 4)[:, 0],
+        power * ref.basis_cartesian(d),
+        atol=1e-12 * power * 10,
+    )
 
 
 def test_directional_light_irradiance():
@@ -250,7 +287,8 @@ def test_irradiance_matrix_equals_sh_evaluation(rng):
     # RH2001's printed c1..c5 are products of already-rounded values: they match the exact
     # expressions to the 6th decimal (c3 = 0.7431239 exactly vs 0.743125 printed)
     assert (sh.C1, sh.C2, sh.C3, sh.C4, sh.C5) == pytest.approx(
-        (0.429043, 0.511664, 0.743125, 0.886227, 0.247708), abs=1.5e-6)
+        (0.429043, 0.511664, 0.743125, 0.886227, 0.247708), abs=1.5e-6
+    )
     normals = rng.normal(size=(500, 3))
     normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
     n4 = np.concatenate([normals, np.ones((500, 1))], axis=-1)
@@ -338,14 +376,18 @@ def test_latlong_irradiance_is_the_texel_sum_within_the_horizon_band(rng):
     f, s, t = cubemap.direction_to_face_uv(truth.directions)
     cell = (f * fine + cubemap.face_coordinate_to_index(t, fine)) * fine + cubemap.face_coordinate_to_index(s, fine)
     rest = np.minimum(truth.radiance, 3e4 / 10)  # the bound of the rest (the sun's excess is exact)
-    energy = np.stack([np.bincount(cell, weights=rest[:, c] * truth.solid_angles, minlength=6 * fine * fine)
-                       for c in range(3)], axis=1).reshape(6, fine, fine, 3)
+    energy = np.stack(
+        [np.bincount(cell, weights=rest[:, c] * truth.solid_angles, minlength=6 * fine * fine) for c in range(3)],
+        axis=1,
+    ).reshape(6, fine, fine, 3)
     bound = ref.horizon_band_bound(energy, normals)
     assert np.all(np.abs(cube - want) <= bound + tol.EXACT_STORAGE * want.max())
 
 
-@pytest.mark.parametrize("n, fine, size", [(15, 15, 5), (30, 30, 7), (24, 24, 9), (64, 16, 6),
-                                           pytest.param(64, 64, 13, marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "n, fine, size",
+    [(15, 15, 5), (30, 30, 7), (24, 24, 9), (64, 16, 6), pytest.param(64, 64, 13, marks=pytest.mark.slow)],
+)
 def test_tiled_walk_is_the_brute_force_sum_in_float64(rng, n, fine, size):
     # quadtrees of 1 (15), 2 (30), 4 (24 12 6 3), 5 (16 .. 1) and 7 (64 .. 1) levels; output sizes
     # that leave partial tiles; 64 -> 16 gives fine moments whose channels point different ways
@@ -366,8 +408,9 @@ def test_coarser_grids_stay_within_the_horizon_band_bound():
     full = sh.irradiance_cube(faces, 8, fine_size=n).astype(np.float64).reshape(-1, 3)
     for fine in (32, 16):
         reduced = sh.irradiance_cube(faces, 8, fine_size=fine).astype(np.float64).reshape(-1, 3)
-        bound = (ref.horizon_band_bound(ref.box_reduce_energy(faces, n // fine), normals)
-                 + ref.horizon_band_bound(ref.box_reduce_energy(faces, 1), normals))
+        bound = ref.horizon_band_bound(ref.box_reduce_energy(faces, n // fine), normals) + ref.horizon_band_bound(
+            ref.box_reduce_energy(faces, 1), normals
+        )
         assert np.all(np.abs(reduced - full) <= bound + 1e-5 * full)
 
 
@@ -387,8 +430,13 @@ def test_default_grid_changes_irradiance_by_a_tiny_amount():
 def test_compare_irradiance():
     exact = np.full((6, 4, 4, 3), 2.0, np.float32)
     same = sh.compare_irradiance(exact, exact)
-    assert same == {"rms_relative": 0.0, "mean_relative": 0.0, "max_relative": 0.0, "max_relative_to_mean": 0.0,
-                    "mean_relative_to_mean": 0.0}
+    assert same == {
+        "rms_relative": 0.0,
+        "mean_relative": 0.0,
+        "max_relative": 0.0,
+        "max_relative_to_mean": 0.0,
+        "mean_relative_to_mean": 0.0,
+    }
     approx = exact.copy()
     approx[2, 1, 1, 0] = 2.2
     stats = sh.compare_irradiance(exact, approx)
@@ -427,8 +475,13 @@ def test_sidecar_object():
     np.testing.assert_allclose(back["normalized_radiance"], coeffs / average, rtol=1e-15)
     np.testing.assert_allclose(np.array(back["normalized_radiance"])[0] * Y00, 1.0, rtol=tol.AVERAGE_VS_L00)
     width = sh.resolve_window_param(coeffs, "hann", 0)
-    assert back["window"] == {"requested": "hann", "name": "hann", "requested_param": 0.0, "param": width,
-                              "band_weights": sh.sh_window_weights(2, "hann", width).tolist()}
+    assert back["window"] == {
+        "requested": "hann",
+        "name": "hann",
+        "requested_param": 0.0,
+        "param": width,
+        "band_weights": sh.sh_window_weights(2, "hann", width).tolist(),
+    }
     np.testing.assert_array_equal(back["irradiance"], sh.irradiance_sh(coeffs, "hann", 0))
     np.testing.assert_array_equal(back["irradiance_matrix"], sh.irradiance_matrices(coeffs, "hann", width))
     assert back["min_irradiance"] == sh.min_irradiance(sh.irradiance_sh(coeffs, "hann", 0)).tolist()
@@ -454,8 +507,13 @@ def test_results_are_bit_identical_at_any_thread_count():
         for threads in (1, 2):
             numba.set_num_threads(threads)
             coeffs = sh.project_sh(faces, 4)
-            results.append((coeffs.tobytes(), sh.irradiance_cube(faces, 6, fine_size=16).tobytes(),
-                            sh.eval_sh(coeffs, dirs).tobytes()))
+            results.append(
+                (
+                    coeffs.tobytes(),
+                    sh.irradiance_cube(faces, 6, fine_size=16).tobytes(),
+                    sh.eval_sh(coeffs, dirs).tobytes(),
+                )
+            )
     finally:
         numba.set_num_threads(before)
     assert results[0] == results[1]

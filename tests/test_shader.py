@@ -48,8 +48,10 @@ float4 main(float3 dir : TEXCOORD0) : SV_Target
 
 def glsl_program(include: str, separate: bool, version: str) -> str:
     """A fragment shader around the GLSL include; version e.g. "300 es" or "330"."""
-    main = GLSL_MAIN.format(miplevel_uniform="uniform highp samplerCube u_miplevel;" if separate else "",
-                            miplevel_arg="u_miplevel, " if separate else "")
+    main = GLSL_MAIN.format(
+        miplevel_uniform="uniform highp samplerCube u_miplevel;" if separate else "",
+        miplevel_arg="u_miplevel, " if separate else "",
+    )
     return f"#version {version}\nprecision highp float;\n{include}{main}"
 
 
@@ -73,13 +75,16 @@ def vulkan_program(include: str, separate: bool) -> str:
     """A Vulkan GLSL 450 fragment shader around the include (compiled to SPIR-V with -V)."""
     main = VULKAN_MAIN.format(
         miplevel_uniform="layout(set = 0, binding = 1) uniform highp samplerCube u_miplevel;" if separate else "",
-        miplevel_arg="u_miplevel, " if separate else "")
+        miplevel_arg="u_miplevel, " if separate else "",
+    )
     return f"#version 450\n{include}{main}"
 
 
 def hlsl_program(include: str, separate: bool) -> str:
-    main = HLSL_MAIN.format(miplevel_uniform="TextureCube g_miplevel : register(t1);" if separate else "",
-                            miplevel_arg="g_miplevel, " if separate else "")
+    main = HLSL_MAIN.format(
+        miplevel_uniform="TextureCube g_miplevel : register(t1);" if separate else "",
+        miplevel_arg="g_miplevel, " if separate else "",
+    )
     return include + main
 
 
@@ -91,12 +96,18 @@ def sample_coeffs(rng) -> np.ndarray:
     return rng.normal(size=(9, 3)) * np.array([1.0, 0.5, 0.25])
 
 
-CASES = [(enc, m, sep) for enc in ENCODINGS for m in (3, 5) for sep in (False, True)
-         if sep or not needs_miplevel_cube(enc, m)]
+CASES = [
+    (enc, m, sep)
+    for enc in ENCODINGS
+    for m in (3, 5)
+    for sep in (False, True)
+    if sep or not needs_miplevel_cube(enc, m)
+]
 
 
-@pytest.mark.parametrize("encoding,mips,separate",
-                         [c if k == 0 else pytest.param(*c, marks=pytest.mark.slow) for k, c in enumerate(CASES)])
+@pytest.mark.parametrize(
+    "encoding,mips,separate", [c if k == 0 else pytest.param(*c, marks=pytest.mark.slow) for k, c in enumerate(CASES)]
+)
 def test_include_compiles(tmp_path, rng, encoding, mips, separate):
     harness.require("glslang")
     coeffs = sample_coeffs(rng)
@@ -106,11 +117,15 @@ def test_include_compiles(tmp_path, rng, encoding, mips, separate):
         path = tmp_path / name
         path.write_text(glsl_program(glsl, separate, version))
         proc = glslang(path)
-        assert proc.returncode == 0, f"GLSL {version} ({encoding}, M={mips}, separate={separate}):\n{proc.stdout}{proc.stderr}"
+        assert proc.returncode == 0, (
+            f"GLSL {version} ({encoding}, M={mips}, separate={separate}):\n{proc.stdout}{proc.stderr}"
+        )
     path = tmp_path / "vk.frag"
     path.write_text(vulkan_program(glsl, separate))
     proc = glslang(path, "-V", "-o", str(tmp_path / "vk.spv"))
-    assert proc.returncode == 0, f"Vulkan GLSL 450 ({encoding}, M={mips}, separate={separate}):\n{proc.stdout}{proc.stderr}"
+    assert proc.returncode == 0, (
+        f"Vulkan GLSL 450 ({encoding}, M={mips}, separate={separate}):\n{proc.stdout}{proc.stderr}"
+    )
     path = tmp_path / "ps.hlsl"
     path.write_text(hlsl_program(hlsl, separate))
     proc = glslang(path, "-D", "-V", "-e", "main", "-S", "frag", "-o", str(tmp_path / "ps.spv"))
@@ -135,12 +150,20 @@ def test_validator_rejects_a_broken_include(tmp_path, rng):
 def sh_sum(coeffs: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """Slow reference: E(n) = sum_lm E_lm Y_lm(n) with the real basis written out term by term."""
     x, y, z = directions[..., 0], directions[..., 1], directions[..., 2]
-    basis = np.stack([
-        np.full_like(x, 0.5 * np.sqrt(1 / np.pi)),
-        np.sqrt(3 / (4 * np.pi)) * y, np.sqrt(3 / (4 * np.pi)) * z, np.sqrt(3 / (4 * np.pi)) * x,
-        0.5 * np.sqrt(15 / np.pi) * x * y, 0.5 * np.sqrt(15 / np.pi) * y * z,
-        0.25 * np.sqrt(5 / np.pi) * (3 * z * z - 1), 0.5 * np.sqrt(15 / np.pi) * x * z,
-        0.25 * np.sqrt(15 / np.pi) * (x * x - y * y)], axis=-1)
+    basis = np.stack(
+        [
+            np.full_like(x, 0.5 * np.sqrt(1 / np.pi)),
+            np.sqrt(3 / (4 * np.pi)) * y,
+            np.sqrt(3 / (4 * np.pi)) * z,
+            np.sqrt(3 / (4 * np.pi)) * x,
+            0.5 * np.sqrt(15 / np.pi) * x * y,
+            0.5 * np.sqrt(15 / np.pi) * y * z,
+            0.25 * np.sqrt(5 / np.pi) * (3 * z * z - 1),
+            0.5 * np.sqrt(15 / np.pi) * x * z,
+            0.25 * np.sqrt(15 / np.pi) * (x * x - y * y),
+        ],
+        axis=-1,
+    )
     return basis @ coeffs
 
 
@@ -153,8 +176,11 @@ def test_sh_matrices_equal_the_sh_sum(rng):
     quad = np.einsum("ni,cij,nj->nc", p, m, p)
     np.testing.assert_allclose(quad, sh_sum(coeffs, d), rtol=0, atol=SHADER_SH_MATRIX)
     # lower orders: missing bands are zero
-    np.testing.assert_allclose(np.einsum("ni,cij,nj->nc", p, shader.sh_irradiance_matrices(coeffs[:4]), p),
-                               sh_sum(np.concatenate([coeffs[:4], np.zeros((5, 3))]), d), atol=SHADER_SH_MATRIX)
+    np.testing.assert_allclose(
+        np.einsum("ni,cij,nj->nc", p, shader.sh_irradiance_matrices(coeffs[:4]), p),
+        sh_sum(np.concatenate([coeffs[:4], np.zeros((5, 3))]), d),
+        atol=SHADER_SH_MATRIX,
+    )
 
 
 def test_emit_shader_constants_and_errors(rng):

@@ -46,15 +46,36 @@ def _stages(folder: pathlib.Path) -> list[pathlib.Path]:
 def baked(tmp_path) -> pathlib.Path:
     """An output folder holding a previous (small) bake of the sample."""
     out = tmp_path / "baked"
-    result = CliRunner().invoke(main, ["bake", str(SUN), "-o", str(out), "--size", "8", "--irradiance-size", "4",
-                                       "--format", "exr", "--format", "dds", "-q"])
+    result = CliRunner().invoke(
+        main,
+        [
+            "bake",
+            str(SUN),
+            "-o",
+            str(out),
+            "--size",
+            "8",
+            "--irradiance-size",
+            "4",
+            "--format",
+            "exr",
+            "--format",
+            "dds",
+            "-q",
+        ],
+    )
     assert result.exit_code == 0, result.output
     return out
 
 
 def _start(out: pathlib.Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "cubebake", "bake", str(SUN), "-o", str(out), *SLOW, "-q"],
-                            env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "cubebake", "bake", str(SUN), "-o", str(out), *SLOW, "-q"],
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _wait_for(proc: subprocess.Popen, out: pathlib.Path, moment: str, timeout: float = 120.0) -> pathlib.Path:
@@ -78,9 +99,11 @@ def _finish(proc: subprocess.Popen) -> tuple[int, str]:
 
 
 @pytest.mark.slow  # a bake process of about a second
-@pytest.mark.parametrize("signum,moment", [(signal.SIGTERM, "staged"), (signal.SIGTERM, "writing"),
-                                           (signal.SIGHUP, "writing")],
-                         ids=["TERM-staged", "TERM-writing", "HUP-writing"])
+@pytest.mark.parametrize(
+    "signum,moment",
+    [(signal.SIGTERM, "staged"), (signal.SIGTERM, "writing"), (signal.SIGHUP, "writing")],
+    ids=["TERM-staged", "TERM-writing", "HUP-writing"],
+)
 def test_term_and_hup_end_a_bake_like_an_interrupt(baked, signum, moment):
     before = _snapshot(baked)
     proc = _start(baked)
@@ -89,8 +112,10 @@ def test_term_and_hup_end_a_bake_like_an_interrupt(baked, signum, moment):
     code, err = _finish(proc)
     assert code == 128 + signum, err
     name = signal.Signals(signum).name
-    assert err.splitlines() == [f"cubebake: error: interrupted by {name}; outputs already in place were left as they "
-                                "were, and this bake's staged files were removed"]
+    assert err.splitlines() == [
+        f"cubebake: error: interrupted by {name}; outputs already in place were left as they "
+        "were, and this bake's staged files were removed"
+    ]
     assert _stages(baked) == []
     assert _snapshot(baked) == before
 
@@ -106,8 +131,9 @@ def test_a_killed_bake_leaves_staging_that_the_next_bake_removes(baked, moment):
     assert code == -signal.SIGKILL
     assert _stages(baked) == [stage]  # no process could remove it
     assert _snapshot(baked) == before  # the previous bake is untouched
-    result = CliRunner().invoke(main, ["bake", str(SUN), "-o", str(baked), "--size", "8", "--irradiance-size", "4",
-                                       "-q"])
+    result = CliRunner().invoke(
+        main, ["bake", str(SUN), "-o", str(baked), "--size", "8", "--irradiance-size", "4", "-q"]
+    )
     assert result.exit_code == 0, result.output
     assert _stages(baked) == []
 
@@ -135,6 +161,7 @@ def test_a_running_bake_keeps_its_staging(baked, tmp_path):
 
 # -- the ownership rules, one by one -------------------------------------------------------------
 
+
 def _folder(out: pathlib.Path, record: str | None, age: float = 0.0) -> pathlib.Path:
     folder = out / f".sky.test{len(list(out.iterdir()))}{staging.STAGING_SUFFIX}"
     folder.mkdir()
@@ -152,8 +179,9 @@ def test_ownership_without_flock(tmp_path, monkeypatch):
     monkeypatch.setattr(staging, "fcntl", None)
     host = staging.socket.gethostname()
     parent = os.getppid()
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
-                          text=True).stdout.strip()
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    ).stdout.strip()
     assert staging.is_stale(_folder(tmp_path, f"{dead} - {host}\n"))
     assert staging.is_stale(_folder(tmp_path, f"{parent} 1 {host}\n"))  # the pid was reused since
     assert not staging.is_stale(_folder(tmp_path, f"{parent} {staging._start_token(parent) or '-'} {host}\n"))

@@ -58,8 +58,13 @@ def work(tmp_path_factory):
     tall = case("faces_tall")  # px is 8 wide and 12 high, the others 8 x 8
     mixed = case("faces_mixed")  # nz is 4 x 4, the others 8 x 8
     for face in ("px", "nx", "py", "ny", "pz", "nz"):
-        write_oiio(tall / f"env_{face}.exr", rng.uniform(0.1, 1.0, (12 if face == "px" else 8, 8, 3)).astype(np.float32))
-        write_oiio(mixed / f"env_{face}.exr", rng.uniform(0.1, 1.0, (4, 4, 3) if face == "nz" else (8, 8, 3)).astype(np.float32))
+        write_oiio(
+            tall / f"env_{face}.exr", rng.uniform(0.1, 1.0, (12 if face == "px" else 8, 8, 3)).astype(np.float32)
+        )
+        write_oiio(
+            mixed / f"env_{face}.exr",
+            rng.uniform(0.1, 1.0, (4, 4, 3) if face == "nz" else (8, 8, 3)).astype(np.float32),
+        )
     (case("not_a_texture") / "env.ktx2").write_text("not a KTX2 file")
     ktx2_identifier = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
     (case("ktx2_input") / "env.ktx2").write_bytes(ktx2_identifier + bytes(100))
@@ -70,8 +75,24 @@ def work(tmp_path_factory):
     (root / "a_folder.exr").mkdir()
 
     prior = root / "prior"
-    result = CliRunner().invoke(main, ["bake", str(root / "good" / "env.exr"), "-o", str(prior), "--size", "8",
-                                       "--irradiance-size", "4", "--format", "exr", "--format", "dds", "-q"])
+    result = CliRunner().invoke(
+        main,
+        [
+            "bake",
+            str(root / "good" / "env.exr"),
+            "-o",
+            str(prior),
+            "--size",
+            "8",
+            "--irradiance-size",
+            "4",
+            "--format",
+            "exr",
+            "--format",
+            "dds",
+            "-q",
+        ],
+    )
     assert result.exit_code == 0, result.output
     return root
 
@@ -89,114 +110,347 @@ O = "{out}"
 # (id, command line, exit code, the file the message names, pattern of "<problem>; <fix>")
 CASES = [
     # -- input files (exit 1)
-    ("missing file", ["bake", "{root}/good/nope.hdr", "-o", O], 1, "{root}/good/nope.hdr",
-     r"file not found; check the path"),
-    ("folder as input", ["bake", "{root}/folder_input/env.exr", "-o", O], 1, "{root}/folder_input/env.exr",
-     r"is a folder, not an image file; pass an image file"),
-    ("empty file", ["bake", "{root}/empty/env.hdr", "-o", O], 1, "{root}/empty/env.hdr",
-     r"file is empty \(0 bytes\); export or download the file again"),
-    ("text renamed .hdr", ["bake", "{root}/text/env.hdr", "-o", O], 1, "{root}/text/env.hdr",
-     r"cannot read the image \(.+\); pass an \.hdr, \.exr"),
-    ("truncated exr", ["bake", "{root}/truncated/env.exr", "-o", O], 1, "{root}/truncated/env.exr",
-     r"cannot read the pixels, the file is truncated or damaged \(.+\); export or download the file again"),
-    ("truncated pfm", ["bake", "{root}/truncated_pfm/env.pfm", "-o", O], 1, "{root}/truncated_pfm/env.pfm",
-     r"PFM pixel data is truncated: 1000 bytes after the header, where 32 x 16 texels of 3 float32 channel\(s\) "
-     r"need 6144; export or download the file again"),
-    ("bad pfm header", ["bake", "{root}/bad_pfm_header/env.pfm", "-o", O], 1, "{root}/bad_pfm_header/env.pfm",
-     r"PFM header is broken: the height 'sixteen' is not a whole number; export or download the file again"),
-    ("KTX2 as input", ["bake", "{root}/ktx2_input/env.ktx2", "-o", O], 1, "{root}/ktx2_input/env.ktx2",
-     r"is a KTX2 file, which cubebake writes but does not read; bake from the \.exr"),
-    ("unknown format", ["bake", "{root}/unknown_format/env.xyz", "-o", O], 1, "{root}/unknown_format/env.xyz",
-     r"cannot read the image \(no reader knows this file's format\); pass an \.hdr"),
-    ("2 channels", ["bake", "{root}/two_channels/env.exr", "-o", O], 1, "{root}/two_channels/env.exr",
-     r"image has 2 channels \(R, G\), cubebake needs grey, RGB or RGBA; save it with 1, 3 or 4 channels"),
-    ("3:2 image", ["bake", "{root}/aspect_3_2/env.exr", "-o", O], 1, "{root}/aspect_3_2/env.exr",
-     r"a 30 x 20 image fits no environment-map layout; use one of the aspect ratios 2:1 lat-long"),
-    ("face file missing", ["bake", "{root}/faces/env_{{face}}.exr", "-o", O], 1, "{root}/faces/env_{{face}}.exr",
-     r"face file\(s\) missing: env_nz\.exr; provide all six faces"),
-    ("1 x 1 image", ["bake", "{root}/one_texel/env.exr", "-o", O, "--size", "8"], 1, "{root}/one_texel/env.exr",
-     r"a 1 x 1 image is one colour, not an angular probe; pass --layout probe to bake it as one"),
-    ("face not square", ["bake", "{root}/faces_tall/env_{{face}}.exr", "-o", O], 1, "{root}/faces_tall/env_px.exr",
-     r"face is 8 x 12 texels \(width x height\), but a cube face must be square; export all six faces at one square size"),
-    ("faces of two sizes", ["bake", "{root}/faces_mixed/env_{{face}}.exr", "-o", O], 1,
-     "{root}/faces_mixed/env_nz.exr",
-     r"face is 4 x 4 texels, but env_px\.exr is 8 x 8: every face must have the same size; export all six faces at one"),
-    ("all black", ["bake", "{root}/black/env.exr", "-o", O, "--size", "8"], 1, "{root}/black/env.exr",
-     r"the environment's mean is zero in channel R, so it cannot be normalized .*; pass --no-normalize"),
-    ("all NaN", ["bake", "{root}/all_nan/env.exr", "-o", O, "--size", "8"], 1, "{root}/all_nan/env.exr",
-     r"mean is zero in channel R.*; pass --no-normalize"),
-    ("layout mismatch", ["bake", G, "-o", O, "--layout", "hcross"], 1, G,
-     r"a 32 x 16 image does not fit --layout hcross, which needs an aspect ratio of 4:3 .*; pass the layout"),
-    ("layout faces without pattern", ["bake", G, "-o", O, "--layout", "faces"], 1, G,
-     r"--layout faces needs a file pattern containing \{face\}; pass e\.g\. sky_\{face\}\.hdr"),
+    (
+        "missing file",
+        ["bake", "{root}/good/nope.hdr", "-o", O],
+        1,
+        "{root}/good/nope.hdr",
+        r"file not found; check the path",
+    ),
+    (
+        "folder as input",
+        ["bake", "{root}/folder_input/env.exr", "-o", O],
+        1,
+        "{root}/folder_input/env.exr",
+        r"is a folder, not an image file; pass an image file",
+    ),
+    (
+        "empty file",
+        ["bake", "{root}/empty/env.hdr", "-o", O],
+        1,
+        "{root}/empty/env.hdr",
+        r"file is empty \(0 bytes\); export or download the file again",
+    ),
+    (
+        "text renamed .hdr",
+        ["bake", "{root}/text/env.hdr", "-o", O],
+        1,
+        "{root}/text/env.hdr",
+        r"cannot read the image \(.+\); pass an \.hdr, \.exr",
+    ),
+    (
+        "truncated exr",
+        ["bake", "{root}/truncated/env.exr", "-o", O],
+        1,
+        "{root}/truncated/env.exr",
+        r"cannot read the pixels, the file is truncated or damaged \(.+\); export or download the file again",
+    ),
+    (
+        "truncated pfm",
+        ["bake", "{root}/truncated_pfm/env.pfm", "-o", O],
+        1,
+        "{root}/truncated_pfm/env.pfm",
+        r"PFM pixel data is truncated: 1000 bytes after the header, where 32 x 16 texels of 3 float32 channel\(s\) "
+        r"need 6144; export or download the file again",
+    ),
+    (
+        "bad pfm header",
+        ["bake", "{root}/bad_pfm_header/env.pfm", "-o", O],
+        1,
+        "{root}/bad_pfm_header/env.pfm",
+        r"PFM header is broken: the height 'sixteen' is not a whole number; export or download the file again",
+    ),
+    (
+        "KTX2 as input",
+        ["bake", "{root}/ktx2_input/env.ktx2", "-o", O],
+        1,
+        "{root}/ktx2_input/env.ktx2",
+        r"is a KTX2 file, which cubebake writes but does not read; bake from the \.exr",
+    ),
+    (
+        "unknown format",
+        ["bake", "{root}/unknown_format/env.xyz", "-o", O],
+        1,
+        "{root}/unknown_format/env.xyz",
+        r"cannot read the image \(no reader knows this file's format\); pass an \.hdr",
+    ),
+    (
+        "2 channels",
+        ["bake", "{root}/two_channels/env.exr", "-o", O],
+        1,
+        "{root}/two_channels/env.exr",
+        r"image has 2 channels \(R, G\), cubebake needs grey, RGB or RGBA; save it with 1, 3 or 4 channels",
+    ),
+    (
+        "3:2 image",
+        ["bake", "{root}/aspect_3_2/env.exr", "-o", O],
+        1,
+        "{root}/aspect_3_2/env.exr",
+        r"a 30 x 20 image fits no environment-map layout; use one of the aspect ratios 2:1 lat-long",
+    ),
+    (
+        "face file missing",
+        ["bake", "{root}/faces/env_{{face}}.exr", "-o", O],
+        1,
+        "{root}/faces/env_{{face}}.exr",
+        r"face file\(s\) missing: env_nz\.exr; provide all six faces",
+    ),
+    (
+        "1 x 1 image",
+        ["bake", "{root}/one_texel/env.exr", "-o", O, "--size", "8"],
+        1,
+        "{root}/one_texel/env.exr",
+        r"a 1 x 1 image is one colour, not an angular probe; pass --layout probe to bake it as one",
+    ),
+    (
+        "face not square",
+        ["bake", "{root}/faces_tall/env_{{face}}.exr", "-o", O],
+        1,
+        "{root}/faces_tall/env_px.exr",
+        r"face is 8 x 12 texels \(width x height\), but a cube face must be square; export all six faces at one square size",
+    ),
+    (
+        "faces of two sizes",
+        ["bake", "{root}/faces_mixed/env_{{face}}.exr", "-o", O],
+        1,
+        "{root}/faces_mixed/env_nz.exr",
+        r"face is 4 x 4 texels, but env_px\.exr is 8 x 8: every face must have the same size; export all six faces at one",
+    ),
+    (
+        "all black",
+        ["bake", "{root}/black/env.exr", "-o", O, "--size", "8"],
+        1,
+        "{root}/black/env.exr",
+        r"the environment's mean is zero in channel R, so it cannot be normalized .*; pass --no-normalize",
+    ),
+    (
+        "all NaN",
+        ["bake", "{root}/all_nan/env.exr", "-o", O, "--size", "8"],
+        1,
+        "{root}/all_nan/env.exr",
+        r"mean is zero in channel R.*; pass --no-normalize",
+    ),
+    (
+        "layout mismatch",
+        ["bake", G, "-o", O, "--layout", "hcross"],
+        1,
+        G,
+        r"a 32 x 16 image does not fit --layout hcross, which needs an aspect ratio of 4:3 .*; pass the layout",
+    ),
+    (
+        "layout faces without pattern",
+        ["bake", G, "-o", O, "--layout", "faces"],
+        1,
+        G,
+        r"--layout faces needs a file pattern containing \{face\}; pass e\.g\. sky_\{face\}\.hdr",
+    ),
     # -- the output folder
-    ("output is a file", ["bake", G, "-o", "{root}/a_file"], 2, "{root}/a_file",
-     r"output path exists and is not a folder; pass -o with a folder"),
-    ("output below a file", ["bake", G, "-o", "{root}/a_file/baked"], 2, "{root}/a_file/baked",
-     r"output path is inside .*a_file, which is a file; pass -o with a folder"),
+    (
+        "output is a file",
+        ["bake", G, "-o", "{root}/a_file"],
+        2,
+        "{root}/a_file",
+        r"output path exists and is not a folder; pass -o with a folder",
+    ),
+    (
+        "output below a file",
+        ["bake", G, "-o", "{root}/a_file/baked"],
+        2,
+        "{root}/a_file/baked",
+        r"output path is inside .*a_file, which is a file; pass -o with a folder",
+    ),
     # -- settings and usage (exit 2)
-    ("size 0", ["bake", G, "-o", O, "--size", "0"], 2, None,
-     r"--size must be a positive whole number, got 0; pass --size N with N >= 1"),
-    ("size huge", ["bake", G, "-o", O, "--size", "100000"], 2, None,
-     r"--size 100000 is larger than the limit 8192; pass --size N with N <= 8192"),
-    ("mips too many", ["bake", G, "-o", O, "--size", "16", "--mips", "9"], 2, None,
-     r"--mips 9 does not fit a 16-texel face, whose full chain has 5 levels; pass --mips between 1 and 5"),
-    ("alpha-max 0.5", ["bake", G, "-o", O, "--alpha-max", "0.5"], 2, None,
-     r"--alpha-max must be a finite number >= 1, got 0\.5; pass e\.g\. --alpha-max 2048"),
-    ("lobe ggx", ["bake", G, "-o", O, "--lobe", "ggx"], 2, None,
-     r"invalid value for '--lobe': 'ggx' is not one of 'phong', 'blinn'; see 'cubebake bake --help'"),
-    ("range with rgba16f", ["bake", G, "-o", O, "--range", "4"], 2, None,
-     r"--range applies to the scaled encodings .*, not to rgba16f.*; drop --range or pick a scaled --encoding"),
-    ("range that clips everything", ["bake", G, "-o", O, "--encoding", "rgba8", "--format", "dds", "--range", "1e-30",
-                                     "--size", "8"], 2, None,
-     r"--range 1e-30 clips 100% of the chain's texels and 100% of its energy: the rgba8 levels would be flat at R; "
-     r"pass a larger --range, or --range auto"),
-    ("range not a number", ["bake", G, "-o", O, "--encoding", "rgba8", "--range", "bright"], 2, None,
-     r"invalid value: 'bright' is neither 'auto' nor a number; see 'cubebake bake --help'"),
-    ("dds-legacy with rgb10a2", ["bake", G, "-o", O, "--encoding", "rgb10a2", "--format", "dds", "--dds-legacy"],
-     2, None, r"--dds-legacy cannot describe the rgb10a2 encoding .*; drop --dds-legacy or use --encoding rgba8"),
-    ("dds-legacy without dds", ["bake", G, "-o", O, "--encoding", "rgba8", "--dds-legacy"], 2, None,
-     r"--dds-legacy needs --format dds; add --format dds"),
+    (
+        "size 0",
+        ["bake", G, "-o", O, "--size", "0"],
+        2,
+        None,
+        r"--size must be a positive whole number, got 0; pass --size N with N >= 1",
+    ),
+    (
+        "size huge",
+        ["bake", G, "-o", O, "--size", "100000"],
+        2,
+        None,
+        r"--size 100000 is larger than the limit 8192; pass --size N with N <= 8192",
+    ),
+    (
+        "mips too many",
+        ["bake", G, "-o", O, "--size", "16", "--mips", "9"],
+        2,
+        None,
+        r"--mips 9 does not fit a 16-texel face, whose full chain has 5 levels; pass --mips between 1 and 5",
+    ),
+    (
+        "alpha-max 0.5",
+        ["bake", G, "-o", O, "--alpha-max", "0.5"],
+        2,
+        None,
+        r"--alpha-max must be a finite number >= 1, got 0\.5; pass e\.g\. --alpha-max 2048",
+    ),
+    (
+        "lobe ggx",
+        ["bake", G, "-o", O, "--lobe", "ggx"],
+        2,
+        None,
+        r"invalid value for '--lobe': 'ggx' is not one of 'phong', 'blinn'; see 'cubebake bake --help'",
+    ),
+    (
+        "range with rgba16f",
+        ["bake", G, "-o", O, "--range", "4"],
+        2,
+        None,
+        r"--range applies to the scaled encodings .*, not to rgba16f.*; drop --range or pick a scaled --encoding",
+    ),
+    (
+        "range that clips everything",
+        ["bake", G, "-o", O, "--encoding", "rgba8", "--format", "dds", "--range", "1e-30", "--size", "8"],
+        2,
+        None,
+        r"--range 1e-30 clips 100% of the chain's texels and 100% of its energy: the rgba8 levels would be flat at R; "
+        r"pass a larger --range, or --range auto",
+    ),
+    (
+        "range not a number",
+        ["bake", G, "-o", O, "--encoding", "rgba8", "--range", "bright"],
+        2,
+        None,
+        r"invalid value: 'bright' is neither 'auto' nor a number; see 'cubebake bake --help'",
+    ),
+    (
+        "dds-legacy with rgb10a2",
+        ["bake", G, "-o", O, "--encoding", "rgb10a2", "--format", "dds", "--dds-legacy"],
+        2,
+        None,
+        r"--dds-legacy cannot describe the rgb10a2 encoding .*; drop --dds-legacy or use --encoding rgba8",
+    ),
+    (
+        "dds-legacy without dds",
+        ["bake", G, "-o", O, "--encoding", "rgba8", "--dds-legacy"],
+        2,
+        None,
+        r"--dds-legacy needs --format dds; add --format dds",
+    ),
     ("threads 0", ["bake", G, "-o", O, "--threads", "0"], 2, None, r"--threads must be a positive whole number"),
     ("sh-order 5", ["bake", G, "-o", O, "--sh-order", "5"], 2, None, r"--sh-order must be 0 \.\. 4, got 5; pass"),
-    ("format twice", ["bake", G, "-o", O, "--format", "dds", "--format", "dds"], 2, None,
-     r"--format repeats a container: dds, dds; give each --format once"),
+    (
+        "format twice",
+        ["bake", G, "-o", O, "--format", "dds", "--format", "dds"],
+        2,
+        None,
+        r"--format repeats a container: dds, dds; give each --format once",
+    ),
     ("rotate-y inf", ["bake", G, "-o", O, "--rotate-y", "inf"], 2, None, r"--rotate-y must be a finite number"),
-    ("window param without window", ["bake", G, "-o", O, "--sh-window-param", "3"], 2, None,
-     r"--sh-window-param 3 was given without a window; pass --sh-window hann or lanczos"),
-    ("unknown option", ["bake", G, "-o", O, "--sizee", "8"], 2, None,
-     r"no such option:? '?--sizee'?; did you mean '?--size'?\? \(see 'cubebake bake --help'\)"),  # click's quotes vary
+    (
+        "window param without window",
+        ["bake", G, "-o", O, "--sh-window-param", "3"],
+        2,
+        None,
+        r"--sh-window-param 3 was given without a window; pass --sh-window hann or lanczos",
+    ),
+    (
+        "unknown option",
+        ["bake", G, "-o", O, "--sizee", "8"],
+        2,
+        None,
+        r"no such option:? '?--sizee'?; did you mean '?--size'?\? \(see 'cubebake bake --help'\)",
+    ),  # click's quotes vary
     ("missing -o", ["bake", G], 2, None, r"missing option '-o' / '--output'; see 'cubebake bake --help'"),
     ("unknown command", ["frobnicate"], 2, None, r"no such command 'frobnicate'; see 'cubebake --help'"),
     # -- convert
-    ("convert missing file", ["convert", "{root}/good/nope.hdr", "{out}/x.exr"], 1, "{root}/good/nope.hdr",
-     r"file not found"),
-    ("convert truncated", ["convert", "{root}/truncated/env.exr", "{out}/x.exr"], 1, "{root}/truncated/env.exr",
-     r"truncated or damaged"),
-    ("convert to .png", ["convert", G, "{out}/x.png"], 2, "{out}/x.png",
-     r"cannot write \.png; name the output \.exr or \.hdr"),
-    ("convert onto a folder", ["convert", G, "{root}/a_folder.exr"], 2, "{root}/a_folder.exr",
-     r"the output is an existing folder; pass a file name"),
-    ("convert into a file", ["convert", G, "{root}/a_file/x.exr"], 2, "{root}/a_file/x.exr",
-     r".*a_file is a file, not a folder; pass an output path in a folder"),
-    ("convert onto its input", ["convert", G, G], 2, G,
-     r"this output would overwrite the input file; pass another output path"),
-    ("convert onto its input, spelt otherwise", ["convert", G, "{root}/good/../good/env.exr", "--out-layout", "hcross"],
-     2, "{root}/good/../good/env.exr", r"this output would overwrite the input file; pass another output path"),
-    ("convert onto an input face", ["convert", "{root}/faces_mixed/env_{{face}}.exr", "{root}/faces_mixed/env_{{face}}.exr",
-                                    "--out-layout", "faces"], 2, "{root}/faces_mixed/env_px.exr",
-     r"this output would overwrite the input file; pass another output path"),
-    ("convert layout mismatch", ["convert", G, "{out}/x.exr", "--layout", "vcross"], 1, G,
-     r"does not fit --layout vcross"),
-    ("convert size 0", ["convert", G, "{out}/x.exr", "--size", "0"], 2, None,
-     r"invalid value for '--size': 0 is not in the range 1<=x<=8192; see 'cubebake convert --help'"),
+    (
+        "convert missing file",
+        ["convert", "{root}/good/nope.hdr", "{out}/x.exr"],
+        1,
+        "{root}/good/nope.hdr",
+        r"file not found",
+    ),
+    (
+        "convert truncated",
+        ["convert", "{root}/truncated/env.exr", "{out}/x.exr"],
+        1,
+        "{root}/truncated/env.exr",
+        r"truncated or damaged",
+    ),
+    (
+        "convert to .png",
+        ["convert", G, "{out}/x.png"],
+        2,
+        "{out}/x.png",
+        r"cannot write \.png; name the output \.exr or \.hdr",
+    ),
+    (
+        "convert onto a folder",
+        ["convert", G, "{root}/a_folder.exr"],
+        2,
+        "{root}/a_folder.exr",
+        r"the output is an existing folder; pass a file name",
+    ),
+    (
+        "convert into a file",
+        ["convert", G, "{root}/a_file/x.exr"],
+        2,
+        "{root}/a_file/x.exr",
+        r".*a_file is a file, not a folder; pass an output path in a folder",
+    ),
+    (
+        "convert onto its input",
+        ["convert", G, G],
+        2,
+        G,
+        r"this output would overwrite the input file; pass another output path",
+    ),
+    (
+        "convert onto its input, spelt otherwise",
+        ["convert", G, "{root}/good/../good/env.exr", "--out-layout", "hcross"],
+        2,
+        "{root}/good/../good/env.exr",
+        r"this output would overwrite the input file; pass another output path",
+    ),
+    (
+        "convert onto an input face",
+        [
+            "convert",
+            "{root}/faces_mixed/env_{{face}}.exr",
+            "{root}/faces_mixed/env_{{face}}.exr",
+            "--out-layout",
+            "faces",
+        ],
+        2,
+        "{root}/faces_mixed/env_px.exr",
+        r"this output would overwrite the input file; pass another output path",
+    ),
+    (
+        "convert layout mismatch",
+        ["convert", G, "{out}/x.exr", "--layout", "vcross"],
+        1,
+        G,
+        r"does not fit --layout vcross",
+    ),
+    (
+        "convert size 0",
+        ["convert", G, "{out}/x.exr", "--size", "0"],
+        2,
+        None,
+        r"invalid value for '--size': 0 is not in the range 1<=x<=8192; see 'cubebake convert --help'",
+    ),
     # -- inspect
     ("inspect missing", ["inspect", "{out}/nope.dds"], 1, "{out}/nope.dds", r"file not found; check the path"),
     ("inspect folder", ["inspect", "{out}"], 1, "{out}", r"is a folder, not a file; pass one output file"),
-    ("inspect not a texture", ["inspect", "{root}/not_a_texture/env.ktx2"], 1, "{root}/not_a_texture/env.ktx2",
-     r"not a DDS, KTX2 or EXR file \(unknown first bytes\); inspect a file written by cubebake"),
-    ("inspect truncated", ["inspect", "{root}/truncated/env.exr"], 1, "{root}/truncated/env.exr",
-     r"cannot read EXR .*; the file is truncated or damaged"),
+    (
+        "inspect not a texture",
+        ["inspect", "{root}/not_a_texture/env.ktx2"],
+        1,
+        "{root}/not_a_texture/env.ktx2",
+        r"not a DDS, KTX2 or EXR file \(unknown first bytes\); inspect a file written by cubebake",
+    ),
+    (
+        "inspect truncated",
+        ["inspect", "{root}/truncated/env.exr"],
+        1,
+        "{root}/truncated/env.exr",
+        r"cannot read EXR .*; the file is truncated or damaged",
+    ),
 ]
 
 
@@ -213,7 +467,7 @@ def check_one_error_line(result, code: int, file: str | None, pattern: str) -> N
     text = ERROR_LINE.fullmatch(errors[0])["text"]
     if file is not None:
         assert text.startswith(f"{file}: "), text
-        text = text[len(file) + 2:]
+        text = text[len(file) + 2 :]
     assert "; " in text, f"no fix given: {text}"
     assert re.search(pattern, text), text
 
@@ -246,17 +500,37 @@ def test_scaled_dds_outputs_are_not_taken_for_radiance(work, tmp_path, encoding)
     """cubebake's 8-bit DDS outputs store gamma / RGBM values over a range R: read as linear UNORM
     they would bake wrong radiance without a word, so the sidecar beside them refuses them."""
     baked = tmp_path / "baked"
-    result = CliRunner().invoke(main, ["bake", str(work / "good" / "env.exr"), "-o", str(baked), "--size", "8",
-                                       "--irradiance-size", "0", "--format", "dds", "--encoding", encoding, "-q"])
+    result = CliRunner().invoke(
+        main,
+        [
+            "bake",
+            str(work / "good" / "env.exr"),
+            "-o",
+            str(baked),
+            "--size",
+            "8",
+            "--irradiance-size",
+            "0",
+            "--format",
+            "dds",
+            "--encoding",
+            encoding,
+            "-q",
+        ],
+    )
     assert result.exit_code == 0, result.output
     names = ["env.dds"] + (["env_miplevel.dds"] if encoding == "rgbm" else [])
     for name in names:
         before = snapshot(tmp_path)
         result = CliRunner().invoke(main, ["bake", str(baked / name), "-o", str(tmp_path / "again")])
         role = "miplevel" if "miplevel" in name else "specular"
-        check_one_error_line(result, 1, str(baked / name),
-                             rf"is a cubebake (r8|{encoding}) output \({role}; env\.json says so\), not linear "
-                             r"radiance; bake from the \.exr")
+        check_one_error_line(
+            result,
+            1,
+            str(baked / name),
+            rf"is a cubebake (r8|{encoding}) output \({role}; env\.json says so\), not linear "
+            r"radiance; bake from the \.exr",
+        )
         assert snapshot(tmp_path) == before
 
 
@@ -286,8 +560,16 @@ def immutable_folder(work, tmp_path):
 
 def test_unwritable_output_folder(work, immutable_folder):
     before = snapshot(immutable_folder)
-    args = ["bake", str(work / "good" / "env.exr"), "-o", str(immutable_folder), "--size", "8",
-            "--irradiance-size", "4"]
+    args = [
+        "bake",
+        str(work / "good" / "env.exr"),
+        "-o",
+        str(immutable_folder),
+        "--size",
+        "8",
+        "--irradiance-size",
+        "4",
+    ]
     result = CliRunner().invoke(main, args)
     check_one_error_line(result, 1, str(immutable_folder), r"operation not permitted .*; choose a folder you can write")
     result = CliRunner().invoke(main, ["convert", str(work / "good" / "env.exr"), str(immutable_folder / "x.exr")])
@@ -303,25 +585,47 @@ def test_nan_texels_are_one_warning_and_the_bake_succeeds(tmp_path):
     pixels[4, 4] = -1.0
     pixels[5, 6, 0] = np.inf
     write_oiio(tmp_path / "env.exr", pixels)
-    result = CliRunner().invoke(main, ["bake", str(tmp_path / "env.exr"), "-o", str(tmp_path / "out"), "--size", "8",
-                                       "--irradiance-size", "4", "-q"])
+    result = CliRunner().invoke(
+        main,
+        ["bake", str(tmp_path / "env.exr"), "-o", str(tmp_path / "out"), "--size", "8", "--irradiance-size", "4", "-q"],
+    )
     assert result.exit_code == 0, result.output
     assert result.stderr.splitlines() == [
         f"cubebake: warning: {tmp_path / 'env.exr'}: 3 texel(s) with NaN, infinite or negative values were set to 0 "
         "(black), and the bake used them so; if they should have a colour, fix them where the map was made and "
-        "export it again"]
+        "export it again"
+    ]
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
-        "env.exr", "env.json", "env_irradiance.exr", "env_irradiance_sh.exr"]
+        "env.exr",
+        "env.json",
+        "env_irradiance.exr",
+        "env_irradiance_sh.exr",
+    ]
 
 
 def test_real_entry_point_prints_one_line(work):
     """``python -m cubebake`` (not the test runner): the program name, one line, exit 2, no traceback."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    done = subprocess.run([sys.executable, "-m", "cubebake", "bake", str(work / "good" / "env.exr"), "-o",
-                           str(work / "never"), "--lobe", "ggx"], capture_output=True, text=True, env=env)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cubebake",
+            "bake",
+            str(work / "good" / "env.exr"),
+            "-o",
+            str(work / "never"),
+            "--lobe",
+            "ggx",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     assert done.returncode == 2
-    assert done.stderr.splitlines() == ["cubebake: error: invalid value for '--lobe': 'ggx' is not one of "
-                                        "'phong', 'blinn'; see 'cubebake bake --help'"]
+    assert done.stderr.splitlines() == [
+        "cubebake: error: invalid value for '--lobe': 'ggx' is not one of 'phong', 'blinn'; see 'cubebake bake --help'"
+    ]
     assert not (work / "never").exists()
 
 
@@ -329,8 +633,10 @@ def test_quiet_keeps_warnings(tmp_path):
     """-q drops the report, not the warnings: the SH ringing of a map with a sun (without the
     default window, which keeps it non-negative) is one line saying what it means and what to do."""
     sun = ROOT / "sample_envmaps" / "sun_sky.hdr"
-    result = CliRunner().invoke(main, ["bake", str(sun), "-o", str(tmp_path), "--size", "8", "--irradiance-size", "4",
-                                       "--sh-window", "none", "-q"])
+    result = CliRunner().invoke(
+        main,
+        ["bake", str(sun), "-o", str(tmp_path), "--size", "8", "--irradiance-size", "4", "--sh-window", "none", "-q"],
+    )
     assert result.exit_code == 0, result.output
     assert result.stdout == ""
     [line] = result.stderr.splitlines()
@@ -352,22 +658,33 @@ def test_the_sample_bakes_without_a_warning(tmp_path):
     sidecar = json.loads((tmp_path / "sun_sky.json").read_text())
     assert min(sidecar["sh"]["min_irradiance"]) >= 0 and not sidecar["sh"]["irradiance_negative"]
     [line] = [line for line in result.stderr.splitlines() if "SH" in line]
-    assert re.fullmatch(r"  diffuse light: 9 SH coefficients \(order 2, hann window W = [0-9.]+, the weakest that keeps "
-                        r"it non-negative\) differ from the exact irradiance cube by [0-9.]+% of the mean "
-                        r"irradiance on average, [0-9.]+% at most", line), line
+    assert re.fullmatch(
+        r"  diffuse light: 9 SH coefficients \(order 2, hann window W = [0-9.]+, the weakest that keeps "
+        r"it non-negative\) differ from the exact irradiance cube by [0-9.]+% of the mean "
+        r"irradiance on average, [0-9.]+% at most",
+        line,
+    ), line
 
 
 def test_auto_window_is_no_window_where_nothing_rings(work, tmp_path):
-    result = CliRunner().invoke(main, ["bake", str(work / "good" / "env.exr"), "-o", str(tmp_path), "--size", "8",
-                                       "--irradiance-size", "4"])
+    result = CliRunner().invoke(
+        main, ["bake", str(work / "good" / "env.exr"), "-o", str(tmp_path), "--size", "8", "--irradiance-size", "4"]
+    )
     assert result.exit_code == 0, result.output
     window = json.loads((tmp_path / "env.json").read_text())["sh"]["window"]
-    assert window == {"requested": "auto", "name": "none", "requested_param": 0.0, "param": 0.0,
-                      "band_weights": [1.0, 1.0, 1.0]}
+    assert window == {
+        "requested": "auto",
+        "name": "none",
+        "requested_param": 0.0,
+        "param": 0.0,
+        "band_weights": [1.0, 1.0, 1.0],
+    }
     assert "(order 2, no window)" in result.stderr
 
 
 def test_one_texel_bakes_as_a_probe_when_asked(work, tmp_path):
-    result = CliRunner().invoke(main, ["bake", str(work / "one_texel" / "env.exr"), "-o", str(tmp_path), "--size", "8",
-                                       "--layout", "probe", "-q"])
+    result = CliRunner().invoke(
+        main,
+        ["bake", str(work / "one_texel" / "env.exr"), "-o", str(tmp_path), "--size", "8", "--layout", "probe", "-q"],
+    )
     assert result.exit_code == 0, result.output

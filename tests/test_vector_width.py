@@ -23,11 +23,20 @@ print(int(avx512), os.environ.get("NUMBA_CPU_FEATURES", "<unset>"), repr(config.
 
 
 def _probe(**env):
-    clean = {k: v for k, v in os.environ.items()
-             if k not in ("NUMBA_CPU_FEATURES", "NUMBA_CPU_NAME", "CUBEBAKE_PREFER_256_BIT")}
+    clean = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("NUMBA_CPU_FEATURES", "NUMBA_CPU_NAME", "CUBEBAKE_PREFER_256_BIT")
+    }
     clean.update(env)
     clean["PYTHONPATH"] = ROOT + os.pathsep + clean.get("PYTHONPATH", "")
-    out = subprocess.run([sys.executable, "-c", PROBE, env.get("NUMBA_CPU_FEATURES", "")], env=clean, capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", PROBE, env.get("NUMBA_CPU_FEATURES", "")],
+        env=clean,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     avx512, from_env, in_config = out.stdout.split()
     return avx512 == "1", from_env, in_config
 

@@ -18,8 +18,10 @@ from tests.conftest import ROOT, SAMPLES
 
 
 def test_split_puts_the_longest_groups_first_on_the_least_loaded_process(monkeypatch):
-    groups = {name: warmup.Group(lambda: None, seconds) for name, seconds in
-              (("a", 1.0), ("b", 9.0), ("c", 4.0), ("d", 3.0), ("e", 5.0))}
+    groups = {
+        name: warmup.Group(lambda: None, seconds)
+        for name, seconds in (("a", 1.0), ("b", 9.0), ("c", 4.0), ("d", 3.0), ("e", 5.0))
+    }
     monkeypatch.setattr(warmup, "GROUPS", groups)
     names = list(groups)
     assert warmup.split(names, 1) == [["b", "e", "c", "d", "a"]]
@@ -50,9 +52,13 @@ def test_the_stamp_is_valid_only_for_the_same_sources_versions_and_cpu(stamp_fol
     assert [p.name for p in stamp_folder.iterdir()] == [path.name]  # no temporary file left
     stamp = json.loads(path.read_text())
     assert {s["file"] for s in stamp["sources"]} >= {"prefilter.py", "texels.py", "resample.py", "sh.py"}
-    for edit in (lambda s: s.update(numba="0.1.0"), lambda s: s.update(cubebake="0.0.0"),
-                 lambda s: s["cpu"].update(features="+sse2"), lambda s: s["sources"][0].update(sha256="0" * 64),
-                 lambda s: s["sources"].pop()):
+    for edit in (
+        lambda s: s.update(numba="0.1.0"),
+        lambda s: s.update(cubebake="0.0.0"),
+        lambda s: s["cpu"].update(features="+sse2"),
+        lambda s: s["sources"][0].update(sha256="0" * 64),
+        lambda s: s["sources"].pop(),
+    ):
         changed = json.loads(json.dumps(stamp))
         edit(changed)
         path.write_text(json.dumps(changed))
@@ -69,8 +75,11 @@ def test_the_stamp_depends_on_the_cpu_settings(stamp_folder, monkeypatch):
 
 def test_a_bake_warms_up_only_when_the_stamp_is_missing_or_stale(stamp_folder, monkeypatch):
     calls = []
-    monkeypatch.setattr(warmup, "warm_up", lambda workers=None: calls.append(workers) or warmup.WarmUp(
-        0.0, (), "children", warmup.write_stamp()))
+    monkeypatch.setattr(
+        warmup,
+        "warm_up",
+        lambda workers=None: calls.append(workers) or warmup.WarmUp(0.0, (), "children", warmup.write_stamp()),
+    )
     lines = []
     assert warmup.ensure_warm(2, lines.append) is not None and calls == [2]
     assert len(lines) == 1 and "compiling the kernels for this machine, once" in lines[0]
@@ -170,9 +179,25 @@ def test_a_cold_machine_warms_up_once_and_every_bake_then_loads_the_same_code(ma
     sample = str(SAMPLES / "sun_sky.hdr")
     errs = []
     for out in ("first", "second"):
-        run = subprocess.run([sys.executable, "-m", "cubebake", "bake", sample, "-o", str(tmp_path / out),
-                              "--size", "32", "--encoding", "rgba32f"], env=env, capture_output=True, text=True,
-                             timeout=600)
+        run = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "cubebake",
+                "bake",
+                sample,
+                "-o",
+                str(tmp_path / out),
+                "--size",
+                "32",
+                "--encoding",
+                "rgba32f",
+            ],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
         assert run.returncode == 0, run.stderr[-2000:]
         errs.append(run.stderr)
     assert "compiling the kernels for this machine, once" in errs[0] and "compiled in-process" not in errs[0]
@@ -185,8 +210,13 @@ def test_a_cold_machine_warms_up_once_and_every_bake_then_loads_the_same_code(ma
     first, second = _files(tmp_path / "first"), _files(tmp_path / "second")
     assert first.keys() == second.keys() and len(first) > 1
     assert [name for name in first if first[name] != second[name]] == []
-    run = subprocess.run([sys.executable, "-c", _BAKES, str(ROOT), str(SAMPLES), str(tmp_path / "more")], env=env,
-                         capture_output=True, text=True, timeout=600)
+    run = subprocess.run(
+        [sys.executable, "-c", _BAKES, str(ROOT), str(SAMPLES), str(tmp_path / "more")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr[-2000:]
     assert json.loads(run.stdout.strip().splitlines()[-1]) == [], "compiled in a bake, not by the warm-up's groups"
 
@@ -197,11 +227,13 @@ def test_the_warmup_command_on_a_warm_machine_says_so_and_compiles_nothing(machi
     stamps = sorted(machine.glob("numba-cache/cubebake-kernels-*.json"))
     assert stamps, "needs the warm machine of the test before"
     before = [p.stat().st_mtime_ns for p in stamps]
-    run = subprocess.run([sys.executable, "-m", "cubebake", "warmup", "-q"], env=env, capture_output=True,
-                         text=True, timeout=60)
+    run = subprocess.run(
+        [sys.executable, "-m", "cubebake", "warmup", "-q"], env=env, capture_output=True, text=True, timeout=60
+    )
     assert run.returncode == 0 and run.stderr == "", run.stderr[-2000:]
-    run = subprocess.run([sys.executable, "-m", "cubebake", "warmup"], env=env, capture_output=True, text=True,
-                         timeout=60)
+    run = subprocess.run(
+        [sys.executable, "-m", "cubebake", "warmup"], env=env, capture_output=True, text=True, timeout=60
+    )
     assert run.returncode == 0 and "up to date" in run.stderr
     assert [p.stat().st_mtime_ns for p in stamps] == before
 
@@ -210,8 +242,12 @@ def test_the_warmup_command_on_a_warm_machine_says_so_and_compiles_nothing(machi
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_killing_a_warmup_leaves_no_compiling_child(tmp_path):
     env = _cold_env(tmp_path)
-    parent = subprocess.Popen([sys.executable, "-m", "cubebake", "warmup", "--force", "--threads", "2"], env=env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    parent = subprocess.Popen(
+        [sys.executable, "-m", "cubebake", "warmup", "--force", "--threads", "2"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     children = []
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and len(children) < 2:
@@ -285,7 +321,12 @@ def test_importing_and_baking_change_nothing_in_the_host_process(machine):
     numba settings, thread count, gc state and threads are as before."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(machine / "numba-cache"))
     env.pop(warmup.SWITCH, None)
-    run = subprocess.run([sys.executable, "-c", _HOST, str(ROOT), str(SAMPLES / "sun_sky.hdr"), str(machine / "host")],
-                         env=env, capture_output=True, text=True, timeout=600)
+    run = subprocess.run(
+        [sys.executable, "-c", _HOST, str(ROOT), str(SAMPLES / "sun_sky.hdr"), str(machine / "host")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr[-2000:]
     assert json.loads(run.stdout.strip().splitlines()[-1]) == [True, True, []]

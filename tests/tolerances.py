@@ -109,7 +109,9 @@ GPU_SRGB_DECODE = 2e-5  # hardware sRGB -> linear vs IEC 61966-2-1 in float64, a
 GPU_LEVEL_FROM_ALPHA = 1e-6  # sampled alpha (M - 1) vs m, beyond half the alpha quantization step
 GPU_INCLUDE_DECODE = 2e-5  # the include's decode (float32 pow on the GPU) vs float64, relative (abs: x R)
 GPU_SH_IRRADIANCE = 1e-5  # the include's SH quadratic form in float32 vs the float64 SH sum, x max |E|
-GPU_TRILINEAR_LOD = 0.05  # GPU's fractional cube LOD vs log2(footprint), levels (its log2 is approximate; SwiftShader 0.026)
+GPU_TRILINEAR_LOD = (
+    0.05  # GPU's fractional cube LOD vs log2(footprint), levels (its log2 is approximate; SwiftShader 0.026)
+)
 
 
 # -- The whole bake (pipeline.py) ----------------------------------------------------------------

@@ -17,8 +17,10 @@ from ..errors import OutputError
 
 _OS_PROBLEMS = {
     errno.EACCES: ("permission denied", "choose a folder you can write to, or fix its permissions"),
-    errno.EPERM: ("operation not permitted (read-only or immutable folder)",
-                  "choose a folder you can write to (check lsattr / the mount options)"),
+    errno.EPERM: (
+        "operation not permitted (read-only or immutable folder)",
+        "choose a folder you can write to (check lsattr / the mount options)",
+    ),
     errno.EROFS: ("the file system is read-only", "choose a folder on a writable file system"),
     errno.ENOSPC: ("no space left on the device", "free some space or choose another folder"),
     errno.EDQUOT: ("disk quota exceeded", "free some space or choose another folder"),
@@ -30,8 +32,9 @@ _OS_PROBLEMS = {
 
 def output_error(err: OSError, path: str | os.PathLike) -> OutputError:
     """The one-line OutputError for an OSError met while writing ``path`` (the file or folder)."""
-    problem, fix = _OS_PROBLEMS.get(err.errno, (f"cannot write ({err.strerror or err})",
-                                                "check the folder and the free space"))
+    problem, fix = _OS_PROBLEMS.get(
+        err.errno, (f"cannot write ({err.strerror or err})", "check the folder and the free space")
+    )
     return OutputError(problem, path=path, fix=fix)
 
 
@@ -82,8 +85,9 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     tmp_path = None
     try:  # the temporary file is removed whatever interrupts the block, even as soon as it exists
         with writing(dest):
-            fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=dest.suffix if suffix is None else suffix,
-                                       dir=folder)
+            fd, tmp = tempfile.mkstemp(
+                prefix=f".{dest.name}.", suffix=dest.suffix if suffix is None else suffix, dir=folder
+            )
             tmp_path = pathlib.Path(tmp)
             os.close(fd)
         yield tmp_path

@@ -66,24 +66,39 @@ def dds_bytes(levels, encoding: str, legacy: bool = False) -> bytes:
     spec, n0 = check_levels(levels, encoding)
     count = len(levels)
     if legacy and encoding not in LEGACY_ENCODINGS:
-        raise SettingsError(f"the legacy DDS header cannot describe the {encoding} encoding",
-                            fix="drop --dds-legacy or use --encoding rgba8 or rgbm")
+        raise SettingsError(
+            f"the legacy DDS header cannot describe the {encoding} encoding",
+            fix="drop --dds-legacy or use --encoding rgba8 or rgbm",
+        )
     flags = DDSD_CAPS | DDSD_HEIGHT | DDSD_WIDTH | DDSD_PITCH | DDSD_PIXELFORMAT | DDSD_MIPMAPCOUNT
     pitch = n0 * spec.bytes_per_texel
     if legacy:
         pf_flags, bits, rmask, gmask, bmask, amask = _LEGACY_R8 if encoding == "r8" else _LEGACY_RGBA8
-        pixelformat = struct.pack("<II4sIIIII", PIXELFORMAT_SIZE, pf_flags, b"\0\0\0\0", bits, rmask, gmask, bmask, amask)
+        pixelformat = struct.pack(
+            "<II4sIIIII", PIXELFORMAT_SIZE, pf_flags, b"\0\0\0\0", bits, rmask, gmask, bmask, amask
+        )
     else:
         pixelformat = struct.pack("<II4sIIIII", PIXELFORMAT_SIZE, DDPF_FOURCC, b"DX10", 0, 0, 0, 0, 0)
     caps = DDSCAPS_COMPLEX | DDSCAPS_TEXTURE | (DDSCAPS_MIPMAP if count > 1 else 0)
     caps2 = DDSCAPS2_CUBEMAP | DDSCAPS2_CUBEMAP_ALLFACES
-    header = struct.pack("<7I44x", HEADER_SIZE, flags, n0, n0, pitch, 0, count) + pixelformat + \
-        struct.pack("<5I", caps, caps2, 0, 0, 0)
+    header = (
+        struct.pack("<7I44x", HEADER_SIZE, flags, n0, n0, pitch, 0, count)
+        + pixelformat
+        + struct.pack("<5I", caps, caps2, 0, 0, 0)
+    )
     parts = [MAGIC, header]
     if not legacy:
         alpha_mode = DDS_ALPHA_MODE_UNKNOWN if spec.alpha == "none" else DDS_ALPHA_MODE_CUSTOM
-        parts.append(struct.pack("<5I", spec.dxgi_format, D3D10_RESOURCE_DIMENSION_TEXTURE2D,
-                                 DDS_RESOURCE_MISC_TEXTURECUBE, 1, alpha_mode))
+        parts.append(
+            struct.pack(
+                "<5I",
+                spec.dxgi_format,
+                D3D10_RESOURCE_DIMENSION_TEXTURE2D,
+                DDS_RESOURCE_MISC_TEXTURECUBE,
+                1,
+                alpha_mode,
+            )
+        )
     for f in range(6):
         for level in levels:
             parts.append(np.ascontiguousarray(level[f]).tobytes())
@@ -164,7 +179,9 @@ def _parse(data: bytes, path: str) -> TextureFile:
         if array_size != 1:
             raise _fail(path, f"DX10 array size is {array_size}; only a single cube (1) is supported")
         if alpha_mode > DDS_ALPHA_MODE_CUSTOM:
-            raise _fail(path, f"DX10 alpha mode (miscFlags2) is {alpha_mode}; the known modes are 0 .. {DDS_ALPHA_MODE_CUSTOM}")
+            raise _fail(
+                path, f"DX10 alpha mode (miscFlags2) is {alpha_mode}; the known modes are 0 .. {DDS_ALPHA_MODE_CUSTOM}"
+            )
     else:
         key = (pf_flags & (DDPF_RGB | DDPF_ALPHAPIXELS | DDPF_LUMINANCE), bits, rmask, gmask, bmask, amask)
         if key == _LEGACY_RGBA8:
@@ -172,8 +189,11 @@ def _parse(data: bytes, path: str) -> TextureFile:
         elif key == _LEGACY_R8:
             encoding = "r8"
         else:
-            raise _fail(path, f"unsupported legacy DDS pixel format (flags 0x{pf_flags:x}, {bits} bits, masks "
-                              f"0x{rmask:x} 0x{gmask:x} 0x{bmask:x} 0x{amask:x})")
+            raise _fail(
+                path,
+                f"unsupported legacy DDS pixel format (flags 0x{pf_flags:x}, {bits} bits, masks "
+                f"0x{rmask:x} 0x{gmask:x} 0x{bmask:x} 0x{amask:x})",
+            )
         dxgi = ALL_SPECS[encoding].dxgi_format
     spec = ALL_SPECS[encoding]
     bpt = spec.bytes_per_texel
@@ -192,5 +212,16 @@ def _parse(data: bytes, path: str) -> TextureFile:
         for m, n in enumerate(sizes):
             levels[m][f] = np.frombuffer(data, dtype=np.uint8, count=n * n * bpt, offset=pos).reshape(n, n, bpt)
             pos += n * n * bpt
-    return TextureFile(path=path, container="dds", encoding=encoding, dxgi_format=dxgi, vk_format=spec.vk_format,
-                       face_size=width, mip_count=count, is_cube=True, levels=levels, key_values={}, legacy=legacy)
+    return TextureFile(
+        path=path,
+        container="dds",
+        encoding=encoding,
+        dxgi_format=dxgi,
+        vk_format=spec.vk_format,
+        face_size=width,
+        mip_count=count,
+        is_cube=True,
+        levels=levels,
+        key_values={},
+        legacy=legacy,
+    )

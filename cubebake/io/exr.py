@@ -84,12 +84,14 @@ def write_exr(path: str | os.PathLike, image: np.ndarray, half: bool = True, att
 def check_image_extension(path: pathlib.Path) -> None:
     """OutputError unless ``path`` ends in .exr or .hdr."""
     if path.suffix.lower() not in (".exr", ".hdr"):
-        raise OutputError(f"cannot write {path.suffix or 'a file without extension'}", path=path,
-                          fix="name the output .exr or .hdr")
+        raise OutputError(
+            f"cannot write {path.suffix or 'a file without extension'}", path=path, fix="name the output .exr or .hdr"
+        )
 
 
-def write_image_to(tmp: pathlib.Path, image: np.ndarray, path: pathlib.Path, half: bool = True,
-                   attributes: dict | None = None) -> None:
+def write_image_to(
+    tmp: pathlib.Path, image: np.ndarray, path: pathlib.Path, half: bool = True, attributes: dict | None = None
+) -> None:
     """Write ``image`` to the temporary file ``tmp`` (same extension as ``path``, the name used in
     messages). Not atomic by itself: use :func:`write_exr`, or wrap it in ``atomic_path``."""
     image = _check_image(image, path)
@@ -145,7 +147,7 @@ def exr_stack_to_faces(stack: np.ndarray) -> np.ndarray:
     ``Imf::CubeMap::sizeOfFace``.
     """
     n = min(stack.shape[1], stack.shape[0] // 6)
-    return np.stack([exr_block_to_face(stack[f * n:(f + 1) * n, :n], f) for f in range(6)])
+    return np.stack([exr_block_to_face(stack[f * n : (f + 1) * n, :n], f) for f in range(6)])
 
 
 def faces_to_exr_stack(faces: np.ndarray) -> np.ndarray:
@@ -166,8 +168,10 @@ def _validate_levels(levels) -> tuple[int, int]:
         raise ValueError(f"write_exr_cube: level 0 must have shape (6, N, N, 3 | 4), got {first.shape}")
     n, c = first.shape[1], first.shape[3]
     if len(levels) != n.bit_length():
-        raise ValueError(f"write_exr_cube: {len(levels)} levels for a {n}-texel face, whose full chain has "
-                         f"{n.bit_length()} (complete it with cubebake.resample.complete_chain)")
+        raise ValueError(
+            f"write_exr_cube: {len(levels)} levels for a {n}-texel face, whose full chain has "
+            f"{n.bit_length()} (complete it with cubebake.resample.complete_chain)"
+        )
     for m, lvl in enumerate(levels):
         want = (6, max(n >> m, 1), max(n >> m, 1), c)
         if np.shape(lvl) != want:
@@ -260,8 +264,11 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
     try:
         textureformat = spec.get_string_attribute("textureformat")  # "" when not a string
         if not textureformat.startswith("CubeFace"):
-            raise FormatError("is not an OpenEXR cube map (no envmap = cube header)", path=path,
-                              fix="pass a file written by write_exr_cube or maketx --envcube")
+            raise FormatError(
+                "is not an OpenEXR cube map (no envmap = cube header)",
+                path=path,
+                fix="pass a file written by write_exr_cube or maketx --envcube",
+            )
         nch = int(spec.nchannels)
         if nch not in (3, 4):
             raise FormatError(f"cube map has {nch} channels, expected RGB or RGBA", path=path)
@@ -276,13 +283,20 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
                 break
             shapes.append((s.width, s.height))
         if not shapes:
-            raise FormatError(f"is marked as a cube map (textureformat {textureformat!r}) but "
-                              f"none of its {total} level(s) can hold six faces (fewer than 6 rows)", path=path,
-                              fix="write it again as a cube map (faces stacked top to bottom)")
+            raise FormatError(
+                f"is marked as a cube map (textureformat {textureformat!r}) but "
+                f"none of its {total} level(s) can hold six faces (fewer than 6 rows)",
+                path=path,
+                fix="write it again as a cube map (faces stacked top to bottom)",
+            )
         if given is not None:
             if not isinstance(given, int) or isinstance(given, bool) or not 1 <= given <= len(shapes):
-                raise FormatError(f"{LEVELS_ATTRIBUTE} is {given!r}; it must be an integer in 1 .. {len(shapes)} "
-                                  f"(the file's cube levels)", path=path, fix="the file is damaged: write it again")
+                raise FormatError(
+                    f"{LEVELS_ATTRIBUTE} is {given!r}; it must be an integer in 1 .. {len(shapes)} "
+                    f"(the file's cube levels)",
+                    path=path,
+                    fix="the file is damaged: write it again",
+                )
             shapes = shapes[:given]
         levels = []
         for m, (width, height) in enumerate(shapes):
@@ -291,9 +305,14 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
             # pass subimage and miplevel explicitly: read_image(chbegin, chend, format) reads level 0
             data = inp.read_image(0, m, 0, nch, "float")
             if data is None:
-                raise FormatError(f"cannot read MIP level {m} ({oiio_error(inp)})", path=path,
-                                  fix="the file is truncated or damaged; write it again")
-            levels.append(np.ascontiguousarray(exr_stack_to_faces(np.asarray(data, np.float32).reshape(height, width, nch))))
+                raise FormatError(
+                    f"cannot read MIP level {m} ({oiio_error(inp)})",
+                    path=path,
+                    fix="the file is truncated or damaged; write it again",
+                )
+            levels.append(
+                np.ascontiguousarray(exr_stack_to_faces(np.asarray(data, np.float32).reshape(height, width, nch)))
+            )
     finally:
         inp.close()
     return levels

@@ -68,16 +68,23 @@ def _samples(spec: EncodingSpec) -> tuple[int, list[tuple[int, int, int, int, in
     rgba = (CHANNEL_R, CHANNEL_G, CHANNEL_B, CHANNEL_A)
     if name in ("rgba16f", "rgba32f"):
         bits = 16 if name == "rgba16f" else 32
-        return KHR_DF_TRANSFER_LINEAR, [(bits * i, bits, ch | QUALIFIER_FLOAT | QUALIFIER_SIGNED,
-                                         _FLOAT_MINUS_ONE, _FLOAT_ONE) for i, ch in enumerate(rgba)]
+        return KHR_DF_TRANSFER_LINEAR, [
+            (bits * i, bits, ch | QUALIFIER_FLOAT | QUALIFIER_SIGNED, _FLOAT_MINUS_ONE, _FLOAT_ONE)
+            for i, ch in enumerate(rgba)
+        ]
     if name == "rgb10a2":
-        return KHR_DF_TRANSFER_LINEAR, [(0, 10, CHANNEL_R, 0, 1023), (10, 10, CHANNEL_G, 0, 1023),
-                                        (20, 10, CHANNEL_B, 0, 1023), (30, 2, CHANNEL_A, 0, 3)]
+        return KHR_DF_TRANSFER_LINEAR, [
+            (0, 10, CHANNEL_R, 0, 1023),
+            (10, 10, CHANNEL_G, 0, 1023),
+            (20, 10, CHANNEL_B, 0, 1023),
+            (30, 2, CHANNEL_A, 0, 3),
+        ]
     if name in ("rgba8", "rgbm"):
         return KHR_DF_TRANSFER_LINEAR, [(8 * i, 8, ch, 0, 255) for i, ch in enumerate(rgba)]
     if name == "rgba8-srgb":
-        return KHR_DF_TRANSFER_SRGB, [(8 * i, 8, ch | (QUALIFIER_LINEAR if ch == CHANNEL_A else 0), 0, 255)
-                                      for i, ch in enumerate(rgba)]
+        return KHR_DF_TRANSFER_SRGB, [
+            (8 * i, 8, ch | (QUALIFIER_LINEAR if ch == CHANNEL_A else 0), 0, 255) for i, ch in enumerate(rgba)
+        ]
     if name == "rgb9e5":
         out = []
         for i, ch in enumerate((CHANNEL_R, CHANNEL_G, CHANNEL_B)):
@@ -112,15 +119,23 @@ def cubebake_metadata(encoding: str, range_: float, mip_count: int, **extra) -> 
     Sorted keys, no spaces: deterministic. ``extra`` values must be JSON-ready (e.g. role, levels).
     """
     spec = ALL_SPECS[encoding]
-    essentials = {"encoding": encoding, "range": float(range_), "mip_count": int(mip_count),
-                  "transfer": spec.transfer, "alpha": spec.alpha, **extra}
+    essentials = {
+        "encoding": encoding,
+        "range": float(range_),
+        "mip_count": int(mip_count),
+        "transfer": spec.transfer,
+        "alpha": spec.alpha,
+        **extra,
+    }
     return json.dumps(essentials, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 def _key_value_data(key_values: dict) -> bytes:
     entries = dict(key_values)
     if entries.setdefault("KTXorientation", ORIENTATION) != ORIENTATION:
-        raise ValueError(f"cube map faces are stored '{ORIENTATION}'; KTXorientation {entries['KTXorientation']!r} would lie")
+        raise ValueError(
+            f"cube map faces are stored '{ORIENTATION}'; KTXorientation {entries['KTXorientation']!r} would lie"
+        )
     entries.setdefault("KTXwriter", f"cubebake {__version__}")
     out = []
     for key in sorted(entries, key=lambda k: k.encode("utf-8")):  # UTF-8 byte order = code point order
@@ -160,8 +175,11 @@ def ktx2_bytes(levels, encoding: str, key_values: dict | None = None) -> bytes:
         length = levels[m].size
         placed[m] = (position, length)
         position += length
-    parts = [IDENTIFIER, struct.pack("<9I", spec.vk_format, spec.type_size, n0, n0, 0, 0, 6, count, 0),
-             struct.pack("<4I2Q", dfd_offset, len(dfd), kvd_offset, len(kvd), 0, 0)]
+    parts = [
+        IDENTIFIER,
+        struct.pack("<9I", spec.vk_format, spec.type_size, n0, n0, 0, 0, 6, count, 0),
+        struct.pack("<4I2Q", dfd_offset, len(dfd), kvd_offset, len(kvd), 0, 0),
+    ]
     parts += [struct.pack("<3Q", placed[m][0], placed[m][1], placed[m][1]) for m in range(count)]
     parts += [dfd, kvd]
     cursor = kvd_offset + len(kvd)
@@ -237,8 +255,8 @@ def _parse(data: bytes, path: str) -> TextureFile:
         raise _fail(path, f"dfdByteLength is {dfd_length}; the {spec.vk_name} descriptor is {len(expected_dfd)} bytes")
     if len(data) < dfd_offset + dfd_length:
         raise _fail(path, f"KTX2 file is truncated inside its data format descriptor ({len(data)} bytes)")
-    dfd = data[dfd_offset:dfd_offset + dfd_length]
-    total, = struct.unpack_from("<I", dfd, 0)
+    dfd = data[dfd_offset : dfd_offset + dfd_length]
+    (total,) = struct.unpack_from("<I", dfd, 0)
     if total != dfd_length:
         raise _fail(path, f"dfdTotalSize {total} differs from dfdByteLength {dfd_length}")
     # bytes 4..12 vendor/type, version, block size; 12 colour model; 13 primaries; 14 transfer; 15 flags;
@@ -254,7 +272,7 @@ def _parse(data: bytes, path: str) -> TextureFile:
             raise _fail(path, f"kvdByteOffset is {kvd_offset}, it must follow the descriptor at {section_end}")
         if len(data) < kvd_offset + kvd_length:
             raise _fail(path, "KTX2 file is truncated inside its key/value data")
-        key_values = _parse_kvd(data[kvd_offset:kvd_offset + kvd_length], path)
+        key_values = _parse_kvd(data[kvd_offset : kvd_offset + kvd_length], path)
         section_end = kvd_offset + kvd_length
     elif kvd_offset != 0:
         raise _fail(path, f"kvdByteOffset is {kvd_offset} although kvdByteLength is 0")
@@ -274,11 +292,17 @@ def _parse(data: bytes, path: str) -> TextureFile:
         offset, length, uncompressed = entries[m]
         want = 6 * sizes[m] * sizes[m] * bpt
         if length != want or uncompressed != want:
-            raise _fail(path, f"level {m} has byteLength {length} / uncompressedByteLength {uncompressed}; "
-                              f"six {sizes[m]}-texel faces are {want} bytes")
+            raise _fail(
+                path,
+                f"level {m} has byteLength {length} / uncompressedByteLength {uncompressed}; "
+                f"six {sizes[m]}-texel faces are {want} bytes",
+            )
         if offset != _align(position, alignment):
-            raise _fail(path, f"level {m} byteOffset is {offset}, expected {_align(position, alignment)} "
-                              f"(levels smallest first, aligned to {alignment})")
+            raise _fail(
+                path,
+                f"level {m} byteOffset is {offset}, expected {_align(position, alignment)} "
+                f"(levels smallest first, aligned to {alignment})",
+            )
         position = offset + length
     if len(data) < position:
         raise _fail(path, f"KTX2 file is truncated: {len(data)} bytes, its levels end at {position}")
@@ -296,9 +320,20 @@ def _parse(data: bytes, path: str) -> TextureFile:
         except MetadataError as exc:
             raise _fail(path, about(f"the '{CUBEBAKE_KEY}' key", exc)) from None
         encoding = metadata["encoding"]  # rgbm and rgba8 share R8G8B8A8_UNORM: the key tells them apart
-    return TextureFile(path=path, container="ktx2", encoding=encoding, dxgi_format=ALL_SPECS[encoding].dxgi_format,
-                       vk_format=vk, face_size=width, mip_count=count, is_cube=True, levels=levels,
-                       key_values=key_values, legacy=False, metadata=metadata)
+    return TextureFile(
+        path=path,
+        container="ktx2",
+        encoding=encoding,
+        dxgi_format=ALL_SPECS[encoding].dxgi_format,
+        vk_format=vk,
+        face_size=width,
+        mip_count=count,
+        is_cube=True,
+        levels=levels,
+        key_values=key_values,
+        legacy=False,
+        metadata=metadata,
+    )
 
 
 def _parse_kvd(kvd: bytes, path: str) -> dict:
@@ -309,10 +344,10 @@ def _parse_kvd(kvd: bytes, path: str) -> dict:
     while pos < len(kvd):
         if pos + 4 > len(kvd):
             raise _fail(path, "key/value data ends inside an entry length")
-        length, = struct.unpack_from("<I", kvd, pos)
+        (length,) = struct.unpack_from("<I", kvd, pos)
         if length < 2 or pos + 4 + length > len(kvd):
             raise _fail(path, f"key/value entry at {pos} has an impossible length {length}")
-        body = kvd[pos + 4:pos + 4 + length]
+        body = kvd[pos + 4 : pos + 4 + length]
         nul = body.find(b"\0")
         if nul <= 0:
             raise _fail(path, f"key/value entry at {pos} has no NUL-terminated key")
@@ -324,7 +359,7 @@ def _parse_kvd(kvd: bytes, path: str) -> dict:
             raise _fail(path, f"key {key!r} appears twice")
         if previous is not None and key.encode("utf-8") < previous.encode("utf-8"):
             raise _fail(path, f"keys are not sorted ({key!r} after {previous!r})")
-        value = body[nul + 1:]
+        value = body[nul + 1 :]
         if value.endswith(b"\0") and b"\0" not in value[:-1]:
             try:
                 value = value[:-1].decode("utf-8")
@@ -334,7 +369,7 @@ def _parse_kvd(kvd: bytes, path: str) -> dict:
         previous = key
         pos += 4 + length
         padding = -pos % 4
-        if kvd[pos:pos + padding] != b"\0" * padding:
+        if kvd[pos : pos + padding] != b"\0" * padding:
             raise _fail(path, f"key/value padding after {key!r} is missing or not zero")
         pos += padding
     return out

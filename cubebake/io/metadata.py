@@ -81,7 +81,7 @@ def _is_number(value) -> bool:
 
 
 def _short(text: str, limit: int = 40) -> str:
-    return text if len(text) <= limit else text[:limit - 3] + "..."
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _refuse_constant(name: str):
@@ -107,8 +107,9 @@ def _unique_object(pairs: list) -> dict:
 def loads(text: str):
     """Parse JSON text strictly (see the module docstring); MetadataError("is not valid JSON (...)")."""
     try:
-        return json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float,
-                          object_pairs_hook=_unique_object)
+        return json.loads(
+            text, parse_constant=_refuse_constant, parse_float=_finite_float, object_pairs_hook=_unique_object
+        )
     except MetadataError as exc:
         raise MetadataError(f"is not valid JSON ({exc})") from None
     except RecursionError:
@@ -129,8 +130,7 @@ def get(record: dict, key: str, required: bool = True):
 def check_choice(value, key: str, choices) -> str:
     """A string that is one of ``choices``."""
     if not isinstance(value, str) or value not in choices:
-        raise MetadataError(f"'{key}' is {_named(value)}; "
-                            f"it must be one of {', '.join(choices)}")
+        raise MetadataError(f"'{key}' is {_named(value)}; it must be one of {', '.join(choices)}")
     return value
 
 
@@ -203,8 +203,7 @@ def check_ktx2_key(value, vk_format: int, vk_name: str, level_count: int) -> dic
         wanted = getattr(spec, key)
         got = get(meta, key)
         if got != wanted:
-            raise MetadataError(f"'{key}' is {_named(got)}, "
-                                f"{spec.name} is '{wanted}'")
+            raise MetadataError(f"'{key}' is {_named(got)}, {spec.name} is '{wanted}'")
     if "role" in meta:
         check_choice(meta["role"], "role", TEXTURE_ROLES)
     if "mip_level_in" in meta:
@@ -245,7 +244,9 @@ def check_output_entry(entry) -> dict:
         wanted = "linear" if container == "exr" else spec.transfer
         got = entry["transfer"]
         if got != wanted:
-            raise MetadataError(f"'transfer' is {_named(got)}, {spec.name} in {container or 'its container'} is '{wanted}'")
+            raise MetadataError(
+                f"'transfer' is {_named(got)}, {spec.name} in {container or 'its container'} is '{wanted}'"
+            )
     if "mip_level_in" in entry:
         check_text(entry["mip_level_in"], "mip_level_in", nullable=True)
     for key in ("clipped_texel_fraction", "clipped_energy_fraction"):

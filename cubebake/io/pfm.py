@@ -100,8 +100,9 @@ def read_header(fh, path: str) -> PfmHeader:
                 raise _broken(path, f"no complete header in the first {HEADER_LIMIT} bytes")
             if start == pos:
                 raise _broken(path, f"the file ends before the {name} (truncated after {len(head)} bytes)")
-            raise _broken(path, f"the file ends within the {name} (truncated after {len(head)} bytes, "
-                                "before any pixel data)")
+            raise _broken(
+                path, f"the file ends within the {name} (truncated after {len(head)} bytes, before any pixel data)"
+            )
         fields.append(head[start:pos].decode("ascii", errors="replace"))
     width_text, height_text, scale_text = fields
     for name, text in (("width", width_text), ("height", height_text)):
@@ -112,13 +113,16 @@ def read_header(fh, path: str) -> PfmHeader:
     except ValueError:
         raise _broken(path, f"the scale {scale_text!r} is not a number") from None
     if scale == 0.0 or not math.isfinite(scale):
-        raise _broken(path, f"the scale is {scale_text!r}; its sign must give the byte order "
-                            "(negative: little endian, positive: big endian)")
+        raise _broken(
+            path,
+            f"the scale is {scale_text!r}; its sign must give the byte order "
+            "(negative: little endian, positive: big endian)",
+        )
     if head[pos] not in WHITESPACE:  # a '#' right after the scale
         raise _broken(path, "the scale must be followed by one whitespace character, then the pixel data")
     width, height = int(width_text), int(height_text)
     offset = pos + 1
-    if head[pos:pos + 2] == b"\r\n" and size - (pos + 2) == width * height * channels * 4:
+    if head[pos : pos + 2] == b"\r\n" and size - (pos + 2) == width * height * channels * 4:
         offset = pos + 2  # a CR LF line end
     return PfmHeader(width, height, channels, scale < 0.0, scale, offset)
 
@@ -142,9 +146,13 @@ def read_pixels(fh, header: PfmHeader, path: str) -> np.ndarray:
     size = os.fstat(fh.fileno()).st_size
     available = max(size - header.data_offset, 0)
     if available < header.data_bytes:
-        raise InputError(f"PFM pixel data is truncated: {available} bytes after the header, where "
-                         f"{header.width} x {header.height} texels of {header.channels} float32 channel(s) "
-                         f"need {header.data_bytes}", path=path, fix=_FIX)
+        raise InputError(
+            f"PFM pixel data is truncated: {available} bytes after the header, where "
+            f"{header.width} x {header.height} texels of {header.channels} float32 channel(s) "
+            f"need {header.data_bytes}",
+            path=path,
+            fix=_FIX,
+        )
     fh.seek(header.data_offset)
     count = header.width * header.height * header.channels
     samples = np.frombuffer(fh.read(header.data_bytes), dtype="<f4" if header.little_endian else ">f4", count=count)

@@ -49,8 +49,15 @@ def sha256_of(path: str | os.PathLike) -> str:
 
 def _plain_name(path) -> bool:
     """True for a plain file name: no folder part, not '.', '..', absolute or empty."""
-    return (isinstance(path, str) and path not in ("", ".", "..") and "/" not in path and "\\" not in path
-            and "\0" not in path and not os.path.isabs(path) and os.path.basename(path) == path)
+    return (
+        isinstance(path, str)
+        and path not in ("", ".", "..")
+        and "/" not in path
+        and "\\" not in path
+        and "\0" not in path
+        and not os.path.isabs(path)
+        and os.path.basename(path) == path
+    )
 
 
 def previous_outputs(sidecar: pathlib.Path) -> list[tuple[str, str | None]]:
@@ -83,8 +90,9 @@ def _is_input(path: pathlib.Path, inputs: list[pathlib.Path]) -> bool:
     return False
 
 
-def publish(staged: list[pathlib.Path], out_dir: pathlib.Path, inputs: list[pathlib.Path],
-            name: str) -> list[pathlib.Path]:
+def publish(
+    staged: list[pathlib.Path], out_dir: pathlib.Path, inputs: list[pathlib.Path], name: str
+) -> list[pathlib.Path]:
     """Rename the staged files into ``out_dir``, the sidecar (the last of ``staged``) last, then
     remove the previous bake's files this one did not write (module docstring). Returns the
     published paths in order.
@@ -97,8 +105,11 @@ def publish(staged: list[pathlib.Path], out_dir: pathlib.Path, inputs: list[path
         if dest.is_dir():
             raise OutputError("is a folder, not a file", path=dest, fix="remove or rename the folder")
         if dest.exists() and _is_input(dest, inputs):
-            raise SettingsError("this output would overwrite the input file", path=dest,
-                                fix="pass another -o folder, or rename the input")
+            raise SettingsError(
+                "this output would overwrite the input file",
+                path=dest,
+                fix="pass another -o folder, or rename the input",
+            )
     sidecar = out_dir / f"{name}.json"
     previous = previous_outputs(sidecar)
     published = []
@@ -126,9 +137,13 @@ def _remove_previous(path: pathlib.Path, sha: str | None, keep: list[pathlib.Pat
         return
     try:
         if sha is not None and sha256_of(path) != sha:
-            warnings.warn(f"{path}: an earlier bake of {name} wrote this file, but it changed since (its sha256 is "
-                          f"not the one {name}.json recorded), so it was kept; delete it yourself if you no longer "
-                          "need it", KeptFileWarning, stacklevel=3)
+            warnings.warn(
+                f"{path}: an earlier bake of {name} wrote this file, but it changed since (its sha256 is "
+                f"not the one {name}.json recorded), so it was kept; delete it yourself if you no longer "
+                "need it",
+                KeptFileWarning,
+                stacklevel=3,
+            )
             return
         path.unlink()
     except OSError:

@@ -112,8 +112,11 @@ def check_file(path: str) -> bytes:
     with open(path, "rb") as fh:
         head = fh.read(32)
     if head[:12] == _KTX2_IDENTIFIER:
-        raise InputError("is a KTX2 file, which cubebake writes but does not read", path=path,
-                         fix="bake from the .exr (or a DDS / OpenEXR cube map) of the same environment")
+        raise InputError(
+            "is a KTX2 file, which cubebake writes but does not read",
+            path=path,
+            fix="bake from the .exr (or a DDS / OpenEXR cube map) of the same environment",
+        )
     if head[:4] == b"DDS " and len(head) == 32:
         _check_dds_mip_count(head, path)
     return head[:12]
@@ -127,8 +130,11 @@ def _check_dds_mip_count(head: bytes, path: str) -> None:
     flags, height, width, _pitch, depth, count = struct.unpack_from("<6I", head, 8)
     most = max(width, height, depth, 1).bit_length()
     if flags & 0x20000 and count > most:  # DDSD_MIPMAPCOUNT
-        raise InputError(f"DDS header claims {count} MIP levels, a {width} x {height} image has at most {most}",
-                         path=path, fix="the file is damaged: export or download it again")
+        raise InputError(
+            f"DDS header claims {count} MIP levels, a {width} x {height} image has at most {most}",
+            path=path,
+            fix="the file is damaged: export or download it again",
+        )
 
 
 def oiio_error(source) -> str:
@@ -148,8 +154,11 @@ def _open_oiio(path: str):
     inp = oiio.ImageInput.open(path)
     if inp is None:
         msg = oiio_error(oiio) or "unknown OpenImageIO error"
-        raise InputError(f"cannot read the image ({_short(msg, path)})", path=path,
-                         fix="pass an .hdr, .exr, .pfm, .tif, .dds, .png, .jpg or .tga image that opens in an image viewer")
+        raise InputError(
+            f"cannot read the image ({_short(msg, path)})",
+            path=path,
+            fix="pass an .hdr, .exr, .pfm, .tif, .dds, .png, .jpg or .tga image that opens in an image viewer",
+        )
     spec = inp.spec()
     try:
         check_tiles(spec, path)
@@ -179,20 +188,26 @@ def check_tiles(spec, path: str) -> None:
     tile_width, tile_height = int(spec.tile_width), int(spec.tile_height)
     tile = tile_width * tile_height * max(int(spec.tile_depth), 1)
     if tile > max(4 * int(spec.width) * int(spec.height), 1 << 20):
-        raise FormatError(f"tiles of {tile_width} x {tile_height} texels for a {spec.width} x {spec.height} image",
-                          path=path, fix="the header is damaged: write or export the file again")
+        raise FormatError(
+            f"tiles of {tile_width} x {tile_height} texels for a {spec.width} x {spec.height} image",
+            path=path,
+            fix="the header is damaged: write or export the file again",
+        )
 
 
 def check_size(width: int, height: int, path: str, texels_before: int = 0) -> None:
     """InputError for a zero or absurd image size (see MAX_INPUT_TEXELS)."""
     if width < 1 or height < 1:
-        raise InputError(f"image has zero size ({width} x {height})", path=path,
-                         fix="the file is empty or broken; export it again")
+        raise InputError(
+            f"image has zero size ({width} x {height})", path=path, fix="the file is empty or broken; export it again"
+        )
     total = texels_before + width * height
     if total > MAX_INPUT_TEXELS:
         raise InputError(
             f"image of {width} x {height} texels is larger than the limit of {MAX_INPUT_TEXELS} texels",
-            path=path, fix="downsample it first (e.g. oiiotool --resize)")
+            path=path,
+            fix="downsample it first (e.g. oiiotool --resize)",
+        )
 
 
 def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
@@ -229,8 +244,11 @@ def read_image(path: str | os.PathLike, texels_before: int = 0) -> Image:
         data = inp.read_image(0, 0, 0, nch, "float")
         if data is None or inp.has_error:
             msg = oiio_error(inp) or oiio_error(_oiio()) or "read failed"
-            raise InputError(f"cannot read the pixels, the file is truncated or damaged ({_short(msg, path)})",
-                             path=path, fix="export or download the file again")
+            raise InputError(
+                f"cannot read the pixels, the file is truncated or damaged ({_short(msg, path)})",
+                path=path,
+                fix="export or download the file again",
+            )
     finally:
         inp.close()
     data = np.asarray(data, dtype=np.float32).reshape(height, width, nch)
@@ -258,8 +276,13 @@ def read_header(path: str | os.PathLike) -> Header:
         with open(path, "rb") as fh:
             header = pfm.read_header(fh, path)
         check_size(header.width, header.height, path)
-        return Header(header.width, header.height, header.channels, "pnm",
-                      {"envmap": None, "textureformat": None, "dds_cube": False})
+        return Header(
+            header.width,
+            header.height,
+            header.channels,
+            "pnm",
+            {"envmap": None, "textureformat": None, "dds_cube": False},
+        )
     inp, spec = _open_oiio(path)
     try:
         file_format = inp.format_name()
@@ -280,8 +303,11 @@ def _layout_metadata(spec, file_format: str) -> dict:
         envmap = "latlong"
     else:
         envmap = None
-    return {"envmap": envmap, "textureformat": textureformat or None,
-            "dds_cube": file_format == "dds" and bool(spec.get_string_attribute("dds:CubeMapSides"))}
+    return {
+        "envmap": envmap,
+        "textureformat": textureformat or None,
+        "dds_cube": file_format == "dds" and bool(spec.get_string_attribute("dds:CubeMapSides")),
+    }
 
 
 def mip_level_count(inp) -> int:
@@ -310,16 +336,25 @@ def _read_pfm(path: str, texels_before: int) -> Image:
         check_size(header.width, header.height, path, texels_before)
         data = pfm.read_pixels(fh, header, path)
     names = ("R", "G", "B") if header.channels == 3 else ("Y",)
-    metadata = {"envmap": None, "textureformat": None, "dds_cube": False, "miplevels": 1, "subimages": 1,
-                "channels": names, "pixel_type": "float", "srgb_decoded": False}
+    metadata = {
+        "envmap": None,
+        "textureformat": None,
+        "dds_cube": False,
+        "miplevels": 1,
+        "subimages": 1,
+        "channels": names,
+        "pixel_type": "float",
+        "srgb_decoded": False,
+    }
     return _image(data, _pick_channels(names, header.channels, path), False, path, "pnm", metadata)
 
 
-def _image(data: np.ndarray, channels: tuple[int, ...], srgb: bool, path: str, file_format: str,
-           metadata: dict) -> Image:
+def _image(
+    data: np.ndarray, channels: tuple[int, ...], srgb: bool, path: str, file_format: str, metadata: dict
+) -> Image:
     """The RGB Image of decoded pixels ``data`` (H, W, C) float32, top row first."""
     if len(channels) == 1:
-        rgb = np.repeat(data[:, :, channels[0]:channels[0] + 1], 3, axis=2)
+        rgb = np.repeat(data[:, :, channels[0] : channels[0] + 1], 3, axis=2)
     elif data.shape[2] == 3 and channels == (0, 1, 2):
         rgb = data if data.flags.writeable else data.copy()  # already RGB (fresh from the reader)
     else:
@@ -335,15 +370,19 @@ def _pick_channels(names: tuple[str, ...], nch: int, path: str) -> tuple[int, ..
     if nch == 1:
         return (0,)
     if nch == 2:
-        raise InputError(f"image has 2 channels ({', '.join(names)}), cubebake needs grey, RGB or RGBA",
-                         path=path, fix="save it with 1, 3 or 4 channels")
+        raise InputError(
+            f"image has 2 channels ({', '.join(names)}), cubebake needs grey, RGB or RGBA",
+            path=path,
+            fix="save it with 1, 3 or 4 channels",
+        )
     if nch in (3, 4):
         return (0, 1, 2)
     upper = [n.upper() for n in names]
     if all(c in upper for c in ("R", "G", "B")):
         return tuple(upper.index(c) for c in ("R", "G", "B"))
-    raise InputError(f"image has {nch} channels ({', '.join(names)}) and none named R, G, B",
-                     path=path, fix="save it as RGB or RGBA")
+    raise InputError(
+        f"image has {nch} channels ({', '.join(names)}) and none named R, G, B", path=path, fix="save it as RGB or RGBA"
+    )
 
 
 def replace_bad_texels(rgb: np.ndarray, path: str) -> int:
@@ -360,10 +399,13 @@ def replace_bad_texels(rgb: np.ndarray, path: str) -> int:
     count = int(np.count_nonzero(bad))
     if count:
         rgb[bad] = 0.0
-        warnings.warn(f"{path}: {count} texel(s) with NaN, infinite or negative values were set to 0 (black), and "
-                      "the bake used them so; if they should have a colour, fix them where the map was made and "
-                      "export it again",
-                      ReplacedTexelsWarning, stacklevel=3)
+        warnings.warn(
+            f"{path}: {count} texel(s) with NaN, infinite or negative values were set to 0 (black), and "
+            "the bake used them so; if they should have a colour, fix them where the map was made and "
+            "export it again",
+            ReplacedTexelsWarning,
+            stacklevel=3,
+        )
     return count
 
 
@@ -386,11 +428,15 @@ def read_dds_cube(path: str | os.PathLike):
     tex = read_dds(path)  # FormatError (an InputError) when broken or not a cube map
     _refuse_scaled_cubebake_dds(path)
     if tex.encoding == "r8":
-        raise InputError("is a MIP-level cube (R8), not an environment map", path=path,
-                         fix="bake from the specular .dds or the .exr")
+        raise InputError(
+            "is a MIP-level cube (R8), not an environment map", path=path, fix="bake from the specular .dds or the .exr"
+        )
     if tex.spec.scaled:
-        raise InputError(f"stores {tex.spec.name} texels scaled by a range R that the file does not record",
-                         path=path, fix="bake from the .exr, or a float (rgba16f, rgba32f, rgb9e5) DDS")
+        raise InputError(
+            f"stores {tex.spec.name} texels scaled by a range R that the file does not record",
+            path=path,
+            fix="bake from the .exr, or a float (rgba16f, rgba32f, rgb9e5) DDS",
+        )
     return tex
 
 
@@ -411,6 +457,9 @@ def _refuse_scaled_cubebake_dds(path: str) -> None:
     except FormatError as exc:
         raise InputError(exc.problem, path=exc.path, fix=exc.fix) from None
     if entry is not None and (entry["encoding"] in SCALED_ENCODINGS or entry.get("role") == "miplevel"):
-        raise InputError(f"is a cubebake {entry['encoding']} output ({entry.get('role')}; "
-                         f"{sidecar.name} says so), not linear radiance", path=path,
-                         fix="bake from the .exr of that bake, or from an rgba16f / rgba32f / rgb9e5 DDS")
+        raise InputError(
+            f"is a cubebake {entry['encoding']} output ({entry.get('role')}; "
+            f"{sidecar.name} says so), not linear radiance",
+            path=path,
+            fix="bake from the .exr of that bake, or from an rgba16f / rgba32f / rgb9e5 DDS",
+        )

@@ -58,7 +58,7 @@ def _start_token(pid: int) -> str:
     except OSError:
         return ""
     # the command name (field 2) is in parentheses and may hold spaces: split after its ")"
-    fields = stat[stat.rfind(")") + 2:].split()
+    fields = stat[stat.rfind(")") + 2 :].split()
     return fields[19] if len(fields) > 19 else ""
 
 

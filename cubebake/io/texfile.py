@@ -21,7 +21,7 @@ EXR_MAGIC = bytes([0x76, 0x2F, 0x31, 0x01])
 
 
 def container_of(head: bytes) -> str | None:
-    """"dds", "ktx2" or "exr" from a file's first 12 (or more) bytes, or None for anything else."""
+    """ "dds", "ktx2" or "exr" from a file's first 12 (or more) bytes, or None for anything else."""
     if head[:4] == DDS_MAGIC:
         return "dds"
     if head[:12] == KTX2_IDENTIFIER:
@@ -100,7 +100,9 @@ def read_file_bytes(path: str | os.PathLike, what: str, size: int = -1) -> bytes
     except IsADirectoryError:
         raise FormatError(f"is a folder, not a {what} file", path=path, fix="pass the file") from None
     except OSError as exc:
-        raise FormatError(f"cannot read the {what} file ({exc.strerror})", path=path, fix="check its permissions") from None
+        raise FormatError(
+            f"cannot read the {what} file ({exc.strerror})", path=path, fix="check its permissions"
+        ) from None
 
 
 def parse_strictly(path: str | os.PathLike, what: str, parse) -> TextureFile:

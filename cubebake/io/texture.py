@@ -13,8 +13,15 @@ from .texfile import TextureFile, container_of, read_file_bytes
 __all__ = ["TextureFile", "container_of", "read_texture", "write_texture"]
 
 
-def write_texture(path: str | os.PathLike, levels, encoding: str, container: str, *,
-                  legacy: bool = False, key_values: dict | None = None) -> None:
+def write_texture(
+    path: str | os.PathLike,
+    levels,
+    encoding: str,
+    container: str,
+    *,
+    legacy: bool = False,
+    key_values: dict | None = None,
+) -> None:
     """Write encoded levels to a "dds" or "ktx2" file (atomic); see io.dds.write_dds / io.ktx2.write_ktx2.
 
     legacy applies to DDS only, key_values to KTX2 only.

@@ -29,8 +29,11 @@ def prefer_wide_vectors() -> bool:
     """Set NUMBA_CPU_FEATURES to the host's features plus ``-prefer-256-bit`` where the host has
     AVX-512, unless NUMBA_CPU_NAME or NUMBA_CPU_FEATURES is already set or
     CUBEBAKE_PREFER_256_BIT=1. Returns whether it did. Process-wide (see the module docstring)."""
-    if (os.environ.get("CUBEBAKE_PREFER_256_BIT", "") not in ("", "0")
-            or "NUMBA_CPU_FEATURES" in os.environ or "NUMBA_CPU_NAME" in os.environ):
+    if (
+        os.environ.get("CUBEBAKE_PREFER_256_BIT", "") not in ("", "0")
+        or "NUMBA_CPU_FEATURES" in os.environ
+        or "NUMBA_CPU_NAME" in os.environ
+    ):
         return False
     import llvmlite.binding as ll
 

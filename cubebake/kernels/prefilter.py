@@ -167,8 +167,18 @@ def interpolate_level(coarse, size, factor, apron, weights, add_to=None):
         if out.shape != (6, size, size, channels) or out.dtype != np.float32 or not out.flags.c_contiguous:
             raise ValueError(f"add_to must be a C-contiguous (6, {size}, {size}, {channels}) float32 array")
     coarse = np.ascontiguousarray(coarse, dtype=np.float32).reshape(6, m, m * channels)
-    run_rows(interpolate_rows, 6 * size, coarse, factor, apron, weights, channels, add_to is not None,
-             out.reshape(6, size, size * channels), min_rows=16)
+    run_rows(
+        interpolate_rows,
+        6 * size,
+        coarse,
+        factor,
+        apron,
+        weights,
+        channels,
+        add_to is not None,
+        out.reshape(6, size, size * channels),
+        min_rows=16,
+    )
     return out
 
 
@@ -219,7 +229,7 @@ def interpolate_rows(coarse, factor, apron, weights, channels, add, out, row0, r
                     phase[x] = 0.0
                 for a in range(points):
                     w = weights[rr - 1, a]
-                    part = src[(1 + a) * channels:]
+                    part = src[(1 + a) * channels :]
                     for x in range(span):
                         phase[x] += w * part[x]
                 for k in range(count):
@@ -354,14 +364,30 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
             yc = min(half * h, ycut)
             u = yc / (np.float32(2.0) - yc)
             u2 = u * u
-            w = k_w * u * (one + u2 * (np.float32(1.0 / 3.0) + u2 * (np.float32(0.2) + u2 * (
-                np.float32(1.0 / 7.0) + u2 * (np.float32(1.0 / 9.0) + u2 * np.float32(1.0 / 11.0))))))
+            w = (
+                k_w
+                * u
+                * (
+                    one
+                    + u2
+                    * (
+                        np.float32(1.0 / 3.0)
+                        + u2
+                        * (
+                            np.float32(0.2)
+                            + u2 * (np.float32(1.0 / 7.0) + u2 * (np.float32(1.0 / 9.0) + u2 * np.float32(1.0 / 11.0)))
+                        )
+                    )
+                )
+            )
         else:  # beyond the cutoff (h > hcut) the value is not used
             h2 = h * h
             w = h * ((k1 + k2 * h) + h2 * ((k3 + k4 * h) + h2 * (k5 + k6 * h)))
         w2 = w * w
-        p = (one + w) + w2 * ((half + np.float32(1.0 / 6.0) * w) + w2 * (
-            (np.float32(1.0 / 24.0) + np.float32(1.0 / 120.0) * w) + np.float32(1.0 / 720.0) * w2))
+        p = (one + w) + w2 * (
+            (half + np.float32(1.0 / 6.0) * w)
+            + w2 * ((np.float32(1.0 / 24.0) + np.float32(1.0 / 120.0) * w) + np.float32(1.0 / 720.0) * w2)
+        )
         p = p * p
         p = p * p
         p = p * p
@@ -394,7 +420,7 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
 def _short_series(exponent, cos_cut):
     """True when the degree-6 Taylor polynomial of ln(1 - y) is accurate enough (SHORT_SERIES_ERROR)."""
     y = 1.0 - cos_cut
-    return exponent * y ** 7 <= 7.0 * SHORT_SERIES_ERROR * (1.0 - y)
+    return exponent * y**7 <= 7.0 * SHORT_SERIES_ERROR * (1.0 - y)
 
 
 @njit(**LANE_JIT)
@@ -406,13 +432,33 @@ def _pow_unit(x, k_over_64):
     r8 = math.sqrt(math.sqrt(math.sqrt(x)))
     u = (one - r8) / (one + r8)
     u2 = u * u
-    ser = one + u2 * (np.float32(1.0 / 3.0) + u2 * (np.float32(0.2) + u2 * (np.float32(1.0 / 7.0) + u2 * (
-        np.float32(1.0 / 9.0) + u2 * (np.float32(1.0 / 11.0) + u2 * np.float32(1.0 / 13.0))))))
+    ser = one + u2 * (
+        np.float32(1.0 / 3.0)
+        + u2
+        * (
+            np.float32(0.2)
+            + u2
+            * (
+                np.float32(1.0 / 7.0)
+                + u2 * (np.float32(1.0 / 9.0) + u2 * (np.float32(1.0 / 11.0) + u2 * np.float32(1.0 / 13.0)))
+            )
+        )
+    )
     # z = k ln(x) / 64, clamped at -1 (x^k >= e^-64, far below anything that counts; the
     # polynomial stays positive and within 2e-4 there, exact to 1e-7 for z >= -0.3)
     z = max(np.float32(-16.0) * k_over_64 * u * ser, np.float32(-1.0))
-    p = one + z * (one + z * (np.float32(0.5) + z * (np.float32(1.0 / 6.0) + z * (
-        np.float32(1.0 / 24.0) + z * (np.float32(1.0 / 120.0) + z * np.float32(1.0 / 720.0))))))
+    p = one + z * (
+        one
+        + z
+        * (
+            np.float32(0.5)
+            + z
+            * (
+                np.float32(1.0 / 6.0)
+                + z * (np.float32(1.0 / 24.0) + z * (np.float32(1.0 / 120.0) + z * np.float32(1.0 / 720.0)))
+            )
+        )
+    )
     p = p * p
     p = p * p
     p = p * p
@@ -557,8 +603,31 @@ def _block_range(edges, margin, lo, hi):
 
 
 @njit(**LANE_JIT)
-def _filter_tile(taps, starts, edges, margin, face_axes, f, ti, tj, n, origin, spacing, exponent, cos_cut, wide,
-                 moments, bright, cells, cell_starts, class_cos, out, buf, acc, dirs):
+def _filter_tile(
+    taps,
+    starts,
+    edges,
+    margin,
+    face_axes,
+    f,
+    ti,
+    tj,
+    n,
+    origin,
+    spacing,
+    exponent,
+    cos_cut,
+    wide,
+    moments,
+    bright,
+    cells,
+    cell_starts,
+    class_cos,
+    out,
+    buf,
+    acc,
+    dirs,
+):
     """Filter one TILE_X x TILE_Y tile (face f, tile column ti, row tj) of an n x n grid of points
     origin + (i, j) spacing in face coordinates (see filter_level).
 
@@ -665,8 +734,9 @@ def _filter_tile(taps, starts, edges, margin, face_axes, f, ti, tj, n, origin, s
                 pending = 0
     _flush(buf, acc)
     if cells.shape[0] > 0:
-        visited += _bright_taps(bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2,
-                                wide, buf, acc)
+        visited += _bright_taps(
+            bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide, buf, acc
+        )
     divide = out.shape[3] == 3  # out = N / A; else N and A themselves
     for l in range(LANES):
         i = ti * TILE_X + l % TILE_X
@@ -687,8 +757,7 @@ CUT_CLASSES = 7
 
 
 @njit(**LANE_JIT)
-def _bright_taps(bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide,
-                 buf, acc):
+def _bright_taps(bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide, buf, acc):
     """Add the bright taps (see filter_level) to one tile's sums acc.
 
     Cell by cell (a cell's taps lie within r = cells[c, 3] radians of its axis cells[c, 0:3];
@@ -712,12 +781,29 @@ def _bright_taps(bright, cells, cell_starts, class_cos, ax, ay, az, radius, expo
     for c in range(cells.shape[0]):
         k = int(cells[c, 6])
         # skip the cell when the angle to its axis exceeds lobe_angle + r: cos(lobe_angle + r) > a . axis
-        if lobe[k] + cells[c, 3] < math.pi and (ax * cells[c, 0] + ay * cells[c, 1] + az * cells[c, 2]
-                                                 < cos_lobe[k] * cells[c, 4] - sin_lobe[k] * cells[c, 5]):
+        if lobe[k] + cells[c, 3] < math.pi and (
+            ax * cells[c, 0] + ay * cells[c, 1] + az * cells[c, 2]
+            < cos_lobe[k] * cells[c, 4] - sin_lobe[k] * cells[c, 5]
+        ):
             continue
         count = cell_starts[c + 1] - cell_starts[c]
-        _run_taps(buf, bright, cell_starts[c], cell_starts[c + 1], np.float32(1.0 - class_cos[k]), z_scale, e32,
-                  c2, wide, _short_series(exponent, class_cos[k]), ax, ay, az, cos_radius, sin_radius)
+        _run_taps(
+            buf,
+            bright,
+            cell_starts[c],
+            cell_starts[c + 1],
+            np.float32(1.0 - class_cos[k]),
+            z_scale,
+            e32,
+            c2,
+            wide,
+            _short_series(exponent, class_cos[k]),
+            ax,
+            ay,
+            az,
+            cos_radius,
+            sin_radius,
+        )
         visited += count
         pending += count
         if pending >= FLUSH_TAPS:
@@ -746,8 +832,9 @@ def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, ax, ay
             mz = taps[index, 5]
             am = ax * mx + ay * my + az * mz
             x_min = am * cos_r - math.sqrt(max(mx * mx + my * my + mz * mz - am * am, 0.0)) * sin_r
-            trace = max(taps[index, 7] + taps[index, 8] + taps[index, 9],
-                        taps[index, 26] + taps[index, 27] + taps[index, 28])
+            trace = max(
+                taps[index, 7] + taps[index, 8] + taps[index, 9], taps[index, 26] + taps[index, 27] + taps[index, 28]
+            )
             if x_min > 0.0 and 3.0 * trace <= 0.2475 * x_min * x_min:
                 _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, False)
             else:
@@ -847,13 +934,33 @@ def _bright_near(cells, near, count, face_axes, f, ti, tj, n, origin, spacing, r
         c = near[k]
         if reach + cells[c, 3] >= math.pi:
             return True
-        if r * (dx * cells[c, 0] + dy * cells[c, 1] + dz * cells[c, 2]) >= cos_reach * cells[c, 4] - sin_reach * cells[c, 5]:
+        if (
+            r * (dx * cells[c, 0] + dy * cells[c, 1] + dz * cells[c, 2])
+            >= cos_reach * cells[c, 4] - sin_reach * cells[c, 5]
+        ):
             return True
     return False
 
 
-def filter_level(taps, starts, edges, margin, face_axes, n, origin, spacing, exponent, cos_cut, wide, moments,
-                 bright, cells, cell_starts, class_cos, divide=True):
+def filter_level(
+    taps,
+    starts,
+    edges,
+    margin,
+    face_axes,
+    n,
+    origin,
+    spacing,
+    exponent,
+    cos_cut,
+    wide,
+    moments,
+    bright,
+    cells,
+    cell_starts,
+    class_cos,
+    divide=True,
+):
     """The lobe convolution (1) at a grid of n x n directions per face from a set of taps.
 
     Point (f, j, i) is the direction of c_f + s u_f + t v_f with s = origin + i spacing and
@@ -890,14 +997,54 @@ def filter_level(taps, starts, edges, margin, face_axes, n, origin, spacing, exp
     tiles_x = (n + TILE_X - 1) // TILE_X
     tiles_y = (n + TILE_Y - 1) // TILE_Y
     visited = np.zeros(6 * tiles_y * tiles_x, dtype=np.int64)
-    run_rows(filter_rows, 6 * tiles_y, taps, starts, edges, margin, face_axes, n, origin, spacing, exponent, cos_cut,
-             wide, moments, bright, cells, cell_starts, class_cos, out, visited)
+    run_rows(
+        filter_rows,
+        6 * tiles_y,
+        taps,
+        starts,
+        edges,
+        margin,
+        face_axes,
+        n,
+        origin,
+        spacing,
+        exponent,
+        cos_cut,
+        wide,
+        moments,
+        bright,
+        cells,
+        cell_starts,
+        class_cos,
+        out,
+        visited,
+    )
     return out, visited
 
 
 @njit(**LANE_JIT)
-def filter_rows(taps, starts, edges, margin, face_axes, n, origin, spacing, exponent, cos_cut, wide, moments, bright,
-                cells, cell_starts, class_cos, out, visited, row0, row1):
+def filter_rows(
+    taps,
+    starts,
+    edges,
+    margin,
+    face_axes,
+    n,
+    origin,
+    spacing,
+    exponent,
+    cos_cut,
+    wide,
+    moments,
+    bright,
+    cells,
+    cell_starts,
+    class_cos,
+    out,
+    visited,
+    row0,
+    row1,
+):
     """filter_level for rows of tiles row0 .. row1 - 1 (row = face tiles_y + tile row), into out
     and visited."""
     tiles_x = (n + TILE_X - 1) // TILE_X
@@ -917,12 +1064,35 @@ def filter_rows(taps, starts, edges, margin, face_axes, n, origin, spacing, expo
         tj = row % tiles_y
         count = _row_cells(cells, face_axes, f, tj, n, origin, spacing, reach, near) if edges.shape[0] == 1 else 0
         for ti in range(tiles_x):
-            if edges.shape[0] == 1 and (count == 0 or not _bright_near(cells, near, count, face_axes, f, ti, tj, n,
-                                                                        origin, spacing, reach)):
+            if edges.shape[0] == 1 and (
+                count == 0 or not _bright_near(cells, near, count, face_axes, f, ti, tj, n, origin, spacing, reach)
+            ):
                 continue  # a bright-only pass (no taps) and no bright cell near this tile
-            visited[row * tiles_x + ti] = _filter_tile(taps, starts, edges, margin, face_axes, f, ti, tj, n, origin,
-                                                       spacing, exponent, cos_cut, wide, moments, bright, cells,
-                                                       cell_starts, class_cos, out, buf, acc, dirs)
+            visited[row * tiles_x + ti] = _filter_tile(
+                taps,
+                starts,
+                edges,
+                margin,
+                face_axes,
+                f,
+                ti,
+                tj,
+                n,
+                origin,
+                spacing,
+                exponent,
+                cos_cut,
+                wide,
+                moments,
+                bright,
+                cells,
+                cell_starts,
+                class_cos,
+                out,
+                buf,
+                acc,
+                dirs,
+            )
 
 
 @njit(**LANE_JIT)

@@ -303,8 +303,24 @@ SIDE_FACES = (0, 1, 4, 5)
 
 
 @njit(**JIT)
-def latlong_index_coverage(src_h, src_w, sigma, theta, lon_side, lat_side, lon_top, lat_top, n, q, weights,
-                           row_side, column_side, k_top, k_bottom, cov):
+def latlong_index_coverage(
+    src_h,
+    src_w,
+    sigma,
+    theta,
+    lon_side,
+    lat_side,
+    lon_top,
+    lat_top,
+    n,
+    q,
+    weights,
+    row_side,
+    column_side,
+    k_top,
+    k_bottom,
+    cov,
+):
     """Fill the sample index tables, then cov[k] += w for every sample of the n-face cube.
 
     Tables (int32, g = n q): row_side (g, g): input row jj of side-face sample (gj, gi);
@@ -321,10 +337,12 @@ def latlong_index_coverage(src_h, src_w, sigma, theta, lon_side, lat_side, lon_t
     for gj in range(g):
         for gi in range(g):
             row_side[gj, gi] = _latlong_row(lat_side[gj, gi], src_h)
-            k_top[gj, gi] = (_latlong_row(lat_top[gj, gi], src_h) * src_w
-                             + _latlong_column(lon_top[gj, gi], src_w, sigma, theta))
-            k_bottom[gj, gi] = (_latlong_row(-lat_top[gj, gi], src_h) * src_w
-                                + _latlong_column(lon_top[g - 1 - gj, gi], src_w, sigma, theta))
+            k_top[gj, gi] = _latlong_row(lat_top[gj, gi], src_h) * src_w + _latlong_column(
+                lon_top[gj, gi], src_w, sigma, theta
+            )
+            k_bottom[gj, gi] = _latlong_row(-lat_top[gj, gi], src_h) * src_w + _latlong_column(
+                lon_top[g - 1 - gj, gi], src_w, sigma, theta
+            )
     for row in range(6 * n):
         f = row // n
         j = row - f * n
@@ -343,8 +361,7 @@ def latlong_index_coverage(src_h, src_w, sigma, theta, lon_side, lat_side, lon_t
 
 
 @njit(**JIT)
-def latlong_reduce_rows(src_flat, scale, n, q, src_w, row_side, column_side, k_top, k_bottom, weights,
-                        out, row0, row1):
+def latlong_reduce_rows(src_flat, scale, n, q, src_w, row_side, column_side, k_top, k_bottom, weights, out, row0, row1):
     """out[f, j, i] = sum w s_k L_k / sum w s_k over each texel's q x q samples, rows row0 .. row1-1
     (the lat-long form of :func:`reduce_rows`, same order of the sums). A lat-long texel always
     has solid angle, so sum w s_k > 0 (no fallback as in reduce_rows)."""

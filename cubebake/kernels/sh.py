@@ -16,7 +16,7 @@ from numba import njit
 from ._config import JIT
 
 
-@njit(inline='always', **JIT)
+@njit(inline="always", **JIT)
 def sh_basis_into(x, y, z, order, norm, out):
     """Real SH basis Y_lm(x, y, z), l = 0..order, written to out[l*l + l + m] (float64).
 

@@ -85,9 +85,11 @@ def _cube_texel(face, j, i, rows, cols, grid, face_axes):
 @njit(inline="always", **JIT)
 def _turned(transform, dx, dy, dz):
     """transform (3, 3) applied to the direction."""
-    return (transform[0, 0] * dx + transform[0, 1] * dy + transform[0, 2] * dz,
-            transform[1, 0] * dx + transform[1, 1] * dy + transform[1, 2] * dz,
-            transform[2, 0] * dx + transform[2, 1] * dy + transform[2, 2] * dz)
+    return (
+        transform[0, 0] * dx + transform[0, 1] * dy + transform[0, 2] * dz,
+        transform[1, 0] * dx + transform[1, 1] * dy + transform[1, 2] * dz,
+        transform[2, 0] * dx + transform[2, 1] * dy + transform[2, 2] * dz,
+    )
 
 
 @njit(inline="always", **JIT)
@@ -226,10 +228,34 @@ def _face_point(face_axes, f, dx, dy, dz):
 
 
 @njit(**JIT)
-def bin_faces_rows(pixels, code, width, rows, cols, grid, face_axes, transform, order, starts,
-                   bright_k, bright_scale, bright_starts, luma, delta,
-                   set_edges, set_nb, set_offsets, set_out, irr_size, irr_out,
-                   powers, sh_out, totals, row0, row1):
+def bin_faces_rows(
+    pixels,
+    code,
+    width,
+    rows,
+    cols,
+    grid,
+    face_axes,
+    transform,
+    order,
+    starts,
+    bright_k,
+    bright_scale,
+    bright_starts,
+    luma,
+    delta,
+    set_edges,
+    set_nb,
+    set_offsets,
+    set_out,
+    irr_size,
+    irr_out,
+    powers,
+    sh_out,
+    totals,
+    row0,
+    row1,
+):
     """One pass over the texels of faces row0 .. row1 - 1 (a row is a face), in input order.
 
     pixels (K, 3) float32 radiance. The clamped rest of texel k is its radiance times
@@ -399,8 +425,19 @@ def point_cells_rows(code, width, rows, cols, grid, face_axes, transform, order,
         for q in range(starts[f], starts[f + 1]):
             g = (q - starts[f]) % CHUNK
             if g == 0:
-                texel_geometry(code, width, rows, cols, grid, face_axes, transform, order, q,
-                               min(q + CHUNK, starts[f + 1]), geometry)
+                texel_geometry(
+                    code,
+                    width,
+                    rows,
+                    cols,
+                    grid,
+                    face_axes,
+                    transform,
+                    order,
+                    q,
+                    min(q + CHUNK, starts[f + 1]),
+                    geometry,
+                )
             s, t = _face_point(face_axes, f, geometry[g, 0], geometry[g, 1], geometry[g, 2])
             bi = _walk(edges, nb, bi, s)
             bj = _walk(edges, nb, bj, t)
@@ -408,8 +445,23 @@ def point_cells_rows(code, width, rows, cols, grid, face_axes, transform, order,
 
 
 @njit(**JIT)
-def point_taps_fill(pixels, code, width, rows, cols, grid, face_axes, transform, order, starts,
-                    bright_k, bright_scale, bright_starts, rank, taps):
+def point_taps_fill(
+    pixels,
+    code,
+    width,
+    rows,
+    cols,
+    grid,
+    face_axes,
+    transform,
+    order,
+    starts,
+    bright_k,
+    bright_scale,
+    bright_starts,
+    rank,
+    taps,
+):
     """Point tap records of texels: texel order[q] into taps[rank[q]] (TAP_FIELDS float32; energy
     L_c Omega of the clamped rest (bright texels scaled as in bin_faces_rows), the unit centre
     direction, solid angle A = Omega, no moments)."""
@@ -420,8 +472,19 @@ def point_taps_fill(pixels, code, width, rows, cols, grid, face_axes, transform,
         for q in range(starts[f], starts[f + 1]):
             g = (q - starts[f]) % CHUNK
             if g == 0:
-                texel_geometry(code, width, rows, cols, grid, face_axes, transform, order, q,
-                               min(q + CHUNK, starts[f + 1]), geometry)
+                texel_geometry(
+                    code,
+                    width,
+                    rows,
+                    cols,
+                    grid,
+                    face_axes,
+                    transform,
+                    order,
+                    q,
+                    min(q + CHUNK, starts[f + 1]),
+                    geometry,
+                )
             k = order[q]
             scale = np.float32(1.0)
             if p < p_end and bright_k[p] == k:

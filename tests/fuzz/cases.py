@@ -135,8 +135,12 @@ def readers(kind: str | None):
         return [("read_ktx2", read_ktx2), ("read_texture", read_texture)] + common
     if kind == "exr":
         return [("read_exr_cube", read_exr_cube)] + common
-    return [("read_dds", read_dds), ("read_ktx2", read_ktx2), ("read_texture", read_texture),
-            ("read_exr_cube", read_exr_cube)] + common
+    return [
+        ("read_dds", read_dds),
+        ("read_ktx2", read_ktx2),
+        ("read_texture", read_texture),
+        ("read_exr_cube", read_exr_cube),
+    ] + common
 
 
 def cli_inspect(path: pathlib.Path) -> str | None:
@@ -165,8 +169,9 @@ def run_case(case: Case, folder: pathlib.Path, with_cli: bool) -> tuple[list[str
     return check_file(write_case(case, folder), case.kind, with_cli, CASE_TIME_LIMIT)
 
 
-def check_file(path: pathlib.Path, kind: str | None, with_cli: bool,
-               time_limit: float | None = None) -> tuple[list[str], list[tuple[str, str]]]:
+def check_file(
+    path: pathlib.Path, kind: str | None, with_cli: bool, time_limit: float | None = None
+) -> tuple[list[str], list[tuple[str, str]]]:
     """Run every reader of ``kind`` ("dds", "ktx2", "exr"; None: all of them) on ``path``.
 
     Returns (failures, [(reader, outcome)]), outcome "ok", the name of the InputError class
@@ -243,8 +248,16 @@ def run_range(bounds: tuple[int, int, int]) -> dict:
     return report
 
 
-def run_many(corpus_folder: pathlib.Path, work_folder: pathlib.Path, start: int, stop: int, seed: int = SEED,
-             processes: int = 2, batch: int = 100, timeout: float = 600.0) -> dict:
+def run_many(
+    corpus_folder: pathlib.Path,
+    work_folder: pathlib.Path,
+    start: int,
+    stop: int,
+    seed: int = SEED,
+    processes: int = 2,
+    batch: int = 100,
+    timeout: float = 600.0,
+) -> dict:
     """Cases start .. stop - 1 on ``processes`` worker processes (spawned: a case that crashes or
     hangs the interpreter takes its worker down, not the caller); the merged report."""
     import multiprocessing
@@ -258,8 +271,10 @@ def run_many(corpus_folder: pathlib.Path, work_folder: pathlib.Path, start: int,
             reports = pending.get(timeout)
         except multiprocessing.TimeoutError:
             pool.terminate()
-            raise RuntimeError(f"fuzz cases did not finish within {timeout} s: a case hangs outside Python "
-                               f"(run `python tests/fuzz/cases.py --processes 1 --cases {start}:{stop}` to find it)") from None
+            raise RuntimeError(
+                f"fuzz cases did not finish within {timeout} s: a case hangs outside Python "
+                f"(run `python tests/fuzz/cases.py --processes 1 --cases {start}:{stop}` to find it)"
+            ) from None
     for report in reports:
         total["cases"] += report["cases"]
         total["failures"] += report["failures"]
@@ -272,8 +287,12 @@ def run_many(corpus_folder: pathlib.Path, work_folder: pathlib.Path, start: int,
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description="Run or show fuzz cases of cubebake's readers.")
-    parser.add_argument("--corpus", type=pathlib.Path, default=ROOT / ".fuzz" / "seed-bakes",
-                        help="folder of the seed bakes (made when missing)")
+    parser.add_argument(
+        "--corpus",
+        type=pathlib.Path,
+        default=ROOT / ".fuzz" / "seed-bakes",
+        help="folder of the seed bakes (made when missing)",
+    )
     parser.add_argument("--cases", default="0:3000", help="START:STOP")
     parser.add_argument("--seed", type=int, default=SEED)
     parser.add_argument("--processes", type=int, default=2)
@@ -299,9 +318,11 @@ def main(argv=None) -> int:
         report = run_range((start, stop, args.seed))
     for failure in report["failures"]:
         print(failure, end="\n\n")
-    print(f"{report['cases']} cases ({report['by_kind']}) in {time.perf_counter() - began:.1f} s; reader outcomes "
-          f"{report['outcomes']}; slowest {report['slowest'][0] * 1000:.0f} ms ({report['slowest'][1]}); "
-          f"{len(report['failures'])} failures")
+    print(
+        f"{report['cases']} cases ({report['by_kind']}) in {time.perf_counter() - began:.1f} s; reader outcomes "
+        f"{report['outcomes']}; slowest {report['slowest'][0] * 1000:.0f} ms ({report['slowest'][1]}); "
+        f"{len(report['failures'])} failures"
+    )
     return 1 if report["failures"] else 0
 
 

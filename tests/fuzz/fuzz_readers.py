@@ -44,7 +44,7 @@ def unframe(blob: bytes) -> tuple[bytes, bytes | None]:
     if len(blob) < 4:
         return blob, None
     n = min(struct.unpack_from("<I", blob)[0], len(blob) - 4)
-    return blob[4:4 + n], blob[4 + n:] or None
+    return blob[4 : 4 + n], blob[4 + n :] or None
 
 
 def kind_of(data: bytes) -> str | None:

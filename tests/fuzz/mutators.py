@@ -23,8 +23,43 @@ import math
 import random
 import struct
 
-INTERESTING_32 = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 15, 16, 17, 31, 32, 33, 63, 64, 127, 128, 255, 256, 1023, 1024,
-                  4095, 4096, 0x7FFF, 0x8000, 0xFFFF, 0x10000, 0x10001, 0x7FFFFFFF, 0x80000000, 0xFFFFFFFE, 0xFFFFFFFF)
+INTERESTING_32 = (
+    0,
+    1,
+    2,
+    3,
+    4,
+    5,
+    6,
+    7,
+    8,
+    9,
+    15,
+    16,
+    17,
+    31,
+    32,
+    33,
+    63,
+    64,
+    127,
+    128,
+    255,
+    256,
+    1023,
+    1024,
+    4095,
+    4096,
+    0x7FFF,
+    0x8000,
+    0xFFFF,
+    0x10000,
+    0x10001,
+    0x7FFFFFFF,
+    0x80000000,
+    0xFFFFFFFE,
+    0xFFFFFFFF,
+)
 INTERESTING_64 = INTERESTING_32 + (1 << 32, 1 << 40, (1 << 63) - 1, 1 << 63, (1 << 64) - 1)
 
 # -- binary -----------------------------------------------------------------------------------
@@ -54,14 +89,14 @@ def truncate(rng: random.Random, data: bytes) -> tuple[bytes, str]:
 def insert(rng: random.Random, data: bytes) -> tuple[bytes, str]:
     at = _position(rng, len(data) + 1)
     count = rng.choice((1, 1, 2, 3, 4, 8, 20, 64, rng.randrange(1, 600)))
-    filler = rng.choice((b"\0" * count, b"\xff" * count, rng.randbytes(count), (data[at:at + count] or b"\0") * 1))
+    filler = rng.choice((b"\0" * count, b"\xff" * count, rng.randbytes(count), (data[at : at + count] or b"\0") * 1))
     return data[:at] + filler + data[at:], f"{len(filler)} bytes inserted at {at}"
 
 
 def delete(rng: random.Random, data: bytes) -> tuple[bytes, str]:
     at = _position(rng, len(data) + 1)
     count = rng.choice((1, 1, 2, 3, 4, 8, 20, 64, rng.randrange(1, 600)))
-    return data[:at] + data[at + count:], f"{count} bytes deleted at {at}"
+    return data[:at] + data[at + count :], f"{count} bytes deleted at {at}"
 
 
 def word_set(rng: random.Random, data: bytes) -> tuple[bytes, str]:
@@ -70,7 +105,7 @@ def word_set(rng: random.Random, data: bytes) -> tuple[bytes, str]:
         return bit_flips(rng, data)
     limit = min(len(data), 256) - 4
     at = rng.randrange(0, limit + 1, 4) if rng.random() < 0.8 else rng.randrange(limit + 1)
-    old, = struct.unpack_from("<I", data, at)
+    (old,) = struct.unpack_from("<I", data, at)
     value = _interesting(rng, old, len(data))
     out = bytearray(data)
     struct.pack_into("<I", out, at, value)
@@ -117,10 +152,26 @@ def _interesting(rng: random.Random, old: int, length: int, bits: int = 32) -> i
 # -- DDS --------------------------------------------------------------------------------------
 
 DDS_FIELDS = {  # name -> offset in the file (all UInt32)
-    "dwSize": 4, "dwFlags": 8, "dwHeight": 12, "dwWidth": 16, "dwPitchOrLinearSize": 20, "dwDepth": 24,
-    "dwMipMapCount": 28, "dwReserved1[0]": 32, "ddspf.dwSize": 76, "ddspf.dwFlags": 80, "ddspf.dwFourCC": 84,
-    "ddspf.dwRGBBitCount": 88, "ddspf.dwRBitMask": 92, "ddspf.dwGBitMask": 96, "ddspf.dwBBitMask": 100,
-    "ddspf.dwABitMask": 104, "dwCaps": 108, "dwCaps2": 112, "dwCaps3": 116, "dwCaps4": 120,
+    "dwSize": 4,
+    "dwFlags": 8,
+    "dwHeight": 12,
+    "dwWidth": 16,
+    "dwPitchOrLinearSize": 20,
+    "dwDepth": 24,
+    "dwMipMapCount": 28,
+    "dwReserved1[0]": 32,
+    "ddspf.dwSize": 76,
+    "ddspf.dwFlags": 80,
+    "ddspf.dwFourCC": 84,
+    "ddspf.dwRGBBitCount": 88,
+    "ddspf.dwRBitMask": 92,
+    "ddspf.dwGBitMask": 96,
+    "ddspf.dwBBitMask": 100,
+    "ddspf.dwABitMask": 104,
+    "dwCaps": 108,
+    "dwCaps2": 112,
+    "dwCaps3": 116,
+    "dwCaps4": 120,
 }
 DX10_FIELDS = {"dxgiFormat": 128, "resourceDimension": 132, "miscFlag": 136, "arraySize": 140, "miscFlags2": 144}
 DXGI_FORMATS = (0, 2, 9, 10, 24, 28, 29, 37, 41, 61, 67, 71, 87, 98, 115, 999)
@@ -140,16 +191,18 @@ def dds_field(rng: random.Random, data: bytes) -> tuple[bytes, str]:
     at = fields[name]
     if len(data) < at + 4:
         return binary(rng, data)
-    old, = struct.unpack_from("<I", data, at)
+    (old,) = struct.unpack_from("<I", data, at)
     if name == "ddspf.dwFourCC":
         raw = rng.choice(FOURCCS)
         out = bytearray(data)
-        out[at:at + 4] = raw
+        out[at : at + 4] = raw
         return bytes(out), f"DDS {name} -> {raw!r}"
     if name == "dxgiFormat" and rng.random() < 0.7:
         value = rng.choice(DXGI_FORMATS)
     elif name in ("dwFlags", "dwCaps2", "ddspf.dwFlags") and rng.random() < 0.6:
-        bits = DDS_FLAG_BITS if name == "dwFlags" else CAPS2_BITS if name == "dwCaps2" else (0x1, 0x4, 0x40, 0x20000, 0x2)
+        bits = (
+            DDS_FLAG_BITS if name == "dwFlags" else CAPS2_BITS if name == "dwCaps2" else (0x1, 0x4, 0x40, 0x20000, 0x2)
+        )
         value = old ^ rng.choice(bits)
     else:
         value = _interesting(rng, old, len(data))
@@ -199,10 +252,21 @@ DDS_MUTATORS = (dds_field, dds_field, dds_field, dds_header_kind, dds_resize)
 # -- KTX2 -------------------------------------------------------------------------------------
 
 KTX2_FIELDS = {  # name -> (offset, bits)
-    "vkFormat": (12, 32), "typeSize": (16, 32), "pixelWidth": (20, 32), "pixelHeight": (24, 32),
-    "pixelDepth": (28, 32), "layerCount": (32, 32), "faceCount": (36, 32), "levelCount": (40, 32),
-    "supercompressionScheme": (44, 32), "dfdByteOffset": (48, 32), "dfdByteLength": (52, 32),
-    "kvdByteOffset": (56, 32), "kvdByteLength": (60, 32), "sgdByteOffset": (64, 64), "sgdByteLength": (72, 64),
+    "vkFormat": (12, 32),
+    "typeSize": (16, 32),
+    "pixelWidth": (20, 32),
+    "pixelHeight": (24, 32),
+    "pixelDepth": (28, 32),
+    "layerCount": (32, 32),
+    "faceCount": (36, 32),
+    "levelCount": (40, 32),
+    "supercompressionScheme": (44, 32),
+    "dfdByteOffset": (48, 32),
+    "dfdByteLength": (52, 32),
+    "kvdByteOffset": (56, 32),
+    "kvdByteLength": (60, 32),
+    "sgdByteOffset": (64, 64),
+    "sgdByteLength": (72, 64),
 }
 VK_FORMATS = (0, 9, 37, 43, 64, 97, 109, 122, 123, 1000)
 
@@ -224,8 +288,10 @@ def ktx2_field(rng: random.Random, data: bytes) -> tuple[bytes, str]:
     if len(data) < at + bits // 8:
         return binary(rng, data)
     fmt = "<I" if bits == 32 else "<Q"
-    old, = struct.unpack_from(fmt, data, at)
-    value = rng.choice(VK_FORMATS) if name == "vkFormat" and rng.random() < 0.7 else _interesting(rng, old, len(data), bits)
+    (old,) = struct.unpack_from(fmt, data, at)
+    value = (
+        rng.choice(VK_FORMATS) if name == "vkFormat" and rng.random() < 0.7 else _interesting(rng, old, len(data), bits)
+    )
     out = bytearray(data)
     struct.pack_into(fmt, out, at, value)
     return bytes(out), f"KTX2 {name} {old} -> {value}"
@@ -238,14 +304,16 @@ def ktx2_level_index(rng: random.Random, data: bytes) -> tuple[bytes, str]:
     count = sections[0]
     level, field = rng.randrange(count), rng.randrange(3)
     at = 80 + 24 * level + 8 * field
-    old, = struct.unpack_from("<Q", data, at)
+    (old,) = struct.unpack_from("<Q", data, at)
     if rng.random() < 0.3 and count > 1:  # another level's value
         value = struct.unpack_from("<Q", data, 80 + 24 * rng.randrange(count) + 8 * field)[0]
     else:
         value = _interesting(rng, old, len(data), 64)
     out = bytearray(data)
     struct.pack_into("<Q", out, at, value)
-    return bytes(out), f"KTX2 level {level} {('byteOffset', 'byteLength', 'uncompressedByteLength')[field]} {old} -> {value}"
+    return bytes(
+        out
+    ), f"KTX2 level {level} {('byteOffset', 'byteLength', 'uncompressedByteLength')[field]} {old} -> {value}"
 
 
 def ktx2_dfd(rng: random.Random, data: bytes) -> tuple[bytes, str]:
@@ -256,7 +324,7 @@ def ktx2_dfd(rng: random.Random, data: bytes) -> tuple[bytes, str]:
     out = bytearray(data)
     if rng.random() < 0.5:
         at = dfd_off + 4 * rng.randrange(dfd_len // 4)
-        old, = struct.unpack_from("<I", data, at)
+        (old,) = struct.unpack_from("<I", data, at)
         value = _interesting(rng, old, len(data))
         struct.pack_into("<I", out, at, value)
         return bytes(out), f"KTX2 DFD word at +{at - dfd_off} {old} -> {value}"
@@ -271,8 +339,8 @@ def parse_kvd(kvd: bytes) -> list[tuple[bytes, bytes]] | None:
     while pos < len(kvd):
         if pos + 4 > len(kvd):
             return None
-        length, = struct.unpack_from("<I", kvd, pos)
-        body = kvd[pos + 4:pos + 4 + length]
+        (length,) = struct.unpack_from("<I", kvd, pos)
+        body = kvd[pos + 4 : pos + 4 + length]
         if len(body) != length or b"\0" not in body:
             return None
         key, _, value = body.partition(b"\0")
@@ -301,10 +369,10 @@ def replace_kvd(data: bytes, kvd: bytes) -> bytes | None:
         return None
     count, dfd_off, dfd_len, kvd_off, kvd_len = sections
     entries = [struct.unpack_from("<3Q", data, 80 + 24 * m) for m in range(count)]
-    vk, = struct.unpack_from("<I", data, 12)
+    (vk,) = struct.unpack_from("<I", data, 12)
     texel = {9: 1, 37: 4, 43: 4, 64: 4, 97: 8, 109: 16, 123: 4}.get(vk, 4)
     alignment = math.lcm(texel, 4)
-    start = (kvd_off if kvd_len else dfd_off + dfd_len)
+    start = kvd_off if kvd_len else dfd_off + dfd_len
     if start < 80 + 24 * count:  # a header already damaged: nothing consistent to keep
         return None
     position = start + len(kvd)
@@ -319,7 +387,7 @@ def replace_kvd(data: bytes, kvd: bytes) -> bytes | None:
     out = bytearray(data[:start]) + kvd
     struct.pack_into("<2I", out, 56, start if kvd else 0, len(kvd))
     for m in sorted(placed, key=lambda m: placed[m]):
-        out += b"\0" * (placed[m] - len(out)) + data[entries[m][0]:entries[m][0] + entries[m][1]]
+        out += b"\0" * (placed[m] - len(out)) + data[entries[m][0] : entries[m][0] + entries[m][1]]
     for m in range(count):
         struct.pack_into("<Q", out, 80 + 24 * m, placed[m])
     return bytes(out)
@@ -328,7 +396,7 @@ def replace_kvd(data: bytes, kvd: bytes) -> bytes | None:
 def ktx2_key_values(rng: random.Random, data: bytes) -> tuple[bytes, str]:
     """The key/value data rebuilt with one change, every offset kept consistent."""
     sections = _ktx2_sections(data)
-    entries = None if sections is None else parse_kvd(data[sections[3]:sections[3] + sections[4]])
+    entries = None if sections is None else parse_kvd(data[sections[3] : sections[3] + sections[4]])
     if entries is None:
         return binary(rng, data)
     roll = rng.random()
@@ -340,8 +408,20 @@ def ktx2_key_values(rng: random.Random, data: bytes) -> tuple[bytes, str]:
         what = f"cubebake key: {what}"
     elif roll < 0.65:
         i = rng.randrange(len(entries))
-        entries[i] = (entries[i][0], rng.choice((b"", b"ru\0", b"rd", b"\xff\xfe\0", b"x" * 5000 + b"\0",
-                                                 b"rd\0rd\0", rng.randbytes(rng.randrange(1, 40)))))
+        entries[i] = (
+            entries[i][0],
+            rng.choice(
+                (
+                    b"",
+                    b"ru\0",
+                    b"rd",
+                    b"\xff\xfe\0",
+                    b"x" * 5000 + b"\0",
+                    b"rd\0rd\0",
+                    rng.randbytes(rng.randrange(1, 40)),
+                )
+            ),
+        )
         what = f"value of {entries[i][0]!r} replaced"
     elif roll < 0.72:
         i = rng.randrange(len(entries))
@@ -381,10 +461,10 @@ def parse_exr_header(data: bytes) -> list[tuple[int, bytes, bytes, int, int]] | 
         type_end = data.find(b"\0", end + 1)
         if end < 0 or type_end < 0 or type_end + 5 > len(data):
             return None
-        size, = struct.unpack_from("<i", data, type_end + 1)
+        (size,) = struct.unpack_from("<i", data, type_end + 1)
         if size < 0 or type_end + 5 + size > len(data):
             return None
-        out.append((pos, data[pos:end], data[end + 1:type_end], type_end + 5, size))
+        out.append((pos, data[pos:end], data[end + 1 : type_end], type_end + 5, size))
         pos = type_end + 5 + size
     return out
 
@@ -392,15 +472,21 @@ def parse_exr_header(data: bytes) -> list[tuple[int, bytes, bytes, int, int]] | 
 EXR_VALUES = {
     b"int": lambda rng: struct.pack("<i", rng.choice((0, 1, -1, 2, 3, 4, 5, 9, 99, 1 << 30, -(1 << 31)))),
     b"float": lambda rng: struct.pack("<f", rng.choice((0.0, -1.0, 1e38, float("nan"), float("inf")))),
-    b"box2i": lambda rng: struct.pack("<4i", *[rng.choice((0, 1, -1, 7, 8, 47, 48, 95, 1 << 20, -(1 << 31), (1 << 31) - 1))
-                                             for _ in range(4)]),
-    b"string": lambda rng: rng.choice((b"", b"CubeFace Environment", b"LatLong Environment", b"Plain Texture",
-                                       b"\xff\xfe", b"x" * 300)),
+    b"box2i": lambda rng: struct.pack(
+        "<4i", *[rng.choice((0, 1, -1, 7, 8, 47, 48, 95, 1 << 20, -(1 << 31), (1 << 31) - 1)) for _ in range(4)]
+    ),
+    b"string": lambda rng: rng.choice(
+        (b"", b"CubeFace Environment", b"LatLong Environment", b"Plain Texture", b"\xff\xfe", b"x" * 300)
+    ),
     b"compression": lambda rng: bytes([rng.choice((0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 255))]),
     b"envmap": lambda rng: bytes([rng.choice((0, 1, 2, 255))]),
     b"lineOrder": lambda rng: bytes([rng.choice((0, 1, 2, 3, 255))]),
-    b"tiledesc": lambda rng: struct.pack("<IIB", rng.choice((0, 1, 8, 64, 1 << 20, 0xFFFFFFFF)),
-                                         rng.choice((0, 1, 8, 64, 1 << 20)), rng.choice((0, 1, 2, 0x10, 0x11, 3, 255))),
+    b"tiledesc": lambda rng: struct.pack(
+        "<IIB",
+        rng.choice((0, 1, 8, 64, 1 << 20, 0xFFFFFFFF)),
+        rng.choice((0, 1, 8, 64, 1 << 20)),
+        rng.choice((0, 1, 2, 0x10, 0x11, 3, 255)),
+    ),
 }
 
 
@@ -415,18 +501,26 @@ def exr_attribute(rng: random.Random, data: bytes) -> tuple[bytes, str]:
         value = EXR_VALUES[type_name](rng)
         if type_name == b"string" or len(value) == size:
             header = struct.pack("<i", len(value)) + value
-            return (data[:value_at - 4] + header + data[value_at + size:],
-                    f"EXR {name.decode(errors='replace')} value -> {value[:24]!r}")
+            return (
+                data[: value_at - 4] + header + data[value_at + size :],
+                f"EXR {name.decode(errors='replace')} value -> {value[:24]!r}",
+            )
     if roll < 0.75:
-        new = _interesting(rng, size, len(data)) & 0x7FFFFFFF if rng.random() < 0.5 else max(0, size + rng.choice((-1, 1, 4)))
+        new = (
+            _interesting(rng, size, len(data)) & 0x7FFFFFFF
+            if rng.random() < 0.5
+            else max(0, size + rng.choice((-1, 1, 4)))
+        )
         out = bytearray(data)
         struct.pack_into("<i", out, value_at - 4, new if new < 1 << 31 else -1)
         return bytes(out), f"EXR {name.decode(errors='replace')} size {size} -> {new}"
     if roll < 0.85:
         new_type = rng.choice((b"int", b"float", b"string", b"box2i", b"chlist", b"v2f", b"double", b"zzz"))
         name_end = start + len(name) + 1
-        return (data[:name_end] + new_type + data[name_end + len(type_name):],
-                f"EXR {name.decode(errors='replace')} type {type_name!r} -> {new_type!r}")
+        return (
+            data[:name_end] + new_type + data[name_end + len(type_name) :],
+            f"EXR {name.decode(errors='replace')} type {type_name!r} -> {new_type!r}",
+        )
     if roll < 0.92:  # a byte of the value
         if size == 0:
             return binary(rng, data)
@@ -435,7 +529,7 @@ def exr_attribute(rng: random.Random, data: bytes) -> tuple[bytes, str]:
         out[at] = rng.choice((0, 1, 0x7F, 0x80, 0xFF, rng.randrange(256)))
         return bytes(out), f"EXR {name.decode(errors='replace')} value byte {at - value_at} -> {out[at]}"
     # the attribute removed
-    return data[:start] + data[value_at + size:], f"EXR {name.decode(errors='replace')} removed"
+    return data[:start] + data[value_at + size :], f"EXR {name.decode(errors='replace')} removed"
 
 
 def exr_levels_attribute(rng: random.Random, data: bytes) -> tuple[bytes, str]:
@@ -453,8 +547,10 @@ def exr_levels_attribute(rng: random.Random, data: bytes) -> tuple[bytes, str]:
     else:
         value = rng.choice((b"3", b"many", b""))
     name_end = start + len(name) + 1
-    return (data[:name_end] + kind.encode() + b"\0" + struct.pack("<i", len(value)) + value + data[value_at + size:],
-            f"EXR cubebake:levels -> {kind} {value!r}")
+    return (
+        data[:name_end] + kind.encode() + b"\0" + struct.pack("<i", len(value)) + value + data[value_at + size :],
+        f"EXR cubebake:levels -> {kind} {value!r}",
+    )
 
 
 EXR_MUTATORS = (exr_attribute, exr_attribute, exr_levels_attribute)
@@ -462,8 +558,35 @@ EXR_MUTATORS = (exr_attribute, exr_attribute, exr_levels_attribute)
 # -- JSON -------------------------------------------------------------------------------------
 
 NON_FINITE_TOKENS = ("NaN", "Infinity", "-Infinity", "1e999", "-1e999")
-WRONG_VALUES = (None, True, False, 0, -1, 1, 2.5, -0.0, 1e-320, 1e308, 3.5e38, 10 ** 30, 10 ** 400, "", "x", "rgba8",
-                "rgbm", "r8", "dds", "tiny.dds", "x" * 5000, [], [1, 2], ["rgba8"], {}, {"a": None}, [[[[[]]]]])
+WRONG_VALUES = (
+    None,
+    True,
+    False,
+    0,
+    -1,
+    1,
+    2.5,
+    -0.0,
+    1e-320,
+    1e308,
+    3.5e38,
+    10**30,
+    10**400,
+    "",
+    "x",
+    "rgba8",
+    "rgbm",
+    "r8",
+    "dds",
+    "tiny.dds",
+    "x" * 5000,
+    [],
+    [1, 2],
+    ["rgba8"],
+    {},
+    {"a": None},
+    [[[[[]]]]],
+)
 
 
 def json_mutation(rng: random.Random, text: bytes) -> tuple[bytes, str]:
@@ -522,7 +645,7 @@ def _json_text_damage(rng: random.Random, text: bytes) -> tuple[bytes, str]:
     if roll < 0.6:
         return b"[" * 100000 + b"]" * 100000, "nested 100000 deep"
     if roll < 0.7:
-        return text.replace(b":", b": NaN, \"_\":", 1), "a NaN inserted"
+        return text.replace(b":", b': NaN, "_":', 1), "a NaN inserted"
     if roll < 0.8:
         return text + b"\n" + text, "the document twice"
     if roll < 0.9:

@@ -102,15 +102,30 @@ def bake_cases(folder: pathlib.Path, rng: np.random.Generator, encodings=ENCODIN
                 entries[(out.role, out.container)] = out.entry()
             legacy_files = {}
             if encoding in LEGACY:
-                for out in write_texture_outputs(folder, f"{name}_legacy", chain, irradiance, encoding,
-                                                 ("dds",), range_, legacy=True):
+                for out in write_texture_outputs(
+                    folder, f"{name}_legacy", chain, irradiance, encoding, ("dds",), range_, legacy=True
+                ):
                     legacy_files[out.role] = out.path
             # the encoder is deterministic: this is what the writer encoded
             encoded = encode_chain(chain, encoding, range_)
             irr_rgba = np.concatenate([irradiance, np.zeros(irradiance.shape[:3] + (1,), np.float32)], axis=-1)
             irradiance_encoded = encode_chain([irr_rgba], encoding, range_)
-            cases.append(Case(encoding, label, size, chain, encoded, irradiance, irradiance_encoded,
-                              by_role["specular"], by_role["miplevel"], by_role["irradiance"], entries, legacy_files))
+            cases.append(
+                Case(
+                    encoding,
+                    label,
+                    size,
+                    chain,
+                    encoded,
+                    irradiance,
+                    irradiance_encoded,
+                    by_role["specular"],
+                    by_role["miplevel"],
+                    by_role["irradiance"],
+                    entries,
+                    legacy_files,
+                )
+            )
     return cases
 
 
@@ -169,7 +184,7 @@ def decode_sampled(sampled: np.ndarray, encoding: str, range_: float) -> np.ndar
     if encoding in ("rgba16f", "rgba32f", "rgb9e5"):
         return rgb
     if encoding in ("rgb10a2", "rgba8"):
-        return range_ * rgb ** 2.2
+        return range_ * rgb**2.2
     if encoding == "rgba8-srgb":
         return range_ * rgb
     if encoding == "rgbm":
@@ -184,10 +199,10 @@ def quantization_bound(chain_rgb: np.ndarray, sampled: np.ndarray, encoding: str
     if encoding == "rgba32f":
         return np.zeros_like(c)
     if encoding == "rgba16f":
-        return np.maximum(np.abs(c) * 2.0 ** -11, 2.0 ** -25)
+        return np.maximum(np.abs(c) * 2.0**-11, 2.0**-25)
     if encoding == "rgb9e5":
         peak = c.max(axis=-1, keepdims=True)
-        return np.broadcast_to(np.maximum(peak * 2.0 ** -9, 2.0 ** -25), c.shape).copy()
+        return np.broadcast_to(np.maximum(peak * 2.0**-9, 2.0**-25), c.shape).copy()
     x = np.clip(c / range_, 0.0, 1.0)
     if encoding in ("rgb10a2", "rgba8"):
         h = 0.5 / (1023.0 if encoding == "rgb10a2" else 255.0)

@@ -19,7 +19,9 @@ import pytest
 
 JS_DIR = pathlib.Path(__file__).resolve().parent
 CHROMIUM = pathlib.Path(os.environ.get("CUBEBAKE_CHROMIUM", "/usr/bin/chromium"))
-SETUP_HINT = "run tests/js/setup.sh as root (installs chromium, glslang-tools, spirv-cross, openexr and the npm packages)"
+SETUP_HINT = (
+    "run tests/js/setup.sh as root (installs chromium, glslang-tools, spirv-cross, openexr and the npm packages)"
+)
 
 
 def in_ci() -> bool:
@@ -68,8 +70,9 @@ def run_node(script: str, *args: str | os.PathLike, timeout: float = 120.0) -> s
     started) is killed, so no Chromium outlives the test.
     """
     cmd = ["node", str(JS_DIR / script), *map(str, args)]
-    proc = subprocess.Popen(cmd, cwd=JS_DIR, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        cmd, cwd=JS_DIR, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
     try:
         stdout, stderr = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -100,8 +103,10 @@ def hlsl_to_essl(source: str, folder: pathlib.Path, name: str) -> str:
     """
     hlsl, spv = folder / f"{name}.hlsl", folder / f"{name}.spv"
     hlsl.write_text(source)
-    for cmd in (["glslangValidator", "-D", "-V", "-e", "main", "-S", "frag", str(hlsl), "-o", str(spv)],
-                ["spirv-cross", str(spv), "--es", "--version", "300", "--flatten-ubo"]):
+    for cmd in (
+        ["glslangValidator", "-D", "-V", "-e", "main", "-S", "frag", str(hlsl), "-o", str(spv)],
+        ["spirv-cross", str(spv), "--es", "--version", "300", "--flatten-ubo"],
+    ):
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
         if proc.returncode != 0:
             pytest.fail(f"{' '.join(cmd)} failed:\n{proc.stdout}{proc.stderr}", pytrace=False)
