@@ -12,7 +12,7 @@ FRESH := .venv-constraints
 SAMPLE := sample_envmaps/sun_sky.hdr
 OUT := out
 
-.PHONY: bake test test-fast test-latest constraints samples figures bench clean
+.PHONY: bake test test-fast lint test-latest constraints samples figures bench clean
 
 $(VENV)/.installed: pyproject.toml $(CONSTRAINTS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -26,15 +26,21 @@ bake: $(VENV)/.installed
 
 # The kernels compiled once per machine (cubebake warmup: in parallel; nothing when up to date),
 # so that the suite's own processes load them.
-test: $(VENV)/.installed
+test: $(VENV)/.installed lint
 	$(VENV)/bin/cubebake warmup
 	$(PY) -m pytest -q tests
 
 # Everyday work: every test but those marked slow (the accuracy matrix beyond 16 faces, cold
 # compiles in fresh processes, the browser); under a minute on 2 cores once the kernels are warm.
-test-fast: $(VENV)/.installed
+test-fast: $(VENV)/.installed lint
 	$(VENV)/bin/cubebake warmup -q
 	$(PY) -m pytest -q -m "not slow" tests
+
+# ruff (pyproject.toml [tool.ruff]): the lint rules and the formatter's layout, checked, not applied;
+# `$(VENV)/bin/ruff format .` and `$(VENV)/bin/ruff check --fix .` apply them.
+lint: $(VENV)/.installed
+	$(VENV)/bin/ruff check -q .
+	$(VENV)/bin/ruff format -q --check .
 
 # The newest release of every dependency, no constraints, in a venv of its own (with its own numba
 # cache, so that .venv's stays warm). Run it before `make constraints`, and monthly / before a release.
