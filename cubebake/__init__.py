@@ -19,6 +19,8 @@ _API = {
     "FormatError": "cubebake.errors",
     "OutputError": "cubebake.errors",
     "MemoryLimitError": "cubebake.errors",
+    "CubebakeWarning": "cubebake.errors",
+    "EncodingLossWarning": "cubebake.pipeline",
     "estimate_memory": "cubebake.memory",
     "read_image": "cubebake.io.read",
     "Image": "cubebake.io.read",

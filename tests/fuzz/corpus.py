@@ -9,6 +9,7 @@ MIP-mapped EXR cubes (half and float) and single-level EXR irradiance cubes.
 from __future__ import annotations
 
 import pathlib
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,7 +70,9 @@ def bake_corpus(folder: str | pathlib.Path) -> pathlib.Path:
     write_input(source)
     for label, overrides in BAKES:
         settings = {"size": 8, "irradiance_size": 4, **overrides}
-        cubebake.bake(source, folder / label, cubebake.BakeSettings(**settings))
+        with warnings.catch_warnings():  # 8-bit encodings of a tiny HDR map lose precision, as they should
+            warnings.simplefilter("ignore", cubebake.EncodingLossWarning)
+            cubebake.bake(source, folder / label, cubebake.BakeSettings(**settings))
     return folder
 
 
