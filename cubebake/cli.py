@@ -658,12 +658,10 @@ def run() -> None:
     cycles left (numba's import-time and compiler objects) die with the process. And once the
     command has finished (its files are complete and renamed into place, its messages written),
     the process ends with ``os._exit`` after flushing stdout and stderr, without the interpreter's
-    teardown (a last full collection and the destruction of every module). Measured on a 2-core
-    Xeon (rooitou_park 1k, --size 256, warm numba cache): the collector ran 239 times for
-    0.05-0.07 s during the bake (about 2000 times for ~3 s in a cold one, which keeps ~140 MB more
-    of compiler garbage until it ends), and the teardown took 0.1-0.4 s. Exit codes and messages
-    are those of :func:`main`; an unexpected exception still ends the interpreter normally, with
-    its traceback.
+    teardown (a last full collection and the destruction of every module): together 0.15 to 0.5 s
+    of a warm 256-face bake, and seconds of a cold one (docs/accuracy-and-speed.md, "Measured
+    design choices"). Exit codes and messages are those of :func:`main`; an unexpected exception
+    still ends the interpreter normally, with its traceback.
     """
     import gc
     import os

@@ -43,33 +43,10 @@ HEADROOM_BYTES).
 
 Calibration
 -----------
-Measured peak RSS of whole warm ``cubebake bake IN -o OUT --size N -q`` processes (``/usr/bin/time
--v``, "Maximum resident set size") on the 2-core AMD EPYC test machine (23 GiB, numba 0.68.1,
-Python 3.11), against the estimate with a fresh process's base; ``python bench/bench_memory.py``
-prints the table (the 4096-face row by hand, it takes a minute):
-
-    input (rooitou_park)            faces  options                          measured  estimate
-    1k (1024 x 512 .hdr)                8                                    298 MiB   331 MiB
-    1k                                256                                    343 MiB   384 MiB
-    1k                                512                                    403 MiB   455 MiB
-    1k                               1024                                    631 MiB   701 MiB
-    1k                               2048                                   1406 MiB  1667 MiB
-    1k                               4096                                   4491 MiB  5519 MiB
-    1k                               2048  EXR + DDS + KTX2, rgba16f        1699 MiB  1877 MiB
-    1k                               2048  DDS, rgba32f                     2380 MiB  2389 MiB
-    1k                                256  --exact                           310 MiB   346 MiB
-    1k                                  8  --irradiance-size 1024           1190 MiB  1216 MiB
-    resized to 4096 x 2048            256                                    508 MiB   541 MiB
-    4096 x 2048                      1024                                    790 MiB   858 MiB
-    4096 x 2048                      2048                                   1566 MiB  1824 MiB
-    4096 x 2048                        64  --exact                          1576 MiB  1625 MiB
-    resized to 8192 x 4096              8                                   1022 MiB  1136 MiB
-    8192 x 4096                      2048                                   2091 MiB  2328 MiB
-
-(the resized maps: OpenImageIO's resize of the 1k map, written as .hdr, as bench/run.py makes
-them). The estimate is 1.00 to 1.23 times the measured peak. Extrapolated, a full chain at 8192
-faces needs about 20 GiB (24 GiB with DDS and KTX2 outputs), which this 23 GiB machine refuses;
-4096 faces need 5.4 to 7 GiB.
+The terms' factors were fitted to measured peaks of whole warm ``cubebake bake`` processes, from 8
+to 4096 faces and 1k to 8k inputs, with and without --exact, DDS and KTX2: the estimate is 1.00 to
+1.23 times the measured peak (the table and the command that prints it, ``python
+bench/bench_memory.py``: docs/accuracy-and-speed.md, "Memory").
 
 The check
 ---------

@@ -8,9 +8,9 @@ Vector width
 ------------
 On CPUs with AVX-512, LLVM (and so numba) emits 256-bit vectors unless told otherwise: its
 "prefer-256-bit" tuning default guards against the clock throttling of the first AVX-512 parts.
-The prefilter's lane loops keep 16 float32 lanes per quantity, one 512-bit register, and with
-512-bit code they ran 25-40% faster on a Sapphire Rapids Xeon (256-bit code spills registers;
-on a 2-core AMD EPYC the two widths measured the same). :func:`prefer_wide_vectors` asks numba
+The prefilter's lane loops keep 16 float32 lanes per quantity, one 512-bit register, and 256-bit
+code spills registers: 512-bit code ran a quarter to a third faster on an Intel AVX-512 host and
+the same on an AMD one (docs/accuracy-and-speed.md). :func:`prefer_wide_vectors` asks numba
 for them. numba has no per-function setting, so it holds for the whole process, and it takes
 effect only if no numba function was compiled or loaded before (numba fixes the target machine
 then): the ``cubebake`` command calls it first thing; a library user may call

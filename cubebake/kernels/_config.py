@@ -16,4 +16,4 @@ FASTMATH = {"contract", "arcp", "reassoc", "nsz"}
 JIT = dict(cache=True, nogil=True, fastmath=FASTMATH)
 """Options for the kernels (for ``numba.njit``, which is always nopython). No kernel uses
 ``parallel=True``: they are serial row kernels run on threads by :mod:`cubebake.kernels._threads`,
-which compile 3-4x faster than prange drivers (a 64-face prefilter chain: 51 s -> 13.5 s cold)."""
+which compile 3-4x faster than prange drivers (docs/accuracy-and-speed.md)."""

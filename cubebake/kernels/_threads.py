@@ -1,9 +1,8 @@
 """Row-parallel drivers for serial ``nogil`` kernels, on Python threads.
 
 Why not ``prange``: numba compiles a ``parallel=True`` function (its parfor lowering and gufunc
-wrapper) three to four times slower than the same loop in a serial function (measured on the
-resample and SH kernels: e.g. ``reduce_moments`` 2.8 s parallel against 0.76 s serial, first
-compile, 2-core Xeon), and a cold first bake pays that for every kernel. A serial kernel compiled
+wrapper) three to four times slower than the same loop in a serial function (docs/
+accuracy-and-speed.md, "Measured design choices"), and a cold first bake pays that for every kernel. A serial kernel compiled
 with ``nogil=True`` over a row range ``[row0, row1)``, called from a few Python threads on
 disjoint ranges, runs as fast as the prange version (the GIL is released for the whole call).
 
