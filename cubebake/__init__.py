@@ -54,6 +54,10 @@ _API = {
     "emit_shader": "cubebake.shader",
     "prefer_wide_vectors": "cubebake.kernels",
     "warm_up": "cubebake.warmup",
+    "bake_many": "cubebake.batch",
+    "BakeTask": "cubebake.batch",
+    "AssetResult": "cubebake.batch",
+    "run_task": "cubebake.batch",
 }
 
 __all__ = sorted(_API) + ["__version__"]

@@ -16,7 +16,7 @@ import click
 
 from . import __version__, settings
 from .errors import CubebakeError, CubebakeWarning, Interrupted, request_stop, stop_is_deferred, stop_requested
-from .settings import LAYOUTS, MAX_FACE_SIZE, OUT_LAYOUTS
+from .settings import LAYOUTS, MAX_FACE_SIZE, OUT_LAYOUTS, OUTPUT_LAYOUTS
 
 
 def _fail(err: CubebakeError) -> None:
@@ -225,7 +225,7 @@ def _range(value: str) -> float | None:
 
 
 _BAKE_SECTIONS = (
-    ("Output", ("output_dir", "formats", "encoding", "range_", "dds_legacy", "emit_shader")),
+    ("Output", ("output_dir", "layout_out", "formats", "encoding", "range_", "dds_legacy", "emit_shader")),
     ("Input", ("layout", "rotate_y", "mirror_x")),
     (
         "Specular MIP chain",
@@ -236,257 +236,308 @@ _BAKE_SECTIONS = (
 )
 
 
+_SETTINGS_OPTIONS = (
+    click.option(
+        "--size",
+        metavar="N",
+        type=int,
+        default=256,
+        show_default=True,
+        help=f"Face size of MIP level 0 in texels (1..{MAX_FACE_SIZE}).",
+    ),
+    click.option(
+        "--mips", metavar="M", type=int, default=None, help="Number of MIP levels.  [default: full chain down to 1x1]"
+    ),
+    click.option(
+        "--lobe",
+        type=click.Choice(settings.LOBES),
+        default="phong",
+        show_default=True,
+        help="Prefilter lobe: phong max(R.L,0)^alpha_p, or blinn (the reflection lobe of a "
+        "Blinn-Phong highlight of power alpha_p, exponent alpha_p/4).",
+    ),
+    click.option(
+        "--alpha-max",
+        metavar="P",
+        type=float,
+        default=2048.0,
+        show_default=True,
+        help="Specular power of the sharpest level (>= 1): alpha_p = alpha_max ** s.",
+    ),
+    click.option(
+        "--gloss-scale",
+        metavar="A",
+        type=float,
+        default=None,
+        help="Use the CubeMapGen/cmft gloss mapping alpha_p = 2 ** (A g + B) instead of --alpha-max.  "
+        "[default: 10 when --gloss-bias is given]",
+    ),
+    click.option(
+        "--gloss-bias",
+        metavar="B",
+        type=float,
+        default=None,
+        help="Bias B of the gloss mapping (see --gloss-scale).  [default: 1 when --gloss-scale is given]",
+    ),
+    click.option("--keep-base", is_flag=True, help="Keep level 0 unfiltered (the resampled source, a mirror)."),
+    click.option(
+        "--normalize/--no-normalize",
+        default=True,
+        show_default=True,
+        help="Divide every level by the solid-angle-weighted mean RGB of the input (recorded in the "
+        "sidecar as average_rgb).",
+    ),
+    click.option(
+        "--exact", is_flag=True, help="Filter every level from the full-resolution source (slow, reference quality)."
+    ),
+    click.option(
+        "--threads",
+        metavar="T",
+        type=int,
+        default=None,
+        help="Limit the number of CPU threads (the output bytes do not depend on it).  [default: all cores]",
+    ),
+    click.option(
+        "--layout",
+        type=click.Choice(settings.LAYOUTS),
+        default=None,
+        help="Force the input layout.  [default: detect from the header and the aspect ratio]",
+    ),
+    click.option(
+        "--rotate-y",
+        metavar="DEG",
+        type=float,
+        default=0.0,
+        show_default=True,
+        help="Rotate the environment about +Y by DEG degrees (+Z turns towards +X).",
+    ),
+    click.option(
+        "--mirror-x",
+        is_flag=True,
+        help="Mirror the environment in x, after --rotate-y (three.js, "
+        "PlayCanvas, left-handed engines: see docs/conventions.md).",
+    ),
+    click.option(
+        "--sh-order",
+        metavar="L",
+        type=int,
+        default=2,
+        show_default=True,
+        help=f"Spherical-harmonic order L (0..{settings.MAX_SH_ORDER}); (L+1)^2 coefficients.",
+    ),
+    click.option(
+        "--sh-window",
+        type=click.Choice(settings.SH_WINDOWS),
+        default="auto",
+        show_default=True,
+        help="Deringing window for the SH irradiance; auto: none where the irradiance stays non-negative "
+        "without one, else the weakest hann that keeps it non-negative.",
+    ),
+    click.option(
+        "--sh-window-param",
+        metavar="W",
+        type=float,
+        default=0.0,
+        show_default=True,
+        help="Width W in bands of a hann or lanczos window; 0 picks the weakest window that keeps this "
+        "map's SH irradiance non-negative.",
+    ),
+    click.option(
+        "--irradiance-size",
+        metavar="N",
+        type=int,
+        default=32,
+        show_default=True,
+        help="Face size of the diffuse irradiance cube (0 to skip it).",
+    ),
+    click.option(
+        "--encoding",
+        type=click.Choice(settings.ENCODINGS),
+        default="rgba16f",
+        show_default=True,
+        help="Texel encoding of the DDS / KTX2 outputs (EXR stores half, or float for rgba32f).",
+    ),
+    click.option(
+        "--format",
+        "formats",
+        type=click.Choice(settings.CONTAINERS),
+        multiple=True,
+        help="Output container; repeat for several.  [default: exr]",
+    ),
+    click.option(
+        "--range",
+        "range_",
+        metavar="R|auto",
+        default="auto",
+        show_default=True,
+        help="Range R of the scaled encodings (rgb10a2, rgba8, rgba8-srgb, rgbm) in multiples of "
+        "display white; auto makes the worst level's 99th-percentile decode error smallest.",
+    ),
+    click.option("--dds-legacy", is_flag=True, help="Write the pre-DX10 DDS header (rgba8 and rgbm only)."),
+    click.option(
+        "--emit-shader",
+        type=click.Choice(["hlsl", "glsl"]),
+        multiple=True,
+        help="Also write a shader include matching the bake; repeat for both.",
+    ),
+    click.option(
+        "--max-memory",
+        metavar="SIZE",
+        default=None,
+        help="Refuse the bake when it would need more memory than SIZE (e.g. 4GB, 512MiB), by cubebake's "
+        "estimate, made before the pixels are read.  [default: the machine's available memory]",
+    ),
+)
+"""The flags of the BakeSettings fields, shared by every command that bakes or shows settings."""
+
+
+def _settings_options(command):
+    for option in reversed(_SETTINGS_OPTIONS):
+        command = option(command)
+    return command
+
+
+_SETTINGS_FLAG_NAMES = frozenset(
+    (
+        "size",
+        "mips",
+        "lobe",
+        "alpha_max",
+        "gloss_scale",
+        "gloss_bias",
+        "keep_base",
+        "normalize",
+        "exact",
+        "threads",
+        "layout",
+        "rotate_y",
+        "mirror_x",
+        "sh_order",
+        "sh_window",
+        "sh_window_param",
+        "irradiance_size",
+        "encoding",
+        "formats",
+        "range_",
+        "dds_legacy",
+        "emit_shader",
+        "max_memory",
+    )
+)
+
+
+def _typed_settings(flags: dict) -> dict:
+    """The BakeSettings fields given on the command line (or in the environment), by field name,
+    as BakeSettings takes them: ``--gloss-scale`` / ``--gloss-bias`` also mean the gloss mapping,
+    ``--range auto`` is None."""
+    given = _given_flags()
+    values = {}
+    for name, value in flags.items():
+        field = "range" if name == "range_" else name
+        if field not in given:
+            continue
+        if field == "range":
+            value = _range(value)
+        elif field in ("formats", "emit_shader"):
+            value = tuple(value)
+        values[field] = value
+    if "gloss_scale" in values or "gloss_bias" in values:
+        values["mapping"] = "gloss"
+    return values
+
+
+def _flag_settings(flags: dict) -> settings.BakeSettings:
+    """The BakeSettings of the command line's flags, with the flags that have no effect refused."""
+    bake_settings = settings.BakeSettings(**_typed_settings(flags))
+    settings.check_given(bake_settings, _given_flags())
+    return bake_settings
+
+
 @main.command(
     cls=_SectionedCommand,
     sections=_BAKE_SECTIONS,
-    short_help="Prefilter a map into a MIP chain, SH and an irradiance cube.",
+    short_help="Prefilter maps into MIP chains, SH and irradiance cubes.",
 )
-@click.argument("input_path", metavar="IN")
+@click.argument("inputs", metavar="IN...", nargs=-1, required=True)
 @click.option(
     "-o",
     "--output",
     "output_dir",
     metavar="DIR",
     required=True,
-    help="Folder for the outputs (created if missing); outputs of an earlier bake of the same name "
-    "are replaced only when the whole bake succeeds.",
+    help="Folder for the outputs (created if missing): one input bakes into DIR, several into DIR/<name>/; "
+    "outputs of an earlier bake of the same name are replaced only when the whole bake succeeds.",
 )
 @click.option(
-    "--size",
-    metavar="N",
-    type=int,
-    default=256,
-    show_default=True,
-    help=f"Face size of MIP level 0 in texels (1..{MAX_FACE_SIZE}).",
-)
-@click.option(
-    "--mips", metavar="M", type=int, default=None, help="Number of MIP levels.  [default: full chain down to 1x1]"
-)
-@click.option(
-    "--lobe",
-    type=click.Choice(settings.LOBES),
-    default="phong",
-    show_default=True,
-    help="Prefilter lobe: phong max(R.L,0)^alpha_p, or blinn (the reflection lobe of a "
-    "Blinn-Phong highlight of power alpha_p, exponent alpha_p/4).",
-)
-@click.option(
-    "--alpha-max",
-    metavar="P",
-    type=float,
-    default=2048.0,
-    show_default=True,
-    help="Specular power of the sharpest level (>= 1): alpha_p = alpha_max ** s.",
-)
-@click.option(
-    "--gloss-scale",
-    metavar="A",
-    type=float,
+    "--layout-out",
+    type=click.Choice(OUTPUT_LAYOUTS),
     default=None,
-    help="Use the CubeMapGen/cmft gloss mapping alpha_p = 2 ** (A g + B) instead of --alpha-max.  "
-    "[default: 10 when --gloss-bias is given]",
+    help="Where the outputs of several inputs go: flat, all in DIR; per-input, each in DIR/<name>/.  "
+    "[default: flat for one input, per-input for several]",
 )
-@click.option(
-    "--gloss-bias",
-    metavar="B",
-    type=float,
-    default=None,
-    help="Bias B of the gloss mapping (see --gloss-scale).  [default: 1 when --gloss-scale is given]",
-)
-@click.option("--keep-base", is_flag=True, help="Keep level 0 unfiltered (the resampled source, a mirror).")
-@click.option(
-    "--normalize/--no-normalize",
-    default=True,
-    show_default=True,
-    help="Divide every level by the solid-angle-weighted mean RGB of the input (recorded in the "
-    "sidecar as average_rgb).",
-)
-@click.option(
-    "--exact", is_flag=True, help="Filter every level from the full-resolution source (slow, reference quality)."
-)
-@click.option(
-    "--threads",
-    metavar="T",
-    type=int,
-    default=None,
-    help="Limit the number of CPU threads (the output bytes do not depend on it).  [default: all cores]",
-)
-@click.option(
-    "--layout",
-    type=click.Choice(settings.LAYOUTS),
-    default=None,
-    help="Force the input layout.  [default: detect from the header and the aspect ratio]",
-)
-@click.option(
-    "--rotate-y",
-    metavar="DEG",
-    type=float,
-    default=0.0,
-    show_default=True,
-    help="Rotate the environment about +Y by DEG degrees (+Z turns towards +X).",
-)
-@click.option(
-    "--mirror-x",
-    is_flag=True,
-    help="Mirror the environment in x, after --rotate-y (three.js, "
-    "PlayCanvas, left-handed engines: see docs/conventions.md).",
-)
-@click.option(
-    "--sh-order",
-    metavar="L",
-    type=int,
-    default=2,
-    show_default=True,
-    help=f"Spherical-harmonic order L (0..{settings.MAX_SH_ORDER}); (L+1)^2 coefficients.",
-)
-@click.option(
-    "--sh-window",
-    type=click.Choice(settings.SH_WINDOWS),
-    default="auto",
-    show_default=True,
-    help="Deringing window for the SH irradiance; auto: none where the irradiance stays non-negative "
-    "without one, else the weakest hann that keeps it non-negative.",
-)
-@click.option(
-    "--sh-window-param",
-    metavar="W",
-    type=float,
-    default=0.0,
-    show_default=True,
-    help="Width W in bands of a hann or lanczos window; 0 picks the weakest window that keeps this "
-    "map's SH irradiance non-negative.",
-)
-@click.option(
-    "--irradiance-size",
-    metavar="N",
-    type=int,
-    default=32,
-    show_default=True,
-    help="Face size of the diffuse irradiance cube (0 to skip it).",
-)
-@click.option(
-    "--encoding",
-    type=click.Choice(settings.ENCODINGS),
-    default="rgba16f",
-    show_default=True,
-    help="Texel encoding of the DDS / KTX2 outputs (EXR stores half, or float for rgba32f).",
-)
-@click.option(
-    "--format",
-    "formats",
-    type=click.Choice(settings.CONTAINERS),
-    multiple=True,
-    help="Output container; repeat for several.  [default: exr]",
-)
-@click.option(
-    "--range",
-    "range_",
-    metavar="R|auto",
-    default="auto",
-    show_default=True,
-    help="Range R of the scaled encodings (rgb10a2, rgba8, rgba8-srgb, rgbm) in multiples of "
-    "display white; auto makes the worst level's 99th-percentile decode error smallest.",
-)
-@click.option("--dds-legacy", is_flag=True, help="Write the pre-DX10 DDS header (rgba8 and rgbm only).")
-@click.option(
-    "--emit-shader",
-    type=click.Choice(["hlsl", "glsl"]),
-    multiple=True,
-    help="Also write a shader include matching the bake; repeat for both.",
-)
-@click.option(
-    "--max-memory",
-    metavar="SIZE",
-    default=None,
-    help="Refuse the bake when it would need more memory than SIZE (e.g. 4GB, 512MiB), by cubebake's "
-    "estimate, made before the pixels are read.  [default: the machine's available memory]",
-)
-@click.option("--json", "as_json", is_flag=True, help="Print the sidecar on stdout.")
+@_settings_options
+@click.option("--json", "as_json", is_flag=True, help="Print the sidecar on stdout (one input only).")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
-def bake(
-    input_path,
-    output_dir,
-    size,
-    mips,
-    lobe,
-    alpha_max,
-    gloss_scale,
-    gloss_bias,
-    keep_base,
-    normalize,
-    exact,
-    threads,
-    layout,
-    rotate_y,
-    mirror_x,
-    sh_order,
-    sh_window,
-    sh_window_param,
-    irradiance_size,
-    encoding,
-    formats,
-    range_,
-    dds_legacy,
-    emit_shader,
-    max_memory,
-    as_json,
-    quiet,
-):
-    """Prefilter the environment map IN into a MIP chain, SH coefficients and an irradiance cube.
+def bake(inputs, output_dir, layout_out, as_json, quiet, **flags):
+    """Prefilter each environment map IN into a MIP chain, SH coefficients and an irradiance cube.
 
     IN is a lat-long, cross, strip, angular probe, OpenEXR or DDS cube map, or a six-file pattern
-    such as sky_{face}.hdr (px nx py ny pz nz). The outputs and a JSON sidecar go into DIR.
+    such as sky_{face}.hdr (px nx py ny pz nz). The outputs and a JSON sidecar go into DIR (with
+    several inputs, DIR/<name>/). Several inputs bake in one process, one after the other; a
+    failed input is reported and the others still bake (exit code 1 when any failed).
     """
-    gloss = gloss_scale is not None or gloss_bias is not None
-    try:
-        bake_settings = settings.BakeSettings(
-            size=size,
-            mips=mips,
-            lobe=lobe,
-            alpha_max=alpha_max,
-            mapping="gloss" if gloss else "hoffman",
-            gloss_scale=10.0 if gloss_scale is None else gloss_scale,
-            gloss_bias=1.0 if gloss_bias is None else gloss_bias,
-            keep_base=keep_base,
-            normalize=normalize,
-            exact=exact,
-            threads=threads,
-            layout=layout,
-            rotate_y=rotate_y,
-            mirror_x=mirror_x,
-            sh_order=sh_order,
-            sh_window=sh_window,
-            sh_window_param=sh_window_param,
-            irradiance_size=irradiance_size,
-            encoding=encoding,
-            formats=tuple(formats) or ("exr",),
-            range=_range(range_),
-            dds_legacy=dds_legacy,
-            emit_shader=tuple(emit_shader),
-            max_memory=max_memory,
-        )
-        settings.check_given(bake_settings, _given_flags())
-        from .pipeline import bake as run_bake
+    from .batch import plan, run_tasks
 
-        with _reported_warnings():
-            result = run_bake(input_path, output_dir, bake_settings, notify=(lambda line: None) if quiet else None)
+    try:
+        bake_settings = _flag_settings(flags)
+        tasks = plan(inputs, output_dir, bake_settings, layout_out=layout_out)
+        if as_json and len(tasks) > 1:
+            raise settings.SettingsError(
+                "--json prints the sidecar of one bake, and several inputs were given",
+                fix="bake one input with --json, or read each DIR/<name>/<name>.json",
+            )
     except CubebakeError as err:
         _fail(err)
+    if len(tasks) == 1:
+        _bake_one(tasks[0], as_json, quiet)
+        return
+    results = run_tasks(tasks, on_result=lambda result: _report_asset(result, quiet))
+    failed = sum(result.status == "failed" for result in results)
+    if not quiet:
+        baked = sum(result.status == "baked" for result in results)
+        click.echo(f"cubebake: {len(results)} maps: {baked} baked, {failed} failed", err=True)
+    if failed:
+        sys.exit(1)
+
+
+def _bake_one(task, as_json: bool, quiet: bool) -> None:
+    """One input: the bake's full report (its levels, range, SH) unless quiet, its exit code."""
+    import dataclasses
+
+    from .batch import run_task
+
+    result = run_task(dataclasses.replace(task, level_means=not quiet))
+    for line in result.warnings:
+        click.echo(f"cubebake: warning: {line}", err=True)
+    if result.status == "failed":
+        click.echo(f"cubebake: error: {result.error}", err=True)
+        sys.exit(result.exit_code)
     if as_json:
         from .io.sidecar import dumps
 
         click.echo(dumps(result.sidecar), nl=False)
     if not quiet:
         _report_bake(result)
-    sh = result.sidecar["sh"]
-    if sh.get("irradiance_negative"):
-        low = ", ".join(f"{v:.4g}" for v in sh["min_irradiance"])
-        click.echo(
-            f"cubebake: warning: {input_path}: the SH irradiance rings below zero (minimum RGB {low}), so a "
-            "shader that evaluates it gets negative diffuse light on surfaces facing away from the brightest "
-            "light; pass --sh-window auto (the default) or hann / lanczos to dering it",
-            err=True,
-        )
+
+
+def _report_asset(result, quiet: bool) -> None:
+    """One map of several: its warnings, and one line (errors also when quiet)."""
+    for line in result.warnings:
+        click.echo(f"cubebake: warning: {line}", err=True)
+    if result.status == "failed":
+        click.echo(f"cubebake: error: {result.error}", err=True)
+    elif not quiet:
+        click.echo(f"{result.status} {result.input} -> {result.output_dir} ({result.timings['total']:.2f} s)", err=True)
 
 
 def _report_bake(result) -> None:
@@ -499,15 +550,12 @@ def _report_bake(result) -> None:
         f"{side['lobe']} lobe; average RGB {avg}{' divided out' if side['normalized'] else ''}",
         err=True,
     )
-    from .cubemap import luminance, solid_angle_weighted_mean
-
     scaled = next((e for e in side["outputs"] if e["role"] == "specular" and e.get("decode_error")), None)
     header = "  level  size      s   alpha_p  exponent  mean luminance (solid-angle weighted)"
     if scaled is not None:
         header += f"  {scaled['encoding']} decode error: median   p99"
     click.echo(header, err=True)
-    for m, (row, level) in enumerate(zip(side["levels"], result.chain)):
-        mean = float(luminance(solid_angle_weighted_mean(level[..., :3])))
+    for m, (row, mean) in enumerate(zip(side["levels"], result.level_means)):
         exponent = "  (base)" if row["exponent"] is None else f"{row['exponent']:9.3f}"
         line = f"  {row['level']:5d} {row['size']:5d} {row['s']:6.3f} {row['alpha_p']:9.3f} {exponent} {mean:8.4f}"
         if scaled is not None:
@@ -517,7 +565,7 @@ def _report_bake(result) -> None:
     if scaled is not None:
         click.echo(_range_line(side, scaled), err=True)
     click.echo(_sh_line(side["sh"]), err=True)
-    for path in result.outputs:
+    for path, _ in result.outputs:
         click.echo(f"wrote {path}", err=True)
 
 

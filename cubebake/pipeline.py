@@ -118,7 +118,7 @@ def output_name(input_path: str | os.PathLike) -> str:
     return stem or "envmap"
 
 
-def _input_files(input_path: str) -> list[pathlib.Path]:
+def input_files(input_path: str) -> list[pathlib.Path]:
     """The files a bake reads: the input, or its six face files for a ``{face}`` pattern."""
     from .cubemap import FACE_NAMES
 
@@ -129,7 +129,7 @@ def _input_files(input_path: str) -> list[pathlib.Path]:
 
 def input_digest(input_path: str | os.PathLike) -> str:
     """sha256 of the input file (of the six face files' digests, in face order, for a pattern)."""
-    files = _input_files(os.fspath(input_path))
+    files = input_files(os.fspath(input_path))
     if len(files) == 1:
         return sha256_of(files[0])
     digest = hashlib.sha256()
@@ -338,7 +338,7 @@ def _bake(
                 write_sidecar(stage / f"{name}.json", sidecar)
             staged = [o.path for o in outputs] + [stage / f"{name}.json"]
             with _stage(timings, "publish"), stop_deferred():  # a signal waits until every rename is done
-                written = tuple(publish(staged, out_dir, _input_files(input_path), name))
+                written = tuple(publish(staged, out_dir, input_files(input_path), name))
     except BaseException:
         if created is not None:
             _remove_empty_folders(out_dir, created)

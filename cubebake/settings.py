@@ -52,6 +52,11 @@ SCALED_ENCODINGS = ("rgb10a2", "rgba8", "rgba8-srgb", "rgbm")
 DDS_LEGACY_ENCODINGS = ("rgba8", "rgbm")
 """Encodings a pre-DX10 DDS header can describe (8-bit RGBA)."""
 
+OUTPUT_LAYOUTS = ("flat", "per-input")
+"""Where the outputs of several inputs go (``--layout-out``): flat, all in the output folder
+(names must differ); per-input, each in ``<output>/<name>/`` (the default for several inputs; one
+input bakes into the output folder itself)."""
+
 CONTAINERS = ("exr", "dds", "ktx2")
 """Output containers (``--format``, repeatable)."""
 

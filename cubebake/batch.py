@@ -1,0 +1,341 @@
+"""Batches: many bakes in one run, planned before anything runs, each bake isolated from the others.
+
+Two steps, so that any executor can run the second:
+
+1. Planning: inputs (or a manifest, :mod:`cubebake.manifest`) -> a list of frozen, picklable
+   :class:`BakeTask` with resolved paths and settings. Every check that can fail before a pixel is
+   read happens here, for the whole batch: settings, two tasks writing the same outputs, an output
+   folder outside its root (:func:`check_inside`). A planning error is a
+   :class:`~cubebake.errors.SettingsError` and nothing has run.
+2. Running: :func:`run_task` bakes one task and returns an :class:`AssetResult`; it never raises
+   for a bad input or a failed write (the result says ``failed`` with the one-line error), so one
+   broken map does not stop the others. Only an interrupt (:class:`~cubebake.errors.Interrupted`,
+   KeyboardInterrupt) leaves it. :func:`run_tasks` runs a list serially or on a local process pool
+   and returns the results in task order.
+
+Executors. ``jobs=1`` bakes in the calling process (the kernels load once for the whole batch);
+``jobs=N`` starts N worker processes (forkserver where the platform has it, else spawn: never a
+plain fork of a process that may hold numba's threads), each baking whole maps with
+``settings.threads`` kernel threads; when that is None it is set to cores // N for each task, so
+that jobs x threads = cores. Output bytes do not depend on either (docs/cli.md), so a parallel
+batch writes what a serial one writes. ``client`` is the hook for a cluster executor: an object
+with ``map(run_task, tasks)`` returning futures (dask.distributed's Client has that shape); it is
+not implemented yet, and a non-None client raises a SettingsError saying so.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import time
+import warnings
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field, replace
+
+from .errors import CubebakeError, CubebakeWarning, Interrupted, SettingsError, stop_requested
+from .settings import OUTPUT_LAYOUTS, BakeSettings
+
+STATUSES = ("baked", "failed")
+"""What became of a task: baked (new outputs in place), failed (nothing changed in its output
+folder; ``error`` says why)."""
+
+
+@dataclass(frozen=True)
+class BakeTask:
+    """One bake of a batch, resolved: nothing in it depends on the working folder or a config file.
+
+    input : the input path (a ``{face}`` pattern for six face files), as the run spells it (a
+        manifest's paths joined to the manifest's folder); the sidecar records it.
+    output_dir : the folder the outputs go into.
+    name : the stem of the outputs (``<name>.exr``, ``<name>.json``, ...: pipeline.output_name).
+    settings : the bake's settings, final.
+    level_means : also report each level's solid-angle-weighted mean luminance (the single-map
+        command line's table); costs a pass over the chain.
+    """
+
+    input: str
+    output_dir: str
+    name: str
+    settings: BakeSettings
+    level_means: bool = False
+
+
+@dataclass(frozen=True)
+class AssetResult:
+    """What became of one :class:`BakeTask`.
+
+    status : one of STATUSES; error : the one-line error of a failed task (None otherwise), and
+        exit_code its exit code (0 when it did not fail; 1 bad input or failed write, 2 bad
+        settings).
+    outputs : (path, sha256) of every output file, sidecar last ; empty for a failed one.
+    input_files : the files the bake reads (six for a ``{face}`` pattern).
+    warnings : cubebake's warnings for this asset, one line each.
+    timings : wall seconds per stage (pipeline.STAGES, and ``total``); they vary from run to run, unlike everything else here.
+    sidecar : the sidecar dictionary of a baked task, or None.
+    level_means : per level mean luminance when the task asked for it, else None.
+    """
+
+    input: str
+    output_dir: str
+    name: str
+    status: str
+    error: str | None = None
+    exit_code: int = 0
+    outputs: tuple[tuple[str, str], ...] = ()
+    input_files: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+    timings: dict = field(default_factory=dict, compare=False)
+    sidecar: dict | None = field(default=None, compare=False, repr=False)
+    level_means: tuple[float, ...] | None = None
+
+
+def check_inside(root: str | os.PathLike, folder: str | os.PathLike, where: str) -> None:
+    """SettingsError unless ``folder`` (a path relative to ``root``) stays inside ``root``: not
+    absolute, no ``..`` part, and no symbolic link on the way that leads outside (the existing
+    part of the path is resolved). ``where`` says what asked for the folder (a manifest entry)."""
+    text = os.fspath(folder)
+    parts = pathlib.PurePath(text).parts
+    fix = "give an output sub-folder inside the output root, such as '{name}' or '{name}/{size}'"
+    if os.path.isabs(text) or pathlib.PurePosixPath(text).is_absolute() or pathlib.PureWindowsPath(text).drive:
+        raise SettingsError(f"{where}: the output folder {text!r} is absolute", fix=fix)
+    if ".." in parts or ".." in pathlib.PureWindowsPath(text).parts:
+        raise SettingsError(f"{where}: the output folder {text!r} leaves the output root with '..'", fix=fix)
+    real_root = os.path.realpath(root)
+    real = os.path.realpath(os.path.join(root, text))
+    if os.path.commonpath([real_root, real]) != real_root:
+        raise SettingsError(
+            f"{where}: the output folder {text!r} leads outside the output root {os.fspath(root)!r} "
+            f"through a symbolic link (to {real})",
+            fix="remove the link, or give another output sub-folder",
+        )
+
+
+def check_collisions(tasks: Sequence[BakeTask]) -> None:
+    """SettingsError when two tasks would write the same outputs (the same name in the same
+    folder, compared as a case-insensitive file system would)."""
+    seen: dict[tuple[str, str], BakeTask] = {}
+    for task in tasks:
+        key = (os.path.normcase(os.path.abspath(task.output_dir)).casefold(), task.name.casefold())
+        first = seen.setdefault(key, task)
+        if first is not task:
+            where = os.path.join(task.output_dir, task.name)
+            if first.input == task.input and first.settings == task.settings:
+                raise SettingsError(
+                    f"{task.input} is given twice (both would write {where}.json)", fix="give each input once"
+                )
+            raise SettingsError(
+                f"{first.input} and {task.input} would both write {where}.json and its outputs",
+                fix="rename one of the inputs, bake them into different folders (--layout-out per-input, "
+                "or a manifest's output template such as '{name}/{size}'), or bake them in separate runs",
+            )
+
+
+def plan(
+    inputs: Iterable[str | os.PathLike],
+    output_dir: str | os.PathLike,
+    settings: BakeSettings | None = None,
+    *,
+    layout_out: str | None = None,
+) -> list[BakeTask]:
+    """Tasks for baking each of ``inputs`` with ``settings`` into ``output_dir``: one input into the
+    folder itself, several into ``<output_dir>/<name>/`` (``layout_out`` "per-input"), or all into
+    the folder (``layout_out`` "flat"). SettingsError (before anything runs) for no input, an
+    unknown layout_out, or two inputs that would write the same outputs."""
+    from .pipeline import output_name
+
+    settings = BakeSettings() if settings is None else settings
+    paths = [os.fspath(p) for p in inputs]
+    if not paths:
+        raise SettingsError("no input given", fix="pass one or more environment maps")
+    if layout_out is None:
+        layout_out = "flat" if len(paths) == 1 else "per-input"
+    if layout_out not in OUTPUT_LAYOUTS:
+        raise SettingsError(f"unknown --layout-out {layout_out!r}", fix=f"use one of: {', '.join(OUTPUT_LAYOUTS)}")
+    root = os.fspath(output_dir)
+    tasks = []
+    for path in paths:
+        name = output_name(path)
+        folder = root if layout_out == "flat" else os.path.join(root, name)
+        tasks.append(BakeTask(input=path, output_dir=folder, name=name, settings=settings))
+    check_collisions(tasks)
+    return tasks
+
+
+def _input_files(task: BakeTask) -> tuple[str, ...]:
+    from .pipeline import input_files
+
+    return tuple(str(path) for path in input_files(task.input))
+
+
+def _failed(task: BakeTask, error: str, exit_code: int, caught: list, timings: dict) -> AssetResult:
+    return AssetResult(
+        input=task.input,
+        output_dir=task.output_dir,
+        name=task.name,
+        status="failed",
+        error=error,
+        exit_code=exit_code,
+        input_files=_input_files(task),
+        warnings=tuple(caught),
+        timings=timings,
+    )
+
+
+def run_task(task: BakeTask) -> AssetResult:
+    """Bake one task; never raises for a bad
+    input, a bad setting met while baking or a failed write: the result is ``failed`` with the
+    one-line error, and the output folder is as it was. An unexpected exception (a bug) is a
+    failed result too, its message naming the exception. Interrupts propagate. Picklable and
+    free of global state, so any executor can call it."""
+    start = time.perf_counter()
+    timings: dict = {}
+    caught: list[str] = []
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        try:
+            result = _run(task, timings)
+        except CubebakeError as err:
+            if stop_requested() is not None:  # the error is an interrupt's doing
+                raise Interrupted(stop_requested()) from None
+            result = _failed(task, str(err), err.exit_code, caught, timings)
+        except Exception as err:
+            if stop_requested() is not None:
+                raise Interrupted(stop_requested()) from None
+            text = " ".join(f"{type(err).__name__}: {err}".split())
+            result = _failed(
+                task, f"{task.input}: unexpected error ({text}); please report it as a bug", 1, [], timings
+            )
+        finally:
+            for w in seen:
+                if issubclass(w.category, CubebakeWarning):
+                    caught.append(" ".join(str(w.message).split()))
+                else:  # other libraries' warnings, as Python shows them
+                    warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    timings["total"] = time.perf_counter() - start
+    return replace(result, warnings=tuple(caught) + result.warnings, timings=timings)
+
+
+def _run(task: BakeTask, timings: dict) -> AssetResult:
+    from .pipeline import bake
+
+    common = dict(input=task.input, output_dir=task.output_dir, name=task.name, input_files=_input_files(task))
+    result = bake(task.input, task.output_dir, task.settings, timings=timings, notify=lambda line: None)
+    outputs = {entry["path"]: entry["sha256"] for entry in result.sidecar["outputs"]}
+    listed = tuple((str(path), outputs.get(path.name, "")) for path in result.outputs[:-1])
+    from .io.publish import sha256_of
+
+    listed += ((str(result.sidecar_path), sha256_of(result.sidecar_path)),)
+    means = None
+    if task.level_means:
+        from .cubemap import luminance, solid_angle_weighted_mean
+
+        means = tuple(float(luminance(solid_angle_weighted_mean(level[..., :3]))) for level in result.chain)
+    warnings_ = ()
+    ringing = sh_ringing_warning(task.input, result.sidecar)
+    if ringing is not None:
+        warnings_ = (ringing,)
+    return AssetResult(
+        status="baked", outputs=listed, sidecar=result.sidecar, level_means=means, warnings=warnings_, **common
+    )
+
+
+def sh_ringing_warning(input_path: str, sidecar: dict) -> str | None:
+    """The warning for a bake whose SH irradiance rings below zero (sidecar ``sh``), or None."""
+    sh = sidecar["sh"]
+    if not sh.get("irradiance_negative"):
+        return None
+    low = ", ".join(f"{v:.4g}" for v in sh["min_irradiance"])
+    return (
+        f"{input_path}: the SH irradiance rings below zero (minimum RGB {low}), so a shader that evaluates it "
+        "gets negative diffuse light on surfaces facing away from the brightest light; pass --sh-window auto "
+        "(the default) or hann / lanczos to dering it"
+    )
+
+
+def cores() -> int:
+    """The processors this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def worker_threads(jobs: int) -> int:
+    """Kernel threads per worker of a ``jobs``-process batch: cores // jobs, at least 1."""
+    return max(1, cores() // max(1, jobs))
+
+
+def run_tasks(
+    tasks: Sequence[BakeTask],
+    *,
+    jobs: int = 1,
+    client=None,
+    on_result: Callable[[AssetResult], None] | None = None,
+) -> list[AssetResult]:
+    """Run every task; results in task order. ``on_result`` is called in this process with each
+    result as it finishes (in finishing order). ``jobs`` > 1: that many worker processes (see the
+    module docstring). ``client``: the hook of a cluster executor, not implemented yet."""
+    if client is not None:
+        # The hook point: a cluster executor submits run_task over the tasks, as
+        # ``client.map(run_task, tasks)``, and gathers the AssetResults in task order.
+        raise SettingsError("bake_many(client=...) is not available yet", fix="pass client=None and jobs=N")
+    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
+        raise SettingsError(f"--jobs must be a positive whole number, got {jobs!r}", fix="pass --jobs 1 or more")
+    report = on_result or (lambda result: None)
+    jobs = min(jobs, len(tasks)) if tasks else 1
+    if jobs == 1:
+        results = []
+        for task in tasks:
+            results.append(run_task(task))
+            report(results[-1])
+        return results
+    return _run_in_pool(tasks, jobs, report)
+
+
+def _run_in_pool(tasks: Sequence[BakeTask], jobs: int, report: Callable[[AssetResult], None]) -> list[AssetResult]:
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from .warmup import ensure_warm
+
+    ensure_warm()  # once, here: N workers finding the kernels cold would each compile them
+    threads = worker_threads(jobs)
+    tasks = [
+        t if t.settings.threads is not None else replace(t, settings=t.settings.replace(threads=threads)) for t in tasks
+    ]
+    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    results: list[AssetResult | None] = [None] * len(tasks)
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context(method))
+    try:
+        futures = {pool.submit(run_task, task): index for index, task in enumerate(tasks)}
+        for future in as_completed(futures):
+            index = futures[future]
+            results[index] = future.result()
+            report(results[index])
+    except BaseException:
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+    return results
+
+
+def bake_many(
+    inputs: Iterable[str | os.PathLike],
+    output_dir: str | os.PathLike,
+    settings: BakeSettings | None = None,
+    *,
+    jobs: int = 1,
+    client=None,
+    layout_out: str | None = None,
+    on_result: Callable[[AssetResult], None] | None = None,
+) -> list[AssetResult]:
+    """Bake each of ``inputs`` into ``output_dir`` (one input into the folder, several into
+    ``<output_dir>/<name>/``), isolated: a failed input is a ``failed`` result and the others
+    finish. Returns one :class:`AssetResult` per input, in input order. Planning errors (two
+    inputs writing the same outputs, bad settings) raise SettingsError before anything runs.
+
+    jobs : worker processes (1: this process); see :func:`run_tasks`. client : reserved for a
+        cluster executor. layout_out : see :func:`plan`.
+    """
+    tasks = plan(inputs, output_dir, settings, layout_out=layout_out)
+    return run_tasks(tasks, jobs=jobs, client=client, on_result=on_result)

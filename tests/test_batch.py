@@ -1,0 +1,140 @@
+"""Several maps in one run: planning before anything runs, failure isolation, the Python API."""
+
+from __future__ import annotations
+
+import pickle
+import shutil
+
+import pytest
+from click.testing import CliRunner
+
+import cubebake
+from cubebake.batch import BakeTask, check_collisions, plan, run_task
+from cubebake.cli import main
+from tests.conftest import SAMPLES
+
+SMALL = ["--size", "8", "--irradiance-size", "4"]
+SMALL_SETTINGS = cubebake.BakeSettings(size=8, irradiance_size=4)
+
+
+@pytest.fixture
+def inputs(tmp_path):
+    """good1.hdr, broken.hdr (not an image), good2.exr in tmp_path/in."""
+    folder = tmp_path / "in"
+    folder.mkdir()
+    shutil.copy(SAMPLES / "sun_sky.hdr", folder / "good1.hdr")
+    (folder / "broken.hdr").write_bytes(b"#?RADIANCE\nnot really\n")
+    shutil.copy(SAMPLES / "studio.exr", folder / "good2.exr")
+    return folder
+
+
+def test_a_broken_input_fails_alone(inputs, tmp_path):
+    out = tmp_path / "out"
+    args = [str(inputs / n) for n in ("good1.hdr", "broken.hdr", "good2.exr")]
+    result = CliRunner().invoke(main, ["bake", *args, "-o", str(out), *SMALL])
+    assert result.exit_code == 1, result.output
+    errors = [line for line in result.stderr.splitlines() if line.startswith("cubebake: error: ")]
+    assert len(errors) == 1 and str(inputs / "broken.hdr") in errors[0]
+    assert sorted(p.name for p in out.iterdir()) == ["good1", "good2"]  # nothing at all for broken
+    for name in ("good1", "good2"):
+        assert (out / name / f"{name}.json").is_file() and (out / name / f"{name}.exr").is_file()
+    assert "3 maps: 2 baked, 1 failed" in result.stderr
+
+
+def test_all_good_exits_0_and_one_input_keeps_its_layout(inputs, tmp_path):
+    both = CliRunner().invoke(
+        main, ["bake", str(inputs / "good1.hdr"), str(inputs / "good2.exr"), "-o", str(tmp_path / "a"), *SMALL]
+    )
+    assert both.exit_code == 0, both.output
+    one = CliRunner().invoke(main, ["bake", str(inputs / "good1.hdr"), "-o", str(tmp_path / "b"), *SMALL])
+    assert one.exit_code == 0, one.output
+    assert (tmp_path / "b" / "good1.json").is_file()  # today's layout: the folder itself
+    # the same bytes either way
+    for name in ("good1.exr", "good1_irradiance.exr", "good1.json"):
+        assert (tmp_path / "a" / "good1" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+
+
+def test_flat_layout_puts_every_map_in_the_folder(inputs, tmp_path):
+    result = CliRunner().invoke(
+        main,
+        ["bake", str(inputs / "good1.hdr"), str(inputs / "good2.exr"), "-o", str(tmp_path), "--layout-out", "flat"]
+        + SMALL,
+    )
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "good1.json").is_file() and (tmp_path / "good2.json").is_file()
+
+
+def test_two_inputs_with_one_name_are_refused_before_anything_runs(inputs, tmp_path):
+    other = tmp_path / "other"
+    other.mkdir()
+    shutil.copy(inputs / "good1.hdr", other / "good1.hdr")
+    out = tmp_path / "out"
+    for layout in ("per-input", "flat"):
+        result = CliRunner().invoke(
+            main,
+            ["bake", str(inputs / "good2.exr"), str(inputs / "good1.hdr"), str(other / "good1.hdr"), "-o", str(out)]
+            + ["--layout-out", layout, *SMALL],
+        )
+        assert result.exit_code == 2
+        assert result.stderr.count("\n") == 1 and str(other / "good1.hdr") in result.stderr
+        assert not out.exists()  # good2 did not bake either
+    twice = CliRunner().invoke(main, ["bake", str(inputs / "good1.hdr"), str(inputs / "good1.hdr"), "-o", str(out)])
+    assert twice.exit_code == 2 and "is given twice" in twice.stderr
+
+
+def test_json_takes_one_input(inputs, tmp_path):
+    result = CliRunner().invoke(
+        main, ["bake", str(inputs / "good1.hdr"), str(inputs / "good2.exr"), "-o", str(tmp_path / "out"), "--json"]
+    )
+    assert result.exit_code == 2 and "--json" in result.stderr and not (tmp_path / "out").exists()
+
+
+def test_collisions_compare_names_as_a_case_insensitive_file_system_does(tmp_path):
+    tasks = [
+        BakeTask(input="a/Sky.hdr", output_dir=str(tmp_path), name="Sky", settings=SMALL_SETTINGS),
+        BakeTask(input="b/sky.exr", output_dir=str(tmp_path) + "/.", name="sky", settings=SMALL_SETTINGS),
+    ]
+    with pytest.raises(cubebake.SettingsError, match="b/sky.exr"):
+        check_collisions(tasks)
+
+
+def test_bake_many_returns_one_result_per_input_in_order(inputs, tmp_path):
+    seen = []
+    results = cubebake.bake_many(
+        [inputs / "good2.exr", inputs / "broken.hdr", inputs / "good1.hdr"],
+        tmp_path / "out",
+        SMALL_SETTINGS,
+        on_result=seen.append,
+    )
+    assert [r.status for r in results] == ["baked", "failed", "baked"]
+    assert [r.name for r in results] == ["good2", "broken", "good1"]
+    assert seen == results
+    failed = results[1]
+    assert failed.exit_code == 1 and failed.error.startswith(str(inputs / "broken.hdr") + ": ")
+    assert failed.outputs == () and "\n" not in failed.error
+    good = results[2]
+    assert [p for p, _ in good.outputs][-1] == str(tmp_path / "out" / "good1" / "good1.json")
+    for path, sha in good.outputs:
+        assert cubebake.io.publish.sha256_of(path) == sha
+    assert good.input_files == (str(inputs / "good1.hdr"),)
+    assert {"read", "prefilter", "publish", "total"} <= set(good.timings)
+
+
+def test_run_task_never_raises_for_a_bad_input_and_tasks_and_results_pickle(tmp_path):
+    task = BakeTask(
+        input=str(tmp_path / "missing.hdr"), output_dir=str(tmp_path / "o"), name="m", settings=SMALL_SETTINGS
+    )
+    assert pickle.loads(pickle.dumps(task)) == task
+    result = run_task(task)
+    assert result.status == "failed" and "missing.hdr" in result.error and result.exit_code == 1
+    assert pickle.loads(pickle.dumps(result)) == result
+    assert not (tmp_path / "o").exists()
+
+
+def test_planning_refuses_no_input_and_an_unknown_layout(tmp_path):
+    with pytest.raises(cubebake.SettingsError, match="no input"):
+        plan([], tmp_path)
+    with pytest.raises(cubebake.SettingsError, match="layout-out"):
+        plan(["a.hdr"], tmp_path, layout_out="nested")
+    with pytest.raises(cubebake.SettingsError, match="not available yet"):
+        cubebake.bake_many(["a.hdr"], tmp_path, client=object())
