@@ -232,7 +232,7 @@ _BAKE_SECTIONS = (
         ("size", "mips", "lobe", "alpha_max", "gloss_scale", "gloss_bias", "keep_base", "normalize", "exact"),
     ),
     ("Diffuse (spherical harmonics, irradiance cube)", ("sh_order", "sh_window", "sh_window_param", "irradiance_size")),
-    ("Run", ("threads", "max_memory", "as_json", "quiet", "help")),
+    ("Run", ("threads", "max_memory", "config", "as_json", "quiet", "help")),
 )
 
 
@@ -446,11 +446,28 @@ def _typed_settings(flags: dict) -> dict:
     return values
 
 
-def _flag_settings(flags: dict) -> settings.BakeSettings:
-    """The BakeSettings of the command line's flags, with the flags that have no effect refused."""
-    bake_settings = settings.BakeSettings(**_typed_settings(flags))
-    settings.check_given(bake_settings, _given_flags())
-    return bake_settings
+def _flag_layer(flags: dict):
+    """The command line's settings as the top layer (cubebake.config)."""
+    from .config import Layer
+
+    return Layer("command line", _typed_settings(flags))
+
+
+def _resolve(flags: dict, config: str | None):
+    """The settings of the config file (``--config`` or the one found upward) under the flags."""
+    from .config import config_layers, resolve
+
+    return resolve([*config_layers(config), _flag_layer(flags)], _given_flags())
+
+
+_CONFIG_OPTION = click.option(
+    "--config",
+    "config",
+    metavar="FILE",
+    default=None,
+    help="Read default settings from FILE (a cubebake.toml, or a pyproject.toml's [tool.cubebake]).  "
+    "[default: the nearest one upward from the working folder]",
+)
 
 
 @main.command(
@@ -476,21 +493,23 @@ def _flag_settings(flags: dict) -> settings.BakeSettings:
     "[default: flat for one input, per-input for several]",
 )
 @_settings_options
+@_CONFIG_OPTION
 @click.option("--json", "as_json", is_flag=True, help="Print the sidecar on stdout (one input only).")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
-def bake(inputs, output_dir, layout_out, as_json, quiet, **flags):
+def bake(inputs, output_dir, layout_out, config, as_json, quiet, **flags):
     """Prefilter each environment map IN into a MIP chain, SH coefficients and an irradiance cube.
 
     IN is a lat-long, cross, strip, angular probe, OpenEXR or DDS cube map, or a six-file pattern
     such as sky_{face}.hdr (px nx py ny pz nz). The outputs and a JSON sidecar go into DIR (with
     several inputs, DIR/<name>/). Several inputs bake in one process, one after the other; a
-    failed input is reported and the others still bake (exit code 1 when any failed).
+    failed input is reported and the others still bake (exit code 1 when any failed). Settings
+    not given as flags come from the config file (see 'cubebake config').
     """
-    from .batch import plan, run_tasks
+    from .batch import plan
 
     try:
-        bake_settings = _flag_settings(flags)
-        tasks = plan(inputs, output_dir, bake_settings, layout_out=layout_out)
+        resolved = _resolve(flags, config)
+        tasks = plan(inputs, output_dir, resolved.settings, layout_out=layout_out)
         if as_json and len(tasks) > 1:
             raise settings.SettingsError(
                 "--json prints the sidecar of one bake, and several inputs were given",
@@ -501,6 +520,51 @@ def bake(inputs, output_dir, layout_out, as_json, quiet, **flags):
     if len(tasks) == 1:
         _bake_one(tasks[0], as_json, quiet)
         return
+    _run_batch(tasks, quiet)
+
+
+@main.command(
+    cls=_SectionedCommand,
+    sections=(("Output", ("output_dir",)),) + _BAKE_SECTIONS[1:],
+    short_help="Bake every asset of a manifest (TOML).",
+)
+@click.argument("manifest", metavar="MANIFEST")
+@click.option(
+    "-o",
+    "--output",
+    "output_dir",
+    metavar="DIR",
+    required=True,
+    help="The output root: each asset bakes into DIR/<its output template> (default DIR/<name>/), "
+    "which must stay inside DIR.",
+)
+@_settings_options
+@_CONFIG_OPTION
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
+def batch(manifest, output_dir, config, quiet, **flags):
+    """Bake every [[asset]] of the TOML file MANIFEST into DIR (docs/batches.md).
+
+    Settings come from the config file, then the manifest's [defaults], then each asset's own
+    keys, then the flags given here. Paths in the manifest are relative to it. Everything is
+    checked before the first bake: unknown keys, bad values, output folders outside DIR, two
+    assets writing the same outputs.
+    """
+    from .config import config_layers
+    from .manifest import plan_manifest
+
+    try:
+        tasks = plan_manifest(
+            manifest, output_dir, below=config_layers(config), above=[_flag_layer(flags)], given=_given_flags()
+        )
+    except CubebakeError as err:
+        _fail(err)
+    _run_batch(tasks, quiet)
+
+
+def _run_batch(tasks, quiet: bool) -> None:
+    """Run the tasks, one line per finished map; exit 1 when any failed."""
+    from .batch import run_tasks
+
     results = run_tasks(tasks, on_result=lambda result: _report_asset(result, quiet))
     failed = sum(result.status == "failed" for result in results)
     if not quiet:
@@ -508,6 +572,35 @@ def bake(inputs, output_dir, layout_out, as_json, quiet, **flags):
         click.echo(f"cubebake: {len(results)} maps: {baked} baked, {failed} failed", err=True)
     if failed:
         sys.exit(1)
+
+
+@main.command("config", cls=_SectionedCommand, sections=_BAKE_SECTIONS[1:], short_help="Show the effective settings.")
+@_settings_options
+@_CONFIG_OPTION
+@click.option("--json", "as_json", is_flag=True, help="Print the settings and their sources as JSON on stdout.")
+def config_command(config, as_json, **flags):
+    """Print the settings a bake here would use, and where each came from: default, the config file
+    (cubebake.toml or pyproject.toml [tool.cubebake], the nearest upward from the working folder,
+    or --config), or the command line (these flags)."""
+    import json
+
+    try:
+        resolved = _resolve(flags, config)
+    except CubebakeError as err:
+        _fail(err)
+    values = {name: getattr(resolved.settings, name) for name in resolved.sources}
+    if as_json:
+        click.echo(json.dumps({"settings": values, "sources": resolved.sources}, indent=2, sort_keys=True))
+        return
+    files = [layer.path for layer in resolved.layers if layer.path is not None]
+    click.echo(f"# config file: {files[0] if files else 'none found'}")
+    width = max(len(f"{name} = {json.dumps(value)}") for name, value in values.items())
+    for name, value in values.items():
+        source = resolved.sources[name]
+        if source == "command line":
+            flag = "--gloss-scale / --gloss-bias" if name == "mapping" else settings.flag_name(name)
+            source = f"{flag} on the command line"
+        click.echo(f"{f'{name} = {json.dumps(value)}':<{width}}  # {source}")
 
 
 def _bake_one(task, as_json: bool, quiet: bool) -> None:

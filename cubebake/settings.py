@@ -166,7 +166,7 @@ class BakeSettings:
             )
         for name in ("gloss_scale", "gloss_bias", "rotate_y", "sh_window_param"):
             if not math.isfinite(getattr(self, name)):
-                flag = _flag(name)
+                flag = flag_name(name)
                 raise SettingsError(
                     f"{flag} must be a finite number, got {getattr(self, name)!r}",
                     fix=f"pass a number to {flag}, or drop it for the default",
@@ -285,9 +285,16 @@ _CHOICES = {
 _FLAGS = {"formats": "--format"}
 
 
-def _flag(name: str) -> str:
+def flag_name(name: str) -> str:
     """The CLI flag of a BakeSettings field (the name messages use, from the API too)."""
     return _FLAGS.get(name, "--" + name.replace("_", "-"))
+
+
+def coerce_field(name: str, value):
+    """``value`` checked and converted for the BakeSettings field ``name`` as the constructor does
+    (SettingsError naming the flag): for config files and manifests, which check each value where
+    it is written."""
+    return _coerce(name, _FIELD_KINDS[name], value)
 
 
 def _coerce(name: str, kind: str, value):
@@ -296,7 +303,7 @@ def _coerce(name: str, kind: str, value):
     numbers are not bools; a float is not a whole number even when it is integral."""
     import numbers
 
-    flag = _flag(name)
+    flag = flag_name(name)
     optional = kind.endswith("?")
     kind = kind.rstrip("?")
     if value is None and optional:
@@ -457,8 +464,8 @@ def check_given(s: BakeSettings, given) -> None:
     for name in ("gloss_scale", "gloss_bias"):
         if name in given and s.mapping != "gloss":
             raise SettingsError(
-                f"{_flag(name)} applies to the gloss mapping only, and the mapping is {s.mapping!r} (alpha_max ** s)",
-                fix=f"pass mapping='gloss' (what the CLI's {_flag(name)} means), or drop {name}",
+                f"{flag_name(name)} applies to the gloss mapping only, and the mapping is {s.mapping!r} (alpha_max ** s)",
+                fix=f"pass mapping='gloss' (what the CLI's {flag_name(name)} means), or drop {name}",
             )
     if "range" in given and s.encoding not in SCALED_ENCODINGS:
         raise SettingsError(
