@@ -35,9 +35,9 @@ from dataclasses import dataclass, field, replace
 from .errors import CubebakeError, CubebakeWarning, Interrupted, SettingsError, stop_requested
 from .settings import OUTPUT_LAYOUTS, BakeSettings
 
-STATUSES = ("baked", "failed")
-"""What became of a task: baked (new outputs in place), failed (nothing changed in its output
-folder; ``error`` says why)."""
+STATUSES = ("baked", "skipped", "failed")
+"""What became of a task: baked (new outputs in place), skipped (up to date, see
+:mod:`cubebake.incremental`), failed (nothing changed in its output folder; ``error`` says why)."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,7 @@ class BakeTask:
     output_dir : the folder the outputs go into.
     name : the stem of the outputs (``<name>.exr``, ``<name>.json``, ...: pipeline.output_name).
     settings : the bake's settings, final.
+    force : bake even when the outputs are up to date (:mod:`cubebake.incremental`).
     level_means : also report each level's solid-angle-weighted mean luminance (the single-map
         command line's table); costs a pass over the chain.
     """
@@ -57,6 +58,7 @@ class BakeTask:
     output_dir: str
     name: str
     settings: BakeSettings
+    force: bool = False
     level_means: bool = False
 
 
@@ -67,11 +69,13 @@ class AssetResult:
     status : one of STATUSES; error : the one-line error of a failed task (None otherwise), and
         exit_code its exit code (0 when it did not fail; 1 bad input or failed write, 2 bad
         settings).
-    outputs : (path, sha256) of every output file, sidecar last ; empty for a failed one.
+    outputs : (path, sha256) of every output file, sidecar last (the files in place for a
+        skipped task); empty for a failed one.
     input_files : the files the bake reads (six for a ``{face}`` pattern).
     warnings : cubebake's warnings for this asset, one line each.
-    timings : wall seconds per stage (pipeline.STAGES, and ``total``); they vary from run to run, unlike everything else here.
-    sidecar : the sidecar dictionary of a baked task, or None.
+    timings : wall seconds per stage (pipeline.STAGES, ``check`` for the up-to-date check, and
+        ``total``); they vary from run to run, unlike everything else here.
+    sidecar : the sidecar dictionary (baked or skipped), or None.
     level_means : per level mean luminance when the task asked for it, else None.
     """
 
@@ -136,6 +140,7 @@ def plan(
     settings: BakeSettings | None = None,
     *,
     layout_out: str | None = None,
+    force: bool = False,
 ) -> list[BakeTask]:
     """Tasks for baking each of ``inputs`` with ``settings`` into ``output_dir``: one input into the
     folder itself, several into ``<output_dir>/<name>/`` (``layout_out`` "per-input"), or all into
@@ -156,7 +161,7 @@ def plan(
     for path in paths:
         name = output_name(path)
         folder = root if layout_out == "flat" else os.path.join(root, name)
-        tasks.append(BakeTask(input=path, output_dir=folder, name=name, settings=settings))
+        tasks.append(BakeTask(input=path, output_dir=folder, name=name, settings=settings, force=force))
     check_collisions(tasks)
     return tasks
 
@@ -182,7 +187,7 @@ def _failed(task: BakeTask, error: str, exit_code: int, caught: list, timings: d
 
 
 def run_task(task: BakeTask) -> AssetResult:
-    """Bake one task; never raises for a bad
+    """Bake one task (or skip it when it is up to date and not forced); never raises for a bad
     input, a bad setting met while baking or a failed write: the result is ``failed`` with the
     one-line error, and the output folder is as it was. An unexpected exception (a bug) is a
     failed result too, its message naming the exception. Interrupts propagate. Picklable and
@@ -216,9 +221,16 @@ def run_task(task: BakeTask) -> AssetResult:
 
 
 def _run(task: BakeTask, timings: dict) -> AssetResult:
+    from .incremental import up_to_date
     from .pipeline import bake
 
     common = dict(input=task.input, output_dir=task.output_dir, name=task.name, input_files=_input_files(task))
+    if not task.force:
+        check = time.perf_counter()
+        kept = up_to_date(task)
+        timings["check"] = time.perf_counter() - check
+        if kept is not None:
+            return AssetResult(status="skipped", outputs=kept.outputs, sidecar=kept.sidecar, **common)
     result = bake(task.input, task.output_dir, task.settings, timings=timings, notify=lambda line: None)
     outputs = {entry["path"]: entry["sha256"] for entry in result.sidecar["outputs"]}
     listed = tuple((str(path), outputs.get(path.name, "")) for path in result.outputs[:-1])
@@ -326,6 +338,7 @@ def bake_many(
     *,
     jobs: int = 1,
     client=None,
+    force: bool = False,
     layout_out: str | None = None,
     on_result: Callable[[AssetResult], None] | None = None,
 ) -> list[AssetResult]:
@@ -335,7 +348,7 @@ def bake_many(
     inputs writing the same outputs, bad settings) raise SettingsError before anything runs.
 
     jobs : worker processes (1: this process); see :func:`run_tasks`. client : reserved for a
-        cluster executor. layout_out : see :func:`plan`.
+        cluster executor. force : bake even what is up to date. layout_out : see :func:`plan`.
     """
-    tasks = plan(inputs, output_dir, settings, layout_out=layout_out)
+    tasks = plan(inputs, output_dir, settings, layout_out=layout_out, force=force)
     return run_tasks(tasks, jobs=jobs, client=client, on_result=on_result)

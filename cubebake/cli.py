@@ -8,6 +8,7 @@ exit 2. Heavy modules are imported inside the commands so that ``--help`` is ins
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import re
 import sys
 import warnings
@@ -232,7 +233,7 @@ _BAKE_SECTIONS = (
         ("size", "mips", "lobe", "alpha_max", "gloss_scale", "gloss_bias", "keep_base", "normalize", "exact"),
     ),
     ("Diffuse (spherical harmonics, irradiance cube)", ("sh_order", "sh_window", "sh_window_param", "irradiance_size")),
-    ("Run", ("threads", "max_memory", "config", "as_json", "quiet", "help")),
+    ("Run", ("threads", "jobs", "force", "report_path", "depfile", "max_memory", "config", "as_json", "quiet", "help")),
 )
 
 
@@ -469,6 +470,42 @@ _CONFIG_OPTION = click.option(
     "[default: the nearest one upward from the working folder]",
 )
 
+_RUN_OPTIONS = (
+    click.option(
+        "-j",
+        "--jobs",
+        metavar="N",
+        type=click.IntRange(1),
+        default=1,
+        show_default=True,
+        help="Bake N maps at a time, each in a worker process with --threads kernel threads "
+        "(default cores / N); the outputs are the same bytes.",
+    ),
+    click.option(
+        "--force", is_flag=True, help="Bake even the maps whose outputs are up to date (else they are skipped)."
+    ),
+    click.option(
+        "--report",
+        "report_path",
+        metavar="FILE",
+        default=None,
+        help="Write a JSON report: per map its input, status, error, outputs with their sha256, and timings.",
+    ),
+    click.option(
+        "--depfile",
+        metavar="FILE",
+        default=None,
+        help="Write a Make / Ninja depfile: each map's outputs depend on its input files, the manifest "
+        "and the config file.",
+    ),
+)
+
+
+def _run_options(command):
+    for option in reversed(_RUN_OPTIONS):
+        command = option(command)
+    return command
+
 
 @main.command(
     cls=_SectionedCommand,
@@ -494,33 +531,37 @@ _CONFIG_OPTION = click.option(
 )
 @_settings_options
 @_CONFIG_OPTION
+@_run_options
 @click.option("--json", "as_json", is_flag=True, help="Print the sidecar on stdout (one input only).")
-@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
-def bake(inputs, output_dir, layout_out, config, as_json, quiet, **flags):
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors (no progress).")
+def bake(inputs, output_dir, layout_out, config, jobs, force, report_path, depfile, as_json, quiet, **flags):
     """Prefilter each environment map IN into a MIP chain, SH coefficients and an irradiance cube.
 
     IN is a lat-long, cross, strip, angular probe, OpenEXR or DDS cube map, or a six-file pattern
     such as sky_{face}.hdr (px nx py ny pz nz). The outputs and a JSON sidecar go into DIR (with
-    several inputs, DIR/<name>/). Several inputs bake in one process, one after the other; a
-    failed input is reported and the others still bake (exit code 1 when any failed). Settings
-    not given as flags come from the config file (see 'cubebake config').
+    several inputs, DIR/<name>/). Several inputs bake in one run; a failed input is reported and
+    the others still bake (exit code 1 when any failed). A map whose outputs are up to date (same
+    input, settings and cubebake version) is skipped. Settings not given as flags come from the
+    config file (see 'cubebake config').
     """
     from .batch import plan
 
     try:
         resolved = _resolve(flags, config)
-        tasks = plan(inputs, output_dir, resolved.settings, layout_out=layout_out)
+        tasks = plan(inputs, output_dir, resolved.settings, layout_out=layout_out, force=force)
         if as_json and len(tasks) > 1:
             raise settings.SettingsError(
                 "--json prints the sidecar of one bake, and several inputs were given",
-                fix="bake one input with --json, or read each DIR/<name>/<name>.json",
+                fix="bake one input with --json, or use --report FILE",
             )
     except CubebakeError as err:
         _fail(err)
+    read = [layer.path for layer in resolved.layers if layer.path is not None]
+    run = _Run(quiet=quiet, jobs=jobs, report=report_path, depfile=depfile, read=read)
     if len(tasks) == 1:
-        _bake_one(tasks[0], as_json, quiet)
-        return
-    _run_batch(tasks, quiet)
+        _bake_one(tasks[0], run, as_json)
+    else:
+        _run_batch(tasks, run)
 
 
 @main.command(
@@ -540,8 +581,9 @@ def bake(inputs, output_dir, layout_out, config, as_json, quiet, **flags):
 )
 @_settings_options
 @_CONFIG_OPTION
-@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
-def batch(manifest, output_dir, config, quiet, **flags):
+@_run_options
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors (no progress).")
+def batch(manifest, output_dir, config, jobs, force, report_path, depfile, quiet, **flags):
     """Bake every [[asset]] of the TOML file MANIFEST into DIR (docs/batches.md).
 
     Settings come from the config file, then the manifest's [defaults], then each asset's own
@@ -553,25 +595,111 @@ def batch(manifest, output_dir, config, quiet, **flags):
     from .manifest import plan_manifest
 
     try:
+        below = config_layers(config)
         tasks = plan_manifest(
-            manifest, output_dir, below=config_layers(config), above=[_flag_layer(flags)], given=_given_flags()
+            manifest, output_dir, below=below, above=[_flag_layer(flags)], given=_given_flags(), force=force
         )
     except CubebakeError as err:
         _fail(err)
-    _run_batch(tasks, quiet)
+    read = [manifest] + [layer.path for layer in below]
+    _run_batch(tasks, _Run(quiet=quiet, jobs=jobs, report=report_path, depfile=depfile, read=read))
 
 
-def _run_batch(tasks, quiet: bool) -> None:
-    """Run the tasks, one line per finished map; exit 1 when any failed."""
+@dataclasses.dataclass(frozen=True)
+class _Run:
+    """How to run and report a list of tasks: ``read`` are the files besides the inputs that the
+    settings came from (the depfile's extra prerequisites)."""
+
+    quiet: bool
+    jobs: int
+    report: str | None
+    depfile: str | None
+    read: list
+
+
+def _finish(results, run: _Run) -> None:
+    """Write the report and the depfile a run asked for."""
+    try:
+        if run.report is not None:
+            from .report import write_report
+
+            write_report(run.report, results)
+        if run.depfile is not None:
+            from .incremental import depfile_rules
+            from .io.depfile import write_depfile
+
+            write_depfile(run.depfile, depfile_rules(results, run.read))
+    except CubebakeError as err:
+        _fail(err)
+
+
+def _run_batch(tasks, run: _Run) -> None:
+    """Run the tasks with progress (a bar on a terminal, else one line per finished map); exit 1
+    when any failed."""
+    import time
+
     from .batch import run_tasks
 
-    results = run_tasks(tasks, on_result=lambda result: _report_asset(result, quiet))
-    failed = sum(result.status == "failed" for result in results)
-    if not quiet:
-        baked = sum(result.status == "baked" for result in results)
-        click.echo(f"cubebake: {len(results)} maps: {baked} baked, {failed} failed", err=True)
-    if failed:
+    start = time.perf_counter()
+    with _Progress(len(tasks), run.quiet) as progress:
+        results = run_tasks(tasks, jobs=run.jobs, on_result=progress.done)
+    _finish(results, run)
+    counts = {status: sum(r.status == status for r in results) for status in ("baked", "skipped", "failed")}
+    if not run.quiet:
+        rate = len(results) / max(time.perf_counter() - start, 1e-9) * 60.0
+        click.echo(
+            f"cubebake: {len(results)} maps: {counts['baked']} baked, {counts['skipped']} skipped (up to date), "
+            f"{counts['failed']} failed, in {time.perf_counter() - start:.1f} s ({rate:.0f} maps per minute)",
+            err=True,
+        )
+    if counts["failed"]:
         sys.exit(1)
+
+
+class _Progress:
+    """What a run shows as maps finish: on a terminal a progress bar (maps done, failures, ETA)
+    with errors and warnings printed above it; elsewhere (logs, pipes) one line per map; with -q
+    only errors and warnings."""
+
+    def __init__(self, total: int, quiet: bool):
+        self.quiet = quiet
+        self.failed = 0
+        self.bar = None
+        if not quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="map", file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.close()
+
+    def _say(self, line: str) -> None:
+        if self.bar is not None:
+            self.bar.write(line, file=sys.stderr)
+        else:
+            click.echo(line, err=True)
+
+    def done(self, result) -> None:
+        for line in result.warnings:
+            self._say(f"cubebake: warning: {line}")
+        if result.status == "failed":
+            self.failed += 1
+            self._say(f"cubebake: error: {result.error}")
+        if self.bar is not None:
+            self.bar.set_postfix(failed=self.failed, refresh=False)
+            self.bar.update(1)
+        elif not self.quiet and result.status != "failed":
+            self._say(_asset_line(result))
+
+
+def _asset_line(result) -> str:
+    if result.status == "skipped":
+        return f"skipped {result.input}: up to date in {result.output_dir} (--force bakes it again)"
+    return f"baked {result.input} -> {result.output_dir} ({result.timings['total']:.2f} s)"
 
 
 @main.command("config", cls=_SectionedCommand, sections=_BAKE_SECTIONS[1:], short_help="Show the effective settings.")
@@ -603,15 +731,14 @@ def config_command(config, as_json, **flags):
         click.echo(f"{f'{name} = {json.dumps(value)}':<{width}}  # {source}")
 
 
-def _bake_one(task, as_json: bool, quiet: bool) -> None:
+def _bake_one(task, run: _Run, as_json: bool) -> None:
     """One input: the bake's full report (its levels, range, SH) unless quiet, its exit code."""
-    import dataclasses
-
     from .batch import run_task
 
-    result = run_task(dataclasses.replace(task, level_means=not quiet))
+    result = run_task(dataclasses.replace(task, level_means=not run.quiet))
     for line in result.warnings:
         click.echo(f"cubebake: warning: {line}", err=True)
+    _finish([result], run)
     if result.status == "failed":
         click.echo(f"cubebake: error: {result.error}", err=True)
         sys.exit(result.exit_code)
@@ -619,18 +746,12 @@ def _bake_one(task, as_json: bool, quiet: bool) -> None:
         from .io.sidecar import dumps
 
         click.echo(dumps(result.sidecar), nl=False)
-    if not quiet:
+    if run.quiet:
+        return
+    if result.status == "skipped":
+        click.echo(_asset_line(result), err=True)
+    else:
         _report_bake(result)
-
-
-def _report_asset(result, quiet: bool) -> None:
-    """One map of several: its warnings, and one line (errors also when quiet)."""
-    for line in result.warnings:
-        click.echo(f"cubebake: warning: {line}", err=True)
-    if result.status == "failed":
-        click.echo(f"cubebake: error: {result.error}", err=True)
-    elif not quiet:
-        click.echo(f"{result.status} {result.input} -> {result.output_dir} ({result.timings['total']:.2f} s)", err=True)
 
 
 def _report_bake(result) -> None:

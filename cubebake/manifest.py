@@ -86,11 +86,13 @@ def plan_manifest(
     below: Sequence[Layer] = (),
     above: Sequence[Layer] = (),
     given: Sequence[str] = (),
+    force: bool = False,
 ) -> list[BakeTask]:
     """The tasks of a manifest, every check done (module docstring); nothing is baked.
 
     below : layers under the manifest's (the config file's); above : layers over every asset's
-        (the command line's flags); given : the flags typed on purpose (settings.check_given).
+        (the command line's flags); given : the flags typed on purpose (settings.check_given);
+        force : bake even what is up to date.
     """
     path = os.fspath(manifest)
     data = read_toml(path)
@@ -135,7 +137,7 @@ def plan_manifest(
             sub = _output_folder(template, name, settings, where, path)
             check_inside(root, sub, f"{path}: {where}")
             output_dir = os.path.normpath(os.path.join(root, sub))
-            tasks.append(BakeTask(input=input_path, output_dir=output_dir, name=name, settings=settings))
+            tasks.append(BakeTask(input=input_path, output_dir=output_dir, name=name, settings=settings, force=force))
     try:
         check_collisions(tasks)
     except SettingsError as err:

@@ -452,6 +452,7 @@ def _sidecar(state: _Chain, diffuse: _Diffuse, timings: dict | None) -> dict:
         "orientation": {"rotate_y": settings.rotate_y, "mirror_x": settings.mirror_x},
         "sh": diffuse.sh_entry,
         "irradiance_size": settings.irradiance_size,
+        "settings": settings.record(),
     }
 
 

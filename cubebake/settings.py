@@ -227,10 +227,22 @@ class BakeSettings:
         """M, the number of levels in the chain."""
         return self.mips if self.mips is not None else full_chain_length(self.size)
 
+    def record(self) -> dict:
+        """The fields that decide the output bytes (all but ``threads`` and ``max_memory``) as JSON
+        values (tuples as lists): the sidecar's ``settings``, which the up-to-date check compares."""
+        return {
+            f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
+            for f in dataclasses.fields(self)
+            if f.name not in RUN_ONLY_FIELDS
+        }
+
     def replace(self, **changes) -> BakeSettings:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
+
+RUN_ONLY_FIELDS = ("threads", "max_memory")
+"""BakeSettings fields that change how a bake runs but not one byte it writes."""
 
 MIN_EXPONENT = 2.0**-20
 """Smallest lobe exponent e of a level: below it max(R.L, 0) ** e is the hemisphere's step to

@@ -38,7 +38,7 @@ def test_a_broken_input_fails_alone(inputs, tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["good1", "good2"]  # nothing at all for broken
     for name in ("good1", "good2"):
         assert (out / name / f"{name}.json").is_file() and (out / name / f"{name}.exr").is_file()
-    assert "3 maps: 2 baked, 1 failed" in result.stderr
+    assert "3 maps: 2 baked, 0 skipped (up to date), 1 failed" in result.stderr
 
 
 def test_all_good_exits_0_and_one_input_keeps_its_layout(inputs, tmp_path):
@@ -138,3 +138,36 @@ def test_planning_refuses_no_input_and_an_unknown_layout(tmp_path):
         plan(["a.hdr"], tmp_path, layout_out="nested")
     with pytest.raises(cubebake.SettingsError, match="not available yet"):
         cubebake.bake_many(["a.hdr"], tmp_path, client=object())
+
+
+def test_quiet_prints_only_errors_and_a_pipe_gets_one_line_per_map(inputs, tmp_path):
+    args = [str(inputs / n) for n in ("good1.hdr", "broken.hdr", "good2.exr")]
+    quiet = CliRunner().invoke(main, ["bake", *args, "-o", str(tmp_path / "q"), "-q", *SMALL])
+    assert quiet.exit_code == 1 and quiet.stderr.startswith("cubebake: error: ") and quiet.stderr.count("\n") == 1
+    loud = CliRunner().invoke(main, ["bake", *args, "-o", str(tmp_path / "l"), *SMALL])
+    lines = loud.stderr.splitlines()
+    assert [line.split(" ", 1)[0] for line in lines] == ["baked", "cubebake:", "baked", "cubebake:"]
+
+
+@pytest.mark.slow
+def test_jobs_give_the_bytes_of_a_serial_run(inputs, tmp_path):
+    names = ["good1.hdr", "broken.hdr", "good2.exr"]
+    for n in range(3):  # five good maps, so that both workers bake several
+        shutil.copy(inputs / "good1.hdr", inputs / f"more{n}.hdr")
+        names.append(f"more{n}.hdr")
+    args = [str(inputs / n) for n in names]
+    serial = CliRunner().invoke(main, ["bake", *args, "-o", str(tmp_path / "serial"), *SMALL])
+    parallel = CliRunner().invoke(
+        main,
+        ["bake", *args, "-o", str(tmp_path / "parallel"), "--jobs", "2", "--report", str(tmp_path / "r.json")] + SMALL,
+    )
+    assert serial.exit_code == parallel.exit_code == 1, parallel.output
+    files = sorted(p.relative_to(tmp_path / "serial") for p in (tmp_path / "serial").rglob("*") if p.is_file())
+    assert len(files) == 5 * 4
+    for path in files:
+        assert (tmp_path / "serial" / path).read_bytes() == (tmp_path / "parallel" / path).read_bytes(), path
+    import json
+
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert [a["input"] for a in report["assets"]] == args  # in input order, whatever finished first
+    assert [a["status"] for a in report["assets"]].count("failed") == 1
