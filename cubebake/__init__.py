@@ -55,6 +55,7 @@ _API = {
     "prefer_wide_vectors": "cubebake.kernels",
     "warm_up": "cubebake.warmup",
     "bake_many": "cubebake.batch",
+    "settings_from_config": "cubebake.config",
     "BakeTask": "cubebake.batch",
     "AssetResult": "cubebake.batch",
     "run_task": "cubebake.batch",
