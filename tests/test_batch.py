@@ -171,3 +171,24 @@ def test_jobs_give_the_bytes_of_a_serial_run(inputs, tmp_path):
     report = json.loads((tmp_path / "r.json").read_text())
     assert [a["input"] for a in report["assets"]] == args  # in input order, whatever finished first
     assert [a["status"] for a in report["assets"]].count("failed") == 1
+
+
+def test_a_terminal_gets_a_progress_bar_with_failures_and_errors_above_it(monkeypatch):
+    import io
+    import sys
+
+    from cubebake.batch import AssetResult
+    from cubebake.cli import _Progress
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    screen = Terminal()
+    monkeypatch.setattr(sys, "stderr", screen)
+    with _Progress(2, quiet=False) as progress:
+        progress.done(AssetResult(input="a.hdr", output_dir="o/a", name="a", status="baked", timings={"total": 0.2}))
+        progress.done(AssetResult(input="b.hdr", output_dir="o/b", name="b", status="failed", error="b.hdr: broken"))
+    text = screen.getvalue()
+    assert "cubebake: error: b.hdr: broken\n" in text
+    assert "2/2" in text and "failed=1" in text and "baked a.hdr" not in text
