@@ -392,39 +392,18 @@ _SETTINGS_OPTIONS = (
 """The flags of the BakeSettings fields, shared by every command that bakes or shows settings."""
 
 
-def _settings_options(command):
-    for option in reversed(_SETTINGS_OPTIONS):
-        command = option(command)
-    return command
+def _options(options):
+    """A decorator that adds the click options ``options`` to a command, in their order."""
+
+    def add(command):
+        for option in reversed(options):
+            command = option(command)
+        return command
+
+    return add
 
 
-_SETTINGS_FLAG_NAMES = frozenset(
-    (
-        "size",
-        "mips",
-        "lobe",
-        "alpha_max",
-        "gloss_scale",
-        "gloss_bias",
-        "keep_base",
-        "normalize",
-        "exact",
-        "threads",
-        "layout",
-        "rotate_y",
-        "mirror_x",
-        "sh_order",
-        "sh_window",
-        "sh_window_param",
-        "irradiance_size",
-        "encoding",
-        "formats",
-        "range_",
-        "dds_legacy",
-        "emit_shader",
-        "max_memory",
-    )
-)
+_settings_options = _options(_SETTINGS_OPTIONS)
 
 
 def _typed_settings(flags: dict) -> dict:
@@ -501,10 +480,7 @@ _RUN_OPTIONS = (
 )
 
 
-def _run_options(command):
-    for option in reversed(_RUN_OPTIONS):
-        command = option(command)
-    return command
+_run_options = _options(_RUN_OPTIONS)
 
 
 @main.command(
