@@ -237,6 +237,11 @@ _BAKE_SECTIONS = (
 )
 
 
+def _sections_without(*names: str) -> tuple:
+    """bake's option sections without the options ``names`` (for the commands that lack them)."""
+    return tuple((title, tuple(n for n in options if n not in names)) for title, options in _BAKE_SECTIONS)
+
+
 _SETTINGS_OPTIONS = (
     click.option(
         "--size",
@@ -542,7 +547,7 @@ def bake(inputs, output_dir, layout_out, config, jobs, force, report_path, depfi
 
 @main.command(
     cls=_SectionedCommand,
-    sections=(("Output", ("output_dir",)),) + _BAKE_SECTIONS[1:],
+    sections=_sections_without("layout_out"),
     short_help="Bake every asset of a manifest (TOML).",
 )
 @click.argument("manifest", metavar="MANIFEST")
@@ -678,7 +683,12 @@ def _asset_line(result) -> str:
     return f"baked {result.input} -> {result.output_dir} ({result.timings['total']:.2f} s)"
 
 
-@main.command("config", cls=_SectionedCommand, sections=_BAKE_SECTIONS[1:], short_help="Show the effective settings.")
+@main.command(
+    "config",
+    cls=_SectionedCommand,
+    sections=_sections_without("output_dir", "layout_out", "jobs", "force", "report_path", "depfile"),
+    short_help="Show the effective settings.",
+)
 @_settings_options
 @_CONFIG_OPTION
 @click.option("--json", "as_json", is_flag=True, help="Print the settings and their sources as JSON on stdout.")

@@ -60,3 +60,10 @@ def test_bake_report_counts_one_level(tmp_path):
     )
     assert result.exit_code == 0, result.output
     assert "-> 1-texel faces, 1 level, phong lobe;" in result.stderr.splitlines()[0]
+
+
+def test_batch_and_config_options_are_grouped_too():
+    for command in ("batch", "config"):
+        result = CliRunner().invoke(main, [command, "--help"])
+        assert result.exit_code == 0 and "Other options:" not in result.output, command
+        assert "Specular MIP chain:" in result.output and "--size N" in result.output
