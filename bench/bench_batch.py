@@ -8,7 +8,8 @@
 The 20 maps are the 1k maps of ../shared/envmaps and the bundled samples, copied under 20 names.
 Every run passes --force (else the second run would skip every map). The three are run in turn,
 A B C A B C ..., ROUNDS times, so that a change of the shared machine's speed hits all three; the
-medians are printed, with B / A and C / A per round (their medians) and maps per minute.
+medians are printed, with B / A and C / A per round (their medians), maps per minute, and the CPU
+seconds (user + system of every process) that say how much of the machine a run had.
 Goals (issue 15): B under 50% of A, and at least 300 maps per minute on 2 cores.
 
     PYTHONPATH=. python bench/bench_batch.py [--rounds 3] [--maps 20] [--size 256]
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import pathlib
+import resource
 import shutil
 import statistics
 import subprocess
@@ -56,12 +58,16 @@ def copies(folder: pathlib.Path, count: int) -> list[str]:
     return names
 
 
-def timed(commands: list[list[str]], env: dict) -> float:
-    """Wall seconds of running the commands one after the other (each must succeed)."""
+def timed(commands: list[list[str]], env: dict) -> tuple[float, float]:
+    """Wall seconds and CPU seconds (user + system, of the processes and their workers) of running
+    the commands one after the other (each must succeed)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     for command in commands:
         subprocess.run(command, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def main(argv: list[str]) -> int:
@@ -88,9 +94,12 @@ def main(argv: list[str]) -> int:
         for way in ways.values():  # one untimed run each: files cached, outputs in place
             timed(way, env)
         seconds = {name: [] for name in ways}
+        cpu = {name: [] for name in ways}
         for _ in range(args.rounds):
             for name, way in ways.items():
-                seconds[name].append(timed(way, env))
+                wall, used = timed(way, env)
+                seconds[name].append(wall)
+                cpu[name].append(used)
     kinds = sorted({pathlib.Path(p).suffix for p in inputs})
     print(
         f"{args.maps} maps ({len(sources())} sources: {', '.join(kinds)}), {args.size} faces, "
@@ -104,7 +113,10 @@ def main(argv: list[str]) -> int:
     for name, label in labels.items():
         median = statistics.median(seconds[name])
         runs = ", ".join(f"{s:.2f}" for s in seconds[name])
-        print(f"  {name} {label:<42} {median:6.2f} s  {60 * args.maps / median:5.0f} maps/min   (runs: {runs} s)")
+        print(
+            f"  {name} {label:<42} {median:6.2f} s  {60 * args.maps / median:5.0f} maps/min   "
+            f"CPU {statistics.median(cpu[name]):6.2f} s   (runs: {runs} s)"
+        )
     for name in ("B", "C"):
         ratios = [b / a for a, b in zip(seconds["A"], seconds[name])]
         print(
