@@ -135,9 +135,12 @@ class Resolved:
 
 
 def resolve(layers: Sequence[Layer], given: Sequence[str] = ()) -> Resolved:
-    """Apply ``layers`` in order over the defaults. ``given``: fields given on purpose besides the
-    layers' (the command line's typed flags), for :func:`cubebake.settings.check_given`: every
-    field a layer sets counts as given. SettingsError names the files the settings came from."""
+    """Apply ``layers`` in order over the defaults. ``given``: the fields given on purpose (the
+    command line's typed flags) for :func:`cubebake.settings.check_given`; a value from a file
+    counts as given when it differs from the default (as from Python), so that a higher layer
+    can undo a lower one's value by writing the default (``range = "auto"`` in an asset whose
+    encoding takes no range, over a ``range = 4`` in ``[defaults]``). SettingsError names the
+    files the settings came from."""
     values: dict = {}
     sources = dict.fromkeys(FIELDS, "default")
     for layer in layers:
@@ -145,7 +148,7 @@ def resolve(layers: Sequence[Layer], given: Sequence[str] = ()) -> Resolved:
         sources.update(dict.fromkeys(layer.values, layer.source))
     try:
         settings = BakeSettings(**values)
-        check_given(settings, set(values) | set(given))
+        check_given(settings, given)
     except SettingsError as err:
         files = [layer.path for layer in layers if layer.path is not None]
         if not files:

@@ -177,3 +177,18 @@ def test_conflicts_across_layers_name_the_files(project):
     (project / "cubebake.toml").unlink()
     result = CliRunner().invoke(main, ["config"])
     assert result.exit_code == 2 and f"{unknown_in_pyproject}: unknown key 'sizes' in [tool.cubebake]" in result.stderr
+
+
+def test_a_higher_layer_undoes_a_lower_ones_value_by_writing_the_default(project):
+    manifest = write(
+        project / "bake.toml",
+        '[defaults]\nencoding = "rgb10a2"\nformats = ["dds"]\nrange = 4\nsize = 4\n'
+        '[[asset]]\ninput = "maps/studio.exr"\nencoding = "rgb9e5"\nrange = "auto"\n'
+        '[[asset]]\ninput = "maps/sun_sky.hdr"\n',
+    )
+    studio, sky = plan_manifest(manifest, project / "out")
+    assert (studio.settings.encoding, studio.settings.range) == ("rgb9e5", None)
+    assert (sky.settings.encoding, sky.settings.range) == ("rgb10a2", 4.0)
+    broken = write(project / "b.toml", '[defaults]\nrange = 4\n[[asset]]\ninput = "maps/studio.exr"\n')
+    with pytest.raises(cubebake.SettingsError, match="--range applies to the scaled encodings"):
+        plan_manifest(broken, project / "out")
