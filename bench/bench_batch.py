@@ -113,9 +113,12 @@ def main(argv: list[str]) -> int:
     for name, label in labels.items():
         median = statistics.median(seconds[name])
         runs = ", ".join(f"{s:.2f}" for s in seconds[name])
+        # the workers of --jobs are children of the forkserver, which no one waits for: their CPU
+        # time is not counted in RUSAGE_CHILDREN
+        used = "   n/a" if name == "C" else f"{statistics.median(cpu[name]):6.2f}"
         print(
             f"  {name} {label:<42} {median:6.2f} s  {60 * args.maps / median:5.0f} maps/min   "
-            f"CPU {statistics.median(cpu[name]):6.2f} s   (runs: {runs} s)"
+            f"CPU {used} s   (runs: {runs} s)"
         )
     for name in ("B", "C"):
         ratios = [b / a for a, b in zip(seconds["A"], seconds[name])]
