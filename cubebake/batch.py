@@ -32,7 +32,7 @@ import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
-from .errors import CubebakeError, CubebakeWarning, Interrupted, SettingsError, stop_requested
+from .errors import CubebakeError, CubebakeWarning, Interrupted, SettingsError, stop_on_signals, stop_requested
 from .settings import OUTPUT_LAYOUTS, BakeSettings
 
 STATUSES = ("baked", "skipped", "failed")
@@ -307,6 +307,7 @@ def run_tasks(
 def _run_in_pool(tasks: Sequence[BakeTask], jobs: int, report: Callable[[AssetResult], None]) -> list[AssetResult]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
 
     from .warmup import ensure_warm
 
@@ -317,18 +318,61 @@ def _run_in_pool(tasks: Sequence[BakeTask], jobs: int, report: Callable[[AssetRe
     ]
     method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
     results: list[AssetResult | None] = [None] * len(tasks)
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context(method))
+    others = set(multiprocessing.active_children())
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context(method), initializer=_idle)
     try:
-        futures = {pool.submit(run_task, task): index for index, task in enumerate(tasks)}
+        futures = {pool.submit(run_in_worker, task): index for index, task in enumerate(tasks)}
         for future in as_completed(futures):
             index = futures[future]
-            results[index] = future.result()
+            try:
+                results[index] = future.result()
+            except BrokenProcessPool:  # a worker died (killed for memory, a crash): the rest cannot run
+                results[index] = _failed(
+                    tasks[index],
+                    f"{tasks[index].input}: the worker process baking it or another map died (killed, or out "
+                    "of memory) and the batch's pool with it; bake it again (with --jobs 1 a map that crashes "
+                    "its process shows its own error)",
+                    1,
+                    [],
+                    {},
+                )
             report(results[index])
     except BaseException:
+        # stopped (an interrupt, or a worker's): stop the bakes under way too, then wait for the
+        # workers to clean up
+        for worker in set(multiprocessing.active_children()) - others:
+            worker.terminate()
         pool.shutdown(wait=True, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
     return results
+
+
+def _exit_at_once(signum, frame) -> None:
+    os._exit(128 + signum)
+
+
+def _idle() -> None:
+    """A worker between bakes ends at once, quietly, on a stop signal (the pool's own
+    terminate included): it holds nothing to clean up."""
+    import signal
+
+    from .errors import STOP_SIGNALS
+
+    for name in STOP_SIGNALS:
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), _exit_at_once)
+
+
+def run_in_worker(task: BakeTask) -> AssetResult:
+    """:func:`run_task` in a worker process of :func:`run_tasks`: while it bakes, a stop signal
+    ends the bake as the command line's would (Interrupted: its staging folder removed, nothing
+    half-published; errors.stop_on_signals), and between bakes the worker ends at once."""
+    stop_on_signals()
+    try:
+        return run_task(task)
+    finally:
+        _idle()
 
 
 def bake_many(

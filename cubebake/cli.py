@@ -16,7 +16,7 @@ import warnings
 import click
 
 from . import __version__, settings
-from .errors import CubebakeError, CubebakeWarning, Interrupted, request_stop, stop_is_deferred, stop_requested
+from .errors import CubebakeError, CubebakeWarning, Interrupted, stop_on_signals, stop_requested
 from .settings import LAYOUTS, MAX_FACE_SIZE, OUT_LAYOUTS, OUTPUT_LAYOUTS
 
 
@@ -80,13 +80,6 @@ class _Group(click.Group):
         sys.exit(code if isinstance(code, int) else 0)
 
 
-STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
-"""Signals that the ``cubebake`` process ends like an interrupt (:func:`run`): the current
-command stops where it is, removes its staging folder and temporary files and ends with one line
-and exit code 128 + the signal's number (SIGINT 130, SIGTERM 143, SIGHUP 129: what a shell
-reports for a process the signal ended)."""
-
-
 def _report_interrupt(signum: int) -> None:
     import signal
 
@@ -96,30 +89,6 @@ def _report_interrupt(signum: int) -> None:
         "this bake's staged files were removed",
         err=True,
     )
-
-
-def _stop_on_signals() -> list:
-    """Install the handlers of STOP_SIGNALS (those this platform has); returns the signals.
-
-    The first signal raises :class:`~cubebake.errors.Interrupted` in the main thread (between two
-    Python steps: a numba kernel running there finishes its rows first), or, while a bake
-    publishes its files (errors.stop_deferred), once they are all renamed; later signals are
-    ignored while the command cleans up.
-    """
-    import signal
-
-    wanted = [getattr(signal, name) for name in STOP_SIGNALS if hasattr(signal, name)]
-
-    def stop(signum, frame):
-        for s in wanted:
-            signal.signal(s, signal.SIG_IGN)
-        request_stop(signum)
-        if not stop_is_deferred():  # else it is raised when the deferring block (publishing) ends
-            raise Interrupted(signum)
-
-    for s in wanted:
-        signal.signal(s, stop)
-    return wanted
 
 
 class _SectionedCommand(click.Command):
@@ -899,7 +868,7 @@ def warmup(threads, force, quiet):
 def run() -> None:
     """The ``cubebake`` console command and ``python -m cubebake``: :func:`main` in a process that
     ends with the command (tests and library users call :func:`main` itself). SIGTERM and SIGHUP
-    end it like SIGINT (:data:`STOP_SIGNALS`).
+    end it like SIGINT (:data:`cubebake.errors.STOP_SIGNALS`).
 
     Such a process skips work that only matters to a long-lived interpreter. Python's cyclic
     garbage collector is off: numpy arrays are freed by reference counting as before, and the
@@ -923,7 +892,7 @@ def run() -> None:
     gc.disable()
     stops = []
     try:
-        stops = _stop_on_signals()
+        stops = stop_on_signals()
         main(prog_name="cubebake")
         code = 0
     except SystemExit as done:

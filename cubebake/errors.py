@@ -124,6 +124,38 @@ def stop_is_deferred() -> bool:
     return _deferring > 0
 
 
+STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+"""Signals that the ``cubebake`` process ends like an interrupt (cli.run): the current
+command stops where it is, removes its staging folder and temporary files and ends with one line
+and exit code 128 + the signal's number (SIGINT 130, SIGTERM 143, SIGHUP 129: what a shell
+reports for a process the signal ended)."""
+
+
+def stop_on_signals() -> list:
+    """Install the handlers of STOP_SIGNALS (those this platform has); returns the signals.
+
+    The first signal raises :class:`~cubebake.errors.Interrupted` in the main thread (between two
+    Python steps: a numba kernel running there finishes its rows first), or, while a bake
+    publishes its files (errors.stop_deferred), once they are all renamed; later signals are
+    ignored while the command cleans up. The ``cubebake`` command installs them first thing
+    (cli.run), and so does each worker process of a batch (cubebake.batch): nothing else does.
+    """
+    import signal
+
+    wanted = [getattr(signal, name) for name in STOP_SIGNALS if hasattr(signal, name)]
+
+    def stop(signum, frame):
+        for s in wanted:
+            signal.signal(s, signal.SIG_IGN)
+        request_stop(signum)
+        if not stop_is_deferred():  # else it is raised when the deferring block (publishing) ends
+            raise Interrupted(signum)
+
+    for s in wanted:
+        signal.signal(s, stop)
+    return wanted
+
+
 class CubebakeWarning(UserWarning):
     """Base class of cubebake's warnings: something was repaired or is worth a look, but the
     result is usable (the CLI prints these as one line each)."""

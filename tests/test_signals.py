@@ -226,7 +226,6 @@ def test_a_signal_while_publishing_waits_for_the_last_rename(monkeypatch, baked,
     sidecar are renamed into place before the bake stops (no half-published bake), and the bake
     then ends as interrupted."""
     from cubebake import errors, pipeline
-    from cubebake.cli import _stop_on_signals
     from cubebake.io import publish as publishing
 
     real_replace = os.replace
@@ -242,7 +241,7 @@ def test_a_signal_while_publishing_waits_for_the_last_rename(monkeypatch, baked,
     previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     monkeypatch.setattr(errors, "_stop_signal", None)
     try:
-        _stop_on_signals()
+        errors.stop_on_signals()
         monkeypatch.setattr(publishing.os, "replace", replace)
         with pytest.raises(errors.Interrupted):
             pipeline.bake(SUN, baked, size=8, irradiance_size=4, formats=("exr", "dds"))
@@ -253,3 +252,35 @@ def test_a_signal_while_publishing_waits_for_the_last_rename(monkeypatch, baked,
     assert _stages(baked) == []
     side = json.loads((baked / "sun_sky.json").read_text())
     assert side["face_size"] == 8 and {e["path"] for e in side["outputs"]} | {"sun_sky.json"} == set(_snapshot(baked))
+
+
+@pytest.mark.slow
+def test_a_signal_stops_a_parallel_batch_and_leaves_each_map_whole_or_absent(tmp_path):
+    """SIGTERM to a --jobs 2 batch once its first map is in place: the workers' bakes under way
+    stop too, exit 143, every map's folder complete (its sidecar lists every file there) or
+    absent, no staging folder, no traceback from a worker."""
+    inputs = []
+    for k in range(8):
+        shutil.copy(SUN, tmp_path / f"sky{k}.hdr")
+        inputs.append(str(tmp_path / f"sky{k}.hdr"))
+    out = tmp_path / "out"
+    bake = subprocess.Popen(
+        [sys.executable, "-m", "cubebake", "bake", *inputs, "-o", str(out), "--jobs", "2", *SLOW, "-q"],
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not list(out.glob("*/*.json")) and time.monotonic() < deadline and bake.poll() is None:
+        time.sleep(0.02)
+    bake.send_signal(signal.SIGTERM)
+    _, stderr = bake.communicate(timeout=30)
+    assert bake.returncode == 143, stderr
+    assert "interrupted by SIGTERM" in stderr and "Traceback" not in stderr
+    folders = sorted(out.iterdir())
+    assert 1 <= len(folders) < 8
+    for folder in folders:
+        assert _stages(folder) == [], folder
+        side = json.loads((folder / f"{folder.name}.json").read_text())
+        assert {e["path"] for e in side["outputs"]} | {f"{folder.name}.json"} == set(_snapshot(folder))
