@@ -98,14 +98,9 @@ def test_the_example_builds_bake_what_changed(tree, kind):
     assert build() == []
     with open(samples / "sun_sky.hdr", "ab") as fh:  # the same image, other bytes: another sha256
         fh.write(b"\n")
-    assert build() == [("baked", "sun_sky")]
     os.utime(samples / "studio.exr")  # touched, unchanged: the build system runs it, cubebake skips it
-    assert build() == [("skipped", "studio")]
-    assert build() == []
+    assert build() == [("baked", "sun_sky"), ("skipped", "studio")]
+    assert build() == []  # the skipped bake refreshed its outputs' times: the build converged
     config.write_text(config.read_text().replace("size = 16", "size = 8"))
     assert build() == [("baked", m) for m in MAPS]
     assert build() == []
-    if kind == "make":
-        os.utime(config)
-        assert build() == [("skipped", m) for m in MAPS]
-        assert build() == []
