@@ -172,7 +172,7 @@ def _input_files(task: BakeTask) -> tuple[str, ...]:
     return tuple(str(path) for path in input_files(task.input))
 
 
-def _failed(task: BakeTask, error: str, exit_code: int, caught: list, timings: dict) -> AssetResult:
+def _failed(task: BakeTask, error: str, exit_code: int) -> AssetResult:
     return AssetResult(
         input=task.input,
         output_dir=task.output_dir,
@@ -181,8 +181,6 @@ def _failed(task: BakeTask, error: str, exit_code: int, caught: list, timings: d
         error=error,
         exit_code=exit_code,
         input_files=_input_files(task),
-        warnings=tuple(caught),
-        timings=timings,
     )
 
 
@@ -202,14 +200,12 @@ def run_task(task: BakeTask) -> AssetResult:
         except CubebakeError as err:
             if stop_requested() is not None:  # the error is an interrupt's doing
                 raise Interrupted(stop_requested()) from None
-            result = _failed(task, str(err), err.exit_code, caught, timings)
+            result = _failed(task, str(err), err.exit_code)
         except Exception as err:
             if stop_requested() is not None:
                 raise Interrupted(stop_requested()) from None
             text = " ".join(f"{type(err).__name__}: {err}".split())
-            result = _failed(
-                task, f"{task.input}: unexpected error ({text}); please report it as a bug", 1, [], timings
-            )
+            result = _failed(task, f"{task.input}: unexpected error ({text}); please report it as a bug", 1)
         finally:
             for w in seen:
                 if issubclass(w.category, CubebakeWarning):
@@ -333,8 +329,6 @@ def _run_in_pool(tasks: Sequence[BakeTask], jobs: int, report: Callable[[AssetRe
                     "of memory) and the batch's pool with it; bake it again (with --jobs 1 a map that crashes "
                     "its process shows its own error)",
                     1,
-                    [],
-                    {},
                 )
             report(results[index])
     except BaseException:

@@ -192,3 +192,16 @@ def test_a_terminal_gets_a_progress_bar_with_failures_and_errors_above_it(monkey
     text = screen.getvalue()
     assert "cubebake: error: b.hdr: broken\n" in text
     assert "2/2" in text and "failed=1" in text and "baked a.hdr" not in text
+
+
+def test_a_bug_met_while_baking_is_that_map_s_failure_in_one_line(monkeypatch, tmp_path):
+    from cubebake import pipeline
+
+    def broken(*args, **kwargs):
+        raise ValueError("boom\nsecond line")
+
+    monkeypatch.setattr(pipeline, "bake", broken)
+    task = BakeTask(input="sky.hdr", output_dir=str(tmp_path), name="sky", settings=SMALL_SETTINGS, force=True)
+    result = run_task(task)
+    assert result.status == "failed" and result.exit_code == 1
+    assert result.error == "sky.hdr: unexpected error (ValueError: boom second line); please report it as a bug"
