@@ -138,3 +138,18 @@ def test_the_sidecar_records_the_settings_that_decide_its_bytes(maps):
     recorded = json.loads(open("out/sky.json").read())["settings"]
     assert recorded["size"] == 8 and recorded["formats"] == ["exr"] and recorded["range"] is None
     assert "threads" not in recorded and "max_memory" not in recorded
+
+
+def test_a_manifest_s_depfile_and_report_name_the_manifest_and_the_config(maps):
+    (maps.parent / "pyproject.toml").write_text("[tool.cubebake]\nirradiance_size = 0\n")
+    (maps.parent / "bake.toml").write_text(
+        '[defaults]\nsize = 4\n[[asset]]\ninput = "maps/studio.exr"\noutput = "{name}/{size}"\n'
+    )
+    done = CliRunner().invoke(main, ["batch", "bake.toml", "-o", "out", "--depfile", "out.d", "--report", "r.json"])
+    assert done.exit_code == 0, done.output
+    assert open("out.d").read() == (
+        "out/studio/4/studio.exr out/studio/4/studio.json: \\\n"
+        f"  maps/studio.exr \\\n  bake.toml \\\n  {maps.parent / 'pyproject.toml'}\n"
+    )
+    (asset,) = json.loads(open("r.json").read())["assets"]
+    assert asset["output_dir"] == "out/studio/4" and asset["status"] == "baked"
