@@ -56,6 +56,11 @@ _API = {
     "emit_shader": "cubebake.shader",
     "prefer_wide_vectors": "cubebake.kernels",
     "warm_up": "cubebake.warmup",
+    "bake_many": "cubebake.batch",
+    "settings_from_config": "cubebake.config",
+    "BakeTask": "cubebake.batch",
+    "AssetResult": "cubebake.batch",
+    "run_task": "cubebake.batch",
 }
 
 __all__ = sorted(_API) + ["__version__"]

@@ -8,6 +8,7 @@ exit 2. Heavy modules are imported inside the commands so that ``--help`` is ins
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import re
 import sys
 import warnings
@@ -15,8 +16,8 @@ import warnings
 import click
 
 from . import __version__, settings
-from .errors import CubebakeError, CubebakeWarning, Interrupted, request_stop, stop_is_deferred, stop_requested
-from .settings import LAYOUTS, MAX_FACE_SIZE, OUT_LAYOUTS
+from .errors import CubebakeError, CubebakeWarning, Interrupted, stop_on_signals, stop_requested
+from .settings import LAYOUTS, MAX_FACE_SIZE, OUT_LAYOUTS, OUTPUT_LAYOUTS
 
 
 def _fail(err: CubebakeError) -> None:
@@ -79,13 +80,6 @@ class _Group(click.Group):
         sys.exit(code if isinstance(code, int) else 0)
 
 
-STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
-"""Signals that the ``cubebake`` process ends like an interrupt (:func:`run`): the current
-command stops where it is, removes its staging folder and temporary files and ends with one line
-and exit code 128 + the signal's number (SIGINT 130, SIGTERM 143, SIGHUP 129: what a shell
-reports for a process the signal ended)."""
-
-
 def _report_interrupt(signum: int) -> None:
     import signal
 
@@ -95,30 +89,6 @@ def _report_interrupt(signum: int) -> None:
         "this bake's staged files were removed",
         err=True,
     )
-
-
-def _stop_on_signals() -> list:
-    """Install the handlers of STOP_SIGNALS (those this platform has); returns the signals.
-
-    The first signal raises :class:`~cubebake.errors.Interrupted` in the main thread (between two
-    Python steps: a numba kernel running there finishes its rows first), or, while a bake
-    publishes its files (errors.stop_deferred), once they are all renamed; later signals are
-    ignored while the command cleans up.
-    """
-    import signal
-
-    wanted = [getattr(signal, name) for name in STOP_SIGNALS if hasattr(signal, name)]
-
-    def stop(signum, frame):
-        for s in wanted:
-            signal.signal(s, signal.SIG_IGN)
-        request_stop(signum)
-        if not stop_is_deferred():  # else it is raised when the deferring block (publishing) ends
-            raise Interrupted(signum)
-
-    for s in wanted:
-        signal.signal(s, stop)
-    return wanted
 
 
 class _SectionedCommand(click.Command):
@@ -225,268 +195,518 @@ def _range(value: str) -> float | None:
 
 
 _BAKE_SECTIONS = (
-    ("Output", ("output_dir", "formats", "encoding", "range_", "dds_legacy", "emit_shader")),
+    ("Output", ("output_dir", "layout_out", "formats", "encoding", "range_", "dds_legacy", "emit_shader")),
     ("Input", ("layout", "rotate_y", "mirror_x")),
     (
         "Specular MIP chain",
         ("size", "mips", "lobe", "alpha_max", "gloss_scale", "gloss_bias", "keep_base", "normalize", "exact"),
     ),
     ("Diffuse (spherical harmonics, irradiance cube)", ("sh_order", "sh_window", "sh_window_param", "irradiance_size")),
-    ("Run", ("threads", "max_memory", "as_json", "quiet", "help")),
+    ("Run", ("threads", "jobs", "force", "report_path", "depfile", "max_memory", "config", "as_json", "quiet", "help")),
 )
+
+
+def _sections_without(*names: str) -> tuple:
+    """bake's option sections without the options ``names`` (for the commands that lack them)."""
+    return tuple((title, tuple(n for n in options if n not in names)) for title, options in _BAKE_SECTIONS)
+
+
+_SETTINGS_OPTIONS = (
+    click.option(
+        "--size",
+        metavar="N",
+        type=int,
+        default=256,
+        show_default=True,
+        help=f"Face size of MIP level 0 in texels (1..{MAX_FACE_SIZE}).",
+    ),
+    click.option(
+        "--mips", metavar="M", type=int, default=None, help="Number of MIP levels.  [default: full chain down to 1x1]"
+    ),
+    click.option(
+        "--lobe",
+        type=click.Choice(settings.LOBES),
+        default="phong",
+        show_default=True,
+        help="Prefilter lobe: phong max(R.L,0)^alpha_p, or blinn (the reflection lobe of a "
+        "Blinn-Phong highlight of power alpha_p, exponent alpha_p/4).",
+    ),
+    click.option(
+        "--alpha-max",
+        metavar="P",
+        type=float,
+        default=2048.0,
+        show_default=True,
+        help="Specular power of the sharpest level (>= 1): alpha_p = alpha_max ** s.",
+    ),
+    click.option(
+        "--gloss-scale",
+        metavar="A",
+        type=float,
+        default=None,
+        help="Use the CubeMapGen/cmft gloss mapping alpha_p = 2 ** (A g + B) instead of --alpha-max.  "
+        "[default: 10 when --gloss-bias is given]",
+    ),
+    click.option(
+        "--gloss-bias",
+        metavar="B",
+        type=float,
+        default=None,
+        help="Bias B of the gloss mapping (see --gloss-scale).  [default: 1 when --gloss-scale is given]",
+    ),
+    click.option("--keep-base", is_flag=True, help="Keep level 0 unfiltered (the resampled source, a mirror)."),
+    click.option(
+        "--normalize/--no-normalize",
+        default=True,
+        show_default=True,
+        help="Divide every level by the solid-angle-weighted mean RGB of the input (recorded in the "
+        "sidecar as average_rgb).",
+    ),
+    click.option(
+        "--exact", is_flag=True, help="Filter every level from the full-resolution source (slow, reference quality)."
+    ),
+    click.option(
+        "--threads",
+        metavar="T",
+        type=int,
+        default=None,
+        help="Limit the number of CPU threads (the output bytes do not depend on it).  [default: all cores]",
+    ),
+    click.option(
+        "--layout",
+        type=click.Choice(settings.LAYOUTS),
+        default=None,
+        help="Force the input layout.  [default: detect from the header and the aspect ratio]",
+    ),
+    click.option(
+        "--rotate-y",
+        metavar="DEG",
+        type=float,
+        default=0.0,
+        show_default=True,
+        help="Rotate the environment about +Y by DEG degrees (+Z turns towards +X).",
+    ),
+    click.option(
+        "--mirror-x",
+        is_flag=True,
+        help="Mirror the environment in x, after --rotate-y (three.js, "
+        "PlayCanvas, left-handed engines: see docs/conventions.md).",
+    ),
+    click.option(
+        "--sh-order",
+        metavar="L",
+        type=int,
+        default=2,
+        show_default=True,
+        help=f"Spherical-harmonic order L (0..{settings.MAX_SH_ORDER}); (L+1)^2 coefficients.",
+    ),
+    click.option(
+        "--sh-window",
+        type=click.Choice(settings.SH_WINDOWS),
+        default="auto",
+        show_default=True,
+        help="Deringing window for the SH irradiance; auto: none where the irradiance stays non-negative "
+        "without one, else the weakest hann that keeps it non-negative.",
+    ),
+    click.option(
+        "--sh-window-param",
+        metavar="W",
+        type=float,
+        default=0.0,
+        show_default=True,
+        help="Width W in bands of a hann or lanczos window; 0 picks the weakest window that keeps this "
+        "map's SH irradiance non-negative.",
+    ),
+    click.option(
+        "--irradiance-size",
+        metavar="N",
+        type=int,
+        default=32,
+        show_default=True,
+        help="Face size of the diffuse irradiance cube (0 to skip it).",
+    ),
+    click.option(
+        "--encoding",
+        type=click.Choice(settings.ENCODINGS),
+        default="rgba16f",
+        show_default=True,
+        help="Texel encoding of the DDS / KTX2 outputs (EXR stores half, or float for rgba32f).",
+    ),
+    click.option(
+        "--format",
+        "formats",
+        type=click.Choice(settings.CONTAINERS),
+        multiple=True,
+        help="Output container; repeat for several.  [default: exr]",
+    ),
+    click.option(
+        "--range",
+        "range_",
+        metavar="R|auto",
+        default="auto",
+        show_default=True,
+        help="Range R of the scaled encodings (rgb10a2, rgba8, rgba8-srgb, rgbm) in multiples of "
+        "display white; auto makes the worst level's 99th-percentile decode error smallest.",
+    ),
+    click.option("--dds-legacy", is_flag=True, help="Write the pre-DX10 DDS header (rgba8 and rgbm only)."),
+    click.option(
+        "--emit-shader",
+        type=click.Choice(["hlsl", "glsl"]),
+        multiple=True,
+        help="Also write a shader include matching the bake; repeat for both.",
+    ),
+    click.option(
+        "--max-memory",
+        metavar="SIZE",
+        default=None,
+        help="Refuse the bake when it would need more memory than SIZE (e.g. 4GB, 512MiB), by cubebake's "
+        "estimate, made before the pixels are read.  [default: the machine's available memory]",
+    ),
+)
+"""The flags of the BakeSettings fields, shared by every command that bakes or shows settings."""
+
+
+def _options(options):
+    """A decorator that adds the click options ``options`` to a command, in their order."""
+
+    def add(command):
+        for option in reversed(options):
+            command = option(command)
+        return command
+
+    return add
+
+
+_settings_options = _options(_SETTINGS_OPTIONS)
+
+
+def _typed_settings(flags: dict) -> dict:
+    """The BakeSettings fields given on the command line (or in the environment), by field name,
+    as BakeSettings takes them: ``--gloss-scale`` / ``--gloss-bias`` also mean the gloss mapping,
+    ``--range auto`` is None."""
+    given = _given_flags()
+    values = {}
+    for name, value in flags.items():
+        field = "range" if name == "range_" else name
+        if field not in given:
+            continue
+        if field == "range":
+            value = _range(value)
+        elif field in ("formats", "emit_shader"):
+            value = tuple(value)
+        values[field] = value
+    if "gloss_scale" in values or "gloss_bias" in values:
+        values["mapping"] = "gloss"
+    return values
+
+
+def _flag_layer(flags: dict):
+    """The command line's settings as the top layer (cubebake.config)."""
+    from .config import Layer
+
+    return Layer("command line", _typed_settings(flags))
+
+
+def _resolve(flags: dict, config: str | None):
+    """The settings of the config file (``--config`` or the one found upward) under the flags."""
+    from .config import config_layers, resolve
+
+    return resolve([*config_layers(config), _flag_layer(flags)], _given_flags())
+
+
+_CONFIG_OPTION = click.option(
+    "--config",
+    "config",
+    metavar="FILE",
+    default=None,
+    help="Read default settings from FILE (a cubebake.toml, or a pyproject.toml's [tool.cubebake]).  "
+    "[default: the nearest one upward from the working folder]",
+)
+
+_RUN_OPTIONS = (
+    click.option(
+        "-j",
+        "--jobs",
+        metavar="N",
+        type=click.IntRange(1),
+        default=1,
+        show_default=True,
+        help="Bake N maps at a time, each in a worker process with --threads kernel threads "
+        "(default cores / N); the outputs are the same bytes.",
+    ),
+    click.option(
+        "--force", is_flag=True, help="Bake even the maps whose outputs are up to date (else they are skipped)."
+    ),
+    click.option(
+        "--report",
+        "report_path",
+        metavar="FILE",
+        default=None,
+        help="Write a JSON report: per map its input, status, error, outputs with their sha256, and timings.",
+    ),
+    click.option(
+        "--depfile",
+        metavar="FILE",
+        default=None,
+        help="Write a Make / Ninja depfile: each map's outputs depend on its input files, the manifest "
+        "and the config file.",
+    ),
+)
+
+
+_run_options = _options(_RUN_OPTIONS)
 
 
 @main.command(
     cls=_SectionedCommand,
     sections=_BAKE_SECTIONS,
-    short_help="Prefilter a map into a MIP chain, SH and an irradiance cube.",
+    short_help="Prefilter maps into MIP chains, SH and irradiance cubes.",
 )
-@click.argument("input_path", metavar="IN")
+@click.argument("inputs", metavar="IN...", nargs=-1, required=True)
 @click.option(
     "-o",
     "--output",
     "output_dir",
     metavar="DIR",
     required=True,
-    help="Folder for the outputs (created if missing); outputs of an earlier bake of the same name "
-    "are replaced only when the whole bake succeeds.",
+    help="Folder for the outputs (created if missing): one input bakes into DIR, several into DIR/<name>/; "
+    "outputs of an earlier bake of the same name are replaced only when the whole bake succeeds.",
 )
 @click.option(
-    "--size",
-    metavar="N",
-    type=int,
-    default=256,
-    show_default=True,
-    help=f"Face size of MIP level 0 in texels (1..{MAX_FACE_SIZE}).",
-)
-@click.option(
-    "--mips", metavar="M", type=int, default=None, help="Number of MIP levels.  [default: full chain down to 1x1]"
-)
-@click.option(
-    "--lobe",
-    type=click.Choice(settings.LOBES),
-    default="phong",
-    show_default=True,
-    help="Prefilter lobe: phong max(R.L,0)^alpha_p, or blinn (the reflection lobe of a "
-    "Blinn-Phong highlight of power alpha_p, exponent alpha_p/4).",
-)
-@click.option(
-    "--alpha-max",
-    metavar="P",
-    type=float,
-    default=2048.0,
-    show_default=True,
-    help="Specular power of the sharpest level (>= 1): alpha_p = alpha_max ** s.",
-)
-@click.option(
-    "--gloss-scale",
-    metavar="A",
-    type=float,
+    "--layout-out",
+    type=click.Choice(OUTPUT_LAYOUTS),
     default=None,
-    help="Use the CubeMapGen/cmft gloss mapping alpha_p = 2 ** (A g + B) instead of --alpha-max.  "
-    "[default: 10 when --gloss-bias is given]",
+    help="Where the outputs of several inputs go: flat, all in DIR; per-input, each in DIR/<name>/.  "
+    "[default: flat for one input, per-input for several]",
 )
-@click.option(
-    "--gloss-bias",
-    metavar="B",
-    type=float,
-    default=None,
-    help="Bias B of the gloss mapping (see --gloss-scale).  [default: 1 when --gloss-scale is given]",
-)
-@click.option("--keep-base", is_flag=True, help="Keep level 0 unfiltered (the resampled source, a mirror).")
-@click.option(
-    "--normalize/--no-normalize",
-    default=True,
-    show_default=True,
-    help="Divide every level by the solid-angle-weighted mean RGB of the input (recorded in the "
-    "sidecar as average_rgb).",
-)
-@click.option(
-    "--exact", is_flag=True, help="Filter every level from the full-resolution source (slow, reference quality)."
-)
-@click.option(
-    "--threads",
-    metavar="T",
-    type=int,
-    default=None,
-    help="Limit the number of CPU threads (the output bytes do not depend on it).  [default: all cores]",
-)
-@click.option(
-    "--layout",
-    type=click.Choice(settings.LAYOUTS),
-    default=None,
-    help="Force the input layout.  [default: detect from the header and the aspect ratio]",
-)
-@click.option(
-    "--rotate-y",
-    metavar="DEG",
-    type=float,
-    default=0.0,
-    show_default=True,
-    help="Rotate the environment about +Y by DEG degrees (+Z turns towards +X).",
-)
-@click.option(
-    "--mirror-x",
-    is_flag=True,
-    help="Mirror the environment in x, after --rotate-y (three.js, "
-    "PlayCanvas, left-handed engines: see docs/conventions.md).",
-)
-@click.option(
-    "--sh-order",
-    metavar="L",
-    type=int,
-    default=2,
-    show_default=True,
-    help=f"Spherical-harmonic order L (0..{settings.MAX_SH_ORDER}); (L+1)^2 coefficients.",
-)
-@click.option(
-    "--sh-window",
-    type=click.Choice(settings.SH_WINDOWS),
-    default="auto",
-    show_default=True,
-    help="Deringing window for the SH irradiance; auto: none where the irradiance stays non-negative "
-    "without one, else the weakest hann that keeps it non-negative.",
-)
-@click.option(
-    "--sh-window-param",
-    metavar="W",
-    type=float,
-    default=0.0,
-    show_default=True,
-    help="Width W in bands of a hann or lanczos window; 0 picks the weakest window that keeps this "
-    "map's SH irradiance non-negative.",
-)
-@click.option(
-    "--irradiance-size",
-    metavar="N",
-    type=int,
-    default=32,
-    show_default=True,
-    help="Face size of the diffuse irradiance cube (0 to skip it).",
-)
-@click.option(
-    "--encoding",
-    type=click.Choice(settings.ENCODINGS),
-    default="rgba16f",
-    show_default=True,
-    help="Texel encoding of the DDS / KTX2 outputs (EXR stores half, or float for rgba32f).",
-)
-@click.option(
-    "--format",
-    "formats",
-    type=click.Choice(settings.CONTAINERS),
-    multiple=True,
-    help="Output container; repeat for several.  [default: exr]",
-)
-@click.option(
-    "--range",
-    "range_",
-    metavar="R|auto",
-    default="auto",
-    show_default=True,
-    help="Range R of the scaled encodings (rgb10a2, rgba8, rgba8-srgb, rgbm) in multiples of "
-    "display white; auto makes the worst level's 99th-percentile decode error smallest.",
-)
-@click.option("--dds-legacy", is_flag=True, help="Write the pre-DX10 DDS header (rgba8 and rgbm only).")
-@click.option(
-    "--emit-shader",
-    type=click.Choice(["hlsl", "glsl"]),
-    multiple=True,
-    help="Also write a shader include matching the bake; repeat for both.",
-)
-@click.option(
-    "--max-memory",
-    metavar="SIZE",
-    default=None,
-    help="Refuse the bake when it would need more memory than SIZE (e.g. 4GB, 512MiB), by cubebake's "
-    "estimate, made before the pixels are read.  [default: the machine's available memory]",
-)
-@click.option("--json", "as_json", is_flag=True, help="Print the sidecar on stdout.")
-@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
-def bake(
-    input_path,
-    output_dir,
-    size,
-    mips,
-    lobe,
-    alpha_max,
-    gloss_scale,
-    gloss_bias,
-    keep_base,
-    normalize,
-    exact,
-    threads,
-    layout,
-    rotate_y,
-    mirror_x,
-    sh_order,
-    sh_window,
-    sh_window_param,
-    irradiance_size,
-    encoding,
-    formats,
-    range_,
-    dds_legacy,
-    emit_shader,
-    max_memory,
-    as_json,
-    quiet,
-):
-    """Prefilter the environment map IN into a MIP chain, SH coefficients and an irradiance cube.
+@_settings_options
+@_CONFIG_OPTION
+@_run_options
+@click.option("--json", "as_json", is_flag=True, help="Print the sidecar on stdout (one input only).")
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors (no progress).")
+def bake(inputs, output_dir, layout_out, config, jobs, force, report_path, depfile, as_json, quiet, **flags):
+    """Prefilter each environment map IN into a MIP chain, SH coefficients and an irradiance cube.
 
     IN is a lat-long, cross, strip, angular probe, OpenEXR or DDS cube map, or a six-file pattern
-    such as sky_{face}.hdr (px nx py ny pz nz). The outputs and a JSON sidecar go into DIR.
+    such as sky_{face}.hdr (px nx py ny pz nz). The outputs and a JSON sidecar go into DIR (with
+    several inputs, DIR/<name>/). Several inputs bake in one run; a failed input is reported and
+    the others still bake (exit code 1 when any failed). A map whose outputs are up to date (same
+    input, settings and cubebake version) is skipped. Settings not given as flags come from the
+    config file (see 'cubebake config').
     """
-    gloss = gloss_scale is not None or gloss_bias is not None
-    try:
-        bake_settings = settings.BakeSettings(
-            size=size,
-            mips=mips,
-            lobe=lobe,
-            alpha_max=alpha_max,
-            mapping="gloss" if gloss else "hoffman",
-            gloss_scale=10.0 if gloss_scale is None else gloss_scale,
-            gloss_bias=1.0 if gloss_bias is None else gloss_bias,
-            keep_base=keep_base,
-            normalize=normalize,
-            exact=exact,
-            threads=threads,
-            layout=layout,
-            rotate_y=rotate_y,
-            mirror_x=mirror_x,
-            sh_order=sh_order,
-            sh_window=sh_window,
-            sh_window_param=sh_window_param,
-            irradiance_size=irradiance_size,
-            encoding=encoding,
-            formats=tuple(formats) or ("exr",),
-            range=_range(range_),
-            dds_legacy=dds_legacy,
-            emit_shader=tuple(emit_shader),
-            max_memory=max_memory,
-        )
-        settings.check_given(bake_settings, _given_flags())
-        from .pipeline import bake as run_bake
+    from .batch import plan
 
-        with _reported_warnings():
-            result = run_bake(input_path, output_dir, bake_settings, notify=(lambda line: None) if quiet else None)
+    try:
+        resolved = _resolve(flags, config)
+        tasks = plan(inputs, output_dir, resolved.settings, layout_out=layout_out, force=force)
+        if as_json and len(tasks) > 1:
+            raise settings.SettingsError(
+                "--json prints the sidecar of one bake, and several inputs were given",
+                fix="bake one input with --json, or use --report FILE",
+            )
     except CubebakeError as err:
         _fail(err)
+    read = [layer.path for layer in resolved.layers if layer.path is not None]
+    run = _Run(quiet=quiet, jobs=jobs, report=report_path, depfile=depfile, read=read)
+    if len(tasks) == 1:
+        _bake_one(tasks[0], run, as_json)
+    else:
+        _run_batch(tasks, run)
+
+
+@main.command(
+    cls=_SectionedCommand,
+    sections=_sections_without("layout_out"),
+    short_help="Bake every asset of a manifest (TOML).",
+)
+@click.argument("manifest", metavar="MANIFEST")
+@click.option(
+    "-o",
+    "--output",
+    "output_dir",
+    metavar="DIR",
+    required=True,
+    help="The output root: each asset bakes into DIR/<its output template> (default DIR/<name>/), "
+    "which must stay inside DIR.",
+)
+@_settings_options
+@_CONFIG_OPTION
+@_run_options
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors (no progress).")
+def batch(manifest, output_dir, config, jobs, force, report_path, depfile, quiet, **flags):
+    """Bake every [[asset]] of the TOML file MANIFEST into DIR (docs/batches.md).
+
+    Settings come from the config file, then the manifest's [defaults], then each asset's own
+    keys, then the flags given here. Paths in the manifest are relative to it. Everything is
+    checked before the first bake: unknown keys, bad values, output folders outside DIR, two
+    assets writing the same outputs.
+    """
+    from .config import config_layers
+    from .manifest import plan_manifest
+
+    try:
+        below = config_layers(config)
+        tasks = plan_manifest(
+            manifest, output_dir, below=below, above=[_flag_layer(flags)], given=_given_flags(), force=force
+        )
+    except CubebakeError as err:
+        _fail(err)
+    read = [manifest] + [layer.path for layer in below]
+    _run_batch(tasks, _Run(quiet=quiet, jobs=jobs, report=report_path, depfile=depfile, read=read))
+
+
+@dataclasses.dataclass(frozen=True)
+class _Run:
+    """How to run and report a list of tasks: ``read`` are the files besides the inputs that the
+    settings came from (the depfile's extra prerequisites)."""
+
+    quiet: bool
+    jobs: int
+    report: str | None
+    depfile: str | None
+    read: list
+
+
+def _finish(results, run: _Run) -> None:
+    """Write the report and the depfile a run asked for."""
+    try:
+        if run.report is not None:
+            from .report import write_report
+
+            write_report(run.report, results)
+        if run.depfile is not None:
+            from .incremental import depfile_rules
+            from .io.depfile import write_depfile
+
+            write_depfile(run.depfile, depfile_rules(results, run.read))
+    except CubebakeError as err:
+        _fail(err)
+
+
+def _run_batch(tasks, run: _Run) -> None:
+    """Run the tasks with progress (a bar on a terminal, else one line per finished map); exit 1
+    when any failed."""
+    import time
+
+    from .batch import run_tasks
+
+    start = time.perf_counter()
+    with _Progress(len(tasks), run.quiet) as progress:
+        results = run_tasks(tasks, jobs=run.jobs, on_result=progress.done)
+    _finish(results, run)
+    counts = {status: sum(r.status == status for r in results) for status in ("baked", "skipped", "failed")}
+    if not run.quiet:
+        rate = len(results) / max(time.perf_counter() - start, 1e-9) * 60.0
+        click.echo(
+            f"cubebake: {len(results)} maps: {counts['baked']} baked, {counts['skipped']} skipped (up to date), "
+            f"{counts['failed']} failed, in {time.perf_counter() - start:.1f} s ({rate:.0f} maps per minute)",
+            err=True,
+        )
+    if counts["failed"]:
+        sys.exit(1)
+
+
+class _Progress:
+    """What a run shows as maps finish: on a terminal a progress bar (maps done, failures, ETA)
+    with errors and warnings printed above it; elsewhere (logs, pipes) one line per map; with -q
+    only errors and warnings."""
+
+    def __init__(self, total: int, quiet: bool):
+        self.quiet = quiet
+        self.failed = 0
+        self.bar = None
+        if not quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="map", file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.close()
+
+    def _say(self, line: str) -> None:
+        if self.bar is not None:
+            self.bar.write(line, file=sys.stderr)
+        else:
+            click.echo(line, err=True)
+
+    def done(self, result) -> None:
+        for line in result.warnings:
+            self._say(f"cubebake: warning: {line}")
+        if result.status == "failed":
+            self.failed += 1
+            self._say(f"cubebake: error: {result.error}")
+        if self.bar is not None:
+            self.bar.set_postfix(failed=self.failed, refresh=False)
+            self.bar.update(1)
+        elif not self.quiet and result.status != "failed":
+            self._say(_asset_line(result))
+
+
+def _asset_line(result) -> str:
+    if result.status == "skipped":
+        return f"skipped {result.input}: up to date in {result.output_dir} (--force bakes it again)"
+    return f"baked {result.input} -> {result.output_dir} ({result.timings['total']:.2f} s)"
+
+
+@main.command(
+    "config",
+    cls=_SectionedCommand,
+    sections=_sections_without("output_dir", "layout_out", "jobs", "force", "report_path", "depfile"),
+    short_help="Show the effective settings.",
+)
+@_settings_options
+@_CONFIG_OPTION
+@click.option("--json", "as_json", is_flag=True, help="Print the settings and their sources as JSON on stdout.")
+def config_command(config, as_json, **flags):
+    """Print the settings a bake here would use, and where each came from: default, the config file
+    (cubebake.toml or pyproject.toml [tool.cubebake], the nearest upward from the working folder,
+    or --config), or the command line (these flags)."""
+    import json
+
+    try:
+        resolved = _resolve(flags, config)
+    except CubebakeError as err:
+        _fail(err)
+    values = {name: getattr(resolved.settings, name) for name in resolved.sources}
+    if as_json:
+        click.echo(json.dumps({"settings": values, "sources": resolved.sources}, indent=2, sort_keys=True))
+        return
+    files = [layer.path for layer in resolved.layers if layer.path is not None]
+    click.echo(f"# config file: {files[0] if files else 'none found'}")
+    width = max(len(f"{name} = {json.dumps(value)}") for name, value in values.items())
+    for name, value in values.items():
+        source = resolved.sources[name]
+        if source == "command line":
+            flag = "--gloss-scale / --gloss-bias" if name == "mapping" else settings.flag_name(name)
+            source = f"{flag} on the command line"
+        click.echo(f"{f'{name} = {json.dumps(value)}':<{width}}  # {source}")
+
+
+def _bake_one(task, run: _Run, as_json: bool) -> None:
+    """One input: the bake's full report (its levels, range, SH) unless quiet, its exit code."""
+    from .batch import run_task
+
+    result = run_task(dataclasses.replace(task, level_means=not run.quiet))
+    for line in result.warnings:
+        click.echo(f"cubebake: warning: {line}", err=True)
+    _finish([result], run)
+    if result.status == "failed":
+        click.echo(f"cubebake: error: {result.error}", err=True)
+        sys.exit(result.exit_code)
     if as_json:
         from .io.sidecar import dumps
 
         click.echo(dumps(result.sidecar), nl=False)
-    if not quiet:
+    if run.quiet:
+        return
+    if result.status == "skipped":
+        click.echo(_asset_line(result), err=True)
+    else:
         _report_bake(result)
-    sh = result.sidecar["sh"]
-    if sh.get("irradiance_negative"):
-        low = ", ".join(f"{v:.4g}" for v in sh["min_irradiance"])
-        click.echo(
-            f"cubebake: warning: {input_path}: the SH irradiance rings below zero (minimum RGB {low}), so a "
-            "shader that evaluates it gets negative diffuse light on surfaces facing away from the brightest "
-            "light; pass --sh-window auto (the default) or hann / lanczos to dering it",
-            err=True,
-        )
 
 
 def _report_bake(result) -> None:
@@ -499,15 +719,12 @@ def _report_bake(result) -> None:
         f"{side['lobe']} lobe; average RGB {avg}{' divided out' if side['normalized'] else ''}",
         err=True,
     )
-    from .cubemap import luminance, solid_angle_weighted_mean
-
     scaled = next((e for e in side["outputs"] if e["role"] == "specular" and e.get("decode_error")), None)
     header = "  level  size      s   alpha_p  exponent  mean luminance (solid-angle weighted)"
     if scaled is not None:
         header += f"  {scaled['encoding']} decode error: median   p99"
     click.echo(header, err=True)
-    for m, (row, level) in enumerate(zip(side["levels"], result.chain)):
-        mean = float(luminance(solid_angle_weighted_mean(level[..., :3])))
+    for m, (row, mean) in enumerate(zip(side["levels"], result.level_means)):
         exponent = "  (base)" if row["exponent"] is None else f"{row['exponent']:9.3f}"
         line = f"  {row['level']:5d} {row['size']:5d} {row['s']:6.3f} {row['alpha_p']:9.3f} {exponent} {mean:8.4f}"
         if scaled is not None:
@@ -517,7 +734,7 @@ def _report_bake(result) -> None:
     if scaled is not None:
         click.echo(_range_line(side, scaled), err=True)
     click.echo(_sh_line(side["sh"]), err=True)
-    for path in result.outputs:
+    for path, _ in result.outputs:
         click.echo(f"wrote {path}", err=True)
 
 
@@ -651,7 +868,7 @@ def warmup(threads, force, quiet):
 def run() -> None:
     """The ``cubebake`` console command and ``python -m cubebake``: :func:`main` in a process that
     ends with the command (tests and library users call :func:`main` itself). SIGTERM and SIGHUP
-    end it like SIGINT (:data:`STOP_SIGNALS`).
+    end it like SIGINT (:data:`cubebake.errors.STOP_SIGNALS`).
 
     Such a process skips work that only matters to a long-lived interpreter. Python's cyclic
     garbage collector is off: numpy arrays are freed by reference counting as before, and the
@@ -673,7 +890,7 @@ def run() -> None:
     gc.disable()
     stops = []
     try:
-        stops = _stop_on_signals()
+        stops = stop_on_signals()
         main(prog_name="cubebake")
         code = 0
     except SystemExit as done:

@@ -52,6 +52,11 @@ SCALED_ENCODINGS = ("rgb10a2", "rgba8", "rgba8-srgb", "rgbm")
 DDS_LEGACY_ENCODINGS = ("rgba8", "rgbm")
 """Encodings a pre-DX10 DDS header can describe (8-bit RGBA)."""
 
+OUTPUT_LAYOUTS = ("flat", "per-input")
+"""Where the outputs of several inputs go (``--layout-out``): flat, all in the output folder
+(names must differ); per-input, each in ``<output>/<name>/`` (the default for several inputs; one
+input bakes into the output folder itself)."""
+
 CONTAINERS = ("exr", "dds", "ktx2")
 """Output containers (``--format``, repeatable)."""
 
@@ -161,7 +166,7 @@ class BakeSettings:
             )
         for name in ("gloss_scale", "gloss_bias", "rotate_y", "sh_window_param"):
             if not math.isfinite(getattr(self, name)):
-                flag = _flag(name)
+                flag = flag_name(name)
                 raise SettingsError(
                     f"{flag} must be a finite number, got {getattr(self, name)!r}",
                     fix=f"pass a number to {flag}, or drop it for the default",
@@ -222,10 +227,22 @@ class BakeSettings:
         """M, the number of levels in the chain."""
         return self.mips if self.mips is not None else full_chain_length(self.size)
 
+    def record(self) -> dict:
+        """The fields that decide the output bytes (all but ``threads`` and ``max_memory``) as JSON
+        values (tuples as lists): the sidecar's ``settings``, which the up-to-date check compares."""
+        return {
+            f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
+            for f in dataclasses.fields(self)
+            if f.name not in RUN_ONLY_FIELDS
+        }
+
     def replace(self, **changes) -> BakeSettings:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
+
+RUN_ONLY_FIELDS = ("threads", "max_memory")
+"""BakeSettings fields that change how a bake runs but not one byte it writes."""
 
 MIN_EXPONENT = 2.0**-20
 """Smallest lobe exponent e of a level: below it max(R.L, 0) ** e is the hemisphere's step to
@@ -280,9 +297,16 @@ _CHOICES = {
 _FLAGS = {"formats": "--format"}
 
 
-def _flag(name: str) -> str:
+def flag_name(name: str) -> str:
     """The CLI flag of a BakeSettings field (the name messages use, from the API too)."""
     return _FLAGS.get(name, "--" + name.replace("_", "-"))
+
+
+def coerce_field(name: str, value):
+    """``value`` checked and converted for the BakeSettings field ``name`` as the constructor does
+    (SettingsError naming the flag): for config files and manifests, which check each value where
+    it is written."""
+    return _coerce(name, _FIELD_KINDS[name], value)
 
 
 def _coerce(name: str, kind: str, value):
@@ -291,7 +315,7 @@ def _coerce(name: str, kind: str, value):
     numbers are not bools; a float is not a whole number even when it is integral."""
     import numbers
 
-    flag = _flag(name)
+    flag = flag_name(name)
     optional = kind.endswith("?")
     kind = kind.rstrip("?")
     if value is None and optional:
@@ -452,8 +476,8 @@ def check_given(s: BakeSettings, given) -> None:
     for name in ("gloss_scale", "gloss_bias"):
         if name in given and s.mapping != "gloss":
             raise SettingsError(
-                f"{_flag(name)} applies to the gloss mapping only, and the mapping is {s.mapping!r} (alpha_max ** s)",
-                fix=f"pass mapping='gloss' (what the CLI's {_flag(name)} means), or drop {name}",
+                f"{flag_name(name)} applies to the gloss mapping only, and the mapping is {s.mapping!r} (alpha_max ** s)",
+                fix=f"pass mapping='gloss' (what the CLI's {flag_name(name)} means), or drop {name}",
             )
     if "range" in given and s.encoding not in SCALED_ENCODINGS:
         raise SettingsError(
