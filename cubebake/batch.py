@@ -18,9 +18,8 @@ Executors. ``jobs=1`` bakes in the calling process (the kernels load once for th
 plain fork of a process that may hold numba's threads), each baking whole maps with
 ``settings.threads`` kernel threads; when that is None it is set to cores // N for each task, so
 that jobs x threads = cores. Output bytes do not depend on either (docs/cli.md), so a parallel
-batch writes what a serial one writes. ``client`` is the hook for a cluster executor: an object
-with ``map(run_task, tasks)`` returning futures (dask.distributed's Client has that shape); it is
-not implemented yet, and a non-None client raises a SettingsError saying so.
+batch writes what a serial one writes. ``client``, a ``distributed.Client``, runs the tasks on
+a Dask cluster instead (:mod:`cubebake.cluster`).
 """
 
 from __future__ import annotations
@@ -274,11 +273,16 @@ def run_tasks(
 ) -> list[AssetResult]:
     """Run every task; results in task order. ``on_result`` is called in this process with each
     result as it finishes (in finishing order). ``jobs`` > 1: that many worker processes (see the
-    module docstring). ``client``: the hook of a cluster executor, not implemented yet."""
-    if client is not None:
-        # The hook point: a cluster executor submits run_task over the tasks, as
-        # ``client.map(run_task, tasks)``, and gathers the AssetResults in task order.
-        raise SettingsError("bake_many(client=...) is not available yet", fix="pass client=None and jobs=N")
+    module docstring). ``client``: a ``distributed.Client``, whose workers bake the tasks
+    (cubebake.cluster.run_on_client)."""
+    if client is not None:  # a Dask cluster: cubebake.cluster
+        if jobs != 1:
+            raise SettingsError(
+                "--jobs and a Dask scheduler were both given", fix="drop --jobs: the cluster's workers decide"
+            )
+        from .cluster import run_on_client
+
+        return run_on_client(tasks, client, on_result=on_result)
     if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
         raise SettingsError(f"--jobs must be a positive whole number, got {jobs!r}", fix="pass --jobs 1 or more")
     report = on_result or (lambda result: None)
@@ -334,8 +338,8 @@ def bake_many(
     finish. Returns one :class:`AssetResult` per input, in input order. Planning errors (two
     inputs writing the same outputs, bad settings) raise SettingsError before anything runs.
 
-    jobs : worker processes (1: this process); see :func:`run_tasks`. client : reserved for a
-        cluster executor. layout_out : see :func:`plan`.
+    jobs : worker processes (1: this process); see :func:`run_tasks`. client : a
+        ``distributed.Client``: the maps are baked by its workers (cubebake.cluster). layout_out : see :func:`plan`.
     """
     tasks = plan(inputs, output_dir, settings, layout_out=layout_out)
     return run_tasks(tasks, jobs=jobs, client=client, on_result=on_result)
