@@ -180,6 +180,12 @@ def _failed(task: BakeTask, error: str, exit_code: int, caught: list, timings: d
     )
 
 
+def failed_result(task: BakeTask, error: str, exit_code: int = 1) -> AssetResult:
+    """The failed result of a task that its executor could not run to its end (a Dask worker that
+    kept dying, a worker without the client's files): ``error`` is its one-line message."""
+    return _failed(task, " ".join(error.split()), exit_code, [], {})
+
+
 def run_task(task: BakeTask) -> AssetResult:
     """Bake one task; never raises for a bad
     input, a bad setting met while baking or a failed write: the result is ``failed`` with the
@@ -282,7 +288,7 @@ def run_tasks(
             )
         from .cluster import run_on_client
 
-        return run_on_client(tasks, client, on_result=on_result)
+        return run_on_client(tasks, client, run=run_task, failed=failed_result, on_result=on_result)
     if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
         raise SettingsError(f"--jobs must be a positive whole number, got {jobs!r}", fix="pass --jobs 1 or more")
     report = on_result or (lambda result: None)

@@ -232,7 +232,10 @@ _BAKE_SECTIONS = (
         ("size", "mips", "lobe", "alpha_max", "gloss_scale", "gloss_bias", "keep_base", "normalize", "exact"),
     ),
     ("Diffuse (spherical harmonics, irradiance cube)", ("sh_order", "sh_window", "sh_window_param", "irradiance_size")),
-    ("Run", ("threads", "max_memory", "config", "as_json", "quiet", "help")),
+    (
+        "Run",
+        ("threads", "max_memory", "config", "as_json", "quiet", "scheduler", "scheduler_file", "dask_local", "help"),
+    ),
 )
 
 
@@ -460,6 +463,55 @@ def _resolve(flags: dict, config: str | None):
     return resolve([*config_layers(config), _flag_layer(flags)], _given_flags())
 
 
+def _cluster_options(command):
+    """--scheduler, --scheduler-file, --dask-local: where the maps bake (cubebake.cluster)."""
+    options = (
+        click.option(
+            "--scheduler",
+            metavar="ADDRESS",
+            default=None,
+            help="Bake the maps as tasks on the Dask scheduler at ADDRESS (tcp://HOST:PORT), whose workers "
+            "see the inputs and DIR at the same paths.  [default: $DASK_SCHEDULER_ADDRESS when set]",
+        ),
+        click.option(
+            "--scheduler-file",
+            metavar="PATH",
+            default=None,
+            help="Like --scheduler, with the address from the file a 'dask scheduler --scheduler-file PATH' wrote.",
+        ),
+        click.option(
+            "--dask-local",
+            metavar="N",
+            type=int,
+            default=None,
+            help="Bake the maps on a local Dask cluster of N worker processes (1 thread each), started and "
+            "stopped here.",
+        ),
+    )
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def _scheduler(scheduler, scheduler_file, dask_local):
+    """The cubebake.cluster.Scheduler the options (or DASK_SCHEDULER_ADDRESS) ask for, or None."""
+    from .cluster import scheduler_from_options
+
+    return scheduler_from_options(scheduler, scheduler_file, dask_local)
+
+
+def _run(tasks, where, on_result=None) -> list:
+    """The results of the tasks, baked here or, with ``where`` (a Scheduler), on that Dask cluster."""
+    from .batch import run_tasks
+
+    if where is None:
+        return run_tasks(tasks, on_result=on_result)
+    from .cluster import connect
+
+    with connect(where) as client:
+        return run_tasks(tasks, client=client, on_result=on_result)
+
+
 _CONFIG_OPTION = click.option(
     "--config",
     "config",
@@ -496,7 +548,8 @@ _CONFIG_OPTION = click.option(
 @_CONFIG_OPTION
 @click.option("--json", "as_json", is_flag=True, help="Print the sidecar on stdout (one input only).")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
-def bake(inputs, output_dir, layout_out, config, as_json, quiet, **flags):
+@_cluster_options
+def bake(inputs, output_dir, layout_out, config, as_json, quiet, scheduler, scheduler_file, dask_local, **flags):
     """Prefilter each environment map IN into a MIP chain, SH coefficients and an irradiance cube.
 
     IN is a lat-long, cross, strip, angular probe, OpenEXR or DDS cube map, or a six-file pattern
@@ -508,6 +561,7 @@ def bake(inputs, output_dir, layout_out, config, as_json, quiet, **flags):
     from .batch import plan
 
     try:
+        where = _scheduler(scheduler, scheduler_file, dask_local)
         resolved = _resolve(flags, config)
         tasks = plan(inputs, output_dir, resolved.settings, layout_out=layout_out)
         if as_json and len(tasks) > 1:
@@ -518,9 +572,9 @@ def bake(inputs, output_dir, layout_out, config, as_json, quiet, **flags):
     except CubebakeError as err:
         _fail(err)
     if len(tasks) == 1:
-        _bake_one(tasks[0], as_json, quiet)
+        _bake_one(tasks[0], as_json, quiet, where)
         return
-    _run_batch(tasks, quiet)
+    _run_batch(tasks, quiet, where)
 
 
 @main.command(
@@ -541,7 +595,8 @@ def bake(inputs, output_dir, layout_out, config, as_json, quiet, **flags):
 @_settings_options
 @_CONFIG_OPTION
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
-def batch(manifest, output_dir, config, quiet, **flags):
+@_cluster_options
+def batch(manifest, output_dir, config, quiet, scheduler, scheduler_file, dask_local, **flags):
     """Bake every [[asset]] of the TOML file MANIFEST into DIR (docs/batches.md).
 
     Settings come from the config file, then the manifest's [defaults], then each asset's own
@@ -553,19 +608,22 @@ def batch(manifest, output_dir, config, quiet, **flags):
     from .manifest import plan_manifest
 
     try:
+        where = _scheduler(scheduler, scheduler_file, dask_local)
         tasks = plan_manifest(
             manifest, output_dir, below=config_layers(config), above=[_flag_layer(flags)], given=_given_flags()
         )
     except CubebakeError as err:
         _fail(err)
-    _run_batch(tasks, quiet)
+    _run_batch(tasks, quiet, where)
 
 
-def _run_batch(tasks, quiet: bool) -> None:
-    """Run the tasks, one line per finished map; exit 1 when any failed."""
-    from .batch import run_tasks
-
-    results = run_tasks(tasks, on_result=lambda result: _report_asset(result, quiet))
+def _run_batch(tasks, quiet: bool, where=None) -> None:
+    """Run the tasks (here, or on the Dask cluster ``where``), one line per finished map; exit 1
+    when any failed."""
+    try:
+        results = _run(tasks, where, on_result=lambda result: _report_asset(result, quiet))
+    except CubebakeError as err:
+        _fail(err)
     failed = sum(result.status == "failed" for result in results)
     if not quiet:
         baked = sum(result.status == "baked" for result in results)
@@ -603,13 +661,14 @@ def config_command(config, as_json, **flags):
         click.echo(f"{f'{name} = {json.dumps(value)}':<{width}}  # {source}")
 
 
-def _bake_one(task, as_json: bool, quiet: bool) -> None:
+def _bake_one(task, as_json: bool, quiet: bool, where=None) -> None:
     """One input: the bake's full report (its levels, range, SH) unless quiet, its exit code."""
     import dataclasses
 
-    from .batch import run_task
-
-    result = run_task(dataclasses.replace(task, level_means=not quiet))
+    try:
+        (result,) = _run([dataclasses.replace(task, level_means=not quiet)], where)
+    except CubebakeError as err:
+        _fail(err)
     for line in result.warnings:
         click.echo(f"cubebake: warning: {line}", err=True)
     if result.status == "failed":

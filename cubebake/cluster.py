@@ -65,7 +65,7 @@ from .errors import CubebakeError, SettingsError
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 """The environment variable Dask reads a scheduler's address from (used when no option is given)."""
 
-CONNECT_TIMEOUT = 20.0
+CONNECT_TIMEOUT = 10.0
 """Seconds to wait for the scheduler to answer."""
 
 WORKER_TIMEOUT = 120.0
@@ -264,7 +264,6 @@ def worker_facts(wide: bool = False) -> WorkerFacts:
     """Run on a worker: its host, pid, cores, cubebake version, source digest and folder, and
     whether the kernels are warm there (for the vector width ``wide``)."""
     from . import __version__
-    from .batch import cores
     from .warmup import is_warm
 
     _match_vectors(wide)
@@ -282,7 +281,6 @@ def worker_facts(wide: bool = False) -> WorkerFacts:
 def warm_worker(wide: bool = False) -> bool:
     """Run as a task on one worker of a host: warm the kernels up there (every core), unless they
     are warm already; True when it compiled."""
-    from .batch import cores
     from .warmup import ensure_warm
 
     _match_vectors(wide)
@@ -297,17 +295,32 @@ def _relative(task) -> bool:
     return not (os.path.isabs(task.input) and os.path.isabs(task.output_dir))
 
 
-def bake_on_worker(task, sources: str, threads_by_host: Mapping[str, int], cwd: str, wide: bool = False):
-    """Run on a worker: :func:`cubebake.batch.run_task` of ``task``, with the kernel threads of this
+def cores() -> int:
+    """The processors this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def bake_on_worker(
+    run: Callable,
+    failed: Callable,
+    task,
+    sources: str,
+    threads_by_host: Mapping[str, int],
+    cwd: str,
+    wide: bool = False,
+):
+    """Run on a worker: ``run(task)`` (cubebake.batch.run_task), with the kernel threads of this
     host (``threads_by_host``; the cores of this process for a host that joined later) unless the
     task sets them, in the client's working folder ``cwd`` when its paths are relative. A worker
-    whose cubebake sources are not ``sources``, or that has no ``cwd``, returns a failed result."""
-    from .batch import cores, run_task
-
+    whose cubebake sources are not ``sources``, or that has no ``cwd``, returns
+    ``failed(task, error)`` (cubebake.batch.failed_result)."""
     _match_vectors(wide)
     host = socket.gethostname()
     if source_digest() != sources:
-        return failed_result(
+        return failed(
             task,
             f"the Dask worker on {host} (pid {os.getpid()}) runs other cubebake sources than the client "
             f"({pathlib.Path(__file__).resolve().parent}); install the same cubebake on every worker",
@@ -317,36 +330,20 @@ def bake_on_worker(task, sources: str, threads_by_host: Mapping[str, int], cwd: 
         task = dataclasses.replace(task, settings=task.settings.replace(threads=threads))
     with _ONE_BAKE:
         if not _relative(task):
-            return run_task(task)
+            return run(task)
         previous = os.getcwd()
         try:
             os.chdir(cwd)
         except OSError:
-            return failed_result(
+            return failed(
                 task,
                 f"{task.input}: the client's working folder {cwd} does not exist on the Dask worker's host "
                 f"{host}, and the paths are relative to it; pass absolute paths on storage every worker sees",
             )
         try:
-            return run_task(task)
+            return run(task)
         finally:
             os.chdir(previous)
-
-
-def failed_result(task, error: str):
-    """A failed :class:`~cubebake.batch.AssetResult` of ``task`` that never ran (or whose worker died)."""
-    from .batch import AssetResult
-    from .pipeline import input_files
-
-    return AssetResult(
-        input=task.input,
-        output_dir=task.output_dir,
-        name=task.name,
-        status="failed",
-        error=" ".join(error.split()),
-        exit_code=1,
-        input_files=tuple(str(path) for path in input_files(task.input)),
-    )
 
 
 # -- what the client runs ----------------------------------------------------------------------------
@@ -410,15 +407,23 @@ def run_on_client(
     tasks: Sequence,
     client,
     *,
+    run: Callable,
+    failed: Callable,
     on_result: Callable[[object], None] | None = None,
     retries: int = RETRIES,
 ) -> list:
     """Run every :class:`~cubebake.batch.BakeTask` on the workers of ``client`` (a
-    ``distributed.Client``); their :class:`~cubebake.batch.AssetResult` in task order
-    (module docstring). ``on_result`` is called here with each result as it arrives. A task whose
-    workers kept dying is a failed result; ClusterError before anything runs when the workers
-    cannot run cubebake's tasks."""
+    ``distributed.Client``) with ``run`` (cubebake.batch.run_task: passed in, as cubebake.batch
+    calls this); their :class:`~cubebake.batch.AssetResult` in task order (module docstring).
+    ``on_result`` is called here with each result as it arrives. A task whose workers kept dying
+    is ``failed(task, error)``; ClusterError before anything runs when the workers cannot run
+    cubebake's tasks."""
     distributed = _distributed()
+    if not isinstance(client, distributed.Client):
+        raise SettingsError(
+            f"client must be a distributed.Client, got {type(client).__name__}",
+            fix="pass client=distributed.Client(ADDRESS), or client=None to bake here",
+        )
     report = on_result or (lambda result: None)
     if not tasks:
         return []
@@ -432,6 +437,8 @@ def run_on_client(
     for index, task in enumerate(tasks):
         future = client.submit(
             bake_on_worker,
+            run,
+            failed,
             task,
             sources,
             threads,
@@ -449,7 +456,7 @@ def run_on_client(
             try:
                 result = future.result()
             except Exception as err:  # KilledWorker (its workers kept dying), or an error of Dask's
-                result = failed_result(tasks[index], _lost(tasks[index], err))
+                result = failed(tasks[index], _lost(tasks[index], err))
             results[index] = result
             report(result)
     finally:

@@ -136,5 +136,5 @@ def test_planning_refuses_no_input_and_an_unknown_layout(tmp_path):
         plan([], tmp_path)
     with pytest.raises(cubebake.SettingsError, match="layout-out"):
         plan(["a.hdr"], tmp_path, layout_out="nested")
-    with pytest.raises(cubebake.SettingsError, match="not available yet"):
+    with pytest.raises(cubebake.SettingsError, match="distributed.Client"):  # tests/test_dask.py runs real ones
         cubebake.bake_many(["a.hdr"], tmp_path, client=object())

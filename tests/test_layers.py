@@ -121,7 +121,8 @@ def test_kernels_are_reached_through_their_wrapper_module():
                 wrong.append(f"{name}:{line}: io reaches the kernel module {target}")
                 continue
             if target == "cubebake.kernels":  # the package: its process-wide choice, for the CLI and the API
-                if taken != "prefer_wide_vectors" or name not in ("cubebake.cli",):
+                # cubebake.cluster: a Dask worker makes the client's choice before it loads a kernel
+                if taken != "prefer_wide_vectors" or name not in ("cubebake.cli", "cubebake.cluster"):
                     wrong.append(f"{name}:{line} imports {taken} from cubebake.kernels")
                 continue
             module = target.split(".")[2]
