@@ -8,6 +8,7 @@ exit 2. Heavy modules are imported inside the commands so that ``--help`` is ins
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import re
 import sys
 import warnings
@@ -234,7 +235,21 @@ _BAKE_SECTIONS = (
     ("Diffuse (spherical harmonics, irradiance cube)", ("sh_order", "sh_window", "sh_window_param", "irradiance_size")),
     (
         "Run",
-        ("threads", "max_memory", "config", "as_json", "quiet", "scheduler", "scheduler_file", "dask_local", "help"),
+        (
+            "threads",
+            "jobs",
+            "force",
+            "report_path",
+            "depfile",
+            "max_memory",
+            "config",
+            "as_json",
+            "quiet",
+            "scheduler",
+            "scheduler_file",
+            "dask_local",
+            "help",
+        ),
     ),
 )
 
@@ -463,6 +478,52 @@ def _resolve(flags: dict, config: str | None):
     return resolve([*config_layers(config), _flag_layer(flags)], _given_flags())
 
 
+_CONFIG_OPTION = click.option(
+    "--config",
+    "config",
+    metavar="FILE",
+    default=None,
+    help="Read default settings from FILE (a cubebake.toml, or a pyproject.toml's [tool.cubebake]).  "
+    "[default: the nearest one upward from the working folder]",
+)
+
+_RUN_OPTIONS = (
+    click.option(
+        "-j",
+        "--jobs",
+        metavar="N",
+        type=click.IntRange(1),
+        default=1,
+        show_default=True,
+        help="Bake N maps at a time, each in a worker process with --threads kernel threads "
+        "(default cores / N); the outputs are the same bytes.",
+    ),
+    click.option(
+        "--force", is_flag=True, help="Bake even the maps whose outputs are up to date (else they are skipped)."
+    ),
+    click.option(
+        "--report",
+        "report_path",
+        metavar="FILE",
+        default=None,
+        help="Write a JSON report: per map its input, status, error, outputs with their sha256, and timings.",
+    ),
+    click.option(
+        "--depfile",
+        metavar="FILE",
+        default=None,
+        help="Write a Make / Ninja depfile: each map's outputs depend on its input files, the manifest "
+        "and the config file.",
+    ),
+)
+
+
+def _run_options(command):
+    for option in reversed(_RUN_OPTIONS):
+        command = option(command)
+    return command
+
+
 def _cluster_options(command):
     """--scheduler, --scheduler-file, --dask-local: where the maps bake (cubebake.cluster)."""
     options = (
@@ -500,26 +561,20 @@ def _scheduler(scheduler, scheduler_file, dask_local):
     return scheduler_from_options(scheduler, scheduler_file, dask_local)
 
 
-def _run(tasks, where, on_result=None) -> list:
-    """The results of the tasks, baked here or, with ``where`` (a Scheduler), on that Dask cluster."""
+def _run(tasks, run, on_result=None) -> list:
+    """The results of the tasks, baked here (``run.jobs`` processes) or on the Dask cluster
+    ``run.where`` (a cubebake.cluster.Scheduler); a cluster that cannot run them fails the command."""
     from .batch import run_tasks
 
-    if where is None:
-        return run_tasks(tasks, on_result=on_result)
+    if run.where is None:
+        return run_tasks(tasks, jobs=run.jobs, on_result=on_result)
     from .cluster import connect
 
-    with connect(where) as client:
-        return run_tasks(tasks, client=client, on_result=on_result)
-
-
-_CONFIG_OPTION = click.option(
-    "--config",
-    "config",
-    metavar="FILE",
-    default=None,
-    help="Read default settings from FILE (a cubebake.toml, or a pyproject.toml's [tool.cubebake]).  "
-    "[default: the nearest one upward from the working folder]",
-)
+    try:
+        with connect(run.where) as client:
+            return run_tasks(tasks, jobs=run.jobs, client=client, on_result=on_result)
+    except CubebakeError as err:
+        _fail(err)
 
 
 @main.command(
@@ -546,35 +601,54 @@ _CONFIG_OPTION = click.option(
 )
 @_settings_options
 @_CONFIG_OPTION
+@_run_options
 @click.option("--json", "as_json", is_flag=True, help="Print the sidecar on stdout (one input only).")
-@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors (no progress).")
 @_cluster_options
-def bake(inputs, output_dir, layout_out, config, as_json, quiet, scheduler, scheduler_file, dask_local, **flags):
+def bake(
+    inputs,
+    output_dir,
+    layout_out,
+    config,
+    jobs,
+    force,
+    report_path,
+    depfile,
+    as_json,
+    quiet,
+    scheduler,
+    scheduler_file,
+    dask_local,
+    **flags,
+):
     """Prefilter each environment map IN into a MIP chain, SH coefficients and an irradiance cube.
 
     IN is a lat-long, cross, strip, angular probe, OpenEXR or DDS cube map, or a six-file pattern
     such as sky_{face}.hdr (px nx py ny pz nz). The outputs and a JSON sidecar go into DIR (with
-    several inputs, DIR/<name>/). Several inputs bake in one process, one after the other; a
-    failed input is reported and the others still bake (exit code 1 when any failed). Settings
-    not given as flags come from the config file (see 'cubebake config').
+    several inputs, DIR/<name>/). Several inputs bake in one run; a failed input is reported and
+    the others still bake (exit code 1 when any failed). A map whose outputs are up to date (same
+    input, settings and cubebake version) is skipped. Settings not given as flags come from the
+    config file (see 'cubebake config').
     """
     from .batch import plan
 
     try:
         where = _scheduler(scheduler, scheduler_file, dask_local)
         resolved = _resolve(flags, config)
-        tasks = plan(inputs, output_dir, resolved.settings, layout_out=layout_out)
+        tasks = plan(inputs, output_dir, resolved.settings, layout_out=layout_out, force=force)
         if as_json and len(tasks) > 1:
             raise settings.SettingsError(
                 "--json prints the sidecar of one bake, and several inputs were given",
-                fix="bake one input with --json, or read each DIR/<name>/<name>.json",
+                fix="bake one input with --json, or use --report FILE",
             )
     except CubebakeError as err:
         _fail(err)
+    read = [layer.path for layer in resolved.layers if layer.path is not None]
+    run = _Run(quiet=quiet, jobs=jobs, report=report_path, depfile=depfile, read=read, where=where)
     if len(tasks) == 1:
-        _bake_one(tasks[0], as_json, quiet, where)
-        return
-    _run_batch(tasks, quiet, where)
+        _bake_one(tasks[0], run, as_json)
+    else:
+        _run_batch(tasks, run)
 
 
 @main.command(
@@ -594,9 +668,23 @@ def bake(inputs, output_dir, layout_out, config, as_json, quiet, scheduler, sche
 )
 @_settings_options
 @_CONFIG_OPTION
-@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
+@_run_options
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors (no progress).")
 @_cluster_options
-def batch(manifest, output_dir, config, quiet, scheduler, scheduler_file, dask_local, **flags):
+def batch(
+    manifest,
+    output_dir,
+    config,
+    jobs,
+    force,
+    report_path,
+    depfile,
+    quiet,
+    scheduler,
+    scheduler_file,
+    dask_local,
+    **flags,
+):
     """Bake every [[asset]] of the TOML file MANIFEST into DIR (docs/batches.md).
 
     Settings come from the config file, then the manifest's [defaults], then each asset's own
@@ -609,27 +697,110 @@ def batch(manifest, output_dir, config, quiet, scheduler, scheduler_file, dask_l
 
     try:
         where = _scheduler(scheduler, scheduler_file, dask_local)
+        below = config_layers(config)
         tasks = plan_manifest(
-            manifest, output_dir, below=config_layers(config), above=[_flag_layer(flags)], given=_given_flags()
+            manifest, output_dir, below=below, above=[_flag_layer(flags)], given=_given_flags(), force=force
         )
     except CubebakeError as err:
         _fail(err)
-    _run_batch(tasks, quiet, where)
+    read = [manifest] + [layer.path for layer in below]
+    _run_batch(tasks, _Run(quiet=quiet, jobs=jobs, report=report_path, depfile=depfile, read=read, where=where))
 
 
-def _run_batch(tasks, quiet: bool, where=None) -> None:
-    """Run the tasks (here, or on the Dask cluster ``where``), one line per finished map; exit 1
-    when any failed."""
+@dataclasses.dataclass(frozen=True)
+class _Run:
+    """How to run and report a list of tasks: ``read`` are the files besides the inputs that the
+    settings came from (the depfile's extra prerequisites)."""
+
+    quiet: bool
+    jobs: int
+    report: str | None
+    depfile: str | None
+    read: list
+    where: object = None  # a cubebake.cluster.Scheduler: bake on that Dask cluster
+
+
+def _finish(results, run: _Run) -> None:
+    """Write the report and the depfile a run asked for."""
     try:
-        results = _run(tasks, where, on_result=lambda result: _report_asset(result, quiet))
+        if run.report is not None:
+            from .report import write_report
+
+            write_report(run.report, results)
+        if run.depfile is not None:
+            from .incremental import depfile_rules
+            from .io.depfile import write_depfile
+
+            write_depfile(run.depfile, depfile_rules(results, run.read))
     except CubebakeError as err:
         _fail(err)
-    failed = sum(result.status == "failed" for result in results)
-    if not quiet:
-        baked = sum(result.status == "baked" for result in results)
-        click.echo(f"cubebake: {len(results)} maps: {baked} baked, {failed} failed", err=True)
-    if failed:
+
+
+def _run_batch(tasks, run: _Run) -> None:
+    """Run the tasks with progress (a bar on a terminal, else one line per finished map); exit 1
+    when any failed."""
+    import time
+
+    start = time.perf_counter()
+    with _Progress(len(tasks), run.quiet) as progress:
+        results = _run(tasks, run, on_result=progress.done)
+    _finish(results, run)
+    counts = {status: sum(r.status == status for r in results) for status in ("baked", "skipped", "failed")}
+    if not run.quiet:
+        rate = len(results) / max(time.perf_counter() - start, 1e-9) * 60.0
+        click.echo(
+            f"cubebake: {len(results)} maps: {counts['baked']} baked, {counts['skipped']} skipped (up to date), "
+            f"{counts['failed']} failed, in {time.perf_counter() - start:.1f} s ({rate:.0f} maps per minute)",
+            err=True,
+        )
+    if counts["failed"]:
         sys.exit(1)
+
+
+class _Progress:
+    """What a run shows as maps finish: on a terminal a progress bar (maps done, failures, ETA)
+    with errors and warnings printed above it; elsewhere (logs, pipes) one line per map; with -q
+    only errors and warnings."""
+
+    def __init__(self, total: int, quiet: bool):
+        self.quiet = quiet
+        self.failed = 0
+        self.bar = None
+        if not quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="map", file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.close()
+
+    def _say(self, line: str) -> None:
+        if self.bar is not None:
+            self.bar.write(line, file=sys.stderr)
+        else:
+            click.echo(line, err=True)
+
+    def done(self, result) -> None:
+        for line in result.warnings:
+            self._say(f"cubebake: warning: {line}")
+        if result.status == "failed":
+            self.failed += 1
+            self._say(f"cubebake: error: {result.error}")
+        if self.bar is not None:
+            self.bar.set_postfix(failed=self.failed, refresh=False)
+            self.bar.update(1)
+        elif not self.quiet and result.status != "failed":
+            self._say(_asset_line(result))
+
+
+def _asset_line(result) -> str:
+    if result.status == "skipped":
+        return f"skipped {result.input}: up to date in {result.output_dir} (--force bakes it again)"
+    return f"baked {result.input} -> {result.output_dir} ({result.timings['total']:.2f} s)"
 
 
 @main.command("config", cls=_SectionedCommand, sections=_BAKE_SECTIONS[1:], short_help="Show the effective settings.")
@@ -661,16 +832,12 @@ def config_command(config, as_json, **flags):
         click.echo(f"{f'{name} = {json.dumps(value)}':<{width}}  # {source}")
 
 
-def _bake_one(task, as_json: bool, quiet: bool, where=None) -> None:
+def _bake_one(task, run: _Run, as_json: bool) -> None:
     """One input: the bake's full report (its levels, range, SH) unless quiet, its exit code."""
-    import dataclasses
-
-    try:
-        (result,) = _run([dataclasses.replace(task, level_means=not quiet)], where)
-    except CubebakeError as err:
-        _fail(err)
+    (result,) = _run([dataclasses.replace(task, level_means=not run.quiet)], run)
     for line in result.warnings:
         click.echo(f"cubebake: warning: {line}", err=True)
+    _finish([result], run)
     if result.status == "failed":
         click.echo(f"cubebake: error: {result.error}", err=True)
         sys.exit(result.exit_code)
@@ -678,18 +845,12 @@ def _bake_one(task, as_json: bool, quiet: bool, where=None) -> None:
         from .io.sidecar import dumps
 
         click.echo(dumps(result.sidecar), nl=False)
-    if not quiet:
+    if run.quiet:
+        return
+    if result.status == "skipped":
+        click.echo(_asset_line(result), err=True)
+    else:
         _report_bake(result)
-
-
-def _report_asset(result, quiet: bool) -> None:
-    """One map of several: its warnings, and one line (errors also when quiet)."""
-    for line in result.warnings:
-        click.echo(f"cubebake: warning: {line}", err=True)
-    if result.status == "failed":
-        click.echo(f"cubebake: error: {result.error}", err=True)
-    elif not quiet:
-        click.echo(f"{result.status} {result.input} -> {result.output_dir} ({result.timings['total']:.2f} s)", err=True)
 
 
 def _report_bake(result) -> None:
