@@ -451,7 +451,7 @@ def run_on_client(
         futures[future] = index
     results: list = [None] * len(tasks)
     try:
-        for future in distributed.as_completed(list(futures)):
+        for future in distributed.as_completed(list(futures), loop=client.loop):
             index = futures[future]
             try:
                 result = future.result()
