@@ -571,7 +571,7 @@ def _run(tasks, run, on_result=None) -> list:
     from .cluster import connect
 
     try:
-        with connect(run.where) as client:
+        with _reported_warnings(), connect(run.where) as client:  # e.g. cluster.SlowWorkerWarning
             return run_tasks(tasks, jobs=run.jobs, client=client, on_result=on_result)
     except CubebakeError as err:
         _fail(err)

@@ -11,10 +11,11 @@ processes that cubebake starts and stops (``--dask-local N``).
 
 What :func:`run_on_client` does, in order:
 
-1. Asks every connected worker (``Client.run``, a quick call) for its host, pid, cores, cubebake
-   version and a digest of cubebake's sources, and whether the kernels are warm there
-   (:func:`cubebake.warmup.is_warm`). A worker running other cubebake sources would write other
-   bytes: the batch is refused before anything runs (:class:`ClusterError`).
+1. Asks every connected worker (``Client.run``, a quick call) for its host, pid, processors,
+   cubebake version, a digest of cubebake's sources, the versions of numba, llvmlite, numpy and
+   OpenImageIO, and whether the kernels are warm there (:func:`cubebake.warmup.is_warm`). A
+   worker with other sources or versions could write other bytes: the batch is refused before
+   anything runs (:class:`ClusterError`).
 2. Warms the kernels up on one worker of each host where they are cold (a task pinned to it), so
    that two worker processes of one host never both compile them (a cold compile is about a
    minute on 2 cores), and every bake loads them from numba's cache, as a local bake does (that
@@ -32,8 +33,8 @@ What :func:`run_on_client` does, in order:
    report does not depend on which worker was faster.
 
 On the worker, a bake runs with ``settings.threads`` kernel threads when the batch sets it, else
-with the host's cores divided by the number of worker processes on that host (measured in step
-1), and one bake at a time per worker process (a lock: ``run_task`` records warnings through
+with its processors divided by the number of worker processes that share them (measured in step
+1: :func:`threads_per_cpu_set`), and one bake at a time per worker process (a lock: ``run_task`` records warnings through
 Python's process-wide warnings state, and a relative path needs the client's working folder,
 which is process-wide too). Start workers with ``--nthreads 1``: more threads per worker process
 add nothing. A task whose paths are relative is baked in the client's working folder, which must
@@ -60,7 +61,7 @@ import threading
 import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 
-from .errors import CubebakeError, SettingsError
+from .errors import CubebakeError, CubebakeWarning, SettingsError
 
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 """The environment variable Dask reads a scheduler's address from (used when no option is given)."""
@@ -77,6 +78,20 @@ allowed-failures, not a retry)."""
 
 TASK_PREFIX = "cubebake-bake"
 """Prefix of the tasks' keys, as the Dask dashboard shows them."""
+
+TRIM_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
+"""glibc's variable that Dask's nanny sets to 65536 in the worker processes it starts
+(``distributed.nanny.pre-spawn-environ``). Setting it turns off glibc's adjustment of its
+mmap threshold, and a bake then takes 1.7 times as long (bench/bench_dask.py: every large array
+is a fresh mmap, its pages faulted in and zeroed again). ``--dask-local`` starts its workers
+without it; workers started with it are reported (:class:`SlowWorkerWarning`)."""
+
+NO_TRIM = {f"distributed.nanny.pre-spawn-environ.{TRIM_VARIABLE}": None}
+"""The Dask config that makes a nanny start its worker without TRIM_VARIABLE (None unsets it)."""
+
+
+class SlowWorkerWarning(CubebakeWarning):
+    """Workers run with a setting that makes bakes slower (TRIM_VARIABLE)."""
 
 
 class ClusterError(CubebakeError):
@@ -161,14 +176,17 @@ def connect(scheduler: Scheduler, *, worker_timeout: float = WORKER_TIMEOUT) -> 
         if scheduler.local_workers is not None:
             import logging
 
-            cluster = distributed.LocalCluster(
-                n_workers=scheduler.local_workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=":0",
-                silence_logs=logging.ERROR,
-            )
+            import dask
+
+            with dask.config.set(NO_TRIM):  # read when each nanny is made (TRIM_VARIABLE)
+                cluster = distributed.LocalCluster(
+                    n_workers=scheduler.local_workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=":0",
+                    silence_logs=logging.ERROR,
+                )
             client = distributed.Client(cluster)
         else:
             client = _client(distributed, scheduler)
@@ -232,17 +250,60 @@ def source_digest() -> str:
     return digest.hexdigest()
 
 
+STACK = ("numba", "llvmlite", "numpy", "OpenImageIO")
+"""The libraries whose versions decide a bake's bytes besides cubebake's own sources."""
+
+
+@functools.cache
+def stack_versions() -> dict[str, str]:
+    """Python's version and those of STACK (from their metadata: nothing is imported)."""
+    import importlib.metadata
+    import platform
+
+    versions = {"python": platform.python_version()}
+    for name in STACK:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = "absent"
+    return versions
+
+
+def cores() -> int:
+    """The processors this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def cpu_set() -> str:
+    """The host and the processors this process may run on, as one key: worker processes with the
+    same key share those processors (two Slurm jobs on one node have keys of their own)."""
+    try:
+        cpus = ",".join(str(c) for c in sorted(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        cpus = f"0-{(os.cpu_count() or 1) - 1}"
+    return f"{socket.gethostname()}:{hashlib.sha256(cpus.encode()).hexdigest()[:12]}"
+
+
 @dataclasses.dataclass(frozen=True)
 class WorkerFacts:
-    """What a worker process says of itself (:func:`worker_facts`)."""
+    """What a worker process says of itself (:func:`worker_facts`): its host, pid, processors
+    (:func:`cpu_set` and how many), cubebake version, source digest and folder, the versions of
+    the libraries that decide the bytes (:func:`stack_versions`), whether the kernels are warm,
+    and its TRIM_VARIABLE."""
 
     host: str
     pid: int
+    cpus: str
     cores: int
     version: str
     sources: str
     package: str
+    stack: dict
     warm: bool
+    trim: str | None = None
 
 
 def prefers_wide_vectors() -> bool:
@@ -270,11 +331,14 @@ def worker_facts(wide: bool = False) -> WorkerFacts:
     return WorkerFacts(
         host=socket.gethostname(),
         pid=os.getpid(),
+        cpus=cpu_set(),
         cores=cores(),
         version=__version__,
         sources=source_digest(),
         package=str(pathlib.Path(__file__).resolve().parent),
+        stack=stack_versions(),
         warm=is_warm(),
+        trim=os.environ.get(TRIM_VARIABLE),
     )
 
 
@@ -295,26 +359,18 @@ def _relative(task) -> bool:
     return not (os.path.isabs(task.input) and os.path.isabs(task.output_dir))
 
 
-def cores() -> int:
-    """The processors this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
-
-
 def bake_on_worker(
     run: Callable,
     failed: Callable,
     task,
     sources: str,
-    threads_by_host: Mapping[str, int],
+    threads: Mapping[str, int],
     cwd: str,
     wide: bool = False,
 ):
     """Run on a worker: ``run(task)`` (cubebake.batch.run_task), with the kernel threads of this
-    host (``threads_by_host``; the cores of this process for a host that joined later) unless the
-    task sets them, in the client's working folder ``cwd`` when its paths are relative. A worker
+    process's processors (``threads``, by :func:`cpu_set`; all of them for a worker that joined
+    later) unless the task sets them, in the client's working folder ``cwd`` when its paths are relative. A worker
     whose cubebake sources are not ``sources``, or that has no ``cwd``, returns
     ``failed(task, error)`` (cubebake.batch.failed_result)."""
     _match_vectors(wide)
@@ -326,8 +382,8 @@ def bake_on_worker(
             f"({pathlib.Path(__file__).resolve().parent}); install the same cubebake on every worker",
         )
     if task.settings.threads is None:
-        threads = threads_by_host.get(host) or cores()
-        task = dataclasses.replace(task, settings=task.settings.replace(threads=threads))
+        count = threads.get(cpu_set()) or cores()
+        task = dataclasses.replace(task, settings=task.settings.replace(threads=count))
     with _ONE_BAKE:
         if not _relative(task):
             return run(task)
@@ -351,7 +407,7 @@ def bake_on_worker(
 
 def _facts(client, wide: bool) -> dict[str, WorkerFacts]:
     """{worker address: WorkerFacts} of every connected worker; ClusterError when a worker cannot
-    import cubebake or runs other sources than this process."""
+    import cubebake, or runs other sources or other versions of STACK than this process."""
     try:
         facts = client.run(worker_facts, wide)
     except (ImportError, AttributeError) as err:  # the worker cannot unpickle cubebake.cluster.worker_facts
@@ -370,17 +426,42 @@ def _facts(client, wide: bool) -> dict[str, WorkerFacts]:
                 f"{pathlib.Path(__file__).resolve().parent}), so its bytes could differ",
                 fix="install the same cubebake on the client and every worker",
             )
+        differ = [f"{k} {fact.stack.get(k)} (here {v})" for k, v in stack_versions().items() if fact.stack.get(k) != v]
+        if differ:
+            raise ClusterError(
+                f"the Dask worker {address} on {fact.host} runs {', '.join(differ)}, so its bytes could differ "
+                "from a local run's",
+                fix="install the same versions on the client and every worker (pip install -c constraints.txt)",
+            )
     return facts
 
 
-def threads_per_host(facts: Mapping[str, WorkerFacts]) -> dict[str, int]:
-    """Kernel threads of a bake on each host: its cores over its worker processes, at least 1."""
+def _warn_if_trimming(facts: Mapping[str, WorkerFacts]) -> None:
+    trimming = sorted(address for address, fact in facts.items() if fact.trim)
+    if not trimming:
+        return
+    import warnings
+
+    warnings.warn(
+        f"{len(trimming)} of the {len(facts)} Dask workers run with {TRIM_VARIABLE}="
+        f"{facts[trimming[0]].trim} (Dask's nanny sets it), which makes a bake about 1.7 times as slow; give "
+        f"'dask worker' a Dask config with distributed.nanny.pre-spawn-environ.{TRIM_VARIABLE}: null "
+        "(docs/dask.md)",
+        SlowWorkerWarning,
+        stacklevel=3,
+    )
+
+
+def threads_per_cpu_set(facts: Mapping[str, WorkerFacts]) -> dict[str, int]:
+    """Kernel threads of a bake, by :func:`cpu_set`: the processors over the worker processes
+    that share them, at least 1 (a LocalCluster of 2 on 2 cores: 1 each; one worker per Slurm
+    job of 8 CPUs: 8)."""
     processes: dict[str, int] = {}
-    host_cores: dict[str, int] = {}
+    count: dict[str, int] = {}
     for fact in facts.values():
-        processes[fact.host] = processes.get(fact.host, 0) + 1
-        host_cores[fact.host] = max(host_cores.get(fact.host, 1), fact.cores)
-    return {host: max(1, host_cores[host] // count) for host, count in processes.items()}
+        processes[fact.cpus] = processes.get(fact.cpus, 0) + 1
+        count[fact.cpus] = fact.cores
+    return {cpus: max(1, count[cpus] // n) for cpus, n in processes.items()}
 
 
 def warm_up_workers(client, facts: Mapping[str, WorkerFacts], wide: bool = False) -> list[str]:
@@ -429,8 +510,9 @@ def run_on_client(
         return []
     wide = prefers_wide_vectors()
     facts = _facts(client, wide)
+    _warn_if_trimming(facts)
     warm_up_workers(client, facts, wide)
-    threads = threads_per_host(facts)
+    threads = threads_per_cpu_set(facts)
     batch = uuid.uuid4().hex[:8]
     sources, cwd = source_digest(), os.getcwd()
     futures = {}
@@ -459,8 +541,9 @@ def run_on_client(
                 result = failed(tasks[index], _lost(tasks[index], err))
             results[index] = result
             report(result)
-    finally:
-        client.cancel(list(futures))  # an interrupted batch: the maps not started are not started
+    except BaseException:  # interrupted (or on_result failed): the maps not started never start
+        client.cancel(list(futures))
+        raise
     return results
 
 

@@ -16,7 +16,6 @@ import os
 import pathlib
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -64,6 +63,14 @@ size = 64
 input = "maps/broken.hdr"
 """
 """Seven maps: six bake (one with a KTX2, one at 64 faces), one fails (not an image)."""
+
+DASK_CONFIG = """\
+distributed:
+  nanny:
+    pre-spawn-environ:
+      MALLOC_TRIM_THRESHOLD_: null
+"""
+"""The Dask config docs/dask.md gives the workers (cubebake.cluster.TRIM_VARIABLE)."""
 
 WORKER_WAIT = 60.0
 """Seconds to wait for the workers of the subprocess cluster to connect."""
@@ -141,11 +148,22 @@ def _assert_same_as_local(folder: pathlib.Path, result, local_run) -> None:
     assert _report(folder) == report
 
 
+def _local_cluster(workers: int = 2):
+    """A LocalCluster of single-threaded worker processes, started as cubebake's --dask-local does
+    (without Dask's MALLOC_TRIM_THRESHOLD_: cubebake.cluster.TRIM_VARIABLE)."""
+    import dask
+
+    from cubebake.cluster import NO_TRIM
+
+    with dask.config.set(NO_TRIM):
+        return distributed.LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=":0"
+        )
+
+
 @pytest.mark.slow
 def test_a_local_cluster_of_two_processes_writes_the_bytes_of_a_local_run(batch_folder, local_run):
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=":0"
-    ) as cluster:
+    with _local_cluster() as cluster:
         with distributed.Client(cluster) as client:
             assert len(client.scheduler_info()["workers"]) == 2
             pids = set(client.run(os.getpid).values())
@@ -166,9 +184,11 @@ class _Processes:
     def __init__(self, folder: pathlib.Path):
         self.folder = folder
         self.scheduler_file = folder / "scheduler.json"
-        self.env = dict(
-            os.environ, PYTHONPATH=os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)
-        )
+        config = folder / "dask-config"  # what docs/dask.md tells a cluster's workers
+        config.mkdir()
+        (config / "cubebake.yaml").write_text(DASK_CONFIG)
+        path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)
+        self.env = dict(os.environ, PYTHONPATH=path, DASK_CONFIG=str(config))
         self.procs: list[subprocess.Popen] = []
 
     def start(self, name: str, *args: str) -> None:
@@ -283,9 +303,13 @@ def _kill_a_baking_worker(out: pathlib.Path, killed: list, stop: threading.Event
 
 @pytest.mark.slow
 def test_a_worker_killed_in_the_middle_of_a_bake_does_not_change_the_batch(batch_folder, local_run, dask_processes):
+    from cubebake.cluster import worker_facts
+
     with distributed.Client(dask_processes.address(), timeout=WORKER_WAIT) as client:
         client.wait_for_workers(2, timeout=WORKER_WAIT)
         worker_pids = set(client.run(os.getpid).values())
+        facts = client.run(worker_facts)
+    assert [fact.trim for fact in facts.values()] == [None, None]  # the workers run as docs/dask.md says: fast
     killed: list = []
     stop = threading.Event()
     (batch_folder / "out").mkdir()
@@ -342,20 +366,20 @@ def test_importing_cubebake_imports_no_dask():
     assert done.returncode == 0, done.stderr
 
 
-def test_threads_per_host_share_the_cores_among_the_worker_processes():
-    from cubebake.cluster import WorkerFacts, threads_per_host
+def test_kernel_threads_share_the_processors_among_the_worker_processes_on_them():
+    from cubebake.cluster import WorkerFacts, threads_per_cpu_set
 
-    def fact(host, cores):
-        return WorkerFacts(host=host, pid=1, cores=cores, version="0", sources="s", package="p", warm=True)
+    def fact(cpus, cores):
+        return WorkerFacts("h", 1, cpus, cores, "0", "s", "p", {}, True)
 
-    facts = {"a1": fact("a", 2), "a2": fact("a", 2), "b1": fact("b", 16), "c1": fact("c", 3), "c2": fact("c", 3)}
-    facts.update({f"c{k}": fact("c", 3) for k in range(3, 6)})
-    assert threads_per_host(facts) == {"a": 1, "b": 16, "c": 1}
+    facts = {"a1": fact("a", 2), "a2": fact("a", 2), "b1": fact("b", 16), "b2": fact("b2", 8)}
+    facts.update({f"c{k}": fact("c", 3) for k in range(5)})
+    assert threads_per_cpu_set(facts) == {"a": 1, "b": 16, "b2": 8, "c": 1}
 
 
 def test_a_worker_without_the_clients_sources_or_folder_fails_the_task_alone(tmp_path):
     from cubebake.batch import BakeTask, failed_result
-    from cubebake.cluster import bake_on_worker, source_digest
+    from cubebake.cluster import bake_on_worker, cpu_set, source_digest
 
     task = BakeTask(input="maps/sky.hdr", output_dir="out", name="sky", settings=cubebake.BakeSettings(size=4))
     ran = []
@@ -369,9 +393,7 @@ def test_a_worker_without_the_clients_sources_or_folder_fails_the_task_alone(tmp
     gone = bake_on_worker(run, failed_result, task, source_digest(), {}, str(tmp_path / "not-here"))
     assert gone.status == "failed" and "does not exist on the Dask worker" in gone.error and not ran
     here = os.getcwd()
-    assert (
-        bake_on_worker(run, failed_result, task, source_digest(), {socket.gethostname(): 3}, str(tmp_path)) == "baked"
-    )
+    assert bake_on_worker(run, failed_result, task, source_digest(), {cpu_set(): 3}, str(tmp_path)) == "baked"
     assert os.getcwd() == here  # back where it was
     assert ran[0][1] == str(tmp_path) and ran[0][0].settings.threads == 3  # in the client's folder, the host's threads
 
@@ -379,3 +401,42 @@ def test_a_worker_without_the_clients_sources_or_folder_fails_the_task_alone(tmp
 def test_a_client_that_is_not_a_dask_client_is_refused(tmp_path):
     with pytest.raises(cubebake.SettingsError, match="distributed.Client"):
         cubebake.bake_many([str(SAMPLES / "studio.exr")], tmp_path, client="tcp://127.0.0.1:8786")
+
+
+def _die_on_sky(task):
+    """A run_task that kills its worker process when it bakes the map named sky (a crash)."""
+    from cubebake.batch import run_task
+
+    if task.name == "sky":
+        os._exit(70)
+    return run_task(task)
+
+
+@pytest.mark.slow
+def test_a_map_whose_workers_keep_dying_fails_alone(batch_folder, tmp_path):
+    import dask
+
+    from cubebake.batch import failed_result, plan
+    from cubebake.cluster import run_on_client
+
+    maps = batch_folder / "maps"
+    tasks = plan([maps / "sky.hdr", maps / "studio.exr"], tmp_path / "out", cubebake.BakeSettings(size=8))
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), _local_cluster() as cluster:
+        with distributed.Client(cluster) as client:
+            sky, studio = run_on_client(tasks, client, run=_die_on_sky, failed=failed_result)
+    assert (
+        sky.status == "failed" and "every Dask worker that baked it died" in sky.error and "KilledWorker" in sky.error
+    )
+    assert studio.status == "baked"
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["studio"]  # nothing of sky, no staging
+
+
+def test_workers_that_trim_memory_are_reported():
+    from cubebake.cluster import SlowWorkerWarning, WorkerFacts, _warn_if_trimming
+
+    def fact(trim):
+        return WorkerFacts("h", 1, "c", 2, "0", "s", "p", {}, True, trim)
+
+    _warn_if_trimming({"a": fact(None), "b": fact(None)})  # nothing to say
+    with pytest.warns(SlowWorkerWarning, match="1 of the 2 Dask workers run with MALLOC_TRIM_THRESHOLD_=65536"):
+        _warn_if_trimming({"a": fact(None), "b": fact("65536")})
