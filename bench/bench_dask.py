@@ -5,10 +5,12 @@
     D  the same with --dask-local 2 (cubebake starts and stops a 2-process LocalCluster: its start,
        the workers' imports and kernel loads are in the time)
     E  the same with --scheduler ADDRESS of a LocalCluster of 2 single-threaded worker processes
-       started before the round (what a long-lived cluster costs per batch)
+       started before the run, with Dask's default worker environment (MALLOC_TRIM_THRESHOLD_=65536,
+       what a plain `dask worker` has)
+    F  E's cluster started as docs/dask.md says (without MALLOC_TRIM_THRESHOLD_, as --dask-local)
 
 The 20 maps are the 1k maps of ../shared/envmaps and the bundled samples, copied under 20 names
-(bench_batch.py's set). Every run passes --force. The four run in turn, B C D E B C D E ..., ROUNDS
+(bench_batch.py's set). Every run passes --force. They run in turn, B C D E F B C D E F ..., ROUNDS
 times; medians are printed with maps per minute, and each run's report (without timings) is
 checked to be the same bytes as B's.
 
@@ -62,7 +64,10 @@ def main() -> int:
     parser.add_argument("--size", type=int, default=256)
     args = parser.parse_args()
 
+    import dask
     import distributed
+
+    from cubebake.cluster import NO_TRIM
 
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
     with tempfile.TemporaryDirectory() as tmp:
@@ -74,7 +79,8 @@ def main() -> int:
             "B serial": [],
             "C --jobs 2": ["--jobs", "2"],
             "D --dask-local 2": ["--dask-local", "2"],
-            "E --scheduler": None,
+            "E --scheduler, Dask's default": None,
+            "F --scheduler, no trim": None,
         }
         seconds: dict[str, list[float]] = {name: [] for name in ways}
         for _ in range(args.rounds):
@@ -83,9 +89,11 @@ def main() -> int:
                 shutil.rmtree(folder / "out", ignore_errors=True)
                 cluster = None
                 if extra is None:
-                    cluster = distributed.LocalCluster(
-                        n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=":0"
-                    )
+                    config = NO_TRIM if name[0] == "F" else {}
+                    with dask.config.set(config):
+                        cluster = distributed.LocalCluster(
+                            n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=":0"
+                        )
                     extra = ["--scheduler", cluster.scheduler_address]
                 try:
                     start = time.perf_counter()
@@ -101,7 +109,7 @@ def main() -> int:
         for name, values in seconds.items():
             median = statistics.median(values)
             print(
-                f"  {name:18s} {median:7.2f} s (runs: {', '.join(f'{v:.2f}' for v in values)})  "
+                f"  {name:30s} {median:7.2f} s (runs: {', '.join(f'{v:.2f}' for v in values)})  "
                 f"{args.maps / median * 60:6.1f} maps per minute"
             )
     return 0

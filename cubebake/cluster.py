@@ -34,9 +34,9 @@ What :func:`run_on_client` does, in order:
 
 On the worker, a bake runs with ``settings.threads`` kernel threads when the batch sets it, else
 with its processors divided by the number of worker processes that share them (measured in step
-1: :func:`threads_per_cpu_set`), and one bake at a time per worker process (a lock: ``run_task`` records warnings through
-Python's process-wide warnings state, and a relative path needs the client's working folder,
-which is process-wide too). Start workers with ``--nthreads 1``: more threads per worker process
+1: :func:`threads_per_cpu_set`), and one bake at a time per worker process (a lock: ``run_task``
+records warnings through Python's process-wide warnings state, and a relative path needs the
+client's working folder, which is process-wide too). Start workers with ``--nthreads 1``: more threads per worker process
 add nothing. A task whose paths are relative is baked in the client's working folder, which must
 exist at the same path on the worker (the sidecar records the paths as given, as a local run
 does); absolute paths need nothing of the sort.
@@ -82,8 +82,8 @@ TASK_PREFIX = "cubebake-bake"
 TRIM_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
 """glibc's variable that Dask's nanny sets to 65536 in the worker processes it starts
 (``distributed.nanny.pre-spawn-environ``). Setting it turns off glibc's adjustment of its
-mmap threshold, and a bake then takes 1.7 times as long (bench/bench_dask.py: every large array
-is a fresh mmap, its pages faulted in and zeroed again). ``--dask-local`` starts its workers
+mmap threshold: every large array of a bake is then a fresh mmap, its pages faulted in and
+zeroed again (5 to 7 times the page faults, 15 to 20% more CPU time: docs/dask.md). ``--dask-local`` starts its workers
 without it; workers started with it are reported (:class:`SlowWorkerWarning`)."""
 
 NO_TRIM = {f"distributed.nanny.pre-spawn-environ.{TRIM_VARIABLE}": None}
@@ -444,7 +444,7 @@ def _warn_if_trimming(facts: Mapping[str, WorkerFacts]) -> None:
 
     warnings.warn(
         f"{len(trimming)} of the {len(facts)} Dask workers run with {TRIM_VARIABLE}="
-        f"{facts[trimming[0]].trim} (Dask's nanny sets it), which makes a bake about 1.7 times as slow; give "
+        f"{facts[trimming[0]].trim} (Dask's nanny sets it), which costs a bake 15 to 20% more CPU time in page faults; give "
         f"'dask worker' a Dask config with distributed.nanny.pre-spawn-environ.{TRIM_VARIABLE}: null "
         "(docs/dask.md)",
         SlowWorkerWarning,
