@@ -254,6 +254,11 @@ _BAKE_SECTIONS = (
 )
 
 
+def _sections_without(*names: str) -> tuple:
+    """bake's option sections without the options ``names`` (for the commands that lack them)."""
+    return tuple((title, tuple(n for n in options if n not in names)) for title, options in _BAKE_SECTIONS)
+
+
 _SETTINGS_OPTIONS = (
     click.option(
         "--size",
@@ -409,39 +414,18 @@ _SETTINGS_OPTIONS = (
 """The flags of the BakeSettings fields, shared by every command that bakes or shows settings."""
 
 
-def _settings_options(command):
-    for option in reversed(_SETTINGS_OPTIONS):
-        command = option(command)
-    return command
+def _options(options):
+    """A decorator that adds the click options ``options`` to a command, in their order."""
+
+    def add(command):
+        for option in reversed(options):
+            command = option(command)
+        return command
+
+    return add
 
 
-_SETTINGS_FLAG_NAMES = frozenset(
-    (
-        "size",
-        "mips",
-        "lobe",
-        "alpha_max",
-        "gloss_scale",
-        "gloss_bias",
-        "keep_base",
-        "normalize",
-        "exact",
-        "threads",
-        "layout",
-        "rotate_y",
-        "mirror_x",
-        "sh_order",
-        "sh_window",
-        "sh_window_param",
-        "irradiance_size",
-        "encoding",
-        "formats",
-        "range_",
-        "dds_legacy",
-        "emit_shader",
-        "max_memory",
-    )
-)
+_settings_options = _options(_SETTINGS_OPTIONS)
 
 
 def _typed_settings(flags: dict) -> dict:
@@ -518,10 +502,7 @@ _RUN_OPTIONS = (
 )
 
 
-def _run_options(command):
-    for option in reversed(_RUN_OPTIONS):
-        command = option(command)
-    return command
+_run_options = _options(_RUN_OPTIONS)
 
 
 def _cluster_options(command):
@@ -653,7 +634,7 @@ def bake(
 
 @main.command(
     cls=_SectionedCommand,
-    sections=(("Output", ("output_dir",)),) + _BAKE_SECTIONS[1:],
+    sections=_sections_without("layout_out"),
     short_help="Bake every asset of a manifest (TOML).",
 )
 @click.argument("manifest", metavar="MANIFEST")
@@ -803,7 +784,12 @@ def _asset_line(result) -> str:
     return f"baked {result.input} -> {result.output_dir} ({result.timings['total']:.2f} s)"
 
 
-@main.command("config", cls=_SectionedCommand, sections=_BAKE_SECTIONS[1:], short_help="Show the effective settings.")
+@main.command(
+    "config",
+    cls=_SectionedCommand,
+    sections=_sections_without("output_dir", "layout_out", "jobs", "force", "report_path", "depfile"),
+    short_help="Show the effective settings.",
+)
 @_settings_options
 @_CONFIG_OPTION
 @click.option("--json", "as_json", is_flag=True, help="Print the settings and their sources as JSON on stdout.")
