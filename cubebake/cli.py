@@ -505,34 +505,31 @@ _RUN_OPTIONS = (
 _run_options = _options(_RUN_OPTIONS)
 
 
-def _cluster_options(command):
-    """--scheduler, --scheduler-file, --dask-local: where the maps bake (cubebake.cluster)."""
-    options = (
-        click.option(
-            "--scheduler",
-            metavar="ADDRESS",
-            default=None,
-            help="Bake the maps as tasks on the Dask scheduler at ADDRESS (tcp://HOST:PORT), whose workers "
-            "see the inputs and DIR at the same paths.  [default: $DASK_SCHEDULER_ADDRESS when set]",
-        ),
-        click.option(
-            "--scheduler-file",
-            metavar="PATH",
-            default=None,
-            help="Like --scheduler, with the address from the file a 'dask scheduler --scheduler-file PATH' wrote.",
-        ),
-        click.option(
-            "--dask-local",
-            metavar="N",
-            type=int,
-            default=None,
-            help="Bake the maps on a local Dask cluster of N worker processes (1 thread each), started and "
-            "stopped here.",
-        ),
-    )
-    for option in reversed(options):
-        command = option(command)
-    return command
+_CLUSTER_OPTIONS = (
+    click.option(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="Bake the maps as tasks on the Dask scheduler at ADDRESS (tcp://HOST:PORT), whose workers "
+        "see the inputs and DIR at the same paths.  [default: $DASK_SCHEDULER_ADDRESS when set]",
+    ),
+    click.option(
+        "--scheduler-file",
+        metavar="PATH",
+        default=None,
+        help="Like --scheduler, with the address from the file a 'dask scheduler --scheduler-file PATH' wrote.",
+    ),
+    click.option(
+        "--dask-local",
+        metavar="N",
+        type=int,
+        default=None,
+        help="Bake the maps on a local Dask cluster of N worker processes (1 thread each), started and stopped here.",
+    ),
+)
+"""--scheduler, --scheduler-file, --dask-local: where the maps bake (cubebake.cluster, docs/dask.md)."""
+
+_cluster_options = _options(_CLUSTER_OPTIONS)
 
 
 def _scheduler(scheduler, scheduler_file, dask_local):
