@@ -11,6 +11,7 @@ workers bake in the client's working folder (cubebake.cluster.bake_on_worker).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import pathlib
@@ -173,6 +174,40 @@ def test_a_local_cluster_of_two_processes_writes_the_bytes_of_a_local_run(batch_
             _assert_same_as_local(batch_folder, result, local_run)
         finally:
             _clear(batch_folder)
+        with distributed.Client(cluster) as client:  # a cold host gets one warm-up, on one of its workers
+            from cubebake.cluster import warm_up_workers, worker_facts
+
+            facts = client.run(worker_facts)
+            cold = {address: dataclasses.replace(fact, warm=False) for address, fact in facts.items()}
+            assert warm_up_workers(client, cold) == sorted({fact.host for fact in facts.values()})
+
+
+@pytest.mark.slow
+def test_one_map_with_dask_local_is_the_bake_of_one_map(batch_folder):
+    """``cubebake bake IN -o out --dask-local 1``: the one-map report (levels, SH) and the bytes of a
+    local bake, the local cluster started and stopped by cubebake."""
+
+    def bake(*options):
+        _clear(batch_folder)
+        previous = os.getcwd()
+        os.chdir(batch_folder)
+        try:
+            result = CliRunner().invoke(
+                main, ["bake", "maps/studio.exr", "-o", "out", "--size", "8", "--report", "report.json", *options]
+            )
+        finally:
+            os.chdir(previous)
+        assert result.exit_code == 0, result.output
+        return result.stderr, _outputs(batch_folder), _report(batch_folder)
+
+    try:
+        local, on_dask = bake(), bake("--dask-local", "1")
+    finally:
+        _clear(batch_folder)
+    assert on_dask[1] == local[1] and on_dask[2] == local[2]
+    assert sorted(on_dask[1]) == ["studio.exr", "studio.json", "studio_irradiance.exr", "studio_irradiance_sh.exr"]
+    table = [line for line in local[0].splitlines() if line.startswith("  ")]
+    assert table and table == [line for line in on_dask[0].splitlines() if line.startswith("  ")]
 
 
 # -- a dask scheduler and two dask workers, as processes ------------------------------------------------
