@@ -178,14 +178,15 @@ def connect(scheduler: Scheduler, *, worker_timeout: float = WORKER_TIMEOUT) -> 
 
             import dask
 
-            with dask.config.set(NO_TRIM):  # read when each nanny is made (TRIM_VARIABLE)
+            # NO_TRIM: read when each nanny is made (TRIM_VARIABLE)
+            with dask.config.set(NO_TRIM), _workers_ignore_ctrl_c():
                 cluster = distributed.LocalCluster(
                     n_workers=scheduler.local_workers,
                     threads_per_worker=1,
                     processes=True,
                     host="127.0.0.1",
                     dashboard_address=":0",
-                    silence_logs=logging.ERROR,
+                    silence_logs=logging.CRITICAL,  # a worker ended by close() logs errors; results say what failed
                 )
             client = distributed.Client(cluster)
         else:
@@ -204,6 +205,25 @@ def connect(scheduler: Scheduler, *, worker_timeout: float = WORKER_TIMEOUT) -> 
             client.close()
         if cluster is not None:
             cluster.close()
+
+
+@contextlib.contextmanager
+def _workers_ignore_ctrl_c():
+    """Start the local cluster's worker processes with SIGINT ignored (they keep that through
+    exec): Ctrl-C in a terminal reaches every process of its group, and the client alone should
+    stop (it closes the cluster, which ends the workers) instead of each worker printing its
+    traceback. Only in the main thread, the one where signal handlers can be set; a worker that
+    the cluster restarts later does not ignore it."""
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _client(distributed, scheduler: Scheduler):
