@@ -294,11 +294,9 @@ def run_tasks(
     module docstring). ``client``: a ``distributed.Client``, whose workers bake the tasks
     (cubebake.cluster.run_on_client)."""
     if client is not None:  # a Dask cluster: cubebake.cluster
-        if jobs != 1:
-            raise SettingsError(
-                "--jobs and a Dask scheduler were both given", fix="drop --jobs: the cluster's workers decide"
-            )
-        from .cluster import run_on_client
+        from .cluster import refuse_jobs, run_on_client
+
+        refuse_jobs(jobs)
 
         return run_on_client(tasks, client, run=run_task, failed=failed_result, on_result=on_result)
     if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:

@@ -515,9 +515,10 @@ def _run(tasks, run, on_result=None) -> list:
 
     if run.where is None:
         return run_tasks(tasks, jobs=run.jobs, on_result=on_result)
-    from .cluster import connect
+    from .cluster import connect, refuse_jobs
 
     try:
+        refuse_jobs(run.jobs)  # before a cluster is started for nothing
         with _reported_warnings(), connect(run.where) as client:  # e.g. cluster.SlowWorkerWarning
             return run_tasks(tasks, jobs=run.jobs, client=client, on_result=on_result)
     except CubebakeError as err:

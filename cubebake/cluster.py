@@ -154,6 +154,14 @@ def scheduler_from_options(
     return Scheduler(address=address, scheduler_file=scheduler_file, local_workers=local_workers)
 
 
+def refuse_jobs(jobs) -> None:
+    """SettingsError unless ``jobs`` is 1: on a cluster its workers decide how many maps bake at once."""
+    if jobs != 1:
+        raise SettingsError(
+            "--jobs and a Dask scheduler were both given", fix="drop --jobs: the cluster's workers decide"
+        )
+
+
 def _distributed():
     try:
         import distributed

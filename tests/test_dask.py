@@ -385,6 +385,8 @@ def test_the_cli_refuses_bad_cluster_options_before_anything_bakes(tmp_path):
     args = ["bake", str(SAMPLES / "studio.exr"), "-o", str(tmp_path / "out"), "--size", "4"]
     both = CliRunner().invoke(main, [*args, "--dask-local", "2", "--scheduler", "tcp://127.0.0.1:1"])
     assert both.exit_code == 2 and "give one of --scheduler, --scheduler-file and --dask-local" in both.stderr
+    jobs = CliRunner().invoke(main, [*args, "--jobs", "2", "--scheduler", "tcp://127.0.0.1:1"])
+    assert jobs.exit_code == 2 and "--jobs and a Dask scheduler were both given" in jobs.stderr
     missing = CliRunner().invoke(main, [*args, "--scheduler-file", str(tmp_path / "none.json")])
     assert missing.exit_code == 1 and "no such scheduler file" in missing.stderr
     assert not (tmp_path / "out").exists()
