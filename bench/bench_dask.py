@@ -12,7 +12,10 @@
 The 20 maps are the 1k maps of ../shared/envmaps and the bundled samples, copied under 20 names
 (bench_batch.py's set). Every run passes --force. They run in turn, B C D E F B C D E F ..., ROUNDS
 times; medians are printed with maps per minute, and each run's report (without timings) is
-checked to be the same bytes as B's.
+checked to be the same bytes as B's. Beside the wall time, the CPU seconds (user + system) of the
+processes each run started, once they ended (getrusage of the children: the command and its
+workers; for E and F also the worker processes of the cluster, stopped after the run; the
+scheduler of E and F runs in this process and is not counted): what the run cost a shared machine.
 
     PYTHONPATH=. python bench/bench_dask.py [--rounds 2] [--maps 20] [--size 256]
 """
@@ -51,6 +54,14 @@ def copies(folder: pathlib.Path, count: int) -> list[str]:
     return names
 
 
+def children_cpu() -> float:
+    """User + system CPU seconds of this process's children that ended."""
+    import resource
+
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def report_without_timings(path: pathlib.Path) -> str:
     report = json.loads(path.read_text())
     del report["timings"]
@@ -83,6 +94,7 @@ def main() -> int:
             "F --scheduler, no trim": None,
         }
         seconds: dict[str, list[float]] = {name: [] for name in ways}
+        cpu: dict[str, list[float]] = {name: [] for name in ways}
         for _ in range(args.rounds):
             for name, extra in ways.items():
                 report = folder / f"report-{name[0]}.json"
@@ -95,6 +107,7 @@ def main() -> int:
                             n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=":0"
                         )
                     extra = ["--scheduler", cluster.scheduler_address]
+                before = children_cpu()
                 try:
                     start = time.perf_counter()
                     subprocess.run([*base, str(report), *extra], cwd=folder, env=env, check=True)
@@ -102,6 +115,7 @@ def main() -> int:
                 finally:
                     if cluster is not None:
                         cluster.close()
+                cpu[name].append(children_cpu() - before)
                 if name[0] != "B":
                     same = report_without_timings(report) == report_without_timings(folder / "report-B.json")
                     assert same, f"{name}: the report differs from the serial run's"
@@ -110,7 +124,8 @@ def main() -> int:
             median = statistics.median(values)
             print(
                 f"  {name:30s} {median:7.2f} s (runs: {', '.join(f'{v:.2f}' for v in values)})  "
-                f"{args.maps / median * 60:6.1f} maps per minute"
+                f"{args.maps / median * 60:6.1f} maps per minute; CPU {statistics.median(cpu[name]):6.1f} s "
+                f"(runs: {', '.join(f'{v:.1f}' for v in cpu[name])})"
             )
     return 0
 
