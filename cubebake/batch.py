@@ -171,7 +171,7 @@ def _input_files(task: BakeTask) -> tuple[str, ...]:
     return tuple(str(path) for path in input_files(task.input))
 
 
-def _failed(task: BakeTask, error: str, exit_code: int, caught: list, timings: dict) -> AssetResult:
+def _failed(task: BakeTask, error: str, exit_code: int) -> AssetResult:
     return AssetResult(
         input=task.input,
         output_dir=task.output_dir,
@@ -180,15 +180,13 @@ def _failed(task: BakeTask, error: str, exit_code: int, caught: list, timings: d
         error=error,
         exit_code=exit_code,
         input_files=_input_files(task),
-        warnings=tuple(caught),
-        timings=timings,
     )
 
 
 def failed_result(task: BakeTask, error: str, exit_code: int = 1) -> AssetResult:
     """The failed result of a task that its executor could not run to its end (a Dask worker that
     kept dying, a worker without the client's files): ``error`` is its one-line message."""
-    return _failed(task, " ".join(error.split()), exit_code, [], {})
+    return _failed(task, " ".join(error.split()), exit_code)
 
 
 def run_task(task: BakeTask) -> AssetResult:
@@ -207,14 +205,12 @@ def run_task(task: BakeTask) -> AssetResult:
         except CubebakeError as err:
             if stop_requested() is not None:  # the error is an interrupt's doing
                 raise Interrupted(stop_requested()) from None
-            result = _failed(task, str(err), err.exit_code, caught, timings)
+            result = _failed(task, str(err), err.exit_code)
         except Exception as err:
             if stop_requested() is not None:
                 raise Interrupted(stop_requested()) from None
             text = " ".join(f"{type(err).__name__}: {err}".split())
-            result = _failed(
-                task, f"{task.input}: unexpected error ({text}); please report it as a bug", 1, [], timings
-            )
+            result = _failed(task, f"{task.input}: unexpected error ({text}); please report it as a bug", 1)
         finally:
             for w in seen:
                 if issubclass(w.category, CubebakeWarning):
@@ -341,8 +337,6 @@ def _run_in_pool(tasks: Sequence[BakeTask], jobs: int, report: Callable[[AssetRe
                     "of memory) and the batch's pool with it; bake it again (with --jobs 1 a map that crashes "
                     "its process shows its own error)",
                     1,
-                    [],
-                    {},
                 )
             report(results[index])
     except BaseException:
