@@ -477,3 +477,24 @@ def test_workers_that_trim_memory_are_reported():
     _warn_if_trimming({"a": fact(None), "b": fact(None)})  # nothing to say
     with pytest.warns(SlowWorkerWarning, match="1 of the 2 Dask workers run with MALLOC_TRIM_THRESHOLD_=65536"):
         _warn_if_trimming({"a": fact(None), "b": fact("65536")})
+
+
+def test_workers_with_other_sources_or_versions_are_refused_before_anything_runs():
+    from cubebake.cluster import ClusterError, WorkerFacts, _facts, source_digest, stack_versions
+
+    class Client:  # what _facts asks of a distributed.Client
+        def __init__(self, facts):
+            self.facts = facts
+
+        def run(self, function, *args):
+            return self.facts
+
+    def fact(sources=None, **stack):
+        return WorkerFacts("h", 1, "c", 2, "0", sources or source_digest(), "p", {**stack_versions(), **stack}, True)
+
+    good = {"tcp://a:1": fact()}
+    assert _facts(Client(good), False) == good
+    with pytest.raises(ClusterError, match="tcp://b:2 on h runs cubebake 0 from p, whose sources differ"):
+        _facts(Client({**good, "tcp://b:2": fact(sources="other")}), False)
+    with pytest.raises(ClusterError, match="runs numba 0.1 .here"):
+        _facts(Client({"tcp://b:2": fact(numba="0.1")}), False)
