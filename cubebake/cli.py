@@ -202,7 +202,24 @@ _BAKE_SECTIONS = (
         ("size", "mips", "lobe", "alpha_max", "gloss_scale", "gloss_bias", "keep_base", "normalize", "exact"),
     ),
     ("Diffuse (spherical harmonics, irradiance cube)", ("sh_order", "sh_window", "sh_window_param", "irradiance_size")),
-    ("Run", ("threads", "jobs", "force", "report_path", "depfile", "max_memory", "config", "as_json", "quiet", "help")),
+    (
+        "Run",
+        (
+            "threads",
+            "jobs",
+            "force",
+            "report_path",
+            "depfile",
+            "max_memory",
+            "config",
+            "as_json",
+            "quiet",
+            "scheduler",
+            "scheduler_file",
+            "dask_local",
+            "help",
+        ),
+    ),
 )
 
 
@@ -457,6 +474,57 @@ _RUN_OPTIONS = (
 _run_options = _options(_RUN_OPTIONS)
 
 
+_CLUSTER_OPTIONS = (
+    click.option(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="Bake the maps as tasks on the Dask scheduler at ADDRESS (tcp://HOST:PORT), whose workers "
+        "see the inputs and DIR at the same paths.  [default: $DASK_SCHEDULER_ADDRESS when set]",
+    ),
+    click.option(
+        "--scheduler-file",
+        metavar="PATH",
+        default=None,
+        help="Like --scheduler, with the address from the file a 'dask scheduler --scheduler-file PATH' wrote.",
+    ),
+    click.option(
+        "--dask-local",
+        metavar="N",
+        type=int,
+        default=None,
+        help="Bake the maps on a local Dask cluster of N worker processes (1 thread each), started and stopped here.",
+    ),
+)
+"""--scheduler, --scheduler-file, --dask-local: where the maps bake (cubebake.cluster, docs/dask.md)."""
+
+_cluster_options = _options(_CLUSTER_OPTIONS)
+
+
+def _scheduler(scheduler, scheduler_file, dask_local):
+    """The cubebake.cluster.Scheduler the options (or DASK_SCHEDULER_ADDRESS) ask for, or None."""
+    from .cluster import scheduler_from_options
+
+    return scheduler_from_options(scheduler, scheduler_file, dask_local)
+
+
+def _run(tasks, run, on_result=None) -> list:
+    """The results of the tasks, baked here (``run.jobs`` processes) or on the Dask cluster
+    ``run.where`` (a cubebake.cluster.Scheduler); a cluster that cannot run them fails the command."""
+    from .batch import run_tasks
+
+    if run.where is None:
+        return run_tasks(tasks, jobs=run.jobs, on_result=on_result)
+    from .cluster import connect, refuse_jobs
+
+    try:
+        refuse_jobs(run.jobs)  # before a cluster is started for nothing
+        with _reported_warnings(), connect(run.where) as client:  # e.g. cluster.SlowWorkerWarning
+            return run_tasks(tasks, jobs=run.jobs, client=client, on_result=on_result)
+    except CubebakeError as err:
+        _fail(err)
+
+
 @main.command(
     cls=_SectionedCommand,
     sections=_BAKE_SECTIONS,
@@ -484,7 +552,23 @@ _run_options = _options(_RUN_OPTIONS)
 @_run_options
 @click.option("--json", "as_json", is_flag=True, help="Print the sidecar on stdout (one input only).")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors (no progress).")
-def bake(inputs, output_dir, layout_out, config, jobs, force, report_path, depfile, as_json, quiet, **flags):
+@_cluster_options
+def bake(
+    inputs,
+    output_dir,
+    layout_out,
+    config,
+    jobs,
+    force,
+    report_path,
+    depfile,
+    as_json,
+    quiet,
+    scheduler,
+    scheduler_file,
+    dask_local,
+    **flags,
+):
     """Prefilter each environment map IN into a MIP chain, SH coefficients and an irradiance cube.
 
     IN is a lat-long, cross, strip, angular probe, OpenEXR or DDS cube map, or a six-file pattern
@@ -497,6 +581,7 @@ def bake(inputs, output_dir, layout_out, config, jobs, force, report_path, depfi
     from .batch import plan
 
     try:
+        where = _scheduler(scheduler, scheduler_file, dask_local)
         resolved = _resolve(flags, config)
         tasks = plan(inputs, output_dir, resolved.settings, layout_out=layout_out, force=force)
         if as_json and len(tasks) > 1:
@@ -507,7 +592,7 @@ def bake(inputs, output_dir, layout_out, config, jobs, force, report_path, depfi
     except CubebakeError as err:
         _fail(err)
     read = [layer.path for layer in resolved.layers if layer.path is not None]
-    run = _Run(quiet=quiet, jobs=jobs, report=report_path, depfile=depfile, read=read)
+    run = _Run(quiet=quiet, jobs=jobs, report=report_path, depfile=depfile, read=read, where=where)
     if len(tasks) == 1:
         _bake_one(tasks[0], run, as_json)
     else:
@@ -533,7 +618,21 @@ def bake(inputs, output_dir, layout_out, config, jobs, force, report_path, depfi
 @_CONFIG_OPTION
 @_run_options
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors (no progress).")
-def batch(manifest, output_dir, config, jobs, force, report_path, depfile, quiet, **flags):
+@_cluster_options
+def batch(
+    manifest,
+    output_dir,
+    config,
+    jobs,
+    force,
+    report_path,
+    depfile,
+    quiet,
+    scheduler,
+    scheduler_file,
+    dask_local,
+    **flags,
+):
     """Bake every [[asset]] of the TOML file MANIFEST into DIR (docs/batches.md).
 
     Settings come from the config file, then the manifest's [defaults], then each asset's own
@@ -545,6 +644,7 @@ def batch(manifest, output_dir, config, jobs, force, report_path, depfile, quiet
     from .manifest import plan_manifest
 
     try:
+        where = _scheduler(scheduler, scheduler_file, dask_local)
         below = config_layers(config)
         tasks = plan_manifest(
             manifest, output_dir, below=below, above=[_flag_layer(flags)], given=_given_flags(), force=force
@@ -552,7 +652,7 @@ def batch(manifest, output_dir, config, jobs, force, report_path, depfile, quiet
     except CubebakeError as err:
         _fail(err)
     read = [manifest] + [layer.path for layer in below]
-    _run_batch(tasks, _Run(quiet=quiet, jobs=jobs, report=report_path, depfile=depfile, read=read))
+    _run_batch(tasks, _Run(quiet=quiet, jobs=jobs, report=report_path, depfile=depfile, read=read, where=where))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -565,6 +665,7 @@ class _Run:
     report: str | None
     depfile: str | None
     read: list
+    where: object = None  # a cubebake.cluster.Scheduler: bake on that Dask cluster
 
 
 def _finish(results, run: _Run) -> None:
@@ -588,11 +689,9 @@ def _run_batch(tasks, run: _Run) -> None:
     when any failed."""
     import time
 
-    from .batch import run_tasks
-
     start = time.perf_counter()
     with _Progress(len(tasks), run.quiet) as progress:
-        results = run_tasks(tasks, jobs=run.jobs, on_result=progress.done)
+        results = _run(tasks, run, on_result=progress.done)
     _finish(results, run)
     counts = {status: sum(r.status == status for r in results) for status in ("baked", "skipped", "failed")}
     if not run.quiet:
@@ -688,9 +787,7 @@ def config_command(config, as_json, **flags):
 
 def _bake_one(task, run: _Run, as_json: bool) -> None:
     """One input: the bake's full report (its levels, range, SH) unless quiet, its exit code."""
-    from .batch import run_task
-
-    result = run_task(dataclasses.replace(task, level_means=not run.quiet))
+    (result,) = _run([dataclasses.replace(task, level_means=not run.quiet)], run)
     for line in result.warnings:
         click.echo(f"cubebake: warning: {line}", err=True)
     _finish([result], run)
