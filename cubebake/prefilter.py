@@ -350,55 +350,29 @@ def filter_level(taps: TapSet, lp: LevelPlan, bright=None) -> tuple[np.ndarray, 
 
     no_bright = no_bright_taps()
     bright_taps, class_cos = bright if bright is not None else (no_bright, np.full(CUT_CLASSES, lp.bright_cos_cut))
-    args = (lp.exponent, lp.cos_cut, lp.wide, lp.moments)
+    lobe = (lp.exponent, lp.cos_cut, lp.wide, lp.moments)
+    tap_set = (taps.records, taps.starts, taps.edges, taps.margin)
+    axes = cubemap.FACE_AXES
     size, factor = lp.size, lp.interpolate
     if factor <= 1:
         out, tile_taps = kernels.filter_level(
-            taps.records,
-            taps.starts,
-            taps.edges,
-            taps.margin,
-            cubemap.FACE_AXES,
-            size,
-            1.0 / size - 1.0,
-            2.0 / size,
-            *args,
-            *bright_taps,
-            class_cos,
+            tap_set, (axes, size, 1.0 / size - 1.0, 2.0 / size), lobe, (*bright_taps, class_cos)
         )
         return out, int(tile_taps.sum()) * kernels.LANES
     apron = INTERPOLATE_POINTS // 2
-    coarse, tile_taps = kernels.filter_level(
-        taps.records,
-        taps.starts,
-        taps.edges,
-        taps.margin,
-        cubemap.FACE_AXES,
+    coarse_grid = (
+        axes,
         -(-size // factor) + 2 * apron,
         1.0 / size - 1.0 - apron * factor * 2.0 / size,
         factor * 2.0 / size,
-        *args,
-        *no_bright,
-        class_cos,
-        divide=False,
     )
+    coarse, tile_taps = kernels.filter_level(tap_set, coarse_grid, lobe, (*no_bright, class_cos), divide=False)
     visited = int(tile_taps.sum()) * kernels.LANES
     sun = None
     if bright_taps is not no_bright:
-        sun, tile_taps = kernels.filter_level(
-            no_bright[0],
-            np.zeros(1, np.int64),
-            np.zeros(1),
-            0.0,
-            cubemap.FACE_AXES,
-            size,
-            1.0 / size - 1.0,
-            2.0 / size,
-            *args,
-            *bright_taps,
-            class_cos,
-            divide=False,
-        )
+        no_taps = (no_bright[0], np.zeros(1, np.int64), np.zeros(1), 0.0)
+        grid = (axes, size, 1.0 / size - 1.0, 2.0 / size)
+        sun, tile_taps = kernels.filter_level(no_taps, grid, lobe, (*bright_taps, class_cos), divide=False)
         visited += int(tile_taps.sum()) * kernels.LANES
     return divide_sums(interpolate_sums(coarse, size, factor, apron, add_to=sun)), visited
 

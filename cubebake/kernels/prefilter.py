@@ -603,39 +603,39 @@ def _block_range(edges, margin, lo, hi):
 
 
 @njit(**LANE_JIT)
-def _filter_tile(
-    taps,
-    starts,
-    edges,
-    margin,
-    face_axes,
-    f,
-    ti,
-    tj,
-    n,
-    origin,
-    spacing,
-    exponent,
-    cos_cut,
-    wide,
-    moments,
-    bright,
-    cells,
-    cell_starts,
-    class_cos,
-    out,
-    buf,
-    acc,
-    dirs,
-):
+def _filter_tile(tap_set, grid, lobe, bright_set, f, ti, tj, out, scratch):
     """Filter one TILE_X x TILE_Y tile (face f, tile column ti, row tj) of an n x n grid of points
-    origin + (i, j) spacing in face coordinates (see filter_level).
+    origin + (i, j) spacing in face coordinates (see filter_level for the tuples tap_set, grid,
+    lobe and bright_set).
 
     Returns the number of taps read (each evaluated on all LANES lanes), bright taps included.
     """
     # scratch of the calling thread: buf (_LANE_FIELDS LANES,) float32 lane data and sums (the
     # sums are zero between tiles: every _flush clears them), acc (SUMS, LANES) float64, dirs (LANES, 3)
+    buf, acc, dirs = scratch
+    bright, cells, cell_starts, class_cos = bright_set
+    exponent, _, wide, moments = lobe
     acc[:, :] = 0.0
+    ax, ay, az = _tile_lanes(grid, f, ti, tj, buf, dirs)
+    radius = _tile_radius(dirs, ax, ay, az)
+    # without moments every tap is a point at its mean direction (see filter_level)
+    e32 = np.float32(exponent) if moments else np.float32(0.0)
+    z_scale = np.float32(exponent / 64.0)
+    c2 = np.float32(0.5 * exponent * (exponent - 1.0)) if moments else np.float32(0.0)
+    visited = _block_taps(tap_set, grid[0], lobe, ax, ay, az, radius, z_scale, e32, c2, buf, acc)
+    if cells.shape[0] > 0:
+        visited += _bright_taps(
+            bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide, buf, acc
+        )
+    _store_tile(acc, grid[1], f, ti, tj, out)
+    return visited
+
+
+@njit(inline="always", **LANE_JIT)
+def _tile_lanes(grid, f, ti, tj, buf, dirs):
+    """The tile's lane directions R (lanes beyond the grid repeat its last row or column) and their
+    products R R^T into buf, in float64 into dirs (LANES, 3); returns the unit mean direction a."""
+    face_axes, n, origin, spacing = grid
     ax = 0.0
     ay = 0.0
     az = 0.0
@@ -661,13 +661,27 @@ def _filter_tile(
         buf[_PXZ * LANES + l] = 2.0 * dx * dz
         buf[_PYZ * LANES + l] = 2.0 * dy * dz
     r = 1.0 / math.sqrt(ax * ax + ay * ay + az * az)
-    ax *= r
-    ay *= r
-    az *= r
+    return ax * r, ay * r, az * r
+
+
+@njit(inline="always", **LANE_JIT)
+def _tile_radius(dirs, ax, ay, az):
+    """The tile's radius: the largest angle from the axis a to a lane direction of dirs (LANES, 3)."""
     nearest = 1.0
     for l in range(LANES):
         nearest = min(nearest, ax * dirs[l, 0] + ay * dirs[l, 1] + az * dirs[l, 2])
-    radius = math.acos(max(nearest, -1.0))
+    return math.acos(max(nearest, -1.0))
+
+
+@njit(inline="always", **LANE_JIT)
+def _block_taps(tap_set, face_axes, lobe, ax, ay, az, radius, z_scale, e32, c2, buf, acc):
+    """Add the block (or point) taps of tap_set (see filter_level) to one tile's sums acc (SUMS,
+    LANES) float64: on each face the rows and columns of cells its cone (axis a, half-angle
+    theta_cut + radius) may reach (:func:`_face_cells`), each row's taps in order (trimmed to the
+    cone's chord), the float32 lane sums of buf flushed into acc every FLUSH_TAPS taps. Returns
+    the taps read."""
+    taps, starts, edges, margin = tap_set
+    exponent, cos_cut, wide, _ = lobe
     cos_radius = math.cos(radius)
     sin_radius = math.sin(radius)
     lobe_angle = math.acos(cos_cut) + radius + 1e-6
@@ -680,41 +694,16 @@ def _filter_tile(
     cos_front = math.cos(front_angle) if front_angle > 0.0 else 2.0
     kk = cos_tile * cos_tile
     sharp = _short_series(exponent, cos_cut)
-
-    # without moments every tap is a point at its mean direction (see filter_level)
-    e32 = np.float32(exponent) if moments else np.float32(0.0)
-    z_scale = np.float32(exponent / 64.0)
-    c2 = np.float32(0.5 * exponent * (exponent - 1.0)) if moments else np.float32(0.0)
     ycut = np.float32(1.0 - cos_cut)
     nb = edges.shape[0] - 1
     visited = 0
     pending = 0
     for g in range(6 if nb > 0 else 0):
-        base_index = g * nb * nb
-        j_lo = 0
-        j_hi = nb - 1
-        i_first = 0
-        i_last = nb - 1
-        ellipse = False
-        a_c = ax * face_axes[g, 0, 0] + ay * face_axes[g, 0, 1] + az * face_axes[g, 0, 2]
-        a_u = ax * face_axes[g, 1, 0] + ay * face_axes[g, 1, 1] + az * face_axes[g, 1, 2]
-        a_v = ax * face_axes[g, 2, 0] + ay * face_axes[g, 2, 1] + az * face_axes[g, 2, 2]
-        if not wide:
-            if a_c < cos_miss:
-                continue  # the cone misses the face (every tap mean lies on its face)
-            ellipse = a_c > cos_front
-        if ellipse:
-            # the cone cuts an ellipse from the face plane: its t- and s-ranges bound the rows
-            # and columns (tap means lie within ``margin`` of their block's rectangle); each row
-            # is then trimmed to the chord (cheaper than bounding every row's columns exactly)
-            t_lo, t_hi = _ellipse_range(a_c, a_v, a_u, kk)
-            s_min, s_max = _ellipse_range(a_c, a_u, a_v, kk)
-            if t_lo > t_hi or s_min > s_max:
-                continue
-            j_lo, j_hi = _block_range(edges, margin, t_lo, t_hi)
-            i_first, i_last = _block_range(edges, margin, s_min, s_max)
+        j_lo, j_hi, i_first, i_last = _face_cells(
+            face_axes, g, ax, ay, az, wide, cos_miss, cos_front, kk, edges, margin
+        )
         for jj in range(j_lo, j_hi + 1):
-            row_index = base_index + jj * nb
+            row_index = (g * nb + jj) * nb
             first = starts[row_index + i_first]  # the taps of the row's cells i_first .. i_last
             end = starts[row_index + i_last + 1]
             if not wide:
@@ -733,11 +722,41 @@ def _filter_tile(
                 _flush(buf, acc)
                 pending = 0
     _flush(buf, acc)
-    if cells.shape[0] > 0:
-        visited += _bright_taps(
-            bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide, buf, acc
-        )
-    divide = out.shape[3] == 3  # out = N / A; else N and A themselves
+    return visited
+
+
+@njit(inline="always", **LANE_JIT)
+def _face_cells(face_axes, g, ax, ay, az, wide, cos_miss, cos_front, kk, edges, margin):
+    """The cell rows j_lo .. j_hi and columns i_first .. i_last of face g that a tile's cone (axis
+    a, cos^2 of its half-angle kk) may reach: (j_lo, j_hi, i_first, i_last), no rows (j_lo > j_hi)
+    when it misses the face. Wide lobes read every cell."""
+    nb = edges.shape[0] - 1
+    a_c = ax * face_axes[g, 0, 0] + ay * face_axes[g, 0, 1] + az * face_axes[g, 0, 2]
+    if wide:
+        return 0, nb - 1, 0, nb - 1
+    if a_c < cos_miss:
+        return 0, -1, 0, -1  # the cone misses the face (every tap mean lies on its face)
+    if a_c <= cos_front:
+        return 0, nb - 1, 0, nb - 1  # the cone reaches the face's horizon: whole rows
+    # the cone cuts an ellipse from the face plane: its t- and s-ranges bound the rows and columns
+    # (tap means lie within ``margin`` of their block's rectangle); each row is then trimmed to the
+    # chord (cheaper than bounding every row's columns exactly)
+    a_u = ax * face_axes[g, 1, 0] + ay * face_axes[g, 1, 1] + az * face_axes[g, 1, 2]
+    a_v = ax * face_axes[g, 2, 0] + ay * face_axes[g, 2, 1] + az * face_axes[g, 2, 2]
+    t_lo, t_hi = _ellipse_range(a_c, a_v, a_u, kk)
+    s_min, s_max = _ellipse_range(a_c, a_u, a_v, kk)
+    if t_lo > t_hi or s_min > s_max:
+        return 0, -1, 0, -1
+    j_lo, j_hi = _block_range(edges, margin, t_lo, t_hi)
+    i_first, i_last = _block_range(edges, margin, s_min, s_max)
+    return j_lo, j_hi, i_first, i_last
+
+
+@njit(inline="always", **LANE_JIT)
+def _store_tile(acc, n, f, ti, tj, out):
+    """Write a tile's sums acc (SUMS, LANES) float64 into its texels of out (lanes beyond the grid
+    are dropped): N / A (0 where A = 0) when out has 3 channels, else N and A themselves."""
+    divide = out.shape[3] == 3
     for l in range(LANES):
         i = ti * TILE_X + l % TILE_X
         j = tj * TILE_Y + l // TILE_X
@@ -749,7 +768,6 @@ def _filter_tile(
             else:
                 for c in range(SUMS):
                     out[f, j, i, c] = acc[c, l]
-    return visited
 
 
 CUT_CLASSES = 7
@@ -942,48 +960,35 @@ def _bright_near(cells, near, count, face_axes, f, ti, tj, n, origin, spacing, r
     return False
 
 
-def filter_level(
-    taps,
-    starts,
-    edges,
-    margin,
-    face_axes,
-    n,
-    origin,
-    spacing,
-    exponent,
-    cos_cut,
-    wide,
-    moments,
-    bright,
-    cells,
-    cell_starts,
-    class_cos,
-    divide=True,
-):
+def filter_level(tap_set, grid, lobe, bright_set, divide=True):
     """The lobe convolution (1) at a grid of n x n directions per face from a set of taps.
 
-    Point (f, j, i) is the direction of c_f + s u_f + t v_f with s = origin + i spacing and
-    t = origin + j spacing (an output level of face size n: origin = 1 / n - 1, spacing = 2 / n;
-    points beyond the face, |s| > 1, are directions on its neighbours).
+    grid = (face_axes, n, origin, spacing): point (f, j, i) is the direction of c_f + s u_f + t v_f
+    with s = origin + i spacing and t = origin + j spacing (an output level of face size n:
+    origin = 1 / n - 1, spacing = 2 / n; points beyond the face, |s| > 1, are directions on its
+    neighbours).
 
-    taps (T, TAP_FIELDS) float32: tap records (moment blocks or point taps) kept in the cells of
-    a B x B grid per face, cell (g, row j, column i) holding taps starts[c] .. starts[c + 1] - 1,
-    c = (g B + j) B + i (starts (6 B^2 + 1,) int64); edges (B + 1,) float64: the cells'
-    boundaries in face coordinates, the same along s and t and on every face (cell i spans
-    edges[i] .. edges[i+1]); margin >= 0: every tap's mean direction lies within ``margin`` (face
-    coordinates) of its cell's rectangle; exponent e > 0; cos_cut = cutoff ** (1 / e); wide
+    tap_set = (taps, starts, edges, margin): taps (T, TAP_FIELDS) float32 tap records (moment
+    blocks or point taps) kept in the cells of a B x B grid per face, cell (g, row j, column i)
+    holding taps starts[c] .. starts[c + 1] - 1, c = (g B + j) B + i (starts (6 B^2 + 1,) int64);
+    edges (B + 1,) float64: the cells' boundaries in face coordinates, the same along s and t and
+    on every face (cell i spans edges[i] .. edges[i+1]); margin >= 0: every tap's mean direction
+    lies within ``margin`` (face coordinates) of its cell's rectangle.
+
+    lobe = (exponent, cos_cut, wide, moments): exponent e > 0; cos_cut = cutoff ** (1 / e); wide
     selects the x^(1/8) form of the fast log (needed when 1 - cos_cut > FAST_LOG_MAX_Y; every
     tap is then read, as a block straddling the cone's edge may count); moments enables the
     first- and second-order terms of (2) (they need e >= 2: h' and h'' are singular at the
     horizon x = 0 for smaller e).
-    bright (B', TAP_FIELDS) float32: tap records (point taps or small blocks, the moment
-    expansion applies; no solid angle: A = 0) of the bright excess of the input's texels, grouped
-    in cells: cell c holds bright[cell_starts[c]:cell_starts[c+1]] (cell_starts (C + 1,) int64),
-    all within r = cells[c, 3] radians of the unit axis cells[c, 0:3] (cells (C, 7) float64,
-    cells[c, 4:6] = cos r, sin r; C = 0: none); cell c's taps are cut at class_cos[cells[c, 6]]
-    (class_cos (CUT_CLASSES,) float64: brighter cells reach farther; the blocks, holding the
-    clamped rest, are cut at cos_cut).
+
+    bright_set = (bright, cells, cell_starts, class_cos): bright (B', TAP_FIELDS) float32 tap
+    records (point taps or small blocks, the moment expansion applies; no solid angle: A = 0) of
+    the bright excess of the input's texels, grouped in cells: cell c holds
+    bright[cell_starts[c]:cell_starts[c+1]] (cell_starts (C + 1,) int64), all within r =
+    cells[c, 3] radians of the unit axis cells[c, 0:3] (cells (C, 7) float64, cells[c, 4:6] =
+    cos r, sin r; C = 0: none); cell c's taps are cut at class_cos[cells[c, 6]] (class_cos
+    (CUT_CLASSES,) float64: brighter cells reach farther; the blocks, holding the clamped rest,
+    are cut at cos_cut).
 
     B = 0 (edges of length 1) reads no taps, only the bright taps.
 
@@ -993,60 +998,22 @@ def filter_level(
     threads (run_rows), each tile computed by one call in a fixed order, so the result is
     bit-identical at any thread count.
     """
+    n = grid[1]
     out = np.zeros((6, n, n, 3 if divide else SUMS), dtype=np.float32)
     tiles_x = (n + TILE_X - 1) // TILE_X
     tiles_y = (n + TILE_Y - 1) // TILE_Y
     visited = np.zeros(6 * tiles_y * tiles_x, dtype=np.int64)
-    run_rows(
-        filter_rows,
-        6 * tiles_y,
-        taps,
-        starts,
-        edges,
-        margin,
-        face_axes,
-        n,
-        origin,
-        spacing,
-        exponent,
-        cos_cut,
-        wide,
-        moments,
-        bright,
-        cells,
-        cell_starts,
-        class_cos,
-        out,
-        visited,
-    )
+    run_rows(filter_rows, 6 * tiles_y, tuple(tap_set), tuple(grid), tuple(lobe), tuple(bright_set), out, visited)
     return out, visited
 
 
 @njit(**LANE_JIT)
-def filter_rows(
-    taps,
-    starts,
-    edges,
-    margin,
-    face_axes,
-    n,
-    origin,
-    spacing,
-    exponent,
-    cos_cut,
-    wide,
-    moments,
-    bright,
-    cells,
-    cell_starts,
-    class_cos,
-    out,
-    visited,
-    row0,
-    row1,
-):
+def filter_rows(tap_set, grid, lobe, bright_set, out, visited, row0, row1):
     """filter_level for rows of tiles row0 .. row1 - 1 (row = face tiles_y + tile row), into out
     and visited."""
+    face_axes, n, origin, spacing = grid
+    _, cells, _, class_cos = bright_set
+    edges = tap_set[2]
     tiles_x = (n + TILE_X - 1) // TILE_X
     tiles_y = (n + TILE_Y - 1) // TILE_Y
     # a tile's lanes lie within the planar half-diagonal of the tile from its centre, and angles
@@ -1058,6 +1025,7 @@ def filter_rows(
     buf = np.zeros(_LANE_FIELDS * LANES, dtype=np.float32)
     acc = np.zeros((SUMS, LANES), dtype=np.float64)
     dirs = np.empty((LANES, 3), dtype=np.float64)
+    scratch = (buf, acc, dirs)
     near = np.empty(cells.shape[0], dtype=np.int64)  # bright-only pass: the cells near the tile row
     for row in range(row0, row1):
         f = row // tiles_y
@@ -1068,31 +1036,7 @@ def filter_rows(
                 count == 0 or not _bright_near(cells, near, count, face_axes, f, ti, tj, n, origin, spacing, reach)
             ):
                 continue  # a bright-only pass (no taps) and no bright cell near this tile
-            visited[row * tiles_x + ti] = _filter_tile(
-                taps,
-                starts,
-                edges,
-                margin,
-                face_axes,
-                f,
-                ti,
-                tj,
-                n,
-                origin,
-                spacing,
-                exponent,
-                cos_cut,
-                wide,
-                moments,
-                bright,
-                cells,
-                cell_starts,
-                class_cos,
-                out,
-                buf,
-                acc,
-                dirs,
-            )
+            visited[row * tiles_x + ti] = _filter_tile(tap_set, grid, lobe, bright_set, f, ti, tj, out, scratch)
 
 
 @njit(**LANE_JIT)
