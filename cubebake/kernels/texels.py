@@ -228,189 +228,237 @@ def _face_point(face_axes, f, dx, dy, dz):
 
 
 @njit(**JIT)
-def bin_faces_rows(
-    pixels,
-    code,
-    width,
-    rows,
-    cols,
-    grid,
-    face_axes,
-    transform,
-    order,
-    starts,
-    bright_k,
-    bright_scale,
-    bright_starts,
-    luma,
-    delta,
-    set_edges,
-    set_nb,
-    set_offsets,
-    set_out,
-    irr_size,
-    irr_out,
-    powers,
-    sh_out,
-    totals,
-    row0,
-    row1,
-):
+def bin_faces_rows(pixels, geometry, located, bright, weights, sets, irradiance, sh, totals, row0, row1):
     """One pass over the texels of faces row0 .. row1 - 1 (a row is a face), in input order.
 
-    pixels (K, 3) float32 radiance. The clamped rest of texel k is its radiance times
-    bright_scale[p] where bright_k[p] == k (face f's bright texels at bright_starts[f] ..
-    bright_starts[f + 1], increasing k), else its radiance. Per texel (float64):
+    pixels (K, 3) float32 radiance; geometry = (code, width, rows, cols, grid, face_axes,
+    transform), the texel geometry (texel_geometry); located = (order, starts), the texels by face
+    (sort_by_face). bright = (bright_k, bright_scale, bright_starts): the clamped rest of texel k
+    is its radiance times bright_scale[p] where bright_k[p] == k (face f's bright texels at
+    bright_starts[f] .. bright_starts[f + 1], increasing k), else its radiance. Per texel (float64):
 
-    * every block set t (equal-angle boundaries set_edges[t, :set_nb[t] + 1]): the RAW_FIELDS
-      sums of the rest, with luminance weights (max(Y, 0) + delta) Omega, Y = luma . rest, into
+    * every block set t of sets = (set_edges, set_nb, set_offsets, set_out) (equal-angle
+      boundaries set_edges[t, :set_nb[t] + 1]): the RAW_FIELDS sums of the rest, with luminance
+      weights (max(Y, 0) + delta) Omega, Y = luma . rest (weights = (luma, delta)), into
       set_out[set_offsets[t] + ((f nb + row) nb + column) RAW_FIELDS ...];
-    * the irradiance grid (irr_size x irr_size regular cells per face, 0: none): the
-      IRRADIANCE_FIELDS moments of the rest into irr_out (6 irr_size^2 IRRADIANCE_FIELDS,);
-    * the moments of the full radiance for the SH projection, L_c Omega x^a y^b z^c for the
-      exponents powers (P, 3) int64 (P = 0: none), into sh_out (6, P, 3);
+    * irradiance = (irr_size, irr_out): the irradiance grid (irr_size x irr_size regular cells per
+      face, 0: none), the IRRADIANCE_FIELDS moments of the rest into irr_out (6 irr_size^2
+      IRRADIANCE_FIELDS,);
+    * sh = (powers, sh_out): the moments of the full radiance for the SH projection, L_c Omega
+      x^a y^b z^c for the exponents powers (P, 3) int64 (P = 0: none), into sh_out (6, P, 3);
     * totals (6, 4): sum L_c Omega (full radiance) and sum Omega.
     """
-    sets = set_nb.shape[0]
-    monomials = powers.shape[0]
+    code, width, rows, cols, grid, face_axes, transform = geometry
+    order, starts = located
+    bright_starts = bright[2]
+    powers = sh[0]
+    sets_count = sets[1].shape[0]
     degree = 0
-    for kk in range(monomials):
+    for kk in range(powers.shape[0]):
         degree = max(degree, powers[kk, 0] + powers[kk, 1] + powers[kk, 2])
     xp = np.ones((degree + 1, CHUNK))  # the chunk's direction components to the powers 0 .. degree
     yp = np.ones((degree + 1, CHUNK))
     zp = np.ones((degree + 1, CHUNK))
     energy = np.empty((3, CHUNK), dtype=np.float64)  # L_c Omega of the full radiance
-    cell_i = np.zeros(sets, dtype=np.int64)
-    cell_j = np.zeros(sets, dtype=np.int64)
-    geometry = np.empty((CHUNK, 4), dtype=np.float64)
+    cell_i = np.zeros(sets_count, dtype=np.int64)
+    cell_j = np.zeros(sets_count, dtype=np.int64)
+    texel = np.empty((CHUNK, 4), dtype=np.float64)
     fields = np.empty((CHUNK, RAW_FIELDS), dtype=np.float64)  # each texel's sums, once for every set
     points = np.empty((CHUNK, 2), dtype=np.float64)  # each texel's face coordinates (s, t)
     for f in range(row0, row1):
         p = bright_starts[f]
-        p_end = bright_starts[f + 1]
         for q0 in range(starts[f], starts[f + 1], CHUNK):
             q1 = min(q0 + CHUNK, starts[f + 1])
-            texel_geometry(code, width, rows, cols, grid, face_axes, transform, order, q0, q1, geometry)
-            for g in range(q1 - q0):
-                k = order[q0 + g]
-                dx = geometry[g, 0]
-                dy = geometry[g, 1]
-                dz = geometry[g, 2]
-                o = geometry[g, 3]
-                r32 = pixels[k, 0]
-                g32 = pixels[k, 1]
-                b32 = pixels[k, 2]
-                l0 = np.float64(r32) * o
-                l1 = np.float64(g32) * o
-                l2 = np.float64(b32) * o
-                energy[0, g] = l0
-                energy[1, g] = l1
-                energy[2, g] = l2
-                if p < p_end and bright_k[p] == k:  # the clamped rest (float32, as the split computed it)
-                    scale = bright_scale[p]
-                    p += 1
-                    l0 = np.float64(r32 * scale) * o
-                    l1 = np.float64(g32 * scale) * o
-                    l2 = np.float64(b32 * scale) * o
-                s, t = _face_point(face_axes, f, dx, dy, dz)
-                points[g, 0] = s
-                points[g, 1] = t
-                if irr_size > 0:
-                    ii = min(max(int((s + 1.0) * 0.5 * irr_size), 0), irr_size - 1)
-                    jj = min(max(int((t + 1.0) * 0.5 * irr_size), 0), irr_size - 1)
-                    base = ((f * irr_size + jj) * irr_size + ii) * IRRADIANCE_FIELDS
-                    irr_out[base + 0] += l0 * dx
-                    irr_out[base + 1] += l0 * dy
-                    irr_out[base + 2] += l0 * dz
-                    irr_out[base + 3] += l1 * dx
-                    irr_out[base + 4] += l1 * dy
-                    irr_out[base + 5] += l1 * dz
-                    irr_out[base + 6] += l2 * dx
-                    irr_out[base + 7] += l2 * dy
-                    irr_out[base + 8] += l2 * dz
-                if sets == 0:
-                    continue
-                y = max(luma[0] * l0 + luma[1] * l1 + luma[2] * l2, 0.0) + delta * o
-                v = fields[g]
-                v[0] = y
-                v[1] = l0
-                v[2] = l1
-                v[3] = l2
-                v[4] = o
-                v[5] = y * dx
-                v[6] = y * dy
-                v[7] = y * dz
-                v[8] = y * dx * dx
-                v[9] = y * dy * dy
-                v[10] = y * dz * dz
-                v[11] = y * dx * dy
-                v[12] = y * dx * dz
-                v[13] = y * dy * dz
-                v[14] = l0 * dx
-                v[15] = l0 * dy
-                v[16] = l0 * dz
-                v[17] = l1 * dx
-                v[18] = l1 * dy
-                v[19] = l1 * dz
-                v[20] = l2 * dx
-                v[21] = l2 * dy
-                v[22] = l2 * dz
-                v[23] = o * dx
-                v[24] = o * dy
-                v[25] = o * dz
-                v[26] = o * dx * dx
-                v[27] = o * dy * dy
-                v[28] = o * dz * dz
-                v[29] = o * dx * dy
-                v[30] = o * dx * dz
-                v[31] = o * dy * dz
+            texel_geometry(code, width, rows, cols, grid, face_axes, transform, order, q0, q1, texel)
+            p = _chunk_texels(
+                pixels,
+                order,
+                q0,
+                q1,
+                f,
+                face_axes,
+                bright,
+                p,
+                weights,
+                sets_count,
+                irradiance,
+                texel,
+                energy,
+                points,
+                fields,
+            )
             count = q1 - q0
-            # the chunk's totals and SH moments by plain loops over it (vectorized), in a fixed order
-            for c in range(3):
-                acc = 0.0
-                for g in range(count):
-                    acc += energy[c, g]
-                totals[f, c] += acc
-            acc = 0.0
-            for g in range(count):
-                acc += geometry[g, 3]
-            totals[f, 3] += acc
-            if monomials > 0:  # x^a y^b z^c for a + b + c <= the SH order (see texels.sh_powers)
-                for a in range(1, degree + 1):
-                    for g in range(count):
-                        xp[a, g] = xp[a - 1, g] * geometry[g, 0]
-                        yp[a, g] = yp[a - 1, g] * geometry[g, 1]
-                        zp[a, g] = zp[a - 1, g] * geometry[g, 2]
-                for kk in range(monomials):
-                    xa = xp[powers[kk, 0]]
-                    yb = yp[powers[kk, 1]]
-                    zc = zp[powers[kk, 2]]
-                    a0 = 0.0
-                    a1 = 0.0
-                    a2 = 0.0
-                    for g in range(count):
-                        m = xa[g] * yb[g] * zc[g]
-                        a0 += m * energy[0, g]
-                        a1 += m * energy[1, g]
-                        a2 += m * energy[2, g]
-                    sh_out[f, kk, 0] += a0
-                    sh_out[f, kk, 1] += a1
-                    sh_out[f, kk, 2] += a2
-            for ts in range(sets):  # a set at a time over the chunk: its boundaries and offset at hand
-                nb = set_nb[ts]
-                offset = set_offsets[ts]
-                edges = set_edges[ts]
-                bi = cell_i[ts]
-                bj = cell_j[ts]
-                for g in range(count):
-                    bi = _walk(edges, nb, bi, points[g, 0])
-                    bj = _walk(edges, nb, bj, points[g, 1])
-                    base = np.uint64(offset + ((f * nb + bj) * nb + bi) * RAW_FIELDS)
-                    row = fields[g]
-                    for c in range(np.uint64(RAW_FIELDS)):  # unsigned: no wraparound test, so LLVM vectorizes
-                        set_out[base + c] += row[c]
-                cell_i[ts] = bi
-                cell_j[ts] = bj
+            _add_totals(texel, energy, count, f, totals)
+            _add_sh_moments(texel, energy, count, f, sh, degree, xp, yp, zp)
+            _add_to_sets(points, fields, count, f, sets, cell_i, cell_j)
+
+
+@njit(inline="always", **JIT)
+def _chunk_texels(
+    pixels, order, q0, q1, f, face_axes, bright, p, weights, sets_count, irradiance, texel, energy, points, fields
+):
+    """The texels order[q0:q1] of face f (their geometry in texel (CHUNK, 4)): L_c Omega of the full
+    radiance into energy (3, CHUNK), face coordinates into points (CHUNK, 2), the irradiance
+    moments of the rest into the grid, and (when there are block sets) the RAW_FIELDS sums of the
+    rest into fields (CHUNK, RAW_FIELDS). p: face f's next bright texel; returns the one after the
+    chunk's."""
+    bright_k, bright_scale, bright_starts = bright
+    luma, delta = weights
+    irr_size, irr_out = irradiance
+    p_end = bright_starts[f + 1]
+    for g in range(q1 - q0):
+        k = order[q0 + g]
+        dx = texel[g, 0]
+        dy = texel[g, 1]
+        dz = texel[g, 2]
+        o = texel[g, 3]
+        r32 = pixels[k, 0]
+        g32 = pixels[k, 1]
+        b32 = pixels[k, 2]
+        l0 = np.float64(r32) * o
+        l1 = np.float64(g32) * o
+        l2 = np.float64(b32) * o
+        energy[0, g] = l0
+        energy[1, g] = l1
+        energy[2, g] = l2
+        if p < p_end and bright_k[p] == k:  # the clamped rest (float32, as the split computed it)
+            scale = bright_scale[p]
+            p += 1
+            l0 = np.float64(r32 * scale) * o
+            l1 = np.float64(g32 * scale) * o
+            l2 = np.float64(b32 * scale) * o
+        s, t = _face_point(face_axes, f, dx, dy, dz)
+        points[g, 0] = s
+        points[g, 1] = t
+        if irr_size > 0:
+            _add_irradiance(irr_out, irr_size, f, s, t, l0, l1, l2, dx, dy, dz)
+        if sets_count > 0:
+            y = max(luma[0] * l0 + luma[1] * l1 + luma[2] * l2, 0.0) + delta * o
+            _raw_fields(fields[g], y, l0, l1, l2, o, dx, dy, dz)
+    return p
+
+
+@njit(inline="always", **JIT)
+def _add_irradiance(irr_out, irr_size, f, s, t, l0, l1, l2, dx, dy, dz):
+    """Add one texel's irradiance moments L_c Omega d (rest) to its cell of the irradiance grid."""
+    ii = min(max(int((s + 1.0) * 0.5 * irr_size), 0), irr_size - 1)
+    jj = min(max(int((t + 1.0) * 0.5 * irr_size), 0), irr_size - 1)
+    base = ((f * irr_size + jj) * irr_size + ii) * IRRADIANCE_FIELDS
+    irr_out[base + 0] += l0 * dx
+    irr_out[base + 1] += l0 * dy
+    irr_out[base + 2] += l0 * dz
+    irr_out[base + 3] += l1 * dx
+    irr_out[base + 4] += l1 * dy
+    irr_out[base + 5] += l1 * dz
+    irr_out[base + 6] += l2 * dx
+    irr_out[base + 7] += l2 * dy
+    irr_out[base + 8] += l2 * dz
+
+
+@njit(inline="always", **JIT)
+def _raw_fields(v, y, l0, l1, l2, o, dx, dy, dz):
+    """One texel's RAW_FIELDS sums into v: luminance weight y, energies L_c Omega (rest), solid
+    angle o, direction d."""
+    v[0] = y
+    v[1] = l0
+    v[2] = l1
+    v[3] = l2
+    v[4] = o
+    v[5] = y * dx
+    v[6] = y * dy
+    v[7] = y * dz
+    v[8] = y * dx * dx
+    v[9] = y * dy * dy
+    v[10] = y * dz * dz
+    v[11] = y * dx * dy
+    v[12] = y * dx * dz
+    v[13] = y * dy * dz
+    v[14] = l0 * dx
+    v[15] = l0 * dy
+    v[16] = l0 * dz
+    v[17] = l1 * dx
+    v[18] = l1 * dy
+    v[19] = l1 * dz
+    v[20] = l2 * dx
+    v[21] = l2 * dy
+    v[22] = l2 * dz
+    v[23] = o * dx
+    v[24] = o * dy
+    v[25] = o * dz
+    v[26] = o * dx * dx
+    v[27] = o * dy * dy
+    v[28] = o * dz * dz
+    v[29] = o * dx * dy
+    v[30] = o * dx * dz
+    v[31] = o * dy * dz
+
+
+@njit(inline="always", **JIT)
+def _add_totals(texel, energy, count, f, totals):
+    """Add a chunk's sum L_c Omega and sum Omega to totals[f] (plain loops over it: vectorized, in
+    a fixed order)."""
+    for c in range(3):
+        acc = 0.0
+        for g in range(count):
+            acc += energy[c, g]
+        totals[f, c] += acc
+    acc = 0.0
+    for g in range(count):
+        acc += texel[g, 3]
+    totals[f, 3] += acc
+
+
+@njit(inline="always", **JIT)
+def _add_sh_moments(texel, energy, count, f, sh, degree, xp, yp, zp):
+    """Add a chunk's SH moments L_c Omega x^a y^b z^c (a + b + c <= the SH order, see
+    texels.sh_powers) to sh_out[f]: the powers of the directions by plain loops into xp, yp, zp
+    (degree + 1, CHUNK), then one loop over the chunk per monomial (vectorized, fixed order)."""
+    powers, sh_out = sh
+    if powers.shape[0] == 0:
+        return
+    for a in range(1, degree + 1):
+        for g in range(count):
+            xp[a, g] = xp[a - 1, g] * texel[g, 0]
+            yp[a, g] = yp[a - 1, g] * texel[g, 1]
+            zp[a, g] = zp[a - 1, g] * texel[g, 2]
+    for kk in range(powers.shape[0]):
+        xa = xp[powers[kk, 0]]
+        yb = yp[powers[kk, 1]]
+        zc = zp[powers[kk, 2]]
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for g in range(count):
+            m = xa[g] * yb[g] * zc[g]
+            a0 += m * energy[0, g]
+            a1 += m * energy[1, g]
+            a2 += m * energy[2, g]
+        sh_out[f, kk, 0] += a0
+        sh_out[f, kk, 1] += a1
+        sh_out[f, kk, 2] += a2
+
+
+@njit(inline="always", **JIT)
+def _add_to_sets(points, fields, count, f, sets, cell_i, cell_j):
+    """Add a chunk's RAW_FIELDS sums to the cells of every block set: a set at a time over the chunk
+    (its boundaries and offset at hand), each texel's cell found by walking from the previous
+    texel's (cell_i, cell_j (sets,) int64 carry it from chunk to chunk)."""
+    set_edges, set_nb, set_offsets, set_out = sets
+    for ts in range(set_nb.shape[0]):
+        nb = set_nb[ts]
+        offset = set_offsets[ts]
+        edges = set_edges[ts]
+        bi = cell_i[ts]
+        bj = cell_j[ts]
+        for g in range(count):
+            bi = _walk(edges, nb, bi, points[g, 0])
+            bj = _walk(edges, nb, bj, points[g, 1])
+            base = np.uint64(offset + ((f * nb + bj) * nb + bi) * RAW_FIELDS)
+            row = fields[g]
+            for c in range(np.uint64(RAW_FIELDS)):  # unsigned: no wraparound test, so LLVM vectorizes
+                set_out[base + c] += row[c]
+        cell_i[ts] = bi
+        cell_j[ts] = bj
 
 
 @njit(**JIT)
