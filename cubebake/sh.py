@@ -739,25 +739,12 @@ def _cosine_convolve(fine: np.ndarray, size: int) -> np.ndarray:
     from .kernels import sh as kernels
     from .kernels._threads import run_rows
 
-    geometry, moments, fine_w, offsets, stop = _moment_quadtree(fine)
+    quadtree = _moment_quadtree(fine)
     normals = cubemap.texel_directions(size).reshape(-1, 3)
     tile = IRRADIANCE_TILE
     rows = 6 * (-(-size // tile))
     e = np.empty((normals.shape[0], 3))
-    run_rows(
-        kernels.cosine_convolve_tiles,
-        rows,
-        normals,
-        size,
-        tile,
-        geometry,
-        moments,
-        fine_w,
-        offsets,
-        stop,
-        e,
-        min_rows=1,
-    )
+    run_rows(kernels.cosine_convolve_tiles, rows, normals, size, tile, quadtree, e, min_rows=1)
     return e
 
 

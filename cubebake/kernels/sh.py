@@ -98,7 +98,7 @@ def _node_test(geometry, g, mx, my, mz, cb, sb):
 
 
 @njit(**JIT)
-def cosine_convolve_tiles(normals, size, tile, geometry, moments, fine_w, offsets, stop, out, row0, row1):
+def cosine_convolve_tiles(normals, size, tile, quadtree, out, row0, row1):
     """E_c(n) = sum over fine texels q of max(n . W_qc, 0) for every output normal, C = 3 channels,
     a tile of neighbouring normals at a time, by one walk of a moment quadtree per tile.
 
@@ -106,6 +106,7 @@ def cosine_convolve_tiles(normals, size, tile, geometry, moments, fine_w, offset
     size : output face size; tile : tile edge in texels (tiles of tile x tile normals on a face,
     smaller at the right and bottom edges); the work items are the 6 ceil(size / tile) tile rows
     row0 .. row1 - 1 (row r = face * ceil(size / tile) + tile row).
+    quadtree = (geometry, moments, fine_w, offsets, stop):
     offsets : (levels + 1,) int64, first node of each quadtree level (level 0 = the roots, the
     last level = the fine texels; ``offsets[-1]`` = node count). The children of node g of level l
     are nodes offsets[l+1] + 4 (g - offsets[l]) + 0..3, so all descendants of a node at any level
@@ -143,15 +144,13 @@ def cosine_convolve_tiles(normals, size, tile, geometry, moments, fine_w, offset
     Each output texel is written by one call, its terms summed in a fixed order (walk order,
     blocks in order, fixed vector lanes), so the result does not depend on the thread count.
     """
+    geometry, moments, fine_w, offsets, stop = quadtree
     levels = offsets.shape[0] - 1
-    roots = offsets[1]
     nt = (size + tile - 1) // tile
-    fine = offsets[levels - 1]
-    nfine = offsets[levels] - fine
+    nfine = offsets[levels] - offsets[levels - 1]
     span = 1
     for _ in range(levels - 1 - stop):
         span *= 4
-    spanu = np.uint64(span)
     walked = geometry.shape[0]
     frontier = np.empty(walked, np.int64)
     following = np.empty(walked, np.int64)
@@ -167,130 +166,178 @@ def cosine_convolve_tiles(normals, size, tile, geometry, moments, fine_w, offset
         j1 = min(size, j0 + tile)
         for i0 in range(0, size, tile):
             i1 = min(size, i0 + tile)
-            # the tile's normals and their cone (m, beta)
-            cnt = 0
-            mx = 0.0
-            my = 0.0
-            mz = 0.0
-            for j in range(j0, j1):
-                for i in range(i0, i1):
-                    q = (f * size + j) * size + i
-                    tile_q[cnt] = q
-                    tile_n[0, cnt] = normals[q, 0]
-                    tile_n[1, cnt] = normals[q, 1]
-                    tile_n[2, cnt] = normals[q, 2]
-                    mx += normals[q, 0]
-                    my += normals[q, 1]
-                    mz += normals[q, 2]
-                    cnt += 1
-            inv = 1.0 / np.sqrt(mx * mx + my * my + mz * mz)
-            mx *= inv
-            my *= inv
-            mz *= inv
-            cb = 1.0
-            for k in range(cnt):
-                cb = min(cb, mx * tile_n[0, k] + my * tile_n[1, k] + mz * tile_n[2, k])
-            sb = np.sqrt(max(0.0, 1.0 - cb * cb)) + 1e-7
-            for c in range(3):
-                tile_n[c, cnt] = tile_n[c, cnt - 1]
-            # walk levels 0 .. stop: nodes above every horizon -> above[], open ones -> frontier[]
-            n_above = 0
-            width = 0
-            for g in range(roots):
-                t, s = _node_test(geometry, g, mx, my, mz, cb, sb)
-                above[n_above] = g
-                n_above += 1 if t > s else 0
-                frontier[width] = g
-                width += 1 if abs(t) <= s else 0
-            for level in range(1, stop + 1):
-                parent = offsets[level - 1]
-                child = offsets[level]
-                opened = 0
-                for k in range(width):
-                    first = child + 4 * (frontier[k] - parent)
-                    for g in range(first, first + 4):
-                        t, s = _node_test(geometry, g, mx, my, mz, cb, sb)
-                        above[n_above] = g
-                        n_above += 1 if t > s else 0
-                        following[opened] = g
-                        opened += 1 if abs(t) <= s else 0
-                frontier, following = following, frontier
-                width = opened
-            w0 = w1 = w2 = w3 = w4 = w5 = w6 = w7 = w8 = 0.0
-            for k in range(n_above):
-                g = above[k]
-                w0 += moments[g, 0]
-                w1 += moments[g, 1]
-                w2 += moments[g, 2]
-                w3 += moments[g, 3]
-                w4 += moments[g, 4]
-                w5 += moments[g, 5]
-                w6 += moments[g, 6]
-                w7 += moments[g, 7]
-                w8 += moments[g, 8]
-            # the band: fine texels under the open nodes, in blocks of BAND_CHUNK
-            base = offsets[stop]
-            nb = width * span
+            cnt, mx, my, mz, cb, sb = _tile_cone(normals, f, size, j0, j1, i0, i1, tile_n, tile_q)
+            n_above, width, open_nodes = _walk_tile(
+                geometry, offsets, stop, mx, my, mz, cb, sb, above, frontier, following
+            )
+            w = _above_moment(moments, above, n_above)
+            nb = width * span  # fine texels in the band
             blocks = (nb + BAND_CHUNK - 1) // BAND_CHUNK
             if blocks > band.shape[0]:
                 band = np.empty((max(blocks, 2 * band.shape[0]), 9, BAND_CHUNK))
-            for k in range(width):
-                run = np.uint64(frontier[k] - base)
-                block = np.uint64((k * span) // BAND_CHUNK)
-                pos = np.uint64((k * span) % BAND_CHUNK)
-                for c in range(9):
-                    for b in range(spanu):
-                        band[block, c, pos + b] = fine_w[run, c, b]
-            for k in range(cnt + 1):
-                acc[k, 0] = 0.0
-                acc[k, 1] = 0.0
-                acc[k, 2] = 0.0
-            for block in range(blocks):
-                bu = np.uint64(block)
-                length = np.uint64(min(BAND_CHUNK, nb - block * BAND_CHUNK))
-                for k in range(0, cnt, 2):
-                    nx = tile_n[0, k]
-                    ny = tile_n[1, k]
-                    nz = tile_n[2, k]
-                    ox = tile_n[0, k + 1]
-                    oy = tile_n[1, k + 1]
-                    oz = tile_n[2, k + 1]
-                    a0 = 0.0
-                    a1 = 0.0
-                    a2 = 0.0
-                    b0 = 0.0
-                    b1 = 0.0
-                    b2 = 0.0
-                    for b in range(length):  # unsigned: no wraparound test, so LLVM vectorizes
-                        x0 = band[bu, 0, b]
-                        x1 = band[bu, 1, b]
-                        x2 = band[bu, 2, b]
-                        x3 = band[bu, 3, b]
-                        x4 = band[bu, 4, b]
-                        x5 = band[bu, 5, b]
-                        x6 = band[bu, 6, b]
-                        x7 = band[bu, 7, b]
-                        x8 = band[bu, 8, b]
-                        a0 += max(nx * x0 + ny * x1 + nz * x2, 0.0)
-                        a1 += max(nx * x3 + ny * x4 + nz * x5, 0.0)
-                        a2 += max(nx * x6 + ny * x7 + nz * x8, 0.0)
-                        b0 += max(ox * x0 + oy * x1 + oz * x2, 0.0)
-                        b1 += max(ox * x3 + oy * x4 + oz * x5, 0.0)
-                        b2 += max(ox * x6 + oy * x7 + oz * x8, 0.0)
-                    acc[k, 0] += a0
-                    acc[k, 1] += a1
-                    acc[k, 2] += a2
-                    acc[k + 1, 0] += b0
-                    acc[k + 1, 1] += b1
-                    acc[k + 1, 2] += b2
-            for k in range(cnt):
-                nx = tile_n[0, k]
-                ny = tile_n[1, k]
-                nz = tile_n[2, k]
-                q = tile_q[k]
-                out[q, 0] = (nx * w0 + ny * w1 + nz * w2) + acc[k, 0]
-                out[q, 1] = (nx * w3 + ny * w4 + nz * w5) + acc[k, 1]
-                out[q, 2] = (nx * w6 + ny * w7 + nz * w8) + acc[k, 2]
+            _gather_band(fine_w, open_nodes, width, offsets[stop], span, band)
+            _band_sums(band, nb, tile_n, cnt, acc)
+            _store_tile(w, tile_n, tile_q, cnt, acc, out)
+
+
+@njit(inline="always", **JIT)
+def _tile_cone(normals, f, size, j0, j1, i0, i1, tile_n, tile_q):
+    """The normals of the tile (rows j0 .. j1 - 1, columns i0 .. i1 - 1 of face f) into tile_n
+    (3, lanes) and their indices into tile_q, the last one repeated in the spare lane; returns
+    (count, m (3), cos beta, sin beta): their cone (m, beta), sin beta rounded up by 1e-7."""
+    cnt = 0
+    mx = 0.0
+    my = 0.0
+    mz = 0.0
+    for j in range(j0, j1):
+        for i in range(i0, i1):
+            q = (f * size + j) * size + i
+            tile_q[cnt] = q
+            tile_n[0, cnt] = normals[q, 0]
+            tile_n[1, cnt] = normals[q, 1]
+            tile_n[2, cnt] = normals[q, 2]
+            mx += normals[q, 0]
+            my += normals[q, 1]
+            mz += normals[q, 2]
+            cnt += 1
+    inv = 1.0 / np.sqrt(mx * mx + my * my + mz * mz)
+    mx *= inv
+    my *= inv
+    mz *= inv
+    cb = 1.0
+    for k in range(cnt):
+        cb = min(cb, mx * tile_n[0, k] + my * tile_n[1, k] + mz * tile_n[2, k])
+    sb = np.sqrt(max(0.0, 1.0 - cb * cb)) + 1e-7
+    for c in range(3):
+        tile_n[c, cnt] = tile_n[c, cnt - 1]
+    return cnt, mx, my, mz, cb, sb
+
+
+@njit(inline="always", **JIT)
+def _walk_tile(geometry, offsets, stop, mx, my, mz, cb, sb, above, frontier, following):
+    """Walk levels 0 .. stop for a tile of cone (m, beta): the nodes above every normal's horizon
+    into above, the nodes still open at level ``stop`` into one of frontier and following (the
+    other is the walk's scratch). Returns (how many above, how many open, the array holding the
+    open ones)."""
+    n_above = 0
+    width = 0
+    for g in range(offsets[1]):
+        t, s = _node_test(geometry, g, mx, my, mz, cb, sb)
+        above[n_above] = g
+        n_above += 1 if t > s else 0
+        frontier[width] = g
+        width += 1 if abs(t) <= s else 0
+    for level in range(1, stop + 1):
+        parent = offsets[level - 1]
+        child = offsets[level]
+        opened = 0
+        for k in range(width):
+            first = child + 4 * (frontier[k] - parent)
+            for g in range(first, first + 4):
+                t, s = _node_test(geometry, g, mx, my, mz, cb, sb)
+                above[n_above] = g
+                n_above += 1 if t > s else 0
+                following[opened] = g
+                opened += 1 if abs(t) <= s else 0
+        frontier, following = following, frontier
+        width = opened
+    return n_above, width, frontier
+
+
+@njit(inline="always", **JIT)
+def _above_moment(moments, above, n_above):
+    """W_above: the sum of the moments (9) of the nodes above[:n_above], in walk order."""
+    w0 = w1 = w2 = w3 = w4 = w5 = w6 = w7 = w8 = 0.0
+    for k in range(n_above):
+        g = above[k]
+        w0 += moments[g, 0]
+        w1 += moments[g, 1]
+        w2 += moments[g, 2]
+        w3 += moments[g, 3]
+        w4 += moments[g, 4]
+        w5 += moments[g, 5]
+        w6 += moments[g, 6]
+        w7 += moments[g, 7]
+        w8 += moments[g, 8]
+    return w0, w1, w2, w3, w4, w5, w6, w7, w8
+
+
+@njit(inline="always", **JIT)
+def _gather_band(fine_w, open_nodes, width, base, span, band):
+    """The band: the fine texels under the open nodes open_nodes[:width] of level ``stop`` (its first
+    node ``base``), run after run of span texels, into blocks of BAND_CHUNK of band (blocks, 9,
+    BAND_CHUNK)."""
+    spanu = np.uint64(span)
+    for k in range(width):
+        run = np.uint64(open_nodes[k] - base)
+        block = np.uint64((k * span) // BAND_CHUNK)
+        pos = np.uint64((k * span) % BAND_CHUNK)
+        for c in range(9):
+            for b in range(spanu):
+                band[block, c, pos + b] = fine_w[run, c, b]
+
+
+@njit(inline="always", **JIT)
+def _band_sums(band, nb, tile_n, cnt, acc):
+    """acc[k, c] = sum over the band's nb fine texels of max(n_k . W_qc, 0) for the tile's normals
+    tile_n[:, :cnt] (two per pass, sharing the loads; the spare lane pairs an odd last one), block
+    by block of BAND_CHUNK."""
+    for k in range(cnt + 1):
+        acc[k, 0] = 0.0
+        acc[k, 1] = 0.0
+        acc[k, 2] = 0.0
+    for block in range((nb + BAND_CHUNK - 1) // BAND_CHUNK):
+        bu = np.uint64(block)
+        length = np.uint64(min(BAND_CHUNK, nb - block * BAND_CHUNK))
+        for k in range(0, cnt, 2):
+            nx = tile_n[0, k]
+            ny = tile_n[1, k]
+            nz = tile_n[2, k]
+            ox = tile_n[0, k + 1]
+            oy = tile_n[1, k + 1]
+            oz = tile_n[2, k + 1]
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            b0 = 0.0
+            b1 = 0.0
+            b2 = 0.0
+            for b in range(length):  # unsigned: no wraparound test, so LLVM vectorizes
+                x0 = band[bu, 0, b]
+                x1 = band[bu, 1, b]
+                x2 = band[bu, 2, b]
+                x3 = band[bu, 3, b]
+                x4 = band[bu, 4, b]
+                x5 = band[bu, 5, b]
+                x6 = band[bu, 6, b]
+                x7 = band[bu, 7, b]
+                x8 = band[bu, 8, b]
+                a0 += max(nx * x0 + ny * x1 + nz * x2, 0.0)
+                a1 += max(nx * x3 + ny * x4 + nz * x5, 0.0)
+                a2 += max(nx * x6 + ny * x7 + nz * x8, 0.0)
+                b0 += max(ox * x0 + oy * x1 + oz * x2, 0.0)
+                b1 += max(ox * x3 + oy * x4 + oz * x5, 0.0)
+                b2 += max(ox * x6 + oy * x7 + oz * x8, 0.0)
+            acc[k, 0] += a0
+            acc[k, 1] += a1
+            acc[k, 2] += a2
+            acc[k + 1, 0] += b0
+            acc[k + 1, 1] += b1
+            acc[k + 1, 2] += b2
+
+
+@njit(inline="always", **JIT)
+def _store_tile(w, tile_n, tile_q, cnt, acc, out):
+    """E(n) = n . W_above + the band's sum, for the tile's normals, into out."""
+    w0, w1, w2, w3, w4, w5, w6, w7, w8 = w
+    for k in range(cnt):
+        nx = tile_n[0, k]
+        ny = tile_n[1, k]
+        nz = tile_n[2, k]
+        q = tile_q[k]
+        out[q, 0] = (nx * w0 + ny * w1 + nz * w2) + acc[k, 0]
+        out[q, 1] = (nx * w3 + ny * w4 + nz * w5) + acc[k, 1]
+        out[q, 2] = (nx * w6 + ny * w7 + nz * w8) + acc[k, 2]
 
 
 _sh_basis_called = njit(**JIT)(sh_basis_into.py_func)
