@@ -93,6 +93,10 @@ LANE_JIT = dict(JIT, error_model="numpy")
 # The lane bodies (_series_lanes, _wide_lanes, _pow_unit) are plain functions, not numba-inlined:
 # LLVM inlines them into _run_taps's loops all the same (same speed measured), where numba's
 # inline="always" re-typed each of their six call sites and cost ~2-3 s of the cold compile.
+# The small helpers inside the lane bodies (_tap_record, _along, _accumulate, _exp32) are
+# numba-inlined: as plain functions LLVM optimized each on its own first and the lanes' float
+# rounding changed (a bake's bytes with it); inlined, the machine code is the old one's, for a
+# little more compile time (docs/kernel-cache.md, "Helpers in the kernels").
 
 TILE_X = 4
 TILE_Y = 4
@@ -294,6 +298,62 @@ def _ellipse_range(a_c, a_w, a_other, kk):
     return min(r1, r2), max(r1, r2)
 
 
+@njit(inline="always", **LANE_JIT)
+def _tap_record(taps, index):
+    """Tap record taps[index] (TAP_FIELDS, see cubebake.kernels.texels) as (energies (E0, E1, E2, A),
+    offsets (o0, o1, o2, oA: 12), mx, my, mz, mu, the luminance's covariance Sigma (xx yy zz xy xz
+    yz), the solid angle's second moment (the same six))."""
+    t = taps[index]
+    energies = (t[0], t[1], t[2], t[22])
+    offsets = (t[13], t[14], t[15], t[16], t[17], t[18], t[19], t[20], t[21], t[23], t[24], t[25])
+    spread_l = (t[7], t[8], t[9], t[10], t[11], t[12])
+    spread_a = (t[26], t[27], t[28], t[29], t[30], t[31])
+    return energies, offsets, t[3], t[4], t[5], t[6], spread_l, spread_a
+
+
+@njit(inline="always", **LANE_JIT)
+def _along(buf, l, spread):
+    """R^T Sigma R for lane l (buf's products R R^T, off-diagonal ones doubled) and a spread Sigma
+    (xx yy zz xy xz yz)."""
+    sxx, syy, szz, sxy, sxz, syz = spread
+    return (
+        sxx * buf[_PXX * LANES + l]
+        + syy * buf[_PYY * LANES + l]
+        + szz * buf[_PZZ * LANES + l]
+        + sxy * buf[_PXY * LANES + l]
+        + sxz * buf[_PXZ * LANES + l]
+        + syz * buf[_PYZ * LANES + l]
+    )
+
+
+@njit(inline="always", **LANE_JIT)
+def _accumulate(buf, l, energies, offsets, base, base_a, slope, slope_a, rx, ry, rz):
+    """Add one tap's terms of (2) to lane l's sums N_c and A: E_c base + slope R . o_c (the solid
+    angle with base_a, slope_a)."""
+    e0, e1, e2, e3 = energies
+    o0x, o0y, o0z, o1x, o1y, o1z, o2x, o2y, o2z, o3x, o3y, o3z = offsets
+    buf[_A0 * LANES + l] += e0 * base + slope * (rx * o0x + ry * o0y + rz * o0z)
+    buf[_A1 * LANES + l] += e1 * base + slope * (rx * o1x + ry * o1y + rz * o1z)
+    buf[_A2 * LANES + l] += e2 * base + slope * (rx * o2x + ry * o2y + rz * o2z)
+    buf[_A3 * LANES + l] += e3 * base_a + slope_a * (rx * o3x + ry * o3y + rz * o3z)
+
+
+@njit(inline="always", **LANE_JIT)
+def _exp32(w):
+    """exp(32 w) as p(w)^32, p the degree-6 Taylor polynomial of exp (see the module docstring)."""
+    one = np.float32(1.0)
+    w2 = w * w
+    p = (one + w) + w2 * (
+        (np.float32(0.5) + np.float32(1.0 / 6.0) * w)
+        + w2 * ((np.float32(1.0 / 24.0) + np.float32(1.0 / 120.0) * w) + np.float32(1.0 / 720.0) * w2)
+    )
+    p = p * p
+    p = p * p
+    p = p * p
+    p = p * p
+    return p * p
+
+
 @njit(**LANE_JIT)
 def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
     """Accumulate one tap into the LANES row accumulators (lobes with 1 - cos_cut <= 0.6).
@@ -306,38 +366,7 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
     (``atanh_series``, 1 - cos_cut <= FAST_LOG_MAX_Y), or its Taylor polynomial of degree 6 where
     that is accurate enough (:func:`_short_series`: no division).
     """
-    e0 = taps[index, 0]
-    e1 = taps[index, 1]
-    e2 = taps[index, 2]
-    mx = taps[index, 3]
-    my = taps[index, 4]
-    mz = taps[index, 5]
-    mu = taps[index, 6]
-    sxx = taps[index, 7]
-    syy = taps[index, 8]
-    szz = taps[index, 9]
-    sxy = taps[index, 10]
-    sxz = taps[index, 11]
-    syz = taps[index, 12]
-    o0x = taps[index, 13]
-    o0y = taps[index, 14]
-    o0z = taps[index, 15]
-    o1x = taps[index, 16]
-    o1y = taps[index, 17]
-    o1z = taps[index, 18]
-    o2x = taps[index, 19]
-    o2y = taps[index, 20]
-    o2z = taps[index, 21]
-    e3 = taps[index, 22]
-    o3x = taps[index, 23]
-    o3y = taps[index, 24]
-    o3z = taps[index, 25]
-    axx = taps[index, 26]
-    ayy = taps[index, 27]
-    azz = taps[index, 28]
-    axy = taps[index, 29]
-    axz = taps[index, 30]
-    ayz = taps[index, 31]
+    energies, offsets, mx, my, mz, mu, spread_l, spread_a = _tap_record(taps, index)
     one = np.float32(1.0)
     half = np.float32(0.5)
     # w = (e - 2) ln(x) / 32 = -(e - 2) / 32 (-ln(1 - y)), in terms of h = 2 y = |R - m|^2 + mu:
@@ -383,25 +412,10 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
         else:  # beyond the cutoff (h > hcut) the value is not used
             h2 = h * h
             w = h * ((k1 + k2 * h) + h2 * ((k3 + k4 * h) + h2 * (k5 + k6 * h)))
-        w2 = w * w
-        p = (one + w) + w2 * (
-            (half + np.float32(1.0 / 6.0) * w)
-            + w2 * ((np.float32(1.0 / 24.0) + np.float32(1.0 / 120.0) * w) + np.float32(1.0 / 720.0) * w2)
-        )
-        p = p * p
-        p = p * p
-        p = p * p
-        p = p * p
-        p = p * p
+        p = _exp32(w)
         x = one - half * h
-        pxx = buf[_PXX * LANES + l]
-        pyy = buf[_PYY * LANES + l]
-        pzz = buf[_PZZ * LANES + l]
-        pxy = buf[_PXY * LANES + l]
-        pxz = buf[_PXZ * LANES + l]
-        pyz = buf[_PYZ * LANES + l]
-        qv = sxx * pxx + syy * pyy + szz * pzz + sxy * pxy + sxz * pxz + syz * pyz
-        qa = axx * pxx + ayy * pyy + azz * pzz + axy * pxy + axz * pxz + ayz * pyz
+        qv = _along(buf, l, spread_l)
+        qa = _along(buf, l, spread_a)
         xx = x * x
         base = p * (xx + c2 * qv * (one + spread * qv))
         base_a = p * (xx + c2 * qa * (one + spread * qa))
@@ -410,10 +424,7 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
         base = base if inside else np.float32(0.0)
         base_a = base_a if inside else np.float32(0.0)
         slope = slope if inside else np.float32(0.0)
-        buf[_A0 * LANES + l] += e0 * base + slope * (rx * o0x + ry * o0y + rz * o0z)
-        buf[_A1 * LANES + l] += e1 * base + slope * (rx * o1x + ry * o1y + rz * o1z)
-        buf[_A2 * LANES + l] += e2 * base + slope * (rx * o2x + ry * o2y + rz * o2z)
-        buf[_A3 * LANES + l] += e3 * base_a + slope * (rx * o3x + ry * o3y + rz * o3z)
+        _accumulate(buf, l, energies, offsets, base, base_a, slope, slope, rx, ry, rz)
 
 
 @njit(inline="always", **JIT)
@@ -479,38 +490,7 @@ def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, band):
     which is what they all take when the caller knows the spread is small on every lane
     (:func:`_run_taps`); the band's two powers are then not computed.
     """
-    e0 = taps[index, 0]
-    e1 = taps[index, 1]
-    e2 = taps[index, 2]
-    mx = taps[index, 3]
-    my = taps[index, 4]
-    mz = taps[index, 5]
-    mu = taps[index, 6]
-    sxx = taps[index, 7]
-    syy = taps[index, 8]
-    szz = taps[index, 9]
-    sxy = taps[index, 10]
-    sxz = taps[index, 11]
-    syz = taps[index, 12]
-    o0x = taps[index, 13]
-    o0y = taps[index, 14]
-    o0z = taps[index, 15]
-    o1x = taps[index, 16]
-    o1y = taps[index, 17]
-    o1z = taps[index, 18]
-    o2x = taps[index, 19]
-    o2y = taps[index, 20]
-    o2z = taps[index, 21]
-    e3 = taps[index, 22]
-    o3x = taps[index, 23]
-    o3y = taps[index, 24]
-    o3z = taps[index, 25]
-    axx = taps[index, 26]
-    ayy = taps[index, 27]
-    azz = taps[index, 28]
-    axy = taps[index, 29]
-    axz = taps[index, 30]
-    ayz = taps[index, 31]
+    energies, offsets, mx, my, mz, mu, spread_l, spread_a = _tap_record(taps, index)
     one = np.float32(1.0)
     tiny = np.float32(1e-15)  # x below it counts as 1e-15: 1 / x^2 stays finite in float32
     k1_scale = z_scale + np.float32(1.0 / 64.0)  # (e + 1) / 64
@@ -527,14 +507,8 @@ def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, band):
         xc = max(x, tiny)
         p = _pow_unit(xc, z_scale)
         inv_x = one / xc
-        pxx = buf[_PXX * LANES + l]
-        pyy = buf[_PYY * LANES + l]
-        pzz = buf[_PZZ * LANES + l]
-        pxy = buf[_PXY * LANES + l]
-        pxz = buf[_PXZ * LANES + l]
-        pyz = buf[_PYZ * LANES + l]
-        qv = sxx * pxx + syy * pyy + szz * pzz + sxy * pxy + sxz * pxz + syz * pyz
-        qa = axx * pxx + ayy * pyy + azz * pzz + axy * pxy + axz * pxz + ayz * pyz
+        qv = _along(buf, l, spread_l)
+        qa = _along(buf, l, spread_a)
         base = p * (one + c2 * qv * inv_x * inv_x)
         base_a = p * (one + c2 * qa * inv_x * inv_x)
         slope = e32 * p * inv_x
@@ -548,10 +522,7 @@ def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, band):
         slope = slope if inside else np.float32(0.0)
         base_a = base_a if inside_a else np.float32(0.0)
         slope_a = slope_a if inside_a else np.float32(0.0)
-        buf[_A0 * LANES + l] += e0 * base + slope * (rx * o0x + ry * o0y + rz * o0z)
-        buf[_A1 * LANES + l] += e1 * base + slope * (rx * o1x + ry * o1y + rz * o1z)
-        buf[_A2 * LANES + l] += e2 * base + slope * (rx * o2x + ry * o2y + rz * o2z)
-        buf[_A3 * LANES + l] += e3 * base_a + slope_a * (rx * o3x + ry * o3y + rz * o3z)
+        _accumulate(buf, l, energies, offsets, base, base_a, slope, slope_a, rx, ry, rz)
 
 
 @njit(inline="always", **LANE_JIT)
