@@ -93,6 +93,10 @@ LANE_JIT = dict(JIT, error_model="numpy")
 # The lane bodies (_series_lanes, _wide_lanes, _pow_unit) are plain functions, not numba-inlined:
 # LLVM inlines them into _run_taps's loops all the same (same speed measured), where numba's
 # inline="always" re-typed each of their six call sites and cost ~2-3 s of the cold compile.
+# The small helpers inside the lane bodies (_tap_record, _along, _accumulate, _exp32) are
+# numba-inlined: as plain functions LLVM optimized each on its own first and the lanes' float
+# rounding changed (a bake's bytes with it); inlined, the machine code is the old one's, for a
+# little more compile time (docs/kernel-cache.md, "Helpers in the kernels").
 
 TILE_X = 4
 TILE_Y = 4
@@ -294,6 +298,62 @@ def _ellipse_range(a_c, a_w, a_other, kk):
     return min(r1, r2), max(r1, r2)
 
 
+@njit(inline="always", **LANE_JIT)
+def _tap_record(taps, index):
+    """Tap record taps[index] (TAP_FIELDS, see cubebake.kernels.texels) as (energies (E0, E1, E2, A),
+    offsets (o0, o1, o2, oA: 12), mx, my, mz, mu, the luminance's covariance Sigma (xx yy zz xy xz
+    yz), the solid angle's second moment (the same six))."""
+    t = taps[index]
+    energies = (t[0], t[1], t[2], t[22])
+    offsets = (t[13], t[14], t[15], t[16], t[17], t[18], t[19], t[20], t[21], t[23], t[24], t[25])
+    spread_l = (t[7], t[8], t[9], t[10], t[11], t[12])
+    spread_a = (t[26], t[27], t[28], t[29], t[30], t[31])
+    return energies, offsets, t[3], t[4], t[5], t[6], spread_l, spread_a
+
+
+@njit(inline="always", **LANE_JIT)
+def _along(buf, l, spread):
+    """R^T Sigma R for lane l (buf's products R R^T, off-diagonal ones doubled) and a spread Sigma
+    (xx yy zz xy xz yz)."""
+    sxx, syy, szz, sxy, sxz, syz = spread
+    return (
+        sxx * buf[_PXX * LANES + l]
+        + syy * buf[_PYY * LANES + l]
+        + szz * buf[_PZZ * LANES + l]
+        + sxy * buf[_PXY * LANES + l]
+        + sxz * buf[_PXZ * LANES + l]
+        + syz * buf[_PYZ * LANES + l]
+    )
+
+
+@njit(inline="always", **LANE_JIT)
+def _accumulate(buf, l, energies, offsets, base, base_a, slope, slope_a, rx, ry, rz):
+    """Add one tap's terms of (2) to lane l's sums N_c and A: E_c base + slope R . o_c (the solid
+    angle with base_a, slope_a)."""
+    e0, e1, e2, e3 = energies
+    o0x, o0y, o0z, o1x, o1y, o1z, o2x, o2y, o2z, o3x, o3y, o3z = offsets
+    buf[_A0 * LANES + l] += e0 * base + slope * (rx * o0x + ry * o0y + rz * o0z)
+    buf[_A1 * LANES + l] += e1 * base + slope * (rx * o1x + ry * o1y + rz * o1z)
+    buf[_A2 * LANES + l] += e2 * base + slope * (rx * o2x + ry * o2y + rz * o2z)
+    buf[_A3 * LANES + l] += e3 * base_a + slope_a * (rx * o3x + ry * o3y + rz * o3z)
+
+
+@njit(inline="always", **LANE_JIT)
+def _exp32(w):
+    """exp(32 w) as p(w)^32, p the degree-6 Taylor polynomial of exp (see the module docstring)."""
+    one = np.float32(1.0)
+    w2 = w * w
+    p = (one + w) + w2 * (
+        (np.float32(0.5) + np.float32(1.0 / 6.0) * w)
+        + w2 * ((np.float32(1.0 / 24.0) + np.float32(1.0 / 120.0) * w) + np.float32(1.0 / 720.0) * w2)
+    )
+    p = p * p
+    p = p * p
+    p = p * p
+    p = p * p
+    return p * p
+
+
 @njit(**LANE_JIT)
 def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
     """Accumulate one tap into the LANES row accumulators (lobes with 1 - cos_cut <= 0.6).
@@ -306,38 +366,7 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
     (``atanh_series``, 1 - cos_cut <= FAST_LOG_MAX_Y), or its Taylor polynomial of degree 6 where
     that is accurate enough (:func:`_short_series`: no division).
     """
-    e0 = taps[index, 0]
-    e1 = taps[index, 1]
-    e2 = taps[index, 2]
-    mx = taps[index, 3]
-    my = taps[index, 4]
-    mz = taps[index, 5]
-    mu = taps[index, 6]
-    sxx = taps[index, 7]
-    syy = taps[index, 8]
-    szz = taps[index, 9]
-    sxy = taps[index, 10]
-    sxz = taps[index, 11]
-    syz = taps[index, 12]
-    o0x = taps[index, 13]
-    o0y = taps[index, 14]
-    o0z = taps[index, 15]
-    o1x = taps[index, 16]
-    o1y = taps[index, 17]
-    o1z = taps[index, 18]
-    o2x = taps[index, 19]
-    o2y = taps[index, 20]
-    o2z = taps[index, 21]
-    e3 = taps[index, 22]
-    o3x = taps[index, 23]
-    o3y = taps[index, 24]
-    o3z = taps[index, 25]
-    axx = taps[index, 26]
-    ayy = taps[index, 27]
-    azz = taps[index, 28]
-    axy = taps[index, 29]
-    axz = taps[index, 30]
-    ayz = taps[index, 31]
+    energies, offsets, mx, my, mz, mu, spread_l, spread_a = _tap_record(taps, index)
     one = np.float32(1.0)
     half = np.float32(0.5)
     # w = (e - 2) ln(x) / 32 = -(e - 2) / 32 (-ln(1 - y)), in terms of h = 2 y = |R - m|^2 + mu:
@@ -383,25 +412,10 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
         else:  # beyond the cutoff (h > hcut) the value is not used
             h2 = h * h
             w = h * ((k1 + k2 * h) + h2 * ((k3 + k4 * h) + h2 * (k5 + k6 * h)))
-        w2 = w * w
-        p = (one + w) + w2 * (
-            (half + np.float32(1.0 / 6.0) * w)
-            + w2 * ((np.float32(1.0 / 24.0) + np.float32(1.0 / 120.0) * w) + np.float32(1.0 / 720.0) * w2)
-        )
-        p = p * p
-        p = p * p
-        p = p * p
-        p = p * p
-        p = p * p
+        p = _exp32(w)
         x = one - half * h
-        pxx = buf[_PXX * LANES + l]
-        pyy = buf[_PYY * LANES + l]
-        pzz = buf[_PZZ * LANES + l]
-        pxy = buf[_PXY * LANES + l]
-        pxz = buf[_PXZ * LANES + l]
-        pyz = buf[_PYZ * LANES + l]
-        qv = sxx * pxx + syy * pyy + szz * pzz + sxy * pxy + sxz * pxz + syz * pyz
-        qa = axx * pxx + ayy * pyy + azz * pzz + axy * pxy + axz * pxz + ayz * pyz
+        qv = _along(buf, l, spread_l)
+        qa = _along(buf, l, spread_a)
         xx = x * x
         base = p * (xx + c2 * qv * (one + spread * qv))
         base_a = p * (xx + c2 * qa * (one + spread * qa))
@@ -410,10 +424,7 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
         base = base if inside else np.float32(0.0)
         base_a = base_a if inside else np.float32(0.0)
         slope = slope if inside else np.float32(0.0)
-        buf[_A0 * LANES + l] += e0 * base + slope * (rx * o0x + ry * o0y + rz * o0z)
-        buf[_A1 * LANES + l] += e1 * base + slope * (rx * o1x + ry * o1y + rz * o1z)
-        buf[_A2 * LANES + l] += e2 * base + slope * (rx * o2x + ry * o2y + rz * o2z)
-        buf[_A3 * LANES + l] += e3 * base_a + slope * (rx * o3x + ry * o3y + rz * o3z)
+        _accumulate(buf, l, energies, offsets, base, base_a, slope, slope, rx, ry, rz)
 
 
 @njit(inline="always", **JIT)
@@ -479,38 +490,7 @@ def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, band):
     which is what they all take when the caller knows the spread is small on every lane
     (:func:`_run_taps`); the band's two powers are then not computed.
     """
-    e0 = taps[index, 0]
-    e1 = taps[index, 1]
-    e2 = taps[index, 2]
-    mx = taps[index, 3]
-    my = taps[index, 4]
-    mz = taps[index, 5]
-    mu = taps[index, 6]
-    sxx = taps[index, 7]
-    syy = taps[index, 8]
-    szz = taps[index, 9]
-    sxy = taps[index, 10]
-    sxz = taps[index, 11]
-    syz = taps[index, 12]
-    o0x = taps[index, 13]
-    o0y = taps[index, 14]
-    o0z = taps[index, 15]
-    o1x = taps[index, 16]
-    o1y = taps[index, 17]
-    o1z = taps[index, 18]
-    o2x = taps[index, 19]
-    o2y = taps[index, 20]
-    o2z = taps[index, 21]
-    e3 = taps[index, 22]
-    o3x = taps[index, 23]
-    o3y = taps[index, 24]
-    o3z = taps[index, 25]
-    axx = taps[index, 26]
-    ayy = taps[index, 27]
-    azz = taps[index, 28]
-    axy = taps[index, 29]
-    axz = taps[index, 30]
-    ayz = taps[index, 31]
+    energies, offsets, mx, my, mz, mu, spread_l, spread_a = _tap_record(taps, index)
     one = np.float32(1.0)
     tiny = np.float32(1e-15)  # x below it counts as 1e-15: 1 / x^2 stays finite in float32
     k1_scale = z_scale + np.float32(1.0 / 64.0)  # (e + 1) / 64
@@ -527,14 +507,8 @@ def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, band):
         xc = max(x, tiny)
         p = _pow_unit(xc, z_scale)
         inv_x = one / xc
-        pxx = buf[_PXX * LANES + l]
-        pyy = buf[_PYY * LANES + l]
-        pzz = buf[_PZZ * LANES + l]
-        pxy = buf[_PXY * LANES + l]
-        pxz = buf[_PXZ * LANES + l]
-        pyz = buf[_PYZ * LANES + l]
-        qv = sxx * pxx + syy * pyy + szz * pzz + sxy * pxy + sxz * pxz + syz * pyz
-        qa = axx * pxx + ayy * pyy + azz * pzz + axy * pxy + axz * pxz + ayz * pyz
+        qv = _along(buf, l, spread_l)
+        qa = _along(buf, l, spread_a)
         base = p * (one + c2 * qv * inv_x * inv_x)
         base_a = p * (one + c2 * qa * inv_x * inv_x)
         slope = e32 * p * inv_x
@@ -548,10 +522,7 @@ def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, band):
         slope = slope if inside else np.float32(0.0)
         base_a = base_a if inside_a else np.float32(0.0)
         slope_a = slope_a if inside_a else np.float32(0.0)
-        buf[_A0 * LANES + l] += e0 * base + slope * (rx * o0x + ry * o0y + rz * o0z)
-        buf[_A1 * LANES + l] += e1 * base + slope * (rx * o1x + ry * o1y + rz * o1z)
-        buf[_A2 * LANES + l] += e2 * base + slope * (rx * o2x + ry * o2y + rz * o2z)
-        buf[_A3 * LANES + l] += e3 * base_a + slope_a * (rx * o3x + ry * o3y + rz * o3z)
+        _accumulate(buf, l, energies, offsets, base, base_a, slope, slope_a, rx, ry, rz)
 
 
 @njit(inline="always", **LANE_JIT)
@@ -603,39 +574,39 @@ def _block_range(edges, margin, lo, hi):
 
 
 @njit(**LANE_JIT)
-def _filter_tile(
-    taps,
-    starts,
-    edges,
-    margin,
-    face_axes,
-    f,
-    ti,
-    tj,
-    n,
-    origin,
-    spacing,
-    exponent,
-    cos_cut,
-    wide,
-    moments,
-    bright,
-    cells,
-    cell_starts,
-    class_cos,
-    out,
-    buf,
-    acc,
-    dirs,
-):
+def _filter_tile(tap_set, grid, lobe, bright_set, f, ti, tj, out, scratch):
     """Filter one TILE_X x TILE_Y tile (face f, tile column ti, row tj) of an n x n grid of points
-    origin + (i, j) spacing in face coordinates (see filter_level).
+    origin + (i, j) spacing in face coordinates (see filter_level for the tuples tap_set, grid,
+    lobe and bright_set).
 
     Returns the number of taps read (each evaluated on all LANES lanes), bright taps included.
     """
     # scratch of the calling thread: buf (_LANE_FIELDS LANES,) float32 lane data and sums (the
     # sums are zero between tiles: every _flush clears them), acc (SUMS, LANES) float64, dirs (LANES, 3)
+    buf, acc, dirs = scratch
+    bright, cells, cell_starts, class_cos = bright_set
+    exponent, _, wide, moments = lobe
     acc[:, :] = 0.0
+    ax, ay, az = _tile_lanes(grid, f, ti, tj, buf, dirs)
+    radius = _tile_radius(dirs, ax, ay, az)
+    # without moments every tap is a point at its mean direction (see filter_level)
+    e32 = np.float32(exponent) if moments else np.float32(0.0)
+    z_scale = np.float32(exponent / 64.0)
+    c2 = np.float32(0.5 * exponent * (exponent - 1.0)) if moments else np.float32(0.0)
+    visited = _block_taps(tap_set, grid[0], lobe, ax, ay, az, radius, z_scale, e32, c2, buf, acc)
+    if cells.shape[0] > 0:
+        visited += _bright_taps(
+            bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide, buf, acc
+        )
+    _store_tile(acc, grid[1], f, ti, tj, out)
+    return visited
+
+
+@njit(inline="always", **LANE_JIT)
+def _tile_lanes(grid, f, ti, tj, buf, dirs):
+    """The tile's lane directions R (lanes beyond the grid repeat its last row or column) and their
+    products R R^T into buf, in float64 into dirs (LANES, 3); returns the unit mean direction a."""
+    face_axes, n, origin, spacing = grid
     ax = 0.0
     ay = 0.0
     az = 0.0
@@ -661,13 +632,27 @@ def _filter_tile(
         buf[_PXZ * LANES + l] = 2.0 * dx * dz
         buf[_PYZ * LANES + l] = 2.0 * dy * dz
     r = 1.0 / math.sqrt(ax * ax + ay * ay + az * az)
-    ax *= r
-    ay *= r
-    az *= r
+    return ax * r, ay * r, az * r
+
+
+@njit(inline="always", **LANE_JIT)
+def _tile_radius(dirs, ax, ay, az):
+    """The tile's radius: the largest angle from the axis a to a lane direction of dirs (LANES, 3)."""
     nearest = 1.0
     for l in range(LANES):
         nearest = min(nearest, ax * dirs[l, 0] + ay * dirs[l, 1] + az * dirs[l, 2])
-    radius = math.acos(max(nearest, -1.0))
+    return math.acos(max(nearest, -1.0))
+
+
+@njit(inline="always", **LANE_JIT)
+def _block_taps(tap_set, face_axes, lobe, ax, ay, az, radius, z_scale, e32, c2, buf, acc):
+    """Add the block (or point) taps of tap_set (see filter_level) to one tile's sums acc (SUMS,
+    LANES) float64: on each face the rows and columns of cells its cone (axis a, half-angle
+    theta_cut + radius) may reach (:func:`_face_cells`), each row's taps in order (trimmed to the
+    cone's chord), the float32 lane sums of buf flushed into acc every FLUSH_TAPS taps. Returns
+    the taps read."""
+    taps, starts, edges, margin = tap_set
+    exponent, cos_cut, wide, _ = lobe
     cos_radius = math.cos(radius)
     sin_radius = math.sin(radius)
     lobe_angle = math.acos(cos_cut) + radius + 1e-6
@@ -680,41 +665,16 @@ def _filter_tile(
     cos_front = math.cos(front_angle) if front_angle > 0.0 else 2.0
     kk = cos_tile * cos_tile
     sharp = _short_series(exponent, cos_cut)
-
-    # without moments every tap is a point at its mean direction (see filter_level)
-    e32 = np.float32(exponent) if moments else np.float32(0.0)
-    z_scale = np.float32(exponent / 64.0)
-    c2 = np.float32(0.5 * exponent * (exponent - 1.0)) if moments else np.float32(0.0)
     ycut = np.float32(1.0 - cos_cut)
     nb = edges.shape[0] - 1
     visited = 0
     pending = 0
     for g in range(6 if nb > 0 else 0):
-        base_index = g * nb * nb
-        j_lo = 0
-        j_hi = nb - 1
-        i_first = 0
-        i_last = nb - 1
-        ellipse = False
-        a_c = ax * face_axes[g, 0, 0] + ay * face_axes[g, 0, 1] + az * face_axes[g, 0, 2]
-        a_u = ax * face_axes[g, 1, 0] + ay * face_axes[g, 1, 1] + az * face_axes[g, 1, 2]
-        a_v = ax * face_axes[g, 2, 0] + ay * face_axes[g, 2, 1] + az * face_axes[g, 2, 2]
-        if not wide:
-            if a_c < cos_miss:
-                continue  # the cone misses the face (every tap mean lies on its face)
-            ellipse = a_c > cos_front
-        if ellipse:
-            # the cone cuts an ellipse from the face plane: its t- and s-ranges bound the rows
-            # and columns (tap means lie within ``margin`` of their block's rectangle); each row
-            # is then trimmed to the chord (cheaper than bounding every row's columns exactly)
-            t_lo, t_hi = _ellipse_range(a_c, a_v, a_u, kk)
-            s_min, s_max = _ellipse_range(a_c, a_u, a_v, kk)
-            if t_lo > t_hi or s_min > s_max:
-                continue
-            j_lo, j_hi = _block_range(edges, margin, t_lo, t_hi)
-            i_first, i_last = _block_range(edges, margin, s_min, s_max)
+        j_lo, j_hi, i_first, i_last = _face_cells(
+            face_axes, g, ax, ay, az, wide, cos_miss, cos_front, kk, edges, margin
+        )
         for jj in range(j_lo, j_hi + 1):
-            row_index = base_index + jj * nb
+            row_index = (g * nb + jj) * nb
             first = starts[row_index + i_first]  # the taps of the row's cells i_first .. i_last
             end = starts[row_index + i_last + 1]
             if not wide:
@@ -733,11 +693,41 @@ def _filter_tile(
                 _flush(buf, acc)
                 pending = 0
     _flush(buf, acc)
-    if cells.shape[0] > 0:
-        visited += _bright_taps(
-            bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide, buf, acc
-        )
-    divide = out.shape[3] == 3  # out = N / A; else N and A themselves
+    return visited
+
+
+@njit(inline="always", **LANE_JIT)
+def _face_cells(face_axes, g, ax, ay, az, wide, cos_miss, cos_front, kk, edges, margin):
+    """The cell rows j_lo .. j_hi and columns i_first .. i_last of face g that a tile's cone (axis
+    a, cos^2 of its half-angle kk) may reach: (j_lo, j_hi, i_first, i_last), no rows (j_lo > j_hi)
+    when it misses the face. Wide lobes read every cell."""
+    nb = edges.shape[0] - 1
+    a_c = ax * face_axes[g, 0, 0] + ay * face_axes[g, 0, 1] + az * face_axes[g, 0, 2]
+    if wide:
+        return 0, nb - 1, 0, nb - 1
+    if a_c < cos_miss:
+        return 0, -1, 0, -1  # the cone misses the face (every tap mean lies on its face)
+    if a_c <= cos_front:
+        return 0, nb - 1, 0, nb - 1  # the cone reaches the face's horizon: whole rows
+    # the cone cuts an ellipse from the face plane: its t- and s-ranges bound the rows and columns
+    # (tap means lie within ``margin`` of their block's rectangle); each row is then trimmed to the
+    # chord (cheaper than bounding every row's columns exactly)
+    a_u = ax * face_axes[g, 1, 0] + ay * face_axes[g, 1, 1] + az * face_axes[g, 1, 2]
+    a_v = ax * face_axes[g, 2, 0] + ay * face_axes[g, 2, 1] + az * face_axes[g, 2, 2]
+    t_lo, t_hi = _ellipse_range(a_c, a_v, a_u, kk)
+    s_min, s_max = _ellipse_range(a_c, a_u, a_v, kk)
+    if t_lo > t_hi or s_min > s_max:
+        return 0, -1, 0, -1
+    j_lo, j_hi = _block_range(edges, margin, t_lo, t_hi)
+    i_first, i_last = _block_range(edges, margin, s_min, s_max)
+    return j_lo, j_hi, i_first, i_last
+
+
+@njit(inline="always", **LANE_JIT)
+def _store_tile(acc, n, f, ti, tj, out):
+    """Write a tile's sums acc (SUMS, LANES) float64 into its texels of out (lanes beyond the grid
+    are dropped): N / A (0 where A = 0) when out has 3 channels, else N and A themselves."""
+    divide = out.shape[3] == 3
     for l in range(LANES):
         i = ti * TILE_X + l % TILE_X
         j = tj * TILE_Y + l // TILE_X
@@ -749,7 +739,6 @@ def _filter_tile(
             else:
                 for c in range(SUMS):
                     out[f, j, i, c] = acc[c, l]
-    return visited
 
 
 CUT_CLASSES = 7
@@ -942,48 +931,35 @@ def _bright_near(cells, near, count, face_axes, f, ti, tj, n, origin, spacing, r
     return False
 
 
-def filter_level(
-    taps,
-    starts,
-    edges,
-    margin,
-    face_axes,
-    n,
-    origin,
-    spacing,
-    exponent,
-    cos_cut,
-    wide,
-    moments,
-    bright,
-    cells,
-    cell_starts,
-    class_cos,
-    divide=True,
-):
+def filter_level(tap_set, grid, lobe, bright_set, divide=True):
     """The lobe convolution (1) at a grid of n x n directions per face from a set of taps.
 
-    Point (f, j, i) is the direction of c_f + s u_f + t v_f with s = origin + i spacing and
-    t = origin + j spacing (an output level of face size n: origin = 1 / n - 1, spacing = 2 / n;
-    points beyond the face, |s| > 1, are directions on its neighbours).
+    grid = (face_axes, n, origin, spacing): point (f, j, i) is the direction of c_f + s u_f + t v_f
+    with s = origin + i spacing and t = origin + j spacing (an output level of face size n:
+    origin = 1 / n - 1, spacing = 2 / n; points beyond the face, |s| > 1, are directions on its
+    neighbours).
 
-    taps (T, TAP_FIELDS) float32: tap records (moment blocks or point taps) kept in the cells of
-    a B x B grid per face, cell (g, row j, column i) holding taps starts[c] .. starts[c + 1] - 1,
-    c = (g B + j) B + i (starts (6 B^2 + 1,) int64); edges (B + 1,) float64: the cells'
-    boundaries in face coordinates, the same along s and t and on every face (cell i spans
-    edges[i] .. edges[i+1]); margin >= 0: every tap's mean direction lies within ``margin`` (face
-    coordinates) of its cell's rectangle; exponent e > 0; cos_cut = cutoff ** (1 / e); wide
+    tap_set = (taps, starts, edges, margin): taps (T, TAP_FIELDS) float32 tap records (moment
+    blocks or point taps) kept in the cells of a B x B grid per face, cell (g, row j, column i)
+    holding taps starts[c] .. starts[c + 1] - 1, c = (g B + j) B + i (starts (6 B^2 + 1,) int64);
+    edges (B + 1,) float64: the cells' boundaries in face coordinates, the same along s and t and
+    on every face (cell i spans edges[i] .. edges[i+1]); margin >= 0: every tap's mean direction
+    lies within ``margin`` (face coordinates) of its cell's rectangle.
+
+    lobe = (exponent, cos_cut, wide, moments): exponent e > 0; cos_cut = cutoff ** (1 / e); wide
     selects the x^(1/8) form of the fast log (needed when 1 - cos_cut > FAST_LOG_MAX_Y; every
     tap is then read, as a block straddling the cone's edge may count); moments enables the
     first- and second-order terms of (2) (they need e >= 2: h' and h'' are singular at the
     horizon x = 0 for smaller e).
-    bright (B', TAP_FIELDS) float32: tap records (point taps or small blocks, the moment
-    expansion applies; no solid angle: A = 0) of the bright excess of the input's texels, grouped
-    in cells: cell c holds bright[cell_starts[c]:cell_starts[c+1]] (cell_starts (C + 1,) int64),
-    all within r = cells[c, 3] radians of the unit axis cells[c, 0:3] (cells (C, 7) float64,
-    cells[c, 4:6] = cos r, sin r; C = 0: none); cell c's taps are cut at class_cos[cells[c, 6]]
-    (class_cos (CUT_CLASSES,) float64: brighter cells reach farther; the blocks, holding the
-    clamped rest, are cut at cos_cut).
+
+    bright_set = (bright, cells, cell_starts, class_cos): bright (B', TAP_FIELDS) float32 tap
+    records (point taps or small blocks, the moment expansion applies; no solid angle: A = 0) of
+    the bright excess of the input's texels, grouped in cells: cell c holds
+    bright[cell_starts[c]:cell_starts[c+1]] (cell_starts (C + 1,) int64), all within r =
+    cells[c, 3] radians of the unit axis cells[c, 0:3] (cells (C, 7) float64, cells[c, 4:6] =
+    cos r, sin r; C = 0: none); cell c's taps are cut at class_cos[cells[c, 6]] (class_cos
+    (CUT_CLASSES,) float64: brighter cells reach farther; the blocks, holding the clamped rest,
+    are cut at cos_cut).
 
     B = 0 (edges of length 1) reads no taps, only the bright taps.
 
@@ -993,60 +969,22 @@ def filter_level(
     threads (run_rows), each tile computed by one call in a fixed order, so the result is
     bit-identical at any thread count.
     """
+    n = grid[1]
     out = np.zeros((6, n, n, 3 if divide else SUMS), dtype=np.float32)
     tiles_x = (n + TILE_X - 1) // TILE_X
     tiles_y = (n + TILE_Y - 1) // TILE_Y
     visited = np.zeros(6 * tiles_y * tiles_x, dtype=np.int64)
-    run_rows(
-        filter_rows,
-        6 * tiles_y,
-        taps,
-        starts,
-        edges,
-        margin,
-        face_axes,
-        n,
-        origin,
-        spacing,
-        exponent,
-        cos_cut,
-        wide,
-        moments,
-        bright,
-        cells,
-        cell_starts,
-        class_cos,
-        out,
-        visited,
-    )
+    run_rows(filter_rows, 6 * tiles_y, tuple(tap_set), tuple(grid), tuple(lobe), tuple(bright_set), out, visited)
     return out, visited
 
 
 @njit(**LANE_JIT)
-def filter_rows(
-    taps,
-    starts,
-    edges,
-    margin,
-    face_axes,
-    n,
-    origin,
-    spacing,
-    exponent,
-    cos_cut,
-    wide,
-    moments,
-    bright,
-    cells,
-    cell_starts,
-    class_cos,
-    out,
-    visited,
-    row0,
-    row1,
-):
+def filter_rows(tap_set, grid, lobe, bright_set, out, visited, row0, row1):
     """filter_level for rows of tiles row0 .. row1 - 1 (row = face tiles_y + tile row), into out
     and visited."""
+    face_axes, n, origin, spacing = grid
+    _, cells, _, class_cos = bright_set
+    edges = tap_set[2]
     tiles_x = (n + TILE_X - 1) // TILE_X
     tiles_y = (n + TILE_Y - 1) // TILE_Y
     # a tile's lanes lie within the planar half-diagonal of the tile from its centre, and angles
@@ -1058,6 +996,7 @@ def filter_rows(
     buf = np.zeros(_LANE_FIELDS * LANES, dtype=np.float32)
     acc = np.zeros((SUMS, LANES), dtype=np.float64)
     dirs = np.empty((LANES, 3), dtype=np.float64)
+    scratch = (buf, acc, dirs)
     near = np.empty(cells.shape[0], dtype=np.int64)  # bright-only pass: the cells near the tile row
     for row in range(row0, row1):
         f = row // tiles_y
@@ -1068,31 +1007,7 @@ def filter_rows(
                 count == 0 or not _bright_near(cells, near, count, face_axes, f, ti, tj, n, origin, spacing, reach)
             ):
                 continue  # a bright-only pass (no taps) and no bright cell near this tile
-            visited[row * tiles_x + ti] = _filter_tile(
-                taps,
-                starts,
-                edges,
-                margin,
-                face_axes,
-                f,
-                ti,
-                tj,
-                n,
-                origin,
-                spacing,
-                exponent,
-                cos_cut,
-                wide,
-                moments,
-                bright,
-                cells,
-                cell_starts,
-                class_cos,
-                out,
-                buf,
-                acc,
-                dirs,
-            )
+            visited[row * tiles_x + ti] = _filter_tile(tap_set, grid, lobe, bright_set, f, ti, tj, out, scratch)
 
 
 @njit(**LANE_JIT)
