@@ -576,6 +576,33 @@ def _search_directions() -> np.ndarray:
     return dirs
 
 
+NEGATIVE_TOLERANCE = 1e-9
+"""A minimum counts as negative (the irradiance rings below zero) when it is below -NEGATIVE_TOLERANCE
+times the channel's mean irradiance E_00 Y_00: a window that reaches exactly zero (hann at its safe
+width under a single sun) leaves a float64 rounding residue of ~1e-15 of the mean, which is not
+ringing."""
+
+
+def irradiance_negative(E_lm, minima=None) -> bool:
+    """Whether the SH irradiance rings below zero in some channel: its minimum over the sphere
+    (:func:`min_irradiance`, or ``minima`` when already known) below -NEGATIVE_TOLERANCE of the
+    channel's mean irradiance."""
+    coeffs = np.asarray(E_lm, dtype=np.float64)
+    minima = min_irradiance(coeffs) if minima is None else np.asarray(minima, dtype=np.float64)
+    mean = np.abs(coeffs[0]) * (0.5 / math.sqrt(math.pi))  # E_00 Y_00
+    return bool(np.any(minima < -NEGATIVE_TOLERANCE * mean))
+
+
+@functools.cache
+def _search_basis(order: int) -> np.ndarray:
+    """Y_k at the search directions: (n_coeffs, 24576) float64, evaluated once per order (at most
+    25 x 24576 values, 4.7 MiB) by the kernel itself (eval_sh of the unit coefficient vectors)."""
+    n_coeffs = (order + 1) * (order + 1)
+    basis = np.ascontiguousarray(eval_sh(np.eye(n_coeffs), _search_directions()).T)
+    basis.setflags(write=False)
+    return basis
+
+
 def min_irradiance(E_lm, return_direction: bool = False):
     """Minimum over the sphere of the reconstructed irradiance sum E_lm Y_lm(n), per channel.
 
@@ -592,9 +619,13 @@ def min_irradiance(E_lm, return_direction: bool = False):
     """
     coeffs = np.ascontiguousarray(E_lm, dtype=np.float64)
     order = _order_of(coeffs)
-    dirs = _search_directions()
-    values = eval_sh(coeffs, dirs)
-    starts = np.ascontiguousarray(dirs[np.argmin(values, axis=0)])
+    dirs, basis = _search_directions(), _search_basis(order)
+    # the dense sampling, sum_k E_k Y_k per channel over the stored basis: a window search calls
+    # this 26 times per bake, and the basis is the same every time
+    values = np.zeros((coeffs.shape[1], basis.shape[1]))
+    for k in range(basis.shape[0]):
+        values += coeffs[k][:, None] * basis[k]
+    starts = np.ascontiguousarray(dirs[np.argmin(values, axis=1)])
     from .kernels import sh as kernels
 
     minima, where = kernels.refine_minima(
@@ -935,6 +966,6 @@ def sh_sidecar(
             "band_weights": _plain(sh_window_weights(order, window, width)),
         },
         "min_irradiance": _plain(minima),
-        "irradiance_negative": bool(np.any(minima < 0)),
+        "irradiance_negative": irradiance_negative(e_lm, minima),
         "irradiance_vs_exact": stats,
     }

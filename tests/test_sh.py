@@ -621,3 +621,22 @@ def test_auto_window_is_the_weakest_that_keeps_the_irradiance_non_negative():
         sh.sh_window_weights(2, "auto")
     side = sh.sh_sidecar(ringing, np.ones(3), 2, "hann", width, requested=("auto", 0.0))
     assert side["window"]["requested"] == "auto" and side["window"]["name"] == "hann"
+
+
+def test_a_window_that_reaches_zero_exactly_is_not_ringing():
+    """One texel of light: the automatic window is hann at its safe width, whose irradiance is
+    exactly zero facing away from the texel; the float64 residue there (about -1e-15 of the mean)
+    is not reported as ringing, while the unwindowed irradiance, which rings, is."""
+    n = 16
+    faces = np.zeros((6, n, n, 3), np.float32)
+    faces[2, 3, 5] = 1.0  # a texel whose residue is negative (-1.6e-18, the mean is 2.3e-3)
+    coeffs = sh.project_sh(faces)
+    window, width = sh.resolve_window(coeffs, "auto")
+    assert (window, width) == ("hann", sh.safe_window_param(2, "hann"))
+    side = sh.sh_sidecar(coeffs, np.ones(3), 2, "auto")
+    mean = side["irradiance"][0][0] * 0.5 / math.sqrt(math.pi)
+    assert all(abs(m) < 1e-12 * mean for m in side["min_irradiance"])
+    assert side["irradiance_negative"] is False
+    plain = sh.sh_sidecar(coeffs, np.ones(3), 2, "none")
+    assert min(plain["min_irradiance"]) < -0.01 * mean and plain["irradiance_negative"] is True
+    assert sh.irradiance_negative(sh.irradiance_sh(coeffs)) is True
