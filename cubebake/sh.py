@@ -366,8 +366,26 @@ def _kernel_minimum(weights: np.ndarray) -> float:
     return float(min(series(np.array(candidates))))
 
 
-@functools.cache
+SAFE_WINDOW_PARAMS = {
+    ("hann", 0): 8.0,
+    ("lanczos", 0): 8.0,
+    **{("hann", order): 2.0 for order in range(1, 5)},
+    **{("lanczos", order): 1.6574002402579708 for order in range(1, 5)},
+}
+"""safe_window_param per (window, order), as its scan (:func:`scan_safe_window_param`) finds them:
+stored, because the scan takes 40 ms (order 2) to 120 ms (order 4) of every process's first bake;
+tests/test_sh.py checks that the scan still gives these, bit for bit."""
+
+
 def safe_window_param(order: int, window: str) -> float:
+    """The largest width W for which the windowed clamped-cosine kernel k_w is non-negative
+    (:func:`scan_safe_window_param`, stored in SAFE_WINDOW_PARAMS)."""
+    stored = SAFE_WINDOW_PARAMS.get((window, order)) if type(order) is int else None
+    return stored if stored is not None else scan_safe_window_param(order, window)
+
+
+@functools.cache
+def scan_safe_window_param(order: int, window: str) -> float:
     """The largest width W for which the windowed clamped-cosine kernel k_w is non-negative.
 
     Since E_w(n) = integral L(w) k_w(n . w) dw (Funk-Hecke), at this W the irradiance of EVERY

@@ -640,3 +640,10 @@ def test_a_window_that_reaches_zero_exactly_is_not_ringing():
     plain = sh.sh_sidecar(coeffs, np.ones(3), 2, "none")
     assert min(plain["min_irradiance"]) < -0.01 * mean and plain["irradiance_negative"] is True
     assert sh.irradiance_negative(sh.irradiance_sh(coeffs)) is True
+
+
+@pytest.mark.parametrize("window", ["hann", "lanczos"])
+def test_the_stored_safe_widths_are_what_the_scan_finds(window):
+    for order in range(0, 5):
+        assert sh.SAFE_WINDOW_PARAMS[(window, order)] == sh.scan_safe_window_param(order, window)
+        assert sh.safe_window_param(order, window) == sh.scan_safe_window_param(order, window)
