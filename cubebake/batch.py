@@ -189,19 +189,20 @@ def failed_result(task: BakeTask, error: str, exit_code: int = 1) -> AssetResult
     return _failed(task, " ".join(error.split()), exit_code)
 
 
-def run_task(task: BakeTask) -> AssetResult:
+def run_task(task: BakeTask, notify: Callable[[str], None] | None = None) -> AssetResult:
     """Bake one task (or skip it when it is up to date and not forced); never raises for a bad
     input, a bad setting met while baking or a failed write: the result is ``failed`` with the
     one-line error, and the output folder is as it was. An unexpected exception (a bug) is a
     failed result too, its message naming the exception. Interrupts propagate. Picklable and
-    free of global state, so any executor can call it."""
+    free of global state, so any executor can call it. ``notify``: told, in one line, when the
+    bake first compiles the kernels of this machine (:func:`cubebake.bake`'s; default stderr)."""
     start = time.perf_counter()
     timings: dict = {}
     caught: list[str] = []
     with warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("always")
         try:
-            result = _run(task, timings)
+            result = _run(task, timings, notify)
         except CubebakeError as err:
             if stop_requested() is not None:  # the error is an interrupt's doing
                 raise Interrupted(stop_requested()) from None
@@ -221,7 +222,7 @@ def run_task(task: BakeTask) -> AssetResult:
     return replace(result, warnings=tuple(caught) + result.warnings, timings=timings)
 
 
-def _run(task: BakeTask, timings: dict) -> AssetResult:
+def _run(task: BakeTask, timings: dict, notify: Callable[[str], None] | None) -> AssetResult:
     from .incremental import up_to_date
     from .pipeline import bake
 
@@ -232,7 +233,7 @@ def _run(task: BakeTask, timings: dict) -> AssetResult:
         timings["check"] = time.perf_counter() - check
         if kept is not None:
             return AssetResult(status="skipped", outputs=kept.outputs, sidecar=kept.sidecar, **common)
-    result = bake(task.input, task.output_dir, task.settings, timings=timings, notify=lambda line: None)
+    result = bake(task.input, task.output_dir, task.settings, timings=timings, notify=notify)
     outputs = {entry["path"]: entry["sha256"] for entry in result.sidecar["outputs"]}
     listed = tuple((str(path), outputs.get(path.name, "")) for path in result.outputs[:-1])
     from .io.publish import sha256_of
@@ -284,8 +285,10 @@ def run_tasks(
     jobs: int = 1,
     client=None,
     on_result: Callable[[AssetResult], None] | None = None,
+    notify: Callable[[str], None] | None = None,
 ) -> list[AssetResult]:
-    """Run every task; results in task order. ``on_result`` is called in this process with each
+    """Run every task; results in task order. ``notify``: told when the kernels are compiled
+    first on this machine (once; default: a line on stderr). ``on_result`` is called in this process with each
     result as it finishes (in finishing order). ``jobs`` > 1: that many worker processes (see the
     module docstring). ``client``: a ``distributed.Client``, whose workers bake the tasks
     (cubebake.cluster.run_on_client)."""
@@ -302,20 +305,22 @@ def run_tasks(
     if jobs == 1:
         results = []
         for task in tasks:
-            results.append(run_task(task))
+            results.append(run_task(task, notify))
             report(results[-1])
         return results
-    return _run_in_pool(tasks, jobs, report)
+    return _run_in_pool(tasks, jobs, report, notify)
 
 
-def _run_in_pool(tasks: Sequence[BakeTask], jobs: int, report: Callable[[AssetResult], None]) -> list[AssetResult]:
+def _run_in_pool(
+    tasks: Sequence[BakeTask], jobs: int, report: Callable[[AssetResult], None], notify: Callable[[str], None] | None
+) -> list[AssetResult]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
     from .warmup import ensure_warm
 
-    ensure_warm()  # once, here: N workers finding the kernels cold would each compile them
+    ensure_warm(notify=notify)  # once, here: N workers finding the kernels cold would each compile them
     threads = worker_threads(jobs)
     tasks = [
         t if t.settings.threads is not None else replace(t, settings=t.settings.replace(threads=threads)) for t in tasks
@@ -387,6 +392,7 @@ def bake_many(
     force: bool = False,
     layout_out: str | None = None,
     on_result: Callable[[AssetResult], None] | None = None,
+    notify: Callable[[str], None] | None = None,
 ) -> list[AssetResult]:
     """Bake each of ``inputs`` into ``output_dir`` (one input into the folder, several into
     ``<output_dir>/<name>/``), isolated: a failed input is a ``failed`` result and the others
@@ -394,7 +400,8 @@ def bake_many(
     inputs writing the same outputs, bad settings) raise SettingsError before anything runs.
 
     jobs : worker processes (1: this process); see :func:`run_tasks`. client : a
-        ``distributed.Client``: the maps are baked by its workers (cubebake.cluster). force : bake even what is up to date. layout_out : see :func:`plan`.
+        ``distributed.Client``: the maps are baked by its workers (cubebake.cluster). force : bake
+        even what is up to date. layout_out : see :func:`plan`. notify : see :func:`run_tasks`.
     """
     tasks = plan(inputs, output_dir, settings, layout_out=layout_out, force=force)
-    return run_tasks(tasks, jobs=jobs, client=client, on_result=on_result)
+    return run_tasks(tasks, jobs=jobs, client=client, on_result=on_result, notify=notify)

@@ -513,8 +513,9 @@ def _run(tasks, run, on_result=None) -> list:
     ``run.where`` (a cubebake.cluster.Scheduler); a cluster that cannot run them fails the command."""
     from .batch import run_tasks
 
-    if run.where is None:
-        return run_tasks(tasks, jobs=run.jobs, on_result=on_result)
+    if run.where is None:  # the first-compile line (once per machine) unless -q
+        notify = (lambda line: None) if run.quiet else None
+        return run_tasks(tasks, jobs=run.jobs, on_result=on_result, notify=notify)
     from .cluster import connect, refuse_jobs
 
     try:
