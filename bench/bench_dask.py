@@ -34,24 +34,14 @@ import tempfile
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-SHARED = ROOT.parent / "shared" / "envmaps"
-SAMPLES = ROOT / "sample_envmaps"
-
-
-def sources() -> list[pathlib.Path]:
-    shared = sorted(SHARED.glob("*_1k.hdr")) if SHARED.is_dir() else []
-    return shared + sorted(p for p in SAMPLES.iterdir() if p.suffix in (".hdr", ".exr"))
 
 
 def copies(folder: pathlib.Path, count: int) -> list[str]:
-    found = sources()
-    names = []
-    for k in range(count):
-        source = found[k % len(found)]
-        target = folder / f"map{k:02d}_{source.stem}{source.suffix}"
-        shutil.copy(source, target)
-        names.append(target.name)
-    return names
+    """bench_batch's 20 maps, by their names in ``folder`` (the bakes run there)."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    from bench_batch import copies as batch_copies
+
+    return [pathlib.Path(path).name for path in batch_copies(folder, count)]
 
 
 def children_cpu() -> float:
