@@ -856,6 +856,10 @@ def _range_line(side: dict, entry: dict) -> str:
     )
 
 
+SH_SMOOTH_NOTE = 0.1
+"""Mean SH-vs-exact difference (of the mean irradiance) above which the report says why."""
+
+
 def _sh_line(sh: dict) -> str:
     """The report's line on the diffuse SH: how many coefficients, which window and why, and how
     far the SH irradiance is from the exact irradiance cube, as fractions of the mean irradiance
@@ -876,6 +880,8 @@ def _sh_line(sh: dict) -> str:
             f" differ from the exact irradiance cube by {100 * cmp['mean_relative_to_mean']:.2f}% of the mean "
             f"irradiance on average, {100 * cmp['max_relative_to_mean']:.2f}% at most"
         )
+        if cmp["mean_relative_to_mean"] > SH_SMOOTH_NOTE:
+            line += " (a few SH bands smooth a sun's light; the irradiance cube holds it exactly)"
     return line
 
 

@@ -661,7 +661,8 @@ def test_the_sample_bakes_without_a_warning(tmp_path):
     assert re.fullmatch(
         r"  diffuse light: 9 SH coefficients \(order 2, hann window W = [0-9.]+, the weakest that keeps "
         r"it non-negative\) differ from the exact irradiance cube by [0-9.]+% of the mean "
-        r"irradiance on average, [0-9.]+% at most",
+        r"irradiance on average, [0-9.]+% at most \(a few SH bands smooth a sun's light; the irradiance cube "
+        r"holds it exactly\)",
         line,
     ), line
 
