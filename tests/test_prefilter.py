@@ -195,9 +195,17 @@ EXACT_CASES = {
 }
 
 
-@pytest.mark.parametrize("lobe", ["phong", "blinn"])
-@pytest.mark.parametrize("size", [8, 16, pytest.param(32, marks=pytest.mark.slow)])
-@pytest.mark.parametrize("case", list(EXACT_CASES))
+def _exact_params():
+    """Every case at 8, 16 and 32 faces, both lobes; in the slow group: 32 faces, and the probe (a
+    second a case) at 16."""
+    for case in EXACT_CASES:
+        for size in (8, 16, 32):
+            slow = size == 32 or (case == "probe" and size == 16)
+            for lobe in ("phong", "blinn"):
+                yield pytest.param(case, size, lobe, marks=pytest.mark.slow if slow else (), id=f"{case}-{size}-{lobe}")
+
+
+@pytest.mark.parametrize("case, size, lobe", list(_exact_params()))
 def test_exact_matches_the_reference_everywhere(case, size, lobe):
     make, rotate_y, mirror_x = EXACT_CASES[case]
     env = make()
