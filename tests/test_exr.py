@@ -96,6 +96,7 @@ def test_openexr_bindings_read_the_same_file(tmp_path, rng):
     np.testing.assert_array_equal(rgba.astype(np.float32), as_half(faces_to_exr_stack(levels[0])))
 
 
+@pytest.mark.slow
 def test_same_levels_same_bytes(tmp_path, rng):
     levels = chain(rng, 8, 4, 4)
     write_exr_cube(tmp_path / "a.exr", levels)

@@ -384,7 +384,12 @@ def test_blocks_follow_the_rule():
 
 @pytest.mark.parametrize(
     "kind, rotate_y, mirror_x",
-    [("latlong", 0.0, False), ("latlong", 37.0, True), ("cube", 90.0, False), ("probe", 17.0, True)],
+    [
+        ("latlong", 0.0, False),
+        ("latlong", 37.0, True),
+        ("cube", 90.0, False),
+        pytest.param("probe", 17.0, True, marks=pytest.mark.slow),  # 1.2 s
+    ],
 )
 def test_block_sums_hold_every_texel_once(kind, rotate_y, mirror_x):
     """bin_texels against a dense float64 sum: every texel goes to the block quarter of its face
@@ -472,6 +477,7 @@ def test_block_sums_hold_every_texel_once(kind, rotate_y, mirror_x):
             np.testing.assert_allclose(moments[:, c, a], want, rtol=max(rtol, 1e-10), atol=1e-14)
 
 
+@pytest.mark.slow
 def test_bright_split_conserves_the_energy_and_clamps_the_rest():
     from cubebake import prefilter
 
