@@ -32,6 +32,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
 from .errors import CubebakeError, CubebakeWarning, Interrupted, SettingsError, stop_on_signals, stop_requested
+from .machine import cores
 from .settings import OUTPUT_LAYOUTS, BakeSettings
 
 STATUSES = ("baked", "skipped", "failed")
@@ -264,14 +265,6 @@ def sh_ringing_warning(input_path: str, sidecar: dict) -> str | None:
         "gets negative diffuse light on surfaces facing away from the brightest light; pass --sh-window auto "
         "(the default) or hann / lanczos to dering it"
     )
-
-
-def cores() -> int:
-    """The processors this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 def worker_threads(jobs: int) -> int:

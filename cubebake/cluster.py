@@ -62,6 +62,7 @@ import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 
 from .errors import CubebakeError, CubebakeWarning, SettingsError
+from .machine import cores
 
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 """The environment variable Dask reads a scheduler's address from (used when no option is given)."""
@@ -295,14 +296,6 @@ def stack_versions() -> dict[str, str]:
         except importlib.metadata.PackageNotFoundError:
             versions[name] = "absent"
     return versions
-
-
-def cores() -> int:
-    """The processors this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 def cpu_set() -> str:

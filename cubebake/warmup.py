@@ -51,6 +51,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .machine import cores
+
 STAMP_PREFIX = "cubebake-kernels"
 
 CHILD_TIMEOUT = 300.0
@@ -287,7 +289,7 @@ def warm_up(workers: int | None = None) -> WarmUp:
     core), then write the stamp."""
     start = time.perf_counter()
     names = list(GROUPS)
-    workers = max(1, int(workers or os.cpu_count() or 1))
+    workers = max(1, int(workers or cores()))
     how = _in_children(names, workers)
     if how != "children":
         for name in names:  # compiled in this process: loaded from the cache by later ones
