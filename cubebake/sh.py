@@ -373,8 +373,8 @@ SAFE_WINDOW_PARAMS = {
     **{("lanczos", order): 1.6574002402579708 for order in range(1, 5)},
 }
 """safe_window_param per (window, order), as its scan (:func:`scan_safe_window_param`) finds them:
-stored, because the scan takes 40 ms (order 2) to 120 ms (order 4) of every process's first bake;
-tests/test_sh.py checks that the scan still gives these, bit for bit."""
+stored, because the scan (a few hundred kernel minima) would otherwise run in every process's
+first bake; tests/test_sh.py checks that the scan still gives these, bit for bit."""
 
 
 def safe_window_param(order: int, window: str) -> float:
