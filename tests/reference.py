@@ -8,6 +8,7 @@ exact solid angle Omega_j and radiance L_j:
     level of lobe exponent e:  out(R) = sum_j L_j Omega_j w(R . d_j) / sum_j Omega_j w(R . d_j),
                                w(x) = max(x, 0)^e
     irradiance:                E(n)   = sum_j L_j Omega_j max(n . d_j, 0)
+    GGX of roughness alpha:    the same ratio with w(x) = D(sqrt((1 + x) / 2)) max(x, 0), see ggx_reference
 
 Directions and solid angles, from the conventions (docs/conventions.md):
 
@@ -213,6 +214,56 @@ def _lobe_sums(directions, latitudes, texel_directions, solid_angles, radiance, 
         out[q, 0] = n0 / a
         out[q, 1] = n1 / a
         out[q, 2] = n2 / a
+
+
+def ggx_reference(source, alpha: float, directions: np.ndarray) -> np.ndarray:
+    """The GGX (Trowbridge-Reitz) chain's out(R) at unit directions (Q, 3): (Q, 3) float64.
+
+    The split-sum assumption n = v = R (Karis 2013): the light direction l = d_j has half vector h
+    halfway between R and d_j, so with cos(theta) = R . d_j, n . h = cos(theta / 2) and
+    (n . h)^2 = (1 + cos(theta)) / 2. The weight is the N.L-weighted GGX distribution,
+
+        w_j = Omega_j D(n . h) cos(theta)  where cos(theta) > 0, else 0,
+        D(c) = alpha^2 / (pi (c^2 (alpha^2 - 1) + 1)^2),
+
+    and out(R) = sum_j L_j w_j / sum_j w_j (the limit of the importance samplers' sum of
+    L(l) (n.l) / sum of (n.l), l drawn from D / 4). No cutoff: GGX tails fall off as a power, so
+    every texel of the hemisphere about R is summed, in texel order, float64, no fastmath.
+    alpha > 0 (alpha = 0 is the mirror).
+    """
+    if not alpha > 0.0:
+        raise ValueError(f"alpha must be > 0, got {alpha!r}")
+    tx = _texels(source)
+    directions = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3)
+    out = np.empty((len(directions), 3))
+    _ggx_sums(directions, tx.directions, tx.solid_angles, tx.radiance, float(alpha), out)
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _ggx_sums(directions, texel_directions, solid_angles, radiance, alpha, out):
+    a2 = alpha * alpha
+    for q in prange(directions.shape[0]):
+        rx, ry, rz = directions[q, 0], directions[q, 1], directions[q, 2]
+        n0 = n1 = n2 = a = 0.0
+        for j in range(texel_directions.shape[0]):
+            c = rx * texel_directions[j, 0] + ry * texel_directions[j, 1] + rz * texel_directions[j, 2]
+            if c > 0.0:
+                nh2 = 0.5 * (1.0 + c)
+                d = nh2 * (a2 - 1.0) + 1.0
+                w = solid_angles[j] * c * a2 / (np.pi * d * d)
+                n0 += w * radiance[j, 0]
+                n1 += w * radiance[j, 1]
+                n2 += w * radiance[j, 2]
+                a += w
+        out[q, 0] = n0 / a
+        out[q, 1] = n1 / a
+        out[q, 2] = n2 / a
+
+
+def ggx_reference_texels(source, alpha: float, size: int, texels: np.ndarray) -> np.ndarray:
+    """GGX reference values (K, 3) at output texels (K, 3) int rows (face, j, i) of a size-``size`` level."""
+    return ggx_reference(source, alpha, cube_texel_directions(size, texels))
 
 
 def cube_texel_directions(size: int, texels: np.ndarray) -> np.ndarray:
