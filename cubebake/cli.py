@@ -195,7 +195,7 @@ def _range(value: str) -> float | None:
 
 
 _BAKE_SECTIONS = (
-    ("Output", ("output_dir", "layout_out", "formats", "encoding", "range_", "dds_legacy", "emit_shader")),
+    ("Output", ("output_dir", "layout_out", "formats", "encoding", "range_", "dds_legacy", "emit_shader", "preview")),
     ("Input", ("layout", "rotate_y", "mirror_x")),
     (
         "Specular MIP chain",
@@ -554,11 +554,18 @@ def _run(tasks, run, on_result=None) -> list:
 @click.option("--json", "as_json", is_flag=True, help="Print the sidecar on stdout (one input only).")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors (no progress).")
 @_cluster_options
+@click.option(
+    "--preview",
+    is_flag=True,
+    help="Also render <name>_preview.png (spheres lit by the bake, read back from its files) and "
+    "<name>_preview_levels.png / .json (every level) beside each bake (docs/validate-preview.md).",
+)
 def bake(
     inputs,
     output_dir,
     layout_out,
     config,
+    preview,
     jobs,
     force,
     report_path,
@@ -595,9 +602,9 @@ def bake(
     read = [layer.path for layer in resolved.layers if layer.path is not None]
     run = _Run(quiet=quiet, jobs=jobs, report=report_path, depfile=depfile, read=read, where=where)
     if len(tasks) == 1:
-        _bake_one(tasks[0], run, as_json)
+        _bake_one(tasks[0], run, as_json, preview)
     else:
-        _run_batch(tasks, run)
+        _run_batch(tasks, run, preview)
 
 
 @main.command(
@@ -685,7 +692,7 @@ def _finish(results, run: _Run) -> None:
         _fail(err)
 
 
-def _run_batch(tasks, run: _Run) -> None:
+def _run_batch(tasks, run: _Run, preview: bool = False) -> None:
     """Run the tasks with progress (a bar on a terminal, else one line per finished map); exit 1
     when any failed."""
     import time
@@ -694,6 +701,8 @@ def _run_batch(tasks, run: _Run) -> None:
     with _Progress(len(tasks), run.quiet) as progress:
         results = _run(tasks, run, on_result=progress.done)
     _finish(results, run)
+    if preview:
+        _previews(results, run.quiet)
     counts = {status: sum(r.status == status for r in results) for status in ("baked", "skipped", "failed")}
     if not run.quiet:
         rate = len(results) / max(time.perf_counter() - start, 1e-9) * 60.0
@@ -786,7 +795,33 @@ def config_command(config, as_json, **flags):
         click.echo(f"{f'{name} = {json.dumps(value)}':<{width}}  # {source}")
 
 
-def _bake_one(task, run: _Run, as_json: bool) -> None:
+def _previews(results, quiet: bool) -> None:
+    """bake --preview: the preview of each bake that is in place (baked or up to date), rendered
+    from its published files (cubebake.preview); a failed preview fails the command (exit 1)."""
+    from .preview import preview_path, write_preview
+
+    failed = False
+    for result in results:
+        if result.status == "failed" or not result.outputs:
+            continue
+        sidecar = result.outputs[-1][0]
+        try:
+            files = write_preview(sidecar, preview_path(sidecar))
+        except CubebakeError as err:
+            click.echo(f"cubebake: error: {err}", err=True)
+            failed = True
+            continue
+        if not quiet:
+            click.echo(
+                f"wrote {files.picture} and {files.sheet} (from {files.source.name}, {files.encoding}; "
+                f"{files.seconds:.2f} s)",
+                err=True,
+            )
+    if failed:
+        sys.exit(1)
+
+
+def _bake_one(task, run: _Run, as_json: bool, preview: bool = False) -> None:
     """One input: the bake's full report (its levels, range, SH) unless quiet, its exit code."""
     (result,) = _run([dataclasses.replace(task, level_means=not run.quiet)], run)
     for line in result.warnings:
@@ -795,6 +830,8 @@ def _bake_one(task, run: _Run, as_json: bool) -> None:
     if result.status == "failed":
         click.echo(f"cubebake: error: {result.error}", err=True)
         sys.exit(result.exit_code)
+    if preview:
+        _previews([result], run.quiet or as_json)
     if as_json:
         from .io.sidecar import dumps
 
@@ -940,6 +977,98 @@ def convert(input_path, output_path, layout, size, out_layout, rotate_y, mirror_
     click.echo(
         f"cubebake: {result.input_layout} -> {result.out_layout} ({result.size}): {', '.join(result.outputs)}", err=True
     )
+
+
+DEBUG_LOBE_SCALE = "CUBEBAKE_DEBUG_LOBE_SCALE"
+"""Environment variable for ``cubebake validate`` only: filter the lobe with e = this x alpha_p (a
+deliberately wrong setting that validate must catch, e.g. 1 for blinn: no / 4 conversion). Not a
+flag, so that no --help lists it."""
+
+
+@main.command(
+    cls=_SectionedCommand,
+    sections=_sections_without("output_dir", "layout_out", "jobs", "force", "report_path", "depfile"),
+    short_help="Check the bake's lobes against the shading model's highlight.",
+)
+@_settings_options
+@_CONFIG_OPTION
+@click.option("--plots", "plots", metavar="DIR", default=None, help="Write the profile and width plots (PNG) into DIR.")
+@click.option("--json", "json_path", metavar="FILE", default=None, help="Write the validation report as JSON to FILE.")
+@click.option("-q", "--quiet", is_flag=True, help="Print only the failures.")
+def validate(config, plots, json_path, quiet, **flags):
+    """Bake a black environment with one superbright texel (and a small disc) with these settings
+    and compare every level with the highlight the shading model gives for its alpha_p (phong:
+    the normalized Phong lobe; blinn: the normalized Blinn-Phong BRDF times n.l, viewer in the
+    mirror direction): peak, half-energy width and energy ratios against the tolerances of
+    cubebake.validate. Exit code 1 when a level fails (docs/validate-preview.md)."""
+    import os
+
+    try:
+        resolved = _resolve(flags, config)
+        from .validate import validate as run_validation
+        from .validate import write_plots, write_report
+
+        scale = os.environ.get(DEBUG_LOBE_SCALE)
+        try:
+            scale = None if scale in (None, "") else float(scale)
+        except ValueError:
+            raise settings.SettingsError(f"{DEBUG_LOBE_SCALE}={scale!r} is not a number", fix="unset it") from None
+        if plots is not None:
+            from .validate import pyplot  # the missing extra fails before the bakes, not after
+
+            pyplot()
+        notify = (lambda line: None) if quiet else None
+        with _reported_warnings():
+            report = run_validation(resolved.settings, lobe_scale=scale, notify=notify)
+        written = write_plots(report, plots) if plots is not None else []
+        if json_path is not None:
+            write_report(report, json_path)
+    except CubebakeError as err:
+        _fail(err)
+    if not quiet:
+        click.echo(report.format_table(), err=True)
+        for path in written + ([json_path] if json_path else []):
+            click.echo(f"wrote {path}", err=True)
+    if not report.passed:
+        for line in report.failures():
+            click.echo(f"cubebake: error: validate: {line}", err=True)
+        sys.exit(1)
+
+
+@main.command(short_help="Render spheres lit by a bake, read back from its files (PNG).")
+@click.argument("sidecar", metavar="BAKE.json")
+@click.option("-o", "--output", "output", metavar="PNG", required=True, help="The picture to write (.png).")
+@click.option(
+    "--from",
+    "container",
+    type=click.Choice(settings.CONTAINERS),
+    default=None,
+    help="Which specular file to read.  [default: ktx2, else dds, else exr]",
+)
+@click.option("--width", metavar="W", type=int, default=512, show_default=True, help="Picture width in pixels.")
+@click.option("--height", metavar="H", type=int, default=256, show_default=True, help="Picture height in pixels.")
+@click.option(
+    "--ev", metavar="EV", type=float, default=0.0, show_default=True, help="Exposure in stops above the automatic one."
+)
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
+def preview(sidecar, output, container, width, height, ev, quiet):
+    """Render two rows of spheres (gold, and a red dielectric) with s from 0 to 1, lit by the bake of
+    BAKE.json as an engine would (its specular file decoded, level selection, Schlick Fresnel, SH
+    diffuse), over the environment; and beside it a contact sheet of every level
+    (<name>_levels.png, with a JSON legend). See docs/validate-preview.md."""
+    from .preview import write_preview
+
+    try:
+        with _reported_warnings():
+            files = write_preview(sidecar, output, container=container, width=width, height=height, ev=ev)
+    except CubebakeError as err:
+        _fail(err)
+    if not quiet:
+        click.echo(
+            f"wrote {files.picture}, {files.sheet} and {files.legend} (from {files.source.name}, {files.encoding}; "
+            f"{files.seconds:.2f} s)",
+            err=True,
+        )
 
 
 @main.command(short_help="Compile the kernels for this machine once (bakes do it when needed).")

@@ -238,6 +238,20 @@ def _sh_group() -> None:
     sh.irradiance_cube(np.ones((6, 4, 4, 3), dtype=np.float32), 2)
 
 
+def _preview_group() -> None:
+    """The preview's cube sampler (trilinear, seamless), with and without a stored MIP level."""
+    import pathlib
+
+    from . import preview
+
+    levels = [np.ones((6, 2, 2, 3), dtype=np.float32), np.ones((6, 1, 1, 3), dtype=np.float32)]
+    stored = [np.zeros((6, 2, 2), dtype=np.float32), np.ones((6, 1, 1), dtype=np.float32)]
+    view = preview.BakeView(levels, stored, np.ones(3), np.zeros((9, 3)), [], pathlib.Path("warmup"), "", "")
+    directions = np.ones((2, 2, 3))
+    preview.sample_cube(view, directions, np.zeros((2, 2)), np.zeros((2, 2)))
+    preview.sample_cube(view, directions, np.zeros((2, 2)))
+
+
 @dataclasses.dataclass(frozen=True)
 class Group:
     """Kernels compiled together: ``run`` calls them once, ``seconds`` is their cold compile time
@@ -252,6 +266,7 @@ GROUPS = {
     "texels": Group(_texels_group, 9.0),
     "resample": Group(_resample_group, 4.3),
     "sh": Group(_sh_group, 3.9),
+    "preview": Group(_preview_group, 2.0),
 }
 
 
