@@ -57,12 +57,14 @@ highlight kernel is what the BRDF, times n.l, weighs the incoming radiance with:
     theta, cos^a(theta / 2) cos(theta) ~ exp(-(a + 4) theta^2 / 8) and cos^(a/4)(theta) ~
     exp(-a theta^2 / 8), so the known differences are, to first order in 1 / a:
 
-        peak   (a + 4) / (a + 2)      = 1 + 2 / a + ...
-        width  sqrt((a + 4) / a)      = 1 + 2 / a + ...
-        energy 1 / albedo ~ (a + 4) / a = 1 + 4 / a + ...
+        peak   (a + 4) / (a + 2)  = 1 + 2 / a + ...   (exact: both peaks in closed form)
+        energy 1 / albedo         = 1 + 4 / a + ...   (the bake's lobe integrates to 1)
+        width  1 + 0.65 / a + ...                      (half-energy widths, by quadrature: the
+               theta^4 terms of the logarithms, a theta^4 ~ 1 / a, cancel most of the 2 / a of
+               the theta^2 terms)
 
-    small at the sharp levels (1e-3 at a = 2048) and large at the widest (a = 1: 1.67, 1.5, 2.9).
-    These are the K of :data:`TOLERANCES` (with a margin); a level filtered with e = alpha_p
+    small at the sharp levels (1e-3 at a = 2048) and large at the widest (a = 1: 1.67, 2.93 and
+    1.27, continuous). :data:`TOLERANCES` allows for them; a level filtered with e = alpha_p
     instead (no / 4) has a peak ratio of about 4 and a width ratio of 1 / 2 at every sharp level.
 
 ``ggx``: the split-sum highlight (Karis 2013, "Real Shading in Unreal Engine 4"), the GGX /
@@ -81,6 +83,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import json
 import math
 import pathlib
@@ -158,12 +161,15 @@ def sphere_integral(f, width: float, nodes: int = 24, upper: float = np.pi / 2) 
         edges.append(min(edges[-1] + step, upper))
         if edges[-1] >= 4.0 * width:
             step *= 2.0
-    x, w = np.polynomial.legendre.leggauss(nodes)
-    total = 0.0
-    for a, b in zip(edges[:-1], edges[1:]):
-        t = 0.5 * (b - a) * x + 0.5 * (b + a)
-        total += 0.5 * (b - a) * float(np.sum(w * f(t) * np.sin(t)))
-    return 2.0 * np.pi * total
+    x, w = _gauss_legendre(nodes)
+    a, b = np.array(edges[:-1])[:, None], np.array(edges[1:])[:, None]
+    t = 0.5 * (b - a) * x + 0.5 * (b + a)  # every panel's nodes, one call of f
+    return 2.0 * np.pi * float(np.sum(0.5 * (b - a) * w * f(t) * np.sin(t)))
+
+
+@functools.lru_cache(maxsize=4)
+def _gauss_legendre(nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    return np.polynomial.legendre.leggauss(nodes)
 
 
 def blinn_albedo(alpha_p: float) -> float:
@@ -178,7 +184,7 @@ def half_energy_angle(f, width: float) -> float:
     """The angle within which half of the kernel f's integral over the sphere lies (radians)."""
     total = sphere_integral(f, width)
     lo, hi = 0.0, np.pi / 2
-    for _ in range(60):
+    for _ in range(42):  # to 2^-42 pi / 2 < 1e-12 rad
         mid = 0.5 * (lo + hi)
         inside = sphere_integral(f, width, upper=mid)
         lo, hi = (mid, hi) if inside < 0.5 * total else (lo, mid)
@@ -202,12 +208,14 @@ the one texel the peak is read at, the normalization by the summed discrete weig
 filter itself, the three differ from 1 by at most 0.05% at 16 to 256 faces, alpha_max 256 and
 2048, both cases (docs/validate-preview.md).
 
-K is the blinn reflection lobe's known difference from the true highlight, about 2 / a in peak
-and width and 4 / a in energy to first order (module docstring); measured, (|ratio - 1| - t0) a is
-at most 2.0 (peak), 3.2 (width: the half-energy width of a 16-face level adds to it) and 4.1
-(energy) over the same bakes, and K is that with a 25% margin. It allows what the
-cos^(alpha_p / 4) approximation does at wide lobes (at a = 1: peak 1.79, width 1.64, energy 3.0
-times the true highlight's) and no more than 1.2 to 1.25% at a = 2048.
+K is the blinn reflection lobe's known difference from the true highlight, 2 / a in peak and
+4 / a in energy to first order, 0.65 / a in the continuous half-energy width (module docstring),
+plus what the texel grid adds: measured, (|ratio - 1| - t0) a is at most 2.0 (peak), 3.2 (width:
+the half-energy widths of a 16- or 8-face level, estimated from their texel centres, differ by up
+to 8% where the continuous ones differ by 1.5%) and 4.1 (energy) over the same bakes; K is that
+with a 25% margin. It allows what the cos^(alpha_p / 4) approximation does at wide lobes (at
+a = 1: peak 1.79, width 1.64, energy 3.0 times the true highlight's, as baked) and no more than
+1.2 to 1.25% at a = 2048.
 """
 
 
@@ -665,15 +673,15 @@ def write_plots(report: ValidationReport, folder) -> list[pathlib.Path]:
         checks = {c.level: c for c in report.checks if c.case == case}
         columns = min(4, len(profiles))
         rows = -(-len(profiles) // columns)
-        fig, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 2.4 * rows), squeeze=False)
+        fig, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 2.4 * rows + 0.5), squeeze=False)
         for ax in axes.ravel()[len(profiles) :]:
             ax.axis("off")
         for ax, p in zip(axes.ravel(), profiles):
             c = checks[p.level]
             deg = np.degrees(p.angles)
-            top = max(float(p.analytic.max()), float(p.baked.max()))
             theta = np.linspace(0.0, float(p.angles.max()), 400)
             curve = _kernel(report.settings.lobe, c.parameter)(theta, c.parameter)
+            top = max(float(p.analytic.max()), float(p.baked.max()), float(curve.max()))
             ax.plot(np.degrees(theta), curve / top, "-", color="0.6", lw=0.8, label="kernel k")
             ax.plot(deg, p.analytic / top, "+", color="0.2", ms=3, label="analytic")
             ax.plot(deg, p.baked / top, ".", color="tab:orange" if c.passed else "tab:red", ms=2, label="baked")
@@ -687,7 +695,9 @@ def write_plots(report: ValidationReport, folder) -> list[pathlib.Path]:
         fig.supxlabel("angle from the highlight (degrees)", fontsize=8)
         fig.supylabel("value / peak", fontsize=8)
         fig.suptitle(f"{report.settings.lobe} lobe, {report.settings.size} faces, {case}", fontsize=9)
-        fig.tight_layout()
+        fig.subplots_adjust(
+            left=0.06, right=0.98, bottom=0.1, top=1 - 0.8 / (2.4 * rows + 0.5), hspace=0.7, wspace=0.25
+        )
         written.append(_save(fig, folder / f"profiles_{case}.png", atomic_path, plt))
     curves = width_curves(report, cases[0]) if cases else None
     if curves is not None:
@@ -699,7 +709,7 @@ def write_plots(report: ValidationReport, folder) -> list[pathlib.Path]:
         ax.set_ylabel("half-energy width (degrees)")
         ax.set_title(f"{report.settings.lobe} lobe, {report.settings.size} faces", fontsize=9)
         ax.legend(fontsize=7)
-        fig.tight_layout()
+        fig.subplots_adjust(left=0.14, right=0.97, bottom=0.14, top=0.92)
         written.append(_save(fig, folder / "width_vs_s.png", atomic_path, plt))
     return written
 

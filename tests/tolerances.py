@@ -138,3 +138,13 @@ QA_PROBE_L1 = 0.04  # a 256-texel angular probe made from a 64-face cube of stud
 QA_PROBE_MAX = 0.04  # ... largest |a - b| / max |a| per level (measured 2.5e-2)
 QA_CONVERTED_SH = 2e-3  # SH coefficients, max |dL_lm| / L00, coarser and probe cases (measured 6.1e-4, 5.9e-4)
 QA_CONVERTED_AVERAGE = 1e-3  # average_rgb, relative (measured 2e-4 and 1.4e-4)
+
+
+# -- cubebake validate and preview (validate.py, preview.py) ---------------------------------------
+VALIDATE_QUADRATURE = 1e-9  # the 1-D sphere integrals of the analytic highlights vs their closed forms and
+#   vs 1 (Gauss-Legendre panels; a 2e6-point midpoint sum for the brute force, error ~1e-13)
+VALIDATE_PHONG_MEASURED = 2e-3  # phong at 64 and 256 faces: every ratio vs 1 (measured <= 4.7e-4 at 16 to
+#   256 faces: the analytic kernel is the filter, so only the discretization remains)
+PREVIEW_CONSTANT = 2e-3  # a constant map's preview vs L (F0 + (1 - F0)(1 - n.v)^5) + albedo L per pixel,
+#   relative: the EXR chain's half floats (2^-11) times the half-stored average's round trip
+PREVIEW_SAMPLER = 1e-6  # the cube sampler at texel centres vs the texel, relative (float32 texels, float64 sums)

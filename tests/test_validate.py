@@ -1,0 +1,156 @@
+"""cubebake validate: the analytic highlights on their own (normalization, the closed forms, the
+known blinn differences), and the check itself: default settings pass for phong and blinn at 64
+and 256 faces, the Blinn lobe without its / 4 exponent conversion fails with the level and the
+figure named, the CLI's exit codes, report and plots."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from cubebake import validate as v
+from cubebake.cli import DEBUG_LOBE_SCALE, main
+from cubebake.settings import LOBES, BakeSettings
+from tests import tolerances as tol
+
+ALPHAS = (1.0, 3.5, 45.0, 2048.0)
+
+
+@pytest.mark.parametrize("alpha", ALPHAS)
+def test_phong_highlight_integrates_to_one(alpha):
+    assert (
+        abs(v.sphere_integral(lambda t: v.phong_highlight(t, alpha), 1 / math.sqrt(alpha + 1)) - 1)
+        < tol.VALIDATE_QUADRATURE
+    )
+
+
+@pytest.mark.parametrize("alpha", ALPHAS)
+def test_blinn_highlight_integral_is_its_closed_form(alpha):
+    got = v.sphere_integral(lambda t: v.blinn_highlight(t, alpha), 1 / math.sqrt(alpha + 1))
+    assert abs(got - v.blinn_albedo(alpha)) < tol.VALIDATE_QUADRATURE
+    # and the large-a form a / (a + 4) of the docstring
+    assert abs(v.blinn_albedo(2048.0) - 2048.0 / 2052.0) < 1e-9
+
+
+def test_blinn_albedo_by_brute_force():
+    """The closed form against a plain midpoint sum over theta (no Gauss rule, no panels)."""
+    theta = (np.arange(2_000_000) + 0.5) * (np.pi / 2) / 2_000_000
+    for alpha in (1.0, 45.0):
+        brute = 2 * np.pi * np.sum(v.blinn_highlight(theta, alpha) * np.sin(theta)) * (np.pi / 2) / 2_000_000
+        assert abs(brute - v.blinn_albedo(alpha)) < tol.VALIDATE_QUADRATURE
+
+
+@pytest.mark.parametrize("alpha", (0.02, 0.1, 0.5, 1.0))
+def test_ggx_distribution_and_highlight_are_normalized(alpha):
+    """D is a distribution of normals: the integral of D(n.h) (n.h) over the hemisphere of h is 1;
+    the split-sum highlight, normalized, integrates to 1 over the sphere of L."""
+    got = v.sphere_integral(lambda t: v.ggx_distribution(np.cos(t), alpha) * np.cos(t), max(alpha, 1e-3))
+    assert abs(got - 1) < tol.VALIDATE_QUADRATURE
+    got = v.sphere_integral(lambda t: v.ggx_highlight(t, alpha), max(2 * alpha, 1e-3))
+    assert abs(got - 1) < tol.VALIDATE_QUADRATURE
+    # alpha = 1: D = 1 / pi, the highlight cos(theta) / pi
+    assert np.allclose(v.ggx_highlight(np.array([0.0, 0.5, 1.0]), 1.0), np.cos([0.0, 0.5, 1.0]) / np.pi, rtol=1e-9)
+
+
+def test_ggx_is_validated_only_when_cubebake_has_the_lobe():
+    from cubebake.errors import SettingsError
+
+    assert "ggx" in v.HIGHLIGHTS and v.level_parameter("ggx", 2, 5, 0.0) == 0.25
+    if "ggx" not in LOBES:
+        with pytest.raises(SettingsError, match="ggx"):
+            v.validate(size=4, lobe="ggx")
+    else:  # merged with the GGX lobe: level 0 is a mirror, every other level is checked
+        report = v.validate(size=8, lobe="ggx", cases=("texel",), notify=lambda line: None)
+        assert report.skipped[0]["level"] == 0 and len(report.checks) == 3
+
+
+def test_blinn_known_differences_at_the_peak_and_in_width():
+    """The bake's blinn lobe against the true highlight, continuous: peak (a + 4) / (a + 2) exactly,
+    half-energy width 1 + 0.65 / a for large a: within what TOLERANCES allows."""
+    for a in (1.0, 45.0, 2048.0):
+        e = a / 4
+        baked_peak = (e + 1) / (2 * np.pi)
+        assert abs(baked_peak / v.blinn_highlight(0.0, a) - (a + 4) / (a + 2)) < 1e-12
+        baked_w = v.half_energy_angle(lambda t, e=e: v.phong_highlight(t, e), 1 / math.sqrt(e + 1))
+        true_w = v.half_energy_angle(lambda t, a=a: v.blinn_highlight(t, a), 1 / math.sqrt(e + 1))
+        ratio = baked_w / true_w
+        assert abs(ratio - 1) <= v.tolerance("blinn", "width", a)
+        if a == 2048.0:
+            assert abs(a * (ratio - 1) - 0.654) < 0.01
+
+
+def test_half_energy_angle_of_phong_by_hand():
+    """For cos^e the energy within theta is 1 - cos^(e+1)(theta): half at acos(2^(-1/(e+1)))."""
+    for e in (1.0, 100.0):
+        got = v.half_energy_angle(lambda t, e=e: v.phong_highlight(t, e), 1 / math.sqrt(e + 1))
+        assert abs(got - math.acos(2 ** (-1 / (e + 1)))) < 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lobe", ["phong", "blinn"])
+@pytest.mark.parametrize("size", [64, 256])
+def test_default_settings_pass(lobe, size):
+    report = v.validate(size=size, lobe=lobe, cases=("texel",) if size == 256 else v.CASES, notify=lambda line: None)
+    assert report.passed, report.format_table()
+    assert len(report.checks) == (1 if size == 256 else 2) * BakeSettings(size=size).mip_count
+    if lobe == "phong":  # the filter is the analytic kernel: everything within the discretization
+        worst = max(abs(getattr(c, f"{f}_ratio") - 1) for c in report.checks for f in ("peak", "width", "energy"))
+        assert worst < tol.VALIDATE_PHONG_MEASURED
+
+
+@pytest.mark.slow
+def test_blinn_without_the_quarter_fails_at_the_sharp_levels():
+    report = v.validate(size=64, lobe="blinn", lobe_scale=1.0, cases=("texel",), notify=lambda line: None)
+    assert not report.passed
+    failed = {c.level for c in report.checks if not c.passed}
+    assert {0, 1, 2, 3} <= failed
+    level0 = report.checks[0]
+    assert 3.5 < level0.peak_ratio < 4.5 and 0.45 < level0.width_ratio < 0.55  # e = a: 4 x the peak, half as wide
+    assert any(line.startswith("level 0 (texel, 64 faces") and "peak ratio" in line for line in report.failures())
+
+
+@pytest.mark.slow
+def test_cli_report_plots_and_exit_codes(tmp_path, monkeypatch):
+    runner = CliRunner()
+    out = runner.invoke(
+        main,
+        [
+            "validate",
+            "--size",
+            "8",
+            "--lobe",
+            "blinn",
+            "--plots",
+            str(tmp_path / "plots"),
+            "--json",
+            str(tmp_path / "r.json"),
+        ],
+    )
+    assert out.exit_code == 0, out.stderr
+    assert "validate: blinn lobe, 8 faces, 4 levels" in out.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["passed"] and len(report["levels"]) == 8 and report["lobe_exponent_scale"] == 0.25
+    for name in ("profiles_texel.png", "profiles_disc.png", "width_vs_s.png"):
+        data = (tmp_path / "plots" / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) < 200_000
+    monkeypatch.setenv(DEBUG_LOBE_SCALE, "1")
+    out = runner.invoke(main, ["validate", "--size", "8", "--lobe", "blinn", "-q"])
+    assert out.exit_code == 1
+    first = out.stderr.splitlines()[0]
+    assert first.startswith("cubebake: error: validate: level 0 (texel, 8 faces") and "peak ratio" in first
+    assert DEBUG_LOBE_SCALE not in runner.invoke(main, ["validate", "--help"]).output
+
+
+def test_plots_without_matplotlib_is_one_line(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib raises ImportError
+    out = CliRunner().invoke(main, ["validate", "--size", "4", "--plots", str(tmp_path)])
+    assert out.exit_code == 2
+    assert out.stderr == (
+        "cubebake: error: --plots needs matplotlib, which is not installed; pip install 'cubebake[plots]', "
+        "or drop --plots\n"
+    )
