@@ -266,7 +266,7 @@ GROUPS = {
     "texels": Group(_texels_group, 9.0),
     "resample": Group(_resample_group, 4.3),
     "sh": Group(_sh_group, 3.9),
-    "preview": Group(_preview_group, 2.0),
+    "preview": Group(_preview_group, 1.0),
 }
 
 

@@ -1,4 +1,10 @@
-"""The README's picture: `make figures` writes docs/images/sun_sky_chain.png.
+"""The README's pictures: `make figures` writes docs/images/sun_sky_chain.png, sun_sky_preview.png,
+validate_profiles_blinn.png and validate_width_blinn.png.
+
+sun_sky_preview.png: `cubebake preview` of sun_sky.hdr baked at 128 faces (defaults), 512 x 256.
+validate_*.png: `cubebake validate --lobe blinn --size 256 --plots` (the one-texel case).
+
+sun_sky_chain.png:
 
 The bundled sample sun_sky.hdr baked at 128 faces (Phong lobe, alpha_max 2048): its levels 0 to
 5 (128 down to 4 faces; levels 6 and 7, of 2 and 1, show little but their faces) as lat-long views
@@ -16,7 +22,8 @@ import tempfile
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-OUT = ROOT / "docs" / "images" / "sun_sky_chain.png"
+IMAGES = ROOT / "docs" / "images"
+OUT = IMAGES / "sun_sky_chain.png"
 HEIGHT = 96
 COLUMNS = 3
 LEVELS = 6
@@ -74,7 +81,31 @@ def main() -> int:
     out.write_image(pixels)
     out.close()
     print(f"{OUT.relative_to(ROOT)}: levels 0 to {len(views) - 1}, {pixels.shape[1]} x {pixels.shape[0]}")
+    preview_and_validation()
     return 0
+
+
+def preview_and_validation() -> None:
+    """The preview of the sample and the blinn validation plots (copied out of temporary folders)."""
+    import shutil
+
+    import cubebake
+    from cubebake import validate
+    from cubebake.preview import write_preview
+
+    with tempfile.TemporaryDirectory() as folder:
+        result = cubebake.bake(
+            ROOT / "sample_envmaps" / "sun_sky.hdr", folder, size=128, irradiance_size=0, notify=lambda line: None
+        )
+        files = write_preview(result.sidecar_path, pathlib.Path(folder) / "preview.png")
+        shutil.copyfile(files.picture, IMAGES / "sun_sky_preview.png")
+        print(f"docs/images/sun_sky_preview.png: from {files.source.name} in {files.seconds:.2f} s")
+    report = validate.validate(size=256, lobe="blinn", cases=("texel",), notify=lambda line: None)
+    with tempfile.TemporaryDirectory() as folder:
+        written = {p.name: p for p in validate.write_plots(report, folder)}
+        shutil.copyfile(written["profiles_texel.png"], IMAGES / "validate_profiles_blinn.png")
+        shutil.copyfile(written["width_vs_s.png"], IMAGES / "validate_width_blinn.png")
+    print(f"docs/images/validate_*_blinn.png: {'passed' if report.passed else 'FAILED'}")
 
 
 if __name__ == "__main__":
