@@ -25,6 +25,7 @@ def _view(levels, stored=None):
     return pv.BakeView(levels, stored, np.ones(3), np.zeros((9, 3)), [], pathlib.Path("x"), "", "")
 
 
+@pytest.mark.slow  # alone, most of it is loading numba and the kernel (about 1.5 s)
 def test_sampler_returns_each_texel_at_its_centre(rng):
     from cubebake.cubemap import texel_directions
 

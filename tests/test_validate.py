@@ -39,9 +39,9 @@ def test_blinn_highlight_integral_is_its_closed_form(alpha):
 
 def test_blinn_albedo_by_brute_force():
     """The closed form against a plain midpoint sum over theta (no Gauss rule, no panels)."""
-    theta = (np.arange(2_000_000) + 0.5) * (np.pi / 2) / 2_000_000
+    theta = (np.arange(400_000) + 0.5) * (np.pi / 2) / 400_000
     for alpha in (1.0, 45.0):
-        brute = 2 * np.pi * np.sum(v.blinn_highlight(theta, alpha) * np.sin(theta)) * (np.pi / 2) / 2_000_000
+        brute = 2 * np.pi * np.sum(v.blinn_highlight(theta, alpha) * np.sin(theta)) * (np.pi / 2) / 400_000
         assert abs(brute - v.blinn_albedo(alpha)) < tol.VALIDATE_QUADRATURE
 
 

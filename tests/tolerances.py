@@ -142,7 +142,7 @@ QA_CONVERTED_AVERAGE = 1e-3  # average_rgb, relative (measured 2e-4 and 1.4e-4)
 
 # -- cubebake validate and preview (validate.py, preview.py) ---------------------------------------
 VALIDATE_QUADRATURE = 1e-9  # the 1-D sphere integrals of the analytic highlights vs their closed forms and
-#   vs 1 (Gauss-Legendre panels; a 2e6-point midpoint sum for the brute force, error ~1e-13)
+#   vs 1 (Gauss-Legendre panels; a 4e5-point midpoint sum for the brute force, error ~1e-11)
 VALIDATE_PHONG_MEASURED = 2e-3  # phong at 64 and 256 faces: every ratio vs 1 (measured <= 4.7e-4 at 16 to
 #   256 faces: the analytic kernel is the filter, so only the discretization remains)
 PREVIEW_CONSTANT = 2e-3  # a constant map's preview vs L (F0 + (1 - F0)(1 - n.v)^5) + albedo L per pixel,
