@@ -195,7 +195,10 @@ def _range(value: str) -> float | None:
 
 
 _BAKE_SECTIONS = (
-    ("Output", ("output_dir", "layout_out", "formats", "encoding", "range_", "dds_legacy", "emit_shader")),
+    (
+        "Output",
+        ("output_dir", "layout_out", "formats", "encoding", "range_", "bc6h_quality", "dds_legacy", "emit_shader"),
+    ),
     ("Input", ("layout", "rotate_y", "mirror_x")),
     (
         "Specular MIP chain",
@@ -344,7 +347,7 @@ _SETTINGS_OPTIONS = (
     ),
     click.option(
         "--encoding",
-        type=click.Choice(settings.ENCODINGS),
+        type=click.Choice(settings.ENCODING_NAMES),
         default="rgba16f",
         show_default=True,
         help="Texel encoding of the DDS / KTX2 outputs (EXR stores half, or float for rgba32f).",
@@ -364,6 +367,13 @@ _SETTINGS_OPTIONS = (
         show_default=True,
         help="Range R of the scaled encodings (rgb10a2, rgba8, rgba8-srgb, rgbm) in multiples of "
         "display white; auto makes the worst level's 99th-percentile decode error smallest.",
+    ),
+    click.option(
+        "--bc6h-quality",
+        type=click.Choice(settings.BC6H_QUALITIES),
+        default="basic",
+        show_default=True,
+        help="Profile of the BC6H encoder (ISPC) for --encoding bc6h, fastest first.",
     ),
     click.option("--dds-legacy", is_flag=True, help="Write the pre-DX10 DDS header (rgba8 and rgbm only)."),
     click.option(

@@ -45,6 +45,12 @@ rgbm : RGBA8 UNORM holding RGB * M in linear space: with x = min(c / R, 1) per c
     step of m8 / 255**2 * R. Alpha is the multiplier; the level is in the separate cube; decoded
     alpha = m8 / 255.
 
+bc6h : BC6H_UF16 blocks (DXGI BC6H_UF16 = 95, Vulkan BC6H_UFLOAT_BLOCK = 143): 16 bytes per 4 x 4
+    texels, unsigned half-float RGB, no alpha (the level is in the separate cube). Encoded by
+    :mod:`cubebake.bc6h` (the ISPC encoder, ``--bc6h-quality``); an encoded level is
+    (6, ceil(n / 4), ceil(n / 4), 16) uint8 blocks (``EncodingSpec.level_shape``). Its spec lives
+    in ``BLOCK_SPECS`` (settings.BLOCK_ENCODINGS), apart from the per-texel ENCODING_SPECS.
+
 The internal ``r8`` (``MIPLEVEL_SPEC``, R8 UNORM) holds the separate MIP-level cube:
 round(255 m / (M - 1)), the same size and chain as the colour cube (``<name>_miplevel.dds/.ktx2``).
 
@@ -108,7 +114,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import SettingsError
-from .settings import ENCODINGS
+from .settings import BLOCK_ENCODINGS, ENCODINGS
 
 GAMMA = 2.2
 """Exponent of the gamma transfer of rgb10a2 and rgba8: stored = x ** (1 / GAMMA)."""
@@ -166,6 +172,8 @@ class EncodingSpec:
         else 1 and the level is in the separate cube), "multiplier" (RGBM's M), "none".
     scaled : True when the range R applies (stored values are radiance / R).
     channels : the texel layout in words.
+    block : texels along the edge of a compression block (4 for bc6h), 1 for per-texel formats;
+        bytes_per_texel is then the block's bytes over its texels.
     """
 
     name: str
@@ -179,6 +187,18 @@ class EncodingSpec:
     alpha: str
     scaled: bool
     channels: str
+    block: int = 1
+
+    @property
+    def block_bytes(self) -> int:
+        """Bytes of one block (of one texel for the per-texel formats)."""
+        return self.bytes_per_texel * self.block * self.block
+
+    def level_shape(self, n: int) -> tuple[int, int, int, int]:
+        """The shape of an encoded level of n-texel faces: (6, n, n, B), or (6, b, b, block
+        bytes) with b = ceil(n / block) for a block format."""
+        b = -(-int(n) // self.block)
+        return (6, b, b, self.block_bytes)
 
     @property
     def alpha_holds_level(self) -> bool:
@@ -295,16 +315,37 @@ MIPLEVEL_SPEC = EncodingSpec(
 )
 """The one-channel cube that holds the MIP level for encodings whose alpha cannot."""
 
-ALL_SPECS: dict[str, EncodingSpec] = {**ENCODING_SPECS, MIPLEVEL_SPEC.name: MIPLEVEL_SPEC}
+BLOCK_SPECS: dict[str, EncodingSpec] = {
+    "bc6h": EncodingSpec(
+        "bc6h",
+        1,
+        95,
+        "DXGI_FORMAT_BC6H_UF16",
+        143,
+        "VK_FORMAT_BC6H_UFLOAT_BLOCK",
+        1,
+        "linear",
+        "none",
+        False,
+        "4 x 4 texel blocks of 16 bytes: unsigned half-float RGB endpoints and weights (BC6H)",
+        block=4,
+    ),
+}
+"""The block-compressed encodings (settings.BLOCK_ENCODINGS)."""
+
+ALL_SPECS: dict[str, EncodingSpec] = {**ENCODING_SPECS, **BLOCK_SPECS, MIPLEVEL_SPEC.name: MIPLEVEL_SPEC}
 
 assert tuple(ENCODING_SPECS) == ENCODINGS  # the registry and the settings agree
+assert tuple(BLOCK_SPECS) == BLOCK_ENCODINGS
 
 
 def encoding_spec(encoding: str) -> EncodingSpec:
     """The spec of ``encoding`` (one of settings.ENCODINGS or "r8"); SettingsError otherwise."""
     spec = ALL_SPECS.get(encoding)
     if spec is None:
-        raise SettingsError(f"unknown encoding {encoding!r}", fix=f"use one of: {', '.join(ENCODINGS)}")
+        raise SettingsError(
+            f"unknown encoding {encoding!r}", fix=f"use one of: {', '.join(ENCODINGS + BLOCK_ENCODINGS)}"
+        )
     return spec
 
 
@@ -485,6 +526,10 @@ def encode_level(rgba: np.ndarray, encoding: str, range_: float | None) -> np.nd
     Raises ValueError for non-finite input or a wrong shape.
     """
     spec = encoding_spec(encoding)
+    if spec.block > 1:
+        from .bc6h import encode_levels
+
+        return encode_levels([np.asarray(rgba, np.float32)])[0]
     rgba = np.asarray(rgba)
     channels = 1 if spec.name == "r8" else None
     if (
@@ -513,8 +558,14 @@ def decode_level(data: np.ndarray, encoding: str, range_: float | None) -> np.nd
     RGB is linear radiance (R times the unit-range value for the scaled encodings); alpha is the
     MIP level for rgba16f / rgba32f / rgba8 / rgba8-srgb / rgb10a2 (2-bit: stored / 3), 1 for
     rgb9e5 and the multiplier m8 / 255 for rgbm.
+    bc6h: blocks (6, b, b, 16) -> the padded faces (6, 4b, 4b, 4), alpha 1 (bc6h.decode_level
+    crops to a face size).
     """
     spec = encoding_spec(encoding)
+    if spec.block > 1:
+        from .bc6h import decode_level as decode_blocks
+
+        return decode_blocks(np.asarray(data))
     data = np.asarray(data)
     if (
         data.dtype != np.uint8
@@ -541,7 +592,7 @@ def stored_values(data: np.ndarray, encoding: str) -> np.ndarray:
     decoded), float channels as stored, rgb9e5 decoded (it has no unit range). C = 4, or 1 for r8.
     """
     spec = encoding_spec(encoding)
-    if spec.name in ("rgba16f", "rgba32f", "rgb9e5", "r8"):
+    if spec.name in ("rgba16f", "rgba32f", "rgb9e5", "r8", "bc6h"):
         return decode_level(data, encoding, None)
     if spec.name == "rgb10a2":
         word = np.ascontiguousarray(data).view("<u4")[..., 0]
@@ -642,11 +693,15 @@ class LevelError:
     """The decode error of one encoded level against the float level (module docstring).
 
     level : m; median, p99 : the solid-angle-weighted median and 99th percentile of r.
+    rms, max : bc6h only (None for the others): the weighted root mean square and the largest r
+        over every texel.
     """
 
     level: int
     median: float
     p99: float
+    rms: float | None = None
+    max: float | None = None
 
 
 def decode_errors(
@@ -734,7 +789,9 @@ def choose_range(levels: list[np.ndarray], encoding: str, range_: float | None =
                 f"--range {range_:g} does not apply to the float encoding {spec.name}",
                 fix="drop --range or use a scaled encoding (rgb10a2, rgba8, rgba8-srgb, rgbm)",
             )
-        limit = {"rgba16f": HALF_MAX, "rgb9e5": RGB9E5_MAX}.get(spec.name, float(np.finfo(np.float32).max))
+        limit = {"rgba16f": HALF_MAX, "rgb9e5": RGB9E5_MAX, "bc6h": HALF_MAX}.get(
+            spec.name, float(np.finfo(np.float32).max)
+        )
         energy, clipped, texels, clipped_texels, _ = _clip_stats(levels, limit)
         return RangeInfo(1.0, clipped_texels / texels, clipped / energy if energy > 0 else 0.0)
     samples = _Samples(levels)
@@ -788,7 +845,9 @@ class EncodedChain:
     range_info : the RangeInfo used.
     levels : M arrays (6, n_m, n_m, B) uint8, largest first.
     miplevel : M arrays (6, n_m, n_m, 1) uint8 of the separate R8 MIP-level cube, or None.
-    errors : the :class:`LevelError` of every level for the scaled encodings (None for the others).
+    errors : the :class:`LevelError` of every level for the scaled encodings and bc6h (None for
+        the others).
+    encoder : bc6h only: the encoder's record (bc6h.encoder_info), else None.
     """
 
     encoding: str
@@ -796,15 +855,21 @@ class EncodedChain:
     levels: list
     miplevel: list | None
     errors: list | None = None
+    encoder: dict | None = None
 
 
-def encode_chain(levels: list[np.ndarray], encoding: str, range_: float | None = None) -> EncodedChain:
+def encode_chain(
+    levels: list[np.ndarray], encoding: str, range_: float | None = None, bc6h_quality: str = "basic"
+) -> EncodedChain:
     """Encode a MIP chain (M arrays (6, n_m, n_m, 4) float32, alpha = m / (M - 1)).
 
     Chooses R (:func:`choose_range`), encodes every level, and builds the R8 MIP-level cube when
     :func:`needs_miplevel_cube`; rgb10a2 then stores alpha = 1. For the scaled encodings the
-    decode error of every level is measured (:func:`decode_errors`).
+    decode error of every level is measured (:func:`decode_errors`); bc6h (with ``bc6h_quality``)
+    is :func:`_encode_block_chain`.
     """
+    if encoding in BLOCK_SPECS:
+        return _encode_block_chain(levels, encoding, range_, bc6h_quality)
     info = choose_range(levels, encoding, range_)
     count = len(levels)
     separate = needs_miplevel_cube(encoding, count)
@@ -818,6 +883,21 @@ def encode_chain(levels: list[np.ndarray], encoding: str, range_: float | None =
         miplevel = [encode_level(lv, "r8", None) for lv in miplevel_levels([lv.shape[1] for lv in levels], count)]
     errors = decode_errors(levels, encoded, encoding, info.range) if ENCODING_SPECS[encoding].scaled else None
     return EncodedChain(encoding, info, encoded, miplevel, errors)
+
+
+def _encode_block_chain(levels: list[np.ndarray], encoding: str, range_: float | None, quality: str) -> EncodedChain:
+    """bc6h: every level encoded by :mod:`cubebake.bc6h`, its error measured over all texels
+    (median, p99, rms, max), the MIP level in the R8 cube (BC6H has no alpha)."""
+    from . import bc6h
+
+    info = choose_range(levels, encoding, range_)
+    encoded = bc6h.encode_levels(levels, quality)
+    errors = [LevelError(e.level, e.median, e.p99, e.rms, e.max) for e in bc6h.measure(levels, encoded)]
+    count = len(levels)
+    miplevel = None
+    if needs_miplevel_cube(encoding, count):
+        miplevel = [encode_level(lv, "r8", None) for lv in miplevel_levels([lv.shape[1] for lv in levels], count)]
+    return EncodedChain(encoding, info, encoded, miplevel, errors, bc6h.encoder_info(quality))
 
 
 # ---------------------------------------------------------------------------------------------

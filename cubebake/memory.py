@@ -179,9 +179,9 @@ def estimate(extent, settings, base: int | None = None) -> MemoryEstimate:
     finish = 16 * chain + exr + terms["irradiance"]
     encode = 0
     if {"dds", "ktx2"} & set(settings.formats):
-        from .encode import ENCODING_SPECS
+        from .encode import ALL_SPECS
 
-        per_texel = ENCODING_SPECS[settings.encoding].bytes_per_texel
+        per_texel = ALL_SPECS[settings.encoding].bytes_per_texel
         encode = 16 * chain + 2 * per_texel * chain + 128 * n0 * n0
         terms["encoded"] = 2 * per_texel * chain
     if exr:

@@ -52,7 +52,8 @@ class Output:
     transfer : "linear", "gamma2.2", "srgb" or "rgbm"; range : R (1 for floats, None for the R8 cube).
     mip_level_in : "alpha", the name of the separate MIP-level file, or None.
     DDS and KTX2 only: clipped_texel_fraction, clipped_energy_fraction, decode (math / hlsl / glsl),
-    range_choice (how R was chosen), decode_error (per level median and p99, scaled encodings).
+    range_choice (how R was chosen), decode_error (per level median and p99, scaled encodings;
+    bc6h also rms and max), encoder (bc6h: the encoder, its version and quality).
     sha256 : of the file's bytes, once it is complete.
     """
 
@@ -70,6 +71,7 @@ class Output:
     decode: dict | None = None
     range_choice: dict | None = None
     decode_error: list | None = None
+    encoder: dict | None = None
     sha256: str | None = None
 
     def entry(self) -> dict:
@@ -92,6 +94,8 @@ class Output:
                 range_choice=self.range_choice,
                 decode_error=self.decode_error,
             )
+            if self.encoder is not None:
+                out["encoder"] = self.encoder
         if self.sha256 is not None:
             out["sha256"] = self.sha256
         return out
@@ -194,12 +198,17 @@ def _texture_output(
                 "value": info.objective,
             }
         ),
-        decode_error=(
-            None
-            if encoded is None or encoded.errors is None
-            else [{"level": e.level, "median": e.median, "p99": e.p99} for e in encoded.errors]
-        ),
+        decode_error=(None if encoded is None or encoded.errors is None else [_level_error(e) for e in encoded.errors]),
+        encoder=None if encoded is None else encoded.encoder,
     )
+
+
+def _level_error(error) -> dict:
+    """A level's decode error in the sidecar: level, median, p99 (and rms, max when measured)."""
+    out = {"level": error.level, "median": error.median, "p99": error.p99}
+    if error.rms is not None:
+        out.update(rms=error.rms, max=error.max)
+    return out
 
 
 def write_texture_outputs(
@@ -211,6 +220,7 @@ def write_texture_outputs(
     containers,
     range_: float | None = None,
     legacy: bool = False,
+    bc6h_quality: str = "basic",
 ) -> list[Output]:
     """Encode the chain (and the irradiance cube, and the MIP-level cube when needed) once and
     write them in every requested texture container; returns the records in write order.
@@ -221,6 +231,7 @@ def write_texture_outputs(
         written by :func:`write_chain_exr`).
     range_ : R, or None for auto; the irradiance cube gets its own auto range unless R is given.
     legacy : pre-DX10 DDS header (rgba8 / rgbm only).
+    bc6h_quality : the BC6H encoder's profile (encoding "bc6h" only).
     """
     from .encode import encode_chain
     from .io.ktx2 import cubebake_metadata
@@ -232,20 +243,21 @@ def write_texture_outputs(
         return []
     folder = pathlib.Path(folder)
     count = len(chain)
-    specular = encode_chain(chain, encoding, range_)
+    specular = encode_chain(chain, encoding, range_, bc6h_quality)
     irr = None
     if irradiance is not None:
         rgba = np.concatenate([irradiance[..., :3], np.zeros(irradiance.shape[:3] + (1,), np.float32)], axis=-1)
-        irr = encode_chain([rgba], encoding, range_)
-    cubes = [("specular", encoding, specular.levels, specular, count)]
+        irr = encode_chain([rgba], encoding, range_, bc6h_quality)
+    n0 = chain[0].shape[1]
+    cubes = [("specular", encoding, specular.levels, specular, count, n0)]
     if specular.miplevel is not None:
-        cubes.append(("miplevel", "r8", specular.miplevel, None, count))
+        cubes.append(("miplevel", "r8", specular.miplevel, None, count, n0))
     if irr is not None:
-        cubes.append(("irradiance", encoding, irr.levels, irr, 1))
+        cubes.append(("irradiance", encoding, irr.levels, irr, 1, irradiance.shape[1]))
     written = []
     for container in containers:
         level_file = file_name(name, "miplevel", container)
-        for role, enc, levels, encoded, mips in cubes:
+        for role, enc, levels, encoded, mips, size in cubes:
             path = folder / file_name(name, role, container)
             mip_level_in = (level_file if specular.miplevel is not None else "alpha") if role == "specular" else None
             record = _texture_output(path, container, role, enc, mips, encoded, mip_level_in)
@@ -256,7 +268,7 @@ def write_texture_outputs(
                 role=role,
                 **({"mip_level_in": mip_level_in} if role == "specular" else {}),
             )
-            write_texture(path, levels, enc, container, legacy=legacy, key_values={"cubebake": meta})
+            write_texture(path, levels, enc, container, legacy=legacy, key_values={"cubebake": meta}, face_size=size)
             written.append(record)
     return written
 

@@ -226,6 +226,10 @@ def bake(
         where = "exists and is not a folder" if existing == out_dir else f"is inside {existing}, which is a file"
         raise SettingsError(f"output path {where}", path=out_dir, fix="pass -o with a folder")
 
+    if settings.encoding == "bc6h" and {"dds", "ktx2"} & set(settings.formats):
+        from .bc6h import require_encoder
+
+        require_encoder()  # the optional encoder is missing: say so before any pixel is read
     budget: dict = {}
     try:
         with _numba_threads(settings.threads):
@@ -551,6 +555,7 @@ def _write_outputs(
                 settings.formats,
                 range_=settings.range,
                 legacy=settings.dds_legacy,
+                bc6h_quality=settings.bc6h_quality,
             )
     return outputs
 

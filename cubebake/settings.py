@@ -46,6 +46,16 @@ the container's extension (cubebake.outputs)."""
 ENCODINGS = ("rgba16f", "rgba32f", "rgb10a2", "rgba8", "rgba8-srgb", "rgb9e5", "rgbm")
 """Texel encodings (``--encoding``): see :mod:`cubebake.encode`."""
 
+BLOCK_ENCODINGS = ("bc6h",)
+"""Block-compressed encodings (``--encoding``): 4 x 4 texel blocks, see :mod:`cubebake.bc6h`. Kept
+apart from ENCODINGS, whose encodings store one texel at a time (encode.ENCODING_SPECS)."""
+
+ENCODING_NAMES = ENCODINGS + BLOCK_ENCODINGS
+"""Every name ``--encoding`` takes."""
+
+BC6H_QUALITIES = ("veryfast", "fast", "basic", "slow", "veryslow")
+"""The ISPC BC6H encoder's profiles (``--bc6h-quality``), fastest first; see :mod:`cubebake.bc6h`."""
+
 SCALED_ENCODINGS = ("rgb10a2", "rgba8", "rgba8-srgb", "rgbm")
 """Encodings that store radiance / R and so take ``--range`` (encode.ENCODING_SPECS[...].scaled)."""
 
@@ -107,6 +117,7 @@ class BakeSettings:
     encoding, formats, range : output encoding, containers and range R (None = auto).
     dds_legacy : write the pre-DX10 DDS header (RGBA8 only).
     emit_shader : shader languages for the matching include ("hlsl", "glsl").
+    bc6h_quality : the BC6H encoder's profile (one of BC6H_QUALITIES), for ``encoding="bc6h"``.
     max_memory : refuse the bake when its estimated peak memory is larger (bytes, or a size such
         as "4GB" or "512MiB", see :func:`parse_memory`; None: only the machine's available memory
         limits it). It changes no output byte. See :mod:`cubebake.memory`.
@@ -135,6 +146,7 @@ class BakeSettings:
     range: float | None = None
     dds_legacy: bool = False
     emit_shader: tuple[str, ...] = field(default=())
+    bc6h_quality: str = "basic"
     max_memory: int | None = None
 
     def __post_init__(self) -> None:
@@ -194,7 +206,8 @@ class BakeSettings:
                 f"--irradiance-size must be 0 .. {MAX_FACE_SIZE}, got {self.irradiance_size!r}",
                 fix="pass e.g. --irradiance-size 32, or 0 to skip the irradiance cube",
             )
-        _check_choice("encoding", self.encoding, ENCODINGS)
+        _check_choice("encoding", self.encoding, ENCODING_NAMES)
+        _check_choice("BC6H quality", self.bc6h_quality, BC6H_QUALITIES)
         if not self.formats:
             raise SettingsError("no output format given", fix=f"pass --format with one of: {', '.join(CONTAINERS)}")
         for f in self.formats:
@@ -228,12 +241,14 @@ class BakeSettings:
         return self.mips if self.mips is not None else full_chain_length(self.size)
 
     def record(self) -> dict:
-        """The fields that decide the output bytes (all but ``threads`` and ``max_memory``) as JSON
-        values (tuples as lists): the sidecar's ``settings``, which the up-to-date check compares."""
+        """The fields that decide the output bytes (all but ``threads`` and ``max_memory``, and
+        ``bc6h_quality`` unless the encoding is bc6h) as JSON values (tuples as lists): the
+        sidecar's ``settings``, which the up-to-date check compares."""
+        skip = RUN_ONLY_FIELDS + (() if self.encoding == "bc6h" else ("bc6h_quality",))
         return {
             f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
             for f in dataclasses.fields(self)
-            if f.name not in RUN_ONLY_FIELDS
+            if f.name not in skip
         }
 
     def replace(self, **changes) -> BakeSettings:
@@ -279,6 +294,7 @@ _FIELD_KINDS = {
     "range": "float?",
     "dds_legacy": "bool",
     "emit_shader": "names",
+    "bc6h_quality": "str",
     "max_memory": "memory?",
 }
 """How each BakeSettings field is checked and stored: int, float, bool, str (a registry name),
@@ -289,7 +305,8 @@ _CHOICES = {
     "mapping": MAPPINGS,
     "layout": LAYOUTS,
     "sh_window": SH_WINDOWS,
-    "encoding": ENCODINGS,
+    "encoding": ENCODING_NAMES,
+    "bc6h_quality": BC6H_QUALITIES,
     "formats": CONTAINERS,
     "emit_shader": ("hlsl", "glsl"),
 }
@@ -490,6 +507,11 @@ def check_given(s: BakeSettings, given) -> None:
             f"--encoding {s.encoding} applies to DDS and KTX2 outputs, and only EXR is written "
             "(EXR stores half floats, or floats for rgba32f)",
             fix="add --format dds or --format ktx2, or drop --encoding",
+        )
+    if "bc6h_quality" in given and s.encoding != "bc6h":
+        raise SettingsError(
+            f"--bc6h-quality applies to --encoding bc6h, and the encoding is {s.encoding}",
+            fix="add --encoding bc6h, or drop --bc6h-quality",
         )
     if "sh_window_param" in given and s.sh_window in ("none", "auto"):
         raise SettingsError(

@@ -34,7 +34,7 @@ import math
 import numpy as np
 
 from .errors import SettingsError
-from .settings import ENCODINGS
+from .settings import ENCODING_NAMES
 
 LANGUAGES = ("hlsl", "glsl")
 
@@ -138,8 +138,8 @@ def emit_shader(
     """
     if language not in LANGUAGES:
         raise SettingsError(f"unknown shader language {language!r}", fix="use one of: hlsl, glsl")
-    if encoding not in ENCODINGS:
-        raise SettingsError(f"unknown encoding {encoding!r}", fix=f"use one of: {', '.join(ENCODINGS)}")
+    if encoding not in ENCODING_NAMES:
+        raise SettingsError(f"unknown encoding {encoding!r}", fix=f"use one of: {', '.join(ENCODING_NAMES)}")
     if not (isinstance(range_, (int, float)) and math.isfinite(range_) and range_ > 0):
         raise SettingsError(f"range must be a positive finite number, got {range_!r}")
     if not isinstance(mip_count, (int, np.integer)) or mip_count < 1:

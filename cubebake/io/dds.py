@@ -12,7 +12,11 @@ Layout (Microsoft, "DDS" programming guide: DDS_HEADER, DDS_PIXELFORMAT, DDS_HEA
     data: for each face +X -X +Y -Y +Z -Z, each of its levels, largest first, rows tightly packed.
 
 Our files set DDSD_CAPS | DDSD_HEIGHT | DDSD_WIDTH | DDSD_PITCH | DDSD_PIXELFORMAT |
-DDSD_MIPMAPCOUNT, pitch = width x bytes per texel, DDSCAPS_COMPLEX | DDSCAPS_TEXTURE (plus
+DDSD_MIPMAPCOUNT, pitch = width x bytes per texel; for the block-compressed BC6H_UF16 (95)
+DDSD_LINEARSIZE instead of DDSD_PITCH, with dwPitchOrLinearSize the bytes of level 0's face,
+max(1, ceil(width / 4)) x max(1, ceil(height / 4)) x 16, and each level's face stored as its
+ceil(n / 4) x ceil(n / 4) blocks, row by row ("Programming guide for DDS": pitch and linear size
+of block-compressed formats). DDSCAPS_COMPLEX | DDSCAPS_TEXTURE (plus
 DDSCAPS_MIPMAP when there is more than one level, as DirectXTex does) and DDSCAPS2_CUBEMAP with
 all six face bits. The DX10 alpha mode is DDS_ALPHA_MODE_CUSTOM (4) for the formats whose alpha is
 not opacity (MIP level, RGBM multiplier) and UNKNOWN (0) for formats without alpha.
@@ -61,17 +65,22 @@ for _spec in ALL_SPECS.values():
     _BY_DXGI.setdefault(_spec.dxgi_format, _spec.name)
 
 
-def dds_bytes(levels, encoding: str, legacy: bool = False) -> bytes:
+def dds_bytes(levels, encoding: str, legacy: bool = False, face_size: int | None = None) -> bytes:
     """The bytes of a DDS cube map (see the module docstring); see :func:`write_dds`."""
-    spec, n0 = check_levels(levels, encoding)
+    spec, n0 = check_levels(levels, encoding, face_size)
     count = len(levels)
     if legacy and encoding not in LEGACY_ENCODINGS:
         raise SettingsError(
             f"the legacy DDS header cannot describe the {encoding} encoding",
             fix="drop --dds-legacy or use --encoding rgba8 or rgbm",
         )
-    flags = DDSD_CAPS | DDSD_HEIGHT | DDSD_WIDTH | DDSD_PITCH | DDSD_PIXELFORMAT | DDSD_MIPMAPCOUNT
-    pitch = n0 * spec.bytes_per_texel
+    flags = DDSD_CAPS | DDSD_HEIGHT | DDSD_WIDTH | DDSD_PIXELFORMAT | DDSD_MIPMAPCOUNT
+    if spec.block > 1:
+        flags |= DDSD_LINEARSIZE
+        pitch = levels[0][0].size  # level 0's face: its blocks' bytes
+    else:
+        flags |= DDSD_PITCH
+        pitch = n0 * spec.bytes_per_texel
     if legacy:
         pf_flags, bits, rmask, gmask, bmask, amask = _LEGACY_R8 if encoding == "r8" else _LEGACY_RGBA8
         pixelformat = struct.pack(
@@ -105,14 +114,19 @@ def dds_bytes(levels, encoding: str, legacy: bool = False) -> bytes:
     return b"".join(parts)
 
 
-def write_dds(path: str | os.PathLike, levels, encoding: str, legacy: bool = False) -> None:
+def write_dds(
+    path: str | os.PathLike, levels, encoding: str, legacy: bool = False, face_size: int | None = None
+) -> None:
     """Write a DDS cube map atomically.
 
-    levels : M arrays (6, n_m, n_m, B) uint8 of encoded texels (encode.encode_level), largest first.
-    encoding : one of settings.ENCODINGS or "r8" (chooses the DXGI format).
+    levels : M arrays (6, n_m, n_m, B) uint8 of encoded texels (encode.encode_level), largest
+        first; for bc6h M arrays (6, b_m, b_m, 16) of blocks.
+    encoding : one of settings.ENCODINGS, settings.BLOCK_ENCODINGS or "r8" (the DXGI format).
     legacy : write the pre-DX10 header (rgba8, rgbm and r8 only; SettingsError otherwise).
+    face_size : n of level 0; needed for a block format whose faces are not a multiple of 4
+        (else 4 x the blocks of level 0).
     """
-    write_bytes_atomic(path, dds_bytes(levels, encoding, legacy))
+    write_bytes_atomic(path, dds_bytes(levels, encoding, legacy, face_size))
 
 
 def read_dds(path: str | os.PathLike) -> TextureFile:
@@ -197,21 +211,31 @@ def _parse(data: bytes, path: str) -> TextureFile:
         dxgi = ALL_SPECS[encoding].dxgi_format
     spec = ALL_SPECS[encoding]
     bpt = spec.bytes_per_texel
-    if flags & DDSD_PITCH and pitch != width * bpt:
+    if spec.block > 1:
+        linear = spec.level_shape(width)[1] ** 2 * spec.block_bytes
+        if flags & DDSD_PITCH or (flags & DDSD_LINEARSIZE and pitch != linear):
+            raise _fail(
+                path,
+                f"DDS pitch or linear size is {pitch} (flags 0x{flags:x}); a {width}-texel face of "
+                f"{spec.dxgi_name} has the linear size {linear}",
+            )
+    elif flags & DDSD_PITCH and pitch != width * bpt:
         raise _fail(path, f"DDS pitch is {pitch}, a {width}-texel row of {bpt}-byte texels is {width * bpt}")
 
     sizes = level_sizes(width, count)
-    expected = offset + 6 * sum(n * n * bpt for n in sizes)
+    shapes = [spec.level_shape(n) for n in sizes]
+    face_bytes = [shape[1] * shape[2] * shape[3] for shape in shapes]
+    expected = offset + 6 * sum(face_bytes)
     if len(data) < expected:
         raise _fail(path, f"DDS file is truncated: {len(data)} bytes, header and {count} levels need {expected}")
     if len(data) > expected:
         raise _fail(path, f"DDS file has {len(data) - expected} bytes after the last level")
-    levels = [np.empty((6, n, n, bpt), dtype=np.uint8) for n in sizes]
+    levels = [np.empty(shape, dtype=np.uint8) for shape in shapes]
     pos = offset
     for f in range(6):
-        for m, n in enumerate(sizes):
-            levels[m][f] = np.frombuffer(data, dtype=np.uint8, count=n * n * bpt, offset=pos).reshape(n, n, bpt)
-            pos += n * n * bpt
+        for m, shape in enumerate(shapes):
+            levels[m][f] = np.frombuffer(data, dtype=np.uint8, count=face_bytes[m], offset=pos).reshape(shape[1:])
+            pos += face_bytes[m]
     return TextureFile(
         path=path,
         container="dds",

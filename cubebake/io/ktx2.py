@@ -18,8 +18,12 @@ lib/dfdutils/createdfd.c) builds for the format: model RGBSDA, primaries BT709, 
 (SRGB only for the _SRGB format, whose alpha sample then carries the LINEAR qualifier), one sample
 per channel (float formats: FLOAT | SIGNED qualifiers, sampleLower -1.0f, sampleUpper 1.0f; UNORM:
 lower 0, upper 2**bits - 1) and the six-sample descriptor of E5B9G9R9 (a 9-bit mantissa with upper
-8448 and a 5-bit EXPONENT sample at bit 27 with lower 15 / upper 31 per channel). See the Khronos
-Data Format Specification 1.3, chapters 5 and 10.
+8448 and a 5-bit EXPONENT sample at bit 27 with lower 15 / upper 31 per channel). BC6H_UFLOAT_BLOCK
+(143, typeSize 1) has libktx's compressed descriptor: model KHR_DF_MODEL_BC6H (133), primaries
+BT709, transfer LINEAR, texelBlockDimension 4 x 4 x 1 (stored 3, 3, 0, 0), bytesPlane0 16 and one
+128-bit sample of channel BC6H_COLOR (0) with the FLOAT qualifier, sampleLower 0.0f, sampleUpper
+1.0f; each level is its six faces' ceil(n / 4) x ceil(n / 4) blocks, aligned to lcm(16, 4). See
+the Khronos Data Format Specification 1.3, chapters 5, 10 and 21 (BC6H).
 
 Cube faces are "rd" (top-left origin, s right, t down) as the KTX spec requires for cube maps, and
 ``KTXorientation`` says so. ``KTXwriter`` names cubebake. A ``cubebake`` key carries the compact
@@ -50,6 +54,8 @@ ORIENTATION = "rd"
 CUBEBAKE_KEY = "cubebake"
 
 KHR_DF_MODEL_RGBSDA = 1
+KHR_DF_MODEL_BC6H = 133
+KHR_DF_CHANNEL_BC6H_COLOR = 0
 KHR_DF_PRIMARIES_BT709 = 1
 KHR_DF_TRANSFER_LINEAR, KHR_DF_TRANSFER_SRGB = 1, 2
 KHR_DF_VERSIONNUMBER_1_3 = 2
@@ -92,6 +98,8 @@ def _samples(spec: EncodingSpec) -> tuple[int, list[tuple[int, int, int, int, in
         return KHR_DF_TRANSFER_LINEAR, out
     if name == "r8":
         return KHR_DF_TRANSFER_LINEAR, [(0, 8, CHANNEL_R, 0, 255)]
+    if name == "bc6h":
+        return KHR_DF_TRANSFER_LINEAR, [(0, 128, KHR_DF_CHANNEL_BC6H_COLOR | QUALIFIER_FLOAT, 0, _FLOAT_ONE)]
     raise AssertionError(name)
 
 
@@ -100,12 +108,14 @@ def data_format_descriptor(encoding: str) -> bytes:
     spec = ALL_SPECS[encoding]
     transfer, samples = _samples(spec)
     block_size = 24 + 16 * len(samples)
+    model = KHR_DF_MODEL_BC6H if spec.name == "bc6h" else KHR_DF_MODEL_RGBSDA
+    edge = spec.block - 1
     words = [
         0,  # vendorId KHRONOS (0) | descriptorType BASICFORMAT (0) << 17
         KHR_DF_VERSIONNUMBER_1_3 | (block_size << 16),
-        KHR_DF_MODEL_RGBSDA | (KHR_DF_PRIMARIES_BT709 << 8) | (transfer << 16),  # flags ALPHA_STRAIGHT = 0
-        0,  # texelBlockDimension0..3 = 1x1x1x1 (stored minus one)
-        spec.bytes_per_texel,  # bytesPlane0, bytesPlane1..3 = 0
+        model | (KHR_DF_PRIMARIES_BT709 << 8) | (transfer << 16),  # flags ALPHA_STRAIGHT = 0
+        edge | (edge << 8),  # texelBlockDimension0..3 (stored minus one): 1x1x1x1, or 4x4x1x1
+        spec.block_bytes,  # bytesPlane0, bytesPlane1..3 = 0
         0,  # bytesPlane4..7
     ]
     for offset, bits, channel_type, lower, upper in samples:
@@ -159,15 +169,15 @@ def _align(value: int, alignment: int) -> int:
     return -(-value // alignment) * alignment
 
 
-def ktx2_bytes(levels, encoding: str, key_values: dict | None = None) -> bytes:
+def ktx2_bytes(levels, encoding: str, key_values: dict | None = None, face_size: int | None = None) -> bytes:
     """The bytes of a KTX2 cube map (see the module docstring); see :func:`write_ktx2`."""
-    spec, n0 = check_levels(levels, encoding)
+    spec, n0 = check_levels(levels, encoding, face_size)
     count = len(levels)
     dfd = data_format_descriptor(encoding)
     kvd = _key_value_data(key_values or {})
     dfd_offset = HEADER_SIZE + LEVEL_ENTRY * count
     kvd_offset = dfd_offset + len(dfd)
-    alignment = math.lcm(spec.bytes_per_texel, 4)
+    alignment = math.lcm(spec.block_bytes, 4)
     position = kvd_offset + len(kvd)
     placed = {}
     for m in reversed(range(count)):  # smallest level first in the file
@@ -191,15 +201,19 @@ def ktx2_bytes(levels, encoding: str, key_values: dict | None = None) -> bytes:
     return b"".join(parts)
 
 
-def write_ktx2(path: str | os.PathLike, levels, encoding: str, key_values: dict | None = None) -> None:
+def write_ktx2(
+    path: str | os.PathLike, levels, encoding: str, key_values: dict | None = None, face_size: int | None = None
+) -> None:
     """Write a KTX2 cube map atomically.
 
     levels : M arrays (6, n_m, n_m, B) uint8 of encoded texels, largest first.
     encoding : one of settings.ENCODINGS or "r8" (chooses vkFormat, typeSize and the DFD).
     key_values : extra metadata, str values (written NUL-terminated UTF-8) or bytes (as is); e.g.
         ``{"cubebake": cubebake_metadata(...)}``. KTXorientation ("rd") and KTXwriter are added.
+    face_size : n of level 0; needed for a block format (bc6h, levels of (6, b, b, 16) blocks)
+        whose faces are not a multiple of 4.
     """
-    write_bytes_atomic(path, ktx2_bytes(levels, encoding, key_values))
+    write_bytes_atomic(path, ktx2_bytes(levels, encoding, key_values, face_size))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -283,19 +297,19 @@ def _parse(data: bytes, path: str) -> TextureFile:
         raise _fail(path, f"KTXorientation is {orientation!r}; cube map faces must be {ORIENTATION!r}")
 
     # level index and mip level array
-    bpt = spec.bytes_per_texel
-    alignment = math.lcm(bpt, 4)
+    alignment = math.lcm(spec.block_bytes, 4)
     sizes = level_sizes(width, count)
+    shapes = [spec.level_shape(n) for n in sizes]
     entries = [struct.unpack_from("<3Q", data, HEADER_SIZE + LEVEL_ENTRY * m) for m in range(count)]
     position = section_end
     for m in reversed(range(count)):
         offset, length, uncompressed = entries[m]
-        want = 6 * sizes[m] * sizes[m] * bpt
+        want = math.prod(shapes[m])
         if length != want or uncompressed != want:
             raise _fail(
                 path,
                 f"level {m} has byteLength {length} / uncompressedByteLength {uncompressed}; "
-                f"six {sizes[m]}-texel faces are {want} bytes",
+                f"six {sizes[m]}-texel faces of {spec.vk_name} are {want} bytes",
             )
         if offset != _align(position, alignment):
             raise _fail(
@@ -309,9 +323,9 @@ def _parse(data: bytes, path: str) -> TextureFile:
     if len(data) > position:
         raise _fail(path, f"KTX2 file has {len(data) - position} bytes after the last level")
     levels = []
-    for m, n in enumerate(sizes):
+    for m, shape in enumerate(shapes):
         offset = entries[m][0]
-        levels.append(np.frombuffer(data, np.uint8, count=6 * n * n * bpt, offset=offset).reshape(6, n, n, bpt).copy())
+        levels.append(np.frombuffer(data, np.uint8, count=math.prod(shape), offset=offset).reshape(shape).copy())
 
     metadata = None
     if CUBEBAKE_KEY in key_values:

@@ -70,20 +70,24 @@ class TextureFile:
         return ALL_SPECS[self.encoding]
 
 
-def check_levels(levels, encoding: str) -> tuple[EncodingSpec, int]:
+def check_levels(levels, encoding: str, face_size: int | None = None) -> tuple[EncodingSpec, int]:
     """Validate encoded levels for a writer: (spec, face size of level 0).
 
-    levels : M arrays (6, n_m, n_m, B) uint8 with n_m = max(n_0 >> m, 1), M <= floor(log2 n_0) + 1.
+    levels : M arrays (6, n_m, n_m, B) uint8 with n_m = max(n_0 >> m, 1), M <= floor(log2 n_0) + 1;
+        for a block format (bc6h) M arrays spec.level_shape(n_m), and n_0 = 4 x the blocks of
+        level 0 (a 1- or 2-texel face is one block: write such a file with ``face_size``).
     Raises ValueError (a programming error of the caller, not a user error).
     """
     spec = encoding_spec(encoding)
     if not levels:
         raise ValueError("no levels to write")
-    n0 = levels[0].shape[1] if np.ndim(levels[0]) == 4 else 0
+    n0 = levels[0].shape[1] * spec.block if np.ndim(levels[0]) == 4 else 0
+    if face_size is not None:
+        n0 = int(face_size) if spec.level_shape(face_size)[1] * spec.block == n0 else 0
     if n0 < 1 or len(levels) > int(n0).bit_length():
         raise ValueError(f"{len(levels)} levels do not fit a face of size {n0}")
     for m, level in enumerate(levels):
-        want = (6, max(n0 >> m, 1), max(n0 >> m, 1), spec.bytes_per_texel)
+        want = spec.level_shape(max(n0 >> m, 1))
         if not isinstance(level, np.ndarray) or level.dtype != np.uint8 or level.shape != want:
             got = getattr(level, "shape", None), getattr(level, "dtype", None)
             raise ValueError(f"level {m} must be a {want} uint8 array for {encoding}, got {got}")

@@ -21,15 +21,17 @@ def write_texture(
     *,
     legacy: bool = False,
     key_values: dict | None = None,
+    face_size: int | None = None,
 ) -> None:
     """Write encoded levels to a "dds" or "ktx2" file (atomic); see io.dds.write_dds / io.ktx2.write_ktx2.
 
-    legacy applies to DDS only, key_values to KTX2 only.
+    legacy applies to DDS only, key_values to KTX2 only; face_size (n of level 0) is needed for
+    a block format whose faces are not a multiple of 4.
     """
     if container == "dds":
-        write_dds(path, levels, encoding, legacy=legacy)
+        write_dds(path, levels, encoding, legacy=legacy, face_size=face_size)
     elif container == "ktx2":
-        write_ktx2(path, levels, encoding, key_values)
+        write_ktx2(path, levels, encoding, key_values, face_size=face_size)
     else:
         raise ValueError(f"write_texture writes dds or ktx2, not {container!r}")
 
