@@ -138,3 +138,24 @@ QA_PROBE_L1 = 0.04  # a 256-texel angular probe made from a 64-face cube of stud
 QA_PROBE_MAX = 0.04  # ... largest |a - b| / max |a| per level (measured 2.5e-2)
 QA_CONVERTED_SH = 2e-3  # SH coefficients, max |dL_lm| / L00, coarser and probe cases (measured 6.1e-4, 5.9e-4)
 QA_CONVERTED_AVERAGE = 1e-3  # average_rgb, relative (measured 2e-4 and 1.4e-4)
+
+
+# -- BC6H (bc6h.py, tests/test_bc6h.py) ----------------------------------------------------------------
+# The relative error r of cubebake.encode (the worst channel against the texel's brightest, floor
+# 1e-3 of the level's mean), decoded by imagecodecs (bcdec) against the float chain, of the bundled
+# sun_sky.hdr at 32 faces, --bc6h-quality basic. One 4 x 4 block holds two line segments of colours
+# interpolated in half-float bit space, so a block holding the sun and the sky fits neither well:
+# the small levels, where one block covers a large part of a face, lose most.
+BC6H_RMS = {32: 0.03, 16: 0.035, 8: 0.09, 4: 0.2, 2: 0.12, 1: 2e-3}  # per face size: solid-angle-
+#   weighted RMS of r (measured 1.6 %, 1.9 %, 5.1 %, 12.3 %, 6.5 %, 0.06 %)
+BC6H_MEDIAN = {32: 3e-3, 16: 7e-3, 8: 0.012, 4: 0.1, 2: 6e-3, 1: 1e-3}  # ... weighted median (measured
+#   0.12 %, 0.34 %, 0.58 %, 5.4 %, 0.29 %, 0.04 %)
+BC6H_MAX = 0.65  # the largest r of any texel of any level (measured 44.5 %, a 16-texel face's sun edge)
+BC6H_CONSTANT = 2e-3  # a constant cube, every level and texel: half rounding (2**-11) and the endpoint
+#   quantization of one-colour blocks (measured 0.06 %)
+BC6H_SIDECAR = 1e-6  # the sidecar's per-level figures vs the test's own recomputation from the file
+#   (same decoded values; float32 vs float64 sums)
+BC6H_DECODERS = 0.0  # OpenImageIO's BC6H decode of our DDS vs imagecodecs' of the same blocks: both
+#   follow the format's exact integer decode to half floats (measured identical)
+GPU_BC6H = 0.0  # WebGL2 (SwiftShader) sampling of our BC6H cube vs imagecodecs' decode of the same
+#   blocks, per texel: the GPU returns the same halves (measured identical)
