@@ -13,6 +13,10 @@ direction of face f texel (i, j) comes from cubebake.cubemap.FACE_AXES, the GL t
 * decoded radiance matches the float chain that went in, within half a quantization step of the
   encoding, mapped through its decode;
 * the MIP level is in the sampled alpha (alpha (M - 1) = m) or in the separate R8 cube;
+* BC6H (--encoding bc6h) through EXT_texture_compression_bptc, which SwiftShader exposes: every
+  texel of every level and face, uploaded with compressedTexSubImage2D (the 2 x 2 and 1 x 1
+  levels one block each), equals imagecodecs' decode of the same blocks and the float chain
+  within the BC6H tolerances (tests/test_bc6h.py checks those on the CPU);
 * the emitted include, run on the same textures in the page, decodes the texels as the test does,
   picks max(level wanted, level the hardware picked), decodes the irradiance cube and evaluates
   the SH irradiance: the GLSL include directly, the HLSL include compiled to SPIR-V by
@@ -34,6 +38,8 @@ from tests.js import cases as C
 from tests.js import harness
 from tests.test_shader import sh_sum
 from tests.tolerances import (
+    BC6H_MAX,
+    GPU_BC6H,
     GPU_INCLUDE_DECODE,
     GPU_LEVEL_FROM_ALPHA,
     GPU_SH_IRRADIANCE,
@@ -269,11 +275,72 @@ def gpu(baked):
                 expr="vec4(cubebake_irradiance(normalize(dir)), 1.0)",
             )
         )
+    for container, path in _bc6h_files(folder).items():
+        files.append(dict(id=f"bc6h_{container}", path=str(path), container=container, needs="bptc"))
     manifest = folder / "manifest.json"
     manifest.write_text(json.dumps(dict(axes=C.face_axes_flat(), files=files, jobs=jobs)))
     out = folder / "gpu.json"
     harness.run_node("gpu_sample.mjs", manifest, out, timeout=300)
     return cases, json.loads(out.read_text()), sh_coeffs
+
+
+BC6H_SIZE = 32  # levels 32 .. 1: the bake whose BC6H error tests/test_bc6h.py measures on the CPU
+
+
+def _bc6h_files(folder) -> dict:
+    """sun_sky.hdr baked in bc6h at 16 faces: {"dds": path, "ktx2": path}, or {} without the
+    bc6h extra (the BC6H case then skips)."""
+    import importlib.util
+
+    import cubebake
+    from tests.conftest import SAMPLES
+
+    if not (importlib.util.find_spec("ispc_texcomp") and importlib.util.find_spec("imagecodecs")):
+        return {}
+    out = folder / "bc6h"
+    cubebake.bake(
+        SAMPLES / "sun_sky.hdr", out, size=BC6H_SIZE, encoding="bc6h", formats=("exr", "dds", "ktx2"), irradiance_size=0
+    )
+    return {"dds": out / "sun_sky.dds", "ktx2": out / "sun_sky.ktx2"}
+
+
+@pytest.mark.parametrize("container", CONTAINERS)
+def test_gpu_samples_bc6h_as_the_independent_decoder_does(baked, gpu, container):
+    """The GPU's BC6H decode (COMPRESSED_RGB_BPTC_UNSIGNED_FLOAT_EXT) of every texel of every level
+    and face equals imagecodecs' decode of the blocks the file holds, and so stays within the
+    BC6H error of the float chain that went in."""
+    imagecodecs = pytest.importorskip(
+        "imagecodecs", reason="the bc6h extra (imagecodecs, ispc-texcomp) is not installed"
+    )
+    from cubebake.io.exr import read_exr_cube
+    from cubebake.io.texture import read_texture
+
+    folder, _ = baked
+    _, results, _ = gpu
+    if not results.get("bptc"):
+        pytest.skip(f"{results['renderer']} exposes no EXT_texture_compression_bptc: BC6H cannot be uploaded")
+    res = results["files"][f"bc6h_{container}"]
+    tex = read_texture(folder / "bc6h" / f"sun_sky.{container}")
+    chain = read_exr_cube(folder / "bc6h" / "sun_sky.exr")  # the float chain, in halves
+    assert res["mipCount"] == tex.mip_count == BC6H_SIZE.bit_length() and res["size"] == BC6H_SIZE
+    for m, blocks in enumerate(tex.levels):
+        n = max(BC6H_SIZE >> m, 1)
+        b = blocks.shape[1]
+        want = np.stack(
+            [
+                imagecodecs.bcn_decode(blocks[f].tobytes(), imagecodecs.BCN.FORMAT.BC6HU, shape=(4 * b, 4 * b, 3))[
+                    :n, :n
+                ]
+                for f in range(6)
+            ]
+        ).astype(np.float64)
+        got = _sampled(res, m)[..., :3]
+        assert got.shape == want.shape
+        assert np.max(np.abs(got - want)) <= GPU_BC6H * np.max(want), f"level {m}"
+        level = chain[m][..., :3].astype(np.float64)
+        bright = level.max(axis=-1)
+        floor = 1e-3 * float((bright * cubemap.texel_solid_angles(n)).sum() / (6 * cubemap.texel_solid_angles(n).sum()))
+        assert np.all(np.abs(got - level).max(axis=-1) <= BC6H_MAX * np.maximum(bright, floor)), f"level {m}"
 
 
 def _file_result(results, case, container, suffix=""):

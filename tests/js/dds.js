@@ -9,8 +9,11 @@
 export const DXGI = {
   R32G32B32A32_FLOAT: 2, R16G16B16A16_FLOAT: 10, R10G10B10A2_UNORM: 24,
   R8G8B8A8_UNORM: 28, R8G8B8A8_UNORM_SRGB: 29, R8_UNORM: 61, R9G9B9E5_SHAREDEXP: 67,
+  BC6H_UF16: 95,
 };
-const DXGI_BYTES = { 2: 16, 10: 8, 24: 4, 28: 4, 29: 4, 61: 1, 67: 4 };
+const DXGI_BYTES = { 2: 16, 10: 8, 24: 4, 28: 4, 29: 4, 61: 1, 67: 4, 95: 16 };
+// Block-compressed formats: 4 x 4 texel blocks of DXGI_BYTES bytes, ceil(w / 4) x ceil(h / 4) of them.
+const DXGI_BLOCK = { 95: 4 };
 const DDPF_ALPHAPIXELS = 0x1, DDPF_FOURCC = 0x4, DDPF_RGB = 0x40, DDPF_LUMINANCE = 0x20000;
 const DDSCAPS2_CUBEMAP = 0x200, DDSCAPS2_ALLFACES = 0xfc00;
 
@@ -38,7 +41,7 @@ export function parseDDS(buffer) {
              arraySize: u32(140), miscFlags2: u32(144) };
     offset = 148;
     if (!(dx10.dxgiFormat in DXGI_BYTES)) throw new Error(`unsupported DXGI format ${dx10.dxgiFormat}`);
-    format = { dxgi: dx10.dxgiFormat, bytes: DXGI_BYTES[dx10.dxgiFormat] };
+    format = { dxgi: dx10.dxgiFormat, bytes: DXGI_BYTES[dx10.dxgiFormat], block: DXGI_BLOCK[dx10.dxgiFormat] || 1 };
   } else if (header.pf.flags & (DDPF_RGB | DDPF_LUMINANCE)) {
     const bits = header.pf.rgbBitCount;
     if (bits % 8) throw new Error(`unsupported legacy bit count ${bits}`);
@@ -67,7 +70,8 @@ export function parseDDS(buffer) {
     const levels = [];
     for (let m = 0; m < mipCount; m++) {
       const w = Math.max(1, header.width >> m), h = Math.max(1, header.height >> m);
-      const n = w * h * format.bytes;
+      const b = format.block || 1;
+      const n = Math.ceil(w / b) * Math.ceil(h / b) * format.bytes;
       if (offset + n > buffer.byteLength) throw new Error('DDS file is truncated');
       levels.push(new Uint8Array(buffer.slice(offset, offset + n)));
       offset += n;

@@ -8,6 +8,7 @@ const gl = document.getElementById('c').getContext('webgl2', { antialias: false 
 if (!gl) throw new Error('no WebGL2 context');
 if (!gl.getExtension('EXT_color_buffer_float')) throw new Error('no EXT_color_buffer_float');
 const floatLinear = !!gl.getExtension('OES_texture_float_linear');  // trilinear RGBA32F
+const bptc = gl.getExtension('EXT_texture_compression_bptc');  // BC6H (null when the GPU lacks it)
 
 // GPU upload parameters per format: [internalformat, format, type, typed-array constructor]
 const G = gl;
@@ -20,12 +21,15 @@ const UPLOAD = {
   rgb9e5: [G.RGB9_E5, G.RGB, G.UNSIGNED_INT_5_9_9_9_REV, Uint32Array],
   r8: [G.R8, G.RED, G.UNSIGNED_BYTE, Uint8Array],
 };
+// Block-compressed formats, uploaded with compressedTexSubImage2D: [internalformat]
+const COMPRESSED = bptc ? { bc6h: [bptc.COMPRESSED_RGB_BPTC_UNSIGNED_FLOAT_EXT] } : {};
 // VkFormat -> upload key (Vulkan enum values)
-const VK = { 97: 'rgba16f', 109: 'rgba32f', 64: 'rgb10a2', 37: 'rgba8', 43: 'srgb8a8', 123: 'rgb9e5', 9: 'r8' };
+const VK = { 97: 'rgba16f', 109: 'rgba32f', 64: 'rgb10a2', 37: 'rgba8', 43: 'srgb8a8', 123: 'rgb9e5', 9: 'r8', 143: 'bc6h' };
 const DX = {
   [DXGI.R16G16B16A16_FLOAT]: 'rgba16f', [DXGI.R32G32B32A32_FLOAT]: 'rgba32f',
   [DXGI.R10G10B10A2_UNORM]: 'rgb10a2', [DXGI.R8G8B8A8_UNORM]: 'rgba8',
   [DXGI.R8G8B8A8_UNORM_SRGB]: 'srgb8a8', [DXGI.R9G9B9E5_SHAREDEXP]: 'rgb9e5', [DXGI.R8_UNORM]: 'r8',
+  [DXGI.BC6H_UF16]: 'bc6h',
 };
 
 function compile(type, src) {
@@ -111,7 +115,8 @@ function glCheck(what) {
 
 // images[face][level]: Uint8Array of tightly packed rows in the upload format of `key`.
 function uploadCube(key, size, mipCount, images) {
-  const [internal, format, type, Ctor] = UPLOAD[key];
+  if (key === 'bc6h' && !COMPRESSED.bc6h) throw new Error('no EXT_texture_compression_bptc');
+  const [internal, format, type, Ctor] = UPLOAD[key] || COMPRESSED[key];
   const tex = gl.createTexture();
   gl.bindTexture(gl.TEXTURE_CUBE_MAP, tex);
   gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
@@ -121,6 +126,11 @@ function uploadCube(key, size, mipCount, images) {
     const n = Math.max(1, size >> m);
     for (let f = 0; f < 6; f++) {
       const bytes = images[f][m];
+      if (COMPRESSED[key]) {  // the blocks as they are; 1 x 1 and 2 x 2 levels are one block
+        gl.compressedTexSubImage2D(gl.TEXTURE_CUBE_MAP_POSITIVE_X + f, m, 0, 0, n, n, internal, bytes);
+        glCheck(`compressedTexSubImage2D ${key} face ${f} level ${m}`);
+        continue;
+      }
       const copy = bytes.slice();  // aligned copy for the typed view
       const data = new Ctor(copy.buffer, 0, copy.byteLength / Ctor.BYTES_PER_ELEMENT);
       gl.texSubImage2D(gl.TEXTURE_CUBE_MAP_POSITIVE_X + f, m, 0, 0, n, n, format, type, data);
@@ -273,4 +283,5 @@ window.cubebakeRenderer = (() => {
   return gl.getParameter(dbg ? dbg.UNMASKED_RENDERER_WEBGL : gl.RENDERER);
 })();
 window.cubebakeFloatLinear = floatLinear;
+window.cubebakeBptc = !!bptc;
 window.cubebakeReady = true;

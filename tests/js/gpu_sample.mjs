@@ -56,8 +56,10 @@ try {
     throw new Error(`page did not become ready: ${errors.join(' | ') || e}`);
   }
   const out = { renderer: await page.evaluate(() => window.cubebakeRenderer),
-                floatLinear: await page.evaluate(() => window.cubebakeFloatLinear), files: {}, jobs: {} };
+                floatLinear: await page.evaluate(() => window.cubebakeFloatLinear),
+                bptc: await page.evaluate(() => window.cubebakeBptc), files: {}, jobs: {} };
   for (const f of manifest.files) {
+    if (f.needs === 'bptc' && !out.bptc) continue;  // BC6H files on a GPU without EXT_texture_compression_bptc
     out.files[f.id] = await page.evaluate(([id, u, c, a]) => window.sampleFile(id, u, c, a),
       [f.id, `${origin}/file/${encodeURIComponent(f.id)}`, f.container, manifest.axes]);
   }
