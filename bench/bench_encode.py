@@ -73,6 +73,7 @@ def main() -> None:
     import numba
 
     from cubebake import bc6h
+    from cubebake.encode import block_errors
 
     try:
         bc6h.require_encoder()
@@ -99,7 +100,7 @@ def main() -> None:
                     reference = data
                 elif data != reference:
                     raise SystemExit(f"bench_encode: {quality} at {t} threads gave other bytes than at 1")
-        errors = bc6h.measure(levels, blocks)
+        errors = block_errors(levels, blocks)
         line = ", ".join(
             f"{t} thread{'s' if t > 1 else ''} {statistics.median(v):.3f} s (CPU {statistics.median(cpu[t]):.3f} s)"
             for t, v in times.items()

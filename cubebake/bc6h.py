@@ -24,18 +24,12 @@ works block by block (no state crosses a block), so the bytes are the same at an
 They are the same on machines whose ISPC code path (SSE4 / AVX / AVX2 / AVX-512, chosen at run
 time) is the same; the tests compare bytes within one machine.
 
-The error (``measure``): every level is decoded by imagecodecs' ``bcn_decode`` (bcdec, BSD-3,
-written apart from the encoder) and compared with the float chain over all its texels with the
-relative error of :func:`cubebake.encode.relative_errors` (the worst channel against the
-texel's brightest, floor ERROR_FLOOR x the level's mean brightness): the solid-angle-weighted
-median, 99th percentile and root mean square, and the largest. Measured figures are in
-docs/encodings.md.
+Decoding (``decode_level``): imagecodecs' ``bcn_decode`` (bcdec, BSD-3, written apart from the
+encoder), to half floats; :func:`cubebake.encode.block_errors` compares the decoded chain with the
+float chain for the sidecar. Measured figures are in docs/encodings.md.
 """
 
 from __future__ import annotations
-
-import math
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -156,35 +150,4 @@ def decode_level(blocks: np.ndarray, size: int | None = None) -> np.ndarray:
             np.ascontiguousarray(blocks[f]).tobytes(), codecs.BCN.FORMAT.BC6HU, shape=(BLOCK * b, BLOCK * b, 3)
         )
         out[f, :, :, :3] = rgb[:n, :n]
-    return out
-
-
-@dataclass(frozen=True)
-class Bc6hError:
-    """The measured error of one encoded level (module docstring): median, p99 and rms are
-    solid-angle weighted over every texel, max is the largest of them."""
-
-    level: int
-    median: float
-    p99: float
-    rms: float
-    max: float
-
-
-def measure(levels: list[np.ndarray], encoded: list[np.ndarray]) -> list[Bc6hError]:
-    """:class:`Bc6hError` of every level: the float chain ``levels`` against ``encoded``
-    (:func:`encode_levels`) decoded."""
-    from .cubemap import texel_solid_angles
-    from .encode import ERROR_QUANTILES, _floor, relative_errors, weighted_quantiles
-
-    out = []
-    for m, (level, blocks) in enumerate(zip(levels, encoded)):
-        n = level.shape[1]
-        omega = texel_solid_angles(n)
-        decoded = decode_level(blocks, n)
-        r = relative_errors(level, decoded, _floor(level, omega)).reshape(-1)
-        weights = np.broadcast_to(omega, (6, n, n)).reshape(-1)
-        median, p99 = weighted_quantiles(r.astype(np.float32), weights, ERROR_QUANTILES)
-        rms = math.sqrt(float(np.dot(weights, r * r) / weights.sum()))
-        out.append(Bc6hError(m, median, p99, rms, float(r.max())))
     return out

@@ -722,6 +722,25 @@ def decode_errors(
     return out
 
 
+def block_errors(levels: list[np.ndarray], encoded: list[np.ndarray]) -> list[LevelError]:
+    """:class:`LevelError` of every level of a bc6h chain, with rms and max: ``levels`` the float
+    chain, ``encoded`` its blocks (bc6h.encode_levels) decoded (bc6h.decode_level) and compared
+    over every texel (weighted median, p99, rms; the largest r)."""
+    from .bc6h import decode_level
+    from .cubemap import texel_solid_angles
+
+    out = []
+    for m, (level, blocks) in enumerate(zip(levels, encoded)):
+        n = level.shape[1]
+        omega = texel_solid_angles(n)
+        r = relative_errors(level, decode_level(blocks, n), _floor(level, omega)).reshape(-1)
+        weights = np.broadcast_to(omega, (6, n, n)).reshape(-1)
+        median, p99 = weighted_quantiles(r.astype(np.float32), weights, ERROR_QUANTILES)
+        rms = math.sqrt(float(np.dot(weights, r * r) / weights.sum()))
+        out.append(LevelError(m, median, p99, rms, float(r.max())))
+    return out
+
+
 def _sample(level: np.ndarray, wanted: int) -> tuple[np.ndarray, np.ndarray, float]:
     """(flat texel indices, their solid angles, the level's floor) of the texels of a level
     (6, n, n, C) that the decode error is measured on: all of them, or every k-th when there are
@@ -892,7 +911,7 @@ def _encode_block_chain(levels: list[np.ndarray], encoding: str, range_: float |
 
     info = choose_range(levels, encoding, range_)
     encoded = bc6h.encode_levels(levels, quality)
-    errors = [LevelError(e.level, e.median, e.p99, e.rms, e.max) for e in bc6h.measure(levels, encoded)]
+    errors = block_errors(levels, encoded)
     count = len(levels)
     miplevel = None
     if needs_miplevel_cube(encoding, count):
