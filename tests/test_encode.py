@@ -37,7 +37,7 @@ def test_registry_is_keyed_by_exactly_the_settings_encodings():
         assert spec.transfer in ("linear", "gamma2.2", "srgb", "rgbm")
     assert E.MIPLEVEL_SPEC.dxgi_format == 61 and E.MIPLEVEL_SPEC.vk_format == 9
     with pytest.raises(SettingsError):
-        E.encoding_spec("bc6h")
+        E.encoding_spec("bc7")  # bc6h is known since --encoding bc6h (tests/test_bc6h.py)
 
 
 @pytest.mark.parametrize("encoding", ENCODINGS)
