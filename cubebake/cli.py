@@ -839,7 +839,12 @@ def _report_bake(result) -> None:
             error = scaled["decode_error"][m]
             line += f"{'':30}{100 * error['median']:6.2f}% {100 * error['p99']:6.2f}%"
         click.echo(line, err=True)
-    if scaled is not None:
+    if scaled is not None and scaled.get("encoder"):
+        encoder = scaled["encoder"]
+        click.echo(
+            f"  {scaled['encoding']}: {encoder['name']} {encoder['version']}, quality {encoder['quality']}", err=True
+        )
+    elif scaled is not None:
         click.echo(_range_line(side, scaled), err=True)
     click.echo(_sh_line(side["sh"]), err=True)
     for path, _ in result.outputs:

@@ -552,20 +552,20 @@ def encode_level(rgba: np.ndarray, encoding: str, range_: float | None) -> np.nd
     return out
 
 
-def decode_level(data: np.ndarray, encoding: str, range_: float | None) -> np.ndarray:
+def decode_level(data: np.ndarray, encoding: str, range_: float | None, size: int | None = None) -> np.ndarray:
     """Decode one level: (6, n, n, B) uint8 -> (6, n, n, 4) float32 ((6, n, n, 1) for "r8").
 
     RGB is linear radiance (R times the unit-range value for the scaled encodings); alpha is the
     MIP level for rgba16f / rgba32f / rgba8 / rgba8-srgb / rgb10a2 (2-bit: stored / 3), 1 for
     rgb9e5 and the multiplier m8 / 255 for rgbm.
-    bc6h: blocks (6, b, b, 16) -> the padded faces (6, 4b, 4b, 4), alpha 1 (bc6h.decode_level
-    crops to a face size).
+    bc6h: blocks (6, b, b, 16) -> (6, size, size, 4), alpha 1; without ``size`` the padded faces
+    (6, 4b, 4b, 4). ``size`` is ignored by the per-texel encodings.
     """
     spec = encoding_spec(encoding)
     if spec.block > 1:
         from .bc6h import decode_level as decode_blocks
 
-        return decode_blocks(np.asarray(data))
+        return decode_blocks(np.asarray(data), size)
     data = np.asarray(data)
     if (
         data.dtype != np.uint8

@@ -159,8 +159,9 @@ def _inspect_texture(path: pathlib.Path) -> dict:
         notes.append("no range R found: statistics are raw stored values, not radiance")
     levels = []
     for m, level in enumerate(tex.levels):
-        values = decode_level(level, encoding, range_) if decoded else stored_values(level, encoding)
-        levels.append({"level": m, "size": int(level.shape[1]), **_stats(values)})
+        n = max(tex.face_size >> m, 1)  # a block format's level holds ceil(n / 4) x ceil(n / 4) blocks
+        values = decode_level(level, encoding, range_, n) if decoded else stored_values(level, encoding)
+        levels.append({"level": m, "size": n, **_stats(values)})
     if spec.alpha == "level-2bit":
         alpha = (
             "MIP level m / (M - 1) in 2 bits"

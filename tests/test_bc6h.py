@@ -286,6 +286,20 @@ def test_same_bytes_at_one_and_two_threads(rng):
     ] * 3
 
 
+@pytest.mark.slow
+def test_inspect_reports_face_sizes_and_decoded_values(baked):
+    from cubebake.inspect import inspect_file
+
+    out, result = baked
+    for name in ("sun_sky.dds", "sun_sky.ktx2"):
+        report = inspect_file(out / name)
+        assert [lv["size"] for lv in report["levels"]] == [SIZE >> m for m in range(LEVELS)]
+        faces = parse_dds((out / "sun_sky.dds").read_bytes())[1]
+        n = SIZE >> 3
+        decoded = np.stack([bcdec(faces[f][3], n) for f in range(6)])
+        assert np.allclose(report["levels"][3]["max"][:3], decoded.reshape(-1, 3).max(axis=0))
+
+
 def test_faces_that_are_not_a_multiple_of_four_round_trip_through_both_containers(rng, tmp_path):
     from cubebake.io import dds, ktx2
 
@@ -308,9 +322,10 @@ def test_the_command_line_takes_bc6h_quality(tmp_path):
     result = CliRunner().invoke(
         main,
         ["bake", str(SAMPLES / "sun_sky.hdr"), "-o", str(out), "--size", "8", "--format", "ktx2",
-         "--encoding", "bc6h", "--bc6h-quality", "veryfast", "--irradiance-size", "0", "-q"],
+         "--encoding", "bc6h", "--bc6h-quality", "veryfast", "--irradiance-size", "0"],
     )  # fmt: skip
     assert result.exit_code == 0, result.output
+    assert "bc6h: ISPC Texture Compressor (ispc-texcomp) 1.0.1, quality veryfast" in result.stderr
     side = json.loads((out / "sun_sky.json").read_text())
     assert side["settings"]["bc6h_quality"] == "veryfast"
     entry = next(e for e in side["outputs"] if e["path"] == "sun_sky.ktx2")
