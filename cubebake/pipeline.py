@@ -586,10 +586,11 @@ def _warn_about_losses(out_dir: pathlib.Path, outputs: list, settings: BakeSetti
         fix = "use --encoding rgb9e5 or rgba16f, which keep HDR precision"
         if settings.range is not None:
             fix += ", or --range auto"
+        block = settings.encoding == "bc6h"  # no range; its loss shows as blocks
         warnings.warn(
-            f"{names}: {settings.encoding} with range R = {same[0].range:g} loses precision: decoded, "
-            f"{where} differs from the float chain by a median {worst['median']:.1%}{more}, which shows "
-            f"as banding; {fix}",
+            f"{names}: {settings.encoding}{'' if block else f' with range R = {same[0].range:g}'} loses "
+            f"precision: decoded, {where} differs from the float chain by a median {worst['median']:.1%}{more}, "
+            f"which shows as {'blocks' if block else 'banding'}; {fix}",
             EncodingLossWarning,
             stacklevel=2,
         )
