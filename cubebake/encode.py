@@ -521,7 +521,8 @@ def encode_level(rgba: np.ndarray, encoding: str, range_: float | None) -> np.nd
 
     range_ : R for the scaled encodings (rgb10a2, rgba8, rgba8-srgb, rgbm), ignored (None or any)
         for the float ones. Values above R (or above the format's largest value) are clipped.
-    For "r8" pass (6, n, n, 1) values in [0, 1].
+    For "r8" pass (6, n, n, 1) values in [0, 1]. For "bc6h" the result is the level's blocks,
+    (6, ceil(n / 4), ceil(n / 4), 16) uint8 (:func:`cubebake.bc6h.encode_levels`, quality basic).
     The alpha channel is quantized as given; :func:`encode_chain` sets it for a whole chain.
     Raises ValueError for non-finite input or a wrong shape.
     """
