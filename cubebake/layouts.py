@@ -353,7 +353,9 @@ def load_envmap(path: str | os.PathLike, layout: str | None = None) -> EnvMap:
             ) from None
         from .encode import decode_level
 
-        faces = np.ascontiguousarray(decode_level(own.levels[0], own.encoding, None)[..., :3], dtype=np.float32)
+        faces = np.ascontiguousarray(
+            decode_level(own.levels[0], own.encoding, None, own.face_size)[..., :3], dtype=np.float32
+        )
         replaced = replace_bad_texels(faces, path)
         n = faces.shape[1]
         return EnvMap(kind="cube", pixels=faces, layout="dds", path=path, width=n, height=6 * n, replaced=replaced)
