@@ -195,7 +195,20 @@ def _range(value: str) -> float | None:
 
 
 _BAKE_SECTIONS = (
-    ("Output", ("output_dir", "layout_out", "formats", "encoding", "range_", "dds_legacy", "emit_shader", "preview")),
+    (
+        "Output",
+        (
+            "output_dir",
+            "layout_out",
+            "formats",
+            "encoding",
+            "range_",
+            "bc6h_quality",
+            "dds_legacy",
+            "emit_shader",
+            "preview",
+        ),
+    ),
     ("Input", ("layout", "rotate_y", "mirror_x")),
     (
         "Specular MIP chain",
@@ -344,7 +357,7 @@ _SETTINGS_OPTIONS = (
     ),
     click.option(
         "--encoding",
-        type=click.Choice(settings.ENCODINGS),
+        type=click.Choice(settings.ENCODING_NAMES),
         default="rgba16f",
         show_default=True,
         help="Texel encoding of the DDS / KTX2 outputs (EXR stores half, or float for rgba32f).",
@@ -364,6 +377,13 @@ _SETTINGS_OPTIONS = (
         show_default=True,
         help="Range R of the scaled encodings (rgb10a2, rgba8, rgba8-srgb, rgbm) in multiples of "
         "display white; auto makes the worst level's 99th-percentile decode error smallest.",
+    ),
+    click.option(
+        "--bc6h-quality",
+        type=click.Choice(settings.BC6H_QUALITIES),
+        default="basic",
+        show_default=True,
+        help="Profile of the BC6H encoder (ISPC) for --encoding bc6h, fastest first.",
     ),
     click.option("--dds-legacy", is_flag=True, help="Write the pre-DX10 DDS header (rgba8 and rgbm only)."),
     click.option(
@@ -866,7 +886,12 @@ def _report_bake(result) -> None:
             error = scaled["decode_error"][m]
             line += f"{'':30}{100 * error['median']:6.2f}% {100 * error['p99']:6.2f}%"
         click.echo(line, err=True)
-    if scaled is not None:
+    if scaled is not None and scaled.get("encoder"):
+        encoder = scaled["encoder"]
+        click.echo(
+            f"  {scaled['encoding']}: {encoder['name']} {encoder['version']}, quality {encoder['quality']}", err=True
+        )
+    elif scaled is not None:
         click.echo(_range_line(side, scaled), err=True)
     click.echo(_sh_line(side["sh"]), err=True)
     for path, _ in result.outputs:

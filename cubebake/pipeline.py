@@ -226,6 +226,10 @@ def bake(
         where = "exists and is not a folder" if existing == out_dir else f"is inside {existing}, which is a file"
         raise SettingsError(f"output path {where}", path=out_dir, fix="pass -o with a folder")
 
+    if settings.encoding == "bc6h" and {"dds", "ktx2"} & set(settings.formats):
+        from .bc6h import require_encoder
+
+        require_encoder()  # the optional encoder is missing: say so before any pixel is read
     budget: dict = {}
     try:
         with _numba_threads(settings.threads):
@@ -551,6 +555,7 @@ def _write_outputs(
                 settings.formats,
                 range_=settings.range,
                 legacy=settings.dds_legacy,
+                bc6h_quality=settings.bc6h_quality,
             )
     return outputs
 
@@ -581,10 +586,11 @@ def _warn_about_losses(out_dir: pathlib.Path, outputs: list, settings: BakeSetti
         fix = "use --encoding rgb9e5 or rgba16f, which keep HDR precision"
         if settings.range is not None:
             fix += ", or --range auto"
+        block = settings.encoding == "bc6h"  # no range; its loss shows as blocks
         warnings.warn(
-            f"{names}: {settings.encoding} with range R = {same[0].range:g} loses precision: decoded, "
-            f"{where} differs from the float chain by a median {worst['median']:.1%}{more}, which shows "
-            f"as banding; {fix}",
+            f"{names}: {settings.encoding}{'' if block else f' with range R = {same[0].range:g}'} loses "
+            f"precision: decoded, {where} differs from the float chain by a median {worst['median']:.1%}{more}, "
+            f"which shows as {'blocks' if block else 'banding'}; {fix}",
             EncodingLossWarning,
             stacklevel=2,
         )
