@@ -138,3 +138,18 @@ QA_PROBE_L1 = 0.04  # a 256-texel angular probe made from a 64-face cube of stud
 QA_PROBE_MAX = 0.04  # ... largest |a - b| / max |a| per level (measured 2.5e-2)
 QA_CONVERTED_SH = 2e-3  # SH coefficients, max |dL_lm| / L00, coarser and probe cases (measured 6.1e-4, 5.9e-4)
 QA_CONVERTED_AVERAGE = 1e-3  # average_rgb, relative (measured 2e-4 and 1.4e-4)
+
+
+# -- The Khronos glTF-IBL-Sampler as a peer (tests/peer_khronos.py, tests/test_khronos_peer.py) ------
+# Its chain of rooitou_park at 512 x 256 with the luminance capped at 4, 128 faces, 256 samples
+# (GGX, R32G32B32A32_SFLOAT), against the input-texel GGX brute force; relative luminance error at
+# 48 random texels and the 32 next to the brightest input texel per level (docs/peer-khronos.md).
+KHRONOS_SAMPLER_RMS = 0.10  # every level 1..6: measured 3.2, 4.7, 4.8, 4.4, 6.9, 8.1 % (its filtered
+#   importance sampling: 256 Hammersley samples read from a mip of its own cube; 1024 samples quarter it)
+KHRONOS_SAMPLER_MAX = 0.30  # ... max: measured 12.1, 12.1, 13.7, 11.1, 15.0, 20.2 %
+KHRONOS_WRONG_RMS = 0.25  # the worst RMS of levels 1..3 must exceed this with no quarter turn (measured
+#   121 %) and with alpha = r (85 %): an orientation or roughness mapping that is wrong fails by far
+KHRONOS_LEVEL0_FLUX = 5e-3  # level 0 vs the input, solid-angle-weighted sum per channel (measured
+#   -0.02 %, -0.01 %, -0.002 % on the capped map; with the sun, at 256 faces: -1.9, -1.7, -1.3 %)
+KHRONOS_LEVEL0_MEDIAN = 0.025  # level 0 vs the lat-long texel holding each texel centre, median relative
+#   luminance difference (a bilinear point sample of its resampled cube; measured 1.3 %, 37 % with no turn)
