@@ -22,9 +22,11 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
+import itertools
 import math
 import os
 import pathlib
+import resource
 import struct
 import subprocess
 import sys
@@ -65,14 +67,17 @@ _FACES = np.array(
 class PeerChain:
     """levels: M arrays (6, n_m, n_m, 3) float32 in cubebake's convention, largest first;
     raw: the same levels as the file has them (the sampler's frame); roughness: r_m = m / (M - 1);
-    alpha: r_m^2; seconds: the sampler process's wall time; command: what ran."""
+    alpha: r_m^2; seconds, cpu_seconds: the sampler process's wall and CPU (user + system) time;
+    command: what ran; device: the Vulkan device it reported (e.g. "llvmpipe (LLVM 15.0.6, 256 bits)")."""
 
     levels: list
     raw: list
     roughness: tuple
     alpha: tuple
     seconds: float
+    cpu_seconds: float
     command: tuple
+    device: str
 
 
 def level_roughness(count: int) -> tuple[float, ...]:
@@ -206,9 +211,12 @@ def run(
     with tempfile.TemporaryDirectory(prefix="khronos-") as tmp:
         cube, lut = pathlib.Path(tmp) / "ggx.ktx2", pathlib.Path(tmp) / "lut.png"
         cmd = _command(pathlib.Path(input_path).resolve(), cube, lut, size, samples, levels)
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, timeout=1800)
         seconds = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
         if proc.returncode != 0 or not cube.is_file():
             raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}): {(proc.stdout + proc.stderr)[-1500:]}")
         raw = read_ktx2_cube(cube)
@@ -218,9 +226,32 @@ def run(
                 (pathlib.Path(keep) / path.name).write_bytes(path.read_bytes())
     raw = [level[..., :3] for level in raw]
     r = level_roughness(len(raw))
-    return PeerChain(
-        [to_cubebake(level, to_sampler) for level in raw], raw, r, tuple(x * x for x in r), seconds, tuple(cmd[1:])
-    )
+    device = next((x.split(":", 1)[1].strip() for x in proc.stdout.splitlines() if "Physical Device" in x), "unknown")
+    chain = [to_cubebake(level, to_sampler) for level in raw]
+    return PeerChain(chain, raw, r, tuple(x * x for x in r), seconds, cpu, tuple(cmd[1:]), device)
+
+
+def cube_symmetries() -> list[np.ndarray]:
+    """The 48 signed permutation matrices (rotations and reflections that map the cube onto
+    itself): the candidates for TO_SAMPLER."""
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1, -1), repeat=3):
+            a = np.zeros((3, 3), dtype=np.int64)
+            a[np.arange(3), perm] = signs
+            out.append(a)
+    return out
+
+
+def latlong_texel(pixels: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Radiance (K, 3) float64 of the lat-long texel (cubebake's convention, docs/conventions.md)
+    that holds each unit direction (K, 3): pixels (H, W, 3)."""
+    h, w = pixels.shape[:2]
+    u = 0.5 - np.arctan2(d[:, 0], d[:, 2]) / (2.0 * np.pi)
+    v = 0.5 - np.arcsin(np.clip(d[:, 1], -1.0, 1.0)) / np.pi
+    i = np.clip((u * w).astype(np.int64), 0, w - 1)
+    j = np.clip((v * h).astype(np.int64), 0, h - 1)
+    return pixels[j, i].astype(np.float64)
 
 
 def default_level_count(size: int) -> int:

@@ -127,19 +127,11 @@ def test_level0_is_the_input_resampled(case):
     change = peer.flux(level0) / flux_in - 1.0
     assert np.all(np.abs(change) <= KHRONOS_LEVEL0_FLUX), change
     every = np.arange(6 * SIZE * SIZE)
-    want = luminance(_latlong_texel(load_envmap(case["hdr"]).pixels, reference.cube_directions(SIZE).reshape(-1, 3)))
+    want = luminance(
+        peer.latlong_texel(load_envmap(case["hdr"]).pixels, reference.cube_directions(SIZE).reshape(-1, 3))
+    )
     median = float(np.median(np.abs(peer.luminance_at(level0, every) - want) / want))
     assert median <= KHRONOS_LEVEL0_MEDIAN, f"median relative difference {100 * median:.2f}%"
-
-
-def _latlong_texel(pixels: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Radiance (K, 3) float64 of the lat-long texel (docs/conventions.md) that holds each unit direction (K, 3)."""
-    h, w = pixels.shape[:2]
-    u = 0.5 - np.arctan2(d[:, 0], d[:, 2]) / (2.0 * np.pi)
-    v = 0.5 - np.arcsin(np.clip(d[:, 1], -1.0, 1.0)) / np.pi
-    i = np.clip((u * w).astype(np.int64), 0, w - 1)
-    j = np.clip((v * h).astype(np.int64), 0, h - 1)
-    return pixels[j, i].astype(np.float64)
 
 
 @pytest.mark.skipif("ggx" not in LOBES, reason="cubebake has no ggx lobe on this branch")
