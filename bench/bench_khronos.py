@@ -18,6 +18,7 @@ prints the sampler's rows alone.
     PYTHONPATH=. python bench/bench_khronos.py --samples 64 1024      # both sample counts, side by side
     PYTHONPATH=. python bench/bench_khronos.py --cap 4                # the map with its luminance capped at 4 (no sun)
     PYTHONPATH=. python bench/bench_khronos.py --search               # only the orientation search
+    PYTHONPATH=. python bench/bench_khronos.py --lut                  # only the LUT's layout
 
 --search tries all 48 symmetries of the cube as the sampler's frame (tests/peer_khronos.TO_SAMPLER)
 on the map with its luminance capped at 4 (its sun removed; --size faces, 256 samples): per
@@ -99,6 +100,57 @@ def search(envmap: pathlib.Path, size: int, random: int) -> None:
         print(f"{100 * rms:14.2f}% {100 * median:14.2f}%  {a.tolist()}{mark}")
 
 
+def split_sum(nv: float, r: float, steps: int = 256) -> tuple[float, float]:
+    """The split-sum BRDF terms (scale, bias) at n.v = nv and perceptual roughness r (alpha = r^2):
+    the integrals over l of f(l, v) (n.l) (1 - F_c) and f (n.l) F_c for F = F_c + f0 (1 - F_c),
+    F_c = (1 - v.h)^5, with the GGX distribution and the height-correlated Smith visibility
+    V = 1 / (2 (n.l sqrt(nv^2 (1 - a^2) + a^2) + nv sqrt(nl^2 (1 - a^2) + a^2))), a = alpha.
+    A steps x steps midpoint rule over half vectors drawn by the inverse GGX CDF (u -> cos^2
+    theta_h = (1 - u) / (1 + (a^2 - 1) u), phi uniform): with dl = 4 (v.h) dh and the density
+    D (n.h), each point weighs V (n.l) 4 (v.h) / (n.h)."""
+    a2 = r**4
+    v = np.array([np.sqrt(max(0.0, 1.0 - nv * nv)), 0.0, nv])
+    u, phi = np.meshgrid(
+        (np.arange(steps) + 0.5) / steps, (np.arange(steps) + 0.5) * 2.0 * np.pi / steps, indexing="ij"
+    )
+    nh = np.sqrt((1.0 - u) / (1.0 + (a2 - 1.0) * u))
+    sh = np.sqrt(1.0 - nh * nh)
+    h = np.stack([sh * np.cos(phi), sh * np.sin(phi), nh], axis=-1)
+    vh = h[..., 0] * v[0] + h[..., 1] * v[1] + h[..., 2] * v[2]
+    nl = 2.0 * vh * nh - nv
+    lit = nl > 0.0
+    nl = np.where(lit, nl, 0.0)
+    vis = 0.5 / (nl * np.sqrt(nv * nv * (1.0 - a2) + a2) + nv * np.sqrt(nl * nl * (1.0 - a2) + a2))
+    g = np.where(lit, vis * nl * 4.0 * vh / nh, 0.0)
+    fc = (1.0 - vh) ** 5
+    return float(np.mean(g * (1.0 - fc))), float(np.mean(g * fc))
+
+
+def lut_check(size: int, samples: int) -> None:
+    """The sampler's LUT (lut.png, size x size like its cube's faces) against split_sum at 8 x 8
+    of its texels, read with both row orders."""
+    import OpenImageIO as oiio
+
+    with tempfile.TemporaryDirectory(prefix="bench-khronos-") as tmp:
+        grey = pathlib.Path(tmp) / "grey.hdr"
+        peer.write_hdr(grey, np.full((8, 16, 3), 0.5, np.float32))
+        peer.run(grey, size, samples, keep=tmp)
+        buf = oiio.ImageBuf(str(pathlib.Path(tmp) / "lut.png"))
+        spec = buf.spec()
+        pixels = buf.get_pixels(oiio.UINT8).astype(np.float64) / 255.0
+    h, w = pixels.shape[:2]
+    print(f"\n## The LUT: {w} x {h}, {spec.nchannels} channels of {spec.format}, {samples} samples")
+    worst = {"row 0 = roughness 0 (top)": 0.0, "row 0 = roughness 1 (bottom)": 0.0}
+    for row in np.linspace(0, h - 1, 8).astype(int):
+        for col in np.linspace(0, w - 1, 8).astype(int):
+            nv = max((col + 0.5) / w, 1e-3)
+            for name, r in zip(worst, ((row + 0.5) / h, 1.0 - (row + 0.5) / h)):
+                scale, bias = split_sum(nv, r)
+                worst[name] = max(worst[name], abs(pixels[row, col, 0] - scale), abs(pixels[row, col, 1] - bias))
+    for name, value in worst.items():
+        print(f"  R = scale, G = bias, columns n.v = (i + 1/2) / {w}, {name}: largest difference {value:.3f}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=256)
@@ -106,6 +158,7 @@ def main() -> int:
     parser.add_argument("--random", type=int, default=200, help="random output texels per level")
     parser.add_argument("--envmap", default=str(ENVMAP))
     parser.add_argument("--search", action="store_true", help="only the orientation search")
+    parser.add_argument("--lut", action="store_true", help="only the LUT's layout against the split-sum integral")
     parser.add_argument("--cap", type=float, default=None, help="bake a copy with the luminance capped at this")
     args = parser.parse_args()
     envmap = pathlib.Path(args.envmap)
@@ -119,6 +172,9 @@ def main() -> int:
         return 0
     if args.search:
         search(envmap, args.size, args.random)
+        return 0
+    if args.lut:
+        lut_check(args.size, args.samples[0])
         return 0
     if args.cap is None:
         return compare(envmap, args)
