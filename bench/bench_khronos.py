@@ -185,7 +185,6 @@ def main() -> int:
 
 def compare(envmap: pathlib.Path, args) -> int:
     """The table of the module docstring for ``envmap``."""
-
     truth = reference.input_texels(load_envmap(envmap))
     flux_in = float(luminance((truth.radiance * truth.solid_angles[:, None]).sum(axis=0)))
     runs = {}
