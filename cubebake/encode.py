@@ -150,6 +150,11 @@ RGBM_CEIL_TOLERANCE = 1e-3
 HALF_MAX = 65504.0
 RGB9E5_MAX = 65408.0  # (2**9 - 1) / 2**9 * 2**(31 - 15)
 _RGB9E5_N, _RGB9E5_B = 9, 15
+R11_MAX = 65024.0  # (1 + 63 / 64) * 2**15: the largest finite 11-bit unsigned float (6-bit mantissa)
+R10_MAX = 64512.0  # (1 + 31 / 32) * 2**15: the largest finite 10-bit unsigned float (5-bit mantissa)
+
+ROW_TEXELS = 16384
+"""Texels a kernel call takes at least before a second thread is worth starting."""
 
 
 @dataclass(frozen=True)
@@ -265,6 +270,19 @@ ENCODING_SPECS: dict[str, EncodingSpec] = {
         False,
         "uint32 little-endian: R mantissa bits 0-8, G 9-17, B 18-26, shared exponent 27-31",
     ),
+    "r11g11b10f": EncodingSpec(
+        "r11g11b10f",
+        4,
+        26,
+        "DXGI_FORMAT_R11G11B10_FLOAT",
+        122,
+        "VK_FORMAT_B10G11R11_UFLOAT_PACK32",
+        4,
+        "linear",
+        "none",
+        False,
+        "uint32 little-endian: R bits 0-10, G 11-21 (5-bit exponent, 6-bit mantissa), B 22-31 (5e, 5m)",
+    ),
     "rgbm": EncodingSpec(
         "rgbm",
         4,
@@ -365,38 +383,125 @@ def _unorm(x: np.ndarray, bits: int) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------
-# Per-face encoders: (n, n, 4) float64 -> (n, n, B) uint8; decoders the reverse.
+# The kernels' tables and calls (cubebake.kernels.encode)
 
 
-def _encode_face(x: np.ndarray, spec: EncodingSpec, range_: float) -> np.ndarray:
-    n0, n1 = x.shape[:2]
-    name = spec.name
-    if name == "r8":
-        return _unorm(x[..., :1], 8).astype(np.uint8)
-    rgb, alpha = x[..., :3], x[..., 3]
-    if name == "rgba16f":
-        return np.clip(x, -HALF_MAX, HALF_MAX).astype("<f2").view(np.uint8).reshape(n0, n1, 8)
-    if name == "rgba32f":
-        return x.astype("<f4").view(np.uint8).reshape(n0, n1, 16)
-    if name == "rgb9e5":
-        return _pack_u32(_rgb9e5_encode(rgb))
-    scaled = np.clip(rgb / range_, 0.0, 1.0)
-    if name == "rgb10a2":
-        q = _unorm(np.power(scaled, 1.0 / GAMMA), 10)
-        a = _unorm(alpha, 2)
-        return _pack_u32(q[..., 0] | (q[..., 1] << 10) | (q[..., 2] << 20) | (a << 30))
-    if name == "rgba8":
-        q = _unorm(np.power(scaled, 1.0 / GAMMA), 8)
-        return np.concatenate([q, _unorm(alpha, 8)[..., None]], axis=-1).astype(np.uint8)
-    if name == "rgba8-srgb":
-        q = _unorm(srgb_encode(scaled), 8)
-        return np.concatenate([q, _unorm(alpha, 8)[..., None]], axis=-1).astype(np.uint8)
-    if name == "rgbm":
-        peak = np.maximum(scaled.max(axis=-1), 1.0 / 255.0)
-        m8 = np.clip(np.ceil(peak * 255.0 - RGBM_CEIL_TOLERANCE), 1, 255)
-        q = _unorm(scaled / (m8[..., None] / 255.0), 8)
-        return np.concatenate([q, m8.astype(np.uint32)[..., None]], axis=-1).astype(np.uint8)
-    raise AssertionError(name)
+def _thresholds(transfer, bits: int) -> np.ndarray:
+    """The float64 thresholds of a UNORM transfer: element k - 1 is the smallest x in [0, 1] with
+    floor(clip(transfer(x), 0, 1) (2**bits - 1) + 0.5) >= k, found by bisection over the float64
+    bit patterns (ordered like the values for x >= 0) with numpy's own transfer, so that the
+    kernels' code of x, the count of thresholds <= x, is numpy's code of x (the code is
+    non-decreasing in x: tests/test_encode_kernels.py checks both sides of every threshold)."""
+    top = (1 << bits) - 1
+    wanted = np.arange(1, top + 1)
+    lo = np.zeros(top, np.int64)  # 0.0: code 0
+    hi = np.full(top, np.float64(1.0).view(np.int64))  # 1.0: code top
+    while np.any(hi - lo > 1):
+        mid = lo + (hi - lo) // 2
+        reached = _unorm(transfer(mid.view(np.float64)), bits) >= wanted
+        hi = np.where(reached, mid, hi)
+        lo = np.where(reached, lo, mid)
+    return hi.view(np.float64)
+
+
+class _Tables:
+    """The kernels' transfer tables, computed once with numpy: ``thresholds`` (3, 1023) of gamma
+    2.2 at 10 bits, at 8 bits and of the sRGB OETF at 8 bits (:func:`_thresholds`; the 8-bit rows
+    padded with +inf), ``guesses`` (3, GUESS_BUCKETS + 1) the code of (k / GUESS_BUCKETS)**2 in
+    each (where the kernels' search starts), and the decoded unit value of every code (gamma
+    10-bit, 8-bit gamma, 8-bit sRGB) as :func:`_decode_face` computes it."""
+
+    _cache: dict = {}
+
+    @classmethod
+    def get(cls) -> dict:
+        if not cls._cache:
+            from .kernels.encode import GUESS_BUCKETS
+
+            gamma = lambda x: np.power(x, 1.0 / GAMMA)  # noqa: E731
+            thresholds = np.full((3, 1023), np.inf)
+            thresholds[0] = _thresholds(gamma, 10)
+            thresholds[1, :255] = _thresholds(gamma, 8)
+            thresholds[2, :255] = _thresholds(srgb_encode, 8)
+            starts = (np.arange(GUESS_BUCKETS + 1) / GUESS_BUCKETS) ** 2
+            guesses = np.stack([np.searchsorted(row, starts, side="right") for row in thresholds]).astype(np.int64)
+            cls._cache.update(
+                thresholds=thresholds,
+                guesses=guesses,
+                dec10=np.power(np.arange(1024, dtype=np.uint32) / 1023.0, GAMMA),
+                dec_gamma8=np.power(np.arange(256, dtype=np.uint32) / 255.0, GAMMA),
+                dec_srgb8=srgb_decode(np.arange(256, dtype=np.uint32) / 255.0),
+            )
+        return cls._cache
+
+
+def _kernel_code(name: str) -> int:
+    from .kernels import encode as K
+
+    return {
+        "rgba16f": K.CODE_RGBA16F,
+        "rgba32f": K.CODE_RGBA32F,
+        "rgb10a2": K.CODE_RGB10A2,
+        "rgba8": K.CODE_RGBA8,
+        "rgba8-srgb": K.CODE_RGBA8_SRGB,
+        "rgb9e5": K.CODE_RGB9E5,
+        "r11g11b10f": K.CODE_R11G11B10F,
+        "rgbm": K.CODE_RGBM,
+        "r8": K.CODE_R8,
+    }[name]
+
+
+def _flat_texels(level: np.ndarray) -> np.ndarray:
+    """Texels (..., C) as contiguous float32 (T, C) (no copy when they already are)."""
+    return np.ascontiguousarray(level, dtype=np.float32).reshape(-1, level.shape[-1])
+
+
+def _encode(level: np.ndarray, spec: EncodingSpec, range_: float, alpha_one: bool = False, measure=None):
+    """Encode texels (..., width, C) float32 (a level (6, n, n, C)) with the kernels, in rows of
+    ``width``: (..., width, B) uint8, and with ``measure`` = (floors, step) also the relative
+    decode errors of every step-th texel (float32; floors: one for all texels or one per texel
+    measured), else None."""
+    from .kernels import encode as K
+    from .kernels._threads import run_rows
+
+    shape = level.shape[:-1]
+    x = _flat_texels(level)
+    if spec.name == "rgba32f":  # the float32 bytes themselves (alpha 0 for RGB input)
+        out = np.zeros((x.shape[0], 4), "<f4")
+        out[:, : x.shape[1]] = x[:, :4]
+        if alpha_one:
+            out[:, 3] = 1.0
+        return out.view(np.uint8).reshape(shape + (16,)), None
+    t = _Tables.get()
+    out = np.empty((x.shape[0], spec.bytes_per_texel), np.uint8)
+    code = _kernel_code(spec.name)
+    args = (x, x.view(np.uint32), code, float(range_), bool(alpha_one), t["thresholds"], t["guesses"])
+    width = shape[-1]
+    rows = x.shape[0] // width
+    min_rows = max(1, ROW_TEXELS // width)
+    if measure is None:
+        run_rows(K.encode_rows, rows, *args, out, width, min_rows=min_rows)
+        return out.reshape(shape + (-1,)), None
+    floors, step = measure
+    errors = np.empty(-(-x.shape[0] // step), np.float32)
+    dec8 = t["dec_srgb8"] if spec.name == "rgba8-srgb" else t["dec_gamma8"]
+    floors = np.ascontiguousarray(floors, np.float64).reshape(-1)
+    run_rows(
+        K.encode_error_rows, rows, *args, t["dec10"], dec8, floors, int(step), out, errors, width, min_rows=min_rows
+    )
+    return out.reshape(shape + (-1,)), errors
+
+
+# ---------------------------------------------------------------------------------------------
+# Decoders (numpy): (n, n, B) uint8 -> (n, n, 4) float64
+
+
+def _small_float_decode(bits: np.ndarray, mantissa_bits: int) -> np.ndarray:
+    """The value of unsigned 5-bit-exponent (bias 15) floats with ``mantissa_bits`` mantissa bits."""
+    exponent = (bits >> mantissa_bits).astype(np.int64)
+    mantissa = (bits & ((1 << mantissa_bits) - 1)).astype(np.float64)
+    normal = np.ldexp(1.0 + mantissa / (1 << mantissa_bits), exponent - 15)
+    return np.where(exponent == 0, np.ldexp(mantissa, -14 - mantissa_bits), normal)
 
 
 def _decode_face(data: np.ndarray, spec: EncodingSpec, range_: float) -> np.ndarray:
@@ -418,6 +523,13 @@ def _decode_face(data: np.ndarray, spec: EncodingSpec, range_: float) -> np.ndar
             out[..., c] = ((word >> (9 * c)) & 0x1FF) * scale
         out[..., 3] = 1.0
         return out
+    if name == "r11g11b10f":
+        word = raw.view("<u4").reshape(n0, n1)
+        out[..., 0] = _small_float_decode(word & 0x7FF, 6)
+        out[..., 1] = _small_float_decode((word >> 11) & 0x7FF, 6)
+        out[..., 2] = _small_float_decode(word >> 22, 5)
+        out[..., 3] = 1.0
+        return out
     if name == "rgb10a2":
         word = raw.view("<u4").reshape(n0, n1)
         for c in range(3):
@@ -435,32 +547,6 @@ def _decode_face(data: np.ndarray, spec: EncodingSpec, range_: float) -> np.ndar
         raise AssertionError(name)
     out[..., 3] = v[..., 3]
     return out
-
-
-def _pack_u32(word: np.ndarray) -> np.ndarray:
-    """uint32 words (n, n) -> their little-endian bytes (n, n, 4) uint8."""
-    word = np.ascontiguousarray(word.astype("<u4"))
-    return word.view(np.uint8).reshape(word.shape + (4,))
-
-
-def _rgb9e5_encode(rgb: np.ndarray) -> np.ndarray:
-    """EXT_texture_shared_exponent encode of float64 rgb (n, n, 3): packed uint32 words (n, n).
-
-    rc = clamp(c, 0, sharedexp_max); exp_p = max(-B - 1, floor(log2(max_c))) + 1 + B;
-    max_s = floor(max_c / 2**(exp_p - B - N) + 0.5); exp = exp_p + (max_s == 2**N);
-    c_s = floor(rc / 2**(exp - B - N) + 0.5). floor(log2) is taken exactly from frexp.
-    """
-    n_bits, bias = _RGB9E5_N, _RGB9E5_B
-    rc = np.clip(rgb, 0.0, RGB9E5_MAX)
-    max_c = rc.max(axis=-1)
-    _, e = np.frexp(max_c)  # max_c = f 2**e, f in [0.5, 1): floor(log2 max_c) = e - 1
-    floor_log2 = np.where(max_c > 0.0, e.astype(np.int64) - 1, -bias - 1)
-    exp_p = np.maximum(-bias - 1, floor_log2) + 1 + bias
-    max_s = np.floor(max_c / np.ldexp(1.0, exp_p - bias - n_bits) + 0.5)
-    exp_shared = np.where(max_s >= (1 << n_bits), exp_p + 1, exp_p)
-    scale = np.ldexp(1.0, exp_shared - bias - n_bits)
-    mant = np.floor(rc / scale[..., None] + 0.5).astype(np.uint32)
-    return mant[..., 0] | (mant[..., 1] << 9) | (mant[..., 2] << 18) | (exp_shared.astype(np.uint32) << 27)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -482,6 +568,7 @@ def encode_level(rgba: np.ndarray, encoding: str, range_: float | None) -> np.nd
         for the float ones. Values above R (or above the format's largest value) are clipped.
     For "r8" pass (6, n, n, 1) values in [0, 1].
     The alpha channel is quantized as given; :func:`encode_chain` sets it for a whole chain.
+    Other dtypes are converted to float32 first (the encodings are defined on float32 texels).
     Raises ValueError for non-finite input or a wrong shape.
     """
     spec = encoding_spec(encoding)
@@ -496,15 +583,7 @@ def encode_level(rgba: np.ndarray, encoding: str, range_: float | None) -> np.nd
         raise ValueError(f"expected a cube (6, n, n, {'1' if channels else '3 or 4'}), got shape {rgba.shape}")
     if not np.all(np.isfinite(rgba)):
         raise ValueError("cannot encode NaN or infinite values")
-    r = _check_range(spec, range_)
-    n = rgba.shape[1]
-    out = np.empty((6, n, n, spec.bytes_per_texel), dtype=np.uint8)
-    for f in range(6):
-        x = rgba[f].astype(np.float64)
-        if x.shape[-1] == 3:
-            x = np.concatenate([x, np.zeros(x.shape[:2] + (1,))], axis=-1)
-        out[f] = _encode_face(x, spec, r)
-    return out
+    return _encode(rgba, spec, _check_range(spec, range_))[0]
 
 
 def decode_level(data: np.ndarray, encoding: str, range_: float | None) -> np.ndarray:
@@ -541,7 +620,7 @@ def stored_values(data: np.ndarray, encoding: str) -> np.ndarray:
     decoded), float channels as stored, rgb9e5 decoded (it has no unit range). C = 4, or 1 for r8.
     """
     spec = encoding_spec(encoding)
-    if spec.name in ("rgba16f", "rgba32f", "rgb9e5", "r8"):
+    if spec.name in ("rgba16f", "rgba32f", "rgb9e5", "r11g11b10f", "r8"):
         return decode_level(data, encoding, None)
     if spec.name == "rgb10a2":
         word = np.ascontiguousarray(data).view("<u4")[..., 0]
@@ -585,38 +664,114 @@ def _ladder(low: float, high: float) -> list[float]:
     return values[start : stop + 1]
 
 
-def _clip_stats(levels: list[np.ndarray], limit: float) -> tuple[float, float, int, int, float]:
-    """(energy, clipped energy, texels, clipped texels, max) of the RGB of a chain for a clip limit.
+def _limits(spec: EncodingSpec, range_: float) -> np.ndarray:
+    """The largest encodable value of each RGB channel (float32): R for the scaled encodings,
+    else the format's largest finite value (r11g11b10f's blue has one mantissa bit less)."""
+    top = {
+        "rgba16f": (HALF_MAX,) * 3,
+        "rgb9e5": (RGB9E5_MAX,) * 3,
+        "r11g11b10f": (R11_MAX, R11_MAX, R10_MAX),
+    }.get(spec.name, (range_ if spec.scaled else math.inf,) * 3)
+    return np.array([min(v, float(np.finfo(np.float32).max)) for v in top], np.float32)
 
-    Channel planes one at a time (a reduction over the last axis of 3 or 4 is several times
-    slower in numpy), float32 differences, float64 sums over the solid angles."""
+
+@dataclass
+class _ChainStats:
+    """What one scan of a chain found for a clip limit per channel (:func:`_scan`): energy and
+    clipped energy (solid-angle weighted, float64), texels, clipped texels, the largest RGB
+    value (>= 0), and per level the floor of the decode error (None unless asked for)."""
+
+    energy: float
+    clipped: float
+    texels: int
+    clipped_texels: int
+    peak: float
+    floors: list | None
+
+
+def _solid_angles(levels: list[np.ndarray]) -> list[np.ndarray]:
+    """The texel solid angles of every level's face size (computed once per chain)."""
     from .cubemap import texel_solid_angles
 
-    energy = clipped = 0.0
+    return [texel_solid_angles(level.shape[1]) for level in levels]
+
+
+def _scan(
+    levels: list[np.ndarray], limits: np.ndarray, omegas: list, energy: bool = True, floors: bool = False
+) -> _ChainStats:
+    """The clip statistics of a chain for per-channel limits (float32), one kernel pass per face
+    (cubebake.kernels.encode.scan_face_rows), with the solid-angle sums taken by numpy's einsum
+    over the same float32 planes as before the kernels (max(f_c, 0), and max(f_c - limit, 0) for
+    the channels that clip at all: an all-zero plane sums to exactly 0), in the same order, so
+    the figures are bit for bit the former ones. ``energy``: compute the energy (else 0);
+    ``floors``: the floor of every level's decode error (:func:`_floor`); ``omegas``: the levels'
+    texel solid angles (:func:`_solid_angles`)."""
+    from .kernels import encode as K
+    from .kernels._threads import run_rows
+
+    total = clipped = 0.0
     texels = clipped_texels = 0
     peak = 0.0
-    limit32 = np.float32(min(limit, float(np.finfo(np.float32).max)))
-    for level in levels:
+    level_floors = [] if floors else None
+    limits = np.ascontiguousarray(limits, np.float32)
+    for level, omega in zip(levels, omegas):
         n = level.shape[1]
-        omega = texel_solid_angles(n)
+        x = _flat_texels(level)
+        positive = np.empty((3, n, n), np.float32)
+        over = np.empty((3, n, n), np.float32)
+        brightness = np.empty((6, n, n), np.float32)
+        counts = np.empty((n, 4), np.int64)
+        peaks = np.empty(n, np.float32)
         for f in range(6):
-            over_any = np.zeros((n, n), bool)
+            run_rows(
+                K.scan_face_rows,
+                n,
+                x,
+                n,
+                f,
+                limits,
+                True,
+                positive,
+                over,
+                brightness[f],
+                counts,
+                peaks,
+                min_rows=max(1, ROW_TEXELS // n),
+            )
             for c in range(3):
-                plane = level[f, :, :, c]
-                energy += float(np.einsum("ji,ji->", np.maximum(plane, 0), omega))
-                clipped += float(np.einsum("ji,ji->", np.maximum(plane - limit32, 0), omega))
-                over_any |= plane > limit32
-                peak = max(peak, float(plane.max(initial=0.0)))
+                if energy:
+                    total += float(np.einsum("ji,ji->", positive[c], omega))
+                if counts[:, 1 + c].any():
+                    clipped += float(np.einsum("ji,ji->", over[c], omega))
             texels += n * n
-            clipped_texels += int(np.count_nonzero(over_any))
-    return energy, clipped, texels, clipped_texels, peak
+            clipped_texels += int(counts[:, 0].sum())
+            peak = max(peak, float(peaks.max()))
+        if floors:
+            level_floors.append(_floor_of(brightness, omega))
+    return _ChainStats(total, clipped, texels, clipped_texels, peak, level_floors)
+
+
+def _clip_stats(levels: list[np.ndarray], limit: float) -> tuple[float, float, int, int, float]:
+    """(energy, clipped energy, texels, clipped texels, max) of the RGB of a chain for one clip
+    limit of every channel (see :func:`_scan`)."""
+    stats = _scan(levels, np.full(3, min(limit, float(np.finfo(np.float32).max)), np.float32), _solid_angles(levels))
+    return stats.energy, stats.clipped, stats.texels, stats.clipped_texels, stats.peak
 
 
 def weighted_quantiles(values: np.ndarray, weights: np.ndarray, qs) -> list[float]:
     """The q-quantiles of ``values`` weighted by ``weights`` (1-D, same length, weights >= 0), for
     each q of ``qs``: the smallest value v such that the values <= v hold at least the fraction q
-    of the total weight (one sort for all of them)."""
-    order = np.argsort(values, kind="stable")
+    of the total weight (one sort for all of them).
+
+    The order is the stable sort's (ties by index, which fixes the float64 cumulative sums); for
+    non-negative float32 values it is found as the sort of the unique 64-bit keys (value bits,
+    index), the same permutation several times faster."""
+    values = np.asarray(values)
+    if values.dtype == np.float32 and len(values) < 2**32 and not np.signbit(values).any():
+        keys = (values.view(np.uint32).astype(np.uint64) << np.uint64(32)) | np.arange(len(values), dtype=np.uint64)
+        order = (np.sort(keys) & np.uint64(0xFFFFFFFF)).astype(np.intp)
+    else:
+        order = np.argsort(values, kind="stable")
     cumulative = np.cumsum(weights[order], dtype=np.float64)
     picks = np.minimum(np.searchsorted(cumulative, np.asarray(qs, np.float64) * cumulative[-1]), len(order) - 1)
     return [float(v) for v in values[order[picks]]]
@@ -630,11 +785,16 @@ def relative_errors(reference: np.ndarray, decoded: np.ndarray, floor) -> np.nda
     return np.abs(d - f).max(axis=-1) / np.maximum(f.max(axis=-1), floor)
 
 
-def _floor(level: np.ndarray, omega: np.ndarray) -> float:
-    """ERROR_FLOOR x the solid-angle-weighted mean of max_c f_c of a level (a positive number)."""
-    brightness = np.maximum(np.maximum(level[..., 0], level[..., 1]), level[..., 2])  # (6, n, n)
+def _floor_of(brightness: np.ndarray, omega: np.ndarray) -> float:
+    """ERROR_FLOOR x the solid-angle-weighted mean of the brightness max_c f_c (6, n, n) float32
+    of a level (a positive number)."""
     mean = float(np.einsum("fji,ji->", brightness, omega) / (6.0 * omega.sum()))
     return ERROR_FLOOR * mean if mean > 0 else ERROR_FLOOR
+
+
+def _floor(level: np.ndarray, omega: np.ndarray) -> float:
+    """ERROR_FLOOR x the solid-angle-weighted mean of max_c f_c of a level (a positive number)."""
+    return _floor_of(np.maximum(np.maximum(level[..., 0], level[..., 1]), level[..., 2]), omega)
 
 
 @dataclass(frozen=True)
@@ -667,39 +827,48 @@ def decode_errors(
     return out
 
 
-def _sample(level: np.ndarray, wanted: int) -> tuple[np.ndarray, np.ndarray, float]:
+def _step(n: int, wanted: int) -> int:
+    """Every how many texels a level of face size n is sampled to measure at most ``wanted``
+    of its 6 n n texels: 1, or the first k >= 6 n n / wanted coprime with n (samples that do not
+    line up with the grid)."""
+    step = max(1, -(-6 * n * n // wanted))
+    while math.gcd(step, n) != 1:
+        step += 1
+    return step
+
+
+def _sample(
+    level: np.ndarray, wanted: int, floor: float | None = None, omega: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, float]:
     """(flat texel indices, their solid angles, the level's floor) of the texels of a level
-    (6, n, n, C) that the decode error is measured on: all of them, or every k-th when there are
-    more than ``wanted``, k coprime with n so that the samples do not line up with the grid."""
+    (6, n, n, C) that the decode error is measured on: every :func:`_step`-th one. ``floor``,
+    ``omega``: the level's floor and texel solid angles when known (else computed)."""
     from .cubemap import texel_solid_angles
 
     n = level.shape[1]
-    omega = texel_solid_angles(n)
-    count = 6 * n * n
-    step = max(1, -(-count // wanted))
-    while math.gcd(step, n) != 1:
-        step += 1
-    pick = np.arange(0, count, step)
-    return pick, omega.reshape(-1)[pick % (n * n)], _floor(level, omega)
+    omega = texel_solid_angles(n) if omega is None else omega
+    pick = np.arange(0, 6 * n * n, _step(n, wanted))
+    return pick, omega.reshape(-1)[pick % (n * n)], _floor(level, omega) if floor is None else floor
 
 
 class _Samples:
     """The texels of a chain on which the auto range's objective is evaluated: per level at most
-    ERROR_SAMPLES texels (every k-th, :func:`_stride`), their float RGBA, solid angles and floors."""
+    ERROR_SAMPLES texels (every k-th, :func:`_step`), their float RGB (alpha 0), solid angles and
+    floors (``floors``: the levels' floors, from :func:`_scan`)."""
 
-    def __init__(self, levels: list[np.ndarray]):
-        texels, weights, floors, self.bounds = [], [], [], [0]
-        for level in levels:
-            pick, omega, floor = _sample(level, ERROR_SAMPLES)
-            rgba = np.zeros((len(pick), 4), np.float64)
+    def __init__(self, levels: list[np.ndarray], floors: list[float], omegas: list):
+        texels, weights, per_texel, self.bounds = [], [], [], [0]
+        for level, floor, omega in zip(levels, floors, omegas):
+            pick, omega, floor = _sample(level, ERROR_SAMPLES, floor, omega)
+            rgba = np.zeros((len(pick), 4), np.float32)
             rgba[:, :3] = level.reshape(-1, level.shape[-1])[pick, :3]
             texels.append(rgba)
             weights.append(omega)
-            floors.append(np.full(len(pick), floor))
+            per_texel.append(np.full(len(pick), floor))
             self.bounds.append(self.bounds[-1] + len(pick))
-        self.rgba = np.concatenate(texels)[:, None, :]  # a (T, 1, 4) "face" for the per-face coders
+        self.rgba = np.concatenate(texels)[:, None, :]  # (T, 1, 4): rows of one texel
         self.weights = np.concatenate(weights)
-        self.floors = np.concatenate(floors)
+        self.floors = np.concatenate(per_texel)
 
     def level_median_brightness(self) -> float:
         """The largest weighted median over the levels of max_c f_c of the sampled texels."""
@@ -711,48 +880,45 @@ class _Samples:
 
     def objective(self, spec: EncodingSpec, range_: float) -> float:
         """J(R): the largest over levels of the weighted 99th percentile of r on the samples."""
-        decoded = _decode_face(_encode_face(self.rgba, spec, range_), spec, range_)
-        r = relative_errors(self.rgba[:, 0], decoded[:, 0], self.floors).astype(np.float32)
+        _, r = _encode(self.rgba, spec, range_, measure=(self.floors, 1))
         return max(
             weighted_quantiles(r[a:b], self.weights[a:b], (0.99,))[0] for a, b in zip(self.bounds[:-1], self.bounds[1:])
         )
 
 
-def choose_range(levels: list[np.ndarray], encoding: str, range_: float | None = None) -> RangeInfo:
-    """The range R for encoding the chain ``levels`` (M arrays (6, n, n, 3 or 4) float32).
-
-    range_ : None for auto (the objective of the module docstring), or an explicit R for the
-        scaled encodings (a SettingsError when it clips REFUSED_CLIP_FRACTION of the texels).
-    The float encodings always use R = 1; an explicit range for them is a SettingsError.
-    """
+def _choose_range(
+    levels: list[np.ndarray], encoding: str, range_: float | None, omegas: list
+) -> tuple[RangeInfo, list | None]:
+    """:func:`choose_range`, and the levels' decode-error floors for the scaled encodings."""
     spec = encoding_spec(encoding)
-    if not levels:
-        raise ValueError("empty chain")
     if not spec.scaled:
         if range_ is not None and range_ != 1.0:
             raise SettingsError(
                 f"--range {range_:g} does not apply to the float encoding {spec.name}",
                 fix="drop --range or use a scaled encoding (rgb10a2, rgba8, rgba8-srgb, rgbm)",
             )
-        limit = {"rgba16f": HALF_MAX, "rgb9e5": RGB9E5_MAX}.get(spec.name, float(np.finfo(np.float32).max))
-        energy, clipped, texels, clipped_texels, _ = _clip_stats(levels, limit)
-        return RangeInfo(1.0, clipped_texels / texels, clipped / energy if energy > 0 else 0.0)
-    samples = _Samples(levels)
+        stats = _scan(levels, _limits(spec, 1.0), omegas)
+        energy, clipped = stats.energy, stats.clipped
+        return RangeInfo(1.0, stats.clipped_texels / stats.texels, clipped / energy if energy > 0 else 0.0), None
     if range_ is not None:
         if not (math.isfinite(range_) and range_ > 0):
             raise SettingsError(f"--range must be a positive number, got {range_!r}")
         r, method = float(range_), "given"
-        energy, clipped, texels, clipped_texels, _ = _clip_stats(levels, r)
-        if clipped_texels >= REFUSED_CLIP_FRACTION * texels:
+        stats = _scan(levels, _limits(spec, r), omegas, floors=True)
+        floors, energy = stats.floors, stats.energy
+        samples = _Samples(levels, floors, omegas)
+        if stats.clipped_texels >= REFUSED_CLIP_FRACTION * stats.texels:
             raise SettingsError(
-                f"--range {r:g} clips {100 * clipped_texels / texels:.0f}% of the chain's texels and "
-                f"{100 * (clipped / energy if energy > 0 else 0):.0f}% of its energy: the {encoding} levels would be "
-                "flat at R",
+                f"--range {r:g} clips {100 * stats.clipped_texels / stats.texels:.0f}% of the chain's texels and "
+                f"{100 * (stats.clipped / energy if energy > 0 else 0):.0f}% of its energy: the {encoding} levels "
+                "would be flat at R",
                 fix="pass a larger --range, or --range auto to let cubebake choose it",
             )
     else:
         method = "auto"
-        _, _, _, _, peak = _clip_stats(levels, math.inf)
+        first = _scan(levels, _limits(spec, math.inf), omegas, floors=True)
+        floors, energy, peak = first.floors, first.energy, first.peak
+        samples = _Samples(levels, floors, omegas)
         if peak <= 0.0:
             r = 1.0
         else:
@@ -770,10 +936,27 @@ def choose_range(levels: list[np.ndarray], encoding: str, range_: float | None =
                     values[k] = samples.objective(spec, candidates[k])
             best = min(values.values())
             r = candidates[max(k for k, v in values.items() if v <= best * (1.0 + AUTO_OBJECTIVE_SLACK))]
-        energy, clipped, texels, clipped_texels, _ = _clip_stats(levels, r)
-    return RangeInfo(
-        r, clipped_texels / texels, clipped / energy if energy > 0 else 0.0, method, samples.objective(spec, r)
+        stats = _scan(levels, _limits(spec, r), omegas, energy=False)  # the energy does not depend on R
+    info = RangeInfo(
+        r,
+        stats.clipped_texels / stats.texels,
+        stats.clipped / energy if energy > 0 else 0.0,
+        method,
+        samples.objective(spec, r),
     )
+    return info, floors
+
+
+def choose_range(levels: list[np.ndarray], encoding: str, range_: float | None = None) -> RangeInfo:
+    """The range R for encoding the chain ``levels`` (M arrays (6, n, n, 3 or 4) float32).
+
+    range_ : None for auto (the objective of the module docstring), or an explicit R for the
+        scaled encodings (a SettingsError when it clips REFUSED_CLIP_FRACTION of the texels).
+    The float encodings always use R = 1; an explicit range for them is a SettingsError.
+    """
+    if not levels:
+        raise ValueError("empty chain")
+    return _choose_range(levels, encoding, range_, _solid_angles(levels))[0]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -801,22 +984,34 @@ class EncodedChain:
 def encode_chain(levels: list[np.ndarray], encoding: str, range_: float | None = None) -> EncodedChain:
     """Encode a MIP chain (M arrays (6, n_m, n_m, 4) float32, alpha = m / (M - 1)).
 
-    Chooses R (:func:`choose_range`), encodes every level, and builds the R8 MIP-level cube when
-    :func:`needs_miplevel_cube`; rgb10a2 then stores alpha = 1. For the scaled encodings the
-    decode error of every level is measured (:func:`decode_errors`).
+    Chooses R (:func:`choose_range`), then one kernel pass per level encodes it and, for the
+    scaled encodings, measures the decode error of its sampled texels (the figures of
+    :func:`decode_errors`, computed while encoding). Builds the R8 MIP-level cube when
+    :func:`needs_miplevel_cube`; rgb10a2 then stores alpha = 1.
     """
-    info = choose_range(levels, encoding, range_)
+    spec = encoding_spec(encoding)
+    if not levels:
+        raise ValueError("empty chain")
+    omegas = _solid_angles(levels)
+    info, floors = _choose_range(levels, encoding, range_, omegas)
     count = len(levels)
     separate = needs_miplevel_cube(encoding, count)
-    encoded = []
-    for level in levels:
-        if separate and encoding == "rgb10a2":
-            level = np.concatenate([level[..., :3], np.ones(level.shape[:3] + (1,), np.float32)], axis=-1)
-        encoded.append(encode_level(level, encoding, info.range))
+    alpha_one = separate and encoding == "rgb10a2"
+    encoded, errors = [], [] if spec.scaled else None
+    for m, level in enumerate(levels):
+        if not spec.scaled:
+            encoded.append(_encode(level, spec, info.range, alpha_one)[0])
+            continue
+        n = level.shape[1]
+        step = _step(n, REPORT_SAMPLES)
+        data, r = _encode(level, spec, info.range, alpha_one, measure=(floors[m : m + 1], step))
+        weights = omegas[m].reshape(-1)[np.arange(0, 6 * n * n, step) % (n * n)]
+        median, p99 = weighted_quantiles(r, weights, ERROR_QUANTILES)
+        encoded.append(data)
+        errors.append(LevelError(m, median, p99))
     miplevel = None
     if separate:
         miplevel = [encode_level(lv, "r8", None) for lv in miplevel_levels([lv.shape[1] for lv in levels], count)]
-    errors = decode_errors(levels, encoded, encoding, info.range) if ENCODING_SPECS[encoding].scaled else None
     return EncodedChain(encoding, info, encoded, miplevel, errors)
 
 

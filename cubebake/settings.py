@@ -43,7 +43,7 @@ OUTPUT_SUFFIXES = {
 """The roles of a bake's files and what follows the bake's name in each one's file name, before
 the container's extension (cubebake.outputs)."""
 
-ENCODINGS = ("rgba16f", "rgba32f", "rgb10a2", "rgba8", "rgba8-srgb", "rgb9e5", "rgbm")
+ENCODINGS = ("rgba16f", "rgba32f", "rgb10a2", "rgba8", "rgba8-srgb", "rgb9e5", "r11g11b10f", "rgbm")
 """Texel encodings (``--encoding``): see :mod:`cubebake.encode`."""
 
 SCALED_ENCODINGS = ("rgb10a2", "rgba8", "rgba8-srgb", "rgbm")

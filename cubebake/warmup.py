@@ -238,6 +238,17 @@ def _sh_group() -> None:
     sh.irradiance_cube(np.ones((6, 4, 4, 3), dtype=np.float32), 2)
 
 
+def _encode_group() -> None:
+    """The texel encoders: one pass per level that encodes and measures the decode error, the
+    clip statistics of a chain, plain encoding (the MIP-level cube) and the auto range's samples."""
+    from . import encode
+
+    chain = [np.full((6, n, n, 4), 0.5, dtype=np.float32) for n in (2, 1)]
+    chain[0][0, 0, 0, :3] = 100.0  # something to clip
+    encode.encode_chain(chain, "rgb10a2")  # scaled, auto range, the separate R8 cube
+    encode.encode_chain(chain, "rgba16f")
+
+
 @dataclasses.dataclass(frozen=True)
 class Group:
     """Kernels compiled together: ``run`` calls them once, ``seconds`` is their cold compile time
@@ -252,6 +263,7 @@ GROUPS = {
     "texels": Group(_texels_group, 9.0),
     "resample": Group(_resample_group, 4.3),
     "sh": Group(_sh_group, 3.9),
+    "encode": Group(_encode_group, 4.0),  # 7.8 s measured on a 2-core machine running ~5 other jobs
 }
 
 

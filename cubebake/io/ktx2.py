@@ -18,8 +18,10 @@ lib/dfdutils/createdfd.c) builds for the format: model RGBSDA, primaries BT709, 
 (SRGB only for the _SRGB format, whose alpha sample then carries the LINEAR qualifier), one sample
 per channel (float formats: FLOAT | SIGNED qualifiers, sampleLower -1.0f, sampleUpper 1.0f; UNORM:
 lower 0, upper 2**bits - 1) and the six-sample descriptor of E5B9G9R9 (a 9-bit mantissa with upper
-8448 and a 5-bit EXPONENT sample at bit 27 with lower 15 / upper 31 per channel). See the Khronos
-Data Format Specification 1.3, chapters 5 and 10.
+8448 and a 5-bit EXPONENT sample at bit 27 with lower 15 / upper 31 per channel). B10G11R11's
+three unsigned float samples (R 11 bits at 0, G 11 at 11, B 10 at 22) carry FLOAT without SIGNED,
+sampleLower 0.0f and sampleUpper 1.0f (libktx's UFLOAT). See the Khronos Data Format
+Specification 1.3, chapters 5 and 10.
 
 Cube faces are "rd" (top-left origin, s right, t down) as the KTX spec requires for cube maps, and
 ``KTXorientation`` says so. ``KTXwriter`` names cubebake. A ``cubebake`` key carries the compact
@@ -55,7 +57,7 @@ KHR_DF_TRANSFER_LINEAR, KHR_DF_TRANSFER_SRGB = 1, 2
 KHR_DF_VERSIONNUMBER_1_3 = 2
 QUALIFIER_LINEAR, QUALIFIER_EXPONENT, QUALIFIER_SIGNED, QUALIFIER_FLOAT = 0x10, 0x20, 0x40, 0x80
 CHANNEL_R, CHANNEL_G, CHANNEL_B, CHANNEL_A = 0, 1, 2, 15
-_FLOAT_ONE, _FLOAT_MINUS_ONE = 0x3F800000, 0xBF800000
+_FLOAT_ONE, _FLOAT_MINUS_ONE, _FLOAT_ZERO = 0x3F800000, 0xBF800000, 0x00000000
 
 _BY_VK = {}
 for _spec in ALL_SPECS.values():
@@ -90,6 +92,12 @@ def _samples(spec: EncodingSpec) -> tuple[int, list[tuple[int, int, int, int, in
         for i, ch in enumerate((CHANNEL_R, CHANNEL_G, CHANNEL_B)):
             out += [(9 * i, 9, ch, 0, 8448), (27, 5, ch | QUALIFIER_EXPONENT, 15, 31)]
         return KHR_DF_TRANSFER_LINEAR, out
+    if name == "r11g11b10f":  # libktx's UFLOAT samples: FLOAT without SIGNED, lower 0.0f, upper 1.0f
+        return KHR_DF_TRANSFER_LINEAR, [
+            (0, 11, CHANNEL_R | QUALIFIER_FLOAT, _FLOAT_ZERO, _FLOAT_ONE),
+            (11, 11, CHANNEL_G | QUALIFIER_FLOAT, _FLOAT_ZERO, _FLOAT_ONE),
+            (22, 10, CHANNEL_B | QUALIFIER_FLOAT, _FLOAT_ZERO, _FLOAT_ONE),
+        ]
     if name == "r8":
         return KHR_DF_TRANSFER_LINEAR, [(0, 8, CHANNEL_R, 0, 255)]
     raise AssertionError(name)

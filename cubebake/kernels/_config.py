@@ -17,3 +17,10 @@ JIT = dict(cache=True, nogil=True, fastmath=FASTMATH)
 """Options for the kernels (for ``numba.njit``, which is always nopython). No kernel uses
 ``parallel=True``: they are serial row kernels run on threads by :mod:`cubebake.kernels._threads`,
 which compile 3-4x faster than prange drivers (docs/accuracy-and-speed.md)."""
+
+ENCODE_JIT = dict(cache=True, nogil=True, error_model="numpy")
+"""Options for the texel encoders (cubebake.kernels.encode): no fastmath at all. Their bytes must
+equal the float64 numpy definitions bit for bit, and ``contract`` (a * b + c fused into one FMA,
+one rounding instead of two) or ``reassoc`` change the last bit of an intermediate, which moves a
+value sitting on a code's rounding boundary to the next code. ``error_model="numpy"``: a division
+never raises (none divides by zero) and the loop needs no exception checks."""
