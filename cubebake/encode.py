@@ -854,9 +854,12 @@ def _sample(
 class _Samples:
     """The texels of a chain on which the auto range's objective is evaluated: per level at most
     ERROR_SAMPLES texels (every k-th, :func:`_step`), their float RGB (alpha 0), solid angles and
-    floors (``floors``: the levels' floors, from :func:`_scan`)."""
+    floors (``floors``, ``omegas``: the levels' floors from :func:`_scan` and solid angles, when
+    known)."""
 
-    def __init__(self, levels: list[np.ndarray], floors: list[float], omegas: list):
+    def __init__(self, levels: list[np.ndarray], floors: list | None = None, omegas: list | None = None):
+        omegas = _solid_angles(levels) if omegas is None else omegas
+        floors = [_floor(level, omega) for level, omega in zip(levels, omegas)] if floors is None else floors
         texels, weights, per_texel, self.bounds = [], [], [], [0]
         for level, floor, omega in zip(levels, floors, omegas):
             pick, omega, floor = _sample(level, ERROR_SAMPLES, floor, omega)

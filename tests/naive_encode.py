@@ -43,6 +43,37 @@ def rgb9e5_word(r: float, g: float, b: float) -> int:
     return rs | (gs << 9) | (bs << 18) | (exp_shared << 27)
 
 
+def small_float_value(code: int, mantissa_bits: int) -> float:
+    """The value of an unsigned float code of 5 exponent bits (bias 15) and ``mantissa_bits``
+    mantissa bits (exponent 0: subnormal m 2**(-14 - M); 31 is not a finite value)."""
+    e, m = code >> mantissa_bits, code & ((1 << mantissa_bits) - 1)
+    if e == 0:
+        return m * 2.0 ** (-14 - mantissa_bits)
+    return (1 + m / 2**mantissa_bits) * 2.0 ** (e - 15)
+
+
+def small_float_code(v: float, mantissa_bits: int) -> int:
+    """The code nearest to v among the finite non-negative values (ties to the even code, that is
+    the even mantissa), v <= 0 -> 0 and v above the largest finite value -> that value: a
+    search over the representable values, not bit manipulation."""
+    top = (30 << mantissa_bits) | ((1 << mantissa_bits) - 1)
+    if not v > 0:
+        return 0
+    if v >= small_float_value(top, mantissa_bits):
+        return top
+    lo, hi = 0, top  # value(lo) <= v < value(hi)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if small_float_value(mid, mantissa_bits) <= v:
+            lo = mid
+        else:
+            hi = mid
+    below, above = v - small_float_value(lo, mantissa_bits), small_float_value(hi, mantissa_bits) - v
+    if below != above:
+        return lo if below < above else hi
+    return lo if lo % 2 == 0 else hi
+
+
 def encode_texel(rgba, encoding: str, range_: float) -> bytes:
     """Bytes of one texel (r, g, b, a) floats."""
     r, g, b, a = (float(v) for v in rgba)
@@ -53,6 +84,9 @@ def encode_texel(rgba, encoding: str, range_: float) -> bytes:
         return struct.pack("<4e", *(min(max(v, -top), top) for v in (r, g, b, a)))
     if encoding == "rgb9e5":
         return struct.pack("<I", rgb9e5_word(r, g, b))
+    if encoding == "r11g11b10f":
+        word = small_float_code(r, 6) | (small_float_code(g, 6) << 11) | (small_float_code(b, 5) << 22)
+        return struct.pack("<I", word)
     x = [min(max(v / range_, 0.0), 1.0) for v in (r, g, b)]
     if encoding == "rgb10a2":
         q = [_unorm(v ** (1 / GAMMA), 10) for v in x]

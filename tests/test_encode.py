@@ -88,6 +88,15 @@ def test_decode_is_within_half_a_step(encoding, rng):
         assert np.all(np.abs(y[..., :3] - want) <= h * step[..., None] * (1 + RGB9E5_SLACK_REL))
         assert np.all(y[..., 3] == 1)
         return
+    if encoding == "r11g11b10f":
+        top = np.array([E.R11_MAX, E.R11_MAX, E.R10_MAX])
+        want = np.clip(rgb, 0, top)
+        # half a mantissa step 2**(e - 15 - M) of each channel's exponent e (subnormal below 2**-14)
+        _, e = np.frexp(np.maximum(want, 2.0**-14))  # want = f 2**e, f in [0.5, 1)
+        step = np.ldexp(1.0, e - 1 - np.array([6, 6, 5]))
+        assert np.all(np.abs(y[..., :3] - want) <= h * step)
+        assert np.all(y[..., 3] == 1)
+        return
     unit = np.clip(rgb / R, 0, 1)
     got = np.clip(y[..., :3] / R, 0, None)
     if encoding in ("rgb10a2", "rgba8"):
@@ -122,6 +131,12 @@ def test_every_stored_code_survives_decode_then_encode(encoding, rng):
             # canonical encodings only: the largest mantissa needs the top bit unless the exponent is 0
             mant = np.stack([(words >> (9 * c)) & 0x1FF for c in range(3)], axis=-1)
             words = np.where(mant.max(axis=-1) >= 256, words, words | (1 << 8) | (1 << 17) | (1 << 26))
+            raw = words.astype("<u4").view(np.uint8).reshape(6, n, n, 4)
+        if encoding == "r11g11b10f":  # finite codes only: exponent 31 is infinity / NaN
+            words = raw.view("<u4")[..., 0]
+            for shift, bits in ((0, 6), (11, 6), (22, 5)):
+                exponent_bit = 1 << (shift + bits + 4)  # clearing the top exponent bit keeps e <= 15
+                words = np.where(((words >> (shift + bits)) & 31) == 31, words & ~np.uint32(exponent_bit), words)
             raw = words.astype("<u4").view(np.uint8).reshape(6, n, n, 4)
         if encoding == "rgbm":
             raw[..., 3] = np.maximum(raw[..., 3], 1)
