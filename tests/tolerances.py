@@ -138,3 +138,7 @@ QA_PROBE_L1 = 0.04  # a 256-texel angular probe made from a 64-face cube of stud
 QA_PROBE_MAX = 0.04  # ... largest |a - b| / max |a| per level (measured 2.5e-2)
 QA_CONVERTED_SH = 2e-3  # SH coefficients, max |dL_lm| / L00, coarser and probe cases (measured 6.1e-4, 5.9e-4)
 QA_CONVERTED_AVERAGE = 1e-3  # average_rgb, relative (measured 2e-4 and 1.4e-4)
+
+# -- r11g11b10f (tests/test_r11g11b10f.py) ---------------------------------------------------------
+R11G11B10F_HALF_STEP_REL = 0.0  # decode vs clipped input beyond half a mantissa step, relative: the
+# rounding is exact (nearest of the representable values; the differences are exact in float64), measured 0
