@@ -74,6 +74,13 @@ def expected_dfd(vk_format: int) -> dict:
             samples.append(_sample(9 * i, 9, ch, 0, 8448))
             samples.append(_sample(27, 5, ch | Q_EXPONENT, 15, 31))
         planes = 4
+    elif vk_format == 122:  # B10G11R11_UFLOAT_PACK32: unsigned floats (FLOAT, not SIGNED), lower 0.0f
+        samples = [
+            _sample(0, 11, CH_R | Q_FLOAT, 0, F32_ONE),
+            _sample(11, 11, CH_G | Q_FLOAT, 0, F32_ONE),
+            _sample(22, 10, CH_B | Q_FLOAT, 0, F32_ONE),
+        ]
+        planes = 4
     elif vk_format == 9:  # R8_UNORM
         samples = [_sample(0, 8, CH_R, 0, 255)]
         planes = 1

@@ -157,6 +157,13 @@ def sampled_values(data: np.ndarray, encoding: str) -> np.ndarray:
         out[..., 0] = raw[..., 0] / 255.0
         out[..., 3] = 1.0
         return out
+    if encoding == "r11g11b10f":  # per channel a 5-bit exponent e (bias 15) above an M-bit mantissa m
+        word = raw.view("<u4").reshape(shape).astype(np.int64)
+        for c, (offset, bits) in enumerate(((0, 6), (11, 6), (22, 5))):
+            e, m = (word >> (offset + bits)) & 31, ((word >> offset) & ((1 << bits) - 1)).astype(np.float64)
+            out[..., c] = np.where(e == 0, m * 2.0 ** (-14 - bits), (1 + m / 2**bits) * 2.0 ** (e - 15.0))
+        out[..., 3] = 1.0
+        return out
     if encoding in ("rgb10a2", "rgb9e5"):
         word = raw.view("<u4").reshape(shape).astype(np.int64)
         if encoding == "rgb10a2":
@@ -181,7 +188,7 @@ def decode_sampled(sampled: np.ndarray, encoding: str, range_: float) -> np.ndar
     """Linear radiance (..., 3) from what the sampler returned, by the documented decode of each
     encoding (the math an engine's shader does)."""
     rgb = sampled[..., :3].astype(np.float64)
-    if encoding in ("rgba16f", "rgba32f", "rgb9e5"):
+    if encoding in ("rgba16f", "rgba32f", "rgb9e5", "r11g11b10f"):
         return rgb
     if encoding in ("rgb10a2", "rgba8"):
         return range_ * rgb**2.2
@@ -200,6 +207,9 @@ def quantization_bound(chain_rgb: np.ndarray, sampled: np.ndarray, encoding: str
         return np.zeros_like(c)
     if encoding == "rgba16f":
         return np.maximum(np.abs(c) * 2.0**-11, 2.0**-25)
+    if encoding == "r11g11b10f":  # half a 6-bit (R, G) or 5-bit (B) mantissa step, subnormal below 2**-14
+        bits = np.array([6, 6, 5])
+        return np.maximum(np.abs(c), 2.0**-14) * 2.0 ** (-bits - 1.0)
     if encoding == "rgb9e5":
         peak = c.max(axis=-1, keepdims=True)
         return np.broadcast_to(np.maximum(peak * 2.0**-9, 2.0**-25), c.shape).copy()
@@ -224,7 +234,13 @@ def quantization_bound(chain_rgb: np.ndarray, sampled: np.ndarray, encoding: str
 def clipped_input(chain_rgb: np.ndarray, encoding: str, range_: float) -> np.ndarray:
     """The input as the encoding can hold it: clipped to [0, R] (scaled) or the format's maximum."""
     c = np.asarray(chain_rgb, dtype=np.float64)
-    top = {"rgba16f": 65504.0, "rgb9e5": 65408.0, "rgba32f": np.inf}.get(encoding, range_)
+    top = {
+        "rgba16f": 65504.0,
+        "rgb9e5": 65408.0,
+        "rgba32f": np.inf,
+        "r11g11b10f": np.array([65024.0, 65024.0, 64512.0]),
+    }
+    top = top.get(encoding, range_)
     return np.clip(c, 0.0, top)
 
 

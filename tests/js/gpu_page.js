@@ -18,14 +18,16 @@ const UPLOAD = {
   rgba8: [G.RGBA8, G.RGBA, G.UNSIGNED_BYTE, Uint8Array],
   srgb8a8: [G.SRGB8_ALPHA8, G.RGBA, G.UNSIGNED_BYTE, Uint8Array],
   rgb9e5: [G.RGB9_E5, G.RGB, G.UNSIGNED_INT_5_9_9_9_REV, Uint32Array],
+  r11g11b10f: [G.R11F_G11F_B10F, G.RGB, G.UNSIGNED_INT_10F_11F_11F_REV, Uint32Array],
   r8: [G.R8, G.RED, G.UNSIGNED_BYTE, Uint8Array],
 };
 // VkFormat -> upload key (Vulkan enum values)
-const VK = { 97: 'rgba16f', 109: 'rgba32f', 64: 'rgb10a2', 37: 'rgba8', 43: 'srgb8a8', 123: 'rgb9e5', 9: 'r8' };
+const VK = { 97: 'rgba16f', 109: 'rgba32f', 64: 'rgb10a2', 37: 'rgba8', 43: 'srgb8a8', 123: 'rgb9e5', 122: 'r11g11b10f', 9: 'r8' };
 const DX = {
   [DXGI.R16G16B16A16_FLOAT]: 'rgba16f', [DXGI.R32G32B32A32_FLOAT]: 'rgba32f',
   [DXGI.R10G10B10A2_UNORM]: 'rgb10a2', [DXGI.R8G8B8A8_UNORM]: 'rgba8',
   [DXGI.R8G8B8A8_UNORM_SRGB]: 'srgb8a8', [DXGI.R9G9B9E5_SHAREDEXP]: 'rgb9e5', [DXGI.R8_UNORM]: 'r8',
+  [DXGI.R11G11B10_FLOAT]: 'r11g11b10f',
 };
 
 function compile(type, src) {
