@@ -1,4 +1,5 @@
-"""Texel encodings of a prefiltered MIP chain: float, scaled gamma 8/10-bit, sRGB, shared exponent, RGBM.
+"""Texel encodings of a prefiltered MIP chain: float, scaled gamma 8/10-bit, sRGB, shared exponent, packed
+11/11/10-bit float, RGBM.
 
 Why scaled low-precision encodings work
 ---------------------------------------
@@ -37,6 +38,12 @@ rgb9e5 : R9G9B9E5 shared exponent (DXGI R9G9B9E5_SHAREDEXP = Vulkan E5B9G9R9_UFL
     EXT_texture_shared_exponent / the D3D11 functional spec (N = 9, B = 15, Emax = 31, values
     clamped to [0, 65408], round to nearest). Unscaled (R = 1). No alpha: the level is in the
     separate cube; decoded alpha = 1.
+r11g11b10f : DXGI R11G11B10_FLOAT = Vulkan B10G11R11_UFLOAT_PACK32, one little-endian uint32: R
+    bits 0-10, G 11-21, B 22-31, each an unsigned float of a 5-bit exponent (bias 15) above a 6-bit
+    (R, G) or 5-bit (B) mantissa, no sign. Round to nearest even of the mantissa (from the float32
+    significand, one rounding); negatives -> 0; values above the largest finite 65024 (R, G) /
+    64512 (B) clamped to it (counted as clipped, per channel). Unscaled (R = 1). No alpha: the
+    level is in the separate cube; decoded alpha = 1.
 rgbm : RGBA8 UNORM holding RGB * M in linear space: with x = min(c / R, 1) per channel,
     M = max(x_r, x_g, x_b, 1/255) rounded UP to a multiple of 1/255 (m8 = ceil(255 M - 0.001), 1..255;
     the 0.001 keeps float noise on an exact multiple from bumping M a step up), and
@@ -49,8 +56,19 @@ The internal ``r8`` (``MIPLEVEL_SPEC``, R8 UNORM) holds the separate MIP-level c
 round(255 m / (M - 1)), the same size and chain as the colour cube (``<name>_miplevel.dds/.ktx2``).
 
 Quantization is round-to-nearest (floor(x + 0.5) on non-negative values, IEEE round-to-nearest-even
-for the float formats), so encode -> decode is within half a step of the (clipped) input; all
-arithmetic is float64 numpy on fixed shapes, hence deterministic.
+for the float formats), so encode -> decode is within half a step of the (clipped) input.
+
+The kernels
+-----------
+Encoding runs in serial numba row kernels (cubebake.kernels.encode, on threads by
+cubebake.kernels._threads, compiled without fastmath): :func:`encode_chain` makes one pass per
+level that encodes every texel and, for the scaled encodings, measures the decode error of the
+sampled ones; a per-face scan gives the clip statistics (the solid-angle sums are numpy's einsum
+of the same float32 planes as before). Their bytes and figures are the former float64 numpy
+definitions bit for bit (that code is kept as tests/numpy_encode.py, the reference of
+tests/test_encode_kernels.py): the same IEEE operations on the same float64 values, pow-based
+transfers replaced by numpy-computed code thresholds (:func:`_thresholds`). Each texel depends
+only on itself: the same bytes at any thread count.
 
 The decode error (``decode_errors``)
 -----------------------------------

@@ -133,10 +133,10 @@ def _get_u32(data, t):
 
 
 @numba.njit(**ENCODE_JIT)
-def _encode_texel(x, xb, t, code, range_, alpha_one, tables, guesses, out):
+def _encode_texel(x, xb, t, code, range_, alpha_one, thresholds, guesses, out):
     """Encode texel t of x (T, C) float32 (xb: the same array viewed as uint32 bits) into out[t],
-    the bytes of the format. tables / guesses: the thresholds and first guesses of gamma 10-bit,
-    gamma 8-bit and sRGB 8-bit (rows 0, 1, 2; the 8-bit rows use their first 255 / 4097 entries)."""
+    the bytes of the format. thresholds / guesses: those of the encoding's transfer
+    (:func:`_transfer_tables`)."""
     channels = x.shape[1]
     r = np.float64(x[t, 0])
     if code == CODE_R8:
@@ -196,16 +196,18 @@ def _encode_texel(x, xb, t, code, range_, alpha_one, tables, guesses, out):
     sg = min(max(g / range_, 0.0), 1.0)
     sb = min(max(b / range_, 0.0), 1.0)
     if code == CODE_RGB10A2:
-        t10, g10 = tables[0], guesses[0]
-        word = _code(t10, g10, sr) | (_code(t10, g10, sg) << 10) | (_code(t10, g10, sb) << 20) | (_unorm(a, 3.0) << 30)
+        word = (
+            _code(thresholds, guesses, sr)
+            | (_code(thresholds, guesses, sg) << 10)
+            | (_code(thresholds, guesses, sb) << 20)
+            | (_unorm(a, 3.0) << 30)
+        )
         _put_u32(out, t, word)
         return
     if code == CODE_RGBA8 or code == CODE_RGBA8_SRGB:
-        row = 1 if code == CODE_RGBA8 else 2
-        t8, g8 = tables[row, :255], guesses[row]
-        out[t, 0] = _code(t8, g8, sr)
-        out[t, 1] = _code(t8, g8, sg)
-        out[t, 2] = _code(t8, g8, sb)
+        out[t, 0] = _code(thresholds, guesses, sr)
+        out[t, 1] = _code(thresholds, guesses, sg)
+        out[t, 2] = _code(thresholds, guesses, sb)
         out[t, 3] = _unorm(a, 255.0)
         return
     # CODE_RGBM
@@ -241,11 +243,22 @@ def _relative_error(x, t, data, code, range_, dec10, dec8, floor):
 
 
 @numba.njit(**ENCODE_JIT)
+def _transfer_tables(code, tables, guesses):
+    """The thresholds and guesses of an encoding's transfer: rows 0 (gamma 10-bit), 1 (gamma
+    8-bit) and 2 (sRGB 8-bit) of the tables (3, 1023) and guesses (3, GUESS_BUCKETS + 1)."""
+    if code == CODE_RGB10A2:
+        return tables[0], guesses[0]
+    row = 2 if code == CODE_RGBA8_SRGB else 1
+    return tables[row, :255], guesses[row]
+
+
+@numba.njit(**ENCODE_JIT)
 def encode_rows(x, xb, code, range_, alpha_one, tables, guesses, out, width, row0, row1):
     """Encode the texels of rows [row0, row1) (``width`` texels each) of x into out (T, B) uint8."""
+    thresholds, first = _transfer_tables(code, tables, guesses)
     stop = min(row1 * width, x.shape[0])
     for t in range(row0 * width, stop):
-        _encode_texel(x, xb, t, code, range_, alpha_one, tables, guesses, out)
+        _encode_texel(x, xb, t, code, range_, alpha_one, thresholds, first, out)
 
 
 @numba.njit(**ENCODE_JIT)
@@ -255,10 +268,11 @@ def encode_error_rows(
     """:func:`encode_rows`, and for every ``step``-th texel t the relative error of its decode
     into errors[t // step] (float32), against floors[t // step] (or floors[0] when floors has
     one element): one pass that encodes and measures a level."""
+    thresholds, first = _transfer_tables(code, tables, guesses)
     start, stop = row0 * width, min(row1 * width, x.shape[0])
     k = (start + step - 1) // step  # the next measured texel is k step
     for t in range(start, stop):
-        _encode_texel(x, xb, t, code, range_, alpha_one, tables, guesses, out)
+        _encode_texel(x, xb, t, code, range_, alpha_one, thresholds, first, out)
         if t == k * step:
             floor = floors[0] if floors.shape[0] == 1 else floors[k]
             errors[k] = np.float32(_relative_error(x, t, out, code, range_, dec10, dec8, floor))
