@@ -485,6 +485,10 @@ def _encode(level: np.ndarray, spec: EncodingSpec, range_: float, alpha_one: boo
     shape = level.shape[:-1]
     x = _flat_texels(level)
     if spec.name == "rgba32f":  # the float32 bytes themselves (alpha 0 for RGB input)
+        if x.shape[1] == 4 and not alpha_one and x.dtype == np.dtype("<f4"):  # the texels' own memory
+            view = x.view(np.uint8).reshape(shape + (16,))
+            view.flags.writeable = False
+            return view, None
         out = np.zeros((x.shape[0], 4), "<f4")
         out[:, : x.shape[1]] = x[:, :4]
         if alpha_one:
@@ -990,7 +994,8 @@ class EncodedChain:
 
     encoding : the encoding name.
     range_info : the RangeInfo used.
-    levels : M arrays (6, n_m, n_m, B) uint8, largest first.
+    levels : M arrays (6, n_m, n_m, B) uint8, largest first (for rgba32f read-only views of the
+        float32 chain itself when it is contiguous RGBA: its bytes are the encoding).
     miplevel : M arrays (6, n_m, n_m, 1) uint8 of the separate R8 MIP-level cube, or None.
     errors : the :class:`LevelError` of every level for the scaled encodings (None for the others).
     """

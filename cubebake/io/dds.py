@@ -101,7 +101,7 @@ def dds_bytes(levels, encoding: str, legacy: bool = False) -> bytes:
         )
     for f in range(6):
         for level in levels:
-            parts.append(np.ascontiguousarray(level[f]).tobytes())
+            parts.append(memoryview(np.ascontiguousarray(level[f])).cast("B"))  # joined once, not copied twice
     return b"".join(parts)
 
 

@@ -194,7 +194,7 @@ def ktx2_bytes(levels, encoding: str, key_values: dict | None = None) -> bytes:
     for m in reversed(range(count)):
         offset, length = placed[m]
         parts.append(b"\0" * (offset - cursor))
-        parts.append(np.ascontiguousarray(levels[m]).tobytes())  # faces in order, rows packed
+        parts.append(memoryview(np.ascontiguousarray(levels[m])).cast("B"))  # faces in order, rows packed; no copy
         cursor = offset + length
     return b"".join(parts)
 
