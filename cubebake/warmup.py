@@ -243,7 +243,7 @@ def _encode_group() -> None:
     clip statistics of a chain, plain encoding (the MIP-level cube) and the auto range's samples."""
     from . import encode
 
-    chain = [np.full((6, n, n, 4), 0.5, dtype=np.float32) for n in (2, 1)]
+    chain = [np.full((6, n, n, 4), 0.5, dtype=np.float32) for n in (4, 2, 1)]
     chain[0][0, 0, 0, :3] = 100.0  # something to clip
     encode.encode_chain(chain, "rgb10a2")  # scaled, auto range, the separate R8 cube
     encode.encode_chain(chain, "rgba16f")

@@ -182,3 +182,11 @@ def test_weighted_quantiles_fast_order_is_the_stable_sort(rng):
         cumulative = np.cumsum(weights[order])
         picks = np.minimum(np.searchsorted(cumulative, np.asarray(qs) * cumulative[-1]), len(order) - 1)
         assert E.weighted_quantiles(v, weights, qs) == [float(w) for w in v[order[picks]]]
+
+
+def test_the_kernels_constants_are_the_encodings():
+    from cubebake.kernels import encode as K
+
+    for name in ("HALF_MAX", "RGB9E5_MAX", "R11_MAX", "R10_MAX", "RGBM_CEIL_TOLERANCE"):
+        assert getattr(K, name) == getattr(E, name), name
+    assert {E._kernel_code(name) for name in E.ALL_SPECS} == set(range(len(E.ALL_SPECS)))
