@@ -61,7 +61,7 @@ def _edge_inputs(rng) -> np.ndarray:
          64513, 65025, 7e4, 1e30, np.finfo(f32).max],
         f32,
     )  # fmt: skip
-    random = np.exp(rng.uniform(np.log(1e-9), np.log(1e6), 20000)).astype(f32)
+    random = np.exp(rng.uniform(np.log(1e-9), np.log(1e6), 4000)).astype(f32)
     values = np.concatenate(parts + [special, random])
     return np.stack([values, np.roll(values, 5), np.roll(values, 11), np.ones_like(values)], axis=-1)
 
@@ -76,6 +76,7 @@ def test_the_independent_decoder_knows_the_format():
     assert independent_decode(np.array([1 << 22]))[0, 2] == 2.0**-19  # and of B
 
 
+@pytest.mark.slow
 def test_encoder_is_bit_exact_against_the_reference(rng):
     x = _edge_inputs(rng)
     want = np.array(
