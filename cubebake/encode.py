@@ -790,11 +790,16 @@ def weighted_quantiles(values: np.ndarray, weights: np.ndarray, qs) -> list[floa
     index), the same permutation several times faster."""
     values = np.asarray(values)
     if values.dtype == np.float32 and len(values) < 2**32 and not np.signbit(values).any():
-        keys = (values.view(np.uint32).astype(np.uint64) << np.uint64(32)) | np.arange(len(values), dtype=np.uint64)
-        order = (np.sort(keys) & np.uint64(0xFFFFFFFF)).astype(np.intp)
+        keys = values.view(np.uint32).astype(np.uint64)  # in place from here on: two arrays at most
+        keys <<= np.uint64(32)
+        keys |= np.arange(len(values), dtype=np.uint64)
+        keys.sort()
+        keys &= np.uint64(0xFFFFFFFF)
+        order = keys.view(np.int64)
     else:
         order = np.argsort(values, kind="stable")
-    cumulative = np.cumsum(weights[order], dtype=np.float64)
+    cumulative = np.asarray(weights, np.float64)[order]
+    np.cumsum(cumulative, out=cumulative)
     picks = np.minimum(np.searchsorted(cumulative, np.asarray(qs, np.float64) * cumulative[-1]), len(order) - 1)
     return [float(v) for v in values[order[picks]]]
 
@@ -1031,7 +1036,10 @@ def encode_chain(levels: list[np.ndarray], encoding: str, range_: float | None =
         n = level.shape[1]
         step = _step(n, REPORT_SAMPLES)
         data, r = _encode(level, spec, info.range, alpha_one, measure=(floors[m : m + 1], step))
-        weights = omegas[m].reshape(-1)[np.arange(0, 6 * n * n, step) % (n * n)]
+        if step == 1:
+            weights = np.tile(omegas[m].reshape(-1), 6)
+        else:
+            weights = omegas[m].reshape(-1)[np.arange(0, 6 * n * n, step) % (n * n)]
         median, p99 = weighted_quantiles(r, weights, ERROR_QUANTILES)
         encoded.append(data)
         errors.append(LevelError(m, median, p99))
