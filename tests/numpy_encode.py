@@ -1,5 +1,5 @@
 """The float64 numpy texel encoders cubebake used before its numba kernels (cubebake/encode.py
-at commit 91cc2c9), kept verbatim as the reference the kernels must match bit for bit: bytes,
+at commit 91cc2c9), kept verbatim but for its imports as the reference the kernels must match bit for bit: bytes,
 clip statistics, the auto range and the decode errors (tests/test_encode_kernels.py).
 
 Only the encoding and the statistics live here; the specs, the decoders, the ladder and the
