@@ -1,118 +1,117 @@
-"""Benchmark of the BC6H encoding (cubebake.bc6h): encode time and per-level error of a chain.
+"""Benchmark of the texel encoders: encode + write the DDS and KTX2 outputs of the prefiltered
+chain, every encoding, the numba kernels (cubebake.encode) against the former float64 numpy
+path (tests/numpy_encode.py), beside the prefilter's own time.
 
-Standalone: ``PYTHONPATH=. python bench/bench_encode.py [--envmap FILE] [--size 256]
-[--repeat 5] [--qualities basic,slow]``. Bakes the float chain of the map (rooitou_park by
-default, from ``../shared/envmaps``), then for every quality prints the measured error of every
-level against the float chain (solid-angle-weighted median, p99 and rms of the relative error
-of cubebake.encode, and its largest value, over every texel) and the encode time, at 1 and 2
-threads, alternating (1 2 1 2 ...), medians of the repeats; it checks that both thread counts
-give the same bytes. The process's CPU time is printed beside each wall time: on a shared machine
-the wall time says more about the other processes than about the encoder. Target: basic under 1 s for a 256-face chain on 2 cores.
+Bakes ROOT/../shared/envmaps/polyhaven_rooitou_park_1k.hdr at each --sizes (the bake's
+``prefilter`` stage time, median of --repeats bakes, and its chain), then for every encoding
+times ``cubebake.outputs.write_texture_outputs(..., containers=("dds", "ktx2"))`` (choose R,
+encode every level and the MIP-level cube once, measure the decode error, write both files; no
+irradiance cube) with each implementation, alternating old and new --repeats times (medians,
+ratio old / new). Then the peak traced memory (tracemalloc: every numpy allocation) of one such
+call per implementation at the largest size, against the chain's float32 size.
+
+    PYTHONPATH=. python bench/bench_encode.py [--sizes 256 1024] [--repeats 5] [--envmap PATH]
 """
 
 from __future__ import annotations
 
 import argparse
-import os
+import contextlib
 import pathlib
-import platform
 import statistics
 import sys
 import tempfile
 import time
+import tracemalloc
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+import numpy_encode  # noqa: E402
+
+from cubebake import encode, outputs, pipeline  # noqa: E402
+from cubebake.settings import ENCODINGS  # noqa: E402
+
 ENVMAP = ROOT.parent / "shared" / "envmaps" / "polyhaven_rooitou_park_1k.hdr"
+OLD_ENCODINGS = [e for e in ENCODINGS if e != "r11g11b10f"]  # the numpy path predates r11g11b10f
 
 
-def machine() -> str:
-    model = platform.processor() or "unknown CPU"
+@contextlib.contextmanager
+def implementation(name: str):
+    """encode.encode_chain (what write_texture_outputs calls) as the numba kernels ("new") or the
+    former numpy path ("old")."""
+    kept = encode.encode_chain
+    if name == "old":
+        encode.encode_chain = numpy_encode.encode_chain
     try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (
-        f"machine: {model}; {os.cpu_count()} logical CPUs; load average {load:.2f}; Python {platform.python_version()}"
-    )
+        yield
+    finally:
+        encode.encode_chain = kept
 
 
-def float_chain(envmap: pathlib.Path, size: int) -> list:
-    import cubebake
-
-    with tempfile.TemporaryDirectory() as out:
-        return cubebake.bake(envmap, out, size=size, formats=("exr",), irradiance_size=0).chain
+def write_outputs(chain, encoding: str, folder: str) -> None:
+    outputs.write_texture_outputs(folder, "bench", chain, None, encoding, ("dds", "ktx2"))
 
 
-def timed(levels, quality: str, threads: int) -> tuple[float, list]:
-    import numba
-
-    from cubebake import bc6h
-
-    numba.set_num_threads(threads)
-    start, cpu = time.perf_counter(), time.process_time()
-    blocks = bc6h.encode_levels(levels, quality)
-    return time.perf_counter() - start, time.process_time() - cpu, blocks
-
-
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[256, 1024])
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--envmap", type=pathlib.Path, default=ENVMAP)
-    parser.add_argument("--size", type=int, default=256)
-    parser.add_argument("--repeat", type=int, default=5)
-    parser.add_argument("--qualities", default="veryfast,fast,basic,slow,veryslow")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if not args.envmap.is_file():
-        print(f"bench_encode: skipped, {args.envmap} is not there (../shared/envmaps)")
-        return
-    import numba
-
-    from cubebake import bc6h
-    from cubebake.encode import block_errors
-
-    try:
-        bc6h.require_encoder()
-    except Exception as exc:  # the optional encoder is not installed
-        print(f"bench_encode: skipped, {exc}")
-        return
-    print(machine())
-    levels = float_chain(args.envmap, args.size)
-    threads = min(2, numba.config.NUMBA_NUM_THREADS)
-    print(
-        f"BC6H of {args.envmap.name} at {args.size} faces ({len(levels)} levels), {bc6h.encoder_info('basic')['name']}"
-    )
-    for quality in args.qualities.split(","):
-        times = {1: [], threads: []}
-        cpu = {1: [], threads: []}
-        reference = None
-        for _ in range(args.repeat):
-            for t in sorted(times):
-                seconds, used, blocks = timed(levels, quality, t)
-                times[t].append(seconds)
-                cpu[t].append(used)
-                data = b"".join(b.tobytes() for b in blocks)
-                if reference is None:
-                    reference = data
-                elif data != reference:
-                    raise SystemExit(f"bench_encode: {quality} at {t} threads gave other bytes than at 1")
-        errors = block_errors(levels, blocks)
-        line = ", ".join(
-            f"{t} thread{'s' if t > 1 else ''} {statistics.median(v):.3f} s (CPU {statistics.median(cpu[t]):.3f} s)"
-            for t, v in times.items()
+        print(f"skipping: {args.envmap} is absent (the team's envmaps live in ../shared/envmaps)")
+        return 0
+    print("## Encode + write DDS and KTX2 (rooitou_park, full chain): numba kernels vs the former numpy path")
+    print(f"(seconds, medians of {args.repeats} alternating runs; prefilter = the bake's own stage)")
+    chains = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for size in args.sizes:
+            prefilter = []
+            for _ in range(args.repeats if size <= 256 else max(2, args.repeats // 2)):
+                timings: dict = {}
+                result = pipeline.bake(str(args.envmap), tmp, size=size, timings=timings)
+                prefilter.append(timings["prefilter"])
+            chain = chains[size] = result.chain
+            write_outputs(chain, "rgb10a2", tmp)  # kernels loaded, tables built
+            print(f"\n### {size} faces: prefilter {statistics.median(prefilter):.3f} s")
+            print(f"{'encoding':<12} {'old s':>8} {'new s':>8} {'old/new':>8} {'new/prefilter':>14}")
+            for encoding in ENCODINGS:
+                seconds = {"old": [], "new": []}
+                for _ in range(args.repeats):
+                    for name in ("old", "new") if encoding in OLD_ENCODINGS else ("new",):
+                        with implementation(name):
+                            start = time.perf_counter()
+                            write_outputs(chain, encoding, tmp)
+                            seconds[name].append(time.perf_counter() - start)
+                new = statistics.median(seconds["new"])
+                old = statistics.median(seconds["old"]) if seconds["old"] else float("nan")
+                print(
+                    f"{encoding:<12} {old:8.3f} {new:8.3f} {old / new:8.2f} {new / statistics.median(prefilter):14.2f}",
+                    flush=True,
+                )
+        size = max(args.sizes)
+        chain = chains[size]
+        chain_bytes = sum(level.nbytes for level in chain)
+        print(
+            f"\n### Peak traced memory of one encode + write at {size} faces (chain {chain_bytes / 2**20:.0f} MiB float32)"
         )
-        print(f"\n{quality}: encode {line} (medians of {args.repeat}, alternating; same bytes)")
-        print("  level  size   median      p99      rms      max")
-        for e in errors:
-            n = levels[e.level].shape[1]
+        print(f"{'encoding':<12} {'old MiB':>8} {'new MiB':>8} {'new/chain':>10}")
+        for encoding in ENCODINGS:
+            peaks = {}
+            for name in ("old", "new") if encoding in OLD_ENCODINGS else ("new",):
+                with implementation(name):
+                    tracemalloc.start()
+                    write_outputs(chain, encoding, tmp)
+                    peaks[name] = tracemalloc.get_traced_memory()[1]
+                    tracemalloc.stop()
+            old = peaks.get("old", float("nan")) / 2**20
             print(
-                f"  {e.level:5d} {n:5d} {100 * e.median:7.3f}% {100 * e.p99:7.3f}% {100 * e.rms:7.3f}% {100 * e.max:7.2f}%"
+                f"{encoding:<12} {old:8.0f} {peaks['new'] / 2**20:8.0f} {peaks['new'] / chain_bytes:10.2f}", flush=True
             )
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main(sys.argv[1:]))

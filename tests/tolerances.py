@@ -184,3 +184,8 @@ KHRONOS_LEVEL0_FLUX = 5e-3  # level 0 vs the input, solid-angle-weighted sum per
 #   -0.02 %, -0.01 %, -0.002 % on the capped map; with the sun, at 256 faces: -1.9, -1.7, -1.3 %)
 KHRONOS_LEVEL0_MEDIAN = 0.025  # level 0 vs the lat-long texel holding each texel centre, median relative
 #   luminance difference (a bilinear point sample of its resampled cube; measured 1.3 %, 37 % with no turn)
+
+
+# -- r11g11b10f (tests/test_r11g11b10f.py) ---------------------------------------------------------
+R11G11B10F_HALF_STEP_REL = 0.0  # decode vs clipped input beyond half a mantissa step, relative: the
+# rounding is exact (nearest of the representable values; the differences are exact in float64), measured 0

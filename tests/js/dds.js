@@ -9,9 +9,9 @@
 export const DXGI = {
   R32G32B32A32_FLOAT: 2, R16G16B16A16_FLOAT: 10, R10G10B10A2_UNORM: 24,
   R8G8B8A8_UNORM: 28, R8G8B8A8_UNORM_SRGB: 29, R8_UNORM: 61, R9G9B9E5_SHAREDEXP: 67,
-  BC6H_UF16: 95,
+  R11G11B10_FLOAT: 26, BC6H_UF16: 95,
 };
-const DXGI_BYTES = { 2: 16, 10: 8, 24: 4, 28: 4, 29: 4, 61: 1, 67: 4, 95: 16 };
+const DXGI_BYTES = { 2: 16, 10: 8, 24: 4, 26: 4, 28: 4, 29: 4, 61: 1, 67: 4, 95: 16 };
 // Block-compressed formats: 4 x 4 texel blocks of DXGI_BYTES bytes, ceil(w / 4) x ceil(h / 4) of them.
 const DXGI_BLOCK = { 95: 4 };
 const DDPF_ALPHAPIXELS = 0x1, DDPF_FOURCC = 0x4, DDPF_RGB = 0x40, DDPF_LUMINANCE = 0x20000;
