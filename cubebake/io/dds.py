@@ -115,6 +115,42 @@ def write_dds(path: str | os.PathLike, levels, encoding: str, legacy: bool = Fal
     write_bytes_atomic(path, dds_bytes(levels, encoding, legacy))
 
 
+# -- 2-D textures of two float channels (the split-sum tables of cubebake.envbrdf) ---------------
+
+DXGI_FORMAT_R16G16_FLOAT, DXGI_FORMAT_R32G32_FLOAT = 34, 16
+TABLE_DXGI = {16: DXGI_FORMAT_R16G16_FLOAT, 32: DXGI_FORMAT_R32G32_FLOAT}
+"""DXGI format of a two-channel float texture by bits per channel."""
+
+
+def dds_2d_bytes(image, bits: int = 16) -> bytes:
+    """The bytes of a single-level 2-D DDS of two float channels (R, G), DX10 header.
+
+    image : (H, W, 2) float array, row 0 first in the file; bits : 16 (DXGI_FORMAT_R16G16_FLOAT,
+        half) or 32 (DXGI_FORMAT_R32G32_FLOAT). The header is the cube's without the cube bits:
+        DDSD_CAPS | HEIGHT | WIDTH | PITCH | PIXELFORMAT | MIPMAPCOUNT (1), DDSCAPS_TEXTURE, caps2
+        0, DX10 TEXTURE2D with miscFlag 0, arraySize 1 and alpha mode UNKNOWN (no alpha).
+    """
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[2] != 2 or min(image.shape[:2]) < 1 or bits not in TABLE_DXGI:
+        raise ValueError(f"a two-channel 2-D DDS needs an (H, W, 2) image and 16 or 32 bits, got {image.shape}, {bits}")
+    height, width = image.shape[:2]
+    texels = np.ascontiguousarray(image, dtype="<f2" if bits == 16 else "<f4")
+    flags = DDSD_CAPS | DDSD_HEIGHT | DDSD_WIDTH | DDSD_PITCH | DDSD_PIXELFORMAT | DDSD_MIPMAPCOUNT
+    pixelformat = struct.pack("<II4sIIIII", PIXELFORMAT_SIZE, DDPF_FOURCC, b"DX10", 0, 0, 0, 0, 0)
+    header = (
+        struct.pack("<7I44x", HEADER_SIZE, flags, height, width, width * texels.itemsize * 2, 0, 1)
+        + pixelformat
+        + struct.pack("<5I", DDSCAPS_TEXTURE, 0, 0, 0, 0)
+    )
+    dx10 = struct.pack("<5I", TABLE_DXGI[bits], D3D10_RESOURCE_DIMENSION_TEXTURE2D, 0, 1, DDS_ALPHA_MODE_UNKNOWN)
+    return MAGIC + header + dx10 + texels.tobytes()
+
+
+def write_dds_2d(path: str | os.PathLike, image, bits: int = 16) -> None:
+    """Write :func:`dds_2d_bytes` atomically."""
+    write_bytes_atomic(path, dds_2d_bytes(image, bits))
+
+
 def read_dds(path: str | os.PathLike) -> TextureFile:
     """Read a DDS cube map written by cubebake (or any uncompressed cube in our formats), strictly.
 

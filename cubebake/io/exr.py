@@ -61,13 +61,15 @@ def _check_image(image: np.ndarray, path) -> np.ndarray:
     image = np.asarray(image)
     if image.ndim == 2:
         image = image[:, :, None]
-    if image.ndim != 3 or image.shape[2] not in (1, 3, 4) or image.shape[0] < 1 or image.shape[1] < 1:
-        raise ValueError(f"write_exr: image must have shape (H, W, 1 | 3 | 4), got {image.shape} for {path}")
+    if image.ndim != 3 or image.shape[2] not in (1, 2, 3, 4) or image.shape[0] < 1 or image.shape[1] < 1:
+        raise ValueError(f"write_exr: image must have shape (H, W, 1 | 2 | 3 | 4), got {image.shape} for {path}")
+    if image.shape[2] == 2 and pathlib.Path(path).suffix.lower() != ".exr":  # two channels: R, G (EXR only)
+        raise ValueError(f"write_exr: a two-channel image can only be written as .exr, not {path}")
     return np.ascontiguousarray(image, dtype=np.float32)
 
 
 def write_exr(path: str | os.PathLike, image: np.ndarray, half: bool = True, attributes: dict | None = None) -> None:
-    """Write an image (H, W, C) float (C = 1, 3 or 4, linear) atomically.
+    """Write an image (H, W, C) float (C = 1, 3 or 4, linear; or 2, R and G, .exr only) atomically.
 
     ``.exr``: scanline OpenEXR, half (or float with half=False), zip compression.
     ``.hdr``: Radiance RGBE (alpha dropped; C = 1 is written as grey RGB).
@@ -106,6 +108,8 @@ def write_image_to(
         spec.attribute("compression", "zip")
         if c == 4:
             spec.channelnames = ("R", "G", "B", "A")
+        elif c == 2:
+            spec.channelnames = ("R", "G")
     for name, value in (attributes or {}).items():
         spec.attribute(name, value)
     out = oiio.ImageOutput.create(str(tmp))

@@ -202,6 +202,70 @@ def write_ktx2(path: str | os.PathLike, levels, encoding: str, key_values: dict 
     write_bytes_atomic(path, ktx2_bytes(levels, encoding, key_values))
 
 
+# -- 2-D textures of two float channels (the split-sum tables of cubebake.envbrdf) ---------------
+
+VK_FORMAT_R16G16_SFLOAT, VK_FORMAT_R32G32_SFLOAT = 83, 103
+TABLE_VK = {16: VK_FORMAT_R16G16_SFLOAT, 32: VK_FORMAT_R32G32_SFLOAT}
+"""vkFormat of a two-channel float texture by bits per channel."""
+
+
+def table_data_format_descriptor(bits: int) -> bytes:
+    """The DFD of VK_FORMAT_R16G16_SFLOAT (bits 16) or R32G32_SFLOAT (32), as libktx's vk2dfd
+    builds it: model RGBSDA, BT709, LINEAR, bytesPlane0 = 2 bits / 8, samples R at bit 0 and G at
+    bit ``bits``, each FLOAT | SIGNED with sampleLower -1.0f and sampleUpper 1.0f."""
+    samples = [(bits * i, bits, ch | QUALIFIER_FLOAT | QUALIFIER_SIGNED) for i, ch in enumerate((CHANNEL_R, CHANNEL_G))]
+    block_size = 24 + 16 * len(samples)
+    words = [
+        0,
+        KHR_DF_VERSIONNUMBER_1_3 | (block_size << 16),
+        KHR_DF_MODEL_RGBSDA | (KHR_DF_PRIMARIES_BT709 << 8) | (KHR_DF_TRANSFER_LINEAR << 16),
+        0,
+        2 * bits // 8,
+        0,
+    ]
+    for offset, length, channel_type in samples:
+        words += [offset | ((length - 1) << 16) | (channel_type << 24), 0, _FLOAT_MINUS_ONE, _FLOAT_ONE]
+    return struct.pack(f"<I{len(words)}I", 4 + block_size, *words)
+
+
+def ktx2_2d_bytes(image, bits: int = 16, key_values: dict | None = None) -> bytes:
+    """The bytes of a single-level 2-D KTX2 of two float channels (R, G), row 0 first.
+
+    image : (H, W, 2) float array; bits : 16 (VK_FORMAT_R16G16_SFLOAT) or 32 (R32G32_SFLOAT).
+    pixelWidth W, pixelHeight H, pixelDepth 0, layerCount 0, faceCount 1, levelCount 1;
+    KTXorientation "rd" (row 0 at the top, as stored). key_values : as :func:`ktx2_bytes`.
+    """
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[2] != 2 or min(image.shape[:2]) < 1 or bits not in TABLE_VK:
+        raise ValueError(
+            f"a two-channel 2-D KTX2 needs an (H, W, 2) image and 16 or 32 bits, got {image.shape}, {bits}"
+        )
+    height, width = image.shape[:2]
+    data = np.ascontiguousarray(image, dtype="<f2" if bits == 16 else "<f4").tobytes()
+    dfd = table_data_format_descriptor(bits)
+    kvd = _key_value_data(key_values or {})
+    dfd_offset = HEADER_SIZE + LEVEL_ENTRY
+    kvd_offset = dfd_offset + len(dfd)
+    level_offset = _align(kvd_offset + len(kvd), math.lcm(2 * bits // 8, 4))
+    return b"".join(
+        [
+            IDENTIFIER,
+            struct.pack("<9I", TABLE_VK[bits], bits // 8, width, height, 0, 0, 1, 1, 0),
+            struct.pack("<4I2Q", dfd_offset, len(dfd), kvd_offset, len(kvd), 0, 0),
+            struct.pack("<3Q", level_offset, len(data), len(data)),
+            dfd,
+            kvd,
+            b"\0" * (level_offset - kvd_offset - len(kvd)),
+            data,
+        ]
+    )
+
+
+def write_ktx2_2d(path: str | os.PathLike, image, bits: int = 16, key_values: dict | None = None) -> None:
+    """Write :func:`ktx2_2d_bytes` atomically."""
+    write_bytes_atomic(path, ktx2_2d_bytes(image, bits, key_values))
+
+
 # ---------------------------------------------------------------------------------------------
 # Reader
 
