@@ -65,6 +65,18 @@ SH_WINDOWS = ("auto", "none", "hann", "lanczos")
 irradiance stays non-negative without one, else the weakest hann that keeps it so
 (:func:`cubebake.sh.resolve_window`)."""
 
+ENVBRDF_VISIBILITIES = {
+    "blinn": ("implicit", "ksk", "smith"),
+    "ggx": ("smith-correlated", "smith-schlick"),
+}
+"""``cubebake envbrdf``: the specular models (``--model``) and the visibility terms each takes
+(``--visibility``), the first the default (see :mod:`cubebake.envbrdf`)."""
+
+ENVBRDF_MODELS = tuple(ENVBRDF_VISIBILITIES)
+
+ENVBRDF_ENCODINGS = ("rgba16f", "rgba32f")
+"""``cubebake envbrdf --encoding``: two half (RG16F) or float (RG32F) channels in every container."""
+
 MAX_FACE_SIZE = 8192
 """Largest face size accepted. Not every machine can bake it: a full chain at 8192 faces needs about
 20 GiB (24 GiB with DDS and KTX2 outputs), 4096 faces 5.4 to 7 GiB, by the estimate that

@@ -384,3 +384,67 @@ float3 cubebake_irradiance(float3 n)
 {irradiance_cube}
 #endif // CUBEBAKE_INCLUDED
 """
+
+
+# -- The split-sum table of cubebake envbrdf ------------------------------------------------------
+
+
+def emit_envbrdf_shader(language: str, settings, file_name: str) -> str:
+    """The include (HLSL or GLSL) that reads a ``cubebake envbrdf`` table (cubebake.envbrdf).
+
+    language : "hlsl" or "glsl"; settings : the table's cubebake.envbrdf.EnvBrdfSettings;
+    file_name : the table's file, named in the include's comment.
+    ``cubebake_envbrdf(lut, n_dot_v, x, f0)`` returns F0 A + B, x the row coordinate (the gloss s
+    for blinn, the perceptual roughness r for ggx): the table's texel (row j, column i) is at
+    n.v = (i + 0.5) / W, x = (j + 0.5) / H, so texture coordinates (n.v, x) sample it with row 0
+    at v = 0. With multiscatter the table holds Filament's (B, A + B) and
+    ``cubebake_envbrdf_energy_compensation`` returns 1 + F0 (1 / (A + B) - 1) (Filament 5.3.4.7).
+    """
+    if language not in LANGUAGES:
+        raise SettingsError(f"unknown shader language {language!r}", fix="use one of: hlsl, glsl")
+    glsl = language == "glsl"
+    vec3, vec2 = ("vec3", "vec2") if glsl else ("float3", "float2")
+    params = "highp sampler2D lut" if glsl else "Texture2D lut, SamplerState samp"
+    args = "lut" if glsl else "lut, samp"
+    sample = (
+        "textureLod(lut, vec2(clamp(n_dot_v, 0.0, 1.0), clamp(x, 0.0, 1.0)), 0.0).rg"
+        if glsl
+        else "lut.SampleLevel(samp, float2(saturate(n_dot_v), saturate(x)), 0.0).rg"
+    )
+    row = "gloss s (1 = sharpest)" if settings.model == "blinn" else "perceptual roughness r (0 = sharpest)"
+    lines = [
+        f"// cubebake envbrdf include ({'GLSL, #version 300 es or desktop 330+' if glsl else 'HLSL, SM 4.0+'}), generated",
+        f"// for {file_name}: {settings.width} x {settings.height}, model {settings.model}, visibility "
+        f"{settings.visibility}{', multiscatter' if settings.multiscatter else ''}.",
+        f"// Texel (row j, column i): n.v = (i + 0.5) / {settings.width}, {row} = (j + 0.5) / {settings.height};",
+        f"// R = {'B, G = A + B (Filament)' if settings.multiscatter else 'A, G = B'}. Bind it with bilinear filtering"
+        " and clamp-to-edge addressing.",
+        "#ifndef CUBEBAKE_ENVBRDF_INCLUDED",
+        "#define CUBEBAKE_ENVBRDF_INCLUDED",
+        "",
+        "// The table's two values at (n.v, x), x the row coordinate.",
+        f"{vec2} cubebake_envbrdf_texel({params}, float n_dot_v, float x)",
+        "{",
+        f"    return {sample};",
+        "}",
+        "",
+        "// The split-sum specular factor F0 A + B: multiply the prefiltered radiance by it.",
+        f"{vec3} cubebake_envbrdf({params}, float n_dot_v, float x, {vec3} f0)",
+        "{",
+        f"    {vec2} t = cubebake_envbrdf_texel({args}, n_dot_v, x);",
+    ]
+    if settings.multiscatter:
+        lines += [
+            "    return lerp(t.xxx, t.yyy, f0);" if not glsl else "    return mix(t.xxx, t.yyy, f0);",
+            "}",
+            "",
+            "// Filament's energy compensation of the multiple scattering: multiply the specular by it.",
+            f"{vec3} cubebake_envbrdf_energy_compensation({params}, float n_dot_v, float x, {vec3} f0)",
+            "{",
+            f"    {vec2} t = cubebake_envbrdf_texel({args}, n_dot_v, x);",
+            "    return 1.0 + f0 * (1.0 / t.y - 1.0);",
+        ]
+    else:
+        lines += ["    return f0 * t.x + t.y;"]
+    lines += ["}", "", "#endif // CUBEBAKE_ENVBRDF_INCLUDED", ""]
+    return "\n".join(lines)
