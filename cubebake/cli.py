@@ -942,6 +942,114 @@ def convert(input_path, output_path, layout, size, out_layout, rotate_y, mirror_
     )
 
 
+@main.command("envbrdf", short_help="Write the split-sum table (A, B) of the environment BRDF.")
+@click.option(
+    "-o",
+    "--output",
+    "output_path",
+    metavar="FILE",
+    required=True,
+    help="The table: .exr (R, G), .dds or .ktx2 (RG16F / RG32F); FILE's stem .json is the sidecar.",
+)
+@click.option("--size", metavar="W", type=int, default=64, show_default=True, help="Width: n.v = (i + 0.5) / W.")
+@click.option(
+    "--height", metavar="H", type=int, default=None, help="Height: s or r = (j + 0.5) / H.  [default: the width]"
+)
+@click.option(
+    "--model",
+    type=click.Choice(settings.ENVBRDF_MODELS),
+    default="blinn",
+    show_default=True,
+    help="blinn: normalized Blinn-Phong, rows the gloss s (alpha_p = alpha_max ** s); ggx: rows the "
+    "perceptual roughness r (alpha = r^2).",
+)
+@click.option(
+    "--visibility",
+    type=click.Choice([v for names in settings.ENVBRDF_VISIBILITIES.values() for v in names]),
+    default=None,
+    help="Blinn: implicit (the seed's), ksk, smith; ggx: smith-correlated, smith-schlick.  "
+    "[default: implicit for blinn, smith-correlated for ggx]",
+)
+@click.option(
+    "--multiscatter",
+    is_flag=True,
+    help="Store Filament's (B, A + B) for its energy compensation 1 + F0 (1 / (A + B) - 1) (ggx only).",
+)
+@click.option(
+    "--alpha-max",
+    metavar="P",
+    type=float,
+    default=2048.0,
+    show_default=True,
+    help="Blinn-Phong power of the sharpest row, alpha_p = alpha_max ** s (as bake's).",
+)
+@click.option(
+    "--gloss-scale",
+    metavar="A",
+    type=float,
+    default=None,
+    help="Use bake's gloss mapping alpha_p = 2 ** (A s + B) instead.  [default: 10 when --gloss-bias is given]",
+)
+@click.option(
+    "--gloss-bias",
+    metavar="B",
+    type=float,
+    default=None,
+    help="Bias B of the gloss mapping.  [default: 1 when --gloss-scale is given]",
+)
+@click.option(
+    "--encoding",
+    type=click.Choice(settings.ENVBRDF_ENCODINGS),
+    default="rgba16f",
+    show_default=True,
+    help="rgba16f: two half channels (RG16F); rgba32f: two floats (RG32F).",
+)
+@click.option(
+    "--emit-shader",
+    type=click.Choice(["hlsl", "glsl"]),
+    multiple=True,
+    help="Also write FILE's stem .hlsl / .glsl with the lookup F0 A + B; repeat for both.",
+)
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
+def envbrdf_command(
+    output_path, size, height, model, visibility, multiscatter, encoding, emit_shader, quiet, **mapping
+):
+    """Integrate the split sum of the specular BRDF (Karis 2013) into a W x H table FILE: texel
+    (row j, column i) holds A in R and B in G, with F0 A + B the BRDF's directional albedo at
+    n.v = (i + 0.5) / W and the roughness coordinate (j + 0.5) / H (docs/envbrdf.md)."""
+    given = _given_flags()
+    fields = {name: value for name, value in mapping.items() if name in given}
+    if "gloss_scale" in fields or "gloss_bias" in fields:
+        fields["mapping"] = "gloss"
+    try:
+        from .envbrdf import EnvBrdfSettings, check_given, write_envbrdf
+
+        table_settings = EnvBrdfSettings(
+            width=size,
+            height=height,
+            model=model,
+            visibility=visibility,
+            multiscatter=multiscatter,
+            encoding=encoding,
+            **fields,
+        )
+        check_given(table_settings, given)
+        sidecar, written = write_envbrdf(output_path, settings=table_settings, emit_shader=emit_shader)
+    except CubebakeError as err:
+        _fail(err)
+    if quiet:
+        return
+    lay = sidecar["layout"]
+    click.echo(
+        f"envbrdf: {table_settings.width} x {table_settings.height} {sidecar['outputs'][0]['format']}, "
+        f"{table_settings.model} / {table_settings.visibility}{', multiscatter' if table_settings.multiscatter else ''}: "
+        f"R = {lay['r']}, G = {lay['g']}, {lay['columns']}, {lay['rows']}; max A + B {sidecar['max_a_plus_b']:.4f}",
+        err=True,
+    )
+    for path in written:
+        click.echo(f"wrote {path}", err=True)
+
+
 @main.command(short_help="Compile the kernels for this machine once (bakes do it when needed).")
 @click.option(
     "--threads", metavar="T", type=click.IntRange(1), default=None, help="Compiling processes.  [default: all cores]"

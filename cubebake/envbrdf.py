@@ -428,7 +428,7 @@ def write_envbrdf(path, table: np.ndarray | None = None, settings: EnvBrdfSettin
     import pathlib
 
     from . import __version__
-    from .errors import OutputError, stop_deferred
+    from .errors import stop_deferred
     from .io.atomic import make_folder, write_bytes_atomic, writing
     from .io.publish import publish, sha256_of
     from .io.sidecar import write_sidecar
@@ -444,7 +444,7 @@ def write_envbrdf(path, table: np.ndarray | None = None, settings: EnvBrdfSettin
     path = pathlib.Path(path)
     container = TABLE_CONTAINERS.get(path.suffix.lower())
     if container is None:
-        raise OutputError(
+        raise SettingsError(
             f"cannot write a table as {path.suffix or 'a file without extension'}",
             path=path,
             fix="name the output .exr, .dds or .ktx2",
@@ -605,6 +605,7 @@ def _integrand(mu, sin_v, nh, vh, nl, param, model: str, visibility: str):
 
 def _walter_g1(a: np.ndarray) -> np.ndarray:
     """Walter et al. 2007's rational approximation of Beckmann's Smith G1 (their eq. 27)."""
+    a = np.minimum(a, 1.6)  # (the rational is only used below 1.6; this keeps a * a finite)
     rational = (3.535 * a + 2.181 * a * a) / (1.0 + 2.276 * a + 2.577 * a * a)
     return np.where(a < 1.6, rational, 1.0)
 

@@ -138,3 +138,21 @@ QA_PROBE_L1 = 0.04  # a 256-texel angular probe made from a 64-face cube of stud
 QA_PROBE_MAX = 0.04  # ... largest |a - b| / max |a| per level (measured 2.5e-2)
 QA_CONVERTED_SH = 2e-3  # SH coefficients, max |dL_lm| / L00, coarser and probe cases (measured 6.1e-4, 5.9e-4)
 QA_CONVERTED_AVERAGE = 1e-3  # average_rgb, relative (measured 2e-4 and 1.4e-4)
+
+
+# -- The split-sum tables (envbrdf.py, tests/test_envbrdf.py) -------------------------------------
+ENVBRDF_QUADRATURE = 5e-5  # A and B at the default nodes (48 x 32) vs 2x the nodes in each direction,
+#   absolute: the integration error (measured <= 3e-5 for blinn smith, at the kink of Walter's G1 at
+#   a = 1.6; <= 5e-6 for the others on a 64 x 64 table)
+ENVBRDF_NOISE_D2 = 1e-4  # second differences (along n.v and along the rows) of that error: the integration
+#   noise a table's curvature carries, far below the 1e-3 a half-float table resolves (|A| <= 1)
+ENVBRDF_MC_BLINN = 0.01  # quadrature vs the independent Monte Carlo (tests/reference_envbrdf.py), |dA| and |dB|
+ENVBRDF_MC_GGX = 0.005  # relative to A + B, at n.v >= 0.3 and moderate lobes; the MC's standard error must be
+#   <= a quarter of the tolerance (measured 0.03 % to 0.2 % at 2^21 samples), so a pass is not luck
+ENVBRDF_MIRROR = 1e-4  # alpha -> 0 (GGX alpha = 1e-6, Blinn-Phong alpha_p = 1e8) vs the mirror's Fresnel,
+#   absolute: the lobe's width changes A and B by O(alpha / n.v) for smith-schlick (k = alpha / 2),
+#   O(1 / (alpha_p n.v^2)) for ksk, less for the others, at n.v >= 0.05
+ENVBRDF_FURNACE = 1e-5  # A + B <= 1 + this for the energy-conserving terms: the quadrature error at the
+#   sharpest GGX rows, where A + B is 1 - 4e-9 (measured max 1 + 5e-6 at 48 x 32 nodes)
+ENVBRDF_SMITH_BLINN_MAX = (1.15, 1.30)  # blinn + smith: Walter's Beckmann G1 on a Blinn-Phong D is not
+#   Smith's G1 of that D, so A + B exceeds 1 at rough, grazing texels: 1.236 at n.v = 1/128, s = 1/128 (64 wide)
