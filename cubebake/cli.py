@@ -960,14 +960,15 @@ def convert(input_path, output_path, layout, size, out_layout, rotate_y, mirror_
     type=click.Choice(settings.ENVBRDF_MODELS),
     default="blinn",
     show_default=True,
-    help="blinn: normalized Blinn-Phong, rows the gloss s (alpha_p = alpha_max ** s); ggx: rows the "
-    "perceptual roughness r (alpha = r^2).",
+    help="Specular model: blinn, normalized Blinn-Phong, rows the gloss s (alpha_p = alpha_max ** s); ggx, "
+    "rows the perceptual roughness r (alpha = r^2).",
 )
 @click.option(
     "--visibility",
     type=click.Choice([v for names in settings.ENVBRDF_VISIBILITIES.values() for v in names]),
     default=None,
-    help="Blinn: implicit (the seed's), ksk, smith; ggx: smith-correlated, smith-schlick.  "
+    help="Visibility term: implicit (the seed's), ksk or smith for blinn; smith-correlated or smith-schlick "
+    "for ggx.  "
     "[default: implicit for blinn, smith-correlated for ggx]",
 )
 @click.option(
@@ -1002,7 +1003,7 @@ def convert(input_path, output_path, layout, size, out_layout, rotate_y, mirror_
     type=click.Choice(settings.ENVBRDF_ENCODINGS),
     default="rgba16f",
     show_default=True,
-    help="rgba16f: two half channels (RG16F); rgba32f: two floats (RG32F).",
+    help="Texel format: rgba16f, two half channels (RG16F); rgba32f, two floats (RG32F).",
 )
 @click.option(
     "--emit-shader",

@@ -151,9 +151,6 @@ LOW_MASS = 1e-8
 HIGH_MASS = 1e-12
 """Mass of a Blinn-Phong pdf above the upper end of zeta: dropped (GGX's tail is kept to theta_2)."""
 
-_CHUNK = 256
-"""Texels integrated at once (arrays of _CHUNK x THETA_NODES x PHI_NODES float64)."""
-
 
 def default_visibility(model: str) -> str:
     """The visibility term a model uses unless told: ``implicit`` (the seed's) for blinn,
@@ -341,14 +338,9 @@ def split_sum(n_dot_v, parameter, model: str = "blinn", visibility: str | None =
     if mu.size and not (np.all(param > 0) and np.all(np.isfinite(param)) and (model == "blinn" or param.max() <= 1)):
         what = "alpha_p must be > 0" if model == "blinn" else "alpha must lie in (0, 1]"
         raise SettingsError(f"{what}", fix="pass the distribution parameter of each point")
-    n_theta, n_phi = (THETA_NODES, PHI_NODES) if nodes is None else nodes
-    a_out = np.empty(mu.size)
-    b_out = np.empty(mu.size)
-    rules = _rules(int(n_theta), int(n_phi))
-    for start in range(0, mu.size, _CHUNK):
-        part = slice(start, start + _CHUNK)
-        a_out[part], b_out[part] = _integrate(mu[part], param[part], model, visibility, rules)
-    return a_out.reshape(shape), b_out.reshape(shape)
+    n_theta, n_phi = (THETA_NODES, PHI_NODES) if nodes is None else (int(nodes[0]), int(nodes[1]))
+    a, b = _integrate(np.ascontiguousarray(mu), np.ascontiguousarray(param), model, visibility, _rules(n_theta, n_phi))
+    return a.reshape(shape), b.reshape(shape)
 
 
 def envbrdf_table(
@@ -545,116 +537,28 @@ def write_envbrdf(path, table: np.ndarray | None = None, settings: EnvBrdfSettin
 
 
 def _rules(n_theta: int, n_phi: int):
-    """Gauss-Legendre nodes and weights on [-1, 1] for theta and phi, and the ring's midpoints."""
+    """Gauss-Legendre nodes and weights on [-1, 1] for zeta and for the arcs in phi."""
     if n_theta < 1 or n_phi < 1:
         raise SettingsError(f"quadrature nodes must be >= 1, got {(n_theta, n_phi)}")
     xt, wt = np.polynomial.legendre.leggauss(n_theta)
     xp, wp = np.polynomial.legendre.leggauss(n_phi)
-    ring = (np.arange(n_phi) + 0.5) * (math.pi / n_phi)
-    return xt, wt, xp, wp, ring
+    return xt, wt, xp, wp
 
 
-def _theta_limits(mu: np.ndarray, param: np.ndarray, model: str):
-    """(lower end, mass below it, upper end) of theta for each point: the lower end where the
-    pdf's mass below is LOW_MASS; the upper end where a Blinn-Phong pdf's mass above is HIGH_MASS
-    (pi/2 for ggx, whose tail is kept)."""
-    if model == "blinn":
-        # mass below theta: 1 - cos^(a+2) theta ~ (a + 2) theta^2 / 2
-        low = np.sqrt(2.0 * LOW_MASS / (param + 2.0))
-        mass = -np.expm1((param + 2.0) * np.log(np.cos(low)))
-        high = np.arccos(np.exp(math.log(HIGH_MASS) / (param + 2.0)))
-    else:
-        # mass below theta: t^2 / (alpha^2 + t^2), t = tan theta
-        t = param * math.sqrt(LOW_MASS / (1.0 - LOW_MASS))
-        low = np.arctan(t)
-        mass = t * t / (param * param + t * t)
-        high = np.full_like(mu, 0.5 * math.pi)
-    return low, mass, high
+_MODEL_CODES = {"blinn": 0, "ggx": 1}
+_VISIBILITY_CODES = {"implicit": 0, "ksk": 1, "smith": 2, "smith-correlated": 3, "smith-schlick": 4}
 
 
-def _pdf_zeta(theta: np.ndarray, param: np.ndarray, model: str) -> np.ndarray:
-    """The marginal pdf of theta per unit zeta = log(tan theta) (module docstring)."""
-    c = np.cos(theta)
-    s = np.sin(theta)
-    if model == "blinn":
-        return (param + 2.0) * np.exp((param + 2.0) * np.log(c)) * s * s
-    t = s / c
-    a2 = param * param
-    return 2.0 * a2 * t * t / (a2 + t * t) ** 2
+def _integrate(mu, param, model, visibility, rules) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of the 1-D arrays mu, param by the kernel (cubebake.kernels.envbrdf), on threads."""
+    from .kernels import envbrdf as kernels
+    from .kernels._threads import run_rows
 
-
-def _integrand(mu, sin_v, nh, vh, nl, param, model: str, visibility: str):
-    """X = 4 Vis (n.l)(v.h) / (n.h), the bracket of (1), for n.l >= 0 (arrays broadcast)."""
-    if visibility == "implicit":  # Vis = 1/4
-        return nl * vh / nh
-    if visibility == "ksk":  # Vis = 1 / (4 (v.h)^2)
-        return nl / (vh * nh)
-    if visibility == "smith":  # Vis = G1(l) G1(v) / (4 (n.l)(n.v)), Walter et al. 2007 eq. 27
-        scale = np.sqrt(0.5 * param + 1.0)
-        g_l = _walter_g1(scale * nl / np.sqrt(np.maximum(1.0 - nl * nl, 1e-300)))
-        g_v = _walter_g1(scale * mu / np.maximum(sin_v, 1e-300))
-        return g_l * g_v * vh / (nh * mu)
-    a2 = param * param
-    if visibility == "smith-correlated":  # Heitz 2014; Vis = 0.5 / (...)
-        lam = nl * np.sqrt(mu * mu * (1.0 - a2) + a2) + mu * np.sqrt(nl * nl * (1.0 - a2) + a2)
-        return 2.0 * nl * vh / (nh * lam)
-    # smith-schlick, k = alpha / 2 (Karis 2013)
-    k = 0.5 * param
-    return nl * vh / (nh * (nl * (1.0 - k) + k) * (mu * (1.0 - k) + k))
-
-
-def _walter_g1(a: np.ndarray) -> np.ndarray:
-    """Walter et al. 2007's rational approximation of Beckmann's Smith G1 (their eq. 27)."""
-    a = np.minimum(a, 1.6)  # (the rational is only used below 1.6; this keeps a * a finite)
-    rational = (3.535 * a + 2.181 * a * a) / (1.0 + 2.276 * a + 2.577 * a * a)
-    return np.where(a < 1.6, rational, 1.0)
-
-
-def _integrate(mu, param, model, visibility, rules):
-    """(A, B) of 1-D arrays mu, param (the module docstring's two pieces plus the mass below the
-    lower end of theta, at h = n)."""
-    xt, wt, xp, wp, ring = rules
-    mu = mu[:, None, None]
-    param = param[:, None, None]
-    sin_v = np.sqrt(np.maximum(1.0 - mu * mu, 0.0))
-    theta_v = np.arccos(mu)
-    theta_1 = 0.25 * math.pi - 0.5 * theta_v
-    theta_2 = 0.25 * math.pi + 0.5 * theta_v
-    low, mass, high = _theta_limits(mu, param, model)
-    fc_0 = (1.0 - mu) ** 5
-    x_0 = _integrand(mu, sin_v, 1.0, mu, mu, param, model, visibility)  # h = n: v.h = n.l = n.v
-    a_sum = mass * x_0 * (1.0 - fc_0)
-    b_sum = mass * x_0 * fc_0
-    pieces = (
-        (low, np.maximum(low, np.minimum(theta_1, high)), False),  # whole rings
-        (np.maximum(low, theta_1), np.maximum(low, np.minimum(theta_2, high)), True),  # arcs
-    )
-    for start, end, arc in pieces:
-        z0 = np.log(np.tan(start))
-        z1 = np.log(np.tan(np.maximum(end, start)))
-        half = 0.5 * (z1 - z0)
-        zeta = z0 + half * (xt[None, :, None] + 1.0)  # (P, T, 1)
-        theta = np.arctan(np.exp(zeta))
-        weight = half * wt[None, :, None] * _pdf_zeta(theta, param, model)
-        nh = np.cos(theta)
-        sh = np.sin(theta)
-        if arc:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                c0 = -mu * np.cos(2.0 * theta) / (sin_v * np.sin(2.0 * theta))
-            phi_max = np.arccos(np.clip(np.nan_to_num(c0, nan=1.0), -1.0, 1.0))
-            phi = 0.5 * phi_max * (xp[None, None, :] + 1.0)  # (P, T, F)
-            phi_weight = 0.5 * phi_max * wp[None, None, :] / math.pi
-        else:
-            phi = ring[None, None, :]
-            phi_weight = np.full((1, 1, ring.size), 1.0 / ring.size)
-        vh = sin_v * sh * np.cos(phi) + mu * nh
-        nl = np.maximum(2.0 * vh * nh - mu, 0.0)
-        x = _integrand(mu, sin_v, nh, vh, nl, param, model, visibility)
-        fc = (1.0 - np.minimum(vh, 1.0)) ** 5
-        w = weight * phi_weight
-        a_sum = a_sum + np.sum(w * x * (1.0 - fc), axis=(1, 2), keepdims=True)
-        b_sum = b_sum + np.sum(w * x * fc, axis=(1, 2), keepdims=True)
-    return a_sum[:, 0, 0], b_sum[:, 0, 0]
+    xt, wt, xp, wp = rules
+    out = np.empty((mu.size, 2))
+    args = (mu, param, _MODEL_CODES[model], _VISIBILITY_CODES[visibility], xt, wt, xp, wp, LOW_MASS, HIGH_MASS, out)
+    run_rows(kernels.split_sum_rows, mu.size, *args, min_rows=16)
+    return out[:, 0], out[:, 1]
 
 
 def _check_model(model: str) -> None:

@@ -238,6 +238,13 @@ def _sh_group() -> None:
     sh.irradiance_cube(np.ones((6, 4, 4, 3), dtype=np.float32), 2)
 
 
+def _envbrdf_group() -> None:
+    """The split-sum quadrature of ``cubebake envbrdf`` (one kernel for every model and visibility)."""
+    from . import envbrdf
+
+    envbrdf.split_sum(np.array([0.5]), np.array([8.0]), "blinn", "implicit")
+
+
 @dataclasses.dataclass(frozen=True)
 class Group:
     """Kernels compiled together: ``run`` calls them once, ``seconds`` is their cold compile time
@@ -252,6 +259,7 @@ GROUPS = {
     "texels": Group(_texels_group, 9.0),
     "resample": Group(_resample_group, 4.3),
     "sh": Group(_sh_group, 3.9),
+    "envbrdf": Group(_envbrdf_group, 2.8),
 }
 
 
