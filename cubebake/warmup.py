@@ -259,7 +259,7 @@ GROUPS = {
     "texels": Group(_texels_group, 9.0),
     "resample": Group(_resample_group, 4.3),
     "sh": Group(_sh_group, 3.9),
-    "envbrdf": Group(_envbrdf_group, 2.8),
+    "envbrdf": Group(_envbrdf_group, 5.0),
 }
 
 

@@ -22,7 +22,7 @@ IMPLICIT, KSK, SMITH, SMITH_CORRELATED, SMITH_SCHLICK = 0, 1, 2, 3, 4
 """Visibility codes."""
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def _walter_g1(a):
     """Walter et al. 2007 eq. 27: Beckmann's Smith G1 as a rational function of a, 1 from 1.6."""
     if a >= 1.6:
@@ -30,7 +30,7 @@ def _walter_g1(a):
     return (3.535 * a + 2.181 * a * a) / (1.0 + 2.276 * a + 2.577 * a * a)
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def _integrand(mu, sin_v, nh, vh, nl, param, visibility):
     """X = 4 Vis (n.l)(v.h) / (n.h) of each visibility term (cubebake.envbrdf, equation (1))."""
     if visibility == IMPLICIT:
@@ -50,7 +50,7 @@ def _integrand(mu, sin_v, nh, vh, nl, param, visibility):
     return nl * vh / (nh * (nl * (1.0 - k) + k) * (mu * (1.0 - k) + k))
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def _pdf_zeta(theta, param, model):
     """The marginal pdf of theta per unit zeta = log(tan theta)."""
     c = math.cos(theta)
