@@ -152,6 +152,10 @@ HIGH_MASS = 1e-12
 """Mass of a Blinn-Phong pdf above the upper end of zeta: dropped (GGX's tail is kept to theta_2)."""
 
 
+MIN_POWER, MAX_POWER = 2.0**-20, 2.0**23
+"""The range of a Blinn-Phong row's power (the bounds of cubebake.settings on a bake's lobes)."""
+
+
 def default_visibility(model: str) -> str:
     """The visibility term a model uses unless told: ``implicit`` (the seed's) for blinn,
     ``smith-correlated`` for ggx."""
@@ -234,12 +238,17 @@ class EnvBrdfSettings:
             raise SettingsError(
                 f"--alpha-max must be a number >= 1, got {self.alpha_max!r}", fix="pass e.g. --alpha-max 2048"
             )
-        if self.model == "blinn":
+        if self.model == "blinn" and self.mapping == "hoffman" and self.alpha_max > MAX_POWER:
+            raise SettingsError(
+                f"--alpha-max {self.alpha_max:g} is above the largest power {MAX_POWER:.0f} (2^23)",
+                fix=f"pass --alpha-max {MAX_POWER:.0f} or less",
+            )
+        if self.model == "blinn" and self.mapping == "gloss":
             powers = row_powers(self)
-            if not (np.all(np.isfinite(powers)) and powers.min() > 0 and powers.max() <= MAX_POWER):
+            if not (np.all(np.isfinite(powers)) and powers.min() >= MIN_POWER and powers.max() <= MAX_POWER):
                 raise SettingsError(
                     f"--gloss-scale {self.gloss_scale:g} with --gloss-bias {self.gloss_bias:g} gives powers "
-                    f"outside 2^-20 .. {MAX_POWER:g}",
+                    f"outside 2^-20 .. 2^23",
                     fix="keep --gloss-bias and --gloss-scale + --gloss-bias between -20 and 23",
                 )
         if self.encoding not in ENVBRDF_ENCODINGS:
@@ -265,10 +274,6 @@ class EnvBrdfSettings:
                 out["gloss_scale"] = self.gloss_scale
                 out["gloss_bias"] = self.gloss_bias
         return out
-
-
-MAX_POWER = 2.0**23
-"""Largest Blinn-Phong power of a row (settings.MAX_EXPONENT's bound on the lobes)."""
 
 
 def check_given(settings: EnvBrdfSettings, given) -> None:

@@ -149,8 +149,9 @@ def test_settings_are_checked():
     for bad in (0, 5000, 2.5, True):
         with pytest.raises(SettingsError, match="--size"):
             E.EnvBrdfSettings(width=bad)
-    with pytest.raises(SettingsError, match="--alpha-max"):
-        E.EnvBrdfSettings(alpha_max=0.5)
+    for bad in (0.5, 1e9):
+        with pytest.raises(SettingsError, match="--alpha-max"):
+            E.EnvBrdfSettings(alpha_max=bad)
     with pytest.raises(SettingsError, match="--gloss-scale"):
         E.EnvBrdfSettings(mapping="gloss", gloss_scale=2000.0)
     with pytest.raises(SettingsError, match="--encoding"):
