@@ -359,3 +359,29 @@ def test_shader_include_compiles(tmp_path, model, multiscatter):
     frag.write_text(frag.read_text().replace("return f0 * t.x + t.y;", "return f0 * t.x + undefined_name;"))
     if not multiscatter:
         assert subprocess.run(["glslangValidator", str(frag)], capture_output=True, timeout=60).returncode != 0
+
+
+def test_same_table_at_any_thread_count():
+    import numba
+
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = E.envbrdf_table(size=20, height=7, model="ggx")
+    finally:
+        numba.set_num_threads(before)
+    np.testing.assert_array_equal(E.envbrdf_table(size=20, height=7, model="ggx"), one)
+
+
+def test_a_failed_write_leaves_the_previous_table(tmp_path, monkeypatch):
+    settings = E.EnvBrdfSettings(width=4, height=2)
+    E.write_envbrdf(tmp_path / "lut.dds", settings=settings)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+
+    def broken(path, data):  # the sidecar's write fails as a full disk makes it fail
+        raise cubebake.OutputError("no space left on the device", path=path)
+
+    monkeypatch.setattr("cubebake.io.sidecar.write_bytes_atomic", broken)
+    with pytest.raises(cubebake.OutputError, match="no space left"):
+        E.write_envbrdf(tmp_path / "lut.dds", settings=E.EnvBrdfSettings(width=8, height=2))
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # no staging folder, old files intact
