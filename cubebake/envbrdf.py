@@ -102,7 +102,8 @@ average uses the midpoint rule over [0, pi] (the integrand is even and periodic 
 converges geometrically), the arc a Gauss-Legendre rule over [0, phi_max]. The lower end of zeta
 is cut where the pdf's mass below it is 1e-8 (that mass is added with X at h = n), the upper end
 of a Blinn-Phong lobe where the mass above it is 1e-12. Everything is deterministic and smooth in
-n.v and the roughness (the nodes move smoothly with both); no random numbers. The marginal pdfs:
+n.v and the roughness (the nodes move smoothly with both); no random numbers. The loop over the
+nodes is the numba kernel cubebake.kernels.envbrdf.split_sum_rows. The marginal pdfs:
 
     blinn: p(theta) d(theta) = (alpha_p + 2) cos^(alpha_p + 1) sin d(theta)
                              = (alpha_p + 2) cos^(alpha_p + 2) sin^2 d(zeta)
@@ -474,7 +475,9 @@ def write_envbrdf(path, table: np.ndarray | None = None, settings: EnvBrdfSettin
         if container == "exr":
             from .io.exr import write_exr
 
-            write_exr(staged, table.astype(np.float32), half=bits == 16, attributes={"cubebake:envbrdf": "A, B"})
+            lay = sidecar["layout"]
+            attributes = {"cubebake:envbrdf": f"R = {lay['r']}, G = {lay['g']}; {lay['columns']}; {lay['rows']}"}
+            write_exr(staged, table.astype(np.float32), half=bits == 16, attributes=attributes)
         elif container == "dds":
             from .io.dds import write_dds_2d
 
@@ -550,18 +553,22 @@ def _rules(n_theta: int, n_phi: int):
     return xt, wt, xp, wp
 
 
-_MODEL_CODES = {"blinn": 0, "ggx": 1}
-_VISIBILITY_CODES = {"implicit": 0, "ksk": 1, "smith": 2, "smith-correlated": 3, "smith-schlick": 4}
-
-
 def _integrate(mu, param, model, visibility, rules) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) of the 1-D arrays mu, param by the kernel (cubebake.kernels.envbrdf), on threads."""
     from .kernels import envbrdf as kernels
     from .kernels._threads import run_rows
 
     xt, wt, xp, wp = rules
+    model_code = {"blinn": kernels.BLINN, "ggx": kernels.GGX}[model]
+    visibility_code = {
+        "implicit": kernels.IMPLICIT,
+        "ksk": kernels.KSK,
+        "smith": kernels.SMITH,
+        "smith-correlated": kernels.SMITH_CORRELATED,
+        "smith-schlick": kernels.SMITH_SCHLICK,
+    }[visibility]
     out = np.empty((mu.size, 2))
-    args = (mu, param, _MODEL_CODES[model], _VISIBILITY_CODES[visibility], xt, wt, xp, wp, LOW_MASS, HIGH_MASS, out)
+    args = (mu, param, model_code, visibility_code, xt, wt, xp, wp, LOW_MASS, HIGH_MASS, out)
     run_rows(kernels.split_sum_rows, mu.size, *args, min_rows=16)
     return out[:, 0], out[:, 1]
 
