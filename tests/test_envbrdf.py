@@ -385,3 +385,29 @@ def test_a_failed_write_leaves_the_previous_table(tmp_path, monkeypatch):
     with pytest.raises(cubebake.OutputError, match="no space left"):
         E.write_envbrdf(tmp_path / "lut.dds", settings=E.EnvBrdfSettings(width=8, height=2))
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # no staging folder, old files intact
+
+
+def test_shader_include_goes_with_the_bakes_include(tmp_path, rng):
+    """The bake's include and the table's include in one shader: no name of one clashes with the other."""
+    harness.require("glslang")
+    bake = shader.emit_shader("glsl", "rgba16f", 1.0, 6, rng.normal(size=(9, 3)), False)
+    table = shader.emit_envbrdf_shader("glsl", E.EnvBrdfSettings(width=32), "lut.ktx2")
+    main_source = """
+uniform highp samplerCube u_specular;
+uniform highp sampler2D u_lut;
+uniform float u_gloss;
+in vec3 v_n;
+in vec3 v_v;
+out vec4 o_color;
+void main()
+{
+    vec3 n = normalize(v_n);
+    vec3 v = normalize(v_v);
+    vec3 e = cubebake_envbrdf(u_lut, max(dot(n, v), 1e-4), u_gloss, vec3(0.04));
+    o_color = vec4(cubebake_specular(u_specular, reflect(-v, n), u_gloss) * e, 1.0);
+}
+"""
+    frag = tmp_path / "both.frag"
+    frag.write_text("#version 300 es\nprecision highp float;\n" + bake + table + main_source)
+    proc = subprocess.run(["glslangValidator", str(frag)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
