@@ -22,6 +22,7 @@ from tests.js import harness
 from tests.reference_envbrdf import mc_split_sums
 from tests.tolerances import (
     ENVBRDF_FURNACE,
+    ENVBRDF_GPU_BILINEAR,
     ENVBRDF_MC_BLINN,
     ENVBRDF_MC_GGX,
     ENVBRDF_MIRROR,
@@ -411,3 +412,54 @@ void main()
     frag.write_text("#version 300 es\nprecision highp float;\n" + bake + table + main_source)
     proc = subprocess.run(["glslangValidator", str(frag)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def _bilinear(table: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """GL's LINEAR filtering with CLAMP_TO_EDGE of table (H, W, C) at texture coordinates (u, v),
+    row 0 at v = 0 (float64)."""
+    h, w = table.shape[:2]
+    x, y = u * w - 0.5, v * h - 0.5
+    i0, j0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = (x - i0)[..., None], (y - j0)[..., None]
+    i1, j1 = np.clip(i0 + 1, 0, w - 1), np.clip(j0 + 1, 0, h - 1)
+    i0, j0 = np.clip(i0, 0, w - 1), np.clip(j0, 0, h - 1)
+    top = table[j0, i0] * (1 - fx) + table[j0, i1] * fx
+    bottom = table[j1, i0] * (1 - fx) + table[j1, i1] * fx
+    return top * (1 - fy) + bottom * fy
+
+
+@pytest.mark.slow
+def test_the_include_reads_the_table_on_a_gpu(tmp_path):
+    """The KTX2 level's bytes uploaded as they are (texImage2D, RG16F) and read by the GLSL include
+    at a grid twice as fine as the table, bilinear and clamped: F0 A + B of the texel at (n.v, r),
+    row 0 at texture coordinate v = 0 as the layout says."""
+    harness.require("node", "chromium", "node_modules")
+    settings = E.EnvBrdfSettings(width=8, height=4, model="ggx")
+    E.write_envbrdf(tmp_path / "lut.ktx2", settings=settings)
+    data = (tmp_path / "lut.ktx2").read_bytes()
+    offset, length, _ = struct.unpack_from("<3Q", data, 80)  # the level index of the KTX2 header
+    level = data[offset : offset + length]
+    table = np.frombuffer(level, "<f2").reshape(4, 8, 2).astype(np.float64)
+    f0, grid = 0.25, (16, 8)
+    job = tmp_path / "job.json"
+    job.write_text(
+        json.dumps(
+            {
+                "width": 8,
+                "height": 4,
+                "texels": base64.b64encode(level).decode(),
+                "include": shader.emit_envbrdf_shader("glsl", settings, "lut.ktx2"),
+                "f0": f0,
+                "grid": grid,
+            }
+        )
+    )
+    harness.run_node("envbrdf_gpu.mjs", job, tmp_path / "out.json")
+    out = json.loads((tmp_path / "out.json").read_text())
+    got = np.array(out["rgba"], np.float64).reshape(grid[1], grid[0], 4)[..., 0]
+    u = ((np.arange(grid[0]) + 0.5) / grid[0])[None, :]
+    v = ((np.arange(grid[1]) + 0.5) / grid[1])[:, None]
+    want = _bilinear(table, np.broadcast_to(u, (8, 16)), np.broadcast_to(v, (8, 16))) @ np.array([f0, 1.0])
+    np.testing.assert_allclose(got, want, rtol=0, atol=ENVBRDF_GPU_BILINEAR)
+    flipped = _bilinear(table[::-1], np.broadcast_to(u, (8, 16)), np.broadcast_to(v, (8, 16))) @ np.array([f0, 1.0])
+    assert np.abs(got - flipped).max() > 50 * ENVBRDF_GPU_BILINEAR  # the check tells the row orders apart

@@ -156,3 +156,7 @@ ENVBRDF_FURNACE = 1e-5  # A + B <= 1 + this for the energy-conserving terms: the
 #   sharpest GGX rows, where A + B is 1 - 4e-9 (measured max 1 + 5e-6 at 48 x 32 nodes)
 ENVBRDF_SMITH_BLINN_MAX = (1.15, 1.30)  # blinn + smith: Walter's Beckmann G1 on a Blinn-Phong D is not
 #   Smith's G1 of that D, so A + B exceeds 1 at rough, grazing texels: 1.236 at n.v = 1/128, s = 1/128 (64 wide)
+ENVBRDF_GPU_BILINEAR = 1e-4  # the include on WebGL2 (SwiftShader) vs float64 bilinear interpolation of the
+#   table's half floats, absolute: float32 arithmetic, and filter weights that GPUs hold in fixed point
+#   (the test's quarter-texel positions make them exact; measured 3.7e-9); a flipped row order is off by
+#   0.1 and more
