@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import base64
 import json
+import re
 import struct
 import subprocess
 
@@ -428,38 +429,96 @@ def _bilinear(table: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return top * (1 - fy) + bottom * fy
 
 
+GPU_GRID = (16, 8)
+GPU_F0 = 0.25
+
+GPU_GLSL_MAIN = """
+uniform highp sampler2D u_lut;
+out vec4 o_color;
+void main()
+{
+    vec2 uv = gl_FragCoord.xy / vec2(%d.0, %d.0);  // pixel centres (p + 0.5) / columns, (q + 0.5) / rows
+    o_color = vec4(cubebake_envbrdf(u_lut, uv.x, uv.y, vec3(%r)).x, %s, 0.0, 1.0);
+}
+"""
+
+GPU_HLSL_MAIN = """
+Texture2D g_lut : register(t0);
+SamplerState g_sampler : register(s0);
+float4 main(float4 position : SV_Position) : SV_Target
+{
+    float2 uv = position.xy / float2(%d.0, %d.0);
+    return float4(cubebake_envbrdf(g_lut, g_sampler, uv.x, uv.y, float3(%r, %r, %r)).x, %s, 0.0, 1.0);
+}
+"""
+
+
 @pytest.mark.slow
 def test_the_include_reads_the_table_on_a_gpu(tmp_path):
-    """The KTX2 level's bytes uploaded as they are (texImage2D, RG16F) and read by the GLSL include
-    at a grid twice as fine as the table, bilinear and clamped: F0 A + B of the texel at (n.v, r),
-    row 0 at texture coordinate v = 0 as the layout says."""
-    harness.require("node", "chromium", "node_modules")
-    settings = E.EnvBrdfSettings(width=8, height=4, model="ggx")
-    E.write_envbrdf(tmp_path / "lut.ktx2", settings=settings)
-    data = (tmp_path / "lut.ktx2").read_bytes()
-    offset, length, _ = struct.unpack_from("<3Q", data, 80)  # the level index of the KTX2 header
-    level = data[offset : offset + length]
-    table = np.frombuffer(level, "<f2").reshape(4, 8, 2).astype(np.float64)
-    f0, grid = 0.25, (16, 8)
-    job = tmp_path / "job.json"
-    job.write_text(
-        json.dumps(
+    """Each table's KTX2 level bytes uploaded as they are (texImage2D, RG16F) and read by the GLSL
+    include and by the HLSL include (glslangValidator, spirv-cross) at a grid twice as fine as the
+    table, bilinear and clamped: F0 A + B (and Filament's compensation with multiscatter) of the
+    texel at (n.v, x), row 0 at texture coordinate v = 0 as the layout says."""
+    harness.require("node", "chromium", "node_modules", "glslang", "spirv-cross")
+    columns, rows = GPU_GRID
+    jobs, expected = [], []
+    for settings in (
+        E.EnvBrdfSettings(width=8, height=4),
+        E.EnvBrdfSettings(width=8, height=4, model="ggx", multiscatter=True),
+    ):
+        name = f"{settings.model}.ktx2"
+        E.write_envbrdf(tmp_path / name, settings=settings)
+        data = (tmp_path / name).read_bytes()
+        offset, length, _ = struct.unpack_from("<3Q", data, 80)  # the level index of the KTX2 header
+        level = data[offset : offset + length]
+        table = np.frombuffer(level, "<f2").reshape(4, 8, 2).astype(np.float64)
+        compensation_glsl = compensation_hlsl = "0.0"
+        if settings.multiscatter:
+            compensation_glsl = f"cubebake_envbrdf_energy_compensation(u_lut, uv.x, uv.y, vec3({GPU_F0!r})).x"
+            compensation_hlsl = (
+                f"cubebake_envbrdf_energy_compensation(g_lut, g_sampler, uv.x, uv.y, float3({GPU_F0!r}, 0.0, 0.0)).x"
+            )
+        glsl = (
+            "#version 300 es\nprecision highp float;\n"
+            + shader.emit_envbrdf_shader("glsl", settings, name)
+            + GPU_GLSL_MAIN % (columns, rows, GPU_F0, compensation_glsl)
+        )
+        hlsl = harness.hlsl_to_essl(
+            shader.emit_envbrdf_shader("hlsl", settings, name)
+            + GPU_HLSL_MAIN % (columns, rows, GPU_F0, GPU_F0, GPU_F0, compensation_hlsl),
+            tmp_path,
+            f"{settings.model}_ps",
+        )
+        sampler = re.search(r"uniform\s+(?:highp\s+)?sampler2D\s+(\w+);", hlsl)[1]
+        jobs.append(
             {
                 "width": 8,
                 "height": 4,
                 "texels": base64.b64encode(level).decode(),
-                "include": shader.emit_envbrdf_shader("glsl", settings, "lut.ktx2"),
-                "f0": f0,
-                "grid": grid,
+                "shaders": [{"fragment": glsl, "sampler": "u_lut"}, {"fragment": hlsl, "sampler": sampler}],
             }
         )
-    )
+        expected.append((table, settings.multiscatter))
+    job = tmp_path / "job.json"
+    job.write_text(json.dumps({"grid": GPU_GRID, "tables": jobs}))
     harness.run_node("envbrdf_gpu.mjs", job, tmp_path / "out.json")
     out = json.loads((tmp_path / "out.json").read_text())
-    got = np.array(out["rgba"], np.float64).reshape(grid[1], grid[0], 4)[..., 0]
-    u = ((np.arange(grid[0]) + 0.5) / grid[0])[None, :]
-    v = ((np.arange(grid[1]) + 0.5) / grid[1])[:, None]
-    want = _bilinear(table, np.broadcast_to(u, (8, 16)), np.broadcast_to(v, (8, 16))) @ np.array([f0, 1.0])
-    np.testing.assert_allclose(got, want, rtol=0, atol=ENVBRDF_GPU_BILINEAR)
-    flipped = _bilinear(table[::-1], np.broadcast_to(u, (8, 16)), np.broadcast_to(v, (8, 16))) @ np.array([f0, 1.0])
-    assert np.abs(got - flipped).max() > 50 * ENVBRDF_GPU_BILINEAR  # the check tells the row orders apart
+    u = np.broadcast_to(((np.arange(columns) + 0.5) / columns)[None, :], (rows, columns))
+    v = np.broadcast_to(((np.arange(rows) + 0.5) / rows)[:, None], (rows, columns))
+
+    def lookup(table, multiscatter):
+        """(F0 A + B, the energy compensation or 0) of the bilinear table at the grid."""
+        t = _bilinear(table, u, v)
+        if multiscatter:  # R = B, G = A + B: mix(R, G, F0) and 1 + F0 (1 / G - 1)
+            return t[..., 0] + GPU_F0 * (t[..., 1] - t[..., 0]), 1.0 + GPU_F0 * (1.0 / t[..., 1] - 1.0)
+        return GPU_F0 * t[..., 0] + t[..., 1], np.zeros_like(t[..., 0])
+
+    assert len(out["rgba"]) == 2 and all(len(results) == 2 for results in out["rgba"])
+    for (table, multiscatter), results in zip(expected, out["rgba"], strict=True):
+        want, compensation = lookup(table, multiscatter)
+        flipped, _ = lookup(table[::-1], multiscatter)
+        for rgba in results:  # GLSL, then HLSL
+            got = np.array(rgba, np.float64).reshape(rows, columns, 4)
+            np.testing.assert_allclose(got[..., 0], want, rtol=0, atol=ENVBRDF_GPU_BILINEAR)
+            np.testing.assert_allclose(got[..., 1], compensation, rtol=0, atol=ENVBRDF_GPU_BILINEAR)
+            assert np.abs(got[..., 0] - flipped).max() > 50 * ENVBRDF_GPU_BILINEAR  # row orders told apart
