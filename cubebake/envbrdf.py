@@ -466,6 +466,7 @@ def write_envbrdf(path, table: np.ndarray | None = None, settings: EnvBrdfSettin
         "max_a_plus_b": float(furnace.max()),
         "quadrature": {"theta_nodes": THETA_NODES, "phi_nodes": PHI_NODES},
     }
+    _check_previous_sidecar(out_dir / f"{name}.json")
     created = make_folder(out_dir)  # the outermost folder made here (removed again on failure), or None
     stage = None
     try:
@@ -539,6 +540,37 @@ def write_envbrdf(path, table: np.ndarray | None = None, settings: EnvBrdfSettin
         if stage is not None:
             stage.remove()
     return sidecar, published
+
+
+def _check_previous_sidecar(sidecar) -> None:
+    """SettingsError when ``sidecar`` (the table's ``<stem>.json``) exists and is not an earlier
+    table's: publishing would replace it, and a bake's sidecar would take the bake's files with it
+    (cubebake.io.publish removes the files a replaced sidecar lists)."""
+    from .errors import CubebakeError
+    from .io.sidecar import read_sidecar
+
+    if not sidecar.exists():
+        return
+    try:
+        kind = read_sidecar(sidecar).get("kind")
+    except CubebakeError:
+        kind = None
+    if kind != "envbrdf":
+        what = "a bake's sidecar" if kind is None and _is_cubebake_json(sidecar) else "not a table's sidecar"
+        raise SettingsError(
+            f"{sidecar.name} beside it is {what}, which writing this table would replace",
+            path=sidecar,
+            fix="name the table differently (its stem names the sidecar), or move that file",
+        )
+
+
+def _is_cubebake_json(path) -> bool:
+    import json
+
+    try:
+        return "cubebake" in json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, TypeError):
+        return False
 
 
 # -- The quadrature (module docstring, "The integral in half-vector space") ------------------------

@@ -522,3 +522,22 @@ def test_the_include_reads_the_table_on_a_gpu(tmp_path):
             np.testing.assert_allclose(got[..., 0], want, rtol=0, atol=ENVBRDF_GPU_BILINEAR)
             np.testing.assert_allclose(got[..., 1], compensation, rtol=0, atol=ENVBRDF_GPU_BILINEAR)
             assert np.abs(got[..., 0] - flipped).max() > 50 * ENVBRDF_GPU_BILINEAR  # row orders told apart
+
+
+def test_a_table_does_not_replace_a_bakes_sidecar_or_another_file(tmp_path):
+    """Publishing replaces <stem>.json and removes the files a replaced sidecar listed: a table
+    named like a bake (sky.dds beside sky.json) would take the bake's outputs with it."""
+    bake_sidecar = {
+        "cubebake": cubebake.__version__,
+        "outputs": [{"path": "sky.exr", "encoding": "rgba16f", "range": 1.0}],
+    }
+    (tmp_path / "sky.json").write_text(json.dumps(bake_sidecar))
+    (tmp_path / "sky.exr").write_bytes(b"the bake's chain")
+    (tmp_path / "notes.json").write_text('{"mine": true}')
+    for name, what in (("sky.dds", "a bake's sidecar"), ("notes.ktx2", "not a table's sidecar")):
+        with pytest.raises(SettingsError, match=what):
+            E.write_envbrdf(tmp_path / name, settings=E.EnvBrdfSettings(width=2))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.json", "sky.exr", "sky.json"]
+    E.write_envbrdf(tmp_path / "lut.dds", settings=E.EnvBrdfSettings(width=2))
+    E.write_envbrdf(tmp_path / "lut.exr", settings=E.EnvBrdfSettings(width=2))  # a table replaces a table
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lut.exr", "lut.json", "notes.json", "sky.exr", "sky.json"]
