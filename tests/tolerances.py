@@ -148,7 +148,8 @@ ENVBRDF_NOISE_D2 = 1e-4  # second differences (along n.v and along the rows) of 
 #   noise a table's curvature carries, far below the 1e-3 a half-float table resolves (|A| <= 1)
 ENVBRDF_MC_BLINN = 0.01  # quadrature vs the independent Monte Carlo (tests/reference_envbrdf.py), |dA| and |dB|
 ENVBRDF_MC_GGX = 0.005  # relative to A + B, at n.v >= 0.3 and moderate lobes; the MC's standard error must be
-#   <= a quarter of the tolerance (measured 0.03 % to 0.2 % at 2^21 samples), so a pass is not luck
+#   <= a quarter of the tolerance (measured 0.015 % to 0.074 % at 2^21 samples), so a pass is not luck;
+#   the differences measured 0.15 % at most (Blinn-Phong) and 0.13 % (GGX), within 2.3 standard errors
 ENVBRDF_MIRROR = 1e-4  # alpha -> 0 (GGX alpha = 1e-6, Blinn-Phong alpha_p = 1e8) vs the mirror's Fresnel,
 #   absolute: the lobe's width changes A and B by O(alpha / n.v) for smith-schlick (k = alpha / 2),
 #   O(1 / (alpha_p n.v^2)) for ksk, less for the others, at n.v >= 0.05
