@@ -263,6 +263,13 @@ def _encode_group() -> None:
     encode.encode_chain(chain, "rgba16f")
 
 
+def _envbrdf_group() -> None:
+    """The split-sum quadrature of ``cubebake envbrdf`` (one kernel for every model and visibility)."""
+    from . import envbrdf
+
+    envbrdf.split_sum(np.array([0.5]), np.array([8.0]), "blinn", "implicit")
+
+
 @dataclasses.dataclass(frozen=True)
 class Group:
     """Kernels compiled together: ``run`` calls them once, ``seconds`` is their cold compile time
@@ -279,6 +286,7 @@ GROUPS = {
     "sh": Group(_sh_group, 3.9),
     "preview": Group(_preview_group, 1.0),
     "encode": Group(_encode_group, 4.0),  # 7.8 s measured on a 2-core machine running ~5 other jobs
+    "envbrdf": Group(_envbrdf_group, 5.0),
 }
 
 

@@ -189,3 +189,26 @@ KHRONOS_LEVEL0_MEDIAN = 0.025  # level 0 vs the lat-long texel holding each texe
 # -- r11g11b10f (tests/test_r11g11b10f.py) ---------------------------------------------------------
 R11G11B10F_HALF_STEP_REL = 0.0  # decode vs clipped input beyond half a mantissa step, relative: the
 # rounding is exact (nearest of the representable values; the differences are exact in float64), measured 0
+
+
+# -- The split-sum tables (envbrdf.py, tests/test_envbrdf.py) -------------------------------------
+ENVBRDF_QUADRATURE = 5e-5  # A and B at the default nodes (48 x 32) vs 2x the nodes in each direction,
+#   absolute: the integration error (measured <= 3e-5 for blinn smith, at the kink of Walter's G1 at
+#   a = 1.6; <= 5e-6 for the others on a 64 x 64 table)
+ENVBRDF_NOISE_D2 = 1e-4  # second differences (along n.v and along the rows) of that error: the integration
+#   noise a table's curvature carries, far below the 1e-3 a half-float table resolves (|A| <= 1)
+ENVBRDF_MC_BLINN = 0.01  # quadrature vs the independent Monte Carlo (tests/reference_envbrdf.py), |dA| and |dB|
+ENVBRDF_MC_GGX = 0.005  # relative to A + B, at n.v >= 0.3 and moderate lobes; the MC's standard error must be
+#   <= a quarter of the tolerance (measured 0.015 % to 0.074 % at 2^21 samples), so a pass is not luck;
+#   the differences measured 0.15 % at most (Blinn-Phong) and 0.13 % (GGX), within 2.3 standard errors
+ENVBRDF_MIRROR = 1e-4  # alpha -> 0 (GGX alpha = 1e-6, Blinn-Phong alpha_p = 1e8) vs the mirror's Fresnel,
+#   absolute: the lobe's width changes A and B by O(alpha / n.v) for smith-schlick (k = alpha / 2),
+#   O(1 / (alpha_p n.v^2)) for ksk, less for the others, at n.v >= 0.05
+ENVBRDF_FURNACE = 1e-5  # A + B <= 1 + this for the energy-conserving terms: the quadrature error at the
+#   sharpest GGX rows, where A + B is 1 - 4e-9 (measured max 1 + 5e-6 at 48 x 32 nodes)
+ENVBRDF_SMITH_BLINN_MAX = (1.15, 1.30)  # blinn + smith: Walter's Beckmann G1 on a Blinn-Phong D is not
+#   Smith's G1 of that D, so A + B exceeds 1 at rough, grazing texels: 1.236 at n.v = 1/128, s = 1/128 (64 wide)
+ENVBRDF_GPU_BILINEAR = 1e-4  # the include on WebGL2 (SwiftShader) vs float64 bilinear interpolation of the
+#   table's half floats, absolute: float32 arithmetic, and filter weights that GPUs hold in fixed point
+#   (the test's quarter-texel positions make them exact; measured 3.7e-9); a flipped row order is off by
+#   0.1 and more
