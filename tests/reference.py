@@ -20,6 +20,12 @@ Directions and solid angles, from the conventions (docs/conventions.md):
   d = (sin(pi r) a / r, sin(pi r) b / r, cos(pi r)); Omega = integral over the texel's part of
   the unit disc of pi sin(pi r) / r da db (a 24 x 24 midpoint rule here, 200 x 200 where the rim
   crosses the texel).
+* octahedral N x N: a = 2 (i + 1/2) / N - 1 (+X), b = 2 (j + 1/2) / N - 1 (+Y), the point
+  (a, b, 1 - |a| - |b|) on the octahedron, folded out for |a| + |b| > 1 (x = sgn a (1 - |b|),
+  y = sgn b (1 - |a|)), normalized; Omega = the sum over a 16 x 16 subdivision of the texel of
+  the two spherical triangles of each sub-square's corner directions (L'Huilier's theorem),
+  each square cut along the diagonal parallel to its quadrant's fold line |a| + |b| = 1, so that
+  no triangle crosses a fold (the grid lines meet the folds at sub-square corners: 16 N is even).
 """
 
 from __future__ import annotations
@@ -119,8 +125,54 @@ def _probe(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
     return d, omega.reshape(h, w)
 
 
+def _octahedral_point(a, b):
+    """(x, y, z) arrays: the octahedron point of octahedral coordinates (a, b), folded for |a| + |b| > 1."""
+    z = 1.0 - np.abs(a) - np.abs(b)
+    fold = z < 0
+    sa = np.where(a < 0, -1.0, 1.0)
+    sb = np.where(b < 0, -1.0, 1.0)
+    x = np.where(fold, sa * (1.0 - np.abs(b)), a)
+    y = np.where(fold, sb * (1.0 - np.abs(a)), b)
+    return np.stack([x, y, z], axis=-1)
+
+
+def _unit(p):
+    return p / np.linalg.norm(p, axis=-1, keepdims=True)
+
+
+def _lhuilier(p, q, r):
+    """Solid angle of spherical triangles with unit vertices p, q, r (..., 3), by L'Huilier's theorem."""
+
+    def arc(u, v):
+        return np.arctan2(np.linalg.norm(np.cross(u, v), axis=-1), np.einsum("...k,...k->...", u, v))
+
+    a, b, c = arc(q, r), arc(r, p), arc(p, q)
+    s = 0.5 * (a + b + c)
+    t = np.tan(0.5 * s) * np.tan(0.5 * (s - a)) * np.tan(0.5 * (s - b)) * np.tan(0.5 * (s - c))
+    return 4.0 * np.arctan(np.sqrt(np.maximum(t, 0.0)))
+
+
+def octahedral_texels(n: int, sub: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """(directions (n, n, 3), solid angles (n, n)) of an n x n octahedral map (see the module docstring)."""
+    c = (np.arange(n) + 0.5) * 2.0 / n - 1.0
+    d = _unit(_octahedral_point(c[None, :], c[:, None]))
+    g = n * sub
+    e = np.arange(g + 1) * 2.0 / g - 1.0
+    corners = _unit(_octahedral_point(e[None, :], e[:, None]))  # [b, a]
+    p00, p01 = corners[:-1, :-1], corners[:-1, 1:]  # (b0, a0), (b0, a1)
+    p10, p11 = corners[1:, :-1], corners[1:, 1:]
+    mid = 0.5 * (e[:-1] + e[1:])
+    same_sign = (mid[None, :] >= 0) == (mid[:, None] >= 0)  # quadrants (+, +) and (-, -): fold a + b = +-1
+    # (+, +): the fold runs from (1, 0) to (0, 1), parallel to the diagonal (a0, b1) - (a1, b0)
+    split_anti = _lhuilier(p00, p01, p10) + _lhuilier(p11, p10, p01)
+    split_main = _lhuilier(p00, p01, p11) + _lhuilier(p00, p11, p10)
+    fine = np.where(same_sign, split_anti, split_main)
+    omega = fine.reshape(n, sub, n, sub).sum(axis=(1, 3))
+    return d, omega
+
+
 def input_texels(source, rotate_y: float = 0.0, mirror_x: bool = False) -> Texels:
-    """The texels of ``source``: an EnvMap (kind latlong, cube or probe) or a cube array (6, N, N, 3)."""
+    """The texels of ``source``: an EnvMap (kind latlong, cube, probe or octahedral) or a cube array (6, N, N, 3)."""
     kind = getattr(source, "kind", "cube")
     pixels = np.asarray(getattr(source, "pixels", source), dtype=np.float64)
     if kind == "latlong":
@@ -135,6 +187,9 @@ def input_texels(source, rotate_y: float = 0.0, mirror_x: bool = False) -> Texel
         n = pixels.shape[1]
         d = cube_directions(n)
         omega = np.broadcast_to(_cube_solid_angles(n), (6, n, n)).reshape(-1)
+    elif kind == "octahedral":
+        d, omega = octahedral_texels(pixels.shape[0])
+        omega = omega.reshape(-1)
     else:
         h, w = pixels.shape[:2]
         d, omega = _probe(h, w)
