@@ -18,6 +18,9 @@ exrcube    1:6     OpenEXR ``envmap = cube``: faces stacked top to bottom in the
                    -Y +Z -Z, each in OpenEXR's own orientation (ImfEnvmap.cpp), see below
 dds        1:6     a DDS cube map as OpenImageIO reads it: the six faces stacked top to bottom
                    in DDS order (+X -X +Y -Y +Z -Z), each exactly as the face table
+octahedral 1:1     an octahedral map, the whole square (no gutter): centre +Z, right +X,
+                   down +Y, corners -Z (:mod:`cubebake.octahedral`); never detected (a square
+                   image is a probe), only by ``--layout octahedral``
 =========  ======  ==========================================================================
 
 Crosses (the CubeMapGen / cmft convention; faces look upright when seen from inside the cube
@@ -76,12 +79,16 @@ ASPECTS = {
     "probe": (1, 1),
     "exrcube": (1, 6),
     "dds": (1, 6),
+    "octahedral": (1, 1),
 }
 """Width : height of each single-image layout."""
 
 ACCEPTED_ASPECTS = "2:1 lat-long, 4:3 horizontal cross, 3:4 vertical cross, 6:1 or 1:6 strip, 1:1 angular probe"
 
 FACE_PLACEHOLDER = "{face}"
+
+IMAGE_LAYOUTS = ("latlong", "probe", "octahedral")
+"""Layouts that stay one image (their EnvMap kind is the layout's name); the others are cubes."""
 
 # (row, column) of each face (face-table order) in the crosses, in face units.
 HCROSS_CELLS = ((1, 2), (1, 0), (0, 1), (2, 1), (1, 1), (1, 3))
@@ -93,9 +100,9 @@ _VCROSS_ROTATED = 5  # -Z is rotated 180 degrees in the vertical cross
 class EnvMap:
     """An input environment map, sliced into the convention of :mod:`cubebake.cubemap`.
 
-    kind : "cube", "latlong" or "probe".
-    pixels : cube: ndarray (6, N, N, 3) float32 in the face table; latlong / probe:
-        ndarray (H, W, 3) float32. Linear radiance, finite, >= 0.
+    kind : "cube", "latlong", "probe" or "octahedral".
+    pixels : cube: ndarray (6, N, N, 3) float32 in the face table; latlong / probe / octahedral:
+        ndarray (H, W, 3) float32 (H = W for octahedral). Linear radiance, finite, >= 0.
     layout : the layout it was read as (one of LAYOUTS).
     path : the input path (the pattern for ``faces``).
     width, height : size in texels of the input image (of one face for ``faces``).
@@ -201,7 +208,8 @@ def assemble(faces: np.ndarray, layout: str, height: int | None = None):
     layout : one of OUT_LAYOUTS. Returns an ndarray (H, W, C) of the same dtype, except
         ``faces``: a tuple of six (N, N, C) arrays in FACE_NAMES order.
     height : lat-long only: the output height (default 2N); resampled area-correctly by
-        :func:`cubebake.resample.cube_to_latlong`.
+        :func:`cubebake.resample.cube_to_latlong`; octahedral: the side (default 2N), by
+        :func:`cubebake.resample.cube_to_octahedral` (the plain map, no gutter).
     Inverse of :func:`slice_image` (exact, texel for texel) for every cube layout.
     """
     if layout not in OUT_LAYOUTS:
@@ -216,6 +224,10 @@ def assemble(faces: np.ndarray, layout: str, height: int | None = None):
         from .resample import cube_to_latlong
 
         return cube_to_latlong(faces, 2 * n if height is None else height)
+    if layout == "octahedral":
+        from .resample import cube_to_octahedral
+
+        return cube_to_octahedral(faces, 2 * n if height is None else height)
     if layout == "exrcube":
         return faces_to_exr_stack(faces)
     if layout == "hstrip":
@@ -238,7 +250,7 @@ def assemble(faces: np.ndarray, layout: str, height: int | None = None):
 class InputExtent:
     """The size of an input as its headers tell it, before any pixel is read.
 
-    kind : "cube", "latlong" or "probe"; layout : the layout it will be read as;
+    kind : "cube", "latlong", "probe" or "octahedral"; layout : the layout it will be read as;
     image_texels : texels decoded from the file(s) (width x height, summed over a pattern's six);
     channels : channels per texel in the file (the largest over a pattern's six);
     texels : texels of the EnvMap's pixel array (width x height, or 6 N^2 for a cube);
@@ -290,7 +302,7 @@ def input_extent(path: str | os.PathLike, layout: str | None = None) -> InputExt
             _check_forced(layout, w, h, path)
     except CubebakeError:
         return None
-    if layout in ("latlong", "probe"):
+    if layout in IMAGE_LAYOUTS:
         return InputExtent(layout, layout, w * h, header.channels, w * h, w, h)
     n = {"hcross": w // 4, "vcross": w // 3, "hstrip": h}.get(layout, w)
     return InputExtent("cube", layout, w * h, header.channels, 6 * n * n, w, h, n)
@@ -369,7 +381,7 @@ def load_envmap(path: str | os.PathLike, layout: str | None = None) -> EnvMap:
         )
     else:
         _check_forced(layout, w, h, path)
-    if layout in ("latlong", "probe"):
+    if layout in IMAGE_LAYOUTS:
         return EnvMap(
             kind=layout, pixels=image.pixels, layout=layout, path=path, width=w, height=h, replaced=image.replaced
         )

@@ -274,7 +274,12 @@ def check(estimate_: MemoryEstimate, settings, extent, path: str) -> None:
 
 
 def _describe(extent) -> str:
-    what = {"cube": f"{extent.face_size}-texel cube", "latlong": "lat-long", "probe": "probe"}[extent.kind]
+    what = {
+        "cube": f"{extent.face_size}-texel cube",
+        "latlong": "lat-long",
+        "probe": "probe",
+        "octahedral": "octahedral map",
+    }[extent.kind]
     if extent.layout == "faces":
         return f"{what} of six {extent.width} x {extent.height} files"
     return f"{extent.width} x {extent.height} {what}"

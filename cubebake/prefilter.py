@@ -377,6 +377,27 @@ def filter_level(taps: TapSet, lp: LevelPlan, bright=None) -> tuple[np.ndarray, 
     return divide_sums(interpolate_sums(coarse, size, factor, apron, add_to=sun)), visited
 
 
+def filter_chain_at(plan: ChainPlan, sums, texels: InputTexels, grids) -> list[list[np.ndarray]]:
+    """The levels of ``plan`` (none kept as a copy) at other output points than cube texels:
+    grids[m] is a list of grids (face_axes (6, 3, 3), n, origin, spacing) of six affine patches
+    each (see :func:`cubebake.kernels.prefilter.filter_level`; the octahedral chain's,
+    cubebake.octahedral.patch_grids). Returns per level the (6, n, n, 3) float32 N / A of each of
+    its grids, every point evaluated (no interpolation), the taps and bright taps as
+    :func:`filter_chain` reads them."""
+    from .kernels import prefilter as kernels
+
+    tap_sets, bright_sets, chain = {}, {}, []
+    for lp, level_grids in zip(plan.levels, grids):
+        if lp.blocks not in tap_sets:
+            tap_sets[lp.blocks] = _tap_set(plan, sums, texels, lp)
+        taps = tap_sets[lp.blocks]
+        bright_taps, class_cos = _level_bright(plan, lp, bright_sets)
+        lobe = (lp.exponent, lp.cos_cut, lp.wide, lp.moments)
+        tap_set = (taps.records, taps.starts, taps.edges, taps.margin)
+        chain.append([kernels.filter_level(tap_set, grid, lobe, (*bright_taps, class_cos))[0] for grid in level_grids])
+    return chain
+
+
 def divide_sums(sums: np.ndarray) -> np.ndarray:
     """(6, n, n, 3) float32 N / A of a level's lobe sums N (RGB) and A (6, n, n, SUMS) float32
     (0 where A = 0: no tap within the cutoff)."""
@@ -528,7 +549,7 @@ def _solid_angles_at(texels: InputTexels, index: np.ndarray) -> np.ndarray:
     """(T,) float64 solid angles of the flat texel indices ``index``."""
     if texels.kind == "latlong":
         return texels.rows[index // texels.width, 2]
-    if texels.kind == "probe":
+    if texels.kind in ("probe", "octahedral"):  # a per-texel table (cubebake.texels)
         return texels.grid[..., 3].reshape(-1)[index]
     n = texels.width
     return texels.grid[(index // n) % n, index % n, 1]

@@ -18,10 +18,16 @@ from .errors import SettingsError
 # -- The registry of named choices ---------------------------------------------------------------
 # Implementations register under exactly these names (tests check that they agree).
 
-LAYOUTS = ("latlong", "hcross", "vcross", "hstrip", "vstrip", "faces", "probe", "exrcube", "dds")
-"""Input layouts (``--layout``); output layouts of ``convert`` are the same names but ``dds``."""
+LAYOUTS = ("latlong", "hcross", "vcross", "hstrip", "vstrip", "faces", "probe", "exrcube", "dds", "octahedral")
+"""Input layouts (``--layout``); output layouts of ``convert`` are the same names but ``probe``
+and ``dds``. ``octahedral`` (cubebake.octahedral) is never detected: a square image is a probe
+unless ``--layout octahedral`` says otherwise."""
 
-OUT_LAYOUTS = ("latlong", "hcross", "vcross", "hstrip", "vstrip", "faces", "exrcube")
+OUT_LAYOUTS = ("latlong", "hcross", "vcross", "hstrip", "vstrip", "faces", "exrcube", "octahedral")
+
+SHAPES = ("cube", "octahedral")
+"""What the chain's levels are (``--shape``): cube faces, or square octahedral maps with a 1-texel
+gutter (cubebake.octahedral; level m is 2 n_m texels a side for the cube level's face size n_m)."""
 
 LOBE_EXPONENT_SCALE = {"phong": 1.0, "blinn": 0.25}
 """The prefilter lobes (``--lobe``) and the exponent e = scale * alpha_p each filters with (the
@@ -89,7 +95,8 @@ class BakeSettings:
 
     size : face size N of level 0 in texels (1 .. MAX_FACE_SIZE); the chain has levels of size
         max(N >> m, 1).
-    mips : number of MIP levels M, or None for the full chain down to 1 x 1.
+    mips : number of MIP levels M, or None for the full chain down to 1 x 1 (2 x 2 for the
+        octahedral shape).
     lobe : one of LOBES.
     alpha_max : specular power of the sharpest level (>= 1) for the "hoffman" mapping:
         alpha_p(m) = alpha_max ** s_m, s_m = 1 - m / (M - 1).
@@ -110,6 +117,8 @@ class BakeSettings:
     max_memory : refuse the bake when its estimated peak memory is larger (bytes, or a size such
         as "4GB" or "512MiB", see :func:`parse_memory`; None: only the machine's available memory
         limits it). It changes no output byte. See :mod:`cubebake.memory`.
+    shape : "cube" (the default) or "octahedral": the chain's levels as square octahedral maps
+        with a 1-texel gutter (SHAPES, :mod:`cubebake.octahedral`).
     """
 
     size: int = 256
@@ -136,6 +145,7 @@ class BakeSettings:
     dds_legacy: bool = False
     emit_shader: tuple[str, ...] = field(default=())
     max_memory: int | None = None
+    shape: str = "cube"
 
     def __post_init__(self) -> None:
         # Types first (one SettingsError per wrong value, never a TypeError from deeper down), each
@@ -157,6 +167,26 @@ class BakeSettings:
             raise SettingsError(
                 f"--mips {self.mips} does not fit a {self.size}-texel face, whose full chain has {chain} levels",
                 fix=f"pass --mips between 1 and {chain}",
+            )
+        _check_choice("shape", self.shape, SHAPES)
+        if self.shape == "octahedral" and self.size & (self.size - 1):
+            raise SettingsError(
+                f"--shape octahedral needs a power-of-two --size (every level's map an even number of "
+                f"texels a side), got {self.size}",
+                fix=f"pass --size {1 << (self.size.bit_length() - 1)} or {1 << self.size.bit_length()}",
+            )
+        if self.shape == "octahedral" and (self.size < 2 or (self.mips is not None and self.mips >= chain)):
+            raise SettingsError(
+                f"--shape octahedral needs every level at least 2 faces wide (4 x 4 octahedral texels: a 2 x 2 "
+                f"map and its gutter), and --size {self.size}"
+                + ("" if self.mips is None else f" --mips {self.mips}")
+                + " goes below",
+                fix=f"pass --size 2 or more and --mips up to {max(chain - 1, 1)}, or drop --mips",
+            )
+        if self.shape == "octahedral" and self.emit_shader:
+            raise SettingsError(
+                "--emit-shader writes cube lookups, and --shape octahedral bakes octahedral maps",
+                fix="drop --emit-shader (docs/octahedral.md has the lookup) or bake --shape cube",
             )
         _check_choice("lobe", self.lobe, LOBES)
         _check_choice("mapping", self.mapping, MAPPINGS)
@@ -225,7 +255,10 @@ class BakeSettings:
     @property
     def mip_count(self) -> int:
         """M, the number of levels in the chain."""
-        return self.mips if self.mips is not None else full_chain_length(self.size)
+        if self.mips is not None:
+            return self.mips
+        # an octahedral chain stops at 2-texel faces (a 4 x 4 level: 2 x 2 map and its gutter)
+        return full_chain_length(self.size) - (1 if self.shape == "octahedral" else 0)
 
     def record(self) -> dict:
         """The fields that decide the output bytes (all but ``threads`` and ``max_memory``) as JSON
@@ -280,6 +313,7 @@ _FIELD_KINDS = {
     "dds_legacy": "bool",
     "emit_shader": "names",
     "max_memory": "memory?",
+    "shape": "str",
 }
 """How each BakeSettings field is checked and stored: int, float, bool, str (a registry name),
 names (a tuple of them; one name is accepted for one), and ? for None allowed."""
@@ -292,6 +326,7 @@ _CHOICES = {
     "encoding": ENCODINGS,
     "formats": CONTAINERS,
     "emit_shader": ("hlsl", "glsl"),
+    "shape": SHAPES,
 }
 
 _FLAGS = {"formats": "--format"}

@@ -17,7 +17,8 @@ lands in, which widens every lobe by the texel's own variance):
 constant to float rounding at every level and size). Directions and solid angles per layout
 (:mod:`cubebake.cubemap`): lat-long texel centres with their exact band areas; cube faces (every
 cube layout: crosses, strips, face files, OpenEXR and DDS cubes) with the exact texel solid angles
-of the face grid; angular probes with their exact texel solid angles (0 outside the disc).
+of the face grid; angular probes with their exact texel solid angles (0 outside the disc);
+octahedral maps with their exact texel solid angles (closed form, :mod:`cubebake.octahedral`).
 ``tests/reference.py`` computes the same sums by brute force, written apart from this code.
 
 One pass
@@ -40,20 +41,25 @@ import numpy as np
 
 from . import cubemap
 
-KINDS = ("latlong", "cube", "probe")
+KINDS = ("latlong", "cube", "probe", "octahedral")
+
+_CODES = {"latlong": 0, "cube": 1, "probe": 2, "octahedral": 2}
+"""The kernels' layout code of each kind (cubebake.kernels.texels LATLONG, CUBE, PROBE): an
+octahedral map is read like a probe, from a per-texel table of directions and solid angles."""
 
 
 @dataclass(frozen=True, eq=False)
 class InputTexels:
     """The texels of an input map as the kernels read them.
 
-    kind : "latlong", "cube" or "probe"; pixels : (K, 3) float32 linear radiance, flat in storage
+    kind : "latlong", "cube", "probe" or "octahedral"; pixels : (K, 3) float32 linear radiance, flat in storage
     order (a lat-long or probe image row by row; a cube face by face); shape : the map's shape
     ((H, W) or (6, N, N)); width : texels per storage row (W, or N for a cube); rows, cols,
     grid : the geometry tables of :mod:`cubebake.kernels.texels`; transform : (3, 3) float64,
     input direction -> output direction (``resample.orientation_matrix``); texel_angle : the
     largest angular extent of a texel in radians (2 pi / W at a lat-long's equator, 2 / N at a
-    cube face's centre, 2 pi / W across a probe's rim).
+    cube face's centre, 2 pi / W across a probe's rim, 3 x 2 / W at an octahedral map's
+    face centres).
     """
 
     kind: str
@@ -68,7 +74,7 @@ class InputTexels:
 
     @property
     def code(self) -> int:
-        return KINDS.index(self.kind)
+        return _CODES[self.kind]
 
     @property
     def count(self) -> int:
@@ -148,7 +154,7 @@ class InputTexels:
 
 
 def input_texels(envmap, rotate_y: float = 0.0, mirror_x: bool = False) -> InputTexels:
-    """The texels of an :class:`~cubebake.layouts.EnvMap` (kind latlong, cube or probe), turned by
+    """The texels of an :class:`~cubebake.layouts.EnvMap` (any kind of KINDS), turned by
     ``rotate_y`` degrees about +Y and then mirrored in x (``resample.orientation_matrix``)."""
     from .resample import orientation_matrix
 
@@ -161,7 +167,7 @@ def cube_texels(faces: np.ndarray) -> InputTexels:
 
 
 def texels_of(kind: str, pixels: np.ndarray, transform: np.ndarray) -> InputTexels:
-    """InputTexels of ``pixels`` ((H, W, 3) for latlong / probe, (6, N, N, 3) for cube)."""
+    """InputTexels of ``pixels`` ((H, W, 3) for latlong / probe / octahedral (H = W), (6, N, N, 3) for cube)."""
     if kind not in KINDS:
         raise ValueError(f"unknown texel kind {kind!r}")
     pixels = np.asarray(pixels)
@@ -172,6 +178,8 @@ def texels_of(kind: str, pixels: np.ndarray, transform: np.ndarray) -> InputTexe
         )
     if kind == "cube" and (shape[0] != 6 or shape[1] != shape[2]):
         raise ValueError(f"cube pixels must have shape (6, N, N, 3), got {pixels.shape}")
+    if kind == "octahedral" and shape[0] != shape[1]:
+        raise ValueError(f"octahedral pixels must have shape (N, N, 3), got {pixels.shape}")
     flat = np.ascontiguousarray(pixels, dtype=np.float32).reshape(-1, 3)
     transform = np.ascontiguousarray(transform, np.float64)
     if kind == "latlong":
@@ -191,13 +199,21 @@ def texels_of(kind: str, pixels: np.ndarray, transform: np.ndarray) -> InputTexe
         grid[..., 0] = 1.0 / np.sqrt(1.0 + c[None, :] ** 2 + c[:, None] ** 2)
         grid[..., 1] = cubemap.texel_solid_angles(n)
         return InputTexels(kind, flat, shape, n, table, table, grid, transform, 2.0 / n)
+    no_table = np.zeros((1, 3))
+    if kind == "octahedral":
+        from . import octahedral
+
+        n = shape[0]
+        grid = np.zeros((n, n, 4))
+        grid[..., :3] = octahedral.texel_directions(n)
+        grid[..., 3] = octahedral.texel_solid_angles(n)
+        return InputTexels(kind, flat, shape, n, no_table, no_table, grid, transform, octahedral.TEXEL_ANGLE * 2.0 / n)
     h, w = shape
     a = 2.0 * (np.arange(w) + 0.5) / w - 1.0
     b = 1.0 - 2.0 * (np.arange(h) + 0.5) / h
     grid = np.zeros((h, w, 4))
     grid[..., :3] = cubemap.probe_to_direction(a[None, :], b[:, None])
     grid[..., 3] = cubemap.probe_texel_solid_angles(h, w)
-    no_table = np.zeros((1, 3))
     return InputTexels(kind, flat, shape, w, no_table, no_table, grid, transform, 2.0 * np.pi / min(h, w))
 
 
