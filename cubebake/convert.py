@@ -15,6 +15,14 @@ Default sizes (``size=None``), "matching the input resolution":
   probe's equator circle r = 1/2, whose circumference is pi W / 2 texels).
 * lat-long output (``size`` is the height): the input's height for a lat-long, 2N for a cube,
   W / 2 for a probe.
+* octahedral output (``size`` is the side of the square): 2N for a cube (the bake's
+  ``--shape octahedral`` rule, see :mod:`cubebake.octahedral`), the input's side for an
+  octahedral map, and twice the cube rule's face size for the others (H for a lat-long).
+* an octahedral input: cube faces of S / 2, a lat-long of S rows.
+
+Octahedral output is the plain map (no gutter, the ``octahedral`` input layout), resampled
+area-correctly from the cube (:func:`cubebake.resample.cube_to_octahedral`): directly from a cube
+input without rotation, else through the cube of the default face size (or ``size / 2``).
 
 Default output layout: the input's layout when it is an output layout, else ``latlong`` (for
 ``probe`` and ``dds`` inputs).
@@ -46,6 +54,12 @@ class ConvertResult:
 
 
 def _default_size(env, out_layout: str) -> int:
+    if out_layout == "octahedral":
+        if env.kind == "octahedral":
+            return env.pixels.shape[0]
+        return 2 * _default_size(env, "hcross")
+    if env.kind == "octahedral":
+        return max(1, env.pixels.shape[0] // 2) * (2 if out_layout == "latlong" else 1)
     if out_layout == "latlong":
         if env.kind == "latlong":
             return env.pixels.shape[0]
@@ -122,8 +136,8 @@ def convert(
 ) -> ConvertResult:
     """Convert ``input_path`` (any layout, or a ``{face}`` pattern) to ``output_path``.
 
-    layout : force the input layout (None: detect). size : output face size, or the height of
-    a lat-long output (None: matching the input, see the module docstring). out_layout : one of
+    layout : force the input layout (None: detect). size : output face size, the height of
+    a lat-long output or the side of an octahedral one (None: matching the input, see the module docstring). out_layout : one of
     OUT_LAYOUTS (None: the input's layout, or latlong). rotate_y, mirror_x : orientation applied
     to input directions (:func:`cubebake.resample.orientation_matrix`).
     Nothing is written when any error is raised (InputError, SettingsError, OutputError).
@@ -132,7 +146,14 @@ def convert(
     from .io.exr import write_image_to
     from .layouts import assemble, face_paths, load_envmap
     from .outputs import write_exr_cube
-    from .resample import check_size, cube_to_latlong, orientation_matrix, reduce_latlong, to_cube
+    from .resample import (
+        check_size,
+        cube_to_latlong,
+        cube_to_octahedral,
+        orientation_matrix,
+        reduce_latlong,
+        to_cube,
+    )
 
     input_path, output_path = os.fspath(input_path), os.fspath(output_path)
     if out_layout is not None and out_layout not in OUT_LAYOUTS:
@@ -149,7 +170,14 @@ def convert(
         _check_output(output_path, out_layout, input_path)
     n = size if size is not None else _default_size(env, out_layout)
 
-    if out_layout == "latlong":
+    if out_layout == "octahedral":
+        if env.kind == "octahedral" and identity and n == env.pixels.shape[0]:
+            image = env.pixels
+        else:
+            cube = env.pixels if env.kind == "cube" and identity else to_cube(env, max(1, n // 2), rotate_y, mirror_x)
+            image = cube_to_octahedral(cube, n)
+        images = {output_path: image}
+    elif out_layout == "latlong":
         if env.kind == "latlong" and identity:
             h = env.pixels.shape[0]
             image = env.pixels if n == h else reduce_latlong(env.pixels, n, 2 * n)

@@ -102,8 +102,9 @@ def _sub_omega(rows: int, width: int, kmax: int) -> np.ndarray:
 def to_cube(envmap, size: int, rotate_y: float = 0.0, mirror_x: bool = False) -> np.ndarray:
     """Resample an :class:`~cubebake.layouts.EnvMap` to a cube of face size ``size``.
 
-    envmap : EnvMap of kind "cube" (pixels (6, M, M, 3)), "latlong" (H, W, 3) or "probe" (H, W, 3),
-        float32 linear radiance.
+    envmap : EnvMap of kind "cube" (pixels (6, M, M, 3)), "latlong" (H, W, 3), "probe" (H, W, 3)
+        or "octahedral" (S, S, 3), float32 linear radiance (octahedral maps: the balanced midpoint
+        rule of :func:`octahedral_to_cube`, without the bright split).
     size : output face size N (1 .. MAX_FACE_SIZE), any value (not only powers of two).
     rotate_y, mirror_x : orientation applied to input directions (see the module docstring).
     Returns faces : ndarray (6, N, N, 3) float32, face table of :mod:`cubebake.cubemap`.
@@ -120,6 +121,8 @@ def to_cube(envmap, size: int, rotate_y: float = 0.0, mirror_x: bool = False) ->
     transform = orientation_matrix(rotate_y, mirror_x)
     src = np.ascontiguousarray(envmap.pixels, dtype=np.float32)
     kind = envmap.kind
+    if kind == "octahedral":
+        return octahedral_to_cube(src, n, transform)
     if kind == "cube":
         if np.array_equal(transform, np.eye(3)):
             return kernels.cube_overlap(src, n)
@@ -418,3 +421,165 @@ def cube_to_latlong(faces: np.ndarray, height: int) -> np.ndarray:
         kernels.scatter_bright_latlong(excess, bright.astype(np.int64), m, k, cubemap.FACE_AXES, h, w, acc)
         out = (out + acc / cubemap.latlong_solid_angles(h, w)[:, None, None]).astype(np.float32)
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Octahedral maps (cubebake.octahedral)
+
+OCTAHEDRAL_SAMPLES = 1 << 21
+"""Midpoint samples the octahedral resamplers hold at a time (rows of output texels in chunks)."""
+
+
+def _balanced_gather(pixels, omega_in, index_of, weights, out_texels, q, count):
+    """The balanced midpoint rule of this module for a per-texel indexed input, in numpy.
+
+    pixels (K, C) float64 input, omega_in (K,) its exact solid angles; index_of(first, end) ->
+    (samples (count_rows q q,) int64 input texel of each sample of output texels first .. end - 1);
+    weights(first, end) -> their exact sub-cell solid angles. Output (out_texels, C) float64:
+    sum_s w_s beta_k L_k / sum_s w_s beta_k, beta_k = Omega_k / (the solid angle k received).
+    """
+    chunk = max(1, count // (q * q))
+    spans = [(t, min(t + chunk, out_texels)) for t in range(0, out_texels, chunk)]
+    received = np.zeros(pixels.shape[0])
+    for first, end in spans:  # serial, in sample order: the same sums at any thread count
+        received += np.bincount(index_of(first, end), weights(first, end), minlength=pixels.shape[0])
+    beta = np.divide(omega_in, received, out=np.zeros_like(received), where=received > 0.0)
+    out = np.empty((out_texels, pixels.shape[1]))
+    for first, end in spans:
+        k = index_of(first, end)
+        w = (weights(first, end) * beta[k]).reshape(end - first, q * q)
+        values = pixels[k].reshape(end - first, q * q, -1)
+        total = w.sum(axis=1)
+        out[first:end] = np.einsum("ts,tsc->tc", w, values) / np.where(total > 0.0, total, 1.0)[:, None]
+    return out
+
+
+def cube_to_octahedral(faces: np.ndarray, side: int) -> np.ndarray:
+    """Resample a cube (6, M, M, C) float32 (any C) to a plain side x side octahedral map (no gutter):
+    (side, side, C) float32, each texel the solid-angle-weighted mean of the cube over its footprint.
+
+    The balanced midpoint rule of :func:`project`: each output texel is split into q x q sub-cells
+    (the texels of the side q map, whose exact solid angles are octahedral.texel_solid_angles), at
+    most half the smallest cube texel wide, each valued by the cube texel holding its centre
+    direction, then one balancing step scales each cube texel's samples by Omega_k / (the solid
+    angle it received), so each cube texel's energy goes out as a whole (up to the per-texel
+    normalization, which keeps a constant map constant).
+    """
+    from . import octahedral
+
+    side = check_size(side, "octahedral side")
+    faces = np.ascontiguousarray(faces, dtype=np.float32)
+    m, c = faces.shape[1], faces.shape[3]
+    largest = octahedral.TEXEL_ANGLE * 2.0 / side
+    q = max(2, int(math.ceil(2.0 * largest / (2.0 * _MIN_EXTENT / m) - 1e-9)))
+    g = side * q
+    sub = octahedral.texel_centers(g)
+    sub_omega = octahedral.texel_solid_angles(g) if g <= 4096 else None
+    rows_of = np.arange(side * side) // side
+    cols_of = np.arange(side * side) % side
+    offsets = np.arange(q)
+
+    def grid_index(first, end):  # (texels, q, q) rows and columns of the sub-cells, in texel order
+        r = rows_of[first:end, None, None] * q + offsets[None, :, None]
+        cc = cols_of[first:end, None, None] * q + offsets[None, None, :]
+        return np.broadcast_arrays(r, cc)
+
+    def index_of(first, end):
+        r, cc = grid_index(first, end)
+        d = octahedral.to_direction(sub[cc], sub[r])
+        f, s, t = cubemap.direction_to_face_uv(d)
+        i = cubemap.face_coordinate_to_index(s, m)
+        j = cubemap.face_coordinate_to_index(t, m)
+        return ((f * m + j) * m + i).reshape(-1)
+
+    def weights(first, end):
+        r, cc = grid_index(first, end)
+        if sub_omega is not None:
+            return sub_omega[r, cc].reshape(-1)
+        e = np.linspace(-1.0, 1.0, g + 1)
+        corner = octahedral._signed_corner  # the same closed form, per sub-cell
+        a0, a1, b0, b1 = e[cc], e[cc + 1], e[r], e[r + 1]
+        return (corner(a1, b1) - corner(a0, b1) - corner(a1, b0) + corner(a0, b0)).reshape(-1)
+
+    omega_in = np.broadcast_to(cubemap.texel_solid_angles(m)[None], (6, m, m)).reshape(-1)
+    pixels = faces.reshape(-1, c).astype(np.float64)
+    out = _balanced_gather(pixels, omega_in, index_of, weights, side * side, q, OCTAHEDRAL_SAMPLES)
+    return out.reshape(side, side, c).astype(np.float32)
+
+
+def octahedral_to_cube(pixels: np.ndarray, n: int, transform: np.ndarray | None = None) -> np.ndarray:
+    """Resample a plain octahedral map (S, S, C) float32 to an n-face cube (6, n, n, C) float32 by the
+    balanced midpoint rule (sub-cells of the face grid with their exact solid angles, each valued
+    by the octahedral texel holding its direction, turned back by ``transform``'s inverse)."""
+    from . import octahedral
+
+    n = check_size(n)
+    pixels = np.ascontiguousarray(pixels, dtype=np.float32)
+    side, c = pixels.shape[0], pixels.shape[2]
+    inverse = np.eye(3) if transform is None else np.asarray(transform, dtype=np.float64).T
+    smallest = octahedral.MIN_STRETCH * 2.0 / side
+    q = max(2, int(math.ceil(2.0 * (2.0 / n) / smallest - 1e-9)))
+    g = n * q
+    sub = cubemap.texel_centers(g)
+    sub_omega = cubemap.texel_solid_angles(g)
+    texel = np.arange(6 * n * n)
+    face_of, rows_of, cols_of = texel // (n * n), (texel // n) % n, texel % n
+    offsets = np.arange(q)
+
+    def grid_index(first, end):
+        r = rows_of[first:end, None, None] * q + offsets[None, :, None]
+        cc = cols_of[first:end, None, None] * q + offsets[None, None, :]
+        f = np.broadcast_to(face_of[first:end, None, None], r.shape[:1] + (q, q))
+        return np.broadcast_arrays(f, r, cc)
+
+    def index_of(first, end):
+        f, r, cc = grid_index(first, end)
+        d = cubemap.face_uv_to_direction(f, sub[cc], sub[r]) @ inverse.T
+        a, b = octahedral.from_direction(d)
+        i = cubemap.face_coordinate_to_index(a, side)
+        j = cubemap.face_coordinate_to_index(b, side)
+        return (j * side + i).reshape(-1)
+
+    def weights(first, end):
+        _, r, cc = grid_index(first, end)
+        return sub_omega[r, cc].reshape(-1)
+
+    omega_in = octahedral.texel_solid_angles(side).reshape(-1)
+    flat = pixels.reshape(-1, c).astype(np.float64)
+    out = _balanced_gather(flat, omega_in, index_of, weights, 6 * n * n, q, OCTAHEDRAL_SAMPLES)
+    return out.reshape(6, n, n, c).astype(np.float32)
+
+
+def sample_cube_bilinear(faces: np.ndarray, directions) -> np.ndarray:
+    """A seamless bilinear lookup of a cube (6, N, N, C) at unit directions (..., 3): (..., C) float64.
+
+    Each face is padded with one texel taken from the neighbouring faces (the texel holding the
+    direction of the padded texel's centre, as seamless cube filtering reads across an edge), then
+    interpolated bilinearly in face coordinates at the direction's (s, t); texel centres are
+    returned exactly.
+    """
+    faces = np.asarray(faces, dtype=np.float64)
+    n = faces.shape[1]
+    padded = _padded_faces(faces)
+    f, s, t = cubemap.direction_to_face_uv(directions)
+    x = (s + 1.0) * (0.5 * n) - 0.5 + 1.0  # padded texel coordinates
+    y = (t + 1.0) * (0.5 * n) - 0.5 + 1.0
+    x0 = np.clip(np.floor(x).astype(np.int64), 0, n)
+    y0 = np.clip(np.floor(y).astype(np.int64), 0, n)
+    fx = np.clip(x - x0, 0.0, 1.0)[..., None]
+    fy = np.clip(y - y0, 0.0, 1.0)[..., None]
+    top = padded[f, y0, x0] * (1.0 - fx) + padded[f, y0, x0 + 1] * fx
+    bottom = padded[f, y0 + 1, x0] * (1.0 - fx) + padded[f, y0 + 1, x0 + 1] * fx
+    return top * (1.0 - fy) + bottom * fy
+
+
+def _padded_faces(faces: np.ndarray) -> np.ndarray:
+    """(6, N + 2, N + 2, C): each face with a border of the neighbouring faces' texels."""
+    n = faces.shape[1]
+    c = (2.0 * (np.arange(n + 2) - 0.5)) / n - 1.0  # texel centres of the padded face, -1 - 1/N .. 1 + 1/N
+    f = np.arange(6)[:, None, None]
+    d = cubemap.face_uv_to_direction(f, c[None, None, :], c[None, :, None])
+    face, s, t = cubemap.direction_to_face_uv(d)
+    i = cubemap.face_coordinate_to_index(s, n)
+    j = cubemap.face_coordinate_to_index(t, n)
+    return faces[face, j, i]
