@@ -243,8 +243,10 @@ def _run(task: BakeTask, timings: dict, notify: Callable[[str], None] | None) ->
     means = None
     if task.level_means:
         from .cubemap import luminance, solid_angle_weighted_mean
+        from .octahedral import level_mean
 
-        means = tuple(float(luminance(solid_angle_weighted_mean(level[..., :3]))) for level in result.chain)
+        mean = level_mean if task.settings.shape == "octahedral" else solid_angle_weighted_mean
+        means = tuple(float(luminance(mean(level[..., :3]))) for level in result.chain)
     warnings_ = ()
     ringing = sh_ringing_warning(task.input, result.sidecar)
     if ringing is not None:

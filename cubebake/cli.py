@@ -199,7 +199,18 @@ _BAKE_SECTIONS = (
     ("Input", ("layout", "rotate_y", "mirror_x")),
     (
         "Specular MIP chain",
-        ("size", "mips", "lobe", "alpha_max", "gloss_scale", "gloss_bias", "keep_base", "normalize", "exact"),
+        (
+            "size",
+            "mips",
+            "shape",
+            "lobe",
+            "alpha_max",
+            "gloss_scale",
+            "gloss_bias",
+            "keep_base",
+            "normalize",
+            "exact",
+        ),
     ),
     ("Diffuse (spherical harmonics, irradiance cube)", ("sh_order", "sh_window", "sh_window_param", "irradiance_size")),
     (
@@ -239,6 +250,14 @@ _SETTINGS_OPTIONS = (
     ),
     click.option(
         "--mips", metavar="M", type=int, default=None, help="Number of MIP levels.  [default: full chain down to 1x1]"
+    ),
+    click.option(
+        "--shape",
+        type=click.Choice(settings.SHAPES),
+        default="cube",
+        show_default=True,
+        help="The chain's levels: cube maps, or square octahedral maps (2N texels a side with a "
+        "1-texel gutter, as Godot's radiance maps; docs/octahedral.md).",
     ),
     click.option(
         "--lobe",

@@ -326,7 +326,7 @@ def needs_miplevel_cube(encoding: str, mip_count: int) -> bool:
     return spec.name != "r8"
 
 
-def miplevel_levels(sizes, mip_count: int) -> list[np.ndarray]:
+def miplevel_levels(sizes, mip_count: int, faces: int = 6) -> list[np.ndarray]:
     """The MIP-level cube of a chain: level m is an array (6, n_m, n_m, 1) float32 filled with m / (M - 1).
 
     sizes : face sizes n_m of levels 0 .. M-1 (len(sizes) == mip_count).
@@ -338,7 +338,7 @@ def miplevel_levels(sizes, mip_count: int) -> list[np.ndarray]:
     out = []
     for m, n in enumerate(sizes):
         value = m / (mip_count - 1) if mip_count > 1 else 0.0
-        out.append(np.full((6, n, n, 1), value, dtype=np.float32))
+        out.append(np.full((faces, n, n, 1), value, dtype=np.float32))
     return out
 
 
@@ -489,7 +489,7 @@ def encode_level(rgba: np.ndarray, encoding: str, range_: float | None) -> np.nd
     channels = 1 if spec.name == "r8" else None
     if (
         rgba.ndim != 4
-        or rgba.shape[0] != 6
+        or rgba.shape[0] not in (1, 6)
         or rgba.shape[1] != rgba.shape[2]
         or (rgba.shape[3] not in ((1,) if channels else (3, 4)))
     ):
@@ -498,8 +498,8 @@ def encode_level(rgba: np.ndarray, encoding: str, range_: float | None) -> np.nd
         raise ValueError("cannot encode NaN or infinite values")
     r = _check_range(spec, range_)
     n = rgba.shape[1]
-    out = np.empty((6, n, n, spec.bytes_per_texel), dtype=np.uint8)
-    for f in range(6):
+    out = np.empty((rgba.shape[0], n, n, spec.bytes_per_texel), dtype=np.uint8)
+    for f in range(rgba.shape[0]):
         x = rgba[f].astype(np.float64)
         if x.shape[-1] == 3:
             x = np.concatenate([x, np.zeros(x.shape[:2] + (1,))], axis=-1)
@@ -519,7 +519,7 @@ def decode_level(data: np.ndarray, encoding: str, range_: float | None) -> np.nd
     if (
         data.dtype != np.uint8
         or data.ndim != 4
-        or data.shape[0] != 6
+        or data.shape[0] not in (1, 6)
         or data.shape[1] != data.shape[2]
         or data.shape[3] != spec.bytes_per_texel
     ):
@@ -528,8 +528,8 @@ def decode_level(data: np.ndarray, encoding: str, range_: float | None) -> np.nd
         )
     r = _check_range(spec, range_)
     n = data.shape[1]
-    out = np.empty((6, n, n, 1 if spec.name == "r8" else 4), dtype=np.float32)
-    for f in range(6):
+    out = np.empty((data.shape[0], n, n, 1 if spec.name == "r8" else 4), dtype=np.float32)
+    for f in range(data.shape[0]):
         out[f] = _decode_face(data[f], spec, r)
     return out
 
@@ -590,16 +590,14 @@ def _clip_stats(levels: list[np.ndarray], limit: float) -> tuple[float, float, i
 
     Channel planes one at a time (a reduction over the last axis of 3 or 4 is several times
     slower in numpy), float32 differences, float64 sums over the solid angles."""
-    from .cubemap import texel_solid_angles
-
     energy = clipped = 0.0
     texels = clipped_texels = 0
     peak = 0.0
     limit32 = np.float32(min(limit, float(np.finfo(np.float32).max)))
     for level in levels:
         n = level.shape[1]
-        omega = texel_solid_angles(n)
-        for f in range(6):
+        omega = level_solid_angles(level)
+        for f in range(level.shape[0]):
             over_any = np.zeros((n, n), bool)
             for c in range(3):
                 plane = level[f, :, :, c]
@@ -630,10 +628,22 @@ def relative_errors(reference: np.ndarray, decoded: np.ndarray, floor) -> np.nda
     return np.abs(d - f).max(axis=-1) / np.maximum(f.max(axis=-1), floor)
 
 
+def level_solid_angles(level: np.ndarray) -> np.ndarray:
+    """(n, n) float64 solid angles of the texels of one face of a level (F, n, n, C): a cube face's
+    (F = 6), or those of an n x n octahedral map (F = 1, a level of the octahedral chain: its gutter
+    texels weigh as if the map filled the square, a close enough weighting for the range and the
+    decode statistics)."""
+    from .cubemap import texel_solid_angles
+    from .octahedral import texel_solid_angles as octahedral_solid_angles
+
+    n = level.shape[1]
+    return octahedral_solid_angles(n) if level.shape[0] == 1 else texel_solid_angles(n)
+
+
 def _floor(level: np.ndarray, omega: np.ndarray) -> float:
     """ERROR_FLOOR x the solid-angle-weighted mean of max_c f_c of a level (a positive number)."""
     brightness = np.maximum(np.maximum(level[..., 0], level[..., 1]), level[..., 2])  # (6, n, n)
-    mean = float(np.einsum("fji,ji->", brightness, omega) / (6.0 * omega.sum()))
+    mean = float(np.einsum("fji,ji->", brightness, omega) / (level.shape[0] * omega.sum()))
     return ERROR_FLOOR * mean if mean > 0 else ERROR_FLOOR
 
 
@@ -671,11 +681,9 @@ def _sample(level: np.ndarray, wanted: int) -> tuple[np.ndarray, np.ndarray, flo
     """(flat texel indices, their solid angles, the level's floor) of the texels of a level
     (6, n, n, C) that the decode error is measured on: all of them, or every k-th when there are
     more than ``wanted``, k coprime with n so that the samples do not line up with the grid."""
-    from .cubemap import texel_solid_angles
-
     n = level.shape[1]
-    omega = texel_solid_angles(n)
-    count = 6 * n * n
+    omega = level_solid_angles(level)
+    count = level.shape[0] * n * n
     step = max(1, -(-count // wanted))
     while math.gcd(step, n) != 1:
         step += 1
@@ -799,7 +807,8 @@ class EncodedChain:
 
 
 def encode_chain(levels: list[np.ndarray], encoding: str, range_: float | None = None) -> EncodedChain:
-    """Encode a MIP chain (M arrays (6, n_m, n_m, 4) float32, alpha = m / (M - 1)).
+    """Encode a MIP chain (M arrays (6, n_m, n_m, 4) float32, alpha = m / (M - 1); (1, n_m, n_m, 4)
+    for the octahedral chain's square levels).
 
     Chooses R (:func:`choose_range`), encodes every level, and builds the R8 MIP-level cube when
     :func:`needs_miplevel_cube`; rgb10a2 then stores alpha = 1. For the scaled encodings the
@@ -815,7 +824,8 @@ def encode_chain(levels: list[np.ndarray], encoding: str, range_: float | None =
         encoded.append(encode_level(level, encoding, info.range))
     miplevel = None
     if separate:
-        miplevel = [encode_level(lv, "r8", None) for lv in miplevel_levels([lv.shape[1] for lv in levels], count)]
+        sizes = [lv.shape[1] for lv in levels]
+        miplevel = [encode_level(lv, "r8", None) for lv in miplevel_levels(sizes, count, levels[0].shape[0])]
     errors = decode_errors(levels, encoded, encoding, info.range) if ENCODING_SPECS[encoding].scaled else None
     return EncodedChain(encoding, info, encoded, miplevel, errors)
 

@@ -125,10 +125,18 @@ def write_exr_cube(path: str | os.PathLike, levels, half: bool = True) -> None:
 
 
 def write_chain_exr(folder: pathlib.Path, name: str, chain: list[np.ndarray], encoding: str) -> Output:
-    """The chain as ``<name>.exr`` (RGBA, alpha = MIP level)."""
+    """The chain as ``<name>.exr`` (RGBA, alpha = MIP level): a MIP-mapped cube, or for the
+    octahedral chain ((S_m, S_m, 4) levels) a 2-D MIP-mapped image completed down to 1 x 1
+    (cubebake.octahedral.complete_levels, ``cubebake:levels`` = the chain's M)."""
     enc, half = exr_encoding(encoding)
     path = folder / file_name(name, "specular", "exr")
-    write_exr_cube(path, chain, half=half)
+    if np.ndim(chain[0]) == 3:
+        from .io.exr import write_exr_mipmapped
+        from .octahedral import GUTTER, complete_levels
+
+        write_exr_mipmapped(path, complete_levels(chain), half=half, given=len(chain), gutter=GUTTER)
+    else:
+        write_exr_cube(path, chain, half=half)
     return Output(
         path, "exr", "specular", f"RGBA {'half' if half else 'float'}", len(chain), enc, "linear", 1.0, "alpha"
     )
@@ -215,7 +223,8 @@ def write_texture_outputs(
     """Encode the chain (and the irradiance cube, and the MIP-level cube when needed) once and
     write them in every requested texture container; returns the records in write order.
 
-    chain : M arrays (6, n_m, n_m, 4) float32, normalized linear RGB, alpha = m / (M - 1).
+    chain : M arrays (6, n_m, n_m, 4) float32, normalized linear RGB, alpha = m / (M - 1); or
+        (S_m, S_m, 4) for the octahedral chain (a 2-D texture with MIP levels in DDS and KTX2).
     irradiance : (6, n, n, 3) float32 or None.
     encoding : one of settings.ENCODINGS; containers : any of "exr", "dds", "ktx2" (exr is
         written by :func:`write_chain_exr`).
@@ -232,6 +241,8 @@ def write_texture_outputs(
         return []
     folder = pathlib.Path(folder)
     count = len(chain)
+    if np.ndim(chain[0]) == 3:  # the octahedral chain: square 2-D levels, written with faceCount 1
+        chain = [level[None] for level in chain]
     specular = encode_chain(chain, encoding, range_)
     irr = None
     if irradiance is not None:

@@ -40,7 +40,9 @@ class BakeResult:
     sidecar : the sidecar dictionary (as written to ``sidecar_path``).
     sidecar_path : path of the JSON sidecar.
     outputs : every file written, sidecar last.
-    chain : M arrays (6, n_m, n_m, 4) float32: normalized (if requested) linear RGB, alpha = m / (M - 1).
+    chain : M arrays (6, n_m, n_m, 4) float32: normalized (if requested) linear RGB, alpha = m / (M - 1);
+        with ``shape="octahedral"`` M arrays (S_m, S_m, 4), S_m = (2N) >> m: square octahedral maps
+        with a 1-texel gutter (cubebake.octahedral).
     irradiance : (6, n, n, 3) float32 diffuse irradiance cube E(n) = integral L max(n.w, 0) dw by
         exact cosine convolution (a constant radiance c gives pi c), normalized like the chain;
         None when irradiance_size is 0.
@@ -179,12 +181,13 @@ def level_table(settings: BakeSettings) -> list[dict]:
 
 
 def with_mip_alpha(levels: list[np.ndarray]) -> list[np.ndarray]:
-    """Append alpha = m / (M - 1) (0 when M = 1) to each RGB level: M arrays (6, n, n, 4) float32."""
+    """Append alpha = m / (M - 1) (0 when M = 1) to each RGB level: M arrays (6, n, n, 4) float32
+    (or (S, S, 4) for the octahedral chain's (S, S, 3) levels)."""
     count = len(levels)
     out = []
     for m, rgb in enumerate(levels):
         alpha = np.float32(m / (count - 1)) if count > 1 else np.float32(0.0)
-        rgba = np.empty(rgb.shape[:3] + (4,), dtype=np.float32)
+        rgba = np.empty(rgb.shape[:-1] + (4,), dtype=np.float32)
         texels, source = rgba.reshape(-1, 4), rgb.reshape(-1, 3)
         for c in range(3):  # one channel at a time: 2.4x faster than rgba[..., :3] = rgb
             texels[:, c] = source[:, c]
@@ -307,11 +310,23 @@ def _bake(
         from .prefilter import filter_chain
 
         scale = (1.0 / divisor).astype(np.float32)
-        chain_rgb = [np.multiply(level, scale, out=level) for level in filter_chain(plan, sums, texels)]
+        if settings.shape == "octahedral":  # the lobe sums at the octahedral texels (docs/octahedral.md)
+            from . import octahedral
+
+            sides = octahedral.level_sides(settings.size, len(levels))
+            kept = int(settings.keep_base)  # level 0 is then the kept base, inserted below
+            chain_rgb = octahedral.filter_levels(plan, sums, texels, sides[kept:])
+        else:
+            chain_rgb = filter_chain(plan, sums, texels)
+        chain_rgb = [np.multiply(level, scale, out=level) for level in chain_rgb]
         if settings.keep_base:  # level 0 is the input resampled to N, unfiltered (a mirror)
             from .resample import to_cube
 
             base = to_cube(env, settings.size, rotate_y=settings.rotate_y, mirror_x=settings.mirror_x)
+            if settings.shape == "octahedral":  # the cube resampled area-correctly to the level's core
+                from .resample import cube_to_octahedral
+
+                base = octahedral.add_gutter(cube_to_octahedral(base, octahedral.core_size(sides[0])))
             chain_rgb.insert(0, np.multiply(base, scale, out=base))
         chain = with_mip_alpha(chain_rgb)
         del chain_rgb
@@ -438,6 +453,7 @@ def _sidecar(state: _Chain, diffuse: _Diffuse, timings: dict | None) -> dict:
         },
         "face_size": settings.size,
         "mip_count": len(state.chain),
+        "shape": _shape_entry(settings, len(state.chain)),
         "lobe": settings.lobe,
         "mapping": settings.mapping,
         "alpha_max": settings.alpha_max,
@@ -453,6 +469,21 @@ def _sidecar(state: _Chain, diffuse: _Diffuse, timings: dict | None) -> dict:
         "sh": diffuse.sh_entry,
         "irradiance_size": settings.irradiance_size,
         "settings": settings.record(),
+    }
+
+
+def _shape_entry(settings: BakeSettings, count: int) -> dict:
+    """The sidecar's ``shape``: cube, or the octahedral chain's sides, gutter and mapping."""
+    if settings.shape != "octahedral":
+        return {"kind": "cube"}
+    from .octahedral import GUTTER, level_sides
+
+    return {
+        "kind": "octahedral",
+        "sides": level_sides(settings.size, count),
+        "gutter": GUTTER,
+        "mapping": "Godot oct_inc.glsl vec3_to_oct: centre +Z, u +X, v +Y (row 0 first), corners -Z",
+        "uv": "(1 + (S - 2) (1 + oct) / 2) / S",
     }
 
 

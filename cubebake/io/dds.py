@@ -80,7 +80,8 @@ def dds_bytes(levels, encoding: str, legacy: bool = False) -> bytes:
     else:
         pixelformat = struct.pack("<II4sIIIII", PIXELFORMAT_SIZE, DDPF_FOURCC, b"DX10", 0, 0, 0, 0, 0)
     caps = DDSCAPS_COMPLEX | DDSCAPS_TEXTURE | (DDSCAPS_MIPMAP if count > 1 else 0)
-    caps2 = DDSCAPS2_CUBEMAP | DDSCAPS2_CUBEMAP_ALLFACES
+    faces = levels[0].shape[0]  # 6: a cube map; 1: a 2-D texture (the octahedral chain)
+    caps2 = DDSCAPS2_CUBEMAP | DDSCAPS2_CUBEMAP_ALLFACES if faces == 6 else 0
     header = (
         struct.pack("<7I44x", HEADER_SIZE, flags, n0, n0, pitch, 0, count)
         + pixelformat
@@ -94,21 +95,22 @@ def dds_bytes(levels, encoding: str, legacy: bool = False) -> bytes:
                 "<5I",
                 spec.dxgi_format,
                 D3D10_RESOURCE_DIMENSION_TEXTURE2D,
-                DDS_RESOURCE_MISC_TEXTURECUBE,
+                DDS_RESOURCE_MISC_TEXTURECUBE if faces == 6 else 0,
                 1,
                 alpha_mode,
             )
         )
-    for f in range(6):
+    for f in range(faces):
         for level in levels:
             parts.append(np.ascontiguousarray(level[f]).tobytes())
     return b"".join(parts)
 
 
 def write_dds(path: str | os.PathLike, levels, encoding: str, legacy: bool = False) -> None:
-    """Write a DDS cube map atomically.
+    """Write a DDS cube map (or a square 2-D texture) atomically.
 
-    levels : M arrays (6, n_m, n_m, B) uint8 of encoded texels (encode.encode_level), largest first.
+    levels : M arrays (6, n_m, n_m, B) uint8 of encoded texels (encode.encode_level), largest first;
+        (1, n_m, n_m, B) for a 2-D texture (no cube flags, the octahedral chain).
     encoding : one of settings.ENCODINGS or "r8" (chooses the DXGI format).
     legacy : write the pre-DX10 header (rgba8, rgbm and r8 only; SettingsError otherwise).
     """

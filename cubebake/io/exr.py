@@ -316,3 +316,91 @@ def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
     finally:
         inp.close()
     return levels
+
+
+# -- 2-D MIP-mapped images (the octahedral chain) -----------------------------------------------
+
+OCTAHEDRAL_ATTRIBUTE = "cubebake:octahedral_gutter"
+"""Header attribute of an octahedral chain: the gutter, in texels, around each level's map."""
+
+
+def write_exr_mipmapped(
+    path: str | os.PathLike, levels, half: bool = True, given: int | None = None, gutter: int | None = None
+) -> None:
+    """Write a complete 2-D MIP chain as one tiled, MIP-mapped (ROUND_DOWN) OpenEXR image, atomically.
+
+    levels : (S.bit_length() for S = the larger side) ndarrays (H_m, W_m, C) float32, C = 3 or 4,
+        of max(H >> m, 1) x max(W >> m, 1) texels (the caller completes a short chain);
+    given : how many levels are the caller's own (``cubebake:levels``); gutter : recorded as
+        ``cubebake:octahedral_gutter`` when given. Same tiling and compression as the cube file.
+    """
+    path = pathlib.Path(path)
+    if path.suffix.lower() != ".exr":
+        raise OutputError("an OpenEXR image must be named .exr", path=path, fix="name the output .exr")
+    images = [np.ascontiguousarray(level, dtype=np.float32) for level in levels]
+    h, w, c = images[0].shape
+    if c not in (3, 4) or len(images) != max(h, w).bit_length():
+        raise ValueError(f"write_exr_mipmapped: {len(images)} levels of {images[0].shape}: need a full chain")
+    for m, img in enumerate(images):
+        if img.shape != (max(h >> m, 1), max(w >> m, 1), c):
+            raise ValueError(
+                f"write_exr_mipmapped: level {m} is {img.shape}, expected {(max(h >> m, 1), max(w >> m, 1), c)}"
+            )
+    oiio = _oiio()
+    names = ("R", "G", "B", "A")[:c]
+
+    def spec_for(img):
+        spec = oiio.ImageSpec(img.shape[1], img.shape[0], c, "half" if half else "float")
+        spec.channelnames = names
+        spec.tile_width = TILE
+        spec.tile_height = TILE
+        spec.attribute("compression", CUBE_COMPRESSION)
+        spec.attribute("DateTime", "")
+        spec.attribute("textureformat", "Plain Texture")
+        spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN
+        spec.attribute(LEVELS_ATTRIBUTE, len(images) if given is None else int(given))
+        if gutter is not None:
+            spec.attribute(OCTAHEDRAL_ATTRIBUTE, int(gutter))
+        return spec
+
+    with atomic_path(path) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None:
+            raise OutputError(f"cannot create the writer ({oiio.geterror()})", path=path)
+        try:
+            for m, img in enumerate(images):
+                mode = "create" if m == 0 else "appendmiplevel"
+                if not out.open(str(tmp), spec_for(img), mode):
+                    raise OutputError(f"cannot open MIP level {m} for writing ({out.geterror()})", path=path)
+                if not out.write_image(img):
+                    raise OutputError(f"writing MIP level {m} failed ({out.geterror()})", path=path)
+        finally:
+            out.close()
+            del out
+
+
+def read_exr_mipmapped(path: str | os.PathLike) -> tuple[list[np.ndarray], dict]:
+    """Read a 2-D MIP-mapped OpenEXR image: (the ``cubebake:levels`` levels (or all) as (H_m, W_m, C)
+    float32, {"levels": total, "gutter": the octahedral gutter or None})."""
+    from .read import mip_level_count, oiio_error, open_input
+
+    path = os.fspath(path)
+    inp, spec = open_input(path)
+    try:
+        nch = int(spec.nchannels)
+        total = mip_level_count(inp)
+        given = spec.getattribute(LEVELS_ATTRIBUTE)
+        gutter = spec.getattribute(OCTAHEDRAL_ATTRIBUTE)
+        count = given if isinstance(given, int) and 1 <= given <= total else total
+        levels = []
+        for m in range(count):
+            if not inp.seek_subimage(0, m):
+                raise FormatError(f"cannot seek to MIP level {m} ({oiio_error(inp)})", path=path)
+            s = inp.spec()
+            data = inp.read_image(0, m, 0, nch, "float")
+            if data is None:
+                raise FormatError(f"cannot read MIP level {m} ({oiio_error(inp)})", path=path)
+            levels.append(np.asarray(data, np.float32).reshape(s.height, s.width, nch))
+    finally:
+        inp.close()
+    return levels, {"levels": total, "gutter": gutter}

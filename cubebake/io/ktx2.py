@@ -177,7 +177,8 @@ def ktx2_bytes(levels, encoding: str, key_values: dict | None = None) -> bytes:
         position += length
     parts = [
         IDENTIFIER,
-        struct.pack("<9I", spec.vk_format, spec.type_size, n0, n0, 0, 0, 6, count, 0),
+        # faceCount 6 for a cube, 1 for a 2-D texture (levels (1, n, n, B): the octahedral chain)
+        struct.pack("<9I", spec.vk_format, spec.type_size, n0, n0, 0, 0, levels[0].shape[0], count, 0),
         struct.pack("<4I2Q", dfd_offset, len(dfd), kvd_offset, len(kvd), 0, 0),
     ]
     parts += [struct.pack("<3Q", placed[m][0], placed[m][1], placed[m][1]) for m in range(count)]
@@ -192,9 +193,10 @@ def ktx2_bytes(levels, encoding: str, key_values: dict | None = None) -> bytes:
 
 
 def write_ktx2(path: str | os.PathLike, levels, encoding: str, key_values: dict | None = None) -> None:
-    """Write a KTX2 cube map atomically.
+    """Write a KTX2 cube map (or a square 2-D texture) atomically.
 
-    levels : M arrays (6, n_m, n_m, B) uint8 of encoded texels, largest first.
+    levels : M arrays (6, n_m, n_m, B) uint8 of encoded texels, largest first; (1, n_m, n_m, B)
+        for a 2-D texture (faceCount 1, the octahedral chain).
     encoding : one of settings.ENCODINGS or "r8" (chooses vkFormat, typeSize and the DFD).
     key_values : extra metadata, str values (written NUL-terminated UTF-8) or bytes (as is); e.g.
         ``{"cubebake": cubebake_metadata(...)}``. KTXorientation ("rd") and KTXwriter are added.

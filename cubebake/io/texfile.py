@@ -73,7 +73,8 @@ class TextureFile:
 def check_levels(levels, encoding: str) -> tuple[EncodingSpec, int]:
     """Validate encoded levels for a writer: (spec, face size of level 0).
 
-    levels : M arrays (6, n_m, n_m, B) uint8 with n_m = max(n_0 >> m, 1), M <= floor(log2 n_0) + 1.
+    levels : M arrays (F, n_m, n_m, B) uint8 with n_m = max(n_0 >> m, 1), M <= floor(log2 n_0) + 1,
+    F = 6 (a cube) or 1 (a square 2-D texture: the octahedral chain), the same F for every level.
     Raises ValueError (a programming error of the caller, not a user error).
     """
     spec = encoding_spec(encoding)
@@ -82,8 +83,9 @@ def check_levels(levels, encoding: str) -> tuple[EncodingSpec, int]:
     n0 = levels[0].shape[1] if np.ndim(levels[0]) == 4 else 0
     if n0 < 1 or len(levels) > int(n0).bit_length():
         raise ValueError(f"{len(levels)} levels do not fit a face of size {n0}")
+    faces = 1 if levels[0].shape[0] == 1 else 6
     for m, level in enumerate(levels):
-        want = (6, max(n0 >> m, 1), max(n0 >> m, 1), spec.bytes_per_texel)
+        want = (faces, max(n0 >> m, 1), max(n0 >> m, 1), spec.bytes_per_texel)
         if not isinstance(level, np.ndarray) or level.dtype != np.uint8 or level.shape != want:
             got = getattr(level, "shape", None), getattr(level, "dtype", None)
             raise ValueError(f"level {m} must be a {want} uint8 array for {encoding}, got {got}")

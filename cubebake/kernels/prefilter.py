@@ -115,6 +115,21 @@ in an ``exact`` test."""
 
 _FACE_HALF_ANGLE = 0.9553166181245093  # acos(1 / sqrt 3): every direction of a face is this close to its axis
 
+TAP_FACE_AXES = np.array(
+    [
+        [[1, 0, 0], [0, 0, -1], [0, -1, 0]],
+        [[-1, 0, 0], [0, 0, 1], [0, -1, 0]],
+        [[0, 1, 0], [1, 0, 0], [0, 0, 1]],
+        [[0, -1, 0], [1, 0, 0], [0, 0, -1]],
+        [[0, 0, 1], [1, 0, 0], [0, -1, 0]],
+        [[0, 0, -1], [-1, 0, 0], [0, -1, 0]],
+    ],
+    dtype=np.float64,
+)
+"""The cube faces (c, u, v) the taps' cells lie on: cubebake.cubemap.FACE_AXES (tests/test_octahedral.py
+checks they agree). The output grid's ``face_axes`` may differ (any affine patches c + s u + t v
+whose angles are at most their face-coordinate distances: the octahedral chain's)."""
+
 # lane buffer fields (each LANES wide): direction, R R^T products, four row accumulators (N_c, A)
 _RX, _RY, _RZ, _PXX, _PYY, _PZZ, _PXY, _PXZ, _PYZ, _A0, _A1, _A2, _A3 = range(13)
 _LANE_FIELDS = 13
@@ -593,7 +608,7 @@ def _filter_tile(tap_set, grid, lobe, bright_set, f, ti, tj, out, scratch):
     e32 = np.float32(exponent) if moments else np.float32(0.0)
     z_scale = np.float32(exponent / 64.0)
     c2 = np.float32(0.5 * exponent * (exponent - 1.0)) if moments else np.float32(0.0)
-    visited = _block_taps(tap_set, grid[0], lobe, ax, ay, az, radius, z_scale, e32, c2, buf, acc)
+    visited = _block_taps(tap_set, TAP_FACE_AXES, lobe, ax, ay, az, radius, z_scale, e32, c2, buf, acc)
     if cells.shape[0] > 0:
         visited += _bright_taps(
             bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide, buf, acc
@@ -937,7 +952,9 @@ def filter_level(tap_set, grid, lobe, bright_set, divide=True):
     grid = (face_axes, n, origin, spacing): point (f, j, i) is the direction of c_f + s u_f + t v_f
     with s = origin + i spacing and t = origin + j spacing (an output level of face size n:
     origin = 1 / n - 1, spacing = 2 / n; points beyond the face, |s| > 1, are directions on its
-    neighbours).
+    neighbours). face_axes (6, 3, 3) need not be the cube's (the taps' cells always are,
+    TAP_FACE_AXES): any six affine patches whose angles between points are at most their
+    distances in (s, t) (the tile bounds assume it), e.g. the octahedral chain's.
 
     tap_set = (taps, starts, edges, margin): taps (T, TAP_FIELDS) float32 tap records (moment
     blocks or point taps) kept in the cells of a B x B grid per face, cell (g, row j, column i)
