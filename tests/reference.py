@@ -22,10 +22,12 @@ Directions and solid angles, from the conventions (docs/conventions.md):
   crosses the texel).
 * octahedral N x N: a = 2 (i + 1/2) / N - 1 (+X), b = 2 (j + 1/2) / N - 1 (+Y), the point
   (a, b, 1 - |a| - |b|) on the octahedron, folded out for |a| + |b| > 1 (x = sgn a (1 - |b|),
-  y = sgn b (1 - |a|)), normalized; Omega = the sum over a 16 x 16 subdivision of the texel of
-  the two spherical triangles of each sub-square's corner directions (L'Huilier's theorem),
-  each square cut along the diagonal parallel to its quadrant's fold line |a| + |b| = 1, so that
-  no triangle crosses a fold (the grid lines meet the folds at sub-square corners: 16 N is even).
+  y = sgn b (1 - |a|)), normalized; Omega = the sum over a 16 x 16 subdivision of the texel
+  (4 x 4 above 32 texels) of the two spherical triangles of each sub-square's corner directions
+  (L'Huilier's theorem), each square cut along the diagonal parallel to its quadrant's fold line
+  |a| + |b| = 1, so that no triangle crosses a fold (the grid lines meet the folds at sub-square
+  corners: the subdivision is even). Straight lines of one fold's triangle map to great circles
+  (a plane through the origin cuts the octahedron's face in a line), so each triangle is exact.
 """
 
 from __future__ import annotations
@@ -152,8 +154,9 @@ def _lhuilier(p, q, r):
     return 4.0 * np.arctan(np.sqrt(np.maximum(t, 0.0)))
 
 
-def octahedral_texels(n: int, sub: int = 16) -> tuple[np.ndarray, np.ndarray]:
+def octahedral_texels(n: int, sub: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(directions (n, n, 3), solid angles (n, n)) of an n x n octahedral map (see the module docstring)."""
+    sub = (16 if n <= 32 else 4) if sub is None else sub
     c = (np.arange(n) + 0.5) * 2.0 / n - 1.0
     d = _unit(_octahedral_point(c[None, :], c[:, None]))
     g = n * sub

@@ -138,3 +138,22 @@ QA_PROBE_L1 = 0.04  # a 256-texel angular probe made from a 64-face cube of stud
 QA_PROBE_MAX = 0.04  # ... largest |a - b| / max |a| per level (measured 2.5e-2)
 QA_CONVERTED_SH = 2e-3  # SH coefficients, max |dL_lm| / L00, coarser and probe cases (measured 6.1e-4, 5.9e-4)
 QA_CONVERTED_AVERAGE = 1e-3  # average_rgb, relative (measured 2e-4 and 1.4e-4)
+
+
+# -- Octahedral maps (octahedral.py, --layout / --out-layout octahedral, --shape octahedral) --------
+OCTAHEDRAL_SOLID_ANGLE = 1e-10  # closed-form texel solid angles vs the L'Huilier subdivision reference,
+#   relative per texel (both exact up to rounding: measured 2.5e-13 at 33 texels)
+OCTAHEDRAL_DENSITY_MIDPOINT = 1e-5  # ... vs a 300 x 300 midpoint rule of the density 1 / |P|^3, relative
+#   (the rule's O(h^2) error; measured up to 1.1e-6)
+OCTAHEDRAL_ENERGY = 1e-3  # cube -> octahedral -> cube through convert: solid-angle-weighted sum per channel,
+#   relative (the brief's 0.1 %; balanced midpoint rule: measured 4.6e-6 there, 3.1e-4 back)
+OCTAHEDRAL_CHAIN_VS_CUBE_RMS = 5e-3  # bilinear lookups of the octahedral and the cube chain of a smooth map
+#   at random directions, relative luminance, levels of >= 16 faces: RMS (the brief's 0.5 %; measured
+#   5.6e-4 and 2.0e-3 at 32 and 16 faces) ...
+OCTAHEDRAL_CHAIN_VS_CUBE_MAX = 0.025  # ... and largest: bilinear interpolation errs to first order across
+#   the creases of both maps (the octahedron's edges, the cube's), measured 0.81 % and 1.6 %
+OCTAHEDRAL_SEAM_RATIO = 2.0  # largest step of a bilinear lookup along an arc crossing a fold line / the
+#   largest step 2 to 8 samples around it: measured 1.02 with the gutter, 1e10 without (clamped edges)
+OCTAHEDRAL_INPUT_VS_LATLONG = 0.02  # the bake of an octahedral map converted from a smooth lat-long vs the
+#   lat-long's own bake, relative luminance per texel (the conversion's resampling: measured 1.3 % at
+#   the sharpest level, <= 0.26 % below)
