@@ -1,7 +1,7 @@
 """The octahedral chain two ways against the input-texel brute force (docs/octahedral.md).
 
 For every level of ``--shape octahedral`` at SIZE faces: the lobe sums evaluated at the
-octahedral texel centres (what a bake does, cubebake.octahedral.filter_levels), and the cube chain
+octahedral texel centres (what a bake does, cubebake.prefilter.octahedral_chain), and the cube chain
 at N and at 2N looked up bilinearly there (cubebake.resample.sample_cube_bilinear); each against
 tests/reference.py's prefilter_reference at 300 random core texels, relative luminance error
 (floor 1e-4 of the level's largest), RMS and max. Prints the wall time of each chain too.
@@ -46,7 +46,7 @@ def main(path: str = "sample_envmaps/sun_sky.hdr", size: int = 64) -> None:
     plan = prefilter.plan_chain(texels, exponents, sizes)
     sums = bin_texels(texels, plan.block_sets, bright=plan.bright)
     t0 = time.perf_counter()
-    direct = octahedral.filter_levels(plan, sums, texels, sides)
+    direct = prefilter.octahedral_chain(plan, sums, texels, sides)
     t1 = time.perf_counter()
     cube = prefilter.filter_chain(plan, sums, texels)
     t2 = time.perf_counter()

@@ -137,8 +137,8 @@ def convert(
     """Convert ``input_path`` (any layout, or a ``{face}`` pattern) to ``output_path``.
 
     layout : force the input layout (None: detect). size : output face size, the height of
-    a lat-long output or the side of an octahedral one (None: matching the input, see the module docstring). out_layout : one of
-    OUT_LAYOUTS (None: the input's layout, or latlong). rotate_y, mirror_x : orientation applied
+    a lat-long output or the side of an octahedral one (None: matching the input, see the module
+    docstring). out_layout : one of OUT_LAYOUTS (None: the input's layout, or latlong). rotate_y, mirror_x : orientation applied
     to input directions (:func:`cubebake.resample.orientation_matrix`).
     Nothing is written when any error is raised (InputError, SettingsError, OutputError).
     """

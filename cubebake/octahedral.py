@@ -156,6 +156,13 @@ def _signed_corner(a, b) -> np.ndarray:
     return _sgn(a) * _sgn(b) * quadrant_solid_angle(np.abs(a), np.abs(b))
 
 
+def rectangle_solid_angle(a0, b0, a1, b1) -> np.ndarray:
+    """Exact solid angle (sr) of the rectangles [a0, a1] x [b0, b1] of octahedral coordinates
+    (arrays broadcast): G(a1, b1) - G(a0, b1) - G(a1, b0) + G(a0, b0) (module docstring)."""
+    a0, b0, a1, b1 = (np.asarray(v, dtype=np.float64) for v in (a0, b0, a1, b1))
+    return _signed_corner(a1, b1) - _signed_corner(a0, b1) - _signed_corner(a1, b0) + _signed_corner(a0, b0)
+
+
 def texel_solid_angles(n: int) -> np.ndarray:
     """Exact solid angle (n, n) float64 (sr) of every texel of an n x n octahedral map, [row j,
     column i] (closed form, module docstring); the n^2 values sum to 4 pi. Read-only, cached."""
@@ -349,13 +356,3 @@ def assemble_patches(outputs, side: int) -> np.ndarray:
         quadrant = np.where(inside[..., None], patches[p], lower)
         core[np.ix_(rows, cols)] = quadrant
     return core
-
-
-def filter_levels(plan, sums, texels, sides) -> list[np.ndarray]:
-    """The octahedral chain's levels (S_m, S_m, 3) float32 with their gutters, the prefilter
-    evaluated at every core texel's own centre direction (:func:`patch_grids`,
-    :func:`cubebake.prefilter.filter_chain_at`) for the levels of ``plan`` (``sides`` per level)."""
-    from .prefilter import filter_chain_at
-
-    outputs = filter_chain_at(plan, sums, texels, [patch_grids(side) for side in sides])
-    return [add_gutter(assemble_patches(out, side)) for out, side in zip(outputs, sides)]

@@ -307,7 +307,7 @@ def _bake(
         sh_radiance = coefficients(sums) if sums.sh_moments is not None else None
 
     with _stage(timings, "prefilter"):
-        from .prefilter import filter_chain
+        from .prefilter import filter_chain, octahedral_chain
 
         scale = (1.0 / divisor).astype(np.float32)
         if settings.shape == "octahedral":  # the lobe sums at the octahedral texels (docs/octahedral.md)
@@ -315,7 +315,7 @@ def _bake(
 
             sides = octahedral.level_sides(settings.size, len(levels))
             kept = int(settings.keep_base)  # level 0 is then the kept base, inserted below
-            chain_rgb = octahedral.filter_levels(plan, sums, texels, sides[kept:])
+            chain_rgb = octahedral_chain(plan, sums, texels, sides[kept:])
         else:
             chain_rgb = filter_chain(plan, sums, texels)
         chain_rgb = [np.multiply(level, scale, out=level) for level in chain_rgb]

@@ -398,6 +398,16 @@ def filter_chain_at(plan: ChainPlan, sums, texels: InputTexels, grids) -> list[l
     return chain
 
 
+def octahedral_chain(plan: ChainPlan, sums, texels: InputTexels, sides) -> list[np.ndarray]:
+    """The octahedral chain's levels (S_m, S_m, 3) float32 with their gutters (``sides`` S_m per
+    level of ``plan``): the lobe sums at every core texel's own centre direction, through the
+    eight affine patches of :func:`cubebake.octahedral.patch_grids` (:func:`filter_chain_at`)."""
+    from .octahedral import add_gutter, assemble_patches, patch_grids
+
+    outputs = filter_chain_at(plan, sums, texels, [patch_grids(side) for side in sides])
+    return [add_gutter(assemble_patches(out, side)) for out, side in zip(outputs, sides)]
+
+
 def divide_sums(sums: np.ndarray) -> np.ndarray:
     """(6, n, n, 3) float32 N / A of a level's lobe sums N (RGB) and A (6, n, n, SUMS) float32
     (0 where A = 0: no tap within the cutoff)."""

@@ -496,10 +496,8 @@ def cube_to_octahedral(faces: np.ndarray, side: int) -> np.ndarray:
         r, cc = grid_index(first, end)
         if sub_omega is not None:
             return sub_omega[r, cc].reshape(-1)
-        e = np.linspace(-1.0, 1.0, g + 1)
-        corner = octahedral._signed_corner  # the same closed form, per sub-cell
-        a0, a1, b0, b1 = e[cc], e[cc + 1], e[r], e[r + 1]
-        return (corner(a1, b1) - corner(a0, b1) - corner(a1, b0) + corner(a0, b0)).reshape(-1)
+        e = np.linspace(-1.0, 1.0, g + 1)  # the same closed form, per sub-cell
+        return octahedral.rectangle_solid_angle(e[cc], e[r], e[cc + 1], e[r + 1]).reshape(-1)
 
     omega_in = np.broadcast_to(cubemap.texel_solid_angles(m)[None], (6, m, m)).reshape(-1)
     pixels = faces.reshape(-1, c).astype(np.float64)

@@ -27,7 +27,7 @@ OUT_LAYOUTS = ("latlong", "hcross", "vcross", "hstrip", "vstrip", "faces", "exrc
 
 SHAPES = ("cube", "octahedral")
 """What the chain's levels are (``--shape``): cube faces, or square octahedral maps with a 1-texel
-gutter (cubebake.octahedral; level m is 2 n_m texels a side for the cube level's face size n_m)."""
+gutter (cubebake.octahedral; level m is (2 N) >> m texels a side for the face size N)."""
 
 LOBE_EXPONENT_SCALE = {"phong": 1.0, "blinn": 0.25}
 """The prefilter lobes (``--lobe``) and the exponent e = scale * alpha_p each filters with (the

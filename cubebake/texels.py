@@ -52,8 +52,8 @@ octahedral map is read like a probe, from a per-texel table of directions and so
 class InputTexels:
     """The texels of an input map as the kernels read them.
 
-    kind : "latlong", "cube", "probe" or "octahedral"; pixels : (K, 3) float32 linear radiance, flat in storage
-    order (a lat-long or probe image row by row; a cube face by face); shape : the map's shape
+    kind : "latlong", "cube", "probe" or "octahedral"; pixels : (K, 3) float32 linear radiance,
+    flat in storage order (a lat-long, probe or octahedral image row by row; a cube face by face); shape : the map's shape
     ((H, W) or (6, N, N)); width : texels per storage row (W, or N for a cube); rows, cols,
     grid : the geometry tables of :mod:`cubebake.kernels.texels`; transform : (3, 3) float64,
     input direction -> output direction (``resample.orientation_matrix``); texel_angle : the
@@ -167,7 +167,8 @@ def cube_texels(faces: np.ndarray) -> InputTexels:
 
 
 def texels_of(kind: str, pixels: np.ndarray, transform: np.ndarray) -> InputTexels:
-    """InputTexels of ``pixels`` ((H, W, 3) for latlong / probe / octahedral (H = W), (6, N, N, 3) for cube)."""
+    """InputTexels of ``pixels`` ((H, W, 3) for latlong, probe and octahedral (H = W); (6, N, N, 3)
+    for cube)."""
     if kind not in KINDS:
         raise ValueError(f"unknown texel kind {kind!r}")
     pixels = np.asarray(pixels)
