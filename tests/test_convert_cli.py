@@ -36,7 +36,9 @@ def cube_file(tmp_path, rng):
     return tmp_path / "in.exr", faces
 
 
-@pytest.mark.parametrize("out_layout", [lay for lay in OUT_LAYOUTS if lay != "latlong"])
+@pytest.mark.parametrize(
+    "out_layout", [lay for lay in OUT_LAYOUTS if lay not in ("latlong", "octahedral")]
+)  # resampled
 def test_pure_layout_changes_are_exact(tmp_path, cube_file, out_layout):
     path, faces = cube_file
     out = tmp_path / ("out_{face}.exr" if out_layout == "faces" else "out.exr")
