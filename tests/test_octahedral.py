@@ -386,3 +386,14 @@ def test_settings_errors(tmp_path):
         cubebake.BakeSettings(shape="sphere")
     assert cubebake.BakeSettings(size=16, shape="octahedral").mip_count == 4
     assert cubebake.BakeSettings(size=16).mip_count == 5
+
+
+def test_same_bytes_at_any_thread_count(tmp_path):
+    path = tmp_path / "sun.exr"
+    write_oiio(path, _sharp_latlong(16))
+    files = []
+    for threads in (1, 2):
+        out = tmp_path / f"t{threads}"
+        cubebake.bake(path, out, size=8, shape="octahedral", threads=threads, formats=("exr", "ktx2"))
+        files.append([(out / name).read_bytes() for name in ("sun.exr", "sun.ktx2")])
+    assert files[0] == files[1]
