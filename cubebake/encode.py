@@ -403,7 +403,7 @@ def needs_miplevel_cube(encoding: str, mip_count: int) -> bool:
     return spec.name != "r8"
 
 
-def miplevel_levels(sizes, mip_count: int) -> list[np.ndarray]:
+def miplevel_levels(sizes, mip_count: int, faces: int = 6) -> list[np.ndarray]:
     """The MIP-level cube of a chain: level m is an array (6, n_m, n_m, 1) float32 filled with m / (M - 1).
 
     sizes : face sizes n_m of levels 0 .. M-1 (len(sizes) == mip_count).
@@ -415,7 +415,7 @@ def miplevel_levels(sizes, mip_count: int) -> list[np.ndarray]:
     out = []
     for m, n in enumerate(sizes):
         value = m / (mip_count - 1) if mip_count > 1 else 0.0
-        out.append(np.full((6, n, n, 1), value, dtype=np.float32))
+        out.append(np.full((faces, n, n, 1), value, dtype=np.float32))
     return out
 
 
@@ -644,7 +644,7 @@ def encode_level(rgba: np.ndarray, encoding: str, range_: float | None) -> np.nd
     channels = 1 if spec.name == "r8" else None
     if (
         rgba.ndim != 4
-        or rgba.shape[0] != 6
+        or rgba.shape[0] not in (1, 6)
         or rgba.shape[1] != rgba.shape[2]
         or (rgba.shape[3] not in ((1,) if channels else (3, 4)))
     ):
@@ -672,7 +672,7 @@ def decode_level(data: np.ndarray, encoding: str, range_: float | None, size: in
     if (
         data.dtype != np.uint8
         or data.ndim != 4
-        or data.shape[0] != 6
+        or data.shape[0] not in (1, 6)
         or data.shape[1] != data.shape[2]
         or data.shape[3] != spec.bytes_per_texel
     ):
@@ -681,8 +681,8 @@ def decode_level(data: np.ndarray, encoding: str, range_: float | None, size: in
         )
     r = _check_range(spec, range_)
     n = data.shape[1]
-    out = np.empty((6, n, n, 1 if spec.name == "r8" else 4), dtype=np.float32)
-    for f in range(6):
+    out = np.empty((data.shape[0], n, n, 1 if spec.name == "r8" else 4), dtype=np.float32)
+    for f in range(data.shape[0]):
         out[f] = _decode_face(data[f], spec, r)
     return out
 
@@ -765,10 +765,8 @@ class _ChainStats:
 
 
 def _solid_angles(levels: list[np.ndarray]) -> list[np.ndarray]:
-    """The texel solid angles of every level's face size (computed once per chain)."""
-    from .cubemap import texel_solid_angles
-
-    return [texel_solid_angles(level.shape[1]) for level in levels]
+    """The texel solid angles of every level's faces (:func:`level_solid_angles`, once per chain)."""
+    return [level_solid_angles(level) for level in levels]
 
 
 def _scan(
@@ -794,10 +792,10 @@ def _scan(
         x = _flat_texels(level)
         positive = np.empty((3, n, n), np.float32)
         over = np.empty((3, n, n), np.float32)
-        brightness = np.empty((6, n, n), np.float32)
+        brightness = np.empty((level.shape[0], n, n), np.float32)
         counts = np.empty((n, 4), np.int64)
         peaks = np.empty(n, np.float32)
-        for f in range(6):
+        for f in range(level.shape[0]):
             run_rows(
                 K.scan_face_rows,
                 n,
@@ -865,10 +863,22 @@ def relative_errors(reference: np.ndarray, decoded: np.ndarray, floor) -> np.nda
     return np.abs(d - f).max(axis=-1) / np.maximum(f.max(axis=-1), floor)
 
 
+def level_solid_angles(level: np.ndarray) -> np.ndarray:
+    """(n, n) float64 solid angles of the texels of one face of a level (F, n, n, C): a cube face's
+    (F = 6), or those of an n x n octahedral map (F = 1, a level of the octahedral chain: its gutter
+    texels weigh as if the map filled the square, a close enough weighting for the range and the
+    decode statistics)."""
+    from .cubemap import texel_solid_angles
+    from .octahedral import texel_solid_angles as octahedral_solid_angles
+
+    n = level.shape[1]
+    return octahedral_solid_angles(n) if level.shape[0] == 1 else texel_solid_angles(n)
+
+
 def _floor_of(brightness: np.ndarray, omega: np.ndarray) -> float:
     """ERROR_FLOOR x the solid-angle-weighted mean of the brightness max_c f_c (6, n, n) float32
     of a level (a positive number)."""
-    mean = float(np.einsum("fji,ji->", brightness, omega) / (6.0 * omega.sum()))
+    mean = float(np.einsum("fji,ji->", brightness, omega) / (brightness.shape[0] * omega.sum()))
     return ERROR_FLOOR * mean if mean > 0 else ERROR_FLOOR
 
 
@@ -930,11 +940,11 @@ def block_errors(levels: list[np.ndarray], encoded: list[np.ndarray]) -> list[Le
     return out
 
 
-def _step(n: int, wanted: int) -> int:
-    """Every how many texels a level of face size n is sampled to measure at most ``wanted``
-    of its 6 n n texels: 1, or the first k >= 6 n n / wanted coprime with n (samples that do not
-    line up with the grid)."""
-    step = max(1, -(-6 * n * n // wanted))
+def _step(n: int, wanted: int, faces: int = 6) -> int:
+    """Every how many texels a level of ``faces`` faces of size n is sampled to measure at most
+    ``wanted`` of its F n n texels: 1, or the first k >= F n n / wanted coprime with n (samples
+    that do not line up with the grid)."""
+    step = max(1, -(-faces * n * n // wanted))
     while math.gcd(step, n) != 1:
         step += 1
     return step
@@ -946,11 +956,9 @@ def _sample(
     """(flat texel indices, their solid angles, the level's floor) of the texels of a level
     (6, n, n, C) that the decode error is measured on: every :func:`_step`-th one. ``floor``,
     ``omega``: the level's floor and texel solid angles when known (else computed)."""
-    from .cubemap import texel_solid_angles
-
-    n = level.shape[1]
-    omega = texel_solid_angles(n) if omega is None else omega
-    pick = np.arange(0, 6 * n * n, _step(n, wanted))
+    n, faces = level.shape[1], level.shape[0]
+    omega = level_solid_angles(level) if omega is None else omega
+    pick = np.arange(0, faces * n * n, _step(n, wanted, faces))
     return pick, omega.reshape(-1)[pick % (n * n)], _floor(level, omega) if floor is None else floor
 
 
@@ -1094,7 +1102,8 @@ class EncodedChain:
 def encode_chain(
     levels: list[np.ndarray], encoding: str, range_: float | None = None, bc6h_quality: str = "basic"
 ) -> EncodedChain:
-    """Encode a MIP chain (M arrays (6, n_m, n_m, 4) float32, alpha = m / (M - 1)).
+    """Encode a MIP chain (M arrays (6, n_m, n_m, 4) float32, alpha = m / (M - 1); (1, n_m, n_m, 4)
+    for the octahedral chain's square levels).
 
     Chooses R (:func:`choose_range`), then one kernel pass per level encodes it and, for the
     scaled encodings, measures the decode error of its sampled texels (the figures of
@@ -1117,19 +1126,20 @@ def encode_chain(
         if not spec.scaled:
             encoded.append(_encode(level, spec, info.range, alpha_one)[0])
             continue
-        n = level.shape[1]
-        step = _step(n, REPORT_SAMPLES)
+        n, faces = level.shape[1], level.shape[0]
+        step = _step(n, REPORT_SAMPLES, faces)
         data, r = _encode(level, spec, info.range, alpha_one, measure=(floors[m : m + 1], step))
         if step == 1:
-            weights = np.tile(omegas[m].reshape(-1), 6)
+            weights = np.tile(omegas[m].reshape(-1), faces)
         else:
-            weights = omegas[m].reshape(-1)[np.arange(0, 6 * n * n, step) % (n * n)]
+            weights = omegas[m].reshape(-1)[np.arange(0, faces * n * n, step) % (n * n)]
         median, p99 = weighted_quantiles(r, weights, ERROR_QUANTILES)
         encoded.append(data)
         errors.append(LevelError(m, median, p99))
     miplevel = None
     if separate:
-        miplevel = [encode_level(lv, "r8", None) for lv in miplevel_levels([lv.shape[1] for lv in levels], count)]
+        sizes = [lv.shape[1] for lv in levels]
+        miplevel = [encode_level(lv, "r8", None) for lv in miplevel_levels(sizes, count, levels[0].shape[0])]
     return EncodedChain(encoding, info, encoded, miplevel, errors)
 
 

@@ -89,7 +89,8 @@ def dds_bytes(levels, encoding: str, legacy: bool = False, face_size: int | None
     else:
         pixelformat = struct.pack("<II4sIIIII", PIXELFORMAT_SIZE, DDPF_FOURCC, b"DX10", 0, 0, 0, 0, 0)
     caps = DDSCAPS_COMPLEX | DDSCAPS_TEXTURE | (DDSCAPS_MIPMAP if count > 1 else 0)
-    caps2 = DDSCAPS2_CUBEMAP | DDSCAPS2_CUBEMAP_ALLFACES
+    faces = levels[0].shape[0]  # 6: a cube map; 1: a 2-D texture (the octahedral chain)
+    caps2 = DDSCAPS2_CUBEMAP | DDSCAPS2_CUBEMAP_ALLFACES if faces == 6 else 0
     header = (
         struct.pack("<7I44x", HEADER_SIZE, flags, n0, n0, pitch, 0, count)
         + pixelformat
@@ -103,12 +104,12 @@ def dds_bytes(levels, encoding: str, legacy: bool = False, face_size: int | None
                 "<5I",
                 spec.dxgi_format,
                 D3D10_RESOURCE_DIMENSION_TEXTURE2D,
-                DDS_RESOURCE_MISC_TEXTURECUBE,
+                DDS_RESOURCE_MISC_TEXTURECUBE if faces == 6 else 0,
                 1,
                 alpha_mode,
             )
         )
-    for f in range(6):
+    for f in range(faces):
         for level in levels:
             parts.append(memoryview(np.ascontiguousarray(level[f])).cast("B"))  # joined once, not copied twice
     return b"".join(parts)
@@ -117,10 +118,11 @@ def dds_bytes(levels, encoding: str, legacy: bool = False, face_size: int | None
 def write_dds(
     path: str | os.PathLike, levels, encoding: str, legacy: bool = False, face_size: int | None = None
 ) -> None:
-    """Write a DDS cube map atomically.
+    """Write a DDS cube map (or a square 2-D texture) atomically.
 
     levels : M arrays (6, n_m, n_m, B) uint8 of encoded texels (encode.encode_level), largest
-        first; for bc6h M arrays (6, b_m, b_m, 16) of blocks.
+        first; for bc6h M arrays (6, b_m, b_m, 16) of blocks; (1, n_m, n_m, B) for a 2-D texture
+        (no cube flags, the octahedral chain).
     encoding : one of settings.ENCODINGS, settings.BLOCK_ENCODINGS or "r8" (the DXGI format).
     legacy : write the pre-DX10 header (rgba8, rgbm and r8 only; SettingsError otherwise).
     face_size : n of level 0; needed for a block format whose faces are not a multiple of 4

@@ -73,9 +73,10 @@ class TextureFile:
 def check_levels(levels, encoding: str, face_size: int | None = None) -> tuple[EncodingSpec, int]:
     """Validate encoded levels for a writer: (spec, face size of level 0).
 
-    levels : M arrays (6, n_m, n_m, B) uint8 with n_m = max(n_0 >> m, 1), M <= floor(log2 n_0) + 1;
-        for a block format (bc6h) M arrays spec.level_shape(n_m), and n_0 = 4 x the blocks of
-        level 0 (a 1- or 2-texel face is one block: write such a file with ``face_size``).
+    levels : M arrays (F, n_m, n_m, B) uint8 with n_m = max(n_0 >> m, 1), M <= floor(log2 n_0) + 1,
+        F = 6 (a cube) or 1 (a square 2-D texture: the octahedral chain), the same F for every
+        level; for a block format (bc6h, cubes only) M arrays spec.level_shape(n_m), and n_0 = 4 x
+        the blocks of level 0 (a 1- or 2-texel face is one block: write such a file with ``face_size``).
     Raises ValueError (a programming error of the caller, not a user error).
     """
     spec = encoding_spec(encoding)
@@ -86,8 +87,10 @@ def check_levels(levels, encoding: str, face_size: int | None = None) -> tuple[E
         n0 = int(face_size) if spec.level_shape(face_size)[1] * spec.block == n0 else 0
     if n0 < 1 or len(levels) > int(n0).bit_length():
         raise ValueError(f"{len(levels)} levels do not fit a face of size {n0}")
+    faces = 1 if levels[0].shape[0] == 1 else 6
     for m, level in enumerate(levels):
         want = spec.level_shape(max(n0 >> m, 1))
+        want = (faces,) + want[1:]
         if not isinstance(level, np.ndarray) or level.dtype != np.uint8 or level.shape != want:
             got = getattr(level, "shape", None), getattr(level, "dtype", None)
             raise ValueError(f"level {m} must be a {want} uint8 array for {encoding}, got {got}")
