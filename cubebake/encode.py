@@ -935,7 +935,7 @@ def block_errors(levels: list[np.ndarray], encoded: list[np.ndarray]) -> list[Le
         r = relative_errors(level, decode_level(blocks, n), _floor(level, omega)).reshape(-1)
         weights = np.broadcast_to(omega, (6, n, n)).reshape(-1)
         median, p99 = weighted_quantiles(r.astype(np.float32), weights, ERROR_QUANTILES)
-        rms = math.sqrt(float(np.dot(weights, r * r) / weights.sum()))
+        rms = math.sqrt(float(np.einsum("i,i->", weights, r * r) / weights.sum()))
         out.append(LevelError(m, median, p99, rms, float(r.max())))
     return out
 

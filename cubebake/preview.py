@@ -226,8 +226,8 @@ def scene(width: int = WIDTH, height: int = HEIGHT, spheres: int = SPHERES) -> S
         for k in range(spheres):
             cx, cy = (k + 0.5) * cell_w, (row + 0.5) * cell_h
             centre = DISTANCE * np.array([(cx - width / 2) / f, -(cy - height / 2) / f, -1.0])
-            b = ray @ centre
-            disc = b * b - (centre @ centre - radius * radius)
+            b = (ray * centre).sum(axis=-1)  # elementwise, no BLAS (tests/test_no_blas.py)
+            disc = b * b - (float((centre * centre).sum()) - radius * radius)
             hit = disc >= 0
             t = np.where(hit, b - np.sqrt(np.maximum(disc, 0.0)), np.inf)
             take = hit & (t < best)

@@ -532,7 +532,7 @@ def octahedral_to_cube(pixels: np.ndarray, n: int, transform: np.ndarray | None 
 
     def index_of(first, end):
         f, r, cc = grid_index(first, end)
-        d = cubemap.face_uv_to_direction(f, sub[cc], sub[r]) @ inverse.T
+        d = np.einsum("...j,ij->...i", cubemap.face_uv_to_direction(f, sub[cc], sub[r]), inverse)  # no BLAS
         a, b = octahedral.from_direction(d)
         i = cubemap.face_coordinate_to_index(a, side)
         j = cubemap.face_coordinate_to_index(b, side)

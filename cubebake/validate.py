@@ -283,7 +283,7 @@ def make_source(case: str, size: int) -> Source:
         mask[SOURCE_FACE, j, i] = True
     elif case == "disc":
         radius = max(math.radians(DISC_RADIUS_DEG), 2.0 * (c[1] - c[0]) if n > 1 else 0.0)
-        mask = dirs @ centre >= math.cos(radius)
+        mask = (dirs * centre).sum(axis=-1) >= math.cos(radius)
     else:
         raise ValueError(f"unknown case {case!r}; use one of {CASES}")
     energy = float(omega[mask].sum())
@@ -525,18 +525,18 @@ def _compare(lobe, case, m, count, alpha_p, p, values, source: Source):
     omega = np.broadcast_to(texel_solid_angles(n), (6, n, n)).reshape(-1)
     kernel = _kernel(lobe, p)
 
-    angle = np.arccos(np.clip(dirs @ source.centre, -1.0, 1.0))
+    angle = np.arccos(np.clip((dirs * source.centre).sum(axis=-1), -1.0, 1.0))
     # the kernel is below KERNEL_CUT of its peak beyond ``cut``: texels farther from every source
     # texel than that get 0 (a relative error below KERNEL_CUT; the disc case 10x faster)
     grid = np.linspace(0.0, np.pi, 8193)
     values_on_grid = kernel(grid, p)
     above = np.flatnonzero(values_on_grid > KERNEL_CUT * values_on_grid.max())
     cut = grid[min(above[-1] + 1, grid.size - 1)]
-    spread = float(np.max(np.arccos(np.clip(source.directions @ source.centre, -1.0, 1.0))))
+    spread = float(np.max(np.arccos(np.clip((source.directions * source.centre).sum(axis=-1), -1.0, 1.0))))
     near = np.flatnonzero(angle <= spread + cut)
     analytic = np.zeros(dirs.shape[0])
     for d, w, radiance in zip(source.directions, source.solid_angles, source.radiance):
-        theta = np.arccos(np.clip(dirs[near] @ d, -1.0, 1.0))
+        theta = np.arccos(np.clip((dirs[near] * d).sum(axis=-1), -1.0, 1.0))
         analytic[near] += radiance * w * kernel(theta, p)
     baked = values.reshape(-1)
     peak = int(np.argmax(analytic))
