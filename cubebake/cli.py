@@ -144,14 +144,29 @@ def _reported_warnings():
 
 
 @click.command("inspect", short_help="Show the format, levels and values of a DDS, KTX2 or EXR file.")
-@click.argument("path", metavar="FILE", type=click.Path(dir_okay=True))
+@click.argument("paths", metavar="FILE...", nargs=-1, required=True, type=click.Path(dir_okay=True))
 @click.option("--json", "as_json", is_flag=True, help="Print machine-readable JSON on stdout.")
-def inspect_command(path, as_json):
-    """Read a DDS, KTX2 or EXR output back and print its format, levels and value ranges."""
+@click.option(
+    "--validate",
+    is_flag=True,
+    help="Check each DDS / KTX2 FILE against its container's rules (the KTX 2.0 spec and Khronos "
+    "validator's, DirectXTex's): a line per broken rule; exit 1 when any rule is broken.",
+)
+def inspect_command(paths, as_json, validate):
+    """Read a DDS, KTX2 or EXR output back and print its format, levels and value ranges.
+
+    With --validate, check one or more DDS / KTX2 files against the rules of their container
+    (docs/container-rules.md) instead.
+    """
+    if validate:
+        _validate(paths, as_json)
+        return
+    if len(paths) != 1:
+        raise click.UsageError("inspect reads one FILE (several only with --validate)")
     try:
         from .inspect import format_report, inspect_file
 
-        info = inspect_file(path)
+        info = inspect_file(paths[0])
     except CubebakeError as err:
         _fail(err)
     if as_json:
@@ -160,6 +175,27 @@ def inspect_command(path, as_json):
         click.echo(to_json(info))  # strict JSON: NaN and infinities as strings
     else:
         click.echo(format_report(info))
+
+
+def _validate(paths, as_json: bool) -> None:
+    """inspect --validate: every file checked (an unreadable one reported and skipped), exit 1 if any fails."""
+    from .inspect import format_validation, to_json, validate_file
+
+    results, status = [], 0
+    for path in paths:
+        try:
+            result = validate_file(path)
+        except CubebakeError as err:
+            click.echo(f"cubebake: error: {err}", err=True)
+            status = max(status, err.exit_code)
+            continue
+        results.append(result)
+        status = max(status, 0 if result["valid"] else 1)
+        if not as_json:
+            click.echo(format_validation(result))
+    if as_json:
+        click.echo(to_json({"valid": status == 0, "files": results}))
+    sys.exit(status)
 
 
 @click.group(

@@ -287,6 +287,55 @@ def _inspect_exr(path: pathlib.Path) -> dict:
     }
 
 
+def validate_file(path: str | os.PathLike) -> dict:
+    """Check a DDS or KTX2 file against its container's rules (``cubebake inspect --validate``).
+
+    The KTX 2.0 rules are those of the specification and the Khronos validator
+    (:mod:`cubebake.io.ktx2_rules`), the DDS ones Microsoft's and DirectXTex's
+    (:mod:`cubebake.io.dds_rules`); docs/container-rules.md lists them. The container is told by
+    the first bytes, or by the extension (.ktx2, .dds) when they are broken. Returns a JSON-ready
+    dict: path, container, valid (no rule of severity "error" broken), errors, warnings and the
+    findings (rule, severity, message), in file order. A file that cannot be read, or one that is
+    neither DDS nor KTX2, is a FormatError naming it.
+    """
+    from .io.dds_rules import check_dds
+    from .io.ktx2_rules import check_ktx2
+    from .io.texfile import read_file_bytes
+    from .io.texture import container_of
+
+    path = pathlib.Path(path)
+    data = read_file_bytes(path, "texture")  # FormatError naming the file when it cannot be read
+    kind = container_of(data[:12]) or {".ktx2": "ktx2", ".dds": "dds"}.get(path.suffix.lower())
+    if kind not in ("ktx2", "dds"):
+        raise FormatError(
+            "--validate checks DDS and KTX2 files, this is neither (by its first bytes and its extension)",
+            path=path,
+            fix="validate the .dds and .ktx2 outputs of a bake",
+        )
+    findings = check_ktx2(data) if kind == "ktx2" else check_dds(data)
+    errors = sum(f.severity == "error" for f in findings)
+    return {
+        "path": str(path),
+        "container": kind,
+        "valid": errors == 0,
+        "errors": errors,
+        "warnings": len(findings) - errors,
+        "findings": [f.as_dict() for f in findings],
+    }
+
+
+def format_validation(result: dict) -> str:
+    """:func:`validate_file`'s result as text: a line per broken rule, then the verdict."""
+    lines = [f"{result['path']}: {f['rule']} {f['severity']}: {f['message']}" for f in result["findings"]]
+    verdict = "valid" if result["valid"] else "INVALID"
+    lines.append(
+        f"{result['path']}: {verdict} {result['container'].upper()} "
+        f"({result['errors']} error{'s' if result['errors'] != 1 else ''}, "
+        f"{result['warnings']} warning{'s' if result['warnings'] != 1 else ''})"
+    )
+    return "\n".join(lines)
+
+
 NON_FINITE_JSON = {"nan": "NaN", "inf": "Infinity", "-inf": "-Infinity"}
 """How :func:`to_json` writes numbers that JSON cannot: as these strings (a tool tells +inf, -inf and
 NaN apart, and ``float()`` in Python or ``Number()`` in JavaScript reads them back)."""
