@@ -357,6 +357,8 @@ def check_dds(data: bytes) -> list[Finding]:
                 "DDS-009",
                 f"dwPitchOrLinearSize is {pitch}, the top level is {_image_size(format_size, width, height)} bytes",
             )
+    if levels > largest.bit_length():
+        return report.findings  # DDS-018 said so; no file size follows from an impossible chain
     chain = sum(
         _image_size(format_size, max(1, width >> m), max(1, height >> m)) * max(1, slices >> m) for m in range(levels)
     )

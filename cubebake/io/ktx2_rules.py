@@ -685,7 +685,7 @@ def _check(data: bytes, report: _Report) -> None:
             report("KTX2-3002", f"vkFormat {vk} is not a VkFormat value")
         else:
             report("KTX2-3003", f"vkFormat {vk} is not a format this checker knows (an extension format?)")
-    elif facts is None:
+    elif facts is None and vk != 0:  # VK_FORMAT_UNDEFINED: the descriptor is the format
         report("KTX2-C001", f"vkFormat {vk}: descriptor samples, typeSize and level sizes are not checked")
 
     # typeSize
@@ -775,7 +775,7 @@ def _check(data: bytes, report: _Report) -> None:
     # key/value data
     if kvd_off and kvd_len:
         _check_kvd(
-            data[kvd_off : kvd_off + kvd_len], kvd_off, vk, faces, layers, height, depth, dimensions, sgd_len, report
+            data[kvd_off : kvd_off + kvd_len], kvd_off, vk, faces, layers, width, height, depth, dimensions, report
         )
     else:
         report("KTX2-7125", "there is no KTXwriter key (no key/value data)")
@@ -927,7 +927,7 @@ _KNOWN_KEYS = (
 )  # KTX spec, Predefined Key/Value Pairs
 
 
-def _check_kvd(kvd: bytes, base: int, vk, faces, layers, height, depth, dimensions, sgd_len, report) -> None:
+def _check_kvd(kvd: bytes, base: int, vk, faces, layers, width, height, depth, dimensions, report) -> None:
     entries: list[tuple[bytes, bytes]] = []
     seen = set()
     pos = 0
@@ -962,10 +962,9 @@ def _check_kvd(kvd: bytes, base: int, vk, faces, layers, height, depth, dimensio
                 seen.add(key)
                 entries.append((key, body[nul + 1 :] if nul >= 0 else b""))
         pos = body_start + length
-        padding = kvd[pos : _align(pos, 4)]
-        if padding.strip(b"\0"):
+        if kvd[pos : _align(pos, 4)].strip(b"\0"):
             report("KTX2-7011", f"valuePadding after the entry ending at {base + pos} is not zero")
-        pos += len(padding)
+        pos = _align(pos, 4)
     if pos != len(kvd):
         report("KTX2-7008", f"the entries take {pos} bytes, kvdByteLength is {len(kvd)}")
     keys = [key for key, _ in entries]
@@ -980,7 +979,7 @@ def _check_kvd(kvd: bytes, base: int, vk, faces, layers, height, depth, dimensio
                 report("KTX2-7009", f"key {name!r} is reserved (KTX / ktx prefix) but not defined by the spec")
             else:
                 report("KTX2-7010", f"custom key {name!r}")
-    _check_known_keys(values, vk, faces, layers, height, depth, dimensions, report)
+    _check_known_keys(values, vk, faces, layers, width, height, depth, dimensions, report)
 
 
 def _string_value(value: bytes, rule_nul: str, rule_utf8: str | None, key: str, report) -> str:
@@ -992,7 +991,7 @@ def _string_value(value: bytes, rule_nul: str, rule_utf8: str | None, key: str, 
     return text.decode("utf-8", "replace")
 
 
-def _check_known_keys(values: dict, vk, faces, layers, height, depth, dimensions, report) -> None:
+def _check_known_keys(values: dict, vk, faces, layers, width, height, depth, dimensions, report) -> None:
     if "KTXcubemapIncomplete" in values:
         value = values["KTXcubemapIncomplete"]
         if len(value) != 1:
@@ -1010,6 +1009,10 @@ def _check_known_keys(values: dict, vk, faces, layers, height, depth, dimensions
                 report("KTX2-7104", f"layerCount {layers} is not a multiple of the {present} faces present")
             if faces != 1:
                 report("KTX2-7105", f"faceCount is {faces} with KTXcubemapIncomplete; it must be 1")
+            if height != width and faces != 6:  # faceCount 6 has had the header's check
+                report("KTX2-3008", f"incomplete cube faces are {width} x {height}: they must be square")
+            if depth and faces != 6:
+                report("KTX2-3013", f"incomplete cube faces have pixelDepth {depth}; it must be 0")
         if "KTXanimData" in values:
             report("KTX2-7130", "KTXanimData and KTXcubemapIncomplete are both present")
     if "KTXorientation" in values:
