@@ -6,6 +6,7 @@ import os
 import pathlib
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -53,3 +54,79 @@ def cold_and_cached_output(child: str, tmp_path: pathlib.Path) -> tuple[str, str
         assert run.returncode == 0, run.stderr[-2000:]
     assert any((tmp_path / "numba-cache").rglob("*.nbi")), "the first process wrote no cache"
     return runs[0].stdout, runs[1].stdout
+
+
+# ---------------------------------------------------------------------------------------------
+# Every KTX2 and DDS file a test writes meets its container's rules (docs/container-rules.md)
+
+CONTAINER_RULES_ALLOWED = frozenset({"KTX2-7010"})
+"""Findings that do not fail a test: the validator's warning for a custom key (cubebake's own)."""
+
+_container_check = {"files": 0, "seconds": 0.0}
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers",
+        "broken_containers: the test writes KTX2 / DDS files that break container rules on purpose; "
+        "the after-test check of its tmp_path (docs/container-rules.md) is skipped",
+    )
+
+
+def _rejected_by_the_reader(path: pathlib.Path) -> bool:
+    """True when cubebake's strict reader refuses the file: a test broke it on purpose (a writer's
+    file that breaks a rule is one the reader accepts, or the test's own read-back fails)."""
+    from cubebake.errors import FormatError
+    from cubebake.io.texture import read_texture
+
+    try:
+        read_texture(path)
+    except FormatError:
+        return True
+    return False
+
+
+def container_rule_problems(folder: pathlib.Path) -> list[str]:
+    """A line per broken rule (but CONTAINER_RULES_ALLOWED) of every *.ktx2 / *.dds under ``folder``
+    that cubebake's reader accepts."""
+    from cubebake.io.dds_rules import check_dds
+    from cubebake.io.ktx2_rules import check_ktx2
+
+    problems = []
+    for top, _dirs, names in os.walk(folder):
+        for name in sorted(names):
+            check = check_ktx2 if name.endswith(".ktx2") else check_dds if name.endswith(".dds") else None
+            path = pathlib.Path(top, name)
+            if check is None or not path.is_file():
+                continue
+            _container_check["files"] += 1
+            findings = [f for f in check(path.read_bytes()) if f.rule not in CONTAINER_RULES_ALLOWED]
+            if findings and _rejected_by_the_reader(path):
+                continue
+            problems += [f"{path.relative_to(folder)}: {f.rule} {f.severity}: {f.message}" for f in findings]
+    return problems
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_call(item):
+    """After a test passes, check the KTX2 / DDS files under its tmp_path (a broken one fails it)."""
+    result = yield
+    folder = item.funcargs.get("tmp_path")
+    if folder is not None and item.get_closest_marker("broken_containers") is None:
+        start = time.perf_counter()
+        problems = container_rule_problems(folder)
+        _container_check["seconds"] += time.perf_counter() - start
+        if problems:
+            raise AssertionError(
+                "files written by this test break container rules (docs/container-rules.md; mark the test "
+                "@pytest.mark.broken_containers if it breaks them on purpose):\n  " + "\n  ".join(problems)
+            )
+    return result
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _container_check["files"]:
+        terminalreporter.write_line(
+            f"container rules: {_container_check['files']} KTX2 / DDS files checked in "
+            f"{_container_check['seconds']:.2f} s (tests/conftest.py)"
+        )
