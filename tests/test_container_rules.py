@@ -615,6 +615,7 @@ def test_corrupt_bytes_never_make_a_checker_raise(bases):
 # cubebake inspect --validate
 
 
+@pytest.mark.broken_containers
 def test_validate_cli_reports_each_broken_rule_and_exits_1(bases, tmp_path):
     good, bad, bad_dds = tmp_path / "good.ktx2", tmp_path / "broken_bad.ktx2", tmp_path / "broken_bad.dds"
     good.write_bytes(bases["cube"])
@@ -652,3 +653,24 @@ def test_validate_cli_on_files_it_cannot_check(tmp_path):
     assert "nope.dds: texture file not found" in result.output
     two = runner.invoke(main, ["inspect", str(tmp_path / "a.dds"), str(tmp_path / "b.dds")])
     assert two.exit_code == 2 and "inspect reads one FILE (several only with --validate)" in two.output
+
+
+def test_the_after_test_check_catches_what_the_reader_accepts(bases, tmp_path):
+    """conftest's check of each test's files: a file the strict reader accepts (it lets the colour
+    primaries differ) but that breaks a rule is reported; files the reader refuses are a test's
+    deliberate breakage and are not."""
+    from conftest import container_rule_problems
+
+    from cubebake.io.texture import read_texture
+
+    data = bytearray(bases["cube"])
+    data[BLK + 9] = 12  # colorPrimaries: not a defined value
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "primaries.ktx2").write_bytes(data)
+    (tmp_path / "refused.dds").write_bytes(bases["dds"][:-1])
+    (tmp_path / "good.dds").write_bytes(bases["dds"])
+    read_texture(tmp_path / "sub" / "primaries.ktx2")  # accepted
+    assert container_rule_problems(tmp_path) == [
+        "sub/primaries.ktx2: KTX2-6019 error: colorPrimaries 12 is not defined (0 .. 11)"
+    ]
+    (tmp_path / "sub" / "primaries.ktx2").unlink()  # the suite's own check would fail this test
