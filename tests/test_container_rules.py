@@ -67,7 +67,10 @@ def test_cubebake_dds_files_meet_every_rule(encoding, n, count, rng):
 def test_every_encoding_has_an_expected_descriptor():
     """The checker knows every format cubebake writes (no KTX2-C001 'not checked' for any)."""
     assert {ALL_SPECS[e].vk_format for e in ALL} <= set(K.FORMATS)
-    assert all(D.DXGI_SIZES[ALL_SPECS[e].dxgi_format].bits == 8 * ALL_SPECS[e].bytes_per_texel for e in ALL)
+    for encoding in ALL:
+        spec, size = ALL_SPECS[encoding], D.DXGI_SIZES[ALL_SPECS[encoding].dxgi_format]
+        assert size.compressed or size.bits == 8 * spec.bytes_per_texel, encoding
+        assert K.FORMATS[spec.vk_format].type_size == spec.type_size, encoding
 
 
 # ---------------------------------------------------------------------------------------------
