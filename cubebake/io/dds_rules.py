@@ -86,133 +86,40 @@ _PF = "Microsoft DDS_PIXELFORMAT"
 _X = "Microsoft DDS_HEADER_DXT10"
 _TEX = "DirectXTex DecodeDDSHeader"
 _ENC = "DirectXTex _EncodeDDSHeader"
+# fmt: off
 RULES: dict[str, Rule] = {
     row[0]: Rule(*row)
     for row in (
-        (
-            "DDS-001",
-            "error",
-            "the file starts with the magic 'DDS '",
-            "Microsoft Programming Guide for DDS, File Layout",
-        ),
-        (
-            "DDS-002",
-            "error",
-            "the file holds the whole header (4 + 124 bytes, + 20 with DX10)",
-            "Microsoft Programming Guide for DDS, File Layout",
-        ),
+        ("DDS-001", "error", "the file starts with the magic 'DDS '", "Microsoft Programming Guide for DDS, File Layout"),
+        ("DDS-002", "error", "the file holds the whole header (4 + 124 bytes, + 20 with DX10)", "Microsoft Programming Guide for DDS, File Layout"),
         ("DDS-003", "error", "dwSize is 124", f"{_MS}, dwSize; {_TEX}"),
         ("DDS-004", "error", "ddspf.dwSize is 32", f"{_PF}, dwSize; {_TEX}"),
-        (
-            "DDS-005",
-            "error",
-            "dwFlags has DDSD_CAPS, DDSD_HEIGHT, DDSD_WIDTH and DDSD_PIXELFORMAT",
-            f"{_MS}, dwFlags ('required in every .dds file')",
-        ),
-        (
-            "DDS-006",
-            "error",
-            "dwFlags has DDSD_MIPMAPCOUNT when there is more than one level",
-            f"{_MS}, dwFlags (DDSD_MIPMAPCOUNT: required in a mipmapped texture)",
-        ),
-        (
-            "DDS-007",
-            "error",
-            "dwFlags has at most one of DDSD_PITCH and DDSD_LINEARSIZE",
-            f"{_MS}, dwPitchOrLinearSize",
-        ),
-        (
-            "DDS-008",
-            "error",
-            "DDSD_PITCH for uncompressed formats, DDSD_LINEARSIZE for block-compressed ones",
-            f"{_MS}, dwFlags; {_ENC}",
-        ),
-        (
-            "DDS-009",
-            "error",
-            "dwPitchOrLinearSize is the row pitch ((w * bits + 7) / 8; BC: max(1, (w + 3) / 4) x block bytes) or, with LINEARSIZE, the top level's size",
-            f"Microsoft Programming Guide for DDS, Pitch; {_ENC}",
-        ),
+        ("DDS-005", "error", "dwFlags has DDSD_CAPS, DDSD_HEIGHT, DDSD_WIDTH and DDSD_PIXELFORMAT", f"{_MS}, dwFlags ('required in every .dds file')"),
+        ("DDS-006", "error", "dwFlags has DDSD_MIPMAPCOUNT when there is more than one level", f"{_MS}, dwFlags (DDSD_MIPMAPCOUNT: required in a mipmapped texture)"),
+        ("DDS-007", "error", "dwFlags has at most one of DDSD_PITCH and DDSD_LINEARSIZE", f"{_MS}, dwPitchOrLinearSize"),
+        ("DDS-008", "error", "DDSD_PITCH for uncompressed formats, DDSD_LINEARSIZE for block-compressed ones", f"{_MS}, dwFlags; {_ENC}"),
+        ("DDS-009", "error", "dwPitchOrLinearSize is the row pitch ((w * bits + 7) / 8; BC: max(1, (w + 3) / 4) x block bytes) or, with LINEARSIZE, the top level's size", f"Microsoft Programming Guide for DDS, Pitch; {_ENC}"),
         ("DDS-010", "error", "dwWidth and dwHeight are not 0", f"{_MS}, dwHeight, dwWidth"),
         ("DDS-011", "error", "cube map faces are square", "Direct3D cube textures (D3D11_TEXTURECUBE: width = height)"),
         ("DDS-012", "error", "dwCaps has DDSCAPS_TEXTURE", f"{_MS}, dwCaps (DDSCAPS_TEXTURE: required)"),
-        (
-            "DDS-013",
-            "error",
-            "dwCaps has DDSCAPS_COMPLEX when the file has more than one surface (mipmaps, cube faces)",
-            f"{_MS}, dwCaps; {_ENC}",
-        ),
+        ("DDS-013", "error", "dwCaps has DDSCAPS_COMPLEX when the file has more than one surface (mipmaps, cube faces)", f"{_MS}, dwCaps; {_ENC}"),
         ("DDS-014", "error", "dwCaps has DDSCAPS_MIPMAP when there is more than one level", f"{_MS}, dwCaps; {_ENC}"),
-        (
-            "DDS-015",
-            "error",
-            "a cube map (DDSCAPS2_CUBEMAP) has all six face bits",
-            f"{_MS}, dwCaps2; {_TEX} ('we require all six faces')",
-        ),
-        (
-            "DDS-016",
-            "error",
-            "the DX10 header's TEXTURECUBE and dwCaps2's DDSCAPS2_CUBEMAP agree",
-            f"{_ENC} (a cube sets both)",
-        ),
-        (
-            "DDS-017",
-            "error",
-            "a cube map is not a volume texture (no DDSD_DEPTH, no DDSCAPS2_VOLUME)",
-            f"{_MS}, dwCaps2",
-        ),
+        ("DDS-015", "error", "a cube map (DDSCAPS2_CUBEMAP) has all six face bits", f"{_MS}, dwCaps2; {_TEX} ('we require all six faces')"),
+        ("DDS-016", "error", "the DX10 header's TEXTURECUBE and dwCaps2's DDSCAPS2_CUBEMAP agree", f"{_ENC} (a cube sets both)"),
+        ("DDS-017", "error", "a cube map is not a volume texture (no DDSD_DEPTH, no DDSCAPS2_VOLUME)", f"{_MS}, dwCaps2"),
         ("DDS-018", "error", "dwMipMapCount <= floor(log2(max(width, height))) + 1", f"{_TEX} (CalculateMipLevels)"),
-        (
-            "DDS-019",
-            "error",
-            "the DX10 dxgiFormat is a DXGI_FORMAT value (1 .. 191) and not a palettized one",
-            f"{_X}, dxgiFormat; {_TEX}",
-        ),
-        (
-            "DDS-020",
-            "error",
-            "resourceDimension is TEXTURE1D (2), TEXTURE2D (3) or TEXTURE3D (4)",
-            f"{_X}, resourceDimension; {_TEX}",
-        ),
-        (
-            "DDS-021",
-            "error",
-            "a cube map's resourceDimension is TEXTURE2D (3)",
-            f"{_X}, miscFlag (TEXTURECUBE: 2-D texture that is a cube)",
-        ),
-        (
-            "DDS-022",
-            "warning",
-            "arraySize is not 0 (DirectXTex reads 0 as 1; a cube's arraySize counts cubes)",
-            f"{_X}, arraySize; {_TEX}",
-        ),
-        (
-            "DDS-023",
-            "error",
-            "miscFlags2 is an alpha mode 0 .. 4 (UNKNOWN .. CUSTOM) and no other bits",
-            f"{_X}, miscFlags2",
-        ),
-        (
-            "DDS-024",
-            "error",
-            "the file is as long as its header and every image of every face and level, exactly",
-            f"Microsoft Programming Guide for DDS, File Layout; {_TEX}",
-        ),
-        (
-            "DDS-025",
-            "error",
-            "width, height <= 16384, at most 15 levels, at most 2048 array elements",
-            f"{_TEX} (refuses larger files without DDS_FLAGS_ALLOW_LARGE_FILES)",
-        ),
+        ("DDS-019", "error", "the DX10 dxgiFormat is a DXGI_FORMAT value (1 .. 191) and not a palettized one", f"{_X}, dxgiFormat; {_TEX}"),
+        ("DDS-020", "error", "resourceDimension is TEXTURE1D (2), TEXTURE2D (3) or TEXTURE3D (4)", f"{_X}, resourceDimension; {_TEX}"),
+        ("DDS-021", "error", "a cube map's resourceDimension is TEXTURE2D (3)", f"{_X}, miscFlag (TEXTURECUBE: 2-D texture that is a cube)"),
+        ("DDS-022", "warning", "arraySize is not 0 (DirectXTex reads 0 as 1; a cube's arraySize counts cubes)", f"{_X}, arraySize; {_TEX}"),
+        ("DDS-023", "error", "miscFlags2 is an alpha mode 0 .. 4 (UNKNOWN .. CUSTOM) and no other bits", f"{_X}, miscFlags2"),
+        ("DDS-024", "error", "the file is as long as its header and every image of every face and level, exactly", f"Microsoft Programming Guide for DDS, File Layout; {_TEX}"),
+        ("DDS-025", "error", "width, height <= 16384, at most 15 levels, at most 2048 array elements", f"{_TEX} (refuses larger files without DDS_FLAGS_ALLOW_LARGE_FILES)"),
         ("DDS-026", "error", "a TEXTURE3D resource has DDSD_DEPTH", f"{_TEX}"),
-        (
-            "DDS-C01",
-            "warning",
-            "the pixel format is one this checker knows the size of (else sizes are not checked)",
-            "this checker's format table",
-        ),
+        ("DDS-C01", "warning", "the pixel format is one this checker knows the size of (else sizes are not checked)", "this checker's format table"),
     )
 }
+# fmt: on
 
 
 class _Report:
