@@ -294,9 +294,7 @@ def cat(*mutations):
 DFD0 = 80 + 24 * 4  # the cube base's DFD (4 levels in the index)
 BLK, SMP = DFD0 + 4, DFD0 + 28  # its basic block, its first sample
 BLK3 = 80 + 24 * 3 + 4  # the basic block of the 3-level bases (srgb, rgba8)
-WORD = lambda offset: DFD0 + offset  # noqa: E731
 ORIENT, KW = (b"KTXorientation", b"rd\0"), (b"KTXwriter", b"cubebake\0")
-R8_FIRST = 80 + 24 * 3 + 44 + 40  # r8 base: index, DFD (44), KVD (KTXorientation 24 + KTXwriter ...)
 
 
 def _r8_level(data: bytes, m: int) -> tuple[int, int]:
