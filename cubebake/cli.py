@@ -199,7 +199,19 @@ _BAKE_SECTIONS = (
     ("Input", ("layout", "rotate_y", "mirror_x")),
     (
         "Specular MIP chain",
-        ("size", "mips", "lobe", "alpha_max", "gloss_scale", "gloss_bias", "keep_base", "normalize", "exact"),
+        (
+            "size",
+            "mips",
+            "min_size",
+            "lobe",
+            "roughness_map",
+            "alpha_max",
+            "gloss_scale",
+            "gloss_bias",
+            "keep_base",
+            "normalize",
+            "exact",
+        ),
     ),
     ("Diffuse (spherical harmonics, irradiance cube)", ("sh_order", "sh_window", "sh_window_param", "irradiance_size")),
     (
@@ -245,8 +257,24 @@ _SETTINGS_OPTIONS = (
         type=click.Choice(settings.LOBES),
         default="phong",
         show_default=True,
-        help="Prefilter lobe: phong max(R.L,0)^alpha_p, or blinn (the reflection lobe of a "
-        "Blinn-Phong highlight of power alpha_p, exponent alpha_p/4).",
+        help="Prefilter lobe: phong max(R.L,0)^alpha_p, blinn (the reflection lobe of a "
+        "Blinn-Phong highlight of power alpha_p, exponent alpha_p/4), or ggx (GGX of roughness r per "
+        "level, see --roughness-map; level 0 the mirror).",
+    ),
+    click.option(
+        "--roughness-map",
+        type=click.Choice(settings.ROUGHNESS_MAPS),
+        default="gltf",
+        show_default=True,
+        help="With --lobe ggx, the roughness r of level m of M (alpha = r^2): gltf r = m/(M-1) (glTF "
+        "Sample Viewer), filament m/(M-1) = r(2-r) (cmgen).",
+    ),
+    click.option(
+        "--min-size",
+        metavar="N",
+        type=int,
+        default=None,
+        help="Stop the chain at the first level of N x N faces (Filament's cmgen stops at 16); not with --mips.",
     ),
     click.option(
         "--alpha-max",
@@ -818,13 +846,21 @@ def _report_bake(result) -> None:
         err=True,
     )
     scaled = next((e for e in side["outputs"] if e["role"] == "specular" and e.get("decode_error")), None)
-    header = "  level  size      s   alpha_p  exponent  mean luminance (solid-angle weighted)"
+    ggx = side["lobe"] == "ggx"
+    if ggx:
+        header = "  level  size      r     alpha     terms  mean luminance (solid-angle weighted)"
+    else:
+        header = "  level  size      s   alpha_p  exponent  mean luminance (solid-angle weighted)"
     if scaled is not None:
         header += f"  {scaled['encoding']} decode error: median   p99"
     click.echo(header, err=True)
     for m, (row, mean) in enumerate(zip(side["levels"], result.level_means)):
-        exponent = "  (base)" if row["exponent"] is None else f"{row['exponent']:9.3f}"
-        line = f"  {row['level']:5d} {row['size']:5d} {row['s']:6.3f} {row['alpha_p']:9.3f} {exponent} {mean:8.4f}"
+        if ggx:
+            terms = "(mirror)" if row["components"] is None else f"{row['components']:8d}"
+            line = f"  {row['level']:5d} {row['size']:5d} {row['roughness']:6.3f} {row['alpha']:9.5f} {terms:>9} {mean:8.4f}"
+        else:
+            exponent = "  (base)" if row["exponent"] is None else f"{row['exponent']:9.3f}"
+            line = f"  {row['level']:5d} {row['size']:5d} {row['s']:6.3f} {row['alpha_p']:9.3f} {exponent} {mean:8.4f}"
         if scaled is not None:
             error = scaled["decode_error"][m]
             line += f"{'':30}{100 * error['median']:6.2f}% {100 * error['p99']:6.2f}%"

@@ -49,6 +49,7 @@ All powers and exponents are float64 arrays; directions are unit vectors.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -143,6 +144,13 @@ def settings_exponents(settings) -> np.ndarray:
     )
 
 
+def settings_ggx_levels(settings) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """The GGX levels 1 .. M-1 of a BakeSettings with lobe "ggx" (level 0 is the mirror): one
+    :func:`ggx_cosine_powers` (exponents, coefficients, error) each."""
+    r = ggx_roughness(settings.mip_count, settings.roughness_map)
+    return [ggx_cosine_powers(float(a)) for a in ggx_alpha(r[1:])]
+
+
 def lobe_integral(e) -> np.ndarray:
     """Integral of max(R.L, 0) ** e over the sphere, 2 pi / (e + 1) sr (derivation above); e > -1."""
     return 2.0 * np.pi / (np.asarray(e, dtype=np.float64) + 1.0)
@@ -167,3 +175,142 @@ def lobe_cutoff_cosine(e, fraction: float) -> np.ndarray:
 def _check_mip_count(mip_count: int) -> None:
     if int(mip_count) != mip_count or mip_count < 1:
         raise ValueError(f"mip_count must be a whole number >= 1, got {mip_count!r}")
+
+
+# -- GGX ---------------------------------------------------------------------------------------
+
+GGX_FIT_RATIO = 2.0
+"""Ratio of neighbouring exponents of the GGX fit above the integers (see ggx_cosine_powers)."""
+
+GGX_FIT_INTEGERS = 8
+"""The GGX fit's exponents include 1 .. GGX_FIT_INTEGERS (the horizon's expansion in powers of x)."""
+
+GGX_FIT_LOWEST = 2.0
+"""... and the geometric ones 1 + s down to s > GGX_FIT_LOWEST (ending at the integers had left
+3e-3 at alpha = 0.28; this 1.5e-4, the worst over the levels of 6 to 10-level chains)."""
+
+GGX_FIT_TOP = 8.0
+"""The fit's largest exponent is 1 + GGX_FIT_TOP / c, c = 2 alpha^2 / (1 - alpha^2) (the peak's scale)."""
+
+GGX_FIT_SAMPLES = 800
+"""Angles of each of the fit's two sample sets (near the peak, over the hemisphere)."""
+
+GGX_FIT_ITERATIONS = 300
+"""Most steps of the non-negative least squares (Lawson and Hanson); the fits need fewer than 40."""
+
+
+def ggx_roughness(mip_count: int, roughness_map: str = "gltf") -> np.ndarray:
+    """Perceptual roughness r of every level of a GGX chain: (M,) float64 in [0, 1].
+
+    lod = m / (M - 1) (0 for M = 1); "gltf" (Khronos glTF-IBL-Sampler, glTF Sample Viewer):
+    r = lod; "filament" (cmgen, Filament's shaders, lod = r (2 - r)): r = 1 - sqrt(1 - lod).
+    """
+    from .settings import ROUGHNESS_MAPS
+
+    _check_mip_count(mip_count)
+    if roughness_map not in ROUGHNESS_MAPS:
+        raise ValueError(f"unknown roughness map {roughness_map!r}; use one of {ROUGHNESS_MAPS}")
+    lod = 1.0 - roughness_of_level(np.arange(mip_count), mip_count)
+    if roughness_map == "gltf":
+        return lod
+    return 1.0 - np.sqrt(np.maximum(1.0 - lod, 0.0))
+
+
+def ggx_alpha(roughness) -> np.ndarray:
+    """GGX alpha = r^2 of perceptual roughness r (Burley 2012; Karis 2013), float64."""
+    r = np.asarray(roughness, dtype=np.float64)
+    return r * r
+
+
+def level_of_ggx_roughness(roughness, mip_count: int, roughness_map: str = "gltf") -> np.ndarray:
+    """Inverse of :func:`ggx_roughness`: the fractional level of perceptual roughness r, float64:
+    r (M - 1) ("gltf") or r (2 - r) (M - 1) ("filament"); r is clamped to [0, 1]."""
+    _check_mip_count(mip_count)
+    r = np.clip(np.asarray(roughness, dtype=np.float64), 0.0, 1.0)
+    lod = r if roughness_map == "gltf" else r * (2.0 - r)
+    return lod * (mip_count - 1)
+
+
+def ggx_weight(cos_angle, alpha: float) -> np.ndarray:
+    """The GGX chain's weight w(x) = D(sqrt((1 + x) / 2)) max(x, 0) at x = R . L (float64), with
+    D(c) = alpha^2 / (pi (c^2 (alpha^2 - 1) + 1)^2) (1/sr; see ggx_cosine_powers)."""
+    x = np.maximum(np.asarray(cos_angle, dtype=np.float64), 0.0)
+    a2 = float(alpha) ** 2
+    d = 0.5 * (1.0 + x) * (a2 - 1.0) + 1.0
+    return a2 * x / (np.pi * d * d)
+
+
+@functools.lru_cache(maxsize=256)
+def _ggx_fit(alpha: float) -> tuple[tuple[float, ...], tuple[float, ...], float]:
+    a2 = alpha * alpha
+    c = 2.0 * a2 / (1.0 - a2) if a2 < 1.0 else math.inf
+    exponents = []
+    s = GGX_FIT_TOP / c
+    while s > GGX_FIT_LOWEST:
+        exponents.append(1.0 + s)
+        s /= GGX_FIT_RATIO
+    e = np.array(sorted(set(exponents) | {float(k) for k in range(1, GGX_FIT_INTEGERS + 1)}, reverse=True))
+    theta = np.concatenate(
+        [
+            np.linspace(0.0, min(30.0 * alpha, 1.5), GGX_FIT_SAMPLES),
+            np.linspace(0.0, 0.5 * math.pi * (1.0 - 1e-7), GGX_FIT_SAMPLES),
+        ]
+    )
+    x = np.unique(np.cos(theta))
+    t = -np.log(x)
+    basis = np.exp(-np.outer(t, e)) / ggx_weight(x, alpha)[:, None]
+    coefficients = _nnls(basis, np.ones(len(x)))
+    check = np.cos(np.linspace(0.0, 0.5 * math.pi * (1.0 - 1e-9), 20001))
+    fitted = np.power(check[:, None], e) @ coefficients
+    error = float(np.abs(fitted / ggx_weight(check, alpha) - 1.0).max())
+    keep = coefficients > 0.0
+    return tuple(e[keep].tolist()), tuple(coefficients[keep].tolist()), error
+
+
+def ggx_cosine_powers(alpha: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """The GGX weight of roughness alpha as a positive sum of cosine powers: (exponents (K,),
+    coefficients (K,), largest relative error over [0, pi/2)), float64, exponents descending.
+
+    w(x) = D(sqrt((1 + x) / 2)) x  ~  sum_k c_k x^(e_k),  0 <= x = cos(theta) <= 1,
+
+    fitted once per alpha (cached). Why it exists and converges (see the module's GGX section):
+    w as a function of t = -ln x is completely monotone, so it is a positive mixture of
+    exponentials exp(-e t) = x^e, and geometrically spaced exponents sample that mixture well.
+    The coefficients are the non-negative least-squares fit (Lawson and Hanson 1974) of the
+    relative error at GGX_FIT_SAMPLES angles near the peak and as many over the hemisphere, to
+    the exponents 1 .. GGX_FIT_INTEGERS and 1 + s, s = GGX_FIT_TOP / c divided by GGX_FIT_RATIO
+    while above GGX_FIT_LOWEST. alpha = 1 is exactly x / pi; 0 < alpha <= 1.
+    """
+    if not (math.isfinite(alpha) and 0.0 < alpha <= 1.0):
+        raise ValueError(f"alpha must be in (0, 1], got {alpha!r}")
+    if alpha == 1.0:
+        return np.array([1.0]), np.array([1.0 / math.pi]), 0.0
+    e, c, error = _ggx_fit(float(alpha))
+    return np.array(e), np.array(c), error
+
+
+def _nnls(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """min |a x - b| subject to x >= 0 (Lawson and Hanson's active-set method, on the normal
+    equations: the columns are few), float64 (n,)."""
+    gram = a.T @ a
+    target = a.T @ b
+    n = len(target)
+    passive = np.zeros(n, dtype=bool)
+    x = np.zeros(n)
+    for _ in range(GGX_FIT_ITERATIONS):
+        gradient = target - gram @ x
+        if passive.all() or gradient[~passive].max() <= 1e-12 * np.abs(gradient).max():
+            break
+        passive[np.argmax(np.where(passive, -np.inf, gradient))] = True
+        while True:
+            z = np.zeros(n)
+            z[passive] = np.linalg.solve(gram[np.ix_(passive, passive)], target[passive])
+            if (z[passive] > 0.0).all():
+                x = z
+                break
+            negative = passive & (z <= 0.0)
+            step = np.min(x[negative] / (x[negative] - z[negative]))
+            x = x + step * (z - x)
+            passive &= x > 0.0
+            x[~passive] = 0.0
+    return x

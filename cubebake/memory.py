@@ -162,9 +162,14 @@ def estimate(extent, settings, base: int | None = None) -> MemoryEstimate:
     sizes = level_sizes(settings.size, settings.mip_count)
     chain = sum(6 * n * n for n in sizes)
     n0 = sizes[0]
-    exponents = list(settings_exponents(settings))
-    if settings.keep_base:
-        exponents = exponents[1:]
+    if settings.lobe == "ggx":  # every component of every GGX level (level 0 is the mirror)
+        from .lobes import settings_ggx_levels
+
+        exponents = [float(e) for level in settings_ggx_levels(settings) for e in level[0]]
+    else:
+        exponents = list(settings_exponents(settings))
+        if settings.keep_base:
+            exponents = exponents[1:]
     sets, points = _block_sets(k, exponents, settings.exact)
 
     read = extent.image_texels * (4 * extent.channels + 16) + (12 * p if extent.layout in CUBE_LAYOUTS_SLICED else 0)

@@ -265,12 +265,18 @@ def write_texture_outputs(
 
 
 def write_shaders(
-    folder: pathlib.Path, name: str, languages, irradiance_coeffs: np.ndarray, written: list[Output]
+    folder: pathlib.Path,
+    name: str,
+    languages,
+    irradiance_coeffs: np.ndarray,
+    written: list[Output],
+    roughness_map: str | None = None,
 ) -> list[Output]:
     """``<name>.hlsl`` / ``<name>.glsl`` includes matching the written textures: they decode the
     engine container's encoding (DDS / KTX2 when written, else the EXR's float encoding) and
     evaluate the *normalized* SH irradiance ``irradiance_coeffs`` (E_lm divided by average_rgb,
-    like the stored maps; bands up to 2 go into the include)."""
+    like the stored maps; bands up to 2 go into the include); roughness_map: a GGX chain's (see
+    :func:`cubebake.shader.emit_shader`), None for phong and blinn."""
     from .io.atomic import write_bytes_atomic
     from .shader import emit_shader
 
@@ -289,6 +295,7 @@ def write_shaders(
             irradiance_coeffs[:count],
             miplevel_separate=specular.mip_level_in != "alpha",
             irradiance_range=None if irradiance is None else float(irradiance.range),
+            roughness_map=roughness_map,
         )
         path = folder / file_name(name, "shader", language)
         write_bytes_atomic(path, text.encode("utf-8"))

@@ -155,9 +155,13 @@ def normalization(average: np.ndarray, path: str, normalize: bool) -> np.ndarray
 
 
 def level_table(settings: BakeSettings) -> list[dict]:
-    """Per-level facts of the chain: level, size, s, alpha_p, exponent, filtered."""
+    """Per-level facts of the chain: level, size, s, alpha_p, exponent, filtered; for lobe "ggx"
+    level, size, lod (m / (M - 1)), roughness r, alpha (r^2), components and fit_error (of its
+    sum of cosine powers, lobes.ggx_cosine_powers; null for the mirror), filtered."""
     from .lobes import lobe_exponent, roughness_of_level, specular_powers
 
+    if settings.lobe == "ggx":
+        return _ggx_level_table(settings)
     count = settings.mip_count
     sizes = level_sizes(settings.size, count)
     powers = specular_powers(count, settings.mapping, settings.alpha_max, settings.gloss_scale, settings.gloss_bias)
@@ -173,6 +177,33 @@ def level_table(settings: BakeSettings) -> list[dict]:
                 "alpha_p": float(powers[m]),
                 "exponent": None if base_kept else float(exponents[m]),
                 "filtered": not base_kept,
+            }
+        )
+    return rows
+
+
+def _ggx_level_table(settings: BakeSettings) -> list[dict]:
+    from .lobes import ggx_alpha, ggx_roughness, settings_ggx_levels
+
+    count = settings.mip_count
+    sizes = level_sizes(settings.size, count)
+    roughness = ggx_roughness(count, settings.roughness_map)
+    alphas = ggx_alpha(roughness)
+    fits = [None, *settings_ggx_levels(settings)]
+    rows = []
+    for m in range(count):
+        fit = fits[m]
+        rows.append(
+            {
+                "level": m,
+                "size": sizes[m],
+                "lod": m / (count - 1) if count > 1 else 0.0,
+                "roughness": float(roughness[m]),
+                "alpha": float(alphas[m]),
+                "components": None if fit is None else len(fit[0]),
+                "fit_error": None if fit is None else float(fit[2]),
+                "filtered": m > 0,
+                "mixture": None if fit is None else (fit[0], fit[1]),
             }
         )
     return rows
@@ -289,9 +320,17 @@ def _bake(
         from .texels import bin_texels, input_texels
 
         texels = input_texels(env, rotate_y=settings.rotate_y, mirror_x=settings.mirror_x)
-        plan = plan_chain(
-            texels, [row["exponent"] for row in filtered], [row["size"] for row in filtered], exact=settings.exact
-        )
+        if settings.lobe == "ggx":
+            from .prefilter import plan_mixture_chain
+
+            plan = plan_mixture_chain(
+                texels, [row.pop("mixture") for row in filtered], [row["size"] for row in filtered], settings.exact
+            )
+            levels[0].pop("mixture")
+        else:
+            plan = plan_chain(
+                texels, [row["exponent"] for row in filtered], [row["size"] for row in filtered], exact=settings.exact
+            )
         sums = bin_texels(
             texels,
             plan.block_sets,
@@ -308,7 +347,7 @@ def _bake(
 
         scale = (1.0 / divisor).astype(np.float32)
         chain_rgb = [np.multiply(level, scale, out=level) for level in filter_chain(plan, sums, texels)]
-        if settings.keep_base:  # level 0 is the input resampled to N, unfiltered (a mirror)
+        if settings.keep_base or settings.lobe == "ggx":  # level 0: the input resampled to N (a mirror)
             from .resample import to_cube
 
             base = to_cube(env, settings.size, rotate_y=settings.rotate_y, mirror_x=settings.mirror_x)
@@ -331,7 +370,8 @@ def _bake(
                 with _stage(timings, "write_shaders"):
                     from .outputs import write_shaders
 
-                    outputs += write_shaders(stage, name, settings.emit_shader, diffuse.coeffs, outputs)
+                    roughness_map = settings.roughness_map if settings.lobe == "ggx" else None
+                    outputs += write_shaders(stage, name, settings.emit_shader, diffuse.coeffs, outputs, roughness_map)
             with _stage(timings, "sidecar"):
                 outputs = [dataclasses.replace(o, sha256=sha256_of(o.path)) for o in outputs]
                 sidecar["outputs"] = [o.entry() for o in outputs]
@@ -439,11 +479,7 @@ def _sidecar(state: _Chain, diffuse: _Diffuse, timings: dict | None) -> dict:
         "face_size": settings.size,
         "mip_count": len(state.chain),
         "lobe": settings.lobe,
-        "mapping": settings.mapping,
-        "alpha_max": settings.alpha_max,
-        "gloss": (
-            {"scale": settings.gloss_scale, "bias": settings.gloss_bias} if settings.mapping == "gloss" else None
-        ),
+        **_lobe_entries(settings),
         "keep_base": settings.keep_base,
         "exact": settings.exact,
         "levels": state.levels,
@@ -453,6 +489,20 @@ def _sidecar(state: _Chain, diffuse: _Diffuse, timings: dict | None) -> dict:
         "sh": diffuse.sh_entry,
         "irradiance_size": settings.irradiance_size,
         "settings": settings.record(),
+    }
+
+
+def _lobe_entries(settings: BakeSettings) -> dict:
+    """The sidecar's mapping keys: mapping, alpha_max, gloss (phong, blinn); for ggx those are
+    null and roughness_map says which map gave the levels' roughness."""
+    if settings.lobe == "ggx":
+        return {"mapping": None, "alpha_max": None, "gloss": None, "roughness_map": settings.roughness_map}
+    return {
+        "mapping": settings.mapping,
+        "alpha_max": settings.alpha_max,
+        "gloss": (
+            {"scale": settings.gloss_scale, "bias": settings.gloss_bias} if settings.mapping == "gloss" else None
+        ),
     }
 
 

@@ -45,6 +45,7 @@ docs/accuracy-and-speed.md.
 from __future__ import annotations
 
 import math
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,6 +122,18 @@ RESIDUAL_DROP = 3e-4
 """... and a dropped rest tap weighs at most RESIDUAL_DROP x the median luminance per unit lobe
 peak (the cutoff is at most RESIDUAL_DROP median / T: a dark studio with bright softboxes keeps
 CUTOFF; 1e-5 there cost 0.3% RMS at e = 161)."""
+
+
+MIXTURE_SAMPLES_PER_SIGMA = 3.0
+"""A component x^e of a mixture level (a GGX level, see plan_mixture_chain) is evaluated at every
+F-th texel and interpolated, bright taps included (a lone sun's term is the lobe itself), when its
+width 1 / sqrt(e) spans at least this many of those samples (2 F / n at the face centre); F is the
+largest such power of two up to MIXTURE_MAX_FACTOR. Summing the bright taps of a wide component
+at every texel instead had cost ten times the rest of its taps."""
+
+MIXTURE_MAX_FACTOR = 64
+"""Largest interpolation factor of a mixture's component (the apron then reaches 3 F texels
+beyond the face, never more than a face: see _mixture_factor)."""
 
 
 @dataclass(frozen=True)
@@ -230,6 +243,65 @@ def plan_chain(texels: InputTexels, exponents, sizes, keep_base: bool = False, e
     )
 
 
+@dataclass(frozen=True)
+class MixturePlan:
+    """A level whose weight is the positive sum of cosine powers sum_k c_k max(R.L, 0) ** e_k
+    (a GGX level, :func:`cubebake.lobes.ggx_cosine_powers`): out = sum_k c_k N_k / sum_k c_k A_k,
+    N_k and A_k the sums of component k (:class:`LevelPlan`, its own blocks, cutoffs and
+    interpolation factor). size : output face size; weights : c_k; components : the LevelPlans."""
+
+    size: int
+    weights: tuple
+    components: tuple
+    copy: bool = False
+    interpolate: int = 1
+
+    @property
+    def exponent(self) -> float:
+        return self.components[0].exponent
+
+    @property
+    def blocks(self) -> int:
+        return self.components[0].blocks
+
+
+def _mixture_factor(size: int, exponent: float, exact: bool) -> int:
+    """Interpolation factor F of a mixture component (MIXTURE_SAMPLES_PER_SIGMA): a power of two,
+    at most MIXTURE_MAX_FACTOR and small enough that the apron (INTERPOLATE_POINTS / 2 samples,
+    3 F texels) stays within one face of the face's edge."""
+    if exact:
+        return 1
+    samples = (1.0 / math.sqrt(exponent)) / (2.0 / size)
+    factor = 1
+    while (
+        2 * factor <= MIXTURE_MAX_FACTOR
+        and samples / (2 * factor) >= MIXTURE_SAMPLES_PER_SIGMA
+        and (INTERPOLATE_POINTS // 2) * 2 * factor <= size
+    ):
+        factor *= 2
+    return factor
+
+
+def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False) -> ChainPlan:
+    """The :class:`ChainPlan` of a chain of mixture levels: mixtures, one (exponents (K,),
+    coefficients (K,)) per level (positive coefficients), sizes their face sizes. Each component
+    is planned as a level of its own exponent (:func:`plan_chain`: blocks, cutoffs, one bright
+    split for all), then given its interpolation factor (:func:`_mixture_factor`)."""
+    flat_e, flat_n = [], []
+    for (exponents, _), n in zip(mixtures, sizes):
+        flat_e += [float(e) for e in exponents]
+        flat_n += [int(n)] * len(exponents)
+    base = plan_chain(texels, flat_e, flat_n, exact=exact)
+    levels, k = [], 0
+    for (exponents, coefficients), n in zip(mixtures, sizes):
+        parts = []
+        for lp in base.levels[k : k + len(exponents)]:
+            parts.append(dataclasses.replace(lp, interpolate=_mixture_factor(lp.size, lp.exponent, exact)))
+        k += len(exponents)
+        levels.append(MixturePlan(size=int(n), weights=tuple(float(c) for c in coefficients), components=tuple(parts)))
+    return dataclasses.replace(base, levels=tuple(levels))
+
+
 def prefilter_chain(
     source,
     exponents,
@@ -299,6 +371,9 @@ def filter_chain(
         visited = 0
         if lp.copy:
             chain.append(base.copy())
+        elif isinstance(lp, MixturePlan):
+            out, visited = _filter_mixture(plan, sums, texels, lp, tap_sets, bright_sets)
+            chain.append(out)
         else:
             if lp.blocks not in tap_sets:
                 tap_sets[lp.blocks] = _tap_set(plan, sums, texels, lp)
@@ -310,6 +385,53 @@ def filter_chain(
                 dict(size=lp.size, exponent=lp.exponent, blocks=lp.blocks, interpolate=lp.interpolate, taps=visited)
             )
     return chain
+
+
+def _filter_mixture(plan: ChainPlan, sums, texels: InputTexels, lp: MixturePlan, tap_sets: dict, bright_sets: dict):
+    """A mixture level (6, n, n, 3) float32 and the taps visited: sum_k c_k N_k / sum_k c_k A_k
+    over its components (float64 sums of each component's float32 sums)."""
+    total = np.zeros((6, lp.size, lp.size, 4))
+    visited = 0
+    for c, part in zip(lp.weights, lp.components):
+        if part.blocks not in tap_sets:
+            tap_sets[part.blocks] = _tap_set(plan, sums, texels, part)
+        bright = _level_bright(plan, part, bright_sets)
+        part_sums, taps = component_sums(tap_sets[part.blocks], part, bright)
+        total += c * part_sums
+        visited += taps
+    area = total[..., 3:]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(area > 0.0, total[..., :3] / area, 0.0)
+    return out.astype(np.float32), visited
+
+
+def component_sums(taps: TapSet, lp: LevelPlan, bright=None) -> tuple[np.ndarray, int]:
+    """The lobe sums N (RGB) and A of one level plan, undivided: (6, size, size, SUMS) float32, and
+    the taps visited; with lp.interpolate = F > 1 at every F-th texel and an apron of
+    INTERPOLATE_POINTS / 2 samples, bright taps included, and interpolated."""
+    from .kernels import prefilter as kernels
+    from .kernels.prefilter import CUT_CLASSES
+
+    no_bright = no_bright_taps()
+    bright_taps, class_cos = bright if bright is not None else (no_bright, np.full(CUT_CLASSES, lp.bright_cos_cut))
+    lobe = (lp.exponent, lp.cos_cut, lp.wide, lp.moments)
+    tap_set = (taps.records, taps.starts, taps.edges, taps.margin)
+    axes = cubemap.FACE_AXES
+    size, factor = lp.size, lp.interpolate
+    full_grid = (axes, size, 1.0 / size - 1.0, 2.0 / size)
+    if factor <= 1:
+        out, tile_taps = kernels.filter_level(tap_set, full_grid, lobe, (*bright_taps, class_cos), divide=False)
+        return out, int(tile_taps.sum()) * kernels.LANES
+    apron = INTERPOLATE_POINTS // 2
+    coarse_grid = (
+        axes,
+        -(-size // factor) + 2 * apron,
+        1.0 / size - 1.0 - apron * factor * 2.0 / size,
+        factor * 2.0 / size,
+    )
+    coarse, tile_taps = kernels.filter_level(tap_set, coarse_grid, lobe, (*bright_taps, class_cos), divide=False)
+    visited = int(tile_taps.sum()) * kernels.LANES
+    return interpolate_sums(coarse, size, factor, apron), visited
 
 
 def _tap_set(plan: ChainPlan, sums, texels: InputTexels, lp: LevelPlan) -> TapSet:

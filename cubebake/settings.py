@@ -27,8 +27,14 @@ LOBE_EXPONENT_SCALE = {"phong": 1.0, "blinn": 0.25}
 """The prefilter lobes (``--lobe``) and the exponent e = scale * alpha_p each filters with (the
 derivation is in :mod:`cubebake.lobes`)."""
 
-LOBES = tuple(LOBE_EXPONENT_SCALE)
-"""Prefilter lobes (``--lobe``): see :mod:`cubebake.lobes`."""
+LOBES = (*LOBE_EXPONENT_SCALE, "ggx")
+"""Prefilter lobes (``--lobe``): see :mod:`cubebake.lobes`. ``ggx`` (Trowbridge-Reitz / GGX, the
+split-sum lobe of Karis 2013) has no exponent: its levels are set by ROUGHNESS_MAPS."""
+
+ROUGHNESS_MAPS = ("gltf", "filament")
+"""How a GGX chain's level m of M maps to perceptual roughness r (``--roughness-map``), lod = m / (M - 1):
+gltf (Khronos glTF-IBL-Sampler, glTF Sample Viewer) r = lod; filament (cmgen) lod = r (2 - r).
+alpha = r^2 either way (:func:`cubebake.lobes.ggx_roughness`)."""
 
 MAPPINGS = ("hoffman", "gloss")
 """Roughness-to-power mappings: alpha_max ** s (Hoffman 2010) or 2 ** (scale g + bias) (CubeMapGen / cmft)."""
@@ -89,8 +95,10 @@ class BakeSettings:
 
     size : face size N of level 0 in texels (1 .. MAX_FACE_SIZE); the chain has levels of size
         max(N >> m, 1).
-    mips : number of MIP levels M, or None for the full chain down to 1 x 1.
-    lobe : one of LOBES.
+    mips : number of MIP levels M, or None for the full chain down to 1 x 1 (or to min_size).
+    lobe : one of LOBES: "phong", "blinn" (cosine powers of alpha_p), or "ggx" (GGX levels of
+        perceptual roughness r = roughness_map(m / (M - 1)), alpha = r^2, level 0 the mirror;
+        alpha_max, mapping and the gloss settings do not apply to it).
     alpha_max : specular power of the sharpest level (>= 1) for the "hoffman" mapping:
         alpha_p(m) = alpha_max ** s_m, s_m = 1 - m / (M - 1).
     mapping : "hoffman" or "gloss"; "gloss" uses alpha_p(m) = 2 ** (gloss_scale g + gloss_bias)
@@ -107,6 +115,11 @@ class BakeSettings:
     encoding, formats, range : output encoding, containers and range R (None = auto).
     dds_legacy : write the pre-DX10 DDS header (RGBA8 only).
     emit_shader : shader languages for the matching include ("hlsl", "glsl").
+    roughness_map : for lobe "ggx", one of ROUGHNESS_MAPS: "gltf" r = m / (M - 1), "filament"
+        m / (M - 1) = r (2 - r).
+    min_size : stop the chain at the first level whose face is this size (or smaller): M is the
+        number of levels of at least min_size texels (the last of them when none is), None = the
+        full chain; not with mips.
     max_memory : refuse the bake when its estimated peak memory is larger (bytes, or a size such
         as "4GB" or "512MiB", see :func:`parse_memory`; None: only the machine's available memory
         limits it). It changes no output byte. See :mod:`cubebake.memory`.
@@ -136,6 +149,8 @@ class BakeSettings:
     dds_legacy: bool = False
     emit_shader: tuple[str, ...] = field(default=())
     max_memory: int | None = None
+    roughness_map: str = "gltf"
+    min_size: int | None = None
 
     def __post_init__(self) -> None:
         # Types first (one SettingsError per wrong value, never a TypeError from deeper down), each
@@ -158,8 +173,20 @@ class BakeSettings:
                 f"--mips {self.mips} does not fit a {self.size}-texel face, whose full chain has {chain} levels",
                 fix=f"pass --mips between 1 and {chain}",
             )
+        if self.min_size is not None:
+            if not 1 <= self.min_size <= self.size:
+                raise SettingsError(
+                    f"--min-size must be 1 .. --size ({self.size}), got {self.min_size!r}",
+                    fix="pass e.g. --min-size 16 (Filament's smallest face), or drop it for the full chain",
+                )
+            if self.mips is not None:
+                raise SettingsError(
+                    "--min-size and --mips both set the chain's length",
+                    fix="pass one of them: --mips M, or --min-size N (M follows from it)",
+                )
         _check_choice("lobe", self.lobe, LOBES)
         _check_choice("mapping", self.mapping, MAPPINGS)
+        _check_choice("roughness map", self.roughness_map, ROUGHNESS_MAPS)
         if not (math.isfinite(self.alpha_max) and self.alpha_max >= 1.0):
             raise SettingsError(
                 f"--alpha-max must be a finite number >= 1, got {self.alpha_max!r}", fix="pass e.g. --alpha-max 2048"
@@ -225,15 +252,23 @@ class BakeSettings:
     @property
     def mip_count(self) -> int:
         """M, the number of levels in the chain."""
-        return self.mips if self.mips is not None else full_chain_length(self.size)
+        if self.mips is not None:
+            return self.mips
+        if self.min_size is not None:
+            return max(1, sum(1 for n in level_sizes(self.size, full_chain_length(self.size)) if n >= self.min_size))
+        return full_chain_length(self.size)
 
     def record(self) -> dict:
         """The fields that decide the output bytes (all but ``threads`` and ``max_memory``) as JSON
-        values (tuples as lists): the sidecar's ``settings``, which the up-to-date check compares."""
+        values (tuples as lists): the sidecar's ``settings``, which the up-to-date check compares.
+        ``roughness_map`` is there for lobe "ggx" only and ``min_size`` when it is set (they came
+        later: the records of the bakes before them, and their bytes, stay as they were)."""
         return {
             f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
             for f in dataclasses.fields(self)
             if f.name not in RUN_ONLY_FIELDS
+            and not (f.name == "roughness_map" and self.lobe != "ggx")
+            and not (f.name == "min_size" and self.min_size is None)
         }
 
     def replace(self, **changes) -> BakeSettings:
@@ -280,6 +315,8 @@ _FIELD_KINDS = {
     "dds_legacy": "bool",
     "emit_shader": "names",
     "max_memory": "memory?",
+    "roughness_map": "str",
+    "min_size": "int?",
 }
 """How each BakeSettings field is checked and stored: int, float, bool, str (a registry name),
 names (a tuple of them; one name is accepted for one), and ? for None allowed."""
@@ -287,6 +324,7 @@ names (a tuple of them; one name is accepted for one), and ? for None allowed.""
 _CHOICES = {
     "lobe": LOBES,
     "mapping": MAPPINGS,
+    "roughness_map": ROUGHNESS_MAPS,
     "layout": LAYOUTS,
     "sh_window": SH_WINDOWS,
     "encoding": ENCODINGS,
@@ -426,6 +464,8 @@ def _check_exponents(s: BakeSettings) -> None:
     Computed in log2 (e = k 2 ** x, k the lobe's scale), so that an absurd mapping cannot overflow
     before it is reported; the message names the level farthest outside and the flags that set it.
     """
+    if s.lobe == "ggx":  # no exponents: alpha = r^2 in [0, 1] (lobes.ggx_cosine_powers)
+        return
     count = s.mip_count
     k = math.log2(LOBE_EXPONENT_SCALE[s.lobe])
     lo, hi = math.log2(MIN_EXPONENT), math.log2(MAX_EXPONENT)
@@ -467,6 +507,19 @@ def check_given(s: BakeSettings, given) -> None:
         value differs from the default (so defaults never conflict, only explicit values do).
     """
     given = set(given)
+    if s.lobe == "ggx":
+        for name in ("alpha_max", "mapping", "gloss_scale", "gloss_bias"):
+            if name in given:
+                raise SettingsError(
+                    f"{flag_name(name)} sets the powers of the phong and blinn lobes and has no effect with "
+                    "--lobe ggx, whose levels have roughness r = m / (M - 1) (alpha = r^2)",
+                    fix=f"drop {flag_name(name)}, and pick the GGX levels with --roughness-map gltf or filament",
+                )
+    elif "roughness_map" in given:
+        raise SettingsError(
+            f"--roughness-map applies to --lobe ggx only, and the lobe is {s.lobe!r}",
+            fix="pass --lobe ggx, or drop --roughness-map",
+        )
     if "alpha_max" in given and s.mapping == "gloss":
         raise SettingsError(
             "--alpha-max has no effect with the gloss mapping (--gloss-scale / --gloss-bias), "

@@ -122,6 +122,7 @@ def emit_shader(
     sh_coeffs,
     miplevel_separate: bool,
     irradiance_range: float | None = None,
+    roughness_map: str | None = None,
 ) -> str:
     """The text of the include (HLSL or GLSL) that matches one bake.
 
@@ -135,6 +136,10 @@ def emit_shader(
         the alpha of the specular cube (False); see ``cubebake.encode.needs_miplevel_cube``.
     irradiance_range : the range R of the ``<name>_irradiance`` cube (it has its own auto range),
         or None when the bake wrote no irradiance cube; adds ``cubebake_irradiance_cube``.
+    roughness_map : for a GGX chain (``--lobe ggx``), the map its levels were filtered with
+        ("gltf" or "filament", settings.ROUGHNESS_MAPS); adds ``cubebake_level_from_roughness``
+        (perceptual roughness r -> level: r (M - 1), or r (2 - r) (M - 1)) and
+        ``cubebake_specular_roughness``. None (phong, blinn): the include is as before.
     """
     if language not in LANGUAGES:
         raise SettingsError(f"unknown shader language {language!r}", fix="use one of: hlsl, glsl")
@@ -190,7 +195,56 @@ def emit_shader(
         m_b=_matrix_literal(language, matrices[2]),
         irradiance_cube=irradiance_cube,
     )
+    if roughness_map is not None:
+        if roughness_map not in _GGX_LOD:
+            raise SettingsError(f"unknown roughness map {roughness_map!r}", fix="use one of: gltf, filament")
+        block = _GGX_LEVEL[language].format(lod=_GGX_LOD[roughness_map], name=roughness_map)
+        block = block.replace("SPEC_PARAMS", _SPEC_PARAMS[language][miplevel_separate])
+        block = block.replace("SPEC_ARGS", _SPEC_ARGS[language][miplevel_separate])
+        marker = "// Diffuse irradiance E(n)"
+        text = text.replace(marker, block + marker, 1)
     return text
+
+
+_GGX_LOD = {"gltf": "r", "filament": "r * (2.0 - r)"}
+"""The level coordinate lod = level / (M - 1) of perceptual roughness r, per roughness map."""
+
+_GGX_LEVEL = {
+    "glsl": """// GGX chain ({name} roughness map): level m / (M - 1) = lod holds perceptual roughness r with
+// lod = {lod} (alpha = r^2), so roughness r reads level lod (M - 1).
+float cubebake_level_from_roughness(float roughness)
+{{
+    float r = clamp(roughness, 0.0, 1.0);
+    return ({lod}) * (CUBEBAKE_MIP_COUNT - 1.0);
+}}
+
+// Prefiltered GGX radiance for perceptual roughness r in direction dir (the reflection vector),
+// never sharper than the level the hardware picked.
+vec3 cubebake_specular_roughness(SPEC_PARAMS, vec3 dir, float roughness)
+{{
+    float level = max(cubebake_level_from_roughness(roughness), cubebake_hardware_level(SPEC_ARGS));
+    return cubebake_sample_level(specular, dir, level);
+}}
+
+""",
+    "hlsl": """// GGX chain ({name} roughness map): level m / (M - 1) = lod holds perceptual roughness r with
+// lod = {lod} (alpha = r^2), so roughness r reads level lod (M - 1).
+float cubebake_level_from_roughness(float roughness)
+{{
+    float r = saturate(roughness);
+    return ({lod}) * (CUBEBAKE_MIP_COUNT - 1.0);
+}}
+
+// Prefiltered GGX radiance for perceptual roughness r in direction dir (the reflection vector),
+// never sharper than the level the hardware picked.
+float3 cubebake_specular_roughness(SPEC_PARAMS, SamplerState samp, float3 dir, float roughness)
+{{
+    float level = max(cubebake_level_from_roughness(roughness), cubebake_hardware_level(SPEC_ARGS));
+    return cubebake_sample_level(specular, samp, dir, level);
+}}
+
+""",
+}
 
 
 def _decode_source(language: str, encoding: str, range_: float) -> str:
