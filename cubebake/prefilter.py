@@ -44,8 +44,8 @@ docs/accuracy-and-speed.md.
 
 from __future__ import annotations
 
-import math
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
