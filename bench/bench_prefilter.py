@@ -12,6 +12,15 @@ the float64 brute force over the input's texels (tests/reference.py): RMS and ma
 random output texels, and over the 32 output texels nearest the brightest input texel.
 
     PYTHONPATH=. python bench/bench_prefilter.py [--sizes 128 256 512] [--repeats 5] [--envmap PATH]
+
+--ggx SIZE instead times the GGX chain (``--lobe ggx``, levels 1 .. M-1: level 0 is the mirror, a
+copy) against the Phong chain of the same size in one run, alternating Phong, GGX, Phong, GGX
+(--repeats pairs, binning included), and prints both medians and their ratio; with
+--ggx-accuracy SIZE ... also the GGX chain's per-level error against tests/reference.py's
+ggx_reference for both roughness maps (--samples random texels and the 32 next to the sun).
+
+    PYTHONPATH=. python bench/bench_prefilter.py --ggx 256 --repeats 3
+    PYTHONPATH=. python bench/bench_prefilter.py --ggx-accuracy 32 64 128 256 512 --samples 200
 """
 
 from __future__ import annotations
@@ -72,6 +81,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--samples", type=int, default=200, help="random texels per level for the accuracy")
     parser.add_argument("--envmap", default=str(ENVMAP))
+    parser.add_argument("--ggx", type=int, default=None, metavar="SIZE", help="time GGX against Phong at SIZE")
+    parser.add_argument("--ggx-accuracy", type=int, nargs="+", default=None, metavar="SIZE")
     args = parser.parse_args()
 
     import numba
@@ -85,6 +96,12 @@ def main() -> None:
     )
     print(f"envmap  : {args.envmap}")
     envmap = layouts.load_envmap(args.envmap)
+    if args.ggx is not None or args.ggx_accuracy is not None:
+        if args.ggx is not None:
+            ggx_speed(envmap, args.ggx, args.repeats)
+        if args.ggx_accuracy is not None:
+            ggx_accuracy(envmap, args.ggx_accuracy, args.samples)
+        return
     truth = reference.input_texels(envmap)
     near_dir = truth.brightest()
     rng = np.random.default_rng(7)
@@ -154,6 +171,66 @@ def main() -> None:
                 f"taps={s['taps'] / 1e6:7.2f}M  random {100 * r_rms:.3f}% / {100 * r_max:.3f}%  "
                 f"near {100 * n_rms:.3f}% / {100 * n_max:.3f}%"
             )
+
+
+def ggx_mixtures(size: int, roughness_map: str):
+    """(mixtures, sizes, alphas) of levels 1 .. M-1 of a GGX chain of ``size`` faces."""
+    mips = full_chain_length(size)
+    alphas = lobes.ggx_alpha(lobes.ggx_roughness(mips, roughness_map))[1:]
+    return [lobes.ggx_cosine_powers(float(a))[:2] for a in alphas], level_sizes(size, mips)[1:], alphas
+
+
+def ggx_speed(envmap, size: int, repeats: int) -> None:
+    """Phong and GGX chains of ``size`` faces, alternating, median wall times and their ratio."""
+    mips = full_chain_length(size)
+    exponents, sizes = lobes.level_exponents(mips, "phong"), level_sizes(size, mips)
+    mixtures, ggx_sizes, _ = ggx_mixtures(size, "gltf")
+    prefilter.prefilter_chain(input_texels(envmap), exponents, sizes)  # warm: cache loads, fits
+    prefilter.prefilter_mixture_chain(input_texels(envmap), mixtures, ggx_sizes)
+    phong, ggx = [], []
+    taps = {}
+    for _ in range(repeats):
+        for name, times in (("phong", phong), ("ggx", ggx)):
+            texels = input_texels(envmap)
+            stats: list = []
+            t0 = time.perf_counter()
+            if name == "phong":
+                prefilter.prefilter_chain(texels, exponents, sizes, stats=stats)
+            else:
+                prefilter.prefilter_mixture_chain(texels, mixtures, ggx_sizes, stats=stats)
+            times.append(time.perf_counter() - t0)
+            taps[name] = sum(s["taps"] for s in stats)
+    p, g = statistics.median(phong), statistics.median(ggx)
+    print(f"{size} faces, {repeats} alternating pairs (binning included):")
+    print(f"  phong chain {p:8.3f} s  {taps['phong'] / 1e6:8.1f} Mtaps  (all {[f'{t:.2f}' for t in phong]})")
+    print(f"  ggx chain   {g:8.3f} s  {taps['ggx'] / 1e6:8.1f} Mtaps  (all {[f'{t:.2f}' for t in ggx]})")
+    print(f"  ratio ggx / phong = {g / p:.2f} (taps {taps['ggx'] / taps['phong']:.2f})")
+
+
+def ggx_accuracy(envmap, sizes: list, samples: int) -> None:
+    """Per-level RMS / max relative luminance error of the GGX chain against ggx_reference."""
+    truth = reference.input_texels(envmap)
+    near_dir = truth.brightest()
+    rng = np.random.default_rng(7)
+    print("GGX chain vs tests/reference.py ggx_reference: per level RMS / max relative luminance error over")
+    print(f"{samples} random texels and the {NEAR} next to the brightest input texel (floor 1e-4 of the level's max)")
+    for size in sizes:
+        for roughness_map in ("gltf", "filament"):
+            mixtures, level_n, alphas = ggx_mixtures(size, roughness_map)
+            stats: list = []
+            t0 = time.perf_counter()
+            chain = prefilter.prefilter_mixture_chain(input_texels(envmap), mixtures, level_n, stats=stats)
+            seconds = time.perf_counter() - t0
+            cells = []
+            for level, alpha in zip(chain, alphas):
+                dirs = reference.cube_directions(level.shape[1]).reshape(-1, 3)
+                pick = rng.choice(len(dirs), min(len(dirs), samples), replace=False)
+                pick = np.unique(np.concatenate([pick, np.argsort(-(dirs @ near_dir))[:NEAR]]))
+                want = cubemap.luminance(reference.ggx_reference(truth, float(alpha), dirs[pick]))
+                got = cubemap.luminance(level.reshape(-1, 3)[pick].astype(np.float64))
+                rel = np.abs(got - want) / np.maximum(want, 1e-4 * float(cubemap.luminance(level).max()))
+                cells.append(f"{level.shape[1]}: {100 * np.sqrt(np.mean(rel**2)):.3f}/{100 * rel.max():.3f}")
+            print(f"  {size:4d} {roughness_map:>8} ({seconds:6.1f} s) " + "  ".join(cells), flush=True)
 
 
 if __name__ == "__main__":

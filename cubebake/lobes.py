@@ -180,17 +180,18 @@ def _check_mip_count(mip_count: int) -> None:
 # -- GGX ---------------------------------------------------------------------------------------
 
 GGX_FIT_RATIO = 2.0
-"""Ratio of neighbouring exponents of the GGX fit above the integers (see ggx_cosine_powers)."""
+"""Ratio of neighbouring exponents 1 + s of the GGX fit above the integers (see ggx_cosine_powers)."""
 
 GGX_FIT_INTEGERS = 8
-"""The GGX fit's exponents include 1 .. GGX_FIT_INTEGERS (the horizon's expansion in powers of x)."""
+"""The GGX fit's exponents include 1 .. GGX_FIT_INTEGERS (the horizon's expansion in powers of x)..."""
 
-GGX_FIT_LOWEST = 2.0
-"""... and the geometric ones 1 + s down to s > GGX_FIT_LOWEST (ending at the integers had left
-3e-3 at alpha = 0.28; this 1.5e-4, the worst over the levels of 6 to 10-level chains)."""
+GGX_FIT_LOWEST = 4.0
+"""... and 1 + s for s = GGX_FIT_LOWEST GGX_FIT_RATIO^k, k = 0, 1, ..., the same ladder for every
+alpha (the levels share their block sets), up to the first s at or above GGX_FIT_TOP / c."""
 
 GGX_FIT_TOP = 8.0
-"""The fit's largest exponent is 1 + GGX_FIT_TOP / c, c = 2 alpha^2 / (1 - alpha^2) (the peak's scale)."""
+"""c = 2 alpha^2 / (1 - alpha^2) is the peak's scale in t = -ln x (w ~ 1 / (c + t)^2 near it); the
+largest exponent is at least 1 + GGX_FIT_TOP / c (4 / c had left 2e-3 at the peak)."""
 
 GGX_FIT_SAMPLES = 800
 """Angles of each of the fit's two sample sets (near the peak, over the hemisphere)."""
@@ -244,12 +245,14 @@ def ggx_weight(cos_angle, alpha: float) -> np.ndarray:
 def _ggx_fit(alpha: float) -> tuple[tuple[float, ...], tuple[float, ...], float]:
     a2 = alpha * alpha
     c = 2.0 * a2 / (1.0 - a2) if a2 < 1.0 else math.inf
-    exponents = []
-    s = GGX_FIT_TOP / c
-    while s > GGX_FIT_LOWEST:
-        exponents.append(1.0 + s)
-        s /= GGX_FIT_RATIO
-    e = np.array(sorted(set(exponents) | {float(k) for k in range(1, GGX_FIT_INTEGERS + 1)}, reverse=True))
+    exponents = {float(k) for k in range(1, GGX_FIT_INTEGERS + 1)}
+    s = GGX_FIT_LOWEST
+    while True:
+        exponents.add(1.0 + s)
+        if s >= GGX_FIT_TOP / c:
+            break
+        s *= GGX_FIT_RATIO
+    e = np.array(sorted(exponents, reverse=True))
     theta = np.concatenate(
         [
             np.linspace(0.0, min(30.0 * alpha, 1.5), GGX_FIT_SAMPLES),
@@ -278,8 +281,8 @@ def ggx_cosine_powers(alpha: float) -> tuple[np.ndarray, np.ndarray, float]:
     exponentials exp(-e t) = x^e, and geometrically spaced exponents sample that mixture well.
     The coefficients are the non-negative least-squares fit (Lawson and Hanson 1974) of the
     relative error at GGX_FIT_SAMPLES angles near the peak and as many over the hemisphere, to
-    the exponents 1 .. GGX_FIT_INTEGERS and 1 + s, s = GGX_FIT_TOP / c divided by GGX_FIT_RATIO
-    while above GGX_FIT_LOWEST. alpha = 1 is exactly x / pi; 0 < alpha <= 1.
+    the exponents 1 .. GGX_FIT_INTEGERS and the ladder 1 + GGX_FIT_LOWEST GGX_FIT_RATIO^k up to
+    1 + GGX_FIT_TOP / c (c the peak's scale). alpha = 1 is exactly x / pi; 0 < alpha <= 1.
     """
     if not (math.isfinite(alpha) and 0.0 < alpha <= 1.0):
         raise ValueError(f"alpha must be in (0, 1], got {alpha!r}")

@@ -345,6 +345,32 @@ def prefilter_chain(
             numba.set_num_threads(previous)
 
 
+def prefilter_mixture_chain(
+    source, mixtures, sizes, *, exact: bool = False, threads: int | None = None, stats: list | None = None
+) -> list[np.ndarray]:
+    """:func:`prefilter_chain` for levels whose weight is a positive sum of cosine powers (the GGX
+    levels: ``mixtures`` = [lobes.ggx_cosine_powers(alpha)[:2] for each level]): one (exponents,
+    coefficients) per level, all > 0; sizes, exact, threads and stats as there (stats: one dict
+    per level, taps summed over its components). Returns M arrays (6, n, n, 3) float32."""
+    mixtures = [(np.asarray(e, dtype=np.float64), np.asarray(c, dtype=np.float64)) for e, c in mixtures]
+    for e, c in mixtures:
+        if e.ndim != 1 or e.shape != c.shape or len(e) < 1 or not (e > 0).all() or not (c > 0).all():
+            raise ValueError("each mixture must be (exponents, coefficients) of the same length, all > 0")
+    texels, _, _, sizes = _validate(source, np.ones(len(mixtures)), sizes, False, threads)
+    import numba
+
+    previous = numba.get_num_threads()
+    if threads is not None:
+        numba.set_num_threads(threads)
+    try:
+        plan = plan_mixture_chain(texels, mixtures, sizes, exact)
+        sums = bin_texels(texels, plan.block_sets, bright=plan.bright)
+        return filter_chain(plan, sums, texels, None, stats)
+    finally:
+        if threads is not None:
+            numba.set_num_threads(previous)
+
+
 @dataclass(frozen=True, eq=False)
 class TapSet:
     """Taps of one kind in cells: records (T, TAP_FIELDS) float32 grouped by cell, starts

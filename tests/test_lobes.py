@@ -59,7 +59,7 @@ def test_lobe_exponents():
         lobes.specular_powers(3, "linear")
     with pytest.raises(ValueError):
         lobes.specular_powers(0)
-    assert set(lobes.LOBE_EXPONENT_SCALE) == set(LOBES)
+    assert LOBES == (*lobes.LOBE_EXPONENT_SCALE, "ggx")  # ggx has no exponent (lobes.ggx_cosine_powers)
 
 
 def test_blinn_exponent_matches_the_half_vector_lobe_to_second_order():

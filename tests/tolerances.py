@@ -138,3 +138,10 @@ QA_PROBE_L1 = 0.04  # a 256-texel angular probe made from a 64-face cube of stud
 QA_PROBE_MAX = 0.04  # ... largest |a - b| / max |a| per level (measured 2.5e-2)
 QA_CONVERTED_SH = 2e-3  # SH coefficients, max |dL_lm| / L00, coarser and probe cases (measured 6.1e-4, 5.9e-4)
 QA_CONVERTED_AVERAGE = 1e-3  # average_rgb, relative (measured 2e-4 and 1.4e-4)
+
+# -- the GGX chain (tests/test_prefilter_ggx.py): fit, smoothness; its accuracy targets are the
+# PREFILTER_FAST_* above, on the same texels
+GGX_FIT = 2.5e-4  # the sum of cosine powers vs the GGX weight, relative, over theta in [0, pi/2), every
+#   alpha of 2- to 10-level chains (lobes.ggx_cosine_powers; measured at most 1.8e-4)
+GGX_SMOOTH = 1e-4  # largest second difference along a row of (fast - brute force), relative to the
+#   row's mean, on a smooth sky: no noise (measured below 1e-5)

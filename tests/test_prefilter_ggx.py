@@ -1,0 +1,280 @@
+"""The GGX chain (``--lobe ggx``): the cosine-power fit of the weight (cubebake.lobes), the chain
+against the brute force over the input's texels (tests/reference.py ggx_reference), its
+smoothness, and the settings, sidecar and shader entries that come with it."""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+
+import numpy as np
+import pytest
+
+import cubebake
+from cubebake import cubemap, lobes, shader
+from cubebake.errors import SettingsError
+from cubebake.layouts import EnvMap
+from cubebake.prefilter import filter_chain, plan_mixture_chain
+from cubebake.settings import BakeSettings, full_chain_length, level_sizes
+from cubebake.texels import bin_texels, input_texels
+from tests import reference
+from tests.conftest import shared_envmap
+from tests.js import harness
+from tests.test_prefilter import one_texel_sun, sky
+from tests.test_shader import glslang, sample_coeffs
+from tests.tolerances import (
+    GGX_FIT,
+    GGX_SMOOTH,
+    PREFILTER_CONSTANT,
+    PREFILTER_FAST_MAX,
+    PREFILTER_FAST_RMS,
+    PREFILTER_FLOOR,
+)
+
+NEAR = 32  # output texels nearest the brightest input texel, per level
+RANDOM = 160  # random output texels per level (the brute force has no cutoff: a few hundred in all)
+
+
+def ggx_weight_by_hand(x: np.ndarray, alpha: float) -> np.ndarray:
+    """D(n.h) cos(theta), n.h = cos(theta / 2) = sqrt((1 + x) / 2), written out apart from lobes."""
+    nh = np.cos(0.5 * np.arccos(np.clip(x, -1.0, 1.0)))
+    a2 = alpha * alpha
+    d = a2 / (math.pi * (nh * nh * (a2 - 1.0) + 1.0) ** 2)
+    return np.where(x > 0.0, d * x, 0.0)
+
+
+def chain_alphas():
+    """Every alpha of the levels of 2- to 10-level chains, both roughness maps."""
+    out = set()
+    for count in range(2, 11):
+        for name in ("gltf", "filament"):
+            out.update(float(a) for a in lobes.ggx_alpha(lobes.ggx_roughness(count, name))[1:])
+    return sorted(out)
+
+
+@pytest.mark.slow
+def test_the_cosine_power_fit_matches_the_ggx_weight():
+    theta = np.linspace(0.0, 0.5 * math.pi * (1.0 - 1e-6), 40001)
+    x = np.cos(theta)
+    worst = 0.0
+    for alpha in chain_alphas():
+        e, c, stated = lobes.ggx_cosine_powers(alpha)
+        assert (c > 0.0).all() and (e >= 1.0).all() and np.all(np.diff(e) < 0)
+        fitted = np.power(x[:, None], e) @ c
+        error = float(np.abs(fitted / ggx_weight_by_hand(x, alpha) - 1.0).max())
+        assert error <= GGX_FIT, f"alpha = {alpha}: {error:.2e}"
+        assert stated <= GGX_FIT and abs(stated - error) <= 0.2 * GGX_FIT
+        worst = max(worst, error)
+    assert worst > 0.0
+    e, c, stated = lobes.ggx_cosine_powers(1.0)  # D = 1 / pi: the weight is x / pi exactly
+    assert e.tolist() == [1.0] and c[0] == pytest.approx(1.0 / math.pi) and stated == 0.0
+    np.testing.assert_allclose(lobes.ggx_weight(x, 0.3), ggx_weight_by_hand(x, 0.3), rtol=1e-12)
+
+
+def test_roughness_maps_and_their_inverse():
+    r = lobes.ggx_roughness(9, "gltf")
+    np.testing.assert_allclose(r, np.arange(9) / 8)
+    f = lobes.ggx_roughness(9, "filament")
+    np.testing.assert_allclose(f * (2.0 - f), np.arange(9) / 8, atol=1e-15)
+    assert f[0] == 0.0 and f[-1] == 1.0 and np.all(np.diff(f) > 0)
+    for name, values in (("gltf", r), ("filament", f)):
+        np.testing.assert_allclose(lobes.level_of_ggx_roughness(values, 9, name), np.arange(9), atol=1e-12)
+    np.testing.assert_allclose(lobes.ggx_alpha(f), f * f)
+    assert lobes.ggx_roughness(1, "gltf").tolist() == [0.0]
+    with pytest.raises(ValueError):
+        lobes.ggx_roughness(4, "unreal")
+
+
+# -- the chain against the brute force ------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=2)
+def texels_of(name: str):
+    env = sun_map() if name == "sun" else _load(name)
+    return input_texels(env), reference.input_texels(env)
+
+
+def _load(name):
+    from cubebake.layouts import load_envmap
+
+    return load_envmap(shared_envmap(name))
+
+
+def sun_map() -> EnvMap:
+    """A smooth sky with one texel of 1e5, a degree or two from a cube corner."""
+    return one_texel_sun(256, 512, np.array([1.0, 0.96, 0.98]))
+
+
+def ggx_chain(texels, size: int, roughness_map: str, first: int = 1):
+    """Levels ``first`` .. M-1 of the GGX chain of ``size`` faces: (levels, alphas)."""
+    count = full_chain_length(size)
+    alphas = lobes.ggx_alpha(lobes.ggx_roughness(count, roughness_map))[first:]
+    mixtures = [lobes.ggx_cosine_powers(float(a))[:2] for a in alphas]
+    plan = plan_mixture_chain(texels, mixtures, level_sizes(size, count)[first:])
+    sums = bin_texels(texels, plan.block_sets, bright=plan.bright)
+    return filter_chain(plan, sums, texels), alphas
+
+
+def level_errors(level, alpha, truth, rng) -> np.ndarray:
+    """Relative luminance errors at RANDOM random texels and the NEAR next to the brightest input
+    texel, floor PREFILTER_FLOOR of the level's largest luminance (as tests/test_prefilter.py)."""
+    n = level.shape[1]
+    dirs = reference.cube_directions(n).reshape(-1, 3)
+    pick = rng.choice(len(dirs), min(len(dirs), RANDOM), replace=False)
+    pick = np.unique(np.concatenate([pick, np.argsort(-(dirs @ truth.brightest()))[:NEAR]]))
+    texels = np.stack(np.unravel_index(pick, (6, n, n)), axis=-1)
+    want = cubemap.luminance(reference.ggx_reference_texels(truth, float(alpha), n, texels))
+    got = cubemap.luminance(level[texels[:, 0], texels[:, 1], texels[:, 2]].astype(np.float64))
+    floor = PREFILTER_FLOOR * float(cubemap.luminance(level).max())
+    return np.abs(got - want) / np.maximum(want, floor)
+
+
+def check_ggx_chain(name: str, size: int, roughness_map: str, rng, first: int = 1):
+    texels, truth = texels_of(name)
+    chain, alphas = ggx_chain(texels, size, roughness_map, first)
+    for level, alpha in zip(chain, alphas):
+        rel = level_errors(level, alpha, truth, rng)
+        rms, worst = float(np.sqrt(np.mean(rel**2))), float(rel.max())
+        assert rms <= PREFILTER_FAST_RMS and worst <= PREFILTER_FAST_MAX, (
+            f"{name}, {size} faces, {roughness_map}: level of {level.shape[1]} faces, alpha = {alpha:.4f}: "
+            f"RMS {100 * rms:.3f}%, max {100 * worst:.3f}%"
+        )
+
+
+ROOITOU = "polyhaven_rooitou_park_1k.hdr"
+
+CASES = [
+    (ROOITOU, 32, "gltf"),
+    (ROOITOU, 32, "filament"),
+    ("sun", 64, "gltf"),
+    ("sun", 64, "filament"),
+    (ROOITOU, 128, "gltf"),
+    (ROOITOU, 256, "filament"),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name,size,roughness_map", CASES)
+def test_ggx_chain_within_the_target(name, size, roughness_map, rng):
+    check_ggx_chain(name, size, roughness_map, rng)
+
+
+@pytest.mark.slow
+def test_ggx_chain_within_the_target_at_512_faces(rng):
+    """The levels of 64 faces and fewer of a 512-face chain (the sharper ones cost a minute; they
+    are measured by bench/bench_prefilter.py --ggx-accuracy, docs/accuracy-and-speed.md)."""
+    check_ggx_chain(ROOITOU, 512, "gltf", rng, first=3)
+
+
+@pytest.mark.slow
+def test_ggx_chain_is_smooth():
+    """Noise-free: on a smooth map the level's second differences along a row of texels are the
+    brute force's (an importance-sampled sum would add noise of its own at every texel)."""
+    env = EnvMap("latlong", sky(128, 256), "latlong", "synthetic", 256, 128)
+    texels, truth = input_texels(env), reference.input_texels(env)
+    chain, alphas = ggx_chain(texels, 64, "gltf")
+    for level, alpha in list(zip(chain, alphas))[:3]:
+        n = level.shape[1]
+        row = np.stack([np.full(n, 4), np.full(n, n // 3), np.arange(n)], axis=-1)
+        got = cubemap.luminance(level[4, n // 3].astype(np.float64))
+        want = cubemap.luminance(reference.ggx_reference_texels(truth, float(alpha), n, row))
+        mean = float(want.mean())
+        assert np.abs(np.diff(got - want, 2)).max() <= GGX_SMOOTH * mean, f"{n} faces"
+
+
+def test_a_constant_map_stays_constant():
+    env = EnvMap("latlong", np.full((32, 64, 3), 0.75, np.float32), "latlong", "synthetic", 64, 32)
+    chain, _ = ggx_chain(input_texels(env), 16, "filament")
+    for level in chain:
+        np.testing.assert_allclose(level, 0.75, rtol=PREFILTER_CONSTANT)
+
+
+# -- settings, bake, sidecar, shader --------------------------------------------------------------
+
+
+def test_settings_of_the_ggx_lobe():
+    s = BakeSettings(size=256, lobe="ggx", roughness_map="filament", min_size=16)
+    assert s.mip_count == 5  # 256, 128, 64, 32, 16
+    assert BakeSettings(size=256, min_size=17).mip_count == 4
+    assert BakeSettings(size=8, min_size=1).mip_count == 4
+    record = s.record()
+    assert record["roughness_map"] == "filament" and record["min_size"] == 16
+    phong = BakeSettings(size=256).record()
+    assert "roughness_map" not in phong and "min_size" not in phong  # the records of existing bakes
+    for bad, words in (
+        (dict(lobe="ggx", alpha_max=512.0), "--alpha-max"),
+        (dict(lobe="ggx", mapping="gloss"), "--mapping"),
+        (dict(lobe="ggx", gloss_bias=2.0, mapping="gloss"), "--"),
+        (dict(roughness_map="filament"), "--roughness-map applies to --lobe ggx"),
+        (dict(lobe="ggx", roughness_map="unreal"), "unknown roughness map"),
+        (dict(min_size=16, mips=3), "--min-size and --mips"),
+        (dict(min_size=512), "--min-size must be 1 .. --size"),
+    ):
+        with pytest.raises(SettingsError, match=words):
+            BakeSettings(size=256, **bad)
+
+
+@pytest.mark.slow
+def test_bake_ggx_writes_the_levels_roughness(tmp_path):
+    out = tmp_path / "ggx"
+    result = cubebake.bake(
+        "sample_envmaps/sun_sky.hdr", out, size=16, lobe="ggx", roughness_map="filament", emit_shader=("glsl",)
+    )
+    side = json.loads((out / "sun_sky.json").read_text())
+    assert side["lobe"] == "ggx" and side["roughness_map"] == "filament"
+    assert side["mapping"] is None and side["alpha_max"] is None and side["gloss"] is None
+    r = lobes.ggx_roughness(5, "filament")
+    assert [row["roughness"] for row in side["levels"]] == pytest.approx(r.tolist())
+    assert [row["alpha"] for row in side["levels"]] == pytest.approx((r * r).tolist())
+    assert [row["lod"] for row in side["levels"]] == pytest.approx([0, 0.25, 0.5, 0.75, 1.0])
+    assert side["levels"][0]["filtered"] is False and side["levels"][0]["components"] is None
+    assert all(row["fit_error"] <= GGX_FIT for row in side["levels"][1:])
+    assert "r * (2.0 - r)" in (out / "sun_sky.glsl").read_text()
+    # level 0 is the mirror: what --keep-base keeps
+    mirror = cubebake.bake("sample_envmaps/sun_sky.hdr", tmp_path / "phong", size=16, keep_base=True)
+    np.testing.assert_array_equal(result.chain[0], mirror.chain[0])
+    assert result.chain[1].shape == (6, 8, 8, 4) and np.all(result.chain[4][..., 3] == 1.0)
+
+
+GGX_MAIN = {
+    "glsl": """
+uniform highp samplerCube u_specular;
+uniform float u_r;
+in vec3 v_dir;
+out vec4 o_color;
+void main()
+{
+    o_color = vec4(cubebake_specular_roughness(u_specular, normalize(v_dir), u_r)
+                   + cubebake_sample_level(u_specular, v_dir, cubebake_level_from_roughness(u_r)), 1.0);
+}
+""",
+    "hlsl": """
+TextureCube g_specular : register(t0);
+SamplerState g_sampler : register(s0);
+cbuffer Params : register(b0) { float g_r; };
+float4 main(float3 dir : TEXCOORD0) : SV_Target
+{
+    return float4(cubebake_specular_roughness(g_specular, g_sampler, normalize(dir), g_r), 1.0);
+}
+""",
+}
+
+
+@pytest.mark.parametrize("roughness_map", ["gltf", "filament"])
+def test_roughness_to_level_in_the_include(tmp_path, rng, roughness_map):
+    coeffs = sample_coeffs(rng)
+    glsl = shader.emit_shader("glsl", "rgba16f", 1.0, 9, coeffs, False, roughness_map=roughness_map)
+    hlsl = shader.emit_shader("hlsl", "rgba16f", 1.0, 9, coeffs, False, roughness_map=roughness_map)
+    lod = "r * (2.0 - r)" if roughness_map == "filament" else "(r)"
+    assert lod in glsl and lod in hlsl
+    assert "cubebake_level_from_roughness" not in shader.emit_shader("glsl", "rgba16f", 1.0, 9, coeffs, False)
+    harness.require("glslang")
+    path = tmp_path / "ggx.frag"
+    path.write_text(f"#version 330\nprecision highp float;\n{glsl}{GGX_MAIN['glsl']}")
+    proc = glslang(path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    path = tmp_path / "ggx.hlsl"
+    path.write_text(hlsl + GGX_MAIN["hlsl"])
+    proc = glslang(path, "-D", "-V", "-e", "main", "-S", "frag", "-o", str(tmp_path / "ggx.spv"))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
