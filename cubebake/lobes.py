@@ -44,6 +44,40 @@ so the normalized lobe is  w(L) = (e + 1) / (2 pi) * max(R.L, 0) ** e  (units 1/
 prefiltered texel is  out(R) = integral L(l) w(l) d(omega), the radiance a perfectly uniform
 region would keep unchanged.
 
+GGX
+---
+``ggx`` (Trowbridge and Reitz 1975; Walter, Marschner, Li and Torrance, "Microfacet Models for
+Refraction through Rough Surfaces", EGSR 2007, eq. 33) has the normal distribution
+
+    D(c) = alpha^2 / (pi (c^2 (alpha^2 - 1) + 1)^2),   c = n . h,
+
+with alpha = r^2 of the perceptual roughness r (Burley 2012; Karis, "Real Shading in Unreal
+Engine 4", SIGGRAPH 2013). The split-sum prefilter (Karis 2013) assumes n = v = R: a light
+direction L at angle theta from R has its half vector halfway, n . h = cos(theta / 2), so
+(n . h)^2 = (1 + x) / 2 with x = R . L, and the importance samplers' sum of L(l) (n . l) over l
+drawn from D / 4 tends to the ratio with weight w(x) = D(sqrt((1 + x) / 2)) max(x, 0):
+
+    w(x) = x g(x),  g(x) = (alpha^2 / pi) / (alpha^2 + b (1 - x))^2,  b = (1 - alpha^2) / 2.
+
+Level m of an M-level chain has r = m / (M - 1) ("gltf": Khronos glTF-IBL-Sampler and the
+glTF Sample Viewer) or m / (M - 1) = r (2 - r) ("filament": cmgen and Filament's shaders); level
+0 (r = 0) is the mirror. :func:`ggx_roughness`, :func:`level_of_ggx_roughness`.
+
+The kernels filter cosine powers max(x, 0)^e exactly and fast, so each level is filtered as a
+positive sum of them, w(x) ~ sum_k c_k x^(e_k) (:func:`ggx_cosine_powers`); both sums of the
+ratio are linear in w, so out = sum_k c_k N_k / sum_k c_k A_k with N_k, A_k the sums of
+component k. Such a sum exists and converges fast: with t = -ln x, x^e = exp(-e t), and w(t) is
+completely monotone in t (y = 1 - e^(-t) is a Bernstein function, (c + y)^(-2) is completely
+monotone in y, their composition is, and so is its product with e^(-t) = x), so by Bernstein's
+theorem w(t) = integral exp(-s t) d mu(s) with mu >= 0 on s >= 1. Near the peak
+w ~ 1 / (c + t)^2 (c = 2 alpha^2 / (1 - alpha^2)) = integral s exp(-c s) exp(-s t) ds, whose
+trapezoidal rule in ln s is shift-invariant (the same relative error at every t) and converges
+like |Gamma(2 + 2 pi i / h)| for a step h = ln 2 (Beylkin and Monzon 2005 for such sums);
+towards the horizon g(1 - e^(-t)) is a power series in e^(-t), whose atoms are the integer
+exponents. Hence the exponents: 1 .. 8, and 1 + 4 2^k up to 1 + 8 / c; the coefficients are the
+non-negative least-squares fit of the relative error (Lawson and Hanson, "Solving Least Squares
+Problems", 1974).
+
 All powers and exponents are float64 arrays; directions are unit vectors.
 """
 

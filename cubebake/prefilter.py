@@ -33,6 +33,11 @@ How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
   output texels wide evaluate the blocks at every other texel (and an apron beyond the face)
   and interpolate both sums (:func:`interpolate_sums`); their bright taps are added at every texel;
 * ``exact=True`` filters every level from the input's texels as point taps with EXACT_CUTOFF.
+* a GGX level (:class:`MixturePlan`, :func:`prefilter_mixture_chain`) is the positive sum of
+  cosine powers of :func:`cubebake.lobes.ggx_cosine_powers`; each component is a level of its
+  own exponent as above (blocks, cutoffs, the shared bright split), evaluated at every F-th texel
+  and interpolated, bright taps included, when it is MIXTURE_SAMPLES_PER_SIGMA samples wide, and
+  the level is sum_k c_k N_k / sum_k c_k A_k (float64 sums).
 * output texels go in SIMD tiles of 4 x 4 sharing one bounding cone, rows of tiles on threads
   (cubebake.kernels._threads; each tile by one call, so results are bit-identical at any thread
   count).
@@ -268,8 +273,10 @@ class MixturePlan:
 def _mixture_factor(size: int, exponent: float, exact: bool) -> int:
     """Interpolation factor F of a mixture component (MIXTURE_SAMPLES_PER_SIGMA): a power of two,
     at most MIXTURE_MAX_FACTOR and small enough that the apron (INTERPOLATE_POINTS / 2 samples,
-    3 F texels) stays within one face of the face's edge."""
-    if exact:
+    3 F texels) stays within one face of the face's edge; 1 below INTERPOLATE_MIN_SIZE faces
+    (interpolated there, a 16-face GGX level of rooitou_park reached 0.89% where it is 0.009%:
+    a sun's term of a low power, max(R.d, 0)^e, has a kink at its horizon)."""
+    if exact or size < INTERPOLATE_MIN_SIZE:
         return 1
     samples = (1.0 / math.sqrt(exponent)) / (2.0 / size)
     factor = 1

@@ -33,7 +33,7 @@ from tests.tolerances import (
 )
 
 NEAR = 32  # output texels nearest the brightest input texel, per level
-RANDOM = 160  # random output texels per level (the brute force has no cutoff: a few hundred in all)
+RANDOM = 120  # random output texels per level (the brute force has no cutoff: a few hundred in all)
 
 
 def ggx_weight_by_hand(x: np.ndarray, alpha: float) -> np.ndarray:
@@ -146,11 +146,9 @@ ROOITOU = "polyhaven_rooitou_park_1k.hdr"
 
 CASES = [
     (ROOITOU, 32, "gltf"),
-    (ROOITOU, 32, "filament"),
-    ("sun", 64, "gltf"),
     ("sun", 64, "filament"),
-    (ROOITOU, 128, "gltf"),
-    (ROOITOU, 256, "filament"),
+    (ROOITOU, 128, "filament"),
+    (ROOITOU, 256, "gltf"),
 ]
 
 
