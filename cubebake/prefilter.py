@@ -131,10 +131,11 @@ CUTOFF; 1e-5 there cost 0.3% RMS at e = 161)."""
 
 MIXTURE_SAMPLES_PER_SIGMA = 3.0
 """A component x^e of a mixture level (a GGX level, see plan_mixture_chain) is evaluated at every
-F-th texel and interpolated, bright taps included (a lone sun's term is the lobe itself), when its
-width 1 / sqrt(e) spans at least this many of those samples (2 F / n at the face centre); F is the
-largest such power of two up to MIXTURE_MAX_FACTOR. Summing the bright taps of a wide component
-at every texel instead had cost ten times the rest of its taps."""
+F-th texel and interpolated when its width 1 / sqrt(e) spans at least this many of those samples
+(2 F / n at the face centre), at any face size; F is the largest such power of two up to
+MIXTURE_MAX_FACTOR. Its bright taps are summed at every texel (as filter_level's): interpolated
+with the rest, a 16-face level of rooitou_park reached 0.89% where it is 0.009% (a sun's term of
+a low power, max(R . d, 0)^e, has a kink at its horizon)."""
 
 MIXTURE_MAX_FACTOR = 64
 """Largest interpolation factor of a mixture's component (the apron then reaches 3 F texels
@@ -273,10 +274,8 @@ class MixturePlan:
 def _mixture_factor(size: int, exponent: float, exact: bool) -> int:
     """Interpolation factor F of a mixture component (MIXTURE_SAMPLES_PER_SIGMA): a power of two,
     at most MIXTURE_MAX_FACTOR and small enough that the apron (INTERPOLATE_POINTS / 2 samples,
-    3 F texels) stays within one face of the face's edge; 1 below INTERPOLATE_MIN_SIZE faces
-    (interpolated there, a 16-face GGX level of rooitou_park reached 0.89% where it is 0.009%:
-    a sun's term of a low power, max(R.d, 0)^e, has a kink at its horizon)."""
-    if exact or size < INTERPOLATE_MIN_SIZE:
+    3 F texels) stays within one face of the face's edge."""
+    if exact:
         return 1
     samples = (1.0 / math.sqrt(exponent)) / (2.0 / size)
     factor = 1
@@ -422,26 +421,28 @@ def filter_chain(
 
 def _filter_mixture(plan: ChainPlan, sums, texels: InputTexels, lp: MixturePlan, tap_sets: dict, bright_sets: dict):
     """A mixture level (6, n, n, 3) float32 and the taps visited: sum_k c_k N_k / sum_k c_k A_k
-    over its components (float64 sums of each component's float32 sums)."""
-    total = np.zeros((6, lp.size, lp.size, 4))
+    over its components, summed in float32 in the components' order (positive terms, at most a
+    few dozen: rounding of 1e-6; a float64 total of a 4096-face level would take 3 GiB)."""
+    total = None
     visited = 0
     for c, part in zip(lp.weights, lp.components):
         if part.blocks not in tap_sets:
             tap_sets[part.blocks] = _tap_set(plan, sums, texels, part)
-        bright = _level_bright(plan, part, bright_sets)
+        bright = _level_bright(plan, part, bright_sets, wide_points=False)
         part_sums, taps = component_sums(tap_sets[part.blocks], part, bright)
-        total += c * part_sums
+        part_sums *= np.float32(c)
+        if total is None:
+            total = part_sums
+        else:
+            total += part_sums
         visited += taps
-    area = total[..., 3:]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.where(area > 0.0, total[..., :3] / area, 0.0)
-    return out.astype(np.float32), visited
+    return divide_sums(total), visited
 
 
 def component_sums(taps: TapSet, lp: LevelPlan, bright=None) -> tuple[np.ndarray, int]:
     """The lobe sums N (RGB) and A of one level plan, undivided: (6, size, size, SUMS) float32, and
     the taps visited; with lp.interpolate = F > 1 at every F-th texel and an apron of
-    INTERPOLATE_POINTS / 2 samples, bright taps included, and interpolated."""
+    INTERPOLATE_POINTS / 2 samples and interpolated, the bright taps summed at every texel."""
     from .kernels import prefilter as kernels
     from .kernels.prefilter import CUT_CLASSES
 
@@ -462,9 +463,14 @@ def component_sums(taps: TapSet, lp: LevelPlan, bright=None) -> tuple[np.ndarray
         1.0 / size - 1.0 - apron * factor * 2.0 / size,
         factor * 2.0 / size,
     )
-    coarse, tile_taps = kernels.filter_level(tap_set, coarse_grid, lobe, (*bright_taps, class_cos), divide=False)
+    coarse, tile_taps = kernels.filter_level(tap_set, coarse_grid, lobe, (*no_bright, class_cos), divide=False)
     visited = int(tile_taps.sum()) * kernels.LANES
-    return interpolate_sums(coarse, size, factor, apron), visited
+    sun = None
+    if bright_taps is not no_bright:
+        no_taps = (no_bright[0], np.zeros(1, np.int64), np.zeros(1), 0.0)
+        sun, tile_taps = kernels.filter_level(no_taps, full_grid, lobe, (*bright_taps, class_cos), divide=False)
+        visited += int(tile_taps.sum()) * kernels.LANES
+    return interpolate_sums(coarse, size, factor, apron, add_to=sun), visited
 
 
 def _tap_set(plan: ChainPlan, sums, texels: InputTexels, lp: LevelPlan) -> TapSet:
@@ -476,16 +482,18 @@ def _tap_set(plan: ChainPlan, sums, texels: InputTexels, lp: LevelPlan) -> TapSe
     return TapSet(records, starts, block_edges(lp.blocks), sums.margins[lp.blocks])
 
 
-def _level_bright(plan: ChainPlan, lp: LevelPlan, made: dict):
+def _level_bright(plan: ChainPlan, lp: LevelPlan, made: dict, wide_points: bool = True):
     """(bright taps (records, cells, cell_starts), class_cos (CUT_CLASSES,)) of level ``lp``:
     the plan's bright texels in blocks (made once per block size, in ``made``), each cell in its
-    cutoff class; no bright taps when the plan has none."""
+    cutoff class; no bright taps when the plan has none. wide_points: wide lobes keep point
+    taps (the chains of phong and blinn); False (a mixture's components, whose wide terms carry
+    a small part of the weight and would read every bright texel at every texel) merges them too."""
     from .kernels.prefilter import CUT_CLASSES
 
     if plan.bright is None:
         return no_bright_taps(), np.full(CUT_CLASSES, lp.bright_cos_cut)
     # wide lobes (the band form of the expansion, at the horizon) keep point taps
-    block = 1 if lp.wide else bright_block_size(plan.bright_grid, lp.exponent)
+    block = 1 if lp.wide and wide_points else bright_block_size(plan.bright_grid, lp.exponent)
     if block not in made:
         made[block] = _bright_taps(plan.bright, plan.bright_grid, block)
     records, cells, cell_starts = made[block]
