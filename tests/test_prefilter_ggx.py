@@ -106,12 +106,12 @@ def sun_map() -> EnvMap:
     return one_texel_sun(256, 512, np.array([1.0, 0.96, 0.98]))
 
 
-def ggx_chain(texels, size: int, roughness_map: str, first: int = 1):
-    """Levels ``first`` .. M-1 of the GGX chain of ``size`` faces: (levels, alphas)."""
+def ggx_chain(texels, size: int, roughness_map: str):
+    """Levels 1 .. M-1 of the GGX chain of ``size`` faces (0 is the mirror): (levels, alphas)."""
     count = full_chain_length(size)
-    alphas = lobes.ggx_alpha(lobes.ggx_roughness(count, roughness_map))[first:]
+    alphas = lobes.ggx_alpha(lobes.ggx_roughness(count, roughness_map))[1:]
     mixtures = [lobes.ggx_cosine_powers(float(a))[:2] for a in alphas]
-    plan = plan_mixture_chain(texels, mixtures, level_sizes(size, count)[first:])
+    plan = plan_mixture_chain(texels, mixtures, level_sizes(size, count)[1:])
     sums = bin_texels(texels, plan.block_sets, bright=plan.bright)
     return filter_chain(plan, sums, texels), alphas
 
@@ -130,9 +130,9 @@ def level_errors(level, alpha, truth, rng) -> np.ndarray:
     return np.abs(got - want) / np.maximum(want, floor)
 
 
-def check_ggx_chain(name: str, size: int, roughness_map: str, rng, first: int = 1):
+def check_ggx_chain(name: str, size: int, roughness_map: str, rng):
     texels, truth = texels_of(name)
-    chain, alphas = ggx_chain(texels, size, roughness_map, first)
+    chain, alphas = ggx_chain(texels, size, roughness_map)
     for level, alpha in zip(chain, alphas):
         rel = level_errors(level, alpha, truth, rng)
         rms, worst = float(np.sqrt(np.mean(rel**2))), float(rel.max())
@@ -147,22 +147,17 @@ ROOITOU = "polyhaven_rooitou_park_1k.hdr"
 CASES = [
     (ROOITOU, 32, "gltf"),
     ("sun", 64, "filament"),
-    (ROOITOU, 128, "filament"),
     (ROOITOU, 256, "gltf"),
+    (ROOITOU, 512, "filament"),
 ]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name,size,roughness_map", CASES)
 def test_ggx_chain_within_the_target(name, size, roughness_map, rng):
+    """Every level; the other sizes and maps are in bench/bench_prefilter.py --ggx-accuracy
+    (docs/accuracy-and-speed.md)."""
     check_ggx_chain(name, size, roughness_map, rng)
-
-
-@pytest.mark.slow
-def test_ggx_chain_within_the_target_at_512_faces(rng):
-    """The levels of 64 faces and fewer of a 512-face chain (the sharper ones cost a minute; they
-    are measured by bench/bench_prefilter.py --ggx-accuracy, docs/accuracy-and-speed.md)."""
-    check_ggx_chain(ROOITOU, 512, "gltf", rng, first=3)
 
 
 @pytest.mark.slow
