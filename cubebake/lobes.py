@@ -147,6 +147,8 @@ def lobe_exponent(alpha_p, lobe: str) -> np.ndarray:
     """Exponent e of the reflection lobe max(R.L, 0) ** e that stands for power alpha_p (float64)."""
     if lobe not in LOBES:
         raise ValueError(f"unknown lobe {lobe!r}; use one of {LOBES}")
+    if lobe not in LOBE_EXPONENT_SCALE:
+        raise ValueError(f"the {lobe} lobe has no exponent: see ggx_cosine_powers")
     return LOBE_EXPONENT_SCALE[lobe] * np.asarray(alpha_p, dtype=np.float64)
 
 

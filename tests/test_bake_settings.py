@@ -21,7 +21,7 @@ BAD = [
     (["--size", "100000"], "larger than the limit"),
     (["--size", "64", "--mips", "8"], "--mips 8 does not fit a 64-texel face, whose full chain has 7 levels"),
     (["--mips", "0"], "--mips 0 does not fit"),
-    (["--lobe", "ggx"], "invalid value for '--lobe'"),
+    (["--lobe", "cook"], "invalid value for '--lobe'"),
     (["--threads", "0"], "--threads must be a positive whole number"),
     (["--sh-order", "9"], "--sh-order must be 0 .. 4"),
     (["--range", "-1"], "--range must be a positive number"),
@@ -53,7 +53,7 @@ def test_settings_are_frozen_and_validated():
     with pytest.raises(dataclasses.FrozenInstanceError):
         s.size = 32  # frozen
     with pytest.raises(SettingsError):
-        s.replace(lobe="ggx")
+        s.replace(lobe="cook")
     assert hash(s) == hash(BakeSettings(size=64))
 
 
@@ -133,7 +133,7 @@ WRONG_TYPES = [
     (dict(keep_base=1), r"--keep-base must be True or False, got 1"),
     (dict(normalize="yes"), r"--normalize must be True or False, got 'yes'"),
     (dict(exact=None), r"--exact must be True or False, got None"),
-    (dict(lobe=None), r"--lobe must be one of phong, blinn, got None"),
+    (dict(lobe=None), r"--lobe must be one of phong, blinn, ggx, got None"),
     (dict(encoding=8), r"--encoding must be one of .*, got 8"),
     (dict(layout=3), r"--layout must be one of .* or None, got 3"),
     (dict(alpha_max=float("inf")), r"--alpha-max must be a finite number >= 1, got inf"),

@@ -465,13 +465,13 @@ def test_click_usage_errors_and_the_test_runner():
     assert issubclass(getattr(click.exceptions, "NoArgsIsHelpError", click.UsageError), click.UsageError), about(
         "click", "NoArgsIsHelpError is no longer a UsageError"
     )
-    result = CliRunner().invoke(main, ["bake", "x.exr", "-o", "out", "--sizee", "8"])
+    result = CliRunner().invoke(main, ["bake", "x.exr", "-o", "out", "--mipss", "8"])
     assert result.exit_code == 2 and result.stdout == "", about(
         "click", f"a usage error gave {result.exit_code} / {result.stdout!r}"
     )
-    pattern = r"cubebake: error: no such option:? '?--sizee'?; did you mean '?--size'?\? \(see 'cubebake bake --help'\)"
+    pattern = r"cubebake: error: no such option:? '?--mipss'?; did you mean '?--mips'?\? \(see 'cubebake bake --help'\)"
     assert re.fullmatch(pattern, result.stderr.strip()), about(
         "click",
-        f"the usage error for --sizee now reads {result.stderr.strip()!r}: cli._Group's split of click's "
+        f"the usage error for --mipss now reads {result.stderr.strip()!r}: cli._Group's split of click's "
         "message at '[.] Did you mean ' needs the new wording",
     )

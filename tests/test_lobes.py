@@ -54,7 +54,9 @@ def test_lobe_exponents():
     s = BakeSettings(size=64, lobe="blinn", alpha_max=512.0)
     np.testing.assert_allclose(lobes.settings_exponents(s), lobes.specular_powers(7, alpha_max=512.0) / 4)
     with pytest.raises(ValueError):
-        lobes.lobe_exponent(10.0, "ggx")
+        lobes.lobe_exponent(10.0, "ggx")  # no exponent: a sum of them (ggx_cosine_powers)
+    with pytest.raises(ValueError):
+        lobes.lobe_exponent(10.0, "cook")
     with pytest.raises(ValueError):
         lobes.specular_powers(3, "linear")
     with pytest.raises(ValueError):

@@ -289,11 +289,11 @@ CASES = [
         r"--alpha-max must be a finite number >= 1, got 0\.5; pass e\.g\. --alpha-max 2048",
     ),
     (
-        "lobe ggx",
-        ["bake", G, "-o", O, "--lobe", "ggx"],
+        "lobe cook",
+        ["bake", G, "-o", O, "--lobe", "cook"],
         2,
         None,
-        r"invalid value for '--lobe': 'ggx' is not one of 'phong', 'blinn'; see 'cubebake bake --help'",
+        r"invalid value for '--lobe': 'cook' is not one of 'phong', 'blinn', 'ggx'; see 'cubebake bake --help'",
     ),
     (
         "range with rgba16f",
@@ -350,10 +350,10 @@ CASES = [
     ),
     (
         "unknown option",
-        ["bake", G, "-o", O, "--sizee", "8"],
+        ["bake", G, "-o", O, "--mipss", "8"],
         2,
         None,
-        r"no such option:? '?--sizee'?; did you mean '?--size'?\? \(see 'cubebake bake --help'\)",
+        r"no such option:? '?--mipss'?; did you mean '?--mips'?\? \(see 'cubebake bake --help'\)",
     ),  # click's quotes vary
     ("missing -o", ["bake", G], 2, None, r"missing option '-o' / '--output'; see 'cubebake bake --help'"),
     ("unknown command", ["frobnicate"], 2, None, r"no such command 'frobnicate'; see 'cubebake --help'"),
@@ -616,7 +616,7 @@ def test_real_entry_point_prints_one_line(work):
             "-o",
             str(work / "never"),
             "--lobe",
-            "ggx",
+            "cook",
         ],
         capture_output=True,
         text=True,
@@ -624,7 +624,7 @@ def test_real_entry_point_prints_one_line(work):
     )
     assert done.returncode == 2
     assert done.stderr.splitlines() == [
-        "cubebake: error: invalid value for '--lobe': 'ggx' is not one of 'phong', 'blinn'; see 'cubebake bake --help'"
+        "cubebake: error: invalid value for '--lobe': 'cook' is not one of 'phong', 'blinn', 'ggx'; see 'cubebake bake --help'"
     ]
     assert not (work / "never").exists()
 
