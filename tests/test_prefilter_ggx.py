@@ -15,7 +15,7 @@ import cubebake
 from cubebake import cubemap, lobes, shader
 from cubebake.errors import SettingsError
 from cubebake.layouts import EnvMap
-from cubebake.prefilter import filter_chain, plan_mixture_chain
+from cubebake.prefilter import filter_chain, plan_mixture_chain, prefilter_mixture_chain
 from cubebake.settings import BakeSettings, full_chain_length, level_sizes
 from cubebake.texels import bin_texels, input_texels
 from tests import reference
@@ -181,6 +181,19 @@ def test_a_constant_map_stays_constant():
     chain, _ = ggx_chain(input_texels(env), 16, "filament")
     for level in chain:
         np.testing.assert_allclose(level, 0.75, rtol=PREFILTER_CONSTANT)
+
+
+def test_bit_identical_at_any_thread_count():
+    import numba
+
+    env = one_texel_sun(64, 128, np.array([0.3, 0.5, -0.8]))
+    mixtures = [lobes.ggx_cosine_powers(float(a))[:2] for a in (0.05, 0.3)]
+    runs = [
+        prefilter_mixture_chain(input_texels(env), mixtures, [16, 8], threads=t)
+        for t in sorted({1, numba.config.NUMBA_NUM_THREADS})
+    ]
+    for level in range(2):
+        assert runs[0][level].tobytes() == runs[-1][level].tobytes()
 
 
 # -- settings, bake, sidecar, shader --------------------------------------------------------------
