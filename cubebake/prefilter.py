@@ -398,13 +398,14 @@ def filter_chain(
     ``texels`` when a level needs them; ``base``: the cube a kept level 0 copies."""
     tap_sets = {}  # blocks (0: point taps) -> TapSet, made once for the levels that share them
     bright_sets = {}  # bright block size -> (records, cells, cell_starts)
+    shared = {}  # a mixture component's exponent -> its rest's coarse samples, for the smaller levels
     chain = []
     for lp in plan.levels:
         visited = 0
         if lp.copy:
             chain.append(base.copy())
         elif isinstance(lp, MixturePlan):
-            out, visited = _filter_mixture(plan, sums, texels, lp, tap_sets, bright_sets)
+            out, visited = _filter_mixture(plan, sums, texels, lp, tap_sets, bright_sets, shared)
             chain.append(out)
         else:
             if lp.blocks not in tap_sets:
@@ -419,17 +420,25 @@ def filter_chain(
     return chain
 
 
-def _filter_mixture(plan: ChainPlan, sums, texels: InputTexels, lp: MixturePlan, tap_sets: dict, bright_sets: dict):
+def _filter_mixture(
+    plan: ChainPlan, sums, texels: InputTexels, lp: MixturePlan, tap_sets: dict, bright_sets: dict, shared: dict
+):
     """A mixture level (6, n, n, 3) float32 and the taps visited: sum_k c_k N_k / sum_k c_k A_k
     over its components, summed in float32 in the components' order (positive terms, at most a
-    few dozen: rounding of 1e-6; a float64 total of a 4096-face level would take 3 GiB)."""
+    few dozen: rounding of 1e-6; a float64 total of a 4096-face level would take 3 GiB).
+
+    The levels of a GGX chain share their exponents (lobes.GGX_FIT_LOWEST), and a component's
+    sums are the same function of R at every level: a component interpolated at its first (the
+    largest) level keeps its rest's coarse samples in ``shared``, and the smaller levels
+    interpolate theirs from them (:func:`resample_sums`, as many samples per lobe width), adding
+    their own bright taps at every texel."""
     total = None
     visited = 0
     for c, part in zip(lp.weights, lp.components):
         if part.blocks not in tap_sets:
             tap_sets[part.blocks] = _tap_set(plan, sums, texels, part)
         bright = _level_bright(plan, part, bright_sets, wide_points=False)
-        part_sums, taps = component_sums(tap_sets[part.blocks], part, bright)
+        part_sums, taps = component_sums(tap_sets[part.blocks], part, bright, shared)
         part_sums *= np.float32(c)
         if total is None:
             total = part_sums
@@ -439,10 +448,13 @@ def _filter_mixture(plan: ChainPlan, sums, texels: InputTexels, lp: MixturePlan,
     return divide_sums(total), visited
 
 
-def component_sums(taps: TapSet, lp: LevelPlan, bright=None) -> tuple[np.ndarray, int]:
+def component_sums(taps: TapSet, lp: LevelPlan, bright=None, shared: dict | None = None) -> tuple[np.ndarray, int]:
     """The lobe sums N (RGB) and A of one level plan, undivided: (6, size, size, SUMS) float32, and
     the taps visited; with lp.interpolate = F > 1 at every F-th texel and an apron of
-    INTERPOLATE_POINTS / 2 samples and interpolated, the bright taps summed at every texel."""
+    INTERPOLATE_POINTS / 2 samples and interpolated, the bright taps summed at every texel.
+    shared: None, or a dict exponent -> (coarse sums, origin, spacing) of a larger level's
+    samples of the same lobe and taps; a level interpolated (F > 1) reads them when there
+    (:func:`resample_sums`) and leaves its own there otherwise."""
     from .kernels import prefilter as kernels
     from .kernels.prefilter import CUT_CLASSES
 
@@ -463,14 +475,47 @@ def component_sums(taps: TapSet, lp: LevelPlan, bright=None) -> tuple[np.ndarray
         1.0 / size - 1.0 - apron * factor * 2.0 / size,
         factor * 2.0 / size,
     )
-    coarse, tile_taps = kernels.filter_level(tap_set, coarse_grid, lobe, (*no_bright, class_cos), divide=False)
-    visited = int(tile_taps.sum()) * kernels.LANES
+    key = (lp.exponent, lp.blocks, lp.cos_cut, lp.wide)
+    held = shared.get(key) if shared is not None else None
+    visited = 0
+    if held is None:
+        coarse, tile_taps = kernels.filter_level(tap_set, coarse_grid, lobe, (*no_bright, class_cos), divide=False)
+        visited = int(tile_taps.sum()) * kernels.LANES
+        if shared is not None:
+            shared[key] = (coarse, coarse_grid[2], coarse_grid[3])
     sun = None
     if bright_taps is not no_bright:
         no_taps = (no_bright[0], np.zeros(1, np.int64), np.zeros(1), 0.0)
         sun, tile_taps = kernels.filter_level(no_taps, full_grid, lobe, (*bright_taps, class_cos), divide=False)
         visited += int(tile_taps.sum()) * kernels.LANES
-    return interpolate_sums(coarse, size, factor, apron, add_to=sun), visited
+    if held is None:
+        return interpolate_sums(coarse, size, factor, apron, add_to=sun), visited
+    rest = resample_sums(*held, size)
+    if sun is not None:
+        rest += sun
+    return rest, visited
+
+
+def resample_sums(coarse: np.ndarray, origin: float, spacing: float, size: int) -> np.ndarray:
+    """Sums (6, size, size, C) float32 at the texel centres of a level of ``size`` faces from
+    samples coarse (6, m, m, C) float32 at face coordinates origin + q spacing (q = 0 .. m - 1,
+    on both axes), by the INTERPOLATE_POINTS-point Lagrange interpolation along each axis (the
+    points about each texel centre: the samples must reach INTERPOLATE_POINTS / 2 beyond the
+    face, as interpolate_sums's apron does). float64 sums, in a fixed order."""
+    half = INTERPOLATE_POINTS // 2
+    where = ((np.arange(size) + 0.5) * (2.0 / size) - 1.0 - origin) / spacing
+    first = np.floor(where).astype(np.int64) - (half - 1)
+    if first.min() < 0 or first.max() + INTERPOLATE_POINTS > coarse.shape[1]:
+        raise ValueError("the samples do not reach far enough beyond the face")
+    weights = np.zeros((size, coarse.shape[1]))
+    for k in range(INTERPOLATE_POINTS):
+        w = np.ones(size)
+        for j in range(INTERPOLATE_POINTS):
+            if j != k:
+                w *= (where - (first + j)) / (k - j)
+        weights[np.arange(size), first + k] = w
+    rows = np.einsum("ja,fabc->fjbc", weights, coarse.astype(np.float64))
+    return np.einsum("ib,fjbc->fjic", weights, rows).astype(np.float32)
 
 
 def _tap_set(plan: ChainPlan, sums, texels: InputTexels, lp: LevelPlan) -> TapSet:
