@@ -137,6 +137,11 @@ MIXTURE_MAX_FACTOR. Its bright taps are summed at every texel (as filter_level's
 with the rest, a 16-face level of rooitou_park reached 0.89% where it is 0.009% (a sun's term of
 a low power, max(R . d, 0)^e, has a kink at its horizon)."""
 
+MIXTURE_MIN_BLOCKS_WIDE = 12
+"""Blocks per face side of a mixture's wide components (MIN_BLOCKS_WIDE = 16 for the phong and
+blinn chains), which carry a small part of a GGX level's weight: measured on rooitou_park, the
+256-face chain 1.2x faster, the worst level (1 face, x / pi) from 0.021% to 0.091% maximum error."""
+
 MIXTURE_MAX_FACTOR = 64
 """Largest interpolation factor of a mixture's component (the apron then reaches 3 F texels
 beyond the face, never more than a face: see _mixture_factor)."""
@@ -298,14 +303,19 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
         flat_e += [float(e) for e in exponents]
         flat_n += [int(n)] * len(exponents)
     base = plan_chain(texels, flat_e, flat_n, exact=exact)
+    count = len(texels.located[1])
     levels, k = [], 0
     for (exponents, coefficients), n in zip(mixtures, sizes):
         parts = []
         for lp in base.levels[k : k + len(exponents)]:
-            parts.append(dataclasses.replace(lp, interpolate=_mixture_factor(lp.size, lp.exponent, exact)))
+            change = {"interpolate": _mixture_factor(lp.size, lp.exponent, exact)}
+            if lp.wide and lp.blocks > 0:
+                change["blocks"] = block_plan(count, lp.exponent, exact, MIXTURE_MIN_BLOCKS_WIDE) or lp.blocks
+            parts.append(dataclasses.replace(lp, **change))
         k += len(exponents)
         levels.append(MixturePlan(size=int(n), weights=tuple(float(c) for c in coefficients), components=tuple(parts)))
-    return dataclasses.replace(base, levels=tuple(levels))
+    used = {part.blocks for level in levels for part in level.components if part.blocks > 0}
+    return dataclasses.replace(base, levels=tuple(levels), block_sets=tuple(sorted(used)))
 
 
 def prefilter_chain(
