@@ -300,7 +300,7 @@ def _ggx_fit(alpha: float) -> tuple[tuple[float, ...], tuple[float, ...], float]
     basis = np.exp(-np.outer(t, e)) / ggx_weight(x, alpha)[:, None]
     coefficients = _nnls(basis, np.ones(len(x)))
     check = np.cos(np.linspace(0.0, 0.5 * math.pi * (1.0 - 1e-9), 20001))
-    fitted = np.power(check[:, None], e) @ coefficients
+    fitted = np.einsum("ik,k->i", np.power(check[:, None], e), coefficients)
     error = float(np.abs(fitted / ggx_weight(check, alpha) - 1.0).max())
     keep = coefficients > 0.0
     return tuple(e[keep].tolist()), tuple(coefficients[keep].tolist()), error
@@ -330,20 +330,21 @@ def ggx_cosine_powers(alpha: float) -> tuple[np.ndarray, np.ndarray, float]:
 
 def _nnls(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """min |a x - b| subject to x >= 0 (Lawson and Hanson's active-set method, on the normal
-    equations: the columns are few), float64 (n,)."""
-    gram = a.T @ a
-    target = a.T @ b
+    equations: the columns are few), float64 (n,). No BLAS (tests/test_no_blas.py): einsum sums
+    and :func:`_solve`, so the coefficients, and a bake's bytes, do not depend on the CPU's BLAS."""
+    gram = np.einsum("ia,ib->ab", a, a)
+    target = np.einsum("ia,i->a", a, b)
     n = len(target)
     passive = np.zeros(n, dtype=bool)
     x = np.zeros(n)
     for _ in range(GGX_FIT_ITERATIONS):
-        gradient = target - gram @ x
+        gradient = target - np.einsum("ab,b->a", gram, x)
         if passive.all() or gradient[~passive].max() <= 1e-12 * np.abs(gradient).max():
             break
         passive[np.argmax(np.where(passive, -np.inf, gradient))] = True
         while True:
             z = np.zeros(n)
-            z[passive] = np.linalg.solve(gram[np.ix_(passive, passive)], target[passive])
+            z[passive] = _solve(gram[np.ix_(passive, passive)], target[passive])
             if (z[passive] > 0.0).all():
                 x = z
                 break
@@ -352,4 +353,22 @@ def _nnls(a: np.ndarray, b: np.ndarray) -> np.ndarray:
             x = x + step * (z - x)
             passive &= x > 0.0
             x[~passive] = 0.0
+    return x
+
+
+def _solve(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """x of m x = v for a small square m (Gaussian elimination with partial pivoting), float64."""
+    m = np.array(m, dtype=np.float64)
+    x = np.array(v, dtype=np.float64)
+    n = len(x)
+    for k in range(n):
+        p = k + int(np.argmax(np.abs(m[k:, k])))
+        if p != k:
+            m[[k, p]] = m[[p, k]]
+            x[[k, p]] = x[[p, k]]
+        factors = m[k + 1 :, k] / m[k, k]
+        m[k + 1 :, k:] -= factors[:, None] * m[k, k:]
+        x[k + 1 :] -= factors * x[k]
+    for k in range(n - 1, -1, -1):
+        x[k] = (x[k] - np.sum(m[k, k + 1 :] * x[k + 1 :])) / m[k, k]
     return x
