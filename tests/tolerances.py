@@ -144,5 +144,5 @@ QA_CONVERTED_AVERAGE = 1e-3  # average_rgb, relative (measured 2e-4 and 1.4e-4)
 GGX_FIT = 2.5e-4  # the sum of cosine powers vs the GGX weight, relative, over theta in [0, pi/2), every
 #   alpha of 2- to 10-level chains (lobes.ggx_cosine_powers; measured at most 1.8e-4)
 GGX_SMOOTH = 1e-4  # largest second difference along a row of (fast - brute force), relative to the
-#   row's mean, on a smooth sky: no noise (measured 1.4e-5 at most; the brute force's own second
+#   row's mean, on a smooth sky: no noise (measured 2.4e-5 at most; the brute force's own second
 #   differences are 1e-2 to 5e-2 there, an importance sampler's noise would be of that order)
