@@ -142,6 +142,12 @@ MIXTURE_MIN_BLOCKS_WIDE = 12
 blinn chains), which carry a small part of a GGX level's weight: measured on rooitou_park, the
 256-face chain 1.2x faster, the worst level (1 face, x / pi) from 0.021% to 0.091% maximum error."""
 
+MIXTURE_MAX_CUTOFF = 1e-3
+"""A mixture's component k, of share f_k = c_k A_k / sum_j c_j A_j of the level's weight (A_k =
+2 pi / (e_k + 1)), cuts its rest taps at C / f_k of its own peak (C the chain's rest cutoff, see
+split_bright), at most this: it then loses at most the fraction C / f_k of its own energy, C of
+the level's, as a lone lobe cut at C does."""
+
 MIXTURE_MAX_FACTOR = 64
 """Largest interpolation factor of a mixture's component (the apron then reaches 3 F texels
 beyond the face, never more than a face: see _mixture_factor)."""
@@ -304,11 +310,18 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
         flat_n += [int(n)] * len(exponents)
     base = plan_chain(texels, flat_e, flat_n, exact=exact)
     count = len(texels.located[1])
+    rest_cutoff = EXACT_CUTOFF if exact else (base.bright.cutoff if base.bright is not None else CUTOFF)
     levels, k = [], 0
     for (exponents, coefficients), n in zip(mixtures, sizes):
         parts = []
-        for lp in base.levels[k : k + len(exponents)]:
-            change = {"interpolate": _mixture_factor(lp.size, lp.exponent, exact)}
+        energy = np.asarray(coefficients, dtype=np.float64) / (np.asarray(exponents, dtype=np.float64) + 1.0)
+        shares = energy / energy.sum()
+        for lp, share in zip(base.levels[k : k + len(exponents)], shares):
+            cutoff = min(rest_cutoff / share, max(rest_cutoff, MIXTURE_MAX_CUTOFF))
+            change = {
+                "interpolate": _mixture_factor(lp.size, lp.exponent, exact),
+                "cos_cut": cutoff ** (1.0 / lp.exponent),
+            }
             if lp.wide and lp.blocks > 0:
                 change["blocks"] = block_plan(count, lp.exponent, exact, MIXTURE_MIN_BLOCKS_WIDE) or lp.blocks
             parts.append(dataclasses.replace(lp, **change))
