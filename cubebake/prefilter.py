@@ -33,6 +33,11 @@ How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
   output texels wide evaluate the blocks at every other texel (and an apron beyond the face)
   and interpolate both sums (:func:`interpolate_sums`); their bright taps are added at every texel;
 * ``exact=True`` filters every level from the input's texels as point taps with EXACT_CUTOFF.
+* a GGX level (:class:`MixturePlan`, :func:`prefilter_mixture_chain`) is the positive sum of
+  cosine powers of :func:`cubebake.lobes.ggx_cosine_powers`; each component is a level of its
+  own exponent as above (blocks, cutoffs, the shared bright split), evaluated at every F-th texel
+  and interpolated, bright taps included, when it is MIXTURE_SAMPLES_PER_SIGMA samples wide, and
+  the level is sum_k c_k N_k / sum_k c_k A_k (float64 sums).
 * output texels go in SIMD tiles of 4 x 4 sharing one bounding cone, rows of tiles on threads
   (cubebake.kernels._threads; each tile by one call, so results are bit-identical at any thread
   count).
@@ -44,6 +49,7 @@ docs/accuracy-and-speed.md.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -121,6 +127,30 @@ RESIDUAL_DROP = 3e-4
 """... and a dropped rest tap weighs at most RESIDUAL_DROP x the median luminance per unit lobe
 peak (the cutoff is at most RESIDUAL_DROP median / T: a dark studio with bright softboxes keeps
 CUTOFF; 1e-5 there cost 0.3% RMS at e = 161)."""
+
+
+MIXTURE_SAMPLES_PER_SIGMA = 3.0
+"""A component x^e of a mixture level (a GGX level, see plan_mixture_chain) is evaluated at every
+F-th texel and interpolated when its width 1 / sqrt(e) spans at least this many of those samples
+(2 F / n at the face centre), at any face size; F is the largest such power of two up to
+MIXTURE_MAX_FACTOR. Its bright taps are summed at every texel (as filter_level's): interpolated
+with the rest, a 16-face level of rooitou_park reached 0.89% where it is 0.009% (a sun's term of
+a low power, max(R . d, 0)^e, has a kink at its horizon)."""
+
+MIXTURE_MIN_BLOCKS_WIDE = 12
+"""Blocks per face side of a mixture's wide components (MIN_BLOCKS_WIDE = 16 for the phong and
+blinn chains), which carry a small part of a GGX level's weight: measured on rooitou_park, the
+256-face chain 1.2x faster, the worst level (1 face, x / pi) from 0.021% to 0.091% maximum error."""
+
+MIXTURE_MAX_CUTOFF = 1e-3
+"""A mixture's component k, of share f_k = c_k A_k / sum_j c_j A_j of the level's weight (A_k =
+2 pi / (e_k + 1)), cuts its rest taps at C / f_k of its own peak (C the chain's rest cutoff, see
+split_bright), at most this: it then loses at most the fraction C / f_k of its own energy, C of
+the level's, as a lone lobe cut at C does."""
+
+MIXTURE_MAX_FACTOR = 64
+"""Largest interpolation factor of a mixture's component (the apron then reaches 3 F texels
+beyond the face, never more than a face: see _mixture_factor)."""
 
 
 @dataclass(frozen=True)
@@ -230,6 +260,77 @@ def plan_chain(texels: InputTexels, exponents, sizes, keep_base: bool = False, e
     )
 
 
+@dataclass(frozen=True)
+class MixturePlan:
+    """A level whose weight is the positive sum of cosine powers sum_k c_k max(R.L, 0) ** e_k
+    (a GGX level, :func:`cubebake.lobes.ggx_cosine_powers`): out = sum_k c_k N_k / sum_k c_k A_k,
+    N_k and A_k the sums of component k (:class:`LevelPlan`, its own blocks, cutoffs and
+    interpolation factor). size : output face size; weights : c_k; components : the LevelPlans."""
+
+    size: int
+    weights: tuple
+    components: tuple
+    copy: bool = False
+    interpolate: int = 1
+
+    @property
+    def exponent(self) -> float:
+        return self.components[0].exponent
+
+    @property
+    def blocks(self) -> int:
+        return self.components[0].blocks
+
+
+def _mixture_factor(size: int, exponent: float, exact: bool) -> int:
+    """Interpolation factor F of a mixture component (MIXTURE_SAMPLES_PER_SIGMA): a power of two,
+    at most MIXTURE_MAX_FACTOR and small enough that the apron (INTERPOLATE_POINTS / 2 samples,
+    3 F texels) stays within one face of the face's edge."""
+    if exact:
+        return 1
+    samples = (1.0 / math.sqrt(exponent)) / (2.0 / size)
+    factor = 1
+    while (
+        2 * factor <= MIXTURE_MAX_FACTOR
+        and samples / (2 * factor) >= MIXTURE_SAMPLES_PER_SIGMA
+        and (INTERPOLATE_POINTS // 2) * 2 * factor <= size
+    ):
+        factor *= 2
+    return factor
+
+
+def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False) -> ChainPlan:
+    """The :class:`ChainPlan` of a chain of mixture levels: mixtures, one (exponents (K,),
+    coefficients (K,)) per level (positive coefficients), sizes their face sizes. Each component
+    is planned as a level of its own exponent (:func:`plan_chain`: blocks, cutoffs, one bright
+    split for all), then given its interpolation factor (:func:`_mixture_factor`)."""
+    flat_e, flat_n = [], []
+    for (exponents, _), n in zip(mixtures, sizes):
+        flat_e += [float(e) for e in exponents]
+        flat_n += [int(n)] * len(exponents)
+    base = plan_chain(texels, flat_e, flat_n, exact=exact)
+    count = len(texels.located[1])
+    rest_cutoff = EXACT_CUTOFF if exact else (base.bright.cutoff if base.bright is not None else CUTOFF)
+    levels, k = [], 0
+    for (exponents, coefficients), n in zip(mixtures, sizes):
+        parts = []
+        energy = np.asarray(coefficients, dtype=np.float64) / (np.asarray(exponents, dtype=np.float64) + 1.0)
+        shares = energy / energy.sum()
+        for lp, share in zip(base.levels[k : k + len(exponents)], shares):
+            cutoff = min(rest_cutoff / share, max(rest_cutoff, MIXTURE_MAX_CUTOFF))
+            change = {
+                "interpolate": _mixture_factor(lp.size, lp.exponent, exact),
+                "cos_cut": cutoff ** (1.0 / lp.exponent),
+            }
+            if lp.wide and lp.blocks > 0:
+                change["blocks"] = block_plan(count, lp.exponent, exact, MIXTURE_MIN_BLOCKS_WIDE) or lp.blocks
+            parts.append(dataclasses.replace(lp, **change))
+        k += len(exponents)
+        levels.append(MixturePlan(size=int(n), weights=tuple(float(c) for c in coefficients), components=tuple(parts)))
+    used = {part.blocks for level in levels for part in level.components if part.blocks > 0}
+    return dataclasses.replace(base, levels=tuple(levels), block_sets=tuple(sorted(used)))
+
+
 def prefilter_chain(
     source,
     exponents,
@@ -273,6 +374,32 @@ def prefilter_chain(
             numba.set_num_threads(previous)
 
 
+def prefilter_mixture_chain(
+    source, mixtures, sizes, *, exact: bool = False, threads: int | None = None, stats: list | None = None
+) -> list[np.ndarray]:
+    """:func:`prefilter_chain` for levels whose weight is a positive sum of cosine powers (the GGX
+    levels: ``mixtures`` = [lobes.ggx_cosine_powers(alpha)[:2] for each level]): one (exponents,
+    coefficients) per level, all > 0; sizes, exact, threads and stats as there (stats: one dict
+    per level, taps summed over its components). Returns M arrays (6, n, n, 3) float32."""
+    mixtures = [(np.asarray(e, dtype=np.float64), np.asarray(c, dtype=np.float64)) for e, c in mixtures]
+    for e, c in mixtures:
+        if e.ndim != 1 or e.shape != c.shape or len(e) < 1 or not (e > 0).all() or not (c > 0).all():
+            raise ValueError("each mixture must be (exponents, coefficients) of the same length, all > 0")
+    texels, _, _, sizes = _validate(source, np.ones(len(mixtures)), sizes, False, threads)
+    import numba
+
+    previous = numba.get_num_threads()
+    if threads is not None:
+        numba.set_num_threads(threads)
+    try:
+        plan = plan_mixture_chain(texels, mixtures, sizes, exact)
+        sums = bin_texels(texels, plan.block_sets, bright=plan.bright)
+        return filter_chain(plan, sums, texels, None, stats)
+    finally:
+        if threads is not None:
+            numba.set_num_threads(previous)
+
+
 @dataclass(frozen=True, eq=False)
 class TapSet:
     """Taps of one kind in cells: records (T, TAP_FIELDS) float32 grouped by cell, starts
@@ -294,11 +421,15 @@ def filter_chain(
     ``texels`` when a level needs them; ``base``: the cube a kept level 0 copies."""
     tap_sets = {}  # blocks (0: point taps) -> TapSet, made once for the levels that share them
     bright_sets = {}  # bright block size -> (records, cells, cell_starts)
+    shared = {}  # a mixture component's exponent -> its rest's coarse samples, for the smaller levels
     chain = []
     for lp in plan.levels:
         visited = 0
         if lp.copy:
             chain.append(base.copy())
+        elif isinstance(lp, MixturePlan):
+            out, visited = _filter_mixture(plan, sums, texels, lp, tap_sets, bright_sets, shared)
+            chain.append(out)
         else:
             if lp.blocks not in tap_sets:
                 tap_sets[lp.blocks] = _tap_set(plan, sums, texels, lp)
@@ -312,6 +443,104 @@ def filter_chain(
     return chain
 
 
+def _filter_mixture(
+    plan: ChainPlan, sums, texels: InputTexels, lp: MixturePlan, tap_sets: dict, bright_sets: dict, shared: dict
+):
+    """A mixture level (6, n, n, 3) float32 and the taps visited: sum_k c_k N_k / sum_k c_k A_k
+    over its components, summed in float32 in the components' order (positive terms, at most a
+    few dozen: rounding of 1e-6; a float64 total of a 4096-face level would take 3 GiB).
+
+    The levels of a GGX chain share their exponents (lobes.GGX_FIT_LOWEST), and a component's
+    sums are the same function of R at every level: a component interpolated at its first (the
+    largest) level keeps its rest's coarse samples in ``shared``, and the smaller levels
+    interpolate theirs from them (:func:`resample_sums`, as many samples per lobe width), adding
+    their own bright taps at every texel."""
+    total = None
+    visited = 0
+    for c, part in zip(lp.weights, lp.components):
+        if part.blocks not in tap_sets:
+            tap_sets[part.blocks] = _tap_set(plan, sums, texels, part)
+        bright = _level_bright(plan, part, bright_sets, wide_points=False)
+        part_sums, taps = component_sums(tap_sets[part.blocks], part, bright, shared)
+        part_sums *= np.float32(c)
+        if total is None:
+            total = part_sums
+        else:
+            total += part_sums
+        visited += taps
+    return divide_sums(total), visited
+
+
+def component_sums(taps: TapSet, lp: LevelPlan, bright=None, shared: dict | None = None) -> tuple[np.ndarray, int]:
+    """The lobe sums N (RGB) and A of one level plan, undivided: (6, size, size, SUMS) float32, and
+    the taps visited; with lp.interpolate = F > 1 at every F-th texel and an apron of
+    INTERPOLATE_POINTS / 2 samples and interpolated, the bright taps summed at every texel.
+    shared: None, or a dict exponent -> (coarse sums, origin, spacing) of a larger level's
+    samples of the same lobe and taps; a level interpolated (F > 1) reads them when there
+    (:func:`resample_sums`) and leaves its own there otherwise."""
+    from .kernels import prefilter as kernels
+    from .kernels.prefilter import CUT_CLASSES
+
+    no_bright = no_bright_taps()
+    bright_taps, class_cos = bright if bright is not None else (no_bright, np.full(CUT_CLASSES, lp.bright_cos_cut))
+    lobe = (lp.exponent, lp.cos_cut, lp.wide, lp.moments)
+    tap_set = (taps.records, taps.starts, taps.edges, taps.margin)
+    axes = cubemap.FACE_AXES
+    size, factor = lp.size, lp.interpolate
+    full_grid = (axes, size, 1.0 / size - 1.0, 2.0 / size)
+    if factor <= 1:
+        out, tile_taps = kernels.filter_level(tap_set, full_grid, lobe, (*bright_taps, class_cos), divide=False)
+        return out, int(tile_taps.sum()) * kernels.LANES
+    apron = INTERPOLATE_POINTS // 2
+    coarse_grid = (
+        axes,
+        -(-size // factor) + 2 * apron,
+        1.0 / size - 1.0 - apron * factor * 2.0 / size,
+        factor * 2.0 / size,
+    )
+    key = (lp.exponent, lp.blocks, lp.cos_cut, lp.wide)
+    held = shared.get(key) if shared is not None else None
+    visited = 0
+    if held is None:
+        coarse, tile_taps = kernels.filter_level(tap_set, coarse_grid, lobe, (*no_bright, class_cos), divide=False)
+        visited = int(tile_taps.sum()) * kernels.LANES
+        if shared is not None:
+            shared[key] = (coarse, coarse_grid[2], coarse_grid[3])
+    sun = None
+    if bright_taps is not no_bright:
+        no_taps = (no_bright[0], np.zeros(1, np.int64), np.zeros(1), 0.0)
+        sun, tile_taps = kernels.filter_level(no_taps, full_grid, lobe, (*bright_taps, class_cos), divide=False)
+        visited += int(tile_taps.sum()) * kernels.LANES
+    if held is None:
+        return interpolate_sums(coarse, size, factor, apron, add_to=sun), visited
+    rest = resample_sums(*held, size)
+    if sun is not None:
+        rest += sun
+    return rest, visited
+
+
+def resample_sums(coarse: np.ndarray, origin: float, spacing: float, size: int) -> np.ndarray:
+    """Sums (6, size, size, C) float32 at the texel centres of a level of ``size`` faces from
+    samples coarse (6, m, m, C) float32 at face coordinates origin + q spacing (q = 0 .. m - 1,
+    on both axes), by the INTERPOLATE_POINTS-point Lagrange interpolation along each axis (the
+    points about each texel centre: the samples must reach INTERPOLATE_POINTS / 2 beyond the
+    face, as interpolate_sums's apron does). float64 sums, in a fixed order."""
+    half = INTERPOLATE_POINTS // 2
+    where = ((np.arange(size) + 0.5) * (2.0 / size) - 1.0 - origin) / spacing
+    first = np.floor(where).astype(np.int64) - (half - 1)
+    if first.min() < 0 or first.max() + INTERPOLATE_POINTS > coarse.shape[1]:
+        raise ValueError("the samples do not reach far enough beyond the face")
+    weights = np.zeros((size, coarse.shape[1]))
+    for k in range(INTERPOLATE_POINTS):
+        w = np.ones(size)
+        for j in range(INTERPOLATE_POINTS):
+            if j != k:
+                w *= (where - (first + j)) / (k - j)
+        weights[np.arange(size), first + k] = w
+    rows = np.einsum("ja,fabc->fjbc", weights, coarse.astype(np.float64))
+    return np.einsum("ib,fjbc->fjic", weights, rows).astype(np.float32)
+
+
 def _tap_set(plan: ChainPlan, sums, texels: InputTexels, lp: LevelPlan) -> TapSet:
     """The taps level ``lp`` reads: the input's texels as points, or its block set's moments."""
     if lp.points:
@@ -321,16 +550,18 @@ def _tap_set(plan: ChainPlan, sums, texels: InputTexels, lp: LevelPlan) -> TapSe
     return TapSet(records, starts, block_edges(lp.blocks), sums.margins[lp.blocks])
 
 
-def _level_bright(plan: ChainPlan, lp: LevelPlan, made: dict):
+def _level_bright(plan: ChainPlan, lp: LevelPlan, made: dict, wide_points: bool = True):
     """(bright taps (records, cells, cell_starts), class_cos (CUT_CLASSES,)) of level ``lp``:
     the plan's bright texels in blocks (made once per block size, in ``made``), each cell in its
-    cutoff class; no bright taps when the plan has none."""
+    cutoff class; no bright taps when the plan has none. wide_points: wide lobes keep point
+    taps (the chains of phong and blinn); False (a mixture's components, whose wide terms carry
+    a small part of the weight and would read every bright texel at every texel) merges them too."""
     from .kernels.prefilter import CUT_CLASSES
 
     if plan.bright is None:
         return no_bright_taps(), np.full(CUT_CLASSES, lp.bright_cos_cut)
     # wide lobes (the band form of the expansion, at the horizon) keep point taps
-    block = 1 if lp.wide else bright_block_size(plan.bright_grid, lp.exponent)
+    block = 1 if lp.wide and wide_points else bright_block_size(plan.bright_grid, lp.exponent)
     if block not in made:
         made[block] = _bright_taps(plan.bright, plan.bright_grid, block)
     records, cells, cell_starts = made[block]

@@ -231,3 +231,12 @@ OCTAHEDRAL_SEAM_RATIO = 2.0  # largest step of a bilinear lookup along an arc cr
 OCTAHEDRAL_INPUT_VS_LATLONG = 0.02  # the bake of an octahedral map converted from a smooth lat-long vs the
 #   lat-long's own bake, relative luminance per texel (the conversion's resampling: measured 1.3 % at
 #   the sharpest level, <= 0.26 % below)
+
+
+# -- the GGX chain (tests/test_prefilter_ggx.py): fit, smoothness; its accuracy targets are the
+# PREFILTER_FAST_* above, on the same texels
+GGX_FIT = 2.5e-4  # the sum of cosine powers vs the GGX weight, relative, over theta in [0, pi/2), every
+#   alpha of 2- to 10-level chains (lobes.ggx_cosine_powers; measured at most 1.8e-4)
+GGX_SMOOTH = 1e-4  # largest second difference along a row of (fast - brute force), relative to the
+#   row's mean, on a smooth sky: no noise (measured 2.4e-5 at most; the brute force's own second
+#   differences are 1e-2 to 5e-2 there, an importance sampler's noise would be of that order)
