@@ -58,10 +58,10 @@ def cubebake_ggx(envmap: pathlib.Path, size: int, levels: int, tmp: str) -> tupl
     import cubebake
 
     cmd = [sys.executable, "-m", "cubebake", "bake", str(envmap), "-o", os.path.join(tmp, "cli"), "--size", str(size)]
-    cmd += ["--lobe", "ggx", "--roughness-map", "gltf", "--mips", str(levels), "--no-normalize", "--quiet"]
+    cmd += ["--lobe", "ggx", "--roughness-map", "gltf", "--mips", str(levels), "--no-normalize", "--quiet", "--force"]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p))
     walls = []
-    for _ in range(3):  # the first run fills the numba cache when it is cold
+    for _ in range(3):  # the first run fills the numba cache when it is cold; --force: the later ones bake too
         start = time.perf_counter()
         subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         walls.append(time.perf_counter() - start)
