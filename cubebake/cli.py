@@ -460,6 +460,12 @@ _SETTINGS_OPTIONS = (
     ),
     click.option("--dds-legacy", is_flag=True, help="Write the pre-DX10 DDS header (rgba8 and rgbm only)."),
     click.option(
+        "--preview",
+        is_flag=True,
+        help="Also render <name>_preview.png (spheres lit by the bake, read back from its encoded files) and "
+        "<name>_preview_levels.png / .json (every level), published with the bake (docs/validate-preview.md).",
+    ),
+    click.option(
         "--emit-shader",
         type=click.Choice(["hlsl", "glsl"]),
         multiple=True,
@@ -647,18 +653,11 @@ def _run(tasks, run, on_result=None) -> list:
 @click.option("--json", "as_json", is_flag=True, help="Print the sidecar on stdout (one input only).")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors (no progress).")
 @_cluster_options
-@click.option(
-    "--preview",
-    is_flag=True,
-    help="Also render <name>_preview.png (spheres lit by the bake, read back from its files) and "
-    "<name>_preview_levels.png / .json (every level) beside each bake (docs/validate-preview.md).",
-)
 def bake(
     inputs,
     output_dir,
     layout_out,
     config,
-    preview,
     jobs,
     force,
     report_path,
@@ -695,9 +694,9 @@ def bake(
     read = [layer.path for layer in resolved.layers if layer.path is not None]
     run = _Run(quiet=quiet, jobs=jobs, report=report_path, depfile=depfile, read=read, where=where)
     if len(tasks) == 1:
-        _bake_one(tasks[0], run, as_json, preview)
+        _bake_one(tasks[0], run, as_json)
     else:
-        _run_batch(tasks, run, preview)
+        _run_batch(tasks, run)
 
 
 @main.command(
@@ -785,7 +784,7 @@ def _finish(results, run: _Run) -> None:
         _fail(err)
 
 
-def _run_batch(tasks, run: _Run, preview: bool = False) -> None:
+def _run_batch(tasks, run: _Run) -> None:
     """Run the tasks with progress (a bar on a terminal, else one line per finished map); exit 1
     when any failed."""
     import time
@@ -794,8 +793,6 @@ def _run_batch(tasks, run: _Run, preview: bool = False) -> None:
     with _Progress(len(tasks), run.quiet) as progress:
         results = _run(tasks, run, on_result=progress.done)
     _finish(results, run)
-    if preview:
-        _previews(results, run.quiet)
     counts = {status: sum(r.status == status for r in results) for status in ("baked", "skipped", "failed")}
     if not run.quiet:
         rate = len(results) / max(time.perf_counter() - start, 1e-9) * 60.0
@@ -888,33 +885,7 @@ def config_command(config, as_json, **flags):
         click.echo(f"{f'{name} = {json.dumps(value)}':<{width}}  # {source}")
 
 
-def _previews(results, quiet: bool) -> None:
-    """bake --preview: the preview of each bake that is in place (baked or up to date), rendered
-    from its published files (cubebake.preview); a failed preview fails the command (exit 1)."""
-    from .preview import preview_path, write_preview
-
-    failed = False
-    for result in results:
-        if result.status == "failed" or not result.outputs:
-            continue
-        sidecar = result.outputs[-1][0]
-        try:
-            files = write_preview(sidecar, preview_path(sidecar))
-        except CubebakeError as err:
-            click.echo(f"cubebake: error: {err}", err=True)
-            failed = True
-            continue
-        if not quiet:
-            click.echo(
-                f"wrote {files.picture} and {files.sheet} (from {files.source.name}, {files.encoding}; "
-                f"{files.seconds:.2f} s)",
-                err=True,
-            )
-    if failed:
-        sys.exit(1)
-
-
-def _bake_one(task, run: _Run, as_json: bool, preview: bool = False) -> None:
+def _bake_one(task, run: _Run, as_json: bool) -> None:
     """One input: the bake's full report (its levels, range, SH) unless quiet, its exit code."""
     (result,) = _run([dataclasses.replace(task, level_means=not run.quiet)], run)
     for line in result.warnings:
@@ -923,8 +894,6 @@ def _bake_one(task, run: _Run, as_json: bool, preview: bool = False) -> None:
     if result.status == "failed":
         click.echo(f"cubebake: error: {result.error}", err=True)
         sys.exit(result.exit_code)
-    if preview:
-        _previews([result], run.quiet or as_json)
     if as_json:
         from .io.sidecar import dumps
 

@@ -10,6 +10,9 @@ For a bake named ``<name>`` (the input's stem), in the order a bake writes them:
                                  level ("miplevel")
     <name>_irradiance.dds / .ktx2  the irradiance cube in the bake's encoding ("irradiance")
     <name>.hlsl / <name>.glsl    the shader include ("shader")
+    <name>_preview.png           with --preview: spheres lit by the bake ("preview"), rendered
+                                 from the staged files, and <name>_preview_levels.png / .json,
+                                 every level and its legend ("preview-levels")
     <name>.json                  the sidecar (cubebake.io.sidecar), last
 
 Every file is described by one :class:`Output` record, built here and nowhere else; its
@@ -34,6 +37,7 @@ ROLES = tuple(SUFFIXES)
 
 TEXTURE_CONTAINERS = ("dds", "ktx2")
 SHADER_CONTAINERS = ("hlsl", "glsl")
+PREVIEW_CONTAINERS = ("png", "json")
 
 
 def file_name(name: str, role: str, container: str) -> str:
@@ -84,7 +88,7 @@ class Output:
             "levels": self.levels,
             "mip_level_in": self.mip_level_in,
         }
-        if self.container not in SHADER_CONTAINERS:
+        if self.container not in SHADER_CONTAINERS + PREVIEW_CONTAINERS:
             out.update(format=self.format, transfer=self.transfer, range=self.range)
         if self.container in TEXTURE_CONTAINERS:
             out.update(
@@ -328,3 +332,26 @@ def write_shaders(
             )
         )
     return outputs
+
+
+# -- The preview (cubebake.preview) -----------------------------------------------------------------
+
+
+def write_preview_outputs(folder: pathlib.Path, name: str, sidecar_path: pathlib.Path, written: list[Output]):
+    """``<name>_preview.png`` (spheres lit by the bake) and ``<name>_preview_levels.png`` / ``.json``
+    (every level and its legend), rendered from the staged files the sidecar ``sidecar_path``
+    lists (:func:`cubebake.preview.write_preview`): (their Output records, the seconds it took).
+    Their entries hold the container (png, json) and the encoding of the file they were read from."""
+    from .preview import write_preview
+
+    files = write_preview(sidecar_path, folder / file_name(name, "preview", "png"))
+    source = next(o for o in written if o.path.name == files.source.name)
+    records = [
+        Output(path, path.suffix[1:], role, None, source.levels, source.encoding, None, None, None)
+        for path, role in (
+            (files.picture, "preview"),
+            (files.sheet, "preview-levels"),
+            (files.legend, "preview-levels"),
+        )
+    ]
+    return records, files.seconds

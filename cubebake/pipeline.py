@@ -74,6 +74,7 @@ STAGES = (
     "write_textures",
     "write_shaders",
     "sidecar",
+    "preview",
     "publish",
 )
 """Names of the stages that ``bake(..., timings=...)`` reports, in pipeline order."""
@@ -395,6 +396,14 @@ def _bake(
                 outputs = [dataclasses.replace(o, sha256=sha256_of(o.path)) for o in outputs]
                 sidecar["outputs"] = [o.entry() for o in outputs]
                 write_sidecar(stage / f"{name}.json", sidecar)
+            if settings.preview:  # rendered from the staged files and their sidecar, then listed in it
+                with _stage(timings, "preview"):
+                    from .outputs import write_preview_outputs
+
+                    previews, _ = write_preview_outputs(stage, name, stage / f"{name}.json", outputs)
+                    outputs += [dataclasses.replace(o, sha256=sha256_of(o.path)) for o in previews]
+                    sidecar["outputs"] = [o.entry() for o in outputs]
+                    write_sidecar(stage / f"{name}.json", sidecar)
             staged = [o.path for o in outputs] + [stage / f"{name}.json"]
             with _stage(timings, "publish"), stop_deferred():  # a signal waits until every rename is done
                 written = tuple(publish(staged, out_dir, input_files(input_path), name))

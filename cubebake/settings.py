@@ -51,6 +51,8 @@ OUTPUT_SUFFIXES = {
     "irradiance": "_irradiance",
     "irradiance-sh": "_irradiance_sh",
     "shader": "",
+    "preview": "_preview",
+    "preview-levels": "_preview_levels",
 }
 """The roles of a bake's files and what follows the bake's name in each one's file name, before
 the container's extension (cubebake.outputs)."""
@@ -150,6 +152,9 @@ class BakeSettings:
     min_size : stop the chain at the first level whose face is this size (or smaller): M is the
         number of levels of at least min_size texels (the last of them when none is), None = the
         full chain; not with mips.
+    preview : also write <name>_preview.png (spheres lit by the bake, rendered from its encoded
+        files: cubebake.preview) and <name>_preview_levels.png / .json (every level), published
+        with the bake's other files and listed in its sidecar.
     max_memory : refuse the bake when its estimated peak memory is larger (bytes, or a size such
         as "4GB" or "512MiB", see :func:`parse_memory`; None: only the machine's available memory
         limits it). It changes no output byte. See :mod:`cubebake.memory`.
@@ -182,6 +187,7 @@ class BakeSettings:
     emit_shader: tuple[str, ...] = field(default=())
     bc6h_quality: str = "basic"
     max_memory: int | None = None
+    preview: bool = False
     shape: str = "cube"
     roughness_map: str = "gltf"
     min_size: int | None = None
@@ -243,6 +249,11 @@ class BakeSettings:
                 f"--encoding {self.encoding} is written for cube chains only, and --shape octahedral bakes "
                 "square 2-D maps",
                 fix="use --encoding rgb9e5, r11g11b10f or rgba16f with --shape octahedral, or bake --shape cube",
+            )
+        if self.shape == "octahedral" and self.preview:
+            raise SettingsError(
+                "--preview renders cube chains, and --shape octahedral bakes octahedral maps",
+                fix="drop --preview, or bake --shape cube",
             )
         if self.shape == "octahedral" and self.lobe == "ggx":
             raise SettingsError(
@@ -330,7 +341,7 @@ class BakeSettings:
         """The fields that decide the output bytes (all but ``threads`` and ``max_memory``) as JSON
         values (tuples as lists): the sidecar's ``settings``, which the up-to-date check compares.
         ``bc6h_quality`` is there for encoding "bc6h" only, ``roughness_map`` for lobe "ggx" only,
-        ``shape`` when it is not "cube" and ``min_size`` when it is set (they came later: the
+        ``shape`` when it is not "cube", ``min_size`` when it is set and ``preview`` when true (they came later: the
         records of the bakes before them, and their bytes, stay as they were)."""
         return {
             f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
@@ -340,6 +351,7 @@ class BakeSettings:
             and not (f.name == "roughness_map" and self.lobe != "ggx")
             and not (f.name == "shape" and self.shape == "cube")
             and not (f.name == "min_size" and self.min_size is None)
+            and not (f.name == "preview" and not self.preview)
         }
 
     def replace(self, **changes) -> BakeSettings:
@@ -387,6 +399,7 @@ _FIELD_KINDS = {
     "emit_shader": "names",
     "bc6h_quality": "str",
     "max_memory": "memory?",
+    "preview": "bool",
     "shape": "str",
     "roughness_map": "str",
     "min_size": "int?",

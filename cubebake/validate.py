@@ -433,6 +433,7 @@ def validation_settings(settings: BakeSettings) -> BakeSettings:
         range=None,
         dds_legacy=False,
         emit_shader=(),
+        preview=False,
         irradiance_size=0,
         rotate_y=0.0,
         mirror_x=False,

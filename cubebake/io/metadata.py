@@ -27,8 +27,10 @@ MAX_RANGE = float(np.finfo(np.float32).max)
 MAX_LEVELS = 17
 """Most MIP levels a cube can have (a face of io.texfile.MAX_DIMENSION = 65536 texels)."""
 
-OUTPUT_CONTAINERS = ("exr", "dds", "ktx2", "hlsl", "glsl")
-OUTPUT_ROLES = ("specular", "irradiance", "irradiance-sh", "miplevel", "shader")
+OUTPUT_CONTAINERS = ("exr", "dds", "ktx2", "hlsl", "glsl", "png", "json")
+OUTPUT_ROLES = ("specular", "irradiance", "irradiance-sh", "miplevel", "shader", "preview", "preview-levels")
+UNRANGED_CONTAINERS = ("hlsl", "glsl", "png", "json")
+"""The shader includes and the preview's pictures: their entries have no ``range``."""
 TEXTURE_ROLES = ("specular", "irradiance", "miplevel")
 """Roles of the sidecar's ``outputs`` entries and of a KTX2 file's ``cubebake`` key (docs/sidecar.md)."""
 
@@ -215,7 +217,7 @@ def check_output_entry(entry) -> dict:
     """One entry of the sidecar's ``outputs`` list (docs/sidecar.md).
 
     Required, as readers use them: ``path`` (a non-empty string), ``encoding`` (a known name) and,
-    unless the entry is a shader (hlsl, glsl), ``range``: a finite number in (0, MAX_RANGE], or
+    unless the entry is a shader (hlsl, glsl) or a preview's file (png, json), ``range``: a finite number in (0, MAX_RANGE], or
     null for the R8 MIP-level cube only. Checked when present: ``container`` and ``role`` (known
     values), ``levels`` (1 .. MAX_LEVELS), ``format`` (string), ``transfer`` (the encoding's;
     linear for EXR), ``mip_level_in`` (string or null), the clipped fractions (in [0, 1]) and
@@ -232,7 +234,7 @@ def check_output_entry(entry) -> dict:
         check_choice(entry["role"], "role", OUTPUT_ROLES)
     if "levels" in entry:
         check_integer(entry["levels"], "levels", 1, MAX_LEVELS)
-    if container not in ("hlsl", "glsl"):
+    if container not in UNRANGED_CONTAINERS:
         range_ = get(entry, "range")
         if range_ is not None:
             check_range(range_)
