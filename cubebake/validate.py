@@ -67,12 +67,32 @@ highlight kernel is what the BRDF, times n.l, weighs the incoming radiance with:
     1.27, continuous). :data:`TOLERANCES` allows for them; a level filtered with e = alpha_p
     instead (no / 4) has a peak ratio of about 4 and a width ratio of 1 / 2 at every sharp level.
 
-``ggx``: the split-sum highlight (Karis 2013, "Real Shading in Unreal Engine 4"), the GGX /
-    Trowbridge-Reitz distribution D(c) = alpha^2 / (pi (c^2 (alpha^2 - 1) + 1)^2) at c = n.h,
-    times n.l, normalized to integral 1 over the sphere (the prefiltered map divides by the
-    summed weights): k(theta) = D(cos(theta / 2)) cos(theta) / Z(alpha), with the per-level
-    roughness r = m / (M - 1) and alpha = r^2. Only when "ggx" is a lobe of this cubebake
-    (:data:`cubebake.settings.LOBES`); level 0 (alpha = 0, a mirror) is not a lobe and is skipped.
+``ggx``: the split-sum highlight (Karis 2013, "Real Shading in Unreal Engine 4"). The
+    prefiltered radiance of the split sum is the radiance weighted by the BRDF's distribution
+    term times n.l, over the sum of those weights, with the viewer in the mirror direction
+    (Karis's n = v = R); the Fresnel and visibility terms go into the second sum (the DFG table,
+    :mod:`cubebake.envbrdf`). With the GGX / Trowbridge-Reitz distribution (Walter et al. 2007,
+    eq. 33) D(c) = alpha^2 / (pi (c^2 (alpha^2 - 1) + 1)^2) at c = n.h = cos(theta / 2) and
+    n.l = cos(theta):
+
+        k(theta) = D(cos(theta / 2)) cos(theta) / Z(alpha),   theta < pi / 2,
+        Z(alpha) = 2 pi int_0^{pi/2} D(cos(theta / 2)) cos(theta) sin(theta) d(theta)
+
+    (by quadrature; in half-vector space, d(omega_l) = 4 (v.h) d(omega_h) and v.h = n.h, it is
+    4 int D (n.h) (2 (n.h)^2 - 1) d(omega_h) over n.h > cos(pi / 4): 4 for a sharp lobe, 1 at
+    alpha = 1, where k = cos(theta) / pi). This is the weight the GGX chain filters with
+    (:func:`cubebake.lobes.ggx_weight`, there summed over the input's texels and divided by the
+    sum of the weights), so, like phong, every ratio is 1 up to the discretization and the fit of
+    the weight by cosine powers (2e-4). Level m has the perceptual roughness r of the bake's
+    roughness map, r = m / (M - 1) ("gltf") or m / (M - 1) = r (2 - r) ("filament"), and alpha =
+    r^2 (:func:`cubebake.lobes.ggx_roughness`, :func:`cubebake.lobes.ggx_alpha`); s = 1 - r in the
+    report, as in the preview.
+
+    Level 0 (r = 0) is the mirror: the input resampled to the level's N x N faces. It is checked as
+    one, against the input's bright texels box-filtered into the level's texels: A(R_i) =
+    sum_{j in i} L_j Omega_j / Omega_i, the input texels j whose centres fall in output texel i
+    (the test inputs are power-of-two multiples of N, so each input texel lies in one output
+    texel). A level 0 that were blurred, or moved, fails the peak and width ratios.
 
 Integrals over the sphere of these kernels are 1-D: 2 pi int_0^{pi/2} k(theta) sin(theta)
 d(theta), by composite Gauss-Legendre on panels that shrink towards theta = 0
@@ -140,13 +160,27 @@ HIGHLIGHTS = {"phong": phong_highlight, "blinn": blinn_highlight, "ggx": ggx_hig
 (:func:`level_parameter`). Only the lobes in cubebake.settings.LOBES are validated."""
 
 
-def level_parameter(lobe: str, level: int, mip_count: int, alpha_p: float) -> float:
-    """The parameter the lobe's highlight takes at ``level``: alpha_p for phong and blinn; the GGX
-    alpha = r^2, r = m / (M - 1) (0 for a one-level chain) for ggx."""
+def level_parameter(lobe: str, level: int, mip_count: int, alpha_p: float, roughness_map: str = "gltf") -> float:
+    """The parameter the lobe's highlight takes at ``level``: alpha_p for phong and blinn; for ggx
+    the GGX alpha = r^2 of the level's perceptual roughness r under ``roughness_map``
+    (:func:`cubebake.lobes.ggx_roughness`; 0 at level 0, the mirror)."""
     if lobe == "ggx":
-        r = level / (mip_count - 1) if mip_count > 1 else 0.0
-        return r * r
+        return float(ggx_alpha(level_roughness(level, mip_count, roughness_map)))
     return float(alpha_p)
+
+
+def level_roughness(level: int, mip_count: int, roughness_map: str = "gltf") -> float:
+    """The perceptual roughness r of level ``level`` of a GGX chain (:func:`cubebake.lobes.ggx_roughness`)."""
+    from .lobes import ggx_roughness
+
+    return float(ggx_roughness(mip_count, roughness_map)[int(level)])
+
+
+def ggx_alpha(roughness) -> np.ndarray:
+    """alpha = r^2, computed here rather than by cubebake.lobes.ggx_alpha, which the debug
+    :func:`ggx_alpha_power` replaces during the bake: the analytic side stays right."""
+    r = np.asarray(roughness, dtype=np.float64)
+    return r * r
 
 
 def sphere_integral(f, width: float, nodes: int = 24, upper: float = np.pi / 2) -> float:
@@ -196,10 +230,10 @@ def half_energy_angle(f, width: float) -> float:
 TOLERANCES = {
     "phong": {"peak": (0.01, 0.0), "width": (0.01, 0.0), "energy": (0.01, 0.0)},
     "blinn": {"peak": (0.01, 2.5), "width": (0.01, 4.0), "energy": (0.01, 5.0)},
-    "ggx": {"peak": (0.01, 0.0), "width": (0.01, 0.0), "energy": (0.01, 0.0)},
+    "ggx": {"peak": (0.005, 0.0), "width": (0.005, 0.0), "energy": (0.005, 0.0)},
 }
 """(t0, K) per lobe and figure: a level passes when |ratio - 1| <= t0 + K / p (p the level's
-parameter; for ggx, where K is 0, t0 alone).
+parameter; for ggx, where K is 0, t0 alone, the mirror level 0 included).
 
 t0 = 1% is the discretization: the fast prefilter's largest error (0.75%, docs/prefilter.md) at
 the one texel the peak is read at, the normalization by the summed discrete weights instead of
@@ -216,14 +250,22 @@ to 8% where the continuous ones differ by 1.5%) and 4.1 (energy) over the same b
 with a 25% margin. It allows what the cos^(alpha_p / 4) approximation does at wide lobes (at
 a = 1: peak 1.79, width 1.64, energy 3.0 times the true highlight's, as baked) and no more than
 1.2 to 1.25% at a = 2048.
+
+ggx: the filter is the analytic kernel (as phong), up to the fit of the weight by cosine powers
+(2e-4 of w at every angle), the fast prefilter's error and the discretization; the mirror level 0
+is the input's area resampling, exact to float32 rounding. Measured at the defaults, 64 and 256
+faces, gltf and filament maps, both cases: every ratio within 0.05% of 1 (docs/validate-preview.md);
+t0 = 0.5% is ten times that, and 1/20 of what filtering with alpha = r instead of r^2 gives at
+the sharpest lobes.
 """
 
 
 def tolerance(lobe: str, figure: str, parameter: float) -> float:
     """The allowed |ratio - 1| of ``figure`` ("peak", "width", "energy") at a level of the lobe."""
     t0, k = TOLERANCES[lobe][figure]
-    p = 1.0 / parameter if lobe == "ggx" else parameter
-    return t0 + k / p
+    if lobe == "ggx":
+        return t0 + k * parameter
+    return t0 + k / parameter
 
 
 # -- the test environments -------------------------------------------------------------------------
@@ -239,10 +281,18 @@ MAX_SOURCE_SIZE = 1024
 
 def source_size(size: int, sharpest_exponent: float) -> int:
     """Face size of the test input: a power of two >= the bake's size and >= SOURCE_TEXELS_PER_LOBE
-    texels per lobe width (at most MAX_SOURCE_SIZE)."""
+    texels per lobe width (at most MAX_SOURCE_SIZE). The lobe width of a cosine power e is
+    1 / sqrt(e + 1); pass the GGX lobe as :func:`ggx_equivalent_exponent`."""
     need = SOURCE_TEXELS_PER_LOBE * (math.pi / 2.0) * math.sqrt(float(sharpest_exponent) + 1.0)
     n = 1 << max(int(math.ceil(math.log2(max(need, size, 16)))), 0)
     return min(n, MAX_SOURCE_SIZE)
+
+
+def ggx_equivalent_exponent(alpha: float) -> float:
+    """The cosine power whose lobe width 1 / sqrt(e + 1) is the GGX lobe's: near its peak the GGX
+    weight is ~ 1 / (2 alpha^2 + theta^2 / 2)^2, half its peak at theta = 1.29 alpha, where a
+    cosine power's is at 1.18 / sqrt(e + 1): width ~ alpha, e + 1 = 1 / alpha^2."""
+    return 1.0 / (float(alpha) * float(alpha)) - 1.0
 
 
 CASES = ("texel", "disc")
@@ -313,6 +363,8 @@ class LevelCheck:
     analytic_width_deg: float
     tolerances: dict
     failures: tuple
+    roughness: float | None = None
+    """ggx only: the level's perceptual roughness r (s = 1 - r; alpha_p is None, parameter alpha)."""
 
     @property
     def passed(self) -> bool:
@@ -356,8 +408,12 @@ class ValidationReport:
         for c in self.checks:
             for figure in c.failures:
                 ratio = getattr(c, f"{figure}_ratio")
+                if c.roughness is None:
+                    where = f"s = {c.s:.3f}, alpha_p = {c.alpha_p:.4g}"
+                else:
+                    where = f"r = {c.roughness:.3f}, alpha = {c.parameter:.4g}"
                 lines.append(
-                    f"level {c.level} ({c.case}, {c.size} faces, s = {c.s:.3f}, alpha_p = {c.alpha_p:.4g}): "
+                    f"level {c.level} ({c.case}, {c.size} faces, {where}): "
                     f"{figure} ratio {ratio:.4f}, allowed 1 +- {c.tolerances[figure]:.4f}"
                 )
         return lines
@@ -377,20 +433,26 @@ class ValidationReport:
         return json.dumps(_plain(self.to_dict()), indent=2, sort_keys=True) + "\n"
 
     def format_table(self) -> str:
-        lines = [
-            f"validate: {self.settings.lobe} lobe, {self.settings.size} faces, {self.settings.mip_count} levels"
-            + (
-                ""
-                if self.lobe_scale == LOBE_EXPONENT_SCALE.get(self.settings.lobe)
-                else f" (exponent scale {self.lobe_scale:g})"
-            ),
-            "  case   level  size      s    alpha_p   peak   width  energy   width (deg) baked / analytic",
-        ]
+        ggx = self.settings.lobe == "ggx"
+        if ggx:
+            title = f"validate: ggx lobe ({self.settings.roughness_map} roughness map)"
+            wrong = "" if self.lobe_scale == 1.0 else f" (alpha = r^{GGX_ALPHA_POWER * self.lobe_scale:g})"
+            columns = "  case   level  size      r      alpha     peak    width   energy   width (deg) baked / analytic"
+        else:
+            title = f"validate: {self.settings.lobe} lobe"
+            same = self.lobe_scale == LOBE_EXPONENT_SCALE.get(self.settings.lobe)
+            wrong = "" if same else f" (exponent scale {self.lobe_scale:g})"
+            columns = "  case   level  size      s    alpha_p   peak   width  energy   width (deg) baked / analytic"
+        lines = [f"{title}, {self.settings.size} faces, {self.settings.mip_count} levels{wrong}", columns]
         for c in self.checks:
             mark = "ok" if c.passed else "FAIL " + ", ".join(c.failures)
+            if ggx:  # one more digit: the ratios are within 1e-3 of 1
+                figures = f"{c.roughness:6.3f} {c.parameter:10.4g} {c.peak_ratio:8.4f} {c.width_ratio:8.4f} {c.energy_ratio:8.4f}"
+            else:
+                figures = f"{c.s:6.3f} {c.alpha_p:10.4g} {c.peak_ratio:6.3f} {c.width_ratio:7.3f} {c.energy_ratio:7.3f}"
             lines.append(
-                f"  {c.case:6} {c.level:5d} {c.size:5d} {c.s:6.3f} {c.alpha_p:10.4g} {c.peak_ratio:6.3f} "
-                f"{c.width_ratio:7.3f} {c.energy_ratio:7.3f}   {c.baked_width_deg:8.3f} / {c.analytic_width_deg:8.3f}  {mark}"
+                f"  {c.case:6} {c.level:5d} {c.size:5d} {figures}   "
+                f"{c.baked_width_deg:8.3f} / {c.analytic_width_deg:8.3f}  {mark}"
             )
         for row in self.skipped:
             lines.append(f"  level {row['level']} skipped: {row['reason']}")
@@ -425,6 +487,34 @@ def exponent_scale(lobe: str, scale: float | None):
         LOBE_EXPONENT_SCALE[lobe] = previous
 
 
+GGX_ALPHA_POWER = 2.0
+"""alpha = r^GGX_ALPHA_POWER: the GGX chain's mapping (cubebake.lobes.ggx_alpha), which the debug
+lobe scale multiplies (0.5: alpha = r, the deliberately wrong setting)."""
+
+
+@contextlib.contextmanager
+def ggx_alpha_power(scale: float | None):
+    """Debug only: bake GGX chains with alpha = r^(GGX_ALPHA_POWER x scale) for the duration of the
+    block (cubebake.lobes.ggx_alpha, which the pipeline's level table and the fits call, is
+    replaced and restored; not thread-safe). None or 1: as is."""
+    from . import lobes
+
+    if scale is None or scale == 1.0:
+        yield
+        return
+    previous = lobes.ggx_alpha
+    power = GGX_ALPHA_POWER * float(scale)
+
+    def wrong_alpha(roughness):
+        return np.power(np.asarray(roughness, dtype=np.float64), power)
+
+    lobes.ggx_alpha = wrong_alpha
+    try:
+        yield
+    finally:
+        lobes.ggx_alpha = previous
+
+
 def validation_settings(settings: BakeSettings) -> BakeSettings:
     """The user's settings with what does not change the chain's lobe set to the fastest."""
     return settings.replace(
@@ -454,7 +544,8 @@ def validate(
     with the lobe's analytic highlight (module docstring).
 
     lobe_scale : debug only: filter with e = lobe_scale x alpha_p instead of the lobe's own scale
-        (1.0 for blinn is the Blinn lobe without the / 4 conversion, which must fail).
+        (1.0 for blinn is the Blinn lobe without the / 4 conversion, which must fail); for ggx,
+        with alpha = r^(2 lobe_scale) instead of r^2 (0.5: alpha = r, which must fail).
     notify : passed to :func:`cubebake.bake` (the first-compile line).
     """
     from .lobes import specular_powers
@@ -471,8 +562,18 @@ def validate(
     baked_settings = validation_settings(settings)
     count = settings.mip_count
     powers = specular_powers(count, settings.mapping, settings.alpha_max, settings.gloss_scale, settings.gloss_bias)
-    scale = LOBE_EXPONENT_SCALE.get(settings.lobe, 1.0) if lobe_scale is None else float(lobe_scale)
-    input_size = source_size(settings.size, scale * float(np.max(powers)))
+    ggx = settings.lobe == "ggx"
+    scale = (1.0 if ggx else LOBE_EXPONENT_SCALE[settings.lobe]) if lobe_scale is None else float(lobe_scale)
+    if ggx:  # the sharpest lobe is level 1's (level 0 is the mirror): its correct alpha is the smaller
+        alpha_1 = level_parameter("ggx", 1, count, 0.0, settings.roughness_map) if count > 1 else 1.0
+        # and twice the bake's size, so that the mirror's texels each box-filter four input texels
+        input_size = max(
+            source_size(settings.size, ggx_equivalent_exponent(alpha_1)), min(2 * settings.size, MAX_SOURCE_SIZE)
+        )
+        debug = functools.partial(ggx_alpha_power, lobe_scale)
+    else:
+        input_size = source_size(settings.size, scale * float(np.max(powers)))
+        debug = functools.partial(exponent_scale, settings.lobe, lobe_scale)
     checks, skipped, profiles = [], [], []
     for case in cases:
         source = make_source(case, input_size)
@@ -482,22 +583,19 @@ def validate(
 
             path = pathlib.Path(folder) / f"{case}.exr"  # a float 6:1 strip, read back as the face table
             write_exr(path, assemble(source.cube, "hstrip"), half=False)
-            with warnings.catch_warnings(), exponent_scale(settings.lobe, lobe_scale):
+            with warnings.catch_warnings(), debug():
                 warnings.simplefilter("ignore")  # e.g. SH ringing of a one-texel map: not this check's
                 result = bake(path, pathlib.Path(folder) / "out", baked_settings, notify=notify)
         average = float(np.mean(result.average_rgb)) if settings.normalize else 1.0
         for m, level in enumerate(result.chain):
-            p = level_parameter(settings.lobe, m, count, powers[m])
-            if settings.keep_base and m == 0:
+            p = level_parameter(settings.lobe, m, count, powers[m], settings.roughness_map)
+            if settings.keep_base and m == 0 and not ggx:
                 if case == cases[0]:
                     skipped.append({"level": 0, "reason": "--keep-base: level 0 is the unfiltered input, a mirror"})
                 continue
-            if settings.lobe == "ggx" and p <= 0.0:
-                if case == cases[0]:
-                    skipped.append({"level": m, "reason": "ggx alpha = 0: a mirror, not a lobe"})
-                continue
             values = level[..., :3].astype(np.float64).mean(axis=-1) * average
-            check, profile = _compare(settings.lobe, case, m, count, float(powers[m]), p, values, source)
+            r = level_roughness(m, count, settings.roughness_map) if ggx else None
+            check, profile = _compare(settings.lobe, case, m, count, float(powers[m]), p, values, source, r)
             checks.append(check)
             profiles.append(profile)
     return ValidationReport(settings, scale, checks, skipped, profiles, powers)
@@ -515,29 +613,45 @@ def _kernel(lobe: str, p: float):
     return kernel
 
 
-def _compare(lobe, case, m, count, alpha_p, p, values, source: Source):
-    """The LevelCheck and Profile of one level: ``values`` (6, n, n) float64 in 1/sr."""
+def _mirror(source: Source, n: int, omega: np.ndarray) -> np.ndarray:
+    """The mirror level of n x n faces: the source's bright texels box-filtered into its texels,
+    sum_{j in i} L_j Omega_j / Omega_i (module docstring), (6 n^2,) float64 in 1/sr."""
+    from .cubemap import direction_to_face_uv, face_coordinate_to_index
+
+    face, u, v = direction_to_face_uv(source.directions)
+    i = face_coordinate_to_index(u, n)
+    j = face_coordinate_to_index(v, n)
+    out = np.zeros(6 * n * n)
+    np.add.at(out, (np.asarray(face) * n + j) * n + i, source.radiance * source.solid_angles)
+    return out / omega
+
+
+def _compare(lobe, case, m, count, alpha_p, p, values, source: Source, roughness=None):
+    """The LevelCheck and Profile of one level: ``values`` (6, n, n) float64 in 1/sr; ``roughness``
+    the GGX level's r (None for the other lobes); a GGX level of alpha 0 is checked as the mirror."""
     from .cubemap import texel_directions, texel_solid_angles
     from .lobes import roughness_of_level
 
     n = values.shape[1]
     dirs = texel_directions(n).reshape(-1, 3)
     omega = np.broadcast_to(texel_solid_angles(n), (6, n, n)).reshape(-1)
-    kernel = _kernel(lobe, p)
-
     angle = np.arccos(np.clip((dirs * source.centre).sum(axis=-1), -1.0, 1.0))
-    # the kernel is below KERNEL_CUT of its peak beyond ``cut``: texels farther from every source
-    # texel than that get 0 (a relative error below KERNEL_CUT; the disc case 10x faster)
-    grid = np.linspace(0.0, np.pi, 8193)
-    values_on_grid = kernel(grid, p)
-    above = np.flatnonzero(values_on_grid > KERNEL_CUT * values_on_grid.max())
-    cut = grid[min(above[-1] + 1, grid.size - 1)]
-    spread = float(np.max(np.arccos(np.clip((source.directions * source.centre).sum(axis=-1), -1.0, 1.0))))
-    near = np.flatnonzero(angle <= spread + cut)
-    analytic = np.zeros(dirs.shape[0])
-    for d, w, radiance in zip(source.directions, source.solid_angles, source.radiance):
-        theta = np.arccos(np.clip((dirs[near] * d).sum(axis=-1), -1.0, 1.0))
-        analytic[near] += radiance * w * kernel(theta, p)
+    if lobe == "ggx" and p == 0.0:
+        analytic = _mirror(source, n, omega)
+    else:
+        kernel = _kernel(lobe, p)
+        # the kernel is below KERNEL_CUT of its peak beyond ``cut``: texels farther from every source
+        # texel than that get 0 (a relative error below KERNEL_CUT; the disc case 10x faster)
+        grid = np.linspace(0.0, np.pi, 8193)
+        values_on_grid = kernel(grid, p)
+        above = np.flatnonzero(values_on_grid > KERNEL_CUT * values_on_grid.max())
+        cut = grid[min(above[-1] + 1, grid.size - 1)]
+        spread = float(np.max(np.arccos(np.clip((source.directions * source.centre).sum(axis=-1), -1.0, 1.0))))
+        near = np.flatnonzero(angle <= spread + cut)
+        analytic = np.zeros(dirs.shape[0])
+        for d, w, radiance in zip(source.directions, source.solid_angles, source.radiance):
+            theta = np.arccos(np.clip((dirs[near] * d).sum(axis=-1), -1.0, 1.0))
+            analytic[near] += radiance * w * kernel(theta, p)
     baked = values.reshape(-1)
     peak = int(np.argmax(analytic))
     peak_ratio = baked[peak] / analytic[peak]
@@ -545,15 +659,16 @@ def _compare(lobe, case, m, count, alpha_p, p, values, source: Source):
     baked_width, cum_angles, cum = _half_energy(angle[order], (baked * omega)[order])
     analytic_width, _, _ = _half_energy(angle[order], (analytic * omega)[order])
     energy_ratio = float(np.sum(baked * omega) / np.sum(analytic * omega))
-    ratios = {"peak": float(peak_ratio), "width": baked_width / analytic_width, "energy": energy_ratio}
+    width_ratio = baked_width / analytic_width if analytic_width > 0 else (1.0 if baked_width == 0 else math.inf)
+    ratios = {"peak": float(peak_ratio), "width": width_ratio, "energy": energy_ratio}
     tolerances = {figure: tolerance(lobe, figure, p) for figure in ratios}
     failures = tuple(f for f, r in ratios.items() if not abs(r - 1.0) <= tolerances[f])
     check = LevelCheck(
         case=case,
         level=m,
         size=n,
-        s=float(roughness_of_level(m, count)),
-        alpha_p=alpha_p,
+        s=float(roughness_of_level(m, count)) if roughness is None else 1.0 - roughness,
+        alpha_p=alpha_p if roughness is None else None,
         parameter=p,
         peak_ratio=ratios["peak"],
         width_ratio=ratios["width"],
@@ -562,6 +677,7 @@ def _compare(lobe, case, m, count, alpha_p, p, values, source: Source):
         analytic_width_deg=math.degrees(analytic_width),
         tolerances=tolerances,
         failures=failures,
+        roughness=roughness,
     )
     near = angle <= max(4.0 * analytic_width, 2.0 * angle[peak] + 1e-9)
     pick = np.flatnonzero(near)
@@ -594,8 +710,10 @@ def width_curves(report: ValidationReport, case: str = "texel", samples: int = 1
     """Half-energy widths (degrees) against s in [0, 1]: the analytic highlight's at the lobe
     parameter of s (the mapping evaluated at fractional levels), and the baked chain's as a
     shader reads it at level (1 - s)(M - 1), linear between the two levels around it (their
-    cumulative energies mixed); plus the per-level points."""
-    from .lobes import level_of_roughness
+    cumulative energies mixed); plus the per-level points. For ggx, s = 1 - r: the analytic
+    highlight at alpha = r^2, the chain read at the level of r under the bake's roughness map
+    (:func:`cubebake.lobes.level_of_ggx_roughness`)."""
+    from .lobes import level_of_ggx_roughness, level_of_roughness
 
     settings = report.settings
     count = settings.mip_count
@@ -604,9 +722,12 @@ def width_curves(report: ValidationReport, case: str = "texel", samples: int = 1
     analytic = np.full(samples, np.nan)
     baked = np.full(samples, np.nan)
     for k, sk in enumerate(s):
-        level = float(level_of_roughness(sk, count))
-        alpha_p = _power_at(settings, sk)
-        p = level_parameter(settings.lobe, level, count, alpha_p)
+        if settings.lobe == "ggx":
+            level = float(level_of_ggx_roughness(1.0 - sk, count, settings.roughness_map))
+            p = float(ggx_alpha(1.0 - sk))
+        else:
+            level = float(level_of_roughness(sk, count))
+            p = level_parameter(settings.lobe, level, count, _power_at(settings, sk))
         if p > 0:
             f = HIGHLIGHTS[settings.lobe]
             hint = _ggx_width_hint(p) if settings.lobe == "ggx" else 1.0 / math.sqrt(p + 1.0)
@@ -679,14 +800,21 @@ def write_plots(report: ValidationReport, folder) -> list[pathlib.Path]:
         for ax, p in zip(axes.ravel(), profiles):
             c = checks[p.level]
             deg = np.degrees(p.angles)
-            theta = np.linspace(0.0, float(p.angles.max()), 400)
-            curve = _kernel(report.settings.lobe, c.parameter)(theta, c.parameter)
-            top = max(float(p.analytic.max()), float(p.baked.max()), float(curve.max()))
-            ax.plot(np.degrees(theta), curve / top, "-", color="0.6", lw=0.8, label="kernel k")
+            top = max(float(p.analytic.max()), float(p.baked.max()))
+            if c.parameter > 0:  # no kernel curve for the mirror (ggx level 0)
+                theta = np.linspace(0.0, float(p.angles.max()), 400)
+                curve = _kernel(report.settings.lobe, c.parameter)(theta, c.parameter)
+                top = max(top, float(curve.max()))
+                ax.plot(np.degrees(theta), curve / top, "-", color="0.6", lw=0.8, label="kernel k")
             ax.plot(deg, p.analytic / top, "+", color="0.2", ms=3, label="analytic")
             ax.plot(deg, p.baked / top, ".", color="tab:orange" if c.passed else "tab:red", ms=2, label="baked")
+            lobe = (
+                f"r={c.roughness:.3f}  alpha={c.parameter:.3g}"
+                if c.roughness is not None
+                else f"s={c.s:.2f}  a={c.alpha_p:.3g}"
+            )
             ax.set_title(
-                f"level {p.level}  s={c.s:.2f}  a={c.alpha_p:.3g}\npeak {c.peak_ratio:.3f} width {c.width_ratio:.3f} "
+                f"level {p.level}  {lobe}\npeak {c.peak_ratio:.3f} width {c.width_ratio:.3f} "
                 f"energy {c.energy_ratio:.3f}",
                 fontsize=7,
             )
@@ -705,7 +833,7 @@ def write_plots(report: ValidationReport, folder) -> list[pathlib.Path]:
         ax.semilogy(curves["s"], curves["analytic"], "-", color="0.2", lw=1.2, label="analytic highlight")
         ax.semilogy(curves["s"], curves["baked"], "--", color="tab:orange", lw=1.2, label="baked chain (trilinear)")
         ax.semilogy(curves["level_s"], curves["level_baked"], "o", color="tab:orange", ms=3, label="baked levels")
-        ax.set_xlabel("s (1 = mirror)")
+        ax.set_xlabel("s = 1 - r (1 = mirror)" if report.settings.lobe == "ggx" else "s (1 = mirror)")
         ax.set_ylabel("half-energy width (degrees)")
         ax.set_title(f"{report.settings.lobe} lobe, {report.settings.size} faces", fontsize=9)
         ax.legend(fontsize=7)
