@@ -31,6 +31,25 @@ n the normal, v the direction to the eye, R = 2 (n.v) n - v:
 A constant environment of radiance L therefore renders every sphere pixel as
 L (F0 + (1 - F0)(1 - n.v)^5) + albedo L.
 
+A GGX bake (the sidecar's ``lobe`` "ggx") is rendered with the split sum of its model instead
+(Karis 2013, "Real Shading in Unreal Engine 4"):
+
+    out = average_rgb x spec(R, r) x (F0 A(n.v, r) + B(n.v, r))  +  albedo / pi x E(n)
+
+* the sphere's perceptual roughness is r = 1 - s (s = 0 .. 1 left to right as above, so r = 1
+  at the left, the mirror r = 0 at the right), alpha = r^2;
+* spec(R, r): as above, at level max(L_r, L_hw) with L_r =
+  :func:`cubebake.lobes.level_of_ggx_roughness` (r) under the sidecar's ``roughness_map`` (the
+  inverse of the chain's mapping: r (M - 1) for "gltf", r (2 - r) (M - 1) for "filament");
+* A, B: the GGX split-sum terms with height-correlated Smith visibility
+  (:func:`cubebake.envbrdf.split_sum`, model "ggx", visibility "smith-correlated", the default of
+  ``cubebake envbrdf --model ggx``), computed once per process on a small table, DFG_COLUMNS
+  values of n.v = i / (DFG_COLUMNS - 1) from the silhouette to the spheres' centres (n.v = 0
+  taken at DFG_GRAZING) at each sphere's own r, read linearly in n.v: :func:`dfg_rows`. r = 0 takes alpha = DFG_MIRROR_ALPHA,
+  the mirror's Fresnel to 1e-4 (tests/tolerances.py ENVBRDF_MIRROR).
+
+So a constant environment L renders a GGX sphere pixel as L (F0 A + B) + albedo L.
+
 Rows: top, gold (F0 = GOLD_F0, no diffuse); bottom, a dielectric (F0 = 0.04, albedo
 DIELECTRIC_ALBEDO). The background is level 0 at the camera ray.
 
@@ -42,6 +61,7 @@ f(x) = x (2.51 x + 0.03) / (x (2.43 x + 0.59) + 0.14) clamped to [0, 1], then th
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import pathlib
@@ -90,6 +110,9 @@ class BakeView:
     source: pathlib.Path
     encoding: str
     container: str
+    lobe: str | None = None
+    roughness_map: str | None = None
+    """The sidecar's ``lobe`` and, for "ggx", its ``roughness_map`` (module docstring)."""
 
 
 PREFERENCE = ("ktx2", "dds", "exr")
@@ -161,6 +184,8 @@ def load_bake(sidecar_path, container: str | None = None) -> BakeView:
         source=path,
         encoding=encoding,
         container=container,
+        lobe=side.get("lobe"),
+        roughness_map=side.get("roughness_map"),
     )
 
 
@@ -262,15 +287,65 @@ def scene(width: int = WIDTH, height: int = HEIGHT, spheres: int = SPHERES) -> S
     return Scene(sphere, normal, view, ray, reflect, footprint, roughness, np.where(on, sphere // spheres, -1))
 
 
+DFG_COLUMNS = 128
+"""n.v columns of the preview's split-sum rows (:func:`dfg_rows`; tests/tolerances.py
+PREVIEW_GGX_CONSTANT says how close to the split sum they are read)."""
+
+DFG_GRAZING = 1e-4
+"""The n.v the table's first column (n.v = 0, the silhouette) is computed at (split_sum needs n.v > 0)."""
+
+DFG_MIRROR_ALPHA = 1e-6
+"""The alpha the mirror sphere (r = 0) takes in the split sum (split_sum needs alpha > 0)."""
+
+
+def sphere_roughness(s) -> np.ndarray:
+    """The GGX perceptual roughness r = 1 - s of a sphere of coordinate s (module docstring)."""
+    return 1.0 - np.asarray(s, dtype=np.float64)
+
+
+@functools.lru_cache(maxsize=4)
+def dfg_rows(spheres: int = SPHERES) -> tuple[np.ndarray, np.ndarray]:
+    """The split-sum terms of the preview's GGX spheres: (spheres, DFG_COLUMNS, 2) float64, A and B
+    at n.v = i / (DFG_COLUMNS - 1) (the first at DFG_GRAZING) and sphere k's r = 1 - k / (spheres - 1), GGX with
+    height-correlated Smith visibility (:func:`cubebake.envbrdf.split_sum`); and the n.v columns."""
+    from .envbrdf import split_sum
+
+    n_dot_v = np.arange(DFG_COLUMNS, dtype=np.float64) / (DFG_COLUMNS - 1)
+    r = sphere_roughness(np.arange(spheres) / max(spheres - 1, 1))
+    alpha = np.maximum(r * r, DFG_MIRROR_ALPHA)
+    a, b = split_sum(np.maximum(n_dot_v, DFG_GRAZING)[None, :], alpha[:, None], "ggx", "smith-correlated")
+    table = np.stack([a, b], axis=-1)
+    table.setflags(write=False)
+    return table, n_dot_v
+
+
+def split_sum_at(sphere_index, n_dot_v, spheres: int = SPHERES) -> tuple[np.ndarray, np.ndarray]:
+    """A and B of :func:`dfg_rows` for sphere ``sphere_index`` (int array, its column) at ``n_dot_v``
+    (same shape), linear in n.v between the table's columns, clamped at its ends: two float64 arrays."""
+    table, columns = dfg_rows(spheres)
+    k = np.asarray(sphere_index, dtype=np.int64)
+    x = np.clip((np.asarray(n_dot_v, dtype=np.float64) - columns[0]) / (columns[1] - columns[0]), 0.0, columns.size - 1)
+    i0 = np.minimum(np.floor(x).astype(np.int64), columns.size - 2)
+    f = x - i0
+    a = (1.0 - f) * table[k, i0, 0] + f * table[k, i0 + 1, 0]
+    b = (1.0 - f) * table[k, i0, 1] + f * table[k, i0 + 1, 1]
+    return a, b
+
+
 def render(view: BakeView, width: int = WIDTH, height: int = HEIGHT, spheres: int = SPHERES) -> np.ndarray:
     """The linear HDR picture (H, W, 3) float64 in the input's radiance units (module docstring)."""
-    from .lobes import level_of_roughness
+    from .lobes import level_of_ggx_roughness, level_of_roughness
     from .sh import eval_sh
 
     geo = scene(width, height, spheres)
     count = len(view.levels)
     on = geo.sphere >= 0
-    wanted = np.where(on, level_of_roughness(geo.roughness, count), 0.0)
+    ggx = view.lobe == "ggx"
+    if ggx:
+        roughness_map = view.roughness_map or "gltf"
+        wanted = np.where(on, level_of_ggx_roughness(sphere_roughness(geo.roughness), count, roughness_map), 0.0)
+    else:
+        wanted = np.where(on, level_of_roughness(geo.roughness, count), 0.0)
     rho = geo.footprint * view.levels[0].shape[1] / 2.0
     hardware = np.where(rho > 0, np.log2(np.maximum(rho, 1e-30)), 0.0)
     hardware = np.clip(hardware, 0.0, count - 1)
@@ -279,7 +354,11 @@ def render(view: BakeView, width: int = WIDTH, height: int = HEIGHT, spheres: in
     ndotv = np.clip(np.sum(geo.normal * geo.view, axis=-1), 0.0, 1.0)[..., None]
     f0 = np.where((geo.row == 0)[..., None], np.array(GOLD_F0), DIELECTRIC_F0)
     albedo = np.where((geo.row == 1)[..., None], np.array(DIELECTRIC_ALBEDO), 0.0)
-    fresnel = f0 + (1.0 - f0) * (1.0 - ndotv) ** 5
+    if ggx:  # the split sum's F0 A + B (module docstring)
+        a, b = split_sum_at(np.where(on, geo.sphere % spheres, 0), ndotv[..., 0], spheres)
+        fresnel = f0 * a[..., None] + b[..., None]
+    else:
+        fresnel = f0 + (1.0 - f0) * (1.0 - ndotv) ** 5
     irradiance = np.zeros((height, width, 3))
     if np.any(on):
         irradiance[on] = eval_sh(view.irradiance_sh, geo.normal[on])
@@ -317,8 +396,8 @@ SHEET_GAP = 4
 def contact_sheet(view: BakeView) -> tuple[np.ndarray, list[dict]]:
     """Every level as a horizontal cross (faces upscaled to SHEET_FACE texels by repetition, black
     where the cross has no face), in SHEET_COLUMNS columns: the linear (H, W, 3) float64 sheet
-    (times average_rgb) and its legend, one dict per level (level, s, alpha_p, exponent and the
-    cell's x, y, width, height in pixels)."""
+    (times average_rgb) and its legend, one dict per level (level, s, alpha_p, exponent, or for a
+    GGX bake lod, roughness, alpha; and the cell's x, y, width, height in pixels)."""
     from .layouts import assemble
 
     count = len(view.levels)
@@ -339,13 +418,15 @@ def contact_sheet(view: BakeView) -> tuple[np.ndarray, list[dict]]:
         y, x = r * (cell_h + SHEET_GAP), c * (cell_w + SHEET_GAP)
         sheet[y : y + cell_h, x : x + cell_w] = cross
         row = view.table[m]
+        if view.lobe == "ggx":
+            lobe = {"lod": row["lod"], "roughness": row["roughness"], "alpha": row["alpha"]}
+        else:
+            lobe = {"s": row["s"], "alpha_p": row["alpha_p"], "exponent": row["exponent"]}
         legend.append(
             {
                 "level": m,
                 "size": n,
-                "s": row["s"],
-                "alpha_p": row["alpha_p"],
-                "exponent": row["exponent"],
+                **lobe,
                 "x": x,
                 "y": y,
                 "width": cell_w,
@@ -401,6 +482,13 @@ def write_preview(
     sheet_png, legend_json = sheet_paths(output)
     write_png(output, picture)
     write_png(sheet_png, tone_map(sheet, scale))
-    text = json.dumps({"source": view.source.name, "encoding": view.encoding, "levels": legend}, indent=2)
+    record = {"source": view.source.name, "encoding": view.encoding, "levels": legend}
+    if view.lobe == "ggx":  # the spheres' roughness, left to right (r = 1 - s)
+        s_of = np.arange(SPHERES) / max(SPHERES - 1, 1)
+        record["spheres"] = [
+            {"column": k, "s": round(float(v), 12), "roughness": round(float(sphere_roughness(v)), 12)}
+            for k, v in enumerate(s_of)
+        ]
+    text = json.dumps(record, indent=2)
     write_bytes_atomic(legend_json, (text + "\n").encode())
     return PreviewFiles(output, sheet_png, legend_json, view.source, view.encoding, time.perf_counter() - start)

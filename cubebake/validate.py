@@ -276,14 +276,20 @@ at most half the sharpest lobe's width 1 / sqrt(e + 1) (phong and blinn): a coar
 hold the lobe (the discrete normalization over its texels is then off, by 4x for e = 2048 from a
 16-face input; a 64-face input, one texel per lobe width, is already within 0.1%)."""
 
+GGX_SOURCE_TEXELS_PER_LOBE = 1.0
+"""The same for the GGX lobe (width ~ alpha, :func:`ggx_equivalent_exponent`): one texel per lobe
+width is enough, its heavy tails spread the normalization over many texels (measured: every ratio
+within 0.03% of 1 at 64 and 256 faces, filament map, as with two texels, whose 1024-face input
+takes 7 times as long at 256 faces)."""
+
 MAX_SOURCE_SIZE = 1024
 
 
-def source_size(size: int, sharpest_exponent: float) -> int:
+def source_size(size: int, sharpest_exponent: float, texels_per_lobe: float = SOURCE_TEXELS_PER_LOBE) -> int:
     """Face size of the test input: a power of two >= the bake's size and >= SOURCE_TEXELS_PER_LOBE
     texels per lobe width (at most MAX_SOURCE_SIZE). The lobe width of a cosine power e is
     1 / sqrt(e + 1); pass the GGX lobe as :func:`ggx_equivalent_exponent`."""
-    need = SOURCE_TEXELS_PER_LOBE * (math.pi / 2.0) * math.sqrt(float(sharpest_exponent) + 1.0)
+    need = texels_per_lobe * (math.pi / 2.0) * math.sqrt(float(sharpest_exponent) + 1.0)
     n = 1 << max(int(math.ceil(math.log2(max(need, size, 16)))), 0)
     return min(n, MAX_SOURCE_SIZE)
 
@@ -568,7 +574,8 @@ def validate(
         alpha_1 = level_parameter("ggx", 1, count, 0.0, settings.roughness_map) if count > 1 else 1.0
         # and twice the bake's size, so that the mirror's texels each box-filter four input texels
         input_size = max(
-            source_size(settings.size, ggx_equivalent_exponent(alpha_1)), min(2 * settings.size, MAX_SOURCE_SIZE)
+            source_size(settings.size, ggx_equivalent_exponent(alpha_1), GGX_SOURCE_TEXELS_PER_LOBE),
+            min(2 * settings.size, MAX_SOURCE_SIZE),
         )
         debug = functools.partial(ggx_alpha_power, lobe_scale)
     else:

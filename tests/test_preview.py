@@ -162,3 +162,104 @@ def test_cli_preview_and_bake_preview(tmp_path):
         main, ["preview", str(tmp_path / "sun_sky.json"), "-o", str(tmp_path / "x.png"), "--from", "ktx2"]
     )
     assert out.exit_code == 1 and "lists no specular ktx2 file" in out.stderr
+
+
+def _split_sum_per_pixel(geo):
+    """A and B at every sphere pixel's own n.v and r = 1 - s by the split sum's quadrature
+    (cubebake.envbrdf.split_sum, not the preview's table), (H, W) each; 0 off the spheres."""
+    from cubebake.envbrdf import split_sum
+
+    on = geo.sphere >= 0
+    ndotv = np.clip(np.sum(geo.normal * geo.view, axis=-1), 1e-4, 1)
+    alpha = np.maximum(pv.sphere_roughness(geo.roughness) ** 2, pv.DFG_MIRROR_ALPHA)
+    a, b = np.zeros(on.shape), np.zeros(on.shape)
+    a[on], b[on] = split_sum(ndotv[on], alpha[on], "ggx", "smith-correlated")
+    return a, b
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("roughness_map", ["gltf", "filament"])
+def test_ggx_constant_environment_renders_the_split_sum(tmp_path, roughness_map):
+    """L (F0 A + B) + albedo L per pixel, A and B of GGX with height-correlated Smith visibility
+    at the pixel's n.v and the sphere's r = 1 - s, from the split sum's own quadrature."""
+    L = 0.7
+    write_exr(tmp_path / "flat.exr", np.full((32, 64, 3), L, np.float32), half=False)
+    result = cubebake.bake(
+        tmp_path / "flat.exr",
+        tmp_path / "out",
+        size=16,
+        lobe="ggx",
+        roughness_map=roughness_map,
+        irradiance_size=0,
+        **QUIET,
+    )
+    view = pv.load_bake(result.sidecar_path)
+    assert view.lobe == "ggx" and view.roughness_map == roughness_map
+    picture = pv.render(view, 128, 64)
+    geo = pv.scene(128, 64)
+    on = geo.sphere >= 0
+    a, b = _split_sum_per_pixel(geo)
+    f0 = np.where((geo.row == 0)[..., None], np.array(pv.GOLD_F0), pv.DIELECTRIC_F0)
+    albedo = np.where((geo.row == 1)[..., None], np.array(pv.DIELECTRIC_ALBEDO), 0.0)
+    want = L * (f0 * a[..., None] + b[..., None]) + albedo * L
+    schlick = L * (f0 + (1 - f0) * (1 - np.clip(np.sum(geo.normal * geo.view, axis=-1), 0, 1)[..., None]) ** 5)
+    assert on.sum() > 1000
+    assert np.allclose(picture[on], want[on], rtol=tol.PREVIEW_GGX_CONSTANT, atol=0)
+    assert np.abs(picture[on] - schlick[on] - albedo[on] * L).max() > 0.1 * L  # not the phong model
+    assert np.allclose(picture[~on], L, rtol=tol.PREVIEW_CONSTANT)
+
+
+def test_ggx_split_sum_rows_are_the_envbrdf_terms():
+    """The preview's table at its own columns is split_sum there (r = 1 - s of each sphere), and the
+    mirror sphere's (r = 0) the mirror's Fresnel, B = (1 - n.v)^5 and A + B = 1 (at n.v >= 0.05,
+    where ENVBRDF_MIRROR holds)."""
+    from cubebake.envbrdf import split_sum
+
+    table, columns = pv.dfg_rows()
+    assert columns[0] == 0 and columns[-1] == 1
+    for k, r in ((0, 1.0), (3, 0.4)):
+        a, b = split_sum(np.maximum(columns, pv.DFG_GRAZING), r * r, "ggx", "smith-correlated")
+        assert np.allclose(table[k, :, 0], a, rtol=1e-14) and np.allclose(table[k, :, 1], b, rtol=1e-14)
+    mirror, away = table[pv.SPHERES - 1], columns >= 0.05
+    assert np.allclose(mirror[away, 1], (1 - columns[away]) ** 5, atol=tol.ENVBRDF_MIRROR)
+    assert np.allclose(mirror[away].sum(axis=-1), 1.0, atol=tol.ENVBRDF_MIRROR)
+    got_a, got_b = pv.split_sum_at(np.full(columns.shape, 2), columns)
+    assert np.array_equal(got_a, table[2, :, 0]) and np.array_equal(got_b, table[2, :, 1])
+
+
+@pytest.mark.parametrize("roughness_map", ["gltf", "filament"])
+def test_ggx_sphere_reads_the_level_of_its_roughness(roughness_map):
+    """A chain whose level m holds m everywhere: the metal row (no diffuse) divided by its F0 A + B
+    is the level read, r (M - 1) or r (2 - r) (M - 1) with r = 1 - s (lobes.level_of_ggx_roughness)."""
+    from cubebake.lobes import level_of_ggx_roughness
+
+    count = 5
+    levels = [np.full((6, n, n, 3), float(m), np.float32) for m, n in enumerate((16, 8, 4, 2, 1))]
+    view = pv.BakeView(levels, None, np.ones(3), np.zeros((9, 3)), [], pathlib.Path("x"), "", "", "ggx", roughness_map)
+    picture = pv.render(view, 192, 64)
+    geo = pv.scene(192, 64)
+    ndotv = np.clip(np.sum(geo.normal * geo.view, axis=-1), 0, 1)
+    a, b = pv.split_sum_at(np.where(geo.sphere >= 0, geo.sphere % pv.SPHERES, 0), ndotv)
+    for k in range(pv.SPHERES):
+        pixels = geo.sphere == k
+        r = 1 - k / (pv.SPHERES - 1)
+        read = picture[pixels][:, 0] / (pv.GOLD_F0[0] * a[pixels] + b[pixels])
+        assert np.allclose(read, level_of_ggx_roughness(r, count, roughness_map), rtol=1e-9, atol=1e-9), (k, read)
+
+
+@pytest.mark.slow
+def test_ggx_sun_map_rough_end_darker_at_the_sun(tmp_path):
+    result = cubebake.bake(
+        SAMPLES / "sun_sky.hdr", tmp_path, size=64, lobe="ggx", roughness_map="filament", irradiance_size=0, **QUIET
+    )
+    files = pv.write_preview(result.sidecar_path, tmp_path / "p.png")
+    legend = json.loads(files.legend.read_text())
+    assert [row["roughness"] for row in legend["spheres"]] == [1.0, 0.8, 0.6, 0.4, 0.2, 0.0]
+    assert {"lod", "roughness", "alpha"} <= set(legend["levels"][1])
+    picture = pv.render(pv.load_bake(result.sidecar_path))
+    geo = pv.scene()
+    rough, smooth = _metal_row(picture, geo, 0), _metal_row(picture, geo, pv.SPHERES - 1)
+    assert rough.max() < 0.2 * smooth.max()  # the sun's glint spreads out
+    assert np.var(rough) < 0.05 * np.var(smooth)
+    peaks = [_metal_row(picture, geo, k).max() for k in range(pv.SPHERES)]
+    assert all(a <= b for a, b in zip(peaks, peaks[1:])), peaks

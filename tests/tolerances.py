@@ -147,6 +147,10 @@ VALIDATE_PHONG_MEASURED = 2e-3  # phong at 64 and 256 faces: every ratio vs 1 (m
 #   256 faces: the analytic kernel is the filter, so only the discretization remains)
 PREVIEW_CONSTANT = 2e-3  # a constant map's preview vs L (F0 + (1 - F0)(1 - n.v)^5) + albedo L per pixel,
 #   relative: the EXR chain's half floats (2^-11) times the half-stored average's round trip
+PREVIEW_GGX_CONSTANT = 2e-3  # a constant map's GGX preview vs L (F0 A + B) + albedo L per pixel, A and B by
+#   envbrdf.split_sum at the pixel's own n.v and r: the half floats of PREVIEW_CONSTANT and the preview's
+#   128-column table read linearly in n.v (measured 8.0e-4 at 128 x 64, 9.7e-4 at 512 x 256; 4e-4 at
+#   n.v >= 1/128; a table with its end columns half a column inside was 9e-3 off at the silhouette)
 PREVIEW_SAMPLER = 1e-6  # the cube sampler at texel centres vs the texel, relative (float32 texels, float64 sums)
 
 
