@@ -61,12 +61,15 @@ def test_ggx_is_validated_only_when_cubebake_has_the_lobe():
     from cubebake.errors import SettingsError
 
     assert "ggx" in v.HIGHLIGHTS and v.level_parameter("ggx", 2, 5, 0.0) == 0.25
+    # filament: m / (M - 1) = r (2 - r), so level 2 of 5 has r = 1 - sqrt(1/2)
+    assert abs(v.level_parameter("ggx", 2, 5, 0.0, "filament") - (1 - 0.5**0.5) ** 2) < 1e-15
     if "ggx" not in LOBES:
         with pytest.raises(SettingsError, match="ggx"):
             v.validate(size=4, lobe="ggx")
-    else:  # merged with the GGX lobe: level 0 is a mirror, every other level is checked
+    else:  # merged with the GGX lobe: level 0 is checked as the mirror, every other level as a lobe
         report = v.validate(size=8, lobe="ggx", cases=("texel",), notify=lambda line: None)
-        assert report.skipped[0]["level"] == 0 and len(report.checks) == 3
+        assert not report.skipped and len(report.checks) == 4 and report.passed, report.format_table()
+        assert report.checks[0].parameter == 0 and report.checks[0].roughness == 0 and report.checks[0].s == 1
 
 
 def test_blinn_known_differences_at_the_peak_and_in_width():
@@ -154,3 +157,78 @@ def test_plots_without_matplotlib_is_one_line(tmp_path, monkeypatch):
         "cubebake: error: --plots needs matplotlib, which is not installed; pip install 'cubebake[plots]', "
         "or drop --plots\n"
     )
+
+
+def test_ggx_mirror_check_catches_a_moved_or_blurred_level_0():
+    """Level 0 of a GGX chain against the input box-filtered into its texels: exact for the box
+    filter itself; one texel off, or the energy spread over the texel's neighbours, fails."""
+    source = v.make_source("texel", 64)
+    n = 16
+    from cubebake.cubemap import texel_solid_angles
+
+    omega = np.broadcast_to(texel_solid_angles(n), (6, n, n)).reshape(-1)
+    mirror = v._mirror(source, n, omega)
+    energy = float(np.sum(source.radiance * source.solid_angles))  # 1 to float32 rounding
+    assert abs(np.sum(mirror * omega) - energy) < 1e-12 and np.count_nonzero(mirror) == 1
+    check, _ = v._compare("ggx", "texel", 0, 5, None, 0.0, mirror.reshape(6, n, n), source, 0.0)
+    assert check.passed and check.peak_ratio == 1 and check.width_ratio == 1
+    moved = np.roll(mirror.reshape(6, n, n), 1, axis=2)
+    check, _ = v._compare("ggx", "texel", 0, 5, None, 0.0, moved, source, 0.0)
+    assert "peak" in check.failures and "width" in check.failures
+    energy = mirror.reshape(6, n, n) * omega.reshape(6, n, n)
+    spread = sum(np.roll(energy, (dj, di), axis=(1, 2)) for dj in (-1, 0, 1) for di in (-1, 0, 1)) / 9
+    check, _ = v._compare("ggx", "texel", 0, 5, None, 0.0, spread / omega.reshape(6, n, n), source, 0.0)
+    assert check.peak_ratio < 0.2 and check.width_ratio > 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("size", "roughness_map"), [(64, "gltf"), (64, "filament"), (256, "filament")])
+def test_ggx_default_settings_pass(roughness_map, size):
+    """The GGX chain filters with the split-sum highlight itself: every ratio of every level (the
+    mirror level 0 included) within VALIDATE_GGX_MEASURED of 1. (256 faces with the gltf map, whose
+    lobes are wider than filament's there, passes too, docs/validate-preview.md: 6.6 s, left out for
+    the test budget.)"""
+    cases = ("texel",) if size == 256 or roughness_map == "filament" else v.CASES
+    report = v.validate(size=size, lobe="ggx", roughness_map=roughness_map, cases=cases, notify=lambda line: None)
+    assert report.passed, report.format_table()
+    assert len(report.checks) == len(cases) * BakeSettings(size=size).mip_count and not report.skipped
+    worst = max(abs(getattr(c, f"{f}_ratio") - 1) for c in report.checks for f in ("peak", "width", "energy"))
+    assert worst < tol.VALIDATE_GGX_MEASURED, report.format_table()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("roughness_map", ["gltf"])  # filament: the CLI test below
+def test_ggx_with_alpha_r_fails(roughness_map):
+    """The chain filtered with alpha = r instead of r^2 (lobe_scale 0.5: the exponent of r halved)
+    fails at every level between the mirror and r = 1, its lobes several times too wide."""
+    report = v.validate(
+        size=64, lobe="ggx", roughness_map=roughness_map, lobe_scale=0.5, cases=("texel",), notify=lambda line: None
+    )
+    failed = {c.level for c in report.checks if not c.passed}
+    assert failed == {1, 2, 3, 4, 5}, report.format_table()  # level 0 (r = 0) and 6 (r = 1) are the same
+    level1 = report.checks[1]
+    assert level1.peak_ratio < 0.2 and level1.width_ratio > 4
+    first = report.failures()[0]
+    assert first.startswith("level 1 (texel, 32 faces, r = ") and "peak ratio" in first
+    assert "(alpha = r^1)" in report.format_table().splitlines()[0]
+    from cubebake import lobes
+
+    assert lobes.ggx_alpha(0.5) == 0.25  # restored after the bake
+
+
+@pytest.mark.slow
+def test_cli_ggx_table_json_plots_and_the_wrong_alpha(tmp_path, monkeypatch):
+    runner = CliRunner()
+    args = ["validate", "--size", "8", "--lobe", "ggx", "--roughness-map", "filament"]
+    out = runner.invoke(main, [*args, "--json", str(tmp_path / "r.json"), "--plots", str(tmp_path / "plots")])
+    assert out.exit_code == 0, out.stderr
+    assert "validate: ggx lobe (filament roughness map), 8 faces, 4 levels" in out.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["passed"] and len(report["levels"]) == 8 and report["levels"][1]["alpha_p"] is None
+    assert abs(report["levels"][1]["roughness"] - (1 - (2 / 3) ** 0.5)) < 1e-12
+    assert (tmp_path / "plots" / "width_vs_s.png").is_file()
+    monkeypatch.setenv(DEBUG_LOBE_SCALE, "0.5")
+    out = runner.invoke(main, [*args, "-q"])
+    assert out.exit_code == 1
+    first = out.stderr.splitlines()[0]
+    assert first.startswith("cubebake: error: validate: level 1 (texel, 4 faces, r = 0.184") and "ratio" in first
