@@ -5,7 +5,7 @@ The check
 ---------
 The environment is black but for one input texel of radiance 1 / Omega (energy 1) at a known
 direction d (case "texel"), or a disc of about 2 degrees radius of total energy 1 (case "disc").
-It is baked by :func:`cubebake.bake` with the user's settings (size, mips, lobe, mapping,
+It is baked by :func:`cubebake.bake` with the user's settings (size, mips, lobe, mapping, roughness map,
 alpha_max / gloss, exact, keep_base; the output encoding, containers, orientation and diffuse
 settings do not change the chain's lobe and are set to the fastest: EXR only, no irradiance
 cube). Each level, times the recorded ``average_rgb`` (normalization undone), is compared at its
@@ -26,8 +26,8 @@ Per level:
 * energy ratio: sum_i baked(R_i) Omega_i / sum_i A(R_i) Omega_i over the level's texels.
 
 A level passes when |ratio - 1| <= t0 + K / p for each of the three, with (t0, K) per lobe and
-figure in :data:`TOLERANCES` and p the level's lobe parameter (alpha_p; for GGX 1 / alpha, so that
-its tolerance stays t0).
+figure in :data:`TOLERANCES` and p the level's lobe parameter alpha_p (for GGX, t0 + K alpha;
+its K is 0, so t0 at every level, the mirror's included).
 
 The analytic highlights (n = v = R, the usual prefiltered-cubemap assumption)
 -------------------------------------------------------------------------------
