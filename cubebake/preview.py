@@ -45,8 +45,9 @@ A GGX bake (the sidecar's ``lobe`` "ggx") is rendered with the split sum of its 
   (:func:`cubebake.envbrdf.split_sum`, model "ggx", visibility "smith-correlated", the default of
   ``cubebake envbrdf --model ggx``), computed once per process on a small table, DFG_COLUMNS
   values of n.v = i / (DFG_COLUMNS - 1) from the silhouette to the spheres' centres (n.v = 0
-  taken at DFG_GRAZING) at each sphere's own r, read linearly in n.v: :func:`dfg_rows`. r = 0 takes alpha = DFG_MIRROR_ALPHA,
-  the mirror's Fresnel to 1e-4 (tests/tolerances.py ENVBRDF_MIRROR).
+  taken at DFG_GRAZING) at each sphere's own r, read linearly in n.v: :func:`dfg_rows`. r = 0
+  takes alpha = DFG_MIRROR_ALPHA, the mirror's Fresnel to 1e-4 (tests/tolerances.py
+  ENVBRDF_MIRROR).
 
 So a constant environment L renders a GGX sphere pixel as L (F0 A + B) + albedo L.
 
@@ -70,6 +71,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import FormatError, InputError
+from .settings import ROUGHNESS_MAPS
 
 GOLD_F0 = (1.0, 0.782, 0.344)
 """F(0) of gold, linear RGB: Hoffman, "Physics and Math of Shading", SIGGRAPH 2013 course
@@ -155,6 +157,12 @@ def load_bake(sidecar_path, container: str | None = None) -> BakeView:
         return path
 
     path = checked(entry["path"])
+    if side.get("lobe") == "ggx" and side.get("roughness_map") not in ROUGHNESS_MAPS:
+        raise FormatError(
+            f"is a GGX bake without a valid roughness_map ({side.get('roughness_map')!r})",
+            path=sidecar_path,
+            fix="bake again",
+        )
     count = int(side["mip_count"])
     if container == "exr":
         rgba = read_exr_cube(path)
@@ -306,8 +314,9 @@ def sphere_roughness(s) -> np.ndarray:
 @functools.lru_cache(maxsize=4)
 def dfg_rows(spheres: int = SPHERES) -> tuple[np.ndarray, np.ndarray]:
     """The split-sum terms of the preview's GGX spheres: (spheres, DFG_COLUMNS, 2) float64, A and B
-    at n.v = i / (DFG_COLUMNS - 1) (the first at DFG_GRAZING) and sphere k's r = 1 - k / (spheres - 1), GGX with
-    height-correlated Smith visibility (:func:`cubebake.envbrdf.split_sum`); and the n.v columns."""
+    at n.v = i / (DFG_COLUMNS - 1) (the first computed at DFG_GRAZING) and sphere k's
+    r = 1 - k / (spheres - 1), GGX with height-correlated Smith visibility
+    (:func:`cubebake.envbrdf.split_sum`); and the (DFG_COLUMNS,) n.v columns. Read-only, cached."""
     from .envbrdf import split_sum
 
     n_dot_v = np.arange(DFG_COLUMNS, dtype=np.float64) / (DFG_COLUMNS - 1)
@@ -324,7 +333,8 @@ def split_sum_at(sphere_index, n_dot_v, spheres: int = SPHERES) -> tuple[np.ndar
     (same shape), linear in n.v between the table's columns, clamped at its ends: two float64 arrays."""
     table, columns = dfg_rows(spheres)
     k = np.asarray(sphere_index, dtype=np.int64)
-    x = np.clip((np.asarray(n_dot_v, dtype=np.float64) - columns[0]) / (columns[1] - columns[0]), 0.0, columns.size - 1)
+    step = columns[1] - columns[0]
+    x = np.clip((np.asarray(n_dot_v, dtype=np.float64) - columns[0]) / step, 0.0, columns.size - 1)
     i0 = np.minimum(np.floor(x).astype(np.int64), columns.size - 2)
     f = x - i0
     a = (1.0 - f) * table[k, i0, 0] + f * table[k, i0 + 1, 0]
@@ -342,8 +352,10 @@ def render(view: BakeView, width: int = WIDTH, height: int = HEIGHT, spheres: in
     on = geo.sphere >= 0
     ggx = view.lobe == "ggx"
     if ggx:
-        roughness_map = view.roughness_map or "gltf"
-        wanted = np.where(on, level_of_ggx_roughness(sphere_roughness(geo.roughness), count, roughness_map), 0.0)
+        if view.roughness_map not in ROUGHNESS_MAPS:
+            raise ValueError(f"a GGX view needs its roughness_map, one of {ROUGHNESS_MAPS}; got {view.roughness_map!r}")
+        levels_of_r = level_of_ggx_roughness(sphere_roughness(geo.roughness), count, view.roughness_map)
+        wanted = np.where(on, levels_of_r, 0.0)
     else:
         wanted = np.where(on, level_of_roughness(geo.roughness, count), 0.0)
     rho = geo.footprint * view.levels[0].shape[1] / 2.0

@@ -5,8 +5,8 @@ The check
 ---------
 The environment is black but for one input texel of radiance 1 / Omega (energy 1) at a known
 direction d (case "texel"), or a disc of about 2 degrees radius of total energy 1 (case "disc").
-It is baked by :func:`cubebake.bake` with the user's settings (size, mips, lobe, mapping, roughness map,
-alpha_max / gloss, exact, keep_base; the output encoding, containers, orientation and diffuse
+It is baked by :func:`cubebake.bake` with the user's settings (size, mips, lobe, mapping,
+roughness map, alpha_max / gloss, exact, keep_base; the output encoding, containers, orientation and diffuse
 settings do not change the chain's lobe and are set to the fastest: EXR only, no irradiance
 cube). Each level, times the recorded ``average_rgb`` (normalization undone), is compared at its
 own texel centres R_i with the analytic highlight of the same level,
