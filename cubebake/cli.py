@@ -1055,9 +1055,9 @@ def convert(input_path, output_path, layout, size, out_layout, rotate_y, mirror_
 
 
 DEBUG_LOBE_SCALE = "CUBEBAKE_DEBUG_LOBE_SCALE"
-"""Environment variable for ``cubebake validate`` only: filter the lobe with e = this x alpha_p (a
-deliberately wrong setting that validate must catch, e.g. 1 for blinn: no / 4 conversion). Not a
-flag, so that no --help lists it."""
+"""Environment variable for ``cubebake validate`` only, a deliberately wrong setting that validate
+must catch: phong and blinn filter with e = this x alpha_p (e.g. 1 for blinn: no / 4 conversion),
+ggx with alpha = r^(2 x this) (e.g. 0.5: alpha = r). Not a flag, so that no --help lists it."""
 
 
 @main.command(
