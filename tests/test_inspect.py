@@ -204,7 +204,7 @@ SIDECAR_CASES = [
     ("range", "NaN", r"sidecar is not valid JSON \(NaN is not a JSON number\)"),
     ("path", None, r"outputs\[0\]'s 'path' is missing"),
     ("path", 7, r"outputs\[0\]'s 'path' is a number \(7\)"),
-    ("container", "png", r"outputs\[0\]'s 'container' is 'png'"),
+    ("container", "tga", r"outputs\[0\]'s 'container' is 'tga'"),
     ("levels", 2.5, r"outputs\[0\]'s 'levels' is 2.5"),
     ("levels", 3, r"says env.dds has 3 levels, the file has 4"),
     (
