@@ -148,6 +148,17 @@ MIXTURE_MAX_CUTOFF = 1e-3
 split_bright), at most this: it then loses at most the fraction C / f_k of its own energy, C of
 the level's, as a lone lobe cut at C does."""
 
+MIXTURE_BLOCK_COARSEN = 2.0
+"""A mixture's sharp components read the block set of exponent e / MIXTURE_BLOCK_COARSEN (their
+lobe BLOCK_LOBE_RATIO sqrt(MIXTURE_BLOCK_COARSEN) blocks wide), the set of the next term down
+the fit's ladder (see docs/accuracy-and-speed.md, the GGX section, for the measured figures)."""
+
+MIXTURE_RESAMPLE_MIN_SIZE = 16
+"""A mixture level evaluated at every texel (F = 1) reads a larger level's samples of the same
+component (component_sums's shared) from this face size up; smaller levels cost little evaluated
+directly, and the one face of an alpha = 1 level interpolated from a 16-face level's samples of
+x^1 was 0.28% RMS from the brute force (0.04% evaluated)."""
+
 MIXTURE_MAX_FACTOR = 64
 """Largest interpolation factor of a mixture's component (the apron then reaches 3 F texels
 beyond the face, never more than a face: see _mixture_factor)."""
@@ -311,19 +322,36 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
     base = plan_chain(texels, flat_e, flat_n, exact=exact)
     count = len(texels.located[1])
     rest_cutoff = EXACT_CUTOFF if exact else (base.bright.cutoff if base.bright is not None else CUTOFF)
-    levels, k = [], 0
-    for (exponents, coefficients), n in zip(mixtures, sizes):
-        parts = []
+    cutoffs = []
+    for exponents, coefficients in mixtures:
         energy = np.asarray(coefficients, dtype=np.float64) / (np.asarray(exponents, dtype=np.float64) + 1.0)
         shares = energy / energy.sum()
-        for lp, share in zip(base.levels[k : k + len(exponents)], shares):
-            cutoff = min(rest_cutoff / share, max(rest_cutoff, MIXTURE_MAX_CUTOFF))
+        cutoffs.append([min(rest_cutoff / share, max(rest_cutoff, MIXTURE_MAX_CUTOFF)) for share in shares])
+    # an exponent interpolated at its largest level is evaluated there once for the whole chain
+    # (component_sums's shared samples): every level cuts its taps at the smallest of its cutoffs
+    shared_cutoff = {}
+    for (exponents, _), n, level_cutoffs in zip(mixtures, sizes, cutoffs):
+        for e, cutoff in zip(exponents, level_cutoffs):
+            e = float(e)
+            if e not in shared_cutoff and _mixture_factor(int(n), e, exact) <= 1:
+                shared_cutoff[e] = None
+            elif shared_cutoff.get(e, 0.0) is not None:
+                shared_cutoff[e] = min(shared_cutoff.get(e, cutoff), cutoff)
+    levels, k = [], 0
+    for (exponents, coefficients), n, level_cutoffs in zip(mixtures, sizes, cutoffs):
+        parts = []
+        for lp, cutoff in zip(base.levels[k : k + len(exponents)], level_cutoffs):
+            if shared_cutoff.get(lp.exponent) is not None:
+                cutoff = shared_cutoff[lp.exponent]
             change = {
                 "interpolate": _mixture_factor(lp.size, lp.exponent, exact),
                 "cos_cut": cutoff ** (1.0 / lp.exponent),
             }
             if lp.wide and lp.blocks > 0:
                 change["blocks"] = block_plan(count, lp.exponent, exact, MIXTURE_MIN_BLOCKS_WIDE) or lp.blocks
+            elif not exact:
+                change["blocks"] = block_plan(count, lp.exponent / MIXTURE_BLOCK_COARSEN, exact)
+                change["moments"] = change["blocks"] > 0
             parts.append(dataclasses.replace(lp, **change))
         k += len(exponents)
         levels.append(MixturePlan(size=int(n), weights=tuple(float(c) for c in coefficients), components=tuple(parts)))
@@ -488,7 +516,9 @@ def component_sums(taps: TapSet, lp: LevelPlan, bright=None, shared: dict | None
     axes = cubemap.FACE_AXES
     size, factor = lp.size, lp.interpolate
     full_grid = (axes, size, 1.0 / size - 1.0, 2.0 / size)
-    if factor <= 1:
+    key = (lp.exponent, lp.blocks, lp.cos_cut, lp.wide)
+    held = shared.get(key) if shared is not None else None
+    if factor <= 1 and (held is None or size < MIXTURE_RESAMPLE_MIN_SIZE):
         out, tile_taps = kernels.filter_level(tap_set, full_grid, lobe, (*bright_taps, class_cos), divide=False)
         return out, int(tile_taps.sum()) * kernels.LANES
     apron = INTERPOLATE_POINTS // 2
@@ -498,8 +528,6 @@ def component_sums(taps: TapSet, lp: LevelPlan, bright=None, shared: dict | None
         1.0 / size - 1.0 - apron * factor * 2.0 / size,
         factor * 2.0 / size,
     )
-    key = (lp.exponent, lp.blocks, lp.cos_cut, lp.wide)
-    held = shared.get(key) if shared is not None else None
     visited = 0
     if held is None:
         coarse, tile_taps = kernels.filter_level(tap_set, coarse_grid, lobe, (*no_bright, class_cos), divide=False)
