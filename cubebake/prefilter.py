@@ -482,30 +482,45 @@ def _filter_mixture(
     sums are the same function of R at every level: a component interpolated at its first (the
     largest) level keeps its rest's coarse samples in ``shared``, and the smaller levels
     interpolate theirs from them (:func:`resample_sums`, as many samples per lobe width), adding
-    their own bright taps at every texel."""
+    their own bright taps at every texel. Resampling is linear, so the components whose samples
+    lie on the same grid are summed there (float64, c_k times each) and resampled once."""
     total = None
     visited = 0
+    pending = {}
     for c, part in zip(lp.weights, lp.components):
         if part.blocks not in tap_sets:
             tap_sets[part.blocks] = _tap_set(plan, sums, texels, part)
         bright = _level_bright(plan, part, bright_sets, wide_points=False)
-        part_sums, taps = component_sums(tap_sets[part.blocks], part, bright, shared)
+        part_sums, taps = component_sums(tap_sets[part.blocks], part, bright, shared, pending, c)
+        visited += taps
+        if part_sums is None:
+            continue
         part_sums *= np.float32(c)
         if total is None:
             total = part_sums
         else:
             total += part_sums
-        visited += taps
+    for (origin, spacing, _), coarse in pending.items():
+        rest = resample_sums(coarse, origin, spacing, lp.size)
+        if total is None:
+            total = rest
+        else:
+            total += rest
     return divide_sums(total), visited
 
 
-def component_sums(taps: TapSet, lp: LevelPlan, bright=None, shared: dict | None = None) -> tuple[np.ndarray, int]:
+def component_sums(
+    taps: TapSet, lp: LevelPlan, bright=None, shared: dict | None = None, pending: dict | None = None, weight=1.0
+) -> tuple[np.ndarray | None, int]:
     """The lobe sums N (RGB) and A of one level plan, undivided: (6, size, size, SUMS) float32, and
     the taps visited; with lp.interpolate = F > 1 at every F-th texel and an apron of
     INTERPOLATE_POINTS / 2 samples and interpolated, the bright taps summed at every texel.
     shared: None, or a dict exponent -> (coarse sums, origin, spacing) of a larger level's
     samples of the same lobe and taps; a level interpolated (F > 1) reads them when there
-    (:func:`resample_sums`) and leaves its own there otherwise."""
+    (:func:`resample_sums`) and leaves its own there otherwise. pending: None, or a dict
+    (origin, spacing, shape) -> float64 samples to which weight x the shared samples read are
+    added instead of being resampled here (the caller resamples each sum once); the returned
+    sums then hold the bright taps only (None when there are none)."""
     from .kernels import prefilter as kernels
     from .kernels.prefilter import CUT_CLASSES
 
@@ -541,6 +556,15 @@ def component_sums(taps: TapSet, lp: LevelPlan, bright=None, shared: dict | None
         visited += int(tile_taps.sum()) * kernels.LANES
     if held is None:
         return interpolate_sums(coarse, size, factor, apron, add_to=sun), visited
+    if pending is not None:
+        coarse, origin, spacing = held
+        grid = (origin, spacing, coarse.shape)
+        part = coarse.astype(np.float64) * weight
+        if grid in pending:
+            pending[grid] += part
+        else:
+            pending[grid] = part
+        return sun, visited
     rest = resample_sums(*held, size)
     if sun is not None:
         rest += sun
