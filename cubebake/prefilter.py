@@ -129,7 +129,7 @@ peak (the cutoff is at most RESIDUAL_DROP median / T: a dark studio with bright 
 CUTOFF; 1e-5 there cost 0.3% RMS at e = 161)."""
 
 
-MIXTURE_SAMPLES_PER_SIGMA = 3.0
+MIXTURE_SAMPLES_PER_SIGMA = 2.75
 """A component x^e of a mixture level (a GGX level, see plan_mixture_chain) is evaluated at every
 F-th texel and interpolated when its width 1 / sqrt(e) spans at least this many of those samples
 (2 F / n at the face centre), at any face size; F is the largest such power of two up to
