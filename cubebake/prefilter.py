@@ -35,9 +35,11 @@ How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
 * ``exact=True`` filters every level from the input's texels as point taps with EXACT_CUTOFF.
 * a GGX level (:class:`MixturePlan`, :func:`prefilter_mixture_chain`) is the positive sum of
   cosine powers of :func:`cubebake.lobes.ggx_cosine_powers`; each component is a level of its
-  own exponent as above (blocks, cutoffs, the shared bright split), evaluated at every F-th texel
-  and interpolated, bright taps included, when it is MIXTURE_SAMPLES_PER_SIGMA samples wide, and
-  the level is sum_k c_k N_k / sum_k c_k A_k (float64 sums).
+  own exponent as above (cutoffs, the shared bright split; the sharp ones on the blocks of
+  e / MIXTURE_BLOCK_COARSEN), evaluated at every F-th texel and interpolated (bright taps at
+  every texel) when it is MIXTURE_SAMPLES_PER_SIGMA samples wide, those samples taken once, at
+  its largest level, and resampled for the smaller ones; the level is
+  sum_k c_k N_k / sum_k c_k A_k.
 * output texels go in SIMD tiles of 4 x 4 sharing one bounding cone, rows of tiles on threads
   (cubebake.kernels._threads; each tile by one call, so results are bit-identical at any thread
   count).

@@ -196,6 +196,29 @@ def test_bit_identical_at_any_thread_count():
         assert runs[0][level].tobytes() == runs[-1][level].tobytes()
 
 
+@pytest.mark.slow
+def test_interpolated_terms_are_evaluated_once_per_chain():
+    """A term interpolated at its largest level has one cutoff and block set in every level, and
+    the smaller levels from 16 faces up read its samples: their taps are the bright ones only."""
+    env = one_texel_sun(64, 128, np.array([0.3, 0.5, -0.8]))
+    alphas = (0.02, 0.1, 0.3)
+    mixtures = [lobes.ggx_cosine_powers(a)[:2] for a in alphas]
+    sizes = [64, 32, 16]
+    plan = plan_mixture_chain(input_texels(env), mixtures, sizes)
+    first = {}
+    for level in plan.levels:
+        for part in level.components:
+            if part.exponent not in first:
+                first[part.exponent] = part
+            elif first[part.exponent].interpolate > 1:
+                assert (part.cos_cut, part.blocks) == (first[part.exponent].cos_cut, first[part.exponent].blocks)
+    assert sum(part.interpolate > 1 for part in first.values()) >= 5
+    chain_stats, alone_stats = [], []
+    prefilter_mixture_chain(input_texels(env), mixtures, sizes, stats=chain_stats)
+    prefilter_mixture_chain(input_texels(env), mixtures[2:], sizes[2:], stats=alone_stats)
+    assert chain_stats[2]["taps"] < 0.5 * alone_stats[0]["taps"]
+
+
 # -- settings, bake, sidecar, shader --------------------------------------------------------------
 
 
