@@ -131,7 +131,7 @@ peak (the cutoff is at most RESIDUAL_DROP median / T: a dark studio with bright 
 CUTOFF; 1e-5 there cost 0.3% RMS at e = 161)."""
 
 
-MIXTURE_SAMPLES_PER_SIGMA = 2.75
+MIXTURE_SAMPLES_PER_SIGMA = 2.6
 """A component x^e of a mixture level (a GGX level, see plan_mixture_chain) is evaluated at every
 F-th texel and interpolated when its width 1 / sqrt(e) spans at least this many of those samples
 (2 F / n at the face centre), at any face size; F is the largest such power of two up to
@@ -159,7 +159,7 @@ MIXTURE_RESAMPLE_MIN_SIZE = 16
 """A mixture level evaluated at every texel (F = 1) reads a larger level's samples of the same
 component (component_sums's shared) from this face size up; smaller levels cost little evaluated
 directly, and the one face of an alpha = 1 level interpolated from a 16-face level's samples of
-x^1 was 0.28% RMS from the brute force (0.04% evaluated)."""
+x^1 was 0.28% RMS from the brute force (0.03% evaluated there)."""
 
 MIXTURE_MAX_FACTOR = 64
 """Largest interpolation factor of a mixture's component (the apron then reaches 3 F texels
