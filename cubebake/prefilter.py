@@ -35,9 +35,11 @@ How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
 * ``exact=True`` filters every level from the input's texels as point taps with EXACT_CUTOFF.
 * a GGX level (:class:`MixturePlan`, :func:`prefilter_mixture_chain`) is the positive sum of
   cosine powers of :func:`cubebake.lobes.ggx_cosine_powers`; each component is a level of its
-  own exponent as above (blocks, cutoffs, the shared bright split), evaluated at every F-th texel
-  and interpolated, bright taps included, when it is MIXTURE_SAMPLES_PER_SIGMA samples wide, and
-  the level is sum_k c_k N_k / sum_k c_k A_k (float64 sums).
+  own exponent as above (cutoffs, the shared bright split; the sharp ones on the blocks of
+  e / MIXTURE_BLOCK_COARSEN), evaluated at every F-th texel and interpolated (bright taps at
+  every texel) when it is MIXTURE_SAMPLES_PER_SIGMA samples wide, those samples taken once, at
+  its largest level, and resampled for the smaller ones; the level is
+  sum_k c_k N_k / sum_k c_k A_k.
 * output texels go in SIMD tiles of 4 x 4 sharing one bounding cone, rows of tiles on threads
   (cubebake.kernels._threads; each tile by one call, so results are bit-identical at any thread
   count).
@@ -129,7 +131,7 @@ peak (the cutoff is at most RESIDUAL_DROP median / T: a dark studio with bright 
 CUTOFF; 1e-5 there cost 0.3% RMS at e = 161)."""
 
 
-MIXTURE_SAMPLES_PER_SIGMA = 3.0
+MIXTURE_SAMPLES_PER_SIGMA = 2.6
 """A component x^e of a mixture level (a GGX level, see plan_mixture_chain) is evaluated at every
 F-th texel and interpolated when its width 1 / sqrt(e) spans at least this many of those samples
 (2 F / n at the face centre), at any face size; F is the largest such power of two up to
@@ -147,6 +149,17 @@ MIXTURE_MAX_CUTOFF = 1e-3
 2 pi / (e_k + 1)), cuts its rest taps at C / f_k of its own peak (C the chain's rest cutoff, see
 split_bright), at most this: it then loses at most the fraction C / f_k of its own energy, C of
 the level's, as a lone lobe cut at C does."""
+
+MIXTURE_BLOCK_COARSEN = 2.0
+"""A mixture's sharp components read the block set of exponent e / MIXTURE_BLOCK_COARSEN (their
+lobe BLOCK_LOBE_RATIO sqrt(MIXTURE_BLOCK_COARSEN) blocks wide), the set of the next term down
+the fit's ladder (see docs/accuracy-and-speed.md, the GGX section, for the measured figures)."""
+
+MIXTURE_RESAMPLE_MIN_SIZE = 16
+"""A mixture level evaluated at every texel (F = 1) reads a larger level's samples of the same
+component (component_sums's shared) from this face size up; smaller levels cost little evaluated
+directly, and the one face of an alpha = 1 level interpolated from a 16-face level's samples of
+x^1 was 0.28% RMS from the brute force (0.03% evaluated there)."""
 
 MIXTURE_MAX_FACTOR = 64
 """Largest interpolation factor of a mixture's component (the apron then reaches 3 F texels
@@ -311,19 +324,36 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
     base = plan_chain(texels, flat_e, flat_n, exact=exact)
     count = len(texels.located[1])
     rest_cutoff = EXACT_CUTOFF if exact else (base.bright.cutoff if base.bright is not None else CUTOFF)
-    levels, k = [], 0
-    for (exponents, coefficients), n in zip(mixtures, sizes):
-        parts = []
+    cutoffs = []
+    for exponents, coefficients in mixtures:
         energy = np.asarray(coefficients, dtype=np.float64) / (np.asarray(exponents, dtype=np.float64) + 1.0)
         shares = energy / energy.sum()
-        for lp, share in zip(base.levels[k : k + len(exponents)], shares):
-            cutoff = min(rest_cutoff / share, max(rest_cutoff, MIXTURE_MAX_CUTOFF))
+        cutoffs.append([min(rest_cutoff / share, max(rest_cutoff, MIXTURE_MAX_CUTOFF)) for share in shares])
+    # an exponent interpolated at its largest level is evaluated there once for the whole chain
+    # (component_sums's shared samples): every level cuts its taps at the smallest of its cutoffs
+    shared_cutoff = {}
+    for (exponents, _), n, level_cutoffs in zip(mixtures, sizes, cutoffs):
+        for e, cutoff in zip(exponents, level_cutoffs):
+            e = float(e)
+            if e not in shared_cutoff and _mixture_factor(int(n), e, exact) <= 1:
+                shared_cutoff[e] = None
+            elif shared_cutoff.get(e, 0.0) is not None:
+                shared_cutoff[e] = min(shared_cutoff.get(e, cutoff), cutoff)
+    levels, k = [], 0
+    for (exponents, coefficients), n, level_cutoffs in zip(mixtures, sizes, cutoffs):
+        parts = []
+        for lp, cutoff in zip(base.levels[k : k + len(exponents)], level_cutoffs):
+            if shared_cutoff.get(lp.exponent) is not None:
+                cutoff = shared_cutoff[lp.exponent]
             change = {
                 "interpolate": _mixture_factor(lp.size, lp.exponent, exact),
                 "cos_cut": cutoff ** (1.0 / lp.exponent),
             }
             if lp.wide and lp.blocks > 0:
                 change["blocks"] = block_plan(count, lp.exponent, exact, MIXTURE_MIN_BLOCKS_WIDE) or lp.blocks
+            elif not exact:
+                change["blocks"] = block_plan(count, lp.exponent / MIXTURE_BLOCK_COARSEN, exact)
+                change["moments"] = change["blocks"] > 0
             parts.append(dataclasses.replace(lp, **change))
         k += len(exponents)
         levels.append(MixturePlan(size=int(n), weights=tuple(float(c) for c in coefficients), components=tuple(parts)))
@@ -454,30 +484,45 @@ def _filter_mixture(
     sums are the same function of R at every level: a component interpolated at its first (the
     largest) level keeps its rest's coarse samples in ``shared``, and the smaller levels
     interpolate theirs from them (:func:`resample_sums`, as many samples per lobe width), adding
-    their own bright taps at every texel."""
+    their own bright taps at every texel. Resampling is linear, so the components whose samples
+    lie on the same grid are summed there (float64, c_k times each) and resampled once."""
     total = None
     visited = 0
+    pending = {}
     for c, part in zip(lp.weights, lp.components):
         if part.blocks not in tap_sets:
             tap_sets[part.blocks] = _tap_set(plan, sums, texels, part)
         bright = _level_bright(plan, part, bright_sets, wide_points=False)
-        part_sums, taps = component_sums(tap_sets[part.blocks], part, bright, shared)
+        part_sums, taps = component_sums(tap_sets[part.blocks], part, bright, shared, pending, c)
+        visited += taps
+        if part_sums is None:
+            continue
         part_sums *= np.float32(c)
         if total is None:
             total = part_sums
         else:
             total += part_sums
-        visited += taps
+    for (origin, spacing, _), coarse in pending.items():
+        rest = resample_sums(coarse, origin, spacing, lp.size)
+        if total is None:
+            total = rest
+        else:
+            total += rest
     return divide_sums(total), visited
 
 
-def component_sums(taps: TapSet, lp: LevelPlan, bright=None, shared: dict | None = None) -> tuple[np.ndarray, int]:
+def component_sums(
+    taps: TapSet, lp: LevelPlan, bright=None, shared: dict | None = None, pending: dict | None = None, weight=1.0
+) -> tuple[np.ndarray | None, int]:
     """The lobe sums N (RGB) and A of one level plan, undivided: (6, size, size, SUMS) float32, and
     the taps visited; with lp.interpolate = F > 1 at every F-th texel and an apron of
     INTERPOLATE_POINTS / 2 samples and interpolated, the bright taps summed at every texel.
     shared: None, or a dict exponent -> (coarse sums, origin, spacing) of a larger level's
     samples of the same lobe and taps; a level interpolated (F > 1) reads them when there
-    (:func:`resample_sums`) and leaves its own there otherwise."""
+    (:func:`resample_sums`) and leaves its own there otherwise. pending: None, or a dict
+    (origin, spacing, shape) -> float64 samples to which weight x the shared samples read are
+    added instead of being resampled here (the caller resamples each sum once); the returned
+    sums then hold the bright taps only (None when there are none)."""
     from .kernels import prefilter as kernels
     from .kernels.prefilter import CUT_CLASSES
 
@@ -488,7 +533,9 @@ def component_sums(taps: TapSet, lp: LevelPlan, bright=None, shared: dict | None
     axes = cubemap.FACE_AXES
     size, factor = lp.size, lp.interpolate
     full_grid = (axes, size, 1.0 / size - 1.0, 2.0 / size)
-    if factor <= 1:
+    key = (lp.exponent, lp.blocks, lp.cos_cut, lp.wide)
+    held = shared.get(key) if shared is not None else None
+    if factor <= 1 and (held is None or size < MIXTURE_RESAMPLE_MIN_SIZE):
         out, tile_taps = kernels.filter_level(tap_set, full_grid, lobe, (*bright_taps, class_cos), divide=False)
         return out, int(tile_taps.sum()) * kernels.LANES
     apron = INTERPOLATE_POINTS // 2
@@ -498,8 +545,6 @@ def component_sums(taps: TapSet, lp: LevelPlan, bright=None, shared: dict | None
         1.0 / size - 1.0 - apron * factor * 2.0 / size,
         factor * 2.0 / size,
     )
-    key = (lp.exponent, lp.blocks, lp.cos_cut, lp.wide)
-    held = shared.get(key) if shared is not None else None
     visited = 0
     if held is None:
         coarse, tile_taps = kernels.filter_level(tap_set, coarse_grid, lobe, (*no_bright, class_cos), divide=False)
@@ -513,6 +558,15 @@ def component_sums(taps: TapSet, lp: LevelPlan, bright=None, shared: dict | None
         visited += int(tile_taps.sum()) * kernels.LANES
     if held is None:
         return interpolate_sums(coarse, size, factor, apron, add_to=sun), visited
+    if pending is not None:
+        coarse, origin, spacing = held
+        grid = (origin, spacing, coarse.shape)
+        part = coarse.astype(np.float64) * weight
+        if grid in pending:
+            pending[grid] += part
+        else:
+            pending[grid] = part
+        return sun, visited
     rest = resample_sums(*held, size)
     if sun is not None:
         rest += sun
