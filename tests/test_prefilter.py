@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import functools
+import os
 
 import numpy as np
 import pytest
@@ -132,27 +133,34 @@ def check_chain(chain, exponents, truth, rng, rms_bound=PREFILTER_FAST_RMS, max_
 # -- the accuracy target: every level, every size, both lobes ---------------------------------------
 
 
-def _size_marks(sizes):
-    return [pytest.param(s, marks=pytest.mark.slow) if s > 16 else s for s in sizes]
+LOBE_NAMES = ("phong", "blinn")
 
 
-def _synthetic_marks(names):
-    """The 2048 x 1024 disc sun's reference is the costliest: make test only."""
-    return [pytest.param(n, marks=pytest.mark.slow) if n == "disc-sun-2048" else n for n in names]
+def _matrix(names, slow_name=None):
+    """(name, size, lobe) of the accuracy matrix: every map at every size, and each map and each
+    size with both lobes, the lobe alternating along both axes (map i at size j with lobe (i + j) mod 2),
+    half the cases of the full product (which took 4 of make test's 10 minutes): the two lobes
+    differ only by the exponent they filter with, and both run at every size and on every map.
+    With CUBEBAKE_FULL_MATRIX=1 every cell has both lobes (run it when the prefilter changes, and
+    before a release). Sizes above 16 and ``slow_name`` (the 2048 x 1024 disc sun, whose
+    reference is the costliest) are in the slow group."""
+    full = os.environ.get("CUBEBAKE_FULL_MATRIX") == "1"
+    for i, name in enumerate(names):
+        for j, size in enumerate(SIZES):
+            slow = size > 16 or name == slow_name
+            for lobe in LOBE_NAMES if full else (LOBE_NAMES[(i + j) % 2],):
+                marks = pytest.mark.slow if slow else ()
+                yield pytest.param(name, size, lobe, marks=marks, id=f"{name}-{size}-{lobe}")
 
 
-@pytest.mark.parametrize("lobe", ["phong", "blinn"])
-@pytest.mark.parametrize("size", _size_marks(SIZES))
-@pytest.mark.parametrize("name", PHOTOGRAPHED)
+@pytest.mark.parametrize("name, size, lobe", list(_matrix(PHOTOGRAPHED)))
 def test_fast_chain_within_the_target_on_photographed_maps(name, size, lobe, rng):
     texels, truth = texels_of(name)
     exponents, sizes = full_chain(size, lobe)
     check_chain(prefilter_chain(texels, exponents, sizes), exponents, truth, rng)
 
 
-@pytest.mark.parametrize("lobe", ["phong", "blinn"])
-@pytest.mark.parametrize("size", _size_marks(SIZES))
-@pytest.mark.parametrize("name", _synthetic_marks(SYNTHETIC))
+@pytest.mark.parametrize("name, size, lobe", list(_matrix(SYNTHETIC, slow_name="disc-sun-2048")))
 def test_fast_chain_within_the_target_next_to_small_suns(name, size, lobe, rng):
     texels, truth = texels_of(name)
     exponents, sizes = full_chain(size, lobe)
