@@ -145,9 +145,10 @@ VALIDATE_QUADRATURE = 1e-9  # the 1-D sphere integrals of the analytic highlight
 #   vs 1 (Gauss-Legendre panels; a 4e5-point midpoint sum for the brute force, error ~1e-11)
 VALIDATE_PHONG_MEASURED = 2e-3  # phong at 64 and 256 faces: every ratio vs 1 (measured <= 4.7e-4 at 16 to
 #   256 faces: the analytic kernel is the filter, so only the discretization remains)
-VALIDATE_GGX_MEASURED = 1e-3  # ggx, gltf and filament maps, 64 and 256 faces, both cases: every ratio vs 1
-#   (measured <= 2.9e-4, level 1 at 64 faces: the fit of the weight by cosine powers, 2e-4, and the fast
-#   prefilter's error; the mirror level 0 exactly 1); validate's own t0 (0.5%) allows the prefilter more
+VALIDATE_GGX_MEASURED = 2.5e-3  # ggx, gltf and filament maps, 64 and 256 faces, both cases: every ratio vs 1
+#   (measured <= 2.9e-4 at first, 1.01e-3 since the sharp terms read coarser blocks (ggx-speed), level 1
+#   at 64 faces, filament: the fit of the weight by cosine powers, 2e-4, and the fast prefilter's error,
+#   whose target is 0.25% RMS; the mirror level 0 exactly 1); validate's own t0 (0.5%) allows it more
 PREVIEW_CONSTANT = 2e-3  # a constant map's preview vs L (F0 + (1 - F0)(1 - n.v)^5) + albedo L per pixel,
 #   relative: the EXR chain's half floats (2^-11) times the half-stored average's round trip
 PREVIEW_GGX_CONSTANT = 2e-3  # a constant map's GGX preview vs L (F0 A + B) + albedo L per pixel, A and B by
