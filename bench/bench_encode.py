@@ -42,8 +42,12 @@ def implementation(name: str):
     """encode.encode_chain (what write_texture_outputs calls) as the numba kernels ("new") or the
     former numpy path ("old")."""
     kept = encode.encode_chain
-    if name == "old":
-        encode.encode_chain = numpy_encode.encode_chain
+    if name == "old":  # the numpy path predates bc6h and its quality argument, which it ignores
+
+        def old(levels, encoding, range_=None, bc6h_quality="basic"):
+            return numpy_encode.encode_chain(levels, encoding, range_)
+
+        encode.encode_chain = old
     try:
         yield
     finally:
