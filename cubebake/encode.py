@@ -1014,6 +1014,7 @@ def _choose_range(
         stats = _scan(levels, _limits(spec, 1.0), omegas)
         energy, clipped = stats.energy, stats.clipped
         return RangeInfo(1.0, stats.clipped_texels / stats.texels, clipped / energy if energy > 0 else 0.0), None
+    objective = None  # J(R), when the auto search has computed it
     if range_ is not None:
         if not (math.isfinite(range_) and range_ > 0):
             raise SettingsError(f"--range must be a positive number, got {range_!r}")
@@ -1040,25 +1041,63 @@ def _choose_range(
             candidates = _ladder(low, peak)
             # every AUTO_COARSE_STEP-th ladder value, then every one around the best of those
             # (J falls while R clips less and rises as the steps coarsen: one valley)
-            values = {
-                k: samples.objective(spec, candidates[k])
-                for k in sorted({*range(0, len(candidates), AUTO_COARSE_STEP), len(candidates) - 1})
-            }
+            values = _objectives(
+                samples, spec, candidates, sorted({*range(0, len(candidates), AUTO_COARSE_STEP), len(candidates) - 1})
+            )
             coarse = min(values, key=lambda k: (values[k], -k))
-            for k in range(max(0, coarse - AUTO_COARSE_STEP + 1), min(len(candidates), coarse + AUTO_COARSE_STEP)):
-                if k not in values:
-                    values[k] = samples.objective(spec, candidates[k])
+            around = range(max(0, coarse - AUTO_COARSE_STEP + 1), min(len(candidates), coarse + AUTO_COARSE_STEP))
+            values.update(_objectives(samples, spec, candidates, [k for k in around if k not in values]))
             best = min(values.values())
-            r = candidates[max(k for k, v in values.items() if v <= best * (1.0 + AUTO_OBJECTIVE_SLACK))]
+            chosen = max(k for k, v in values.items() if v <= best * (1.0 + AUTO_OBJECTIVE_SLACK))
+            r, objective = candidates[chosen], values[chosen]
         stats = _scan(levels, _limits(spec, r), omegas, energy=False)  # the energy does not depend on R
     info = RangeInfo(
         r,
         stats.clipped_texels / stats.texels,
         stats.clipped / energy if energy > 0 else 0.0,
         method,
-        samples.objective(spec, r),
+        samples.objective(spec, r) if objective is None else objective,
     )
     return info, floors
+
+
+def _objectives(samples: _Samples, spec: EncodingSpec, candidates: list[float], keys: list[int]) -> dict:
+    """{k: J(candidates[k])} for the ladder indices ``keys``: the candidates on up to the bake's
+    threads at once, each candidate's encode in its thread alone (numba's thread count 1 there,
+    so no more threads run than the bake's --threads); every value is computed by one call, so
+    they are the same at any thread count. The threads are joined before it returns."""
+    import threading
+
+    from .kernels._threads import thread_count
+
+    threads = min(thread_count(), len(keys))
+    if threads <= 1:
+        return {k: samples.objective(spec, candidates[k]) for k in keys}
+    values, errors, taken = {}, [], iter(list(keys))
+    lock = threading.Lock()
+
+    def share():
+        import numba
+
+        numba.set_num_threads(1)  # this thread's own setting (C3 of docs/dependencies.md)
+        try:
+            while True:
+                with lock:
+                    k = next(taken, None)
+                if k is None:
+                    return
+                values[k] = samples.objective(spec, candidates[k])
+        except BaseException as err:  # re-raised in the calling thread
+            errors.append(err)
+
+    helpers = [threading.Thread(target=share, name="cubebake-range", daemon=True) for _ in range(threads)]
+    for helper in helpers:
+        helper.start()
+    for helper in helpers:
+        helper.join()
+    if errors:
+        raise errors[0]
+    return {k: values[k] for k in keys}
 
 
 def choose_range(levels: list[np.ndarray], encoding: str, range_: float | None = None) -> RangeInfo:
