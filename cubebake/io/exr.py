@@ -234,23 +234,7 @@ def write_exr_cube(path: str | os.PathLike, levels, half: bool = True, given: in
         spec.attribute(LEVELS_ATTRIBUTE, len(levels) if given is None else int(given))
         return spec
 
-    with atomic_path(path) as tmp:
-        out = oiio.ImageOutput.create(str(tmp))
-        if out is None:
-            raise OutputError(f"cannot create the writer ({oiio.geterror()})", path=path)
-        if not out.supports("mipmap"):
-            raise OutputError("this OpenImageIO cannot write MIP-mapped OpenEXR", path=path)
-        try:
-            for m, img in enumerate(images):
-                mode = "create" if m == 0 else "appendmiplevel"
-                if not out.open(str(tmp), spec_for(img), mode):
-                    raise OutputError(f"cannot open MIP level {m} for writing ({out.geterror()})", path=path)
-                if not out.write_image(img):
-                    raise OutputError(f"writing MIP level {m} failed ({out.geterror()})", path=path)
-        finally:
-            # the file is complete on disk only once the writer is closed
-            out.close()
-            del out
+    _write_mip_levels(path, images, spec_for)
 
 
 def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
@@ -367,10 +351,20 @@ def write_exr_mipmapped(
             spec.attribute(OCTAHEDRAL_ATTRIBUTE, int(gutter))
         return spec
 
+    _write_mip_levels(path, images, spec_for)
+
+
+def _write_mip_levels(path, images, spec_for) -> None:
+    """Write ``images`` (level 0 first) as the MIP levels of one OpenEXR file, atomically, each with
+    the ImageSpec ``spec_for(image)``; an OutputError naming the file when a step fails."""
+    import OpenImageIO as oiio
+
     with atomic_path(path) as tmp:
         out = oiio.ImageOutput.create(str(tmp))
         if out is None:
             raise OutputError(f"cannot create the writer ({oiio.geterror()})", path=path)
+        if not out.supports("mipmap"):
+            raise OutputError("this OpenImageIO cannot write MIP-mapped OpenEXR", path=path)
         try:
             for m, img in enumerate(images):
                 mode = "create" if m == 0 else "appendmiplevel"
@@ -379,6 +373,7 @@ def write_exr_mipmapped(
                 if not out.write_image(img):
                     raise OutputError(f"writing MIP level {m} failed ({out.geterror()})", path=path)
         finally:
+            # the file is complete on disk only once the writer is closed
             out.close()
             del out
 
