@@ -539,12 +539,7 @@ def component_sums(
         out, tile_taps = kernels.filter_level(tap_set, full_grid, lobe, (*bright_taps, class_cos), divide=False)
         return out, int(tile_taps.sum()) * kernels.LANES
     apron = INTERPOLATE_POINTS // 2
-    coarse_grid = (
-        axes,
-        -(-size // factor) + 2 * apron,
-        1.0 / size - 1.0 - apron * factor * 2.0 / size,
-        factor * 2.0 / size,
-    )
+    coarse_grid = _coarse_grid(axes, size, factor, apron)
     visited = 0
     if held is None:
         coarse, tile_taps = kernels.filter_level(tap_set, coarse_grid, lobe, (*no_bright, class_cos), divide=False)
@@ -645,12 +640,7 @@ def filter_level(taps: TapSet, lp: LevelPlan, bright=None) -> tuple[np.ndarray, 
         )
         return out, int(tile_taps.sum()) * kernels.LANES
     apron = INTERPOLATE_POINTS // 2
-    coarse_grid = (
-        axes,
-        -(-size // factor) + 2 * apron,
-        1.0 / size - 1.0 - apron * factor * 2.0 / size,
-        factor * 2.0 / size,
-    )
+    coarse_grid = _coarse_grid(axes, size, factor, apron)
     coarse, tile_taps = kernels.filter_level(tap_set, coarse_grid, lobe, (*no_bright, class_cos), divide=False)
     visited = int(tile_taps.sum()) * kernels.LANES
     sun = None
@@ -713,6 +703,12 @@ def _lagrange_weights(points: int, factor: int) -> np.ndarray:
                 if b != a:
                     weights[r - 1, a] *= (x - xs[b]) / (xs[a] - xs[b])
     return weights
+
+
+def _coarse_grid(axes, size: int, factor: int, apron: int) -> tuple:
+    """The grid (face_axes, n, origin, spacing) of a level of ``size`` faces evaluated at every
+    factor-th texel, with ``apron`` samples beyond each face edge (see :func:`interpolate_sums`)."""
+    return axes, -(-size // factor) + 2 * apron, 1.0 / size - 1.0 - apron * factor * 2.0 / size, factor * 2.0 / size
 
 
 def interpolate_sums(coarse: np.ndarray, size: int, factor: int, apron: int, add_to=None) -> np.ndarray:

@@ -28,19 +28,7 @@ import numba
 import numpy as np
 
 from ._config import JIT
-
-# FACE_AXES of cubebake.cubemap, flattened: (c, u, v) per face
-_AXES = np.array(
-    [
-        [[1, 0, 0], [0, 0, -1], [0, -1, 0]],
-        [[-1, 0, 0], [0, 0, 1], [0, -1, 0]],
-        [[0, 1, 0], [1, 0, 0], [0, 0, 1]],
-        [[0, -1, 0], [1, 0, 0], [0, 0, -1]],
-        [[0, 0, 1], [1, 0, 0], [0, -1, 0]],
-        [[0, 0, -1], [-1, 0, 0], [0, -1, 0]],
-    ],
-    dtype=np.float64,
-)
+from .prefilter import TAP_FACE_AXES as _AXES  # (c, u, v) per face: cubebake.cubemap.FACE_AXES
 
 
 @numba.njit(**JIT)
