@@ -161,6 +161,11 @@ component (component_sums's shared) from this face size up; smaller levels cost 
 directly, and the one face of an alpha = 1 level interpolated from a 16-face level's samples of
 x^1 was 0.28% RMS from the brute force (0.03% evaluated there)."""
 
+MIXTURE_POLY_MAX_DEGREE = 12
+"""A mixture's wide components (1 - cos_cut > FAST_LOG_MAX_Y) of integer exponents up to this are
+summed as one polynomial lobe (see _fuse_polynomial; at most the kernels' POLY_DEGREE); the GGX
+fits' are 1 .. 9."""
+
 MIXTURE_MAX_FACTOR = 64
 """Largest interpolation factor of a mixture's component (the apron then reaches 3 F texels
 beyond the face, never more than a face: see _mixture_factor)."""
@@ -175,7 +180,10 @@ class LevelPlan:
     bright_classes); blocks : blocks per face side (0: the input's texels themselves are the
     taps, as points); wide : the lobe needs
     the x^(1/8) form of the fast log; moments : taps use the moment expansion (not for point
-    taps); copy : level 0 kept as the source; interpolate : evaluated at every F-th texel.
+    taps); copy : level 0 kept as the source; interpolate : evaluated at every F-th texel;
+    poly : () for the lobe x^e, else the coefficients c_0 .. c_D of a polynomial lobe
+    sum_k c_k max(x, 0)^k (a mixture's fused wide terms, see plan_mixture_chain; exponent is
+    then its degree D, which sets the blocks, the interpolation and the bright blocks).
     """
 
     size: int
@@ -187,10 +195,21 @@ class LevelPlan:
     copy: bool = False
     bright_cos_cut: float = 1.0
     interpolate: int = 1
+    poly: tuple = ()
 
     @property
     def points(self) -> bool:
         return self.blocks == 0
+
+    @property
+    def kernel_lobe(self) -> tuple:
+        """The ``lobe`` tuple of :func:`cubebake.kernels.prefilter.filter_level` (a polynomial's
+        coefficients padded with zeros to the kernel's POLY_DEGREE)."""
+        from .kernels.prefilter import POLY_DEGREE
+
+        poly = np.zeros(POLY_DEGREE + 1 if self.poly else 0)
+        poly[: len(self.poly)] = self.poly
+        return (self.exponent, self.cos_cut, self.wide, self.moments, poly)
 
 
 @dataclass(frozen=True)
@@ -356,9 +375,44 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
                 change["moments"] = change["blocks"] > 0
             parts.append(dataclasses.replace(lp, **change))
         k += len(exponents)
-        levels.append(MixturePlan(size=int(n), weights=tuple(float(c) for c in coefficients), components=tuple(parts)))
+        weights, parts = _fuse_polynomial([float(c) for c in coefficients], parts)
+        levels.append(MixturePlan(size=int(n), weights=tuple(weights), components=tuple(parts)))
     used = {part.blocks for level in levels for part in level.components if part.blocks > 0}
     return dataclasses.replace(base, levels=tuple(levels), block_sets=tuple(sorted(used)))
+
+
+def _fuse_polynomial(weights: list, parts: list) -> tuple[list, list]:
+    """A mixture level's wide components of integer exponent e <= MIXTURE_POLY_MAX_DEGREE fused
+    into one polynomial lobe sum_k c_k max(x, 0)^k of weight 1 (LevelPlan.poly, placed last):
+    one pass over the taps in place of one per term, and no logarithm or exponential per tap
+    (cubebake.kernels.prefilter._poly_lanes). It reads the blocks of its terms (the same, they
+    are all wide) at the interpolation factor of its sharpest term, and every tap in front of
+    an output texel (no cutoff). Returns the new (weights, parts)."""
+    fused = [
+        i
+        for i, part in enumerate(parts)
+        if part.wide and float(part.exponent).is_integer() and part.exponent <= MIXTURE_POLY_MAX_DEGREE
+    ]
+    if not fused:
+        return weights, parts
+    degree = int(max(parts[i].exponent for i in fused))
+    poly = [0.0] * (degree + 1)
+    for i in fused:
+        poly[int(parts[i].exponent)] += weights[i]
+    sharpest = max(fused, key=lambda i: parts[i].exponent)
+    blocks = max(parts[i].blocks for i in fused)
+    lobe = dataclasses.replace(
+        parts[sharpest],
+        exponent=float(degree),
+        cos_cut=0.0,
+        bright_cos_cut=0.0,
+        blocks=blocks,
+        moments=blocks > 0,
+        interpolate=min(parts[i].interpolate for i in fused),
+        poly=tuple(poly),
+    )
+    keep = [i for i in range(len(parts)) if i not in fused]
+    return [weights[i] for i in keep] + [1.0], [parts[i] for i in keep] + [lobe]
 
 
 def prefilter_chain(
@@ -493,7 +547,9 @@ def _filter_mixture(
         if part.blocks not in tap_sets:
             tap_sets[part.blocks] = _tap_set(plan, sums, texels, part)
         bright = _level_bright(plan, part, bright_sets, wide_points=False)
-        part_sums, taps = component_sums(tap_sets[part.blocks], part, bright, shared, pending, c)
+        # a polynomial lobe's coefficients are the level's own: its samples are not shared
+        held = None if part.poly else shared
+        part_sums, taps = component_sums(tap_sets[part.blocks], part, bright, held, pending, c)
         visited += taps
         if part_sums is None:
             continue
@@ -528,7 +584,7 @@ def component_sums(
 
     no_bright = no_bright_taps()
     bright_taps, class_cos = bright if bright is not None else (no_bright, np.full(CUT_CLASSES, lp.bright_cos_cut))
-    lobe = (lp.exponent, lp.cos_cut, lp.wide, lp.moments)
+    lobe = lp.kernel_lobe
     tap_set = (taps.records, taps.starts, taps.edges, taps.margin)
     axes = cubemap.FACE_AXES
     size, factor = lp.size, lp.interpolate
@@ -579,15 +635,20 @@ def resample_sums(coarse: np.ndarray, origin: float, spacing: float, size: int) 
     first = np.floor(where).astype(np.int64) - (half - 1)
     if first.min() < 0 or first.max() + INTERPOLATE_POINTS > coarse.shape[1]:
         raise ValueError("the samples do not reach far enough beyond the face")
-    weights = np.zeros((size, coarse.shape[1]))
+    weights = np.ones((INTERPOLATE_POINTS, size))
     for k in range(INTERPOLATE_POINTS):
-        w = np.ones(size)
         for j in range(INTERPOLATE_POINTS):
             if j != k:
-                w *= (where - (first + j)) / (k - j)
-        weights[np.arange(size), first + k] = w
-    rows = np.einsum("ja,fabc->fjbc", weights, coarse.astype(np.float64))
-    return np.einsum("ib,fjbc->fjic", weights, rows).astype(np.float32)
+                weights[k] *= (where - (first + j)) / (k - j)
+    # the points' weights applied one after another (float64, k = 0 .. P - 1): along t, then s
+    samples = coarse.astype(np.float64)
+    rows = weights[0][None, :, None, None] * samples[:, first]
+    for k in range(1, INTERPOLATE_POINTS):
+        rows += weights[k][None, :, None, None] * samples[:, first + k]
+    out = weights[0][None, None, :, None] * rows[:, :, first]
+    for k in range(1, INTERPOLATE_POINTS):
+        out += weights[k][None, None, :, None] * rows[:, :, first + k]
+    return out.astype(np.float32)
 
 
 def _tap_set(plan: ChainPlan, sums, texels: InputTexels, lp: LevelPlan) -> TapSet:
@@ -609,6 +670,11 @@ def _level_bright(plan: ChainPlan, lp: LevelPlan, made: dict, wide_points: bool 
 
     if plan.bright is None:
         return no_bright_taps(), np.full(CUT_CLASSES, lp.bright_cos_cut)
+    if lp.poly:  # a polynomial lobe: merged blocks for its degree, every tap in front (no cutoff)
+        block = bright_block_size(plan.bright_grid, lp.exponent)
+        if block not in made:
+            made[block] = _bright_taps(plan.bright, plan.bright_grid, block)
+        return made[block], np.zeros(CUT_CLASSES)
     # wide lobes (the band form of the expansion, at the horizon) keep point taps
     block = 1 if lp.wide and wide_points else bright_block_size(plan.bright_grid, lp.exponent)
     if block not in made:
@@ -630,7 +696,7 @@ def filter_level(taps: TapSet, lp: LevelPlan, bright=None) -> tuple[np.ndarray, 
 
     no_bright = no_bright_taps()
     bright_taps, class_cos = bright if bright is not None else (no_bright, np.full(CUT_CLASSES, lp.bright_cos_cut))
-    lobe = (lp.exponent, lp.cos_cut, lp.wide, lp.moments)
+    lobe = lp.kernel_lobe
     tap_set = (taps.records, taps.starts, taps.edges, taps.margin)
     axes = cubemap.FACE_AXES
     size, factor = lp.size, lp.interpolate
@@ -667,7 +733,7 @@ def filter_chain_at(plan: ChainPlan, sums, texels: InputTexels, grids) -> list[l
             tap_sets[lp.blocks] = _tap_set(plan, sums, texels, lp)
         taps = tap_sets[lp.blocks]
         bright_taps, class_cos = _level_bright(plan, lp, bright_sets)
-        lobe = (lp.exponent, lp.cos_cut, lp.wide, lp.moments)
+        lobe = lp.kernel_lobe
         tap_set = (taps.records, taps.starts, taps.edges, taps.margin)
         chain.append([kernels.filter_level(tap_set, grid, lobe, (*bright_taps, class_cos))[0] for grid in level_grids])
     return chain

@@ -561,6 +561,86 @@ def _band(base, slope, inside, x, xc, qv, k1_scale, inv_e1, ycut):
     return base, slope, inside
 
 
+POLY_DEGREE = 12
+"""Degree of the polynomial lobes (_poly_lanes): their coefficient arrays have POLY_DEGREE + 1
+entries (zeros above a lobe's own degree). A fixed degree lets LLVM unroll Horner's loop, keep
+the lanes in registers and vectorize across them (a loop to the lobe's own degree through the
+lane buffer was 2x slower than one x^e of _wide_lanes)."""
+
+
+@njit(inline="always", **LANE_JIT)
+def _antiderivative(poly, x):
+    """G(x) = sum_k poly[k] x^(k + 1) / (k + 1) (G(0) = 0), float32, by Horner's rule."""
+    big = np.float32(poly[POLY_DEGREE] / (POLY_DEGREE + 1))
+    for k in range(POLY_DEGREE - 1, -1, -1):
+        big = big * x + np.float32(poly[k] / (k + 1))
+    return big * x
+
+
+@njit(**LANE_JIT)
+def _poly_lanes(buf, taps, index, poly, band):
+    """As _wide_lanes for a polynomial lobe w(x) = sum_k poly[k] max(x, 0)^k, k <= POLY_DEGREE
+    (a mixture's wide terms of integer exponents fused into one, see
+    cubebake.prefilter.plan_mixture_chain).
+
+    g = w, g' and g'' by Horner's rule (3 POLY_DEGREE multiply-adds per lane, no logarithm or
+    exponential), and (2) is exact to second order for a polynomial at any x > 0:
+    N_c ~ E_c (g(x) + g''(x) R^T Sigma R / 2) + g'(x) R . o_c. A block that straddles the
+    horizon (``band``, and qv > x^2 / 12 on the lane) takes, as _band does, R . d uniform on
+    [x - a, x + a], a^2 / 3 = qv: E[w(max(X, 0))] = (G(min(x + a, 1)) - G(max(x - a, 0))) / (2 a),
+    G the antiderivative (G(0) = 0), exactly. Every tap in front of the lane is summed (no cutoff)."""
+    energies, offsets, mx, my, mz, mu, spread_l, spread_a = _tap_record(taps, index)
+    one = np.float32(1.0)
+    half = np.float32(0.5)
+    zero = np.float32(0.0)
+    tiny = np.float32(1e-15)
+    for l in range(LANES):
+        rx = buf[_RX * LANES + l]
+        ry = buf[_RY * LANES + l]
+        rz = buf[_RZ * LANES + l]
+        dx = rx - mx
+        dy = ry - my
+        dz = rz - mz
+        x = one - half * (dx * dx + dy * dy + dz * dz + mu)
+        g = np.float32(poly[POLY_DEGREE])
+        g1 = zero
+        g2 = zero
+        for k in range(POLY_DEGREE - 1, -1, -1):
+            g2 = g2 * x + np.float32(2.0) * g1
+            g1 = g1 * x + g
+            g = g * x + np.float32(poly[k])
+        qv = _along(buf, l, spread_l)
+        qa = _along(buf, l, spread_a)
+        g2 = half * g2
+        base = g + g2 * qv
+        base_a = g + g2 * qa
+        slope = g1
+        slope_a = g1
+        inside = x > zero
+        inside_a = inside
+        if band:
+            xc2 = np.float32(0.25 / 3.0) * max(x, tiny) * max(x, tiny)
+            a = max(math.sqrt(np.float32(3.0) * qv), tiny)
+            hi = min(x + a, one)
+            band_base = (_antiderivative(poly, hi) - _antiderivative(poly, max(x - a, zero))) / (np.float32(2.0) * a)
+            a_a = max(math.sqrt(np.float32(3.0) * qa), tiny)
+            hi_a = min(x + a_a, one)
+            band_a = (_antiderivative(poly, hi_a) - _antiderivative(poly, max(x - a_a, zero))) / (np.float32(2.0) * a_a)
+            straddles = qv > xc2  # the band's mean, without the slope term
+            base = band_base if straddles else base
+            slope = zero if straddles else slope
+            inside = (hi > zero) if straddles else inside
+            straddles_a = qa > xc2
+            base_a = band_a if straddles_a else base_a
+            slope_a = zero if straddles_a else slope_a
+            inside_a = (hi_a > zero) if straddles_a else inside_a
+        base = base if inside else zero
+        slope = slope if inside else zero
+        base_a = base_a if inside_a else zero
+        slope_a = slope_a if inside_a else zero
+        _accumulate(buf, l, energies, offsets, base, base_a, slope, slope_a, rx, ry, rz)
+
+
 @njit(**JIT)
 def _block_range(edges, margin, lo, hi):
     """Blocks b whose interval [edges[b] - margin, edges[b + 1] + margin] meets [lo, hi]: (first, last).
@@ -600,7 +680,10 @@ def _filter_tile(tap_set, grid, lobe, bright_set, f, ti, tj, out, scratch):
     # sums are zero between tiles: every _flush clears them), acc (SUMS, LANES) float64, dirs (LANES, 3)
     buf, acc, dirs = scratch
     bright, cells, cell_starts, class_cos = bright_set
-    exponent, _, wide, moments = lobe
+    exponent = lobe[0]
+    wide = lobe[2]
+    moments = lobe[3]
+    poly = lobe[4]
     acc[:, :] = 0.0
     ax, ay, az = _tile_lanes(grid, f, ti, tj, buf, dirs)
     radius = _tile_radius(dirs, ax, ay, az)
@@ -611,7 +694,7 @@ def _filter_tile(tap_set, grid, lobe, bright_set, f, ti, tj, out, scratch):
     visited = _block_taps(tap_set, TAP_FACE_AXES, lobe, ax, ay, az, radius, z_scale, e32, c2, buf, acc)
     if cells.shape[0] > 0:
         visited += _bright_taps(
-            bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide, buf, acc
+            bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide, poly, buf, acc
         )
     _store_tile(acc, grid[1], f, ti, tj, out)
     return visited
@@ -667,7 +750,10 @@ def _block_taps(tap_set, face_axes, lobe, ax, ay, az, radius, z_scale, e32, c2, 
     cone's chord), the float32 lane sums of buf flushed into acc every FLUSH_TAPS taps. Returns
     the taps read."""
     taps, starts, edges, margin = tap_set
-    exponent, cos_cut, wide, _ = lobe
+    exponent = lobe[0]
+    cos_cut = lobe[1]
+    wide = lobe[2]
+    poly = lobe[4]
     cos_radius = math.cos(radius)
     sin_radius = math.sin(radius)
     lobe_angle = math.acos(cos_cut) + radius + 1e-6
@@ -702,7 +788,9 @@ def _block_taps(tap_set, face_axes, lobe, ax, ay, az, radius, z_scale, e32, c2, 
             if first >= end:
                 continue
             visited += end - first
-            _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, ax, ay, az, cos_radius, sin_radius)
+            _run_taps(
+                buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, poly, ax, ay, az, cos_radius, sin_radius
+            )
             pending += end - first
             if pending >= FLUSH_TAPS:
                 _flush(buf, acc)
@@ -761,7 +849,9 @@ CUT_CLASSES = 7
 
 
 @njit(**LANE_JIT)
-def _bright_taps(bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide, buf, acc):
+def _bright_taps(
+    bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide, poly, buf, acc
+):
     """Add the bright taps (see filter_level) to one tile's sums acc.
 
     Cell by cell (a cell's taps lie within r = cells[c, 3] radians of its axis cells[c, 0:3];
@@ -802,6 +892,7 @@ def _bright_taps(bright, cells, cell_starts, class_cos, ax, ay, az, radius, expo
             c2,
             wide,
             _short_series(exponent, class_cos[k]),
+            poly,
             ax,
             ay,
             az,
@@ -818,7 +909,7 @@ def _bright_taps(bright, cells, cell_starts, class_cos, ax, ay, az, radius, expo
 
 
 @njit(**LANE_JIT)
-def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, ax, ay, az, cos_r, sin_r):
+def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, poly, ax, ay, az, cos_r, sin_r):
     """Accumulate taps[first:end] into the lane sums of buf with the lane form the lobe needs
     (one compiled copy of each form, shared by the block rows and the bright cells).
 
@@ -827,9 +918,28 @@ def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, ax, ay
     (theta the angle from a to m, while theta + r <= pi), and R^T Sigma R <= trace Sigma (Sigma is
     positive semi-definite; the larger of the luminance's and the solid angle's). Where those
     bounds show the block's spread small on every lane (3 trace Sigma <= x^2 / 4, with 1% to
-    spare for float32 rounding) the band form is skipped.
+    spare for float32 rounding) the band form is skipped. A polynomial lobe (poly of length > 0,
+    always wide) takes :func:`_poly_lanes`, and skips the taps that lie behind every lane with
+    their band (x <= (a . m) cos r + sqrt(|m|^2 - (a . m)^2) sin r + sqrt(3 trace Sigma) < 0;
+    the bound holds while the angle from a to m is at least r, and a tap closer than r to a is
+    in front of the tile).
     """
-    if wide:
+    if wide and poly.shape[0] > 0:
+        for index in range(first, end):
+            mx = taps[index, 3]
+            my = taps[index, 4]
+            mz = taps[index, 5]
+            am = ax * mx + ay * my + az * mz
+            x_min = am * cos_r - math.sqrt(max(mx * mx + my * my + mz * mz - am * am, 0.0)) * sin_r
+            trace = max(
+                taps[index, 7] + taps[index, 8] + taps[index, 9], taps[index, 26] + taps[index, 27] + taps[index, 28]
+            )
+            # behind every lane, its band included: it adds exactly 0 (1e-3 to spare for rounding)
+            x_max = am * cos_r + math.sqrt(max(mx * mx + my * my + mz * mz - am * am, 0.0)) * sin_r
+            if x_max + math.sqrt(3.0 * trace) < -1e-3:
+                continue
+            _poly_lanes(buf, taps, index, poly, not (x_min > 0.0 and 3.0 * trace <= 0.2475 * x_min * x_min))
+    elif wide:
         for index in range(first, end):
             mx = taps[index, 3]
             my = taps[index, 4]
@@ -963,11 +1073,13 @@ def filter_level(tap_set, grid, lobe, bright_set, divide=True):
     on every face (cell i spans edges[i] .. edges[i+1]); margin >= 0: every tap's mean direction
     lies within ``margin`` (face coordinates) of its cell's rectangle.
 
-    lobe = (exponent, cos_cut, wide, moments): exponent e > 0; cos_cut = cutoff ** (1 / e); wide
-    selects the x^(1/8) form of the fast log (needed when 1 - cos_cut > FAST_LOG_MAX_Y; every
+    lobe = (exponent, cos_cut, wide, moments, poly): exponent e > 0; cos_cut = cutoff ** (1 / e);
+    wide selects the x^(1/8) form of the fast log (needed when 1 - cos_cut > FAST_LOG_MAX_Y; every
     tap is then read, as a block straddling the cone's edge may count); moments enables the
     first- and second-order terms of (2) (they need e >= 2: h' and h'' are singular at the
-    horizon x = 0 for smaller e).
+    horizon x = 0 for smaller e); poly (D + 1,) float64: empty for the lobe x^e, else the
+    coefficients of a polynomial lobe sum_k poly[k] max(x, 0)^k (:func:`_poly_lanes`; wide must
+    be True, every tap in front of a lane counts: exponent, cos_cut and moments are not used).
 
     bright_set = (bright, cells, cell_starts, class_cos): bright (B', TAP_FIELDS) float32 tap
     records (point taps or small blocks, the moment expansion applies; no solid angle: A = 0) of
@@ -986,6 +1098,8 @@ def filter_level(tap_set, grid, lobe, bright_set, divide=True):
     threads (run_rows), each tile computed by one call in a fixed order, so the result is
     bit-identical at any thread count.
     """
+    if len(lobe[4]) not in (0, POLY_DEGREE + 1):
+        raise ValueError(f"a polynomial lobe needs {POLY_DEGREE + 1} coefficients, got {len(lobe[4])}")
     n = grid[1]
     out = np.zeros((6, n, n, 3 if divide else SUMS), dtype=np.float32)
     tiles_x = (n + TILE_X - 1) // TILE_X
