@@ -131,13 +131,16 @@ peak (the cutoff is at most RESIDUAL_DROP median / T: a dark studio with bright 
 CUTOFF; 1e-5 there cost 0.3% RMS at e = 161)."""
 
 
-MIXTURE_SAMPLES_PER_SIGMA = 2.6
+MIXTURE_SAMPLES_PER_SIGMA = 1.9
 """A component x^e of a mixture level (a GGX level, see plan_mixture_chain) is evaluated at every
 F-th texel and interpolated when its width 1 / sqrt(e) spans at least this many of those samples
 (2 F / n at the face centre), at any face size; F is the largest such power of two up to
 MIXTURE_MAX_FACTOR. Its bright taps are summed at every texel (as filter_level's): interpolated
 with the rest, a 16-face level of rooitou_park reached 0.89% where it is 0.009% (a sun's term of
-a low power, max(R . d, 0)^e, has a kink at its horizon)."""
+a low power, max(R . d, 0)^e, has a kink at its horizon). 1.9 rather than 2.6 (e = 257 at the
+128-face level to F = 2, e = 65 to 4, e = 17 to 8): 142 to 130 M taps for the 256-face gltf
+chain of rooitou_park, every level's error the same to 0.001% there and on kiara_1_dawn and
+studio_small_03 (64 and 256 faces, both maps)."""
 
 MIXTURE_MIN_BLOCKS_WIDE = 12
 """Blocks per face side of a mixture's wide components (MIN_BLOCKS_WIDE = 16 for the phong and
@@ -155,16 +158,52 @@ MIXTURE_BLOCK_COARSEN = 2.0
 lobe BLOCK_LOBE_RATIO sqrt(MIXTURE_BLOCK_COARSEN) blocks wide), the set of the next term down
 the fit's ladder (see docs/accuracy-and-speed.md, the GGX section, for the measured figures)."""
 
+MIXTURE_COARSEN_SHARE = 0.02
+"""... and those of share f_k < MIXTURE_COARSEN_SHARE of the level's weight (see
+MIXTURE_MAX_CUTOFF) the set of e / (MIXTURE_BLOCK_COARSEN sqrt(MIXTURE_COARSEN_SHARE / f_k))
+(at most 16 times coarser again): a term's error counts in the level times f_k, so a term of a
+small share may err more. In the GGX fits that is the sharpest term alone (f ~ 0.2%: its blocks
+twice as wide, those of the next term, MIXTURE_SNAP; 19 to 6 M taps at the 128-face level of a
+256-face gltf chain). Larger shares
+are not worth it: at 0.1 and 0.2 (the terms of 4-8% coarsened too) the 128-face level of
+kiara_1_dawn reached 0.60% and 0.64% maximum error, 0.19% at 0.02 (its sun's glow, clamped in
+the rest, has an edge that a block wider than the lobe straddles)."""
+
+MIXTURE_SNAP = 1.25
+"""... and a coarsened term's blocks are rounded down to a set another term reads if one is at
+most this factor coarser (see plan_mixture_chain)."""
+
+MIXTURE_MIN_BLOCKS = 16
+"""Blocks per face side of a mixture's sharp components are never fewer than this (MIN_BLOCKS =
+24 for the phong and blinn chains, whose one lobe carries the whole weight; the GGX terms below
+e ~ 300 carry 1-8% each): the 256-face gltf chain of rooitou_park 29 M taps fewer, its worst
+level from 0.067% / 0.27% to 0.090% / 0.33% (RMS / maximum; 12: 0.11% / 0.37%), kiara_1_dawn's
+from 0.036% / 0.145% to 0.047% / 0.167%."""
+
 MIXTURE_RESAMPLE_MIN_SIZE = 16
 """A mixture level evaluated at every texel (F = 1) reads a larger level's samples of the same
 component (component_sums's shared) from this face size up; smaller levels cost little evaluated
 directly, and the one face of an alpha = 1 level interpolated from a 16-face level's samples of
 x^1 was 0.28% RMS from the brute force (0.03% evaluated there)."""
 
-MIXTURE_POLY_MAX_DEGREE = 12
+MIXTURE_POLY_MAX_DEGREE = 9
 """A mixture's wide components (1 - cos_cut > FAST_LOG_MAX_Y) of integer exponents up to this are
 summed as one polynomial lobe (see _fuse_polynomial; at most the kernels' POLY_DEGREE); the GGX
 fits' are 1 .. 9."""
+
+MIXTURE_POLY_BRIGHT_SHARE = 0.2
+"""A polynomial lobe carrying at least this share of its level's weight reads the bright texels
+in blocks of at most MIXTURE_POLY_BRIGHT_BLOCK bright-grid cells (the rule of bright_block_size,
+made for the smoothness of a lobe, allows 8 to 16 for its degree). A merged bright block that
+straddles a texel's horizon, where max(x, 0)^e has its kink, takes the band form, which is exact
+only for a uniform block: on studio_small_03 (softboxes in a dark room), a 512-face gltf chain's
+16-, 32- and 8-face levels were 1.8%, 0.73% and 1.2% from the brute force at their darkest
+texels (every texel compared), 0.015%, 0.096% and 0.023% with blocks of 4 (1 and 2: the same
+to 0.01%). The 128-face level of a 256-face chain, where the lobe's share is 0.4%, keeps the
+larger blocks: its bright taps there would cost as much as the lobe's rest."""
+
+MIXTURE_POLY_BRIGHT_BLOCK = 4
+"""See MIXTURE_POLY_BRIGHT_SHARE."""
 
 MIXTURE_MAX_FACTOR = 64
 """Largest interpolation factor of a mixture's component (the apron then reaches 3 F texels
@@ -183,7 +222,9 @@ class LevelPlan:
     taps); copy : level 0 kept as the source; interpolate : evaluated at every F-th texel;
     poly : () for the lobe x^e, else the coefficients c_0 .. c_D of a polynomial lobe
     sum_k c_k max(x, 0)^k (a mixture's fused wide terms, see plan_mixture_chain; exponent is
-    then its degree D, which sets the blocks, the interpolation and the bright blocks).
+    then its degree D, which sets the blocks, the interpolation and the bright blocks);
+    bright_block : 0, or the largest merged bright block of a polynomial lobe
+    (MIXTURE_POLY_BRIGHT_BLOCK).
     """
 
     size: int
@@ -196,6 +237,7 @@ class LevelPlan:
     bright_cos_cut: float = 1.0
     interpolate: int = 1
     poly: tuple = ()
+    bright_block: int = 0
 
     @property
     def points(self) -> bool:
@@ -343,10 +385,11 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
     base = plan_chain(texels, flat_e, flat_n, exact=exact)
     count = len(texels.located[1])
     rest_cutoff = EXACT_CUTOFF if exact else (base.bright.cutoff if base.bright is not None else CUTOFF)
-    cutoffs = []
+    cutoffs, level_shares = [], []
     for exponents, coefficients in mixtures:
         energy = np.asarray(coefficients, dtype=np.float64) / (np.asarray(exponents, dtype=np.float64) + 1.0)
         shares = energy / energy.sum()
+        level_shares.append(shares)
         cutoffs.append([min(rest_cutoff / share, max(rest_cutoff, MIXTURE_MAX_CUTOFF)) for share in shares])
     # an exponent interpolated at its largest level is evaluated there once for the whole chain
     # (component_sums's shared samples): every level cuts its taps at the smallest of its cutoffs
@@ -359,9 +402,10 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
             elif shared_cutoff.get(e, 0.0) is not None:
                 shared_cutoff[e] = min(shared_cutoff.get(e, cutoff), cutoff)
     levels, k = [], 0
-    for (exponents, coefficients), n, level_cutoffs in zip(mixtures, sizes, cutoffs):
+    coarsened = set()  # (level, part) of the terms that read coarser blocks by their share
+    for (exponents, _), level_cutoffs, shares in zip(mixtures, cutoffs, level_shares):
         parts = []
-        for lp, cutoff in zip(base.levels[k : k + len(exponents)], level_cutoffs):
+        for lp, cutoff, share in zip(base.levels[k : k + len(exponents)], level_cutoffs, shares):
             if shared_cutoff.get(lp.exponent) is not None:
                 cutoff = shared_cutoff[lp.exponent]
             change = {
@@ -371,23 +415,37 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
             if lp.wide and lp.blocks > 0:
                 change["blocks"] = block_plan(count, lp.exponent, exact, MIXTURE_MIN_BLOCKS_WIDE) or lp.blocks
             elif not exact:
-                change["blocks"] = block_plan(count, lp.exponent / MIXTURE_BLOCK_COARSEN, exact)
+                coarsen = MIXTURE_BLOCK_COARSEN * min(max(1.0, math.sqrt(MIXTURE_COARSEN_SHARE / share)), 16.0)
+                change["blocks"] = block_plan(count, lp.exponent / coarsen, exact, MIXTURE_MIN_BLOCKS)
                 change["moments"] = change["blocks"] > 0
+                if coarsen > MIXTURE_BLOCK_COARSEN:
+                    coarsened.add((len(levels), len(parts)))
             parts.append(dataclasses.replace(lp, **change))
         k += len(exponents)
-        weights, parts = _fuse_polynomial([float(c) for c in coefficients], parts)
-        levels.append(MixturePlan(size=int(n), weights=tuple(weights), components=tuple(parts)))
-    used = {part.blocks for level in levels for part in level.components if part.blocks > 0}
-    return dataclasses.replace(base, levels=tuple(levels), block_sets=tuple(sorted(used)))
+        levels.append(parts)
+    # a coarsened term reads the next coarser set the others read, where there is one within
+    # MIXTURE_SNAP: one set fewer to bin and to turn into taps
+    sets = {part.blocks for i, parts in enumerate(levels) for j, part in enumerate(parts) if (i, j) not in coarsened}
+    for i, j in coarsened:
+        near = [b for b in sets if levels[i][j].blocks / MIXTURE_SNAP <= b <= levels[i][j].blocks]
+        if near:
+            levels[i][j] = dataclasses.replace(levels[i][j], blocks=max(near))
+    plans = []
+    for parts, coefficients, shares, n in zip(levels, (c for _, c in mixtures), level_shares, sizes):
+        weights, parts = _fuse_polynomial([float(c) for c in coefficients], parts, shares)
+        plans.append(MixturePlan(size=int(n), weights=tuple(weights), components=tuple(parts)))
+    used = {part.blocks for level in plans for part in level.components if part.blocks > 0}
+    return dataclasses.replace(base, levels=tuple(plans), block_sets=tuple(sorted(used)))
 
 
-def _fuse_polynomial(weights: list, parts: list) -> tuple[list, list]:
+def _fuse_polynomial(weights: list, parts: list, shares) -> tuple[list, list]:
     """A mixture level's wide components of integer exponent e <= MIXTURE_POLY_MAX_DEGREE fused
     into one polynomial lobe sum_k c_k max(x, 0)^k of weight 1 (LevelPlan.poly, placed last):
     one pass over the taps in place of one per term, and no logarithm or exponential per tap
     (cubebake.kernels.prefilter._poly_lanes). It reads the blocks of its terms (the same, they
     are all wide) at the interpolation factor of its sharpest term, and every tap in front of
-    an output texel (no cutoff). Returns the new (weights, parts)."""
+    an output texel (no cutoff); its bright texels in smaller blocks where it carries much of
+    the level (MIXTURE_POLY_BRIGHT_SHARE; shares: the terms' f_k). Returns the new (weights, parts)."""
     fused = [
         i
         for i, part in enumerate(parts)
@@ -401,6 +459,7 @@ def _fuse_polynomial(weights: list, parts: list) -> tuple[list, list]:
         poly[int(parts[i].exponent)] += weights[i]
     sharpest = max(fused, key=lambda i: parts[i].exponent)
     blocks = max(parts[i].blocks for i in fused)
+    share = sum(shares[i] for i in fused)
     lobe = dataclasses.replace(
         parts[sharpest],
         exponent=float(degree),
@@ -410,6 +469,7 @@ def _fuse_polynomial(weights: list, parts: list) -> tuple[list, list]:
         moments=blocks > 0,
         interpolate=min(parts[i].interpolate for i in fused),
         poly=tuple(poly),
+        bright_block=MIXTURE_POLY_BRIGHT_BLOCK if share >= MIXTURE_POLY_BRIGHT_SHARE else 0,
     )
     keep = [i for i in range(len(parts)) if i not in fused]
     return [weights[i] for i in keep] + [1.0], [parts[i] for i in keep] + [lobe]
@@ -672,6 +732,7 @@ def _level_bright(plan: ChainPlan, lp: LevelPlan, made: dict, wide_points: bool 
         return no_bright_taps(), np.full(CUT_CLASSES, lp.bright_cos_cut)
     if lp.poly:  # a polynomial lobe: merged blocks for its degree, every tap in front (no cutoff)
         block = bright_block_size(plan.bright_grid, lp.exponent)
+        block = min(block, lp.bright_block) if lp.bright_block else block
         if block not in made:
             made[block] = _bright_taps(plan.bright, plan.bright_grid, block)
         return made[block], np.zeros(CUT_CLASSES)

@@ -25,6 +25,8 @@ from tests.test_prefilter import one_texel_sun, sky
 from tests.test_shader import glslang, sample_coeffs
 from tests.tolerances import (
     GGX_FIT,
+    GGX_POLYNOMIAL_EXACT,
+    GGX_POLYNOMIAL_FAST,
     GGX_SMOOTH,
     PREFILTER_CONSTANT,
     PREFILTER_FAST_MAX,
@@ -217,6 +219,41 @@ def test_interpolated_terms_are_evaluated_once_per_chain():
     prefilter_mixture_chain(input_texels(env), mixtures, sizes, stats=chain_stats)
     prefilter_mixture_chain(input_texels(env), mixtures[2:], sizes[2:], stats=alone_stats)
     assert chain_stats[2]["taps"] < 0.5 * alone_stats[0]["taps"]
+
+
+def mixture_by_hand(env: EnvMap, exponents, coefficients, directions: np.ndarray) -> np.ndarray:
+    """sum_j L_j Omega_j w(R . d_j) / sum_j Omega_j w(R . d_j), w(x) = sum_k c_k max(x, 0)^e_k, over
+    the input's texels (tests/reference.py's), float64, written out apart from the kernels."""
+    tx = reference.input_texels(env)
+    x = np.maximum(np.einsum("qa,ja->qj", directions, tx.directions), 0.0)
+    w = sum(c * x**e for e, c in zip(exponents, coefficients)) * tx.solid_angles[None, :]
+    return np.einsum("qj,jc->qc", w, tx.radiance) / w.sum(axis=1)[:, None]
+
+
+@pytest.mark.parametrize("exact", [False, True])
+def test_wide_integer_terms_are_one_polynomial_lobe(exact, rng):
+    """A mixture's wide terms of integer exponent are summed as one polynomial lobe (its band form at
+    the horizon included): every texel of every level is the brute force's, next to a sun and at
+    its horizon, with blocks (GGX_POLYNOMIAL_FAST) and with point taps (GGX_POLYNOMIAL_EXACT)."""
+    sun = np.array([0.3, 0.05, -0.95])
+    env = one_texel_sun(64, 128, sun, peak=1e4)
+    exponents, coefficients = (9.0, 6.0, 5.0, 3.0, 2.0, 1.0), (0.3, 0.02, 0.2, 0.1, 0.05, 0.04)
+    sizes = [16, 4, 1]
+    plan = plan_mixture_chain(input_texels(env), [(np.array(exponents), np.array(coefficients))] * 3, sizes, exact)
+    for level in plan.levels:
+        (part,) = level.components  # every term is wide and of integer exponent: one lobe
+        assert part.poly == (0.0, 0.04, 0.05, 0.1, 0.0, 0.2, 0.02, 0.0, 0.0, 0.3)
+        assert part.exponent == 9.0 and level.weights == (1.0,)
+    chain = prefilter_mixture_chain(
+        input_texels(env), [(np.array(exponents), np.array(coefficients))] * 3, sizes, exact=exact
+    )
+    for level in chain:
+        n = level.shape[1]
+        dirs = reference.cube_directions(n).reshape(-1, 3)
+        want = cubemap.luminance(mixture_by_hand(env, exponents, coefficients, dirs))
+        got = cubemap.luminance(level.reshape(-1, 3).astype(np.float64))
+        rel = np.abs(got - want) / np.maximum(want, PREFILTER_FLOOR * want.max())
+        assert rel.max() < (GGX_POLYNOMIAL_EXACT if exact else GGX_POLYNOMIAL_FAST), (n, rel.max())
 
 
 # -- settings, bake, sidecar, shader --------------------------------------------------------------

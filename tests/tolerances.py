@@ -245,6 +245,10 @@ OCTAHEDRAL_INPUT_VS_LATLONG = 0.02  # the bake of an octahedral map converted fr
 # PREFILTER_FAST_* above, on the same texels
 GGX_FIT = 2.5e-4  # the sum of cosine powers vs the GGX weight, relative, over theta in [0, pi/2), every
 #   alpha of 2- to 10-level chains (lobes.ggx_cosine_powers; measured at most 1.8e-4)
+GGX_POLYNOMIAL_FAST = 5e-4  # a mixture of wide integer powers summed as one polynomial lobe (the fast
+#   chain's blocks and interpolation) vs the brute force, relative luminance, largest per level, a
+#   1e4 sun near a face's horizon (tests/test_prefilter_ggx.py; measured 7.2e-5)
+GGX_POLYNOMIAL_EXACT = 1e-5  # ... the same with exact=True (point taps; measured 7.6e-7: float32 lanes)
 GGX_SMOOTH = 1e-4  # largest second difference along a row of (fast - brute force), relative to the
 #   row's mean, on a smooth sky: no noise (measured 2.4e-5 at most; the brute force's own second
 #   differences are 1e-2 to 5e-2 there, an importance sampler's noise would be of that order)

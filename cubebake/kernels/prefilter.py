@@ -561,7 +561,7 @@ def _band(base, slope, inside, x, xc, qv, k1_scale, inv_e1, ycut):
     return base, slope, inside
 
 
-POLY_DEGREE = 12
+POLY_DEGREE = 9
 """Degree of the polynomial lobes (_poly_lanes): their coefficient arrays have POLY_DEGREE + 1
 entries (zeros above a lobe's own degree). A fixed degree lets LLVM unroll Horner's loop, keep
 the lanes in registers and vectorize across them (a loop to the lobe's own degree through the
