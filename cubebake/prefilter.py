@@ -38,8 +38,8 @@ How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
   own exponent as above (cutoffs, the shared bright split; the sharp ones on the blocks of
   e / MIXTURE_BLOCK_COARSEN), evaluated at every F-th texel and interpolated (bright taps at
   every texel) when it is MIXTURE_SAMPLES_PER_SIGMA samples wide, those samples taken once, at
-  its largest level, and resampled for the smaller ones; the level is
-  sum_k c_k N_k / sum_k c_k A_k.
+  its largest level, and resampled for the smaller ones; its wide terms of integer exponent are
+  one polynomial lobe (:func:`_fuse_polynomial`); the level is sum_k c_k N_k / sum_k c_k A_k.
 * output texels go in SIMD tiles of 4 x 4 sharing one bounding cone, rows of tiles on threads
   (cubebake.kernels._threads; each tile by one call, so results are bit-identical at any thread
   count).

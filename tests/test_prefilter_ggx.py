@@ -163,6 +163,23 @@ def test_ggx_chain_within_the_target(name, size, roughness_map, rng):
 
 
 @pytest.mark.slow
+def test_dark_texels_beside_softboxes():
+    """Every texel of the levels of 16 faces and fewer of a 128-face chain of a dark studio with
+    bright softboxes, where merged bright blocks straddling a texel's horizon had made the
+    darkest texels up to 1.4% wrong (cubebake.prefilter.MIXTURE_POLY_BRIGHT_SHARE)."""
+    texels, truth = texels_of("polyhaven_studio_small_03_1k.hdr")
+    chain, alphas = ggx_chain(texels, 128, "gltf")
+    for level, alpha in zip(chain, alphas):
+        n = level.shape[1]
+        if n > 16:
+            continue
+        want = cubemap.luminance(reference.ggx_reference(truth, float(alpha), reference.cube_directions(n)))
+        got = cubemap.luminance(level.reshape(-1, 3).astype(np.float64))
+        rel = np.abs(got - want) / np.maximum(want, PREFILTER_FLOOR * float(got.max()))
+        assert np.sqrt(np.mean(rel**2)) <= PREFILTER_FAST_RMS and rel.max() <= PREFILTER_FAST_MAX, (n, rel.max())
+
+
+@pytest.mark.slow
 def test_ggx_chain_is_smooth():
     """Noise-free: on a smooth map the level's second differences along a row of texels are the
     brute force's (an importance-sampled sum would add noise of its own at every texel)."""
@@ -210,11 +227,13 @@ def test_interpolated_terms_are_evaluated_once_per_chain():
     first = {}
     for level in plan.levels:
         for part in level.components:
+            if part.poly:  # the wide terms: one polynomial lobe of the level's own coefficients
+                continue
             if part.exponent not in first:
                 first[part.exponent] = part
             elif first[part.exponent].interpolate > 1:
                 assert (part.cos_cut, part.blocks) == (first[part.exponent].cos_cut, first[part.exponent].blocks)
-    assert sum(part.interpolate > 1 for part in first.values()) >= 5
+    assert sum(part.interpolate > 1 for part in first.values()) >= 3
     chain_stats, alone_stats = [], []
     prefilter_mixture_chain(input_texels(env), mixtures, sizes, stats=chain_stats)
     prefilter_mixture_chain(input_texels(env), mixtures[2:], sizes[2:], stats=alone_stats)

@@ -71,7 +71,8 @@ and 1e-7 at 1e-4 of the peak. Relative to the tap's own weight, not to the peak:
 the sky seen through its lobe's tail sets the level's value there, and p(z / 16)^16 had left
 1e-4 of it. Bright cells are cut down to 1e-12 (bright_classes in cubebake.prefilter), where the
 error is 2e-3 of a weight that counts for nothing. Wide lobes reach the horizon, where (2) is
-singular for e < 2: see :func:`_wide_lanes`.
+singular for e < 2: see :func:`_wide_lanes`. A polynomial lobe sum_k c_k max(x, 0)^k (a GGX
+level's wide terms) needs neither: Horner's rule gives it and its derivatives (:func:`_poly_lanes`).
 
 Arrays: taps (T, TAP_FIELDS) float32 (cubebake.kernels.texels); outputs (6, n, n, 3) float32
 (out = N / A) or (6, n, n, 4) float32 (N and A, for levels completed by interpolation).
@@ -581,7 +582,7 @@ def _antiderivative(poly, x):
 def _poly_lanes(buf, taps, index, poly, band):
     """As _wide_lanes for a polynomial lobe w(x) = sum_k poly[k] max(x, 0)^k, k <= POLY_DEGREE
     (a mixture's wide terms of integer exponents fused into one, see
-    cubebake.prefilter.plan_mixture_chain).
+    cubebake.prefilter._fuse_polynomial).
 
     g = w, g' and g'' by Horner's rule (3 POLY_DEGREE multiply-adds per lane, no logarithm or
     exponential), and (2) is exact to second order for a polynomial at any x > 0:
@@ -919,10 +920,10 @@ def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, poly, 
     positive semi-definite; the larger of the luminance's and the solid angle's). Where those
     bounds show the block's spread small on every lane (3 trace Sigma <= x^2 / 4, with 1% to
     spare for float32 rounding) the band form is skipped. A polynomial lobe (poly of length > 0,
-    always wide) takes :func:`_poly_lanes`, and skips the taps that lie behind every lane with
-    their band (x <= (a . m) cos r + sqrt(|m|^2 - (a . m)^2) sin r + sqrt(3 trace Sigma) < 0;
-    the bound holds while the angle from a to m is at least r, and a tap closer than r to a is
-    in front of the tile).
+    always wide) takes :func:`_poly_lanes` and skips a tap when x_max + sqrt(3 trace Sigma) < 0,
+    x_max = (a . m) cos r + sqrt(|m|^2 - (a . m)^2) sin r the largest R . m over the lanes (for m
+    within r of a it is positive and the tap is kept): then x + a < 0 on every lane, band
+    included, and the tap adds exactly 0.
     """
     if wide and poly.shape[0] > 0:
         for index in range(first, end):
