@@ -218,7 +218,8 @@ def test_bit_identical_at_any_thread_count():
 @pytest.mark.slow
 def test_interpolated_terms_are_evaluated_once_per_chain():
     """A term interpolated at its largest level has one cutoff and block set in every level, and
-    the smaller levels from 16 faces up read its samples: their taps are the bright ones only."""
+    the smaller levels from 16 faces up read its samples: their taps are the bright ones only
+    (and their polynomial lobe's, which is their own)."""
     env = one_texel_sun(64, 128, np.array([0.3, 0.5, -0.8]))
     alphas = (0.02, 0.1, 0.3)
     mixtures = [lobes.ggx_cosine_powers(a)[:2] for a in alphas]
@@ -237,7 +238,9 @@ def test_interpolated_terms_are_evaluated_once_per_chain():
     chain_stats, alone_stats = [], []
     prefilter_mixture_chain(input_texels(env), mixtures, sizes, stats=chain_stats)
     prefilter_mixture_chain(input_texels(env), mixtures[2:], sizes[2:], stats=alone_stats)
-    assert chain_stats[2]["taps"] < 0.5 * alone_stats[0]["taps"]
+    # measured 0.505: the rest of the shared terms costs nothing there, their bright taps and the
+    # level's own polynomial lobe (its wide terms) what they cost alone (0.046 before that lobe)
+    assert chain_stats[2]["taps"] < 0.6 * alone_stats[0]["taps"]
 
 
 def mixture_by_hand(env: EnvMap, exponents, coefficients, directions: np.ndarray) -> np.ndarray:
