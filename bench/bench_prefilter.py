@@ -15,7 +15,8 @@ random output texels, and over the 32 output texels nearest the brightest input 
 
 --ggx SIZE instead times the GGX chain (``--lobe ggx``, levels 1 .. M-1: level 0 is the mirror, a
 copy) against the Phong chain of the same size in one run, alternating Phong, GGX, Phong, GGX
-(--repeats pairs, binning included), and prints both medians and their ratio; with
+(--repeats pairs, binning included; --roughness-map gltf or filament), and prints both medians
+and their ratio; with
 --ggx-accuracy SIZE ... also the GGX chain's per-level error against tests/reference.py's
 ggx_reference for both roughness maps (--samples random texels and the 32 next to the sun).
 
@@ -83,6 +84,7 @@ def main() -> None:
     parser.add_argument("--envmap", default=str(ENVMAP))
     parser.add_argument("--ggx", type=int, default=None, metavar="SIZE", help="time GGX against Phong at SIZE")
     parser.add_argument("--ggx-accuracy", type=int, nargs="+", default=None, metavar="SIZE")
+    parser.add_argument("--roughness-map", default="gltf", choices=("gltf", "filament"), help="of --ggx")
     args = parser.parse_args()
 
     import numba
@@ -98,7 +100,7 @@ def main() -> None:
     envmap = layouts.load_envmap(args.envmap)
     if args.ggx is not None or args.ggx_accuracy is not None:
         if args.ggx is not None:
-            ggx_speed(envmap, args.ggx, args.repeats)
+            ggx_speed(envmap, args.ggx, args.repeats, args.roughness_map)
         if args.ggx_accuracy is not None:
             ggx_accuracy(envmap, args.ggx_accuracy, args.samples)
         return
@@ -180,11 +182,11 @@ def ggx_mixtures(size: int, roughness_map: str):
     return [lobes.ggx_cosine_powers(float(a))[:2] for a in alphas], level_sizes(size, mips)[1:], alphas
 
 
-def ggx_speed(envmap, size: int, repeats: int) -> None:
+def ggx_speed(envmap, size: int, repeats: int, roughness_map: str = "gltf") -> None:
     """Phong and GGX chains of ``size`` faces, alternating, median wall times and their ratio."""
     mips = full_chain_length(size)
     exponents, sizes = lobes.level_exponents(mips, "phong"), level_sizes(size, mips)
-    mixtures, ggx_sizes, _ = ggx_mixtures(size, "gltf")
+    mixtures, ggx_sizes, _ = ggx_mixtures(size, roughness_map)
     prefilter.prefilter_chain(input_texels(envmap), exponents, sizes)  # warm: cache loads, fits
     prefilter.prefilter_mixture_chain(input_texels(envmap), mixtures, ggx_sizes)
     phong, ggx = [], []
@@ -201,7 +203,7 @@ def ggx_speed(envmap, size: int, repeats: int) -> None:
             times.append(time.perf_counter() - t0)
             taps[name] = sum(s["taps"] for s in stats)
     p, g = statistics.median(phong), statistics.median(ggx)
-    print(f"{size} faces, {repeats} alternating pairs (binning included):")
+    print(f"{size} faces, {repeats} alternating pairs (binning included), GGX with --roughness-map {roughness_map}:")
     print(f"  phong chain {p:8.3f} s  {taps['phong'] / 1e6:8.1f} Mtaps  (all {[f'{t:.2f}' for t in phong]})")
     print(f"  ggx chain   {g:8.3f} s  {taps['ggx'] / 1e6:8.1f} Mtaps  (all {[f'{t:.2f}' for t in ggx]})")
     print(f"  ratio ggx / phong = {g / p:.2f} (taps {taps['ggx'] / taps['phong']:.2f})")

@@ -255,6 +255,16 @@ def large_table(tmp: str, cache: str) -> None:
     print(f"(warm: minimum of {WARM_RUNS} runs)")
 
 
+EXTRA_RUNS = {
+    # the GGX chain against the Phong chain, in one process, alternated (the GGX lobe's speed target)
+    "bench_prefilter.py": [
+        ["--ggx", "256", "--repeats", "7"],
+        ["--ggx", "256", "--repeats", "7", "--roughness-map", "filament"],
+    ],
+}
+"""Further runs of a bench script, each after its default run."""
+
+
 def main(argv: list[str]) -> int:
     if not ENVMAP.is_file():
         print(f"skipping benchmarks: {ENVMAP} is absent (the team's envmaps live in ../shared/envmaps)")
@@ -263,8 +273,9 @@ def main(argv: list[str]) -> int:
     print(f"# cubebake benchmarks\nmachine: {machine()}")
     if "--cli-only" not in argv:
         for script in sorted((ROOT / "bench").glob("bench_*.py")):
-            print(f"\n## {script.name}", flush=True)
-            subprocess.run([sys.executable, str(script)], check=True, cwd=ROOT)
+            for args in [[]] + EXTRA_RUNS.get(script.name, []):
+                print(f"\n## {' '.join([script.name, *args])}", flush=True)
+                subprocess.run([sys.executable, str(script), *args], check=True, cwd=ROOT)
     sizes = tuple(int(argv[k + 1]) for k, arg in enumerate(argv[:-1]) if arg == "--size") or (256, 512)
     with tempfile.TemporaryDirectory(prefix="cubebake-bench-") as tmp:
         caches = cli_table(tmp, sizes)
