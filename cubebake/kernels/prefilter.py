@@ -909,6 +909,20 @@ def _bright_taps(
     return visited
 
 
+@njit(inline="always", **LANE_JIT)
+def _tap_reach(taps, index, ax, ay, az):
+    """(a . m, sqrt(|m|^2 - (a . m)^2), the larger trace of the tap's two spreads) of tap ``index``
+    and the unit axis a: x = R . m lies within (a . m) cos r -+ sqrt(...) sin r on a tile of
+    radius r (see _run_taps)."""
+    mx = taps[index, 3]
+    my = taps[index, 4]
+    mz = taps[index, 5]
+    am = ax * mx + ay * my + az * mz
+    off_axis = math.sqrt(max(mx * mx + my * my + mz * mz - am * am, 0.0))
+    trace = max(taps[index, 7] + taps[index, 8] + taps[index, 9], taps[index, 26] + taps[index, 27] + taps[index, 28])
+    return am, off_axis, trace
+
+
 @njit(**LANE_JIT)
 def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, poly, ax, ay, az, cos_r, sin_r):
     """Accumulate taps[first:end] into the lane sums of buf with the lane form the lobe needs
@@ -927,29 +941,16 @@ def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, poly, 
     """
     if wide and poly.shape[0] > 0:
         for index in range(first, end):
-            mx = taps[index, 3]
-            my = taps[index, 4]
-            mz = taps[index, 5]
-            am = ax * mx + ay * my + az * mz
-            x_min = am * cos_r - math.sqrt(max(mx * mx + my * my + mz * mz - am * am, 0.0)) * sin_r
-            trace = max(
-                taps[index, 7] + taps[index, 8] + taps[index, 9], taps[index, 26] + taps[index, 27] + taps[index, 28]
-            )
+            am, off_axis, trace = _tap_reach(taps, index, ax, ay, az)
+            x_min = am * cos_r - off_axis * sin_r
             # behind every lane, its band included: it adds exactly 0 (1e-3 to spare for rounding)
-            x_max = am * cos_r + math.sqrt(max(mx * mx + my * my + mz * mz - am * am, 0.0)) * sin_r
-            if x_max + math.sqrt(3.0 * trace) < -1e-3:
+            if am * cos_r + off_axis * sin_r + math.sqrt(3.0 * trace) < -1e-3:
                 continue
             _poly_lanes(buf, taps, index, poly, not (x_min > 0.0 and 3.0 * trace <= 0.2475 * x_min * x_min))
     elif wide:
         for index in range(first, end):
-            mx = taps[index, 3]
-            my = taps[index, 4]
-            mz = taps[index, 5]
-            am = ax * mx + ay * my + az * mz
-            x_min = am * cos_r - math.sqrt(max(mx * mx + my * my + mz * mz - am * am, 0.0)) * sin_r
-            trace = max(
-                taps[index, 7] + taps[index, 8] + taps[index, 9], taps[index, 26] + taps[index, 27] + taps[index, 28]
-            )
+            am, off_axis, trace = _tap_reach(taps, index, ax, ay, az)
+            x_min = am * cos_r - off_axis * sin_r
             if x_min > 0.0 and 3.0 * trace <= 0.2475 * x_min * x_min:
                 _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, False)
             else:
