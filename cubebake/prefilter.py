@@ -730,16 +730,14 @@ def _level_bright(plan: ChainPlan, lp: LevelPlan, made: dict, wide_points: bool 
 
     if plan.bright is None:
         return no_bright_taps(), np.full(CUT_CLASSES, lp.bright_cos_cut)
-    if lp.poly:  # a polynomial lobe: merged blocks for its degree, every tap in front (no cutoff)
-        block = bright_block_size(plan.bright_grid, lp.exponent)
-        block = min(block, lp.bright_block) if lp.bright_block else block
-        if block not in made:
-            made[block] = _bright_taps(plan.bright, plan.bright_grid, block)
-        return made[block], np.zeros(CUT_CLASSES)
     # wide lobes (the band form of the expansion, at the horizon) keep point taps
-    block = 1 if lp.wide and wide_points else bright_block_size(plan.bright_grid, lp.exponent)
+    block = 1 if lp.wide and wide_points and not lp.poly else bright_block_size(plan.bright_grid, lp.exponent)
+    if lp.bright_block:
+        block = min(block, lp.bright_block)
     if block not in made:
         made[block] = _bright_taps(plan.bright, plan.bright_grid, block)
+    if lp.poly:  # a polynomial lobe: merged blocks for its degree, every tap in front (no cutoff)
+        return made[block], np.zeros(CUT_CLASSES)
     records, cells, cell_starts = made[block]
     cells, class_cos = bright_classes(plan.bright, cells, lp.exponent)
     return (records, cells, cell_starts), class_cos
