@@ -13,9 +13,7 @@ the wall time says more about the other processes than about the encoder. Target
 from __future__ import annotations
 
 import argparse
-import os
 import pathlib
-import platform
 import statistics
 import sys
 import tempfile
@@ -23,23 +21,10 @@ import time
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from bench.run import machine  # noqa: E402
+
 ENVMAP = ROOT.parent / "shared" / "envmaps" / "polyhaven_rooitou_park_1k.hdr"
-
-
-def machine() -> str:
-    model = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (
-        f"machine: {model}; {os.cpu_count()} logical CPUs; load average {load:.2f}; Python {platform.python_version()}"
-    )
 
 
 def float_chain(envmap: pathlib.Path, size: int) -> list:
@@ -80,7 +65,7 @@ def main() -> None:
     except Exception as exc:  # the optional encoder is not installed
         print(f"bench_bc6h: skipped, {exc}")
         return
-    print(machine())
+    print(f"machine: {machine()}")
     levels = float_chain(args.envmap, args.size)
     threads = min(2, numba.config.NUMBA_NUM_THREADS)
     print(

@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import os
 import pathlib
-import platform
 import resource
 import statistics
 import sys
@@ -45,6 +44,7 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from bench.run import machine  # noqa: E402
 from cubebake import cubemap, layouts, lobes, prefilter  # noqa: E402
 from cubebake.settings import full_chain_length, level_sizes  # noqa: E402
 from cubebake.texels import input_texels  # noqa: E402
@@ -52,16 +52,6 @@ from tests import reference  # noqa: E402
 
 ENVMAP = ROOT.parent / "shared" / "envmaps" / "polyhaven_rooitou_park_1k.hdr"
 NEAR = 32
-
-
-def cpu_model() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def errors(level: np.ndarray, exponent: float, truth, picks: np.ndarray) -> tuple[float, float]:
@@ -91,11 +81,7 @@ def main() -> None:
 
     if args.threads:
         numba.set_num_threads(args.threads)
-    print(f"machine : {cpu_model()}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}")
-    print(
-        f"python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}, "
-        f"threads {numba.get_num_threads()}"
-    )
+    print(f"machine : {machine()}")
     print(f"envmap  : {args.envmap}")
     envmap = layouts.load_envmap(args.envmap)
     if args.ggx is not None or args.ggx_accuracy is not None:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import os
 import pathlib
-import platform
 import sys
 import time
 
@@ -24,25 +23,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-
-def machine() -> str:
-    import numba
-
-    model = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (
-        f"machine: {model}; {os.cpu_count()} logical CPUs; load average {load:.2f}; "
-        f"Python {platform.python_version()}; numpy {np.__version__}; numba {numba.__version__} "
-        f"({numba.get_num_threads()} threads)"
-    )
+from bench.run import machine  # noqa: E402
 
 
 def sun_and_sky(n: int) -> np.ndarray:
@@ -80,7 +61,7 @@ def main() -> int:
         numba.set_num_threads(args.threads)
     from cubebake import sh
 
-    print(machine())
+    print(f"machine: {machine()}")
     faces = sun_and_sky(args.size)
     t0 = time.perf_counter()
     coeffs = sh.project_sh(faces)

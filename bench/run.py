@@ -41,9 +41,12 @@ def machine() -> str:
     except OSError:
         pass
     import numba
+    import numpy as np
 
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return (
-        f"{cpu}; {os.cpu_count()} cores; Python {platform.python_version()}; numba {numba.__version__}; "
+        f"{cpu}; {os.cpu_count()} cores; load average {load:.2f}; Python {platform.python_version()}; "
+        f"numpy {np.__version__}; numba {numba.__version__} ({numba.get_num_threads()} threads); "
         f"{platform.system()} {platform.release()}"
     )
 
