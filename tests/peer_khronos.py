@@ -53,19 +53,6 @@ cubebake reads it at u = 1/2 - atan2(x, z) / (2 pi)."""
 _KTX2_ID = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
 _VK_R32G32B32A32_SFLOAT = 109
 
-# (c, u, v) of each face, direction(s, t) = c + s u + t v: the D3D / OpenGL table
-_FACES = np.array(
-    [
-        [[1, 0, 0], [0, 0, -1], [0, -1, 0]],
-        [[-1, 0, 0], [0, 0, 1], [0, -1, 0]],
-        [[0, 1, 0], [1, 0, 0], [0, 0, 1]],
-        [[0, -1, 0], [1, 0, 0], [0, 0, -1]],
-        [[0, 0, 1], [1, 0, 0], [0, -1, 0]],
-        [[0, 0, -1], [-1, 0, 0], [0, -1, 0]],
-    ],
-    dtype=np.int64,
-)
-
 
 @dataclass(frozen=True)
 class PeerChain:
@@ -175,7 +162,7 @@ def face_texels(directions: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray,
     axis = np.argmax(np.abs(d), axis=-1)
     negative = np.take_along_axis(d, axis[..., None], -1)[..., 0] < 0
     face = 2 * axis + negative
-    c, u, v = (_FACES[face, k] for k in range(3))
+    c, u, v = (reference.FACES[face, k] for k in range(3))  # the D3D / OpenGL face table
     major = np.sum(d * c, axis=-1)
     s = np.sum(d * u, axis=-1) / major
     t = np.sum(d * v, axis=-1) / major
@@ -194,14 +181,7 @@ def to_cubebake(level: np.ndarray, to_sampler: np.ndarray = TO_SAMPLER) -> np.nd
     ):
         raise ValueError("to_sampler must be a signed permutation matrix")
     n = level.shape[1]
-    c = (np.arange(n) + 0.5) * 2.0 / n - 1.0
-    f = _FACES.astype(np.float64)
-    d = (
-        f[:, None, None, 0]
-        + c[None, None, :, None] * f[:, None, None, 1]
-        + c[None, :, None, None] * f[:, None, None, 2]
-    )
-    face, row, col = face_texels(d @ a.T.astype(np.float64), n)
+    face, row, col = face_texels(reference.cube_directions(n) @ a.T.astype(np.float64), n)
     return level[face, row, col]
 
 

@@ -38,7 +38,7 @@ import numpy as np
 from numba import njit, prange
 
 # (c, u, v) of each face: direction(s, t) = c + s u + t v (the D3D / OpenGL table, written out again)
-_FACES = np.array(
+FACES = np.array(
     [
         [[1, 0, 0], [0, 0, -1], [0, -1, 0]],
         [[-1, 0, 0], [0, 0, 1], [0, -1, 0]],
@@ -77,9 +77,9 @@ def cube_directions(n: int) -> np.ndarray:
     """(6, n, n, 3) unit texel-centre directions of an n-face cube."""
     c = (np.arange(n) + 0.5) * 2.0 / n - 1.0
     d = (
-        _FACES[:, None, None, 0]
-        + c[None, None, :, None] * _FACES[:, None, None, 1]
-        + c[None, :, None, None] * _FACES[:, None, None, 2]
+        FACES[:, None, None, 0]
+        + c[None, None, :, None] * FACES[:, None, None, 1]
+        + c[None, :, None, None] * FACES[:, None, None, 2]
     )
     return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
