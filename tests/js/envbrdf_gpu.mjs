@@ -10,18 +10,12 @@
 //        the uniform name of its sampler2D}]}] }
 // OUT: { "renderer", "rgba": [per table, per shader: float32 RGBA of every grid pixel, row 0 first] }
 import fs from 'node:fs';
-import { chromium } from 'playwright-core';
+import { launchBrowser } from './browser.mjs';
 
 const [jobPath, outPath] = process.argv.slice(2);
 const job = JSON.parse(fs.readFileSync(jobPath, 'utf8'));
 
-const browser = await chromium.launch({
-  executablePath: process.env.CUBEBAKE_CHROMIUM || '/usr/bin/chromium',
-  headless: true,
-  args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
-         '--disable-background-networking', '--disable-component-update', '--disable-sync',
-         '--no-first-run', '--disable-quic', '--disable-extensions'],
-});
+const browser = await launchBrowser();
 let exitCode = 0;
 try {
   const page = await browser.newPage();
