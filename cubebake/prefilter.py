@@ -749,32 +749,22 @@ def filter_level(taps: TapSet, lp: LevelPlan, bright=None) -> tuple[np.ndarray, 
     over ``taps`` and the bright taps ``bright`` ((records, cells,
     cell_starts), class_cos) at every output texel centre, or, with ``lp.interpolate`` = F > 1,
     at every F-th texel (with an apron of INTERPOLATE_POINTS / 2 samples) and interpolated in
-    between (:func:`interpolate_sums`), the bright taps then summed at every texel."""
+    between (:func:`interpolate_sums`, as :func:`component_sums` does), the bright taps then
+    summed at every texel."""
+    if lp.interpolate > 1:
+        sums, visited = component_sums(taps, lp, bright)
+        return divide_sums(sums), visited
     from .kernels import prefilter as kernels
     from .kernels.prefilter import CUT_CLASSES
 
-    no_bright = no_bright_taps()
-    bright_taps, class_cos = bright if bright is not None else (no_bright, np.full(CUT_CLASSES, lp.bright_cos_cut))
-    lobe = lp.kernel_lobe
+    bright_taps, class_cos = (
+        bright if bright is not None else (no_bright_taps(), np.full(CUT_CLASSES, lp.bright_cos_cut))
+    )
+    size = lp.size
     tap_set = (taps.records, taps.starts, taps.edges, taps.margin)
-    axes = cubemap.FACE_AXES
-    size, factor = lp.size, lp.interpolate
-    if factor <= 1:
-        out, tile_taps = kernels.filter_level(
-            tap_set, (axes, size, 1.0 / size - 1.0, 2.0 / size), lobe, (*bright_taps, class_cos)
-        )
-        return out, int(tile_taps.sum()) * kernels.LANES
-    apron = INTERPOLATE_POINTS // 2
-    coarse_grid = _coarse_grid(axes, size, factor, apron)
-    coarse, tile_taps = kernels.filter_level(tap_set, coarse_grid, lobe, (*no_bright, class_cos), divide=False)
-    visited = int(tile_taps.sum()) * kernels.LANES
-    sun = None
-    if bright_taps is not no_bright:
-        no_taps = (no_bright[0], np.zeros(1, np.int64), np.zeros(1), 0.0)
-        grid = (axes, size, 1.0 / size - 1.0, 2.0 / size)
-        sun, tile_taps = kernels.filter_level(no_taps, grid, lobe, (*bright_taps, class_cos), divide=False)
-        visited += int(tile_taps.sum()) * kernels.LANES
-    return divide_sums(interpolate_sums(coarse, size, factor, apron, add_to=sun)), visited
+    grid = (cubemap.FACE_AXES, size, 1.0 / size - 1.0, 2.0 / size)
+    out, tile_taps = kernels.filter_level(tap_set, grid, lp.kernel_lobe, (*bright_taps, class_cos))
+    return out, int(tile_taps.sum()) * kernels.LANES
 
 
 def filter_chain_at(plan: ChainPlan, sums, texels: InputTexels, grids) -> list[list[np.ndarray]]:
