@@ -218,23 +218,8 @@ def write_exr_cube(path: str | os.PathLike, levels, half: bool = True, given: in
     if path.suffix.lower() != ".exr":
         raise OutputError("an OpenEXR cube map must be named .exr", path=path, fix="name the output .exr")
     images = exr_cube_level_images(levels)
-    oiio = _oiio()
-    c = images[0].shape[2]
-    names = ("R", "G", "B", "A")[:c]
-
-    def spec_for(img):
-        spec = oiio.ImageSpec(img.shape[1], img.shape[0], c, "half" if half else "float")
-        spec.channelnames = names
-        spec.tile_width = TILE
-        spec.tile_height = TILE
-        spec.attribute("compression", CUBE_COMPRESSION)
-        spec.attribute("DateTime", "")  # no capDate timestamp: same arrays, same bytes
-        spec.attribute("textureformat", "CubeFace Environment")
-        spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN
-        spec.attribute(LEVELS_ATTRIBUTE, len(levels) if given is None else int(given))
-        return spec
-
-    _write_mip_levels(path, images, spec_for)
+    count = len(levels) if given is None else int(given)
+    _write_mip_levels(path, images, lambda img: _level_spec(img, half, "CubeFace Environment", count))
 
 
 def read_exr_cube(path: str | os.PathLike) -> list[np.ndarray]:
@@ -334,24 +319,32 @@ def write_exr_mipmapped(
             raise ValueError(
                 f"write_exr_mipmapped: level {m} is {img.shape}, expected {(max(h >> m, 1), max(w >> m, 1), c)}"
             )
-    oiio = _oiio()
-    names = ("R", "G", "B", "A")[:c]
+    count = len(images) if given is None else int(given)
 
     def spec_for(img):
-        spec = oiio.ImageSpec(img.shape[1], img.shape[0], c, "half" if half else "float")
-        spec.channelnames = names
-        spec.tile_width = TILE
-        spec.tile_height = TILE
-        spec.attribute("compression", CUBE_COMPRESSION)
-        spec.attribute("DateTime", "")
-        spec.attribute("textureformat", "Plain Texture")
-        spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN
-        spec.attribute(LEVELS_ATTRIBUTE, len(images) if given is None else int(given))
+        spec = _level_spec(img, half, "Plain Texture", count)
         if gutter is not None:
             spec.attribute(OCTAHEDRAL_ATTRIBUTE, int(gutter))
         return spec
 
     _write_mip_levels(path, images, spec_for)
+
+
+def _level_spec(img: np.ndarray, half: bool, textureformat: str, given: int):
+    """The ImageSpec of one MIP level (H, W, C) of the files written here: tiled, CUBE_COMPRESSION,
+    ROUND_DOWN, no capDate timestamp (same arrays, same bytes), ``textureformat`` and the
+    ``cubebake:levels`` count ``given``."""
+    oiio = _oiio()
+    spec = oiio.ImageSpec(img.shape[1], img.shape[0], img.shape[2], "half" if half else "float")
+    spec.channelnames = ("R", "G", "B", "A")[: img.shape[2]]
+    spec.tile_width = TILE
+    spec.tile_height = TILE
+    spec.attribute("compression", CUBE_COMPRESSION)
+    spec.attribute("DateTime", "")
+    spec.attribute("textureformat", textureformat)
+    spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN
+    spec.attribute(LEVELS_ATTRIBUTE, given)
+    return spec
 
 
 def _write_mip_levels(path, images, spec_for) -> None:
