@@ -10,15 +10,12 @@
 //        the uniform name of its sampler2D}]}] }
 // OUT: { "renderer", "rgba": [per table, per shader: float32 RGBA of every grid pixel, row 0 first] }
 import fs from 'node:fs';
-import { launchBrowser } from './browser.mjs';
+import { runOnPage } from './browser.mjs';
 
 const [jobPath, outPath] = process.argv.slice(2);
 const job = JSON.parse(fs.readFileSync(jobPath, 'utf8'));
 
-const browser = await launchBrowser();
-let exitCode = 0;
-try {
-  const page = await browser.newPage();
+await runOnPage(async (page) => {
   await page.setContent('<canvas id="c" width="1" height="1"></canvas>');
   const out = await page.evaluate((job) => {
     const gl = document.getElementById('c').getContext('webgl2', { antialias: false });
@@ -76,10 +73,4 @@ try {
     return { renderer: gl.getParameter(gl.RENDERER), rgba: results };
   }, job);
   fs.writeFileSync(outPath, JSON.stringify(out));
-} catch (e) {
-  process.stderr.write(String(e && e.stack || e) + '\n');
-  exitCode = 1;
-} finally {
-  await browser.close();
-}
-process.exit(exitCode);
+});

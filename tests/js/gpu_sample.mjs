@@ -11,7 +11,7 @@ import fs from 'node:fs';
 import http from 'node:http';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
-import { launchBrowser } from './browser.mjs';
+import { runOnPage } from './browser.mjs';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const [manifestPath, outPath] = process.argv.slice(2);
@@ -36,10 +36,7 @@ const server = http.createServer((req, res) => {
 await new Promise((resolve) => server.listen(0, '127.0.0.1', resolve));
 const origin = `http://127.0.0.1:${server.address().port}`;
 
-const browser = await launchBrowser();
-let exitCode = 0;
-try {
-  const page = await browser.newPage();
+await runOnPage(async (page) => {
   const errors = [];
   page.on('pageerror', (e) => errors.push(String(e)));
   page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
@@ -61,11 +58,4 @@ try {
     out.jobs[job.id] = await page.evaluate(([j, a]) => window.runJob(j, a), [job, manifest.axes]);
   }
   fs.writeFileSync(outPath, JSON.stringify(out));
-} catch (e) {
-  process.stderr.write(String(e && e.stack || e) + '\n');
-  exitCode = 1;
-} finally {
-  await browser.close();
-  server.close();
-}
-process.exit(exitCode);
+}, () => server.close());
