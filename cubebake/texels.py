@@ -440,13 +440,13 @@ def point_taps(texels: InputTexels, cells: int, bright: BrightTexels | None = No
     edges = block_edges(cells)
     cell_of = np.empty(order.shape[0], dtype=np.int64)
     run_rows(kernels.point_cells_rows, 6, *geometry, order, starts, edges, cell_of)
-    rank = np.empty(order.shape[0], dtype=np.int64)
-    rank[np.argsort(cell_of, kind="stable")] = np.arange(order.shape[0])
-    taps = np.empty((order.shape[0], kernels.TAP_FIELDS), dtype=np.float32)
-    kernels.point_taps_fill(texels.pixels, *geometry, order, starts, *_bright_lists(texels, bright), rank, taps)
     counts = np.bincount(cell_of, minlength=6 * cells * cells)
     cell_starts = np.zeros(6 * cells * cells + 1, dtype=np.int64)
     np.cumsum(counts, out=cell_starts[1:])
+    rank = np.empty(order.shape[0], dtype=np.int64)
+    kernels.stable_ranks(cell_of, cell_starts, rank)
+    taps = np.empty((order.shape[0], kernels.TAP_FIELDS), dtype=np.float32)
+    kernels.point_taps_fill(texels.pixels, *geometry, order, starts, *_bright_lists(texels, bright), rank, taps)
     return taps, cell_starts
 
 

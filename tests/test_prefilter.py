@@ -485,6 +485,22 @@ def test_block_sums_hold_every_texel_once(kind, rotate_y, mirror_x):
             np.testing.assert_allclose(moments[:, c, a], want, rtol=max(rtol, 1e-10), atol=1e-14)
 
 
+@pytest.mark.parametrize("items, keys", [(1, 1), (1000, 7), (20000, 30000)])
+def test_point_taps_keep_input_order_within_a_cell(items, keys):
+    """point_taps orders the texels by cell, ties in input order, by one counting pass
+    (kernels.texels.stable_ranks): the ranks of a stable sort."""
+    from cubebake.kernels.texels import stable_ranks
+
+    cell = np.random.default_rng(items).integers(0, keys, items)
+    starts = np.zeros(keys + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cell, minlength=keys), out=starts[1:])
+    rank = np.empty(items, dtype=np.int64)
+    stable_ranks(cell, starts, rank)
+    want = np.empty(items, dtype=np.int64)
+    want[np.argsort(cell, kind="stable")] = np.arange(items)
+    np.testing.assert_array_equal(rank, want)
+
+
 @pytest.mark.slow
 def test_bright_split_conserves_the_energy_and_clamps_the_rest():
     from cubebake import prefilter

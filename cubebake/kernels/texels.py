@@ -493,6 +493,18 @@ def point_cells_rows(code, width, rows, cols, grid, face_axes, transform, order,
 
 
 @njit(**JIT)
+def stable_ranks(keys, starts, rank):
+    """rank[i] = the position of item i when the items are ordered by keys (K',) int64, ties in
+    item order: starts (C + 1,) int64 the first position of each key (the cumulative counts).
+    The ranks of a stable argsort, by one counting pass."""
+    nxt = starts[:-1].copy()
+    for i in range(keys.shape[0]):
+        k = keys[i]
+        rank[i] = nxt[k]
+        nxt[k] += 1
+
+
+@njit(**JIT)
 def point_taps_fill(
     pixels,
     code,
