@@ -36,10 +36,12 @@ How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
 * a GGX level (:class:`MixturePlan`, :func:`prefilter_mixture_chain`) is the positive sum of
   cosine powers of :func:`cubebake.lobes.ggx_cosine_powers`; each component is a level of its
   own exponent as above (cutoffs, the shared bright split; the sharp ones on the blocks of
-  e / MIXTURE_BLOCK_COARSEN), evaluated at every F-th texel and interpolated (bright taps at
-  every texel) when it is MIXTURE_SAMPLES_PER_SIGMA samples wide, those samples taken once, at
-  its largest level, and resampled for the smaller ones; its wide terms of integer exponent are
-  one polynomial lobe (:func:`_fuse_polynomial`); the level is sum_k c_k N_k / sum_k c_k A_k.
+  e / MIXTURE_BLOCK_COARSEN, 1.5 times coarser from MIXTURE_LARGE_SIZE faces, or on point taps
+  where those blocks would hold few texels), evaluated at every F-th texel and interpolated
+  (bright taps at every texel) when it is MIXTURE_SAMPLES_PER_SIGMA samples wide, those samples
+  taken once, at its largest level, and resampled for the smaller ones; its wide terms of
+  integer exponent are one polynomial lobe (:func:`_fuse_polynomial`), its sharpest terms on
+  point taps one ladder lobe (:func:`_fuse_ladder`); the level is sum_k c_k N_k / sum_k c_k A_k.
 * output texels go in SIMD tiles of 4 x 4 sharing one bounding cone, rows of tiles on threads
   (cubebake.kernels._threads; each tile by one call, so results are bit-identical at any thread
   count).
@@ -158,6 +160,18 @@ MIXTURE_BLOCK_COARSEN = 2.0
 lobe BLOCK_LOBE_RATIO sqrt(MIXTURE_BLOCK_COARSEN) blocks wide), the set of the next term down
 the fit's ladder (see docs/accuracy-and-speed.md, the GGX section, for the measured figures)."""
 
+MIXTURE_LARGE_SIZE = 64
+"""Levels of at least this face size, where the sharp terms cost most of a chain (the 128-face
+level of a 256-face chain: 83 of its 127 M taps), ..."""
+
+MIXTURE_LARGE_COARSEN = 1.5
+"""... read their sharp components' blocks of exponent e / (MIXTURE_LARGE_COARSEN
+MIXTURE_BLOCK_COARSEN), 1.39 lobe widths a block: the 256-face gltf chain of rooitou_park from
+127 to 100 M taps, 2.1 to 1.75 times the Phong chain; the worst level over five photographed
+maps, 32 to 512 faces, both roughness maps, from 0.09% / 0.30% to 0.16% / 0.44% (RMS /
+maximum; docs/accuracy-and-speed.md). In every level the factor 3 gave 0.16% / 0.58%, the
+worst at the 16- and 32-face levels, which cost little: they keep MIXTURE_BLOCK_COARSEN."""
+
 MIXTURE_COARSEN_SHARE = 0.02
 """... and those of share f_k < MIXTURE_COARSEN_SHARE of the level's weight (see
 MIXTURE_MAX_CUTOFF) the set of e / (MIXTURE_BLOCK_COARSEN sqrt(MIXTURE_COARSEN_SHARE / f_k))
@@ -172,6 +186,14 @@ the rest, has an edge that a block wider than the lobe straddles)."""
 MIXTURE_SNAP = 1.25
 """... and a coarsened term's blocks are rounded down to a set another term reads if one is at
 most this factor coarser (see plan_mixture_chain)."""
+
+MIXTURE_POINT_BLOCK_TEXELS = 6.0
+"""A mixture's sharp term reads the input's texels as point taps (B = 0) where its blocks would
+hold fewer than this many texels on average (the phong and blinn chains: fewer than one). On a
+1k input, filament's 128-face level of a 256-face chain read 252, 178 and 146 blocks per side
+(1.4 to 4.1 texels a block): their finest set's quarters outnumbered the texels, 0.2 s of
+binning and 0.08 s of taps; as point taps they join the sharper terms' ladder lobe (see
+_fuse_ladder), which reads them in one pass. 2 and 8 texels were slower."""
 
 MIXTURE_MIN_BLOCKS = 16
 """Blocks per face side of a mixture's sharp components are never fewer than this (MIN_BLOCKS =
@@ -224,7 +246,9 @@ class LevelPlan:
     sum_k c_k max(x, 0)^k (a mixture's fused wide terms, see plan_mixture_chain; exponent is
     then its degree D, which sets the blocks, the interpolation and the bright blocks);
     bright_block : 0, or the largest merged bright block of a polynomial lobe
-    (MIXTURE_POLY_BRIGHT_BLOCK).
+    (MIXTURE_POLY_BRIGHT_BLOCK); ladder : () for the lobe x^e, else the coefficients c_0 .. c_(K-1)
+    of a ladder lobe sum_k c_k x^(e_k), e_0 = exponent, e_(k+1) = 2 e_k - 1 (a mixture's sharpest
+    terms on point taps, see _fuse_ladder).
     """
 
     size: int
@@ -238,19 +262,26 @@ class LevelPlan:
     interpolate: int = 1
     poly: tuple = ()
     bright_block: int = 0
+    ladder: tuple = ()
 
     @property
     def points(self) -> bool:
         return self.blocks == 0
 
     @property
+    def sharpest(self) -> float:
+        """The largest exponent of the lobe: e_K-1 = 2^(K-1) (e - 1) + 1 of a ladder of K terms, else e."""
+        return 2.0 ** (len(self.ladder) - 1) * (self.exponent - 1.0) + 1.0 if self.ladder else self.exponent
+
+    @property
     def kernel_lobe(self) -> tuple:
-        """The ``lobe`` tuple of :func:`cubebake.kernels.prefilter.filter_level` (a polynomial's
-        coefficients padded with zeros to the kernel's POLY_DEGREE)."""
+        """The ``lobe`` tuple of :func:`cubebake.kernels.prefilter.filter_level` (a polynomial's or
+        a ladder's coefficients padded with zeros to the kernel's POLY_DEGREE)."""
         from .kernels.prefilter import POLY_DEGREE
 
-        poly = np.zeros(POLY_DEGREE + 1 if self.poly else 0)
-        poly[: len(self.poly)] = self.poly
+        coefficients = self.poly or self.ladder
+        poly = np.zeros(POLY_DEGREE + 1 if coefficients else 0)
+        poly[: len(coefficients)] = coefficients
         return (self.exponent, self.cos_cut, self.wide, self.moments, poly)
 
 
@@ -267,15 +298,18 @@ class ChainPlan:
     bright_grid: int
 
 
-def block_plan(texel_count: int, exponent: float, exact: bool = False, min_blocks: int = MIN_BLOCKS) -> int:
+def block_plan(
+    texel_count: int, exponent: float, exact: bool = False, min_blocks: int = MIN_BLOCKS, point_texels: float = 1.0
+) -> int:
     """Blocks per face side of a level of lobe exponent ``exponent`` filtered from an input of
     ``texel_count`` texels: the fewest equal-angle blocks whose angle pi / (2 blocks) is at most
     BLOCK_LOBE_RATIO / sqrt(e), and at least min_blocks; 0 (the input's texels themselves) when
-    exact or when there would be at least as many blocks (6 B^2) as texels."""
+    exact or when the blocks would hold fewer than ``point_texels`` texels each on average
+    (6 B^2 point_texels >= texels)."""
     if exact:
         return 0
     blocks = max(math.ceil(0.5 * math.pi * math.sqrt(exponent) / BLOCK_LOBE_RATIO), min_blocks)
-    return 0 if 6 * blocks * blocks >= texel_count else blocks
+    return 0 if 6 * blocks * blocks * point_texels >= texel_count else blocks
 
 
 def point_cells(texel_count: int) -> int:
@@ -416,9 +450,13 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
                 change["blocks"] = block_plan(count, lp.exponent, exact, MIXTURE_MIN_BLOCKS_WIDE) or lp.blocks
             elif not exact:
                 coarsen = MIXTURE_BLOCK_COARSEN * min(max(1.0, math.sqrt(MIXTURE_COARSEN_SHARE / share)), 16.0)
-                change["blocks"] = block_plan(count, lp.exponent / coarsen, exact, MIXTURE_MIN_BLOCKS)
+                if lp.size >= MIXTURE_LARGE_SIZE:
+                    coarsen *= MIXTURE_LARGE_COARSEN
+                change["blocks"] = block_plan(
+                    count, lp.exponent / coarsen, exact, MIXTURE_MIN_BLOCKS, MIXTURE_POINT_BLOCK_TEXELS
+                )
                 change["moments"] = change["blocks"] > 0
-                if coarsen > MIXTURE_BLOCK_COARSEN:
+                if share < MIXTURE_COARSEN_SHARE:
                     coarsened.add((len(levels), len(parts)))
             parts.append(dataclasses.replace(lp, **change))
         k += len(exponents)
@@ -432,10 +470,68 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
             levels[i][j] = dataclasses.replace(levels[i][j], blocks=max(near))
     plans = []
     for parts, coefficients, shares, n in zip(levels, (c for _, c in mixtures), level_shares, sizes):
-        weights, parts = _fuse_polynomial([float(c) for c in coefficients], parts, shares)
+        shared = {e for e, cutoff in shared_cutoff.items() if cutoff is not None}
+        weights, parts = _fuse_ladder([float(c) for c in coefficients], parts, shared)
+        weights, parts = _fuse_polynomial(weights, parts, shares)
         plans.append(MixturePlan(size=int(n), weights=tuple(weights), components=tuple(parts)))
-    used = {part.blocks for level in plans for part in level.components if part.blocks > 0}
-    return dataclasses.replace(base, levels=tuple(plans), block_sets=tuple(sorted(used)))
+    used = {part.blocks for level in plans for part in level.components}
+    return dataclasses.replace(
+        base,
+        levels=tuple(plans),
+        block_sets=tuple(sorted(used - {0})),
+        point_cells=point_cells(count) if 0 in used else 0,
+    )
+
+
+def _fuse_ladder(weights: list, parts: list, shared: set) -> tuple[list, list]:
+    """A mixture level's point-tap components evaluated at every texel (F = 1) whose exponents
+    double (e_(k+1) = 2 e_k - 1, as lobes.ggx_cosine_powers makes them) fused in runs of at
+    most the kernels' LADDER_TERMS into one ladder lobe of weight 1 (LevelPlan.ladder, in place
+    of its first term): one pass over the point taps in place of one per term, one logarithm and
+    exponential per tap and one multiplication per further term
+    (cubebake.kernels.prefilter._ladder_lanes). It is cut where its widest term is (the others
+    keep more of their tails than their own cutoffs would). The exponents in ``shared`` (whose
+    samples a larger level keeps for the smaller ones, see _filter_mixture) are left alone.
+    Returns the new (weights, parts)."""
+    from .kernels.prefilter import LADDER_TERMS
+
+    order = sorted(
+        (
+            i
+            for i, part in enumerate(parts)
+            if part.points and not part.wide and part.interpolate == 1 and part.exponent not in shared
+        ),
+        key=lambda i: parts[i].exponent,
+    )
+    runs, run = [], []
+    for i in order:
+        if run and (len(run) == LADDER_TERMS or parts[i].exponent != 2.0 * parts[run[-1]].exponent - 1.0):
+            runs.append(run)
+            run = []
+        run.append(i)
+    runs.append(run)
+    runs = [r for r in runs if len(r) > 1]
+    if not runs:
+        return weights, parts
+    first = {min(r): r for r in runs}
+    fused = {i for r in runs for i in r}
+    new_weights, new_parts = [], []
+    for i, part in enumerate(parts):
+        if i in first:
+            run = first[i]
+            new_parts.append(
+                dataclasses.replace(
+                    parts[run[0]],
+                    cos_cut=min(parts[j].cos_cut for j in run),
+                    bright_cos_cut=min(parts[j].bright_cos_cut for j in run),
+                    ladder=tuple(weights[j] for j in run),
+                )
+            )
+            new_weights.append(1.0)
+        elif i not in fused:
+            new_parts.append(part)
+            new_weights.append(weights[i])
+    return new_weights, new_parts
 
 
 def _fuse_polynomial(weights: list, parts: list, shares) -> tuple[list, list]:
@@ -607,8 +703,8 @@ def _filter_mixture(
         if part.blocks not in tap_sets:
             tap_sets[part.blocks] = _tap_set(plan, sums, texels, part)
         bright = _level_bright(plan, part, bright_sets, wide_points=False)
-        # a polynomial lobe's coefficients are the level's own: its samples are not shared
-        held = None if part.poly else shared
+        # a polynomial's or a ladder's coefficients are the level's own: its samples are not shared
+        held = None if part.poly or part.ladder else shared
         part_sums, taps = component_sums(tap_sets[part.blocks], part, bright, held, pending, c)
         visited += taps
         if part_sums is None:
@@ -731,7 +827,7 @@ def _level_bright(plan: ChainPlan, lp: LevelPlan, made: dict, wide_points: bool 
     if plan.bright is None:
         return no_bright_taps(), np.full(CUT_CLASSES, lp.bright_cos_cut)
     # wide lobes (the band form of the expansion, at the horizon) keep point taps
-    block = 1 if lp.wide and wide_points and not lp.poly else bright_block_size(plan.bright_grid, lp.exponent)
+    block = 1 if lp.wide and wide_points and not lp.poly else bright_block_size(plan.bright_grid, lp.sharpest)
     if lp.bright_block:
         block = min(block, lp.bright_block)
     if block not in made:

@@ -25,6 +25,8 @@ from tests.test_prefilter import one_texel_sun, sky
 from tests.test_shader import glslang, sample_coeffs
 from tests.tolerances import (
     GGX_FIT,
+    GGX_LADDER_EXACT,
+    GGX_LADDER_FAST,
     GGX_POLYNOMIAL_EXACT,
     GGX_POLYNOMIAL_FAST,
     GGX_SMOOTH,
@@ -228,7 +230,7 @@ def test_interpolated_terms_are_evaluated_once_per_chain():
     first = {}
     for level in plan.levels:
         for part in level.components:
-            if part.poly:  # the wide terms: one polynomial lobe of the level's own coefficients
+            if part.poly or part.ladder:  # the wide terms, the sharpest: lobes of the level's own coefficients
                 continue
             if part.exponent not in first:
                 first[part.exponent] = part
@@ -276,6 +278,35 @@ def test_wide_integer_terms_are_one_polynomial_lobe(exact, rng):
         got = cubemap.luminance(level.reshape(-1, 3).astype(np.float64))
         rel = np.abs(got - want) / np.maximum(want, PREFILTER_FLOOR * want.max())
         assert rel.max() < (GGX_POLYNOMIAL_EXACT if exact else GGX_POLYNOMIAL_FAST), (n, rel.max())
+
+
+@pytest.mark.parametrize("exact", [False, True])
+def test_sharp_point_terms_are_ladder_lobes(exact):
+    """A mixture's sharp terms on point taps whose exponents double (e_(k+1) = 2 e_k - 1) are summed
+    as ladder lobes of at most LADDER_TERMS terms (one exponential per tap, the sharper powers by
+    squaring): every texel of every level is the brute force's, beside a 1e4 sun."""
+    from cubebake.kernels.prefilter import LADDER_TERMS
+
+    env = one_texel_sun(64, 128, np.array([0.3, 0.5, -0.8]), peak=1e4)
+    exponents = np.array([2.0**k + 1.0 for k in range(8, 15)])  # 257 .. 16385
+    coefficients = np.array([0.5, 2.0, 5.0, 9.0, 6.0, 3.0, 0.4])
+    sizes = [32, 16]
+    mixtures = [(exponents, coefficients)] * len(sizes)
+    plan = plan_mixture_chain(input_texels(env), mixtures, sizes, exact)
+    for level in plan.levels:
+        ladders = [part for part in level.components if part.ladder]
+        assert all(part.points for part in level.components)  # 8192 texels: too few for blocks
+        assert [len(part.ladder) for part in ladders] == [LADDER_TERMS, len(exponents) - LADDER_TERMS]
+        assert [part.exponent for part in ladders] == [257.0, 2.0**13 + 1.0]
+        assert ladders[0].ladder + ladders[1].ladder == tuple(coefficients) and level.weights == (1.0, 1.0)
+    chain = prefilter_mixture_chain(input_texels(env), mixtures, sizes, exact=exact)
+    for level in chain:
+        n = level.shape[1]
+        dirs = reference.cube_directions(n).reshape(-1, 3)
+        want = cubemap.luminance(mixture_by_hand(env, exponents, coefficients, dirs))
+        got = cubemap.luminance(level.reshape(-1, 3).astype(np.float64))
+        rel = np.abs(got - want) / np.maximum(want, PREFILTER_FLOOR * want.max())
+        assert rel.max() < (GGX_LADDER_EXACT if exact else GGX_LADDER_FAST), (n, rel.max())
 
 
 # -- settings, bake, sidecar, shader --------------------------------------------------------------

@@ -249,6 +249,10 @@ GGX_POLYNOMIAL_FAST = 5e-4  # a mixture of wide integer powers summed as one pol
 #   chain's blocks and interpolation) vs the brute force, relative luminance, largest per level, a
 #   1e4 sun near a face's horizon (tests/test_prefilter_ggx.py; measured 7.2e-5)
 GGX_POLYNOMIAL_EXACT = 1e-5  # ... the same with exact=True (point taps; measured 7.6e-7: float32 lanes)
+GGX_LADDER_FAST = 2e-4  # a mixture's sharp point-tap terms of doubling exponents summed as ladder
+#   lobes vs the brute force, relative luminance, largest per level, beside a 1e4 sun
+#   (tests/test_prefilter_ggx.py; measured 4.1e-5: the terms' cutoffs)
+GGX_LADDER_EXACT = 3e-5  # ... the same with exact=True (measured 7.2e-6: float32 lanes, the powers by squaring)
 GGX_SMOOTH = 1e-4  # largest second difference along a row of (fast - brute force), relative to the
 #   row's mean, on a smooth sky: no noise (measured 2.4e-5 at most; the brute force's own second
 #   differences are 1e-2 to 5e-2 there, an importance sampler's noise would be of that order)

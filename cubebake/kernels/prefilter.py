@@ -73,6 +73,8 @@ the sky seen through its lobe's tail sets the level's value there, and p(z / 16)
 error is 2e-3 of a weight that counts for nothing. Wide lobes reach the horizon, where (2) is
 singular for e < 2: see :func:`_wide_lanes`. A polynomial lobe sum_k c_k max(x, 0)^k (a GGX
 level's wide terms) needs neither: Horner's rule gives it and its derivatives (:func:`_poly_lanes`).
+A ladder lobe sum_k c_k x^(e_k), e_(k+1) = 2 e_k - 1 (a GGX level's sharpest terms, on point
+taps) takes one x^(e_0) as above and each next power by squaring (:func:`_ladder_lanes`).
 
 Arrays: taps (T, TAP_FIELDS) float32 (cubebake.kernels.texels); outputs (6, n, n, 3) float32
 (out = N / A) or (6, n, n, 4) float32 (N and A, for levels completed by interpolation).
@@ -642,6 +644,88 @@ def _poly_lanes(buf, taps, index, poly, band):
         _accumulate(buf, l, energies, offsets, base, base_a, slope, slope_a, rx, ry, rz)
 
 
+LADDER_TERMS = 5
+"""Terms of a ladder lobe (_ladder_lanes): at most this many powers x^(e_k), e_(k+1) = 2 e_k - 1,
+of one coefficient array (POLY_DEGREE + 1 entries, zeros from here on). A fixed count lets LLVM
+unroll the ladder and vectorize across the lanes."""
+
+_LADDER_FLOOR = 1e-18
+"""The ladder's powers are kept at least this, so that their squares stay normal floats (an underflow
+then weighs at least 1e-30 times a coefficient, against the cutoff's 1e-6 of the peak."""
+
+
+@njit(**LANE_JIT)
+def _ladder_lanes(buf, taps, index, ycut, z_scale, ladder, atanh_series):
+    """As _series_lanes without moments (point taps) for a ladder lobe
+    w(x) = sum_k ladder[k] x^(e_k), e_0 = e (z_scale = e / 64), e_(k+1) = 2 e_k - 1, k < LADDER_TERMS
+    (a mixture's sharpest terms, cubebake.prefilter._fuse_ladder): one logarithm and exponential
+    give x^(e_0 - 2) as there, and x^(e_(k+1) - 1) = (x^(e_k - 1))^2: one multiplication per
+    further term. The taps are cut at e_0's cutoff (ycut), which reaches farthest."""
+    (e_0, e_1, e_2, e_a), _, mx, my, mz, mu, _, _ = _tap_record(taps, index)
+    one = np.float32(1.0)
+    half = np.float32(0.5)
+    floor = np.float32(_LADDER_FLOOR)
+    k_w = np.float32(-0.0625) * (np.float32(64.0) * z_scale - np.float32(2.0))  # -(e - 2) / 16
+    k1 = np.float32(0.25) * k_w
+    k2 = np.float32(1.0 / 16.0) * k_w
+    k3 = np.float32(1.0 / 48.0) * k_w
+    k4 = np.float32(1.0 / 128.0) * k_w
+    k5 = np.float32(1.0 / 320.0) * k_w
+    k6 = np.float32(1.0 / 768.0) * k_w
+    hcut = np.float32(2.0) * ycut
+    zero = np.float32(0.0)
+    c0 = np.float32(ladder[0])  # LADDER_TERMS of them
+    c1 = np.float32(ladder[1])
+    c2 = np.float32(ladder[2])
+    c3 = np.float32(ladder[3])
+    c4 = np.float32(ladder[4])
+    for l in range(LANES):
+        rx = buf[_RX * LANES + l]
+        ry = buf[_RY * LANES + l]
+        rz = buf[_RZ * LANES + l]
+        dx = rx - mx
+        dy = ry - my
+        dz = rz - mz
+        h = dx * dx + dy * dy + dz * dz + mu
+        if atanh_series:
+            yc = min(half * h, ycut)
+            u = yc / (np.float32(2.0) - yc)
+            u2 = u * u
+            w = (
+                k_w
+                * u
+                * (
+                    one
+                    + u2
+                    * (
+                        np.float32(1.0 / 3.0)
+                        + u2
+                        * (
+                            np.float32(0.2)
+                            + u2 * (np.float32(1.0 / 7.0) + u2 * (np.float32(1.0 / 9.0) + u2 * np.float32(1.0 / 11.0)))
+                        )
+                    )
+                )
+            )
+        else:
+            h2 = h * h
+            w = h * ((k1 + k2 * h) + h2 * ((k3 + k4 * h) + h2 * (k5 + k6 * h)))
+        p = _exp32(w)
+        x = one - half * h
+        q0 = p * x  # x^(e_k - 1), each the square of the one before
+        q1 = max(q0 * q0, floor)
+        q2 = max(q1 * q1, floor)
+        q3 = max(q2 * q2, floor)
+        q4 = max(q3 * q3, floor)
+        base = ((c0 * q0 + c1 * q1) + (c2 * q2 + (c3 * q3 + c4 * q4))) * x
+        base = base if h <= hcut else zero
+        # (2) without its moment terms (point taps: no offsets)
+        buf[_A0 * LANES + l] += e_0 * base
+        buf[_A1 * LANES + l] += e_1 * base
+        buf[_A2 * LANES + l] += e_2 * base
+        buf[_A3 * LANES + l] += e_a * base
+
+
 @njit(**JIT)
 def _block_range(edges, margin, lo, hi):
     """Blocks b whose interval [edges[b] - margin, edges[b + 1] + margin] meets [lo, hi]: (first, last).
@@ -955,6 +1039,9 @@ def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, poly, 
                 _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, False)
             else:
                 _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, True)
+    elif poly.shape[0] > 0:
+        for index in range(first, end):
+            _ladder_lanes(buf, taps, index, ycut, z_scale, poly, not sharp)
     elif sharp:
         for index in range(first, end):
             _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, False)  # short: no division
@@ -1080,8 +1167,10 @@ def filter_level(tap_set, grid, lobe, bright_set, divide=True):
     tap is then read, as a block straddling the cone's edge may count); moments enables the
     first- and second-order terms of (2) (they need e >= 2: h' and h'' are singular at the
     horizon x = 0 for smaller e); poly (D + 1,) float64: empty for the lobe x^e, else the
-    coefficients of a polynomial lobe sum_k poly[k] max(x, 0)^k (:func:`_poly_lanes`; wide must
-    be True, every tap in front of a lane counts: exponent, cos_cut and moments are not used).
+    coefficients of a polynomial lobe sum_k poly[k] max(x, 0)^k when wide (:func:`_poly_lanes`,
+    every tap in front of a lane counts: exponent, cos_cut and moments are not used), of a ladder
+    lobe sum_k poly[k] x^(e_k), e_0 = exponent, e_(k+1) = 2 e_k - 1, k < LADDER_TERMS, cut at
+    cos_cut, when not (:func:`_ladder_lanes`; point taps: moments must be False).
 
     bright_set = (bright, cells, cell_starts, class_cos): bright (B', TAP_FIELDS) float32 tap
     records (point taps or small blocks, the moment expansion applies; no solid angle: A = 0) of
@@ -1102,6 +1191,8 @@ def filter_level(tap_set, grid, lobe, bright_set, divide=True):
     """
     if len(lobe[4]) not in (0, POLY_DEGREE + 1):
         raise ValueError(f"a polynomial lobe needs {POLY_DEGREE + 1} coefficients, got {len(lobe[4])}")
+    if len(lobe[4]) and not lobe[2] and (lobe[3] or np.any(np.asarray(lobe[4])[LADDER_TERMS:] != 0.0)):
+        raise ValueError(f"a ladder lobe takes no moments and at most {LADDER_TERMS} coefficients")
     n = grid[1]
     out = np.zeros((6, n, n, 3 if divide else SUMS), dtype=np.float32)
     tiles_x = (n + TILE_X - 1) // TILE_X
