@@ -164,7 +164,7 @@ MIXTURE_LARGE_SIZE = 64
 """Levels of at least this face size, where the sharp terms cost most of a chain (the 128-face
 level of a 256-face chain: 83 of its 127 M taps), ..."""
 
-MIXTURE_LARGE_COARSEN = 1.5
+MIXTURE_LARGE_COARSEN = 1.3
 """... read their sharp components' blocks of exponent e / (MIXTURE_LARGE_COARSEN
 MIXTURE_BLOCK_COARSEN), 1.39 lobe widths a block: the 256-face gltf chain of rooitou_park from
 127 to 100 M taps, 2.1 to 1.75 times the Phong chain; the worst level over five photographed
@@ -186,6 +186,12 @@ the rest, has an edge that a block wider than the lobe straddles)."""
 MIXTURE_SNAP = 1.25
 """... and a coarsened term's blocks are rounded down to a set another term reads if one is at
 most this factor coarser (see plan_mixture_chain)."""
+
+MIXTURE_SNAP_FINER = 1.2
+"""... and a sharp term's blocks are rounded up to a finer set a larger level reads if one is at
+most this factor finer (the 32- and 16-face levels onto the 64-face level's sets, which
+MIXTURE_LARGE_COARSEN makes 1.1-1.2 times finer): filament's 256-face chain of rooitou_park bins
+9 sets instead of 12 (0.076 to 0.059 s), 0.715 to 0.683 s in all (15 shuffled in-process runs)."""
 
 MIXTURE_POINT_BLOCK_TEXELS = 6.0
 """A mixture's sharp term reads the input's texels as point taps (B = 0) where its blocks would
@@ -455,7 +461,8 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
                 change["blocks"] = block_plan(
                     count, lp.exponent / coarsen, exact, MIXTURE_MIN_BLOCKS, MIXTURE_POINT_BLOCK_TEXELS
                 )
-                change["moments"] = change["blocks"] > 0
+                # point taps too: their own moments are zero, and their bright cells need them
+                change["moments"] = True
                 if share < MIXTURE_COARSEN_SHARE:
                     coarsened.add((len(levels), len(parts)))
             parts.append(dataclasses.replace(lp, **change))
@@ -468,6 +475,15 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
         near = [b for b in sets if levels[i][j].blocks / MIXTURE_SNAP <= b <= levels[i][j].blocks]
         if near:
             levels[i][j] = dataclasses.replace(levels[i][j], blocks=max(near))
+    # a sharp term of a level reads a finer set a larger level's term reads, where there is one
+    # within MIXTURE_SNAP_FINER (the levels in order, largest first: they cost the most)
+    read = set()
+    for parts in sorted(levels, key=lambda parts: -parts[0].size):
+        for j, part in enumerate(parts):
+            finer = [b for b in read if part.blocks < b <= part.blocks * MIXTURE_SNAP_FINER]
+            if part.blocks > 0 and not part.wide and finer:
+                parts[j] = dataclasses.replace(part, blocks=min(finer))
+        read |= {part.blocks for part in parts if part.blocks > 0}
     plans = []
     for parts, coefficients, shares, n in zip(levels, (c for _, c in mixtures), level_shares, sizes):
         shared = {e for e, cutoff in shared_cutoff.items() if cutoff is not None}

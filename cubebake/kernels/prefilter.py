@@ -650,20 +650,57 @@ of one coefficient array (POLY_DEGREE + 1 entries, zeros from here on). A fixed 
 unroll the ladder and vectorize across the lanes."""
 
 _LADDER_FLOOR = 1e-18
-"""The ladder's powers are kept at least this, so that their squares stay normal floats (an underflow
-then weighs at least 1e-30 times a coefficient, against the cutoff's 1e-6 of the peak."""
+"""The ladder's powers are kept at least this, so that their squares stay normal floats (an
+underflow to zero took 2.5 times as long as a normal product on this VM's AMD EPYC): a tap then
+weighs at least 1e-18 times a coefficient, against the cutoff's 1e-6 of the peak."""
+
+
+@njit(inline="always", **LANE_JIT)
+def _ladder_w(h, ycut, hcut, k_w, k1, k2, k3, k4, k5, k6, atanh_series):
+    """w = (e_0 - 2) ln(x) / 32 of _series_lanes (x = 1 - h / 2), h held at the cutoff: beyond it
+    the value is not used, and unbounded it would underflow the ladder's powers to zero, which
+    is slow on some CPUs (15% of the ladder's loop)."""
+    one = np.float32(1.0)
+    if atanh_series:
+        yc = min(np.float32(0.5) * h, ycut)
+        u = yc / (np.float32(2.0) - yc)
+        u2 = u * u
+        return (
+            k_w
+            * u
+            * (
+                one
+                + u2
+                * (
+                    np.float32(1.0 / 3.0)
+                    + u2
+                    * (
+                        np.float32(0.2)
+                        + u2 * (np.float32(1.0 / 7.0) + u2 * (np.float32(1.0 / 9.0) + u2 * np.float32(1.0 / 11.0)))
+                    )
+                )
+            )
+        )
+    hs = min(h, hcut)
+    h2 = hs * hs
+    return hs * ((k1 + k2 * hs) + h2 * ((k3 + k4 * hs) + h2 * (k5 + k6 * hs)))
 
 
 @njit(**LANE_JIT)
-def _ladder_lanes(buf, taps, index, ycut, z_scale, ladder, atanh_series):
-    """As _series_lanes without moments (point taps) for a ladder lobe
-    w(x) = sum_k ladder[k] x^(e_k), e_0 = e (z_scale = e / 64), e_(k+1) = 2 e_k - 1, k < LADDER_TERMS
-    (a mixture's sharpest terms, cubebake.prefilter._fuse_ladder): one logarithm and exponential
-    give x^(e_0 - 2) as there, and x^(e_(k+1) - 1) = (x^(e_k - 1))^2: one multiplication per
-    further term. The taps are cut at e_0's cutoff (ycut), which reaches farthest."""
-    (e_0, e_1, e_2, e_a), _, mx, my, mz, mu, _, _ = _tap_record(taps, index)
+def _ladder_lanes(buf, taps, index, ycut, z_scale, ladder, atanh_series, moments):
+    """As _series_lanes for a ladder lobe w(x) = sum_k ladder[k] x^(e_k), e_0 = e (z_scale =
+    e / 64), e_(k+1) = 2 e_k - 1, k < LADDER_TERMS (a mixture's sharpest terms on point taps,
+    cubebake.prefilter._fuse_ladder): one logarithm and exponential give x^(e_0 - 2) as there,
+    and x^(e_(k+1) - 1) = (x^(e_k - 1))^2, one multiplication per further term. The taps are
+    cut at e_0's cutoff (ycut), which reaches farthest. Without ``moments`` the taps are points
+    (their sums E_c alone); with them (the bright taps, merged cells) each term takes (2) as
+    _series_lanes does: E_c x^(e_k - 2) (x^2 + c2_k R^T Sigma R (1 + K c2_k R^T Sigma R)) +
+    e_k x^(e_k - 1) R . o_c, c2_k = e_k (e_k - 1) / 2."""
+    energies, offsets, mx, my, mz, mu, spread_l, spread_a = _tap_record(taps, index)
+    e_0, e_1, e_2, e_a = energies
     one = np.float32(1.0)
     half = np.float32(0.5)
+    zero = np.float32(0.0)
     floor = np.float32(_LADDER_FLOOR)
     k_w = np.float32(-0.0625) * (np.float32(64.0) * z_scale - np.float32(2.0))  # -(e - 2) / 16
     k1 = np.float32(0.25) * k_w
@@ -673,12 +710,37 @@ def _ladder_lanes(buf, taps, index, ycut, z_scale, ladder, atanh_series):
     k5 = np.float32(1.0 / 320.0) * k_w
     k6 = np.float32(1.0 / 768.0) * k_w
     hcut = np.float32(2.0) * ycut
-    zero = np.float32(0.0)
     c0 = np.float32(ladder[0])  # LADDER_TERMS of them
     c1 = np.float32(ladder[1])
     c2 = np.float32(ladder[2])
     c3 = np.float32(ladder[3])
     c4 = np.float32(ladder[4])
+    if not moments:
+        for l in range(LANES):
+            rx = buf[_RX * LANES + l]
+            ry = buf[_RY * LANES + l]
+            rz = buf[_RZ * LANES + l]
+            dx = rx - mx
+            dy = ry - my
+            dz = rz - mz
+            h = dx * dx + dy * dy + dz * dz + mu
+            p = _exp32(_ladder_w(h, ycut, hcut, k_w, k1, k2, k3, k4, k5, k6, atanh_series))
+            x = one - half * h
+            q0 = p * x  # x^(e_k - 1), each the square of the one before
+            q1 = max(q0 * q0, floor)
+            q2 = max(q1 * q1, floor)
+            q3 = max(q2 * q2, floor)
+            q4 = max(q3 * q3, floor)
+            base = ((c0 * q0 + c1 * q1) + (c2 * q2 + (c3 * q3 + c4 * q4))) * x
+            base = base if h <= hcut else zero
+            buf[_A0 * LANES + l] += e_0 * base
+            buf[_A1 * LANES + l] += e_1 * base
+            buf[_A2 * LANES + l] += e_2 * base
+            buf[_A3 * LANES + l] += e_a * base
+        return
+    e = np.float32(64.0) * z_scale
+    tiny = np.float32(1e-15)
+    spread = np.float32(SPREAD_QUADRATIC)
     for l in range(LANES):
         rx = buf[_RX * LANES + l]
         ry = buf[_RY * LANES + l]
@@ -687,43 +749,31 @@ def _ladder_lanes(buf, taps, index, ycut, z_scale, ladder, atanh_series):
         dy = ry - my
         dz = rz - mz
         h = dx * dx + dy * dy + dz * dz + mu
-        if atanh_series:
-            yc = min(half * h, ycut)
-            u = yc / (np.float32(2.0) - yc)
-            u2 = u * u
-            w = (
-                k_w
-                * u
-                * (
-                    one
-                    + u2
-                    * (
-                        np.float32(1.0 / 3.0)
-                        + u2
-                        * (
-                            np.float32(0.2)
-                            + u2 * (np.float32(1.0 / 7.0) + u2 * (np.float32(1.0 / 9.0) + u2 * np.float32(1.0 / 11.0)))
-                        )
-                    )
-                )
-            )
-        else:
-            h2 = h * h
-            w = h * ((k1 + k2 * h) + h2 * ((k3 + k4 * h) + h2 * (k5 + k6 * h)))
-        p = _exp32(w)
+        p = _exp32(_ladder_w(h, ycut, hcut, k_w, k1, k2, k3, k4, k5, k6, atanh_series))
         x = one - half * h
-        q0 = p * x  # x^(e_k - 1), each the square of the one before
-        q1 = max(q0 * q0, floor)
-        q2 = max(q1 * q1, floor)
-        q3 = max(q2 * q2, floor)
-        q4 = max(q3 * q3, floor)
-        base = ((c0 * q0 + c1 * q1) + (c2 * q2 + (c3 * q3 + c4 * q4))) * x
-        base = base if h <= hcut else zero
-        # (2) without its moment terms (point taps: no offsets)
-        buf[_A0 * LANES + l] += e_0 * base
-        buf[_A1 * LANES + l] += e_1 * base
-        buf[_A2 * LANES + l] += e_2 * base
-        buf[_A3 * LANES + l] += e_a * base
+        inv_x = one / max(x, tiny)
+        xx = x * x
+        qv = _along(buf, l, spread_l)
+        qa = _along(buf, l, spread_a)
+        base = zero
+        base_a = zero
+        slope = zero
+        q = p * x
+        ek = e
+        for k in range(LADDER_TERMS):
+            ck = np.float32(ladder[k])
+            c2k = half * ek * (ek - one)
+            pk = q * inv_x  # x^(e_k - 2)
+            base += ck * pk * (xx + c2k * qv * (one + spread * c2k * qv))
+            base_a += ck * pk * (xx + c2k * qa * (one + spread * c2k * qa))
+            slope += ck * ek * q
+            q = max(q * q, floor)
+            ek = np.float32(2.0) * ek - one
+        inside = h <= hcut
+        base = base if inside else zero
+        base_a = base_a if inside else zero
+        slope = slope if inside else zero
+        _accumulate(buf, l, energies, offsets, base, base_a, slope, slope, rx, ry, rz)
 
 
 @njit(**JIT)
@@ -776,7 +826,9 @@ def _filter_tile(tap_set, grid, lobe, bright_set, f, ti, tj, out, scratch):
     e32 = np.float32(exponent) if moments else np.float32(0.0)
     z_scale = np.float32(exponent / 64.0)
     c2 = np.float32(0.5 * exponent * (exponent - 1.0)) if moments else np.float32(0.0)
-    visited = _block_taps(tap_set, TAP_FACE_AXES, lobe, ax, ay, az, radius, z_scale, e32, c2, buf, acc)
+    # a ladder's taps are points (no moments); its bright taps take them when ``moments``
+    rest_c2 = np.float32(0.0) if poly.shape[0] > 0 and not wide else c2
+    visited = _block_taps(tap_set, TAP_FACE_AXES, lobe, ax, ay, az, radius, z_scale, e32, rest_c2, buf, acc)
     if cells.shape[0] > 0:
         visited += _bright_taps(
             bright, cells, cell_starts, class_cos, ax, ay, az, radius, exponent, z_scale, e32, c2, wide, poly, buf, acc
@@ -1041,7 +1093,7 @@ def _run_taps(buf, taps, first, end, ycut, z_scale, e32, c2, wide, sharp, poly, 
                 _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, True)
     elif poly.shape[0] > 0:
         for index in range(first, end):
-            _ladder_lanes(buf, taps, index, ycut, z_scale, poly, not sharp)
+            _ladder_lanes(buf, taps, index, ycut, z_scale, poly, not sharp, c2 > 0.0)
     elif sharp:
         for index in range(first, end):
             _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, False)  # short: no division
@@ -1170,7 +1222,8 @@ def filter_level(tap_set, grid, lobe, bright_set, divide=True):
     coefficients of a polynomial lobe sum_k poly[k] max(x, 0)^k when wide (:func:`_poly_lanes`,
     every tap in front of a lane counts: exponent, cos_cut and moments are not used), of a ladder
     lobe sum_k poly[k] x^(e_k), e_0 = exponent, e_(k+1) = 2 e_k - 1, k < LADDER_TERMS, cut at
-    cos_cut, when not (:func:`_ladder_lanes`; point taps: moments must be False).
+    cos_cut, when not (:func:`_ladder_lanes`; the taps must be points, and moments applies to
+    the bright taps alone).
 
     bright_set = (bright, cells, cell_starts, class_cos): bright (B', TAP_FIELDS) float32 tap
     records (point taps or small blocks, the moment expansion applies; no solid angle: A = 0) of
@@ -1191,8 +1244,8 @@ def filter_level(tap_set, grid, lobe, bright_set, divide=True):
     """
     if len(lobe[4]) not in (0, POLY_DEGREE + 1):
         raise ValueError(f"a polynomial lobe needs {POLY_DEGREE + 1} coefficients, got {len(lobe[4])}")
-    if len(lobe[4]) and not lobe[2] and (lobe[3] or np.any(np.asarray(lobe[4])[LADDER_TERMS:] != 0.0)):
-        raise ValueError(f"a ladder lobe takes no moments and at most {LADDER_TERMS} coefficients")
+    if len(lobe[4]) and not lobe[2] and np.any(np.asarray(lobe[4])[LADDER_TERMS:] != 0.0):
+        raise ValueError(f"a ladder lobe takes at most {LADDER_TERMS} coefficients")
     n = grid[1]
     out = np.zeros((6, n, n, 3 if divide else SUMS), dtype=np.float32)
     tiles_x = (n + TILE_X - 1) // TILE_X
