@@ -166,11 +166,13 @@ level of a 256-face chain: 83 of its 127 M taps), ..."""
 
 MIXTURE_LARGE_COARSEN = 1.3
 """... read their sharp components' blocks of exponent e / (MIXTURE_LARGE_COARSEN
-MIXTURE_BLOCK_COARSEN), 1.39 lobe widths a block: the 256-face gltf chain of rooitou_park from
-127 to 100 M taps, 2.1 to 1.75 times the Phong chain; the worst level over five photographed
-maps, 32 to 512 faces, both roughness maps, from 0.09% / 0.30% to 0.16% / 0.44% (RMS /
-maximum; docs/accuracy-and-speed.md). In every level the factor 3 gave 0.16% / 0.58%, the
-worst at the 16- and 32-face levels, which cost little: they keep MIXTURE_BLOCK_COARSEN."""
+MIXTURE_BLOCK_COARSEN), 1.29 lobe widths a block: with the ladder lobe and the point taps (see
+MIXTURE_POINT_BLOCK_TEXELS), the 256-face gltf chain of rooitou_park from 127 to 108 M taps; the
+worst level over five photographed maps, 32 to 512 faces, both roughness maps, from 0.09% /
+0.30% to 0.14% / 0.38% (RMS / maximum; docs/accuracy-and-speed.md). 1.5 was as fast and reached
+0.16% / 0.50% (st_fagans_interior's 256-face level of its 512-face chain); the factor 3 in
+every level 0.16% / 0.58%, worst at the 16- and 32-face levels, which cost little: they keep
+MIXTURE_BLOCK_COARSEN."""
 
 MIXTURE_COARSEN_SHARE = 0.02
 """... and those of share f_k < MIXTURE_COARSEN_SHARE of the level's weight (see
@@ -190,16 +192,21 @@ most this factor coarser (see plan_mixture_chain)."""
 MIXTURE_SNAP_FINER = 1.2
 """... and a sharp term's blocks are rounded up to a finer set a larger level reads if one is at
 most this factor finer (the 32- and 16-face levels onto the 64-face level's sets, which
-MIXTURE_LARGE_COARSEN makes 1.1-1.2 times finer): filament's 256-face chain of rooitou_park bins
-9 sets instead of 12 (0.076 to 0.059 s), 0.715 to 0.683 s in all (15 shuffled in-process runs)."""
+MIXTURE_LARGE_COARSEN makes a little finer): filament's 256-face chain of rooitou_park bins 10
+sets instead of 12 (measured with MIXTURE_LARGE_COARSEN 1.5: 9 instead of 12, binning 0.076 to
+0.059 s, the chain 0.715 to 0.683 s, medians of 15 shuffled in-process runs)."""
 
 MIXTURE_POINT_BLOCK_TEXELS = 6.0
 """A mixture's sharp term reads the input's texels as point taps (B = 0) where its blocks would
-hold fewer than this many texels on average (the phong and blinn chains: fewer than one). On a
-1k input, filament's 128-face level of a 256-face chain read 252, 178 and 146 blocks per side
-(1.4 to 4.1 texels a block): their finest set's quarters outnumbered the texels, 0.2 s of
-binning and 0.08 s of taps; as point taps they join the sharper terms' ladder lobe (see
-_fuse_ladder), which reads them in one pass. 2 and 8 texels were slower."""
+hold fewer than this many texels on average and every sharper term of its level reads them too
+(the phong and blinn chains, and the other terms: where there would be fewer than one). On a 1k
+input, filament's 128-face level of a 256-face chain read 252, 178 and 146 blocks per side (1.4
+to 4.1 texels a block): their finest set's quarters outnumbered the texels, 0.2 s of binning and
+0.08 s of taps; as point taps they join the sharper terms' ladder lobe (see _fuse_ladder), which
+reads them in one pass. 2 and 8 texels were slower. A term whose sharper neighbour reads blocks
+keeps its own, where they cost fewer taps than its texels would (the 512-face gltf chain of
+rooitou_park took 2.2 s with the e = 16385 term of its 256-face level alone on point taps, 1.4 s
+on its blocks)."""
 
 MIXTURE_MIN_BLOCKS = 16
 """Blocks per face side of a mixture's sharp components are never fewer than this (MIN_BLOCKS =
@@ -304,18 +311,15 @@ class ChainPlan:
     bright_grid: int
 
 
-def block_plan(
-    texel_count: int, exponent: float, exact: bool = False, min_blocks: int = MIN_BLOCKS, point_texels: float = 1.0
-) -> int:
+def block_plan(texel_count: int, exponent: float, exact: bool = False, min_blocks: int = MIN_BLOCKS) -> int:
     """Blocks per face side of a level of lobe exponent ``exponent`` filtered from an input of
     ``texel_count`` texels: the fewest equal-angle blocks whose angle pi / (2 blocks) is at most
     BLOCK_LOBE_RATIO / sqrt(e), and at least min_blocks; 0 (the input's texels themselves) when
-    exact or when the blocks would hold fewer than ``point_texels`` texels each on average
-    (6 B^2 point_texels >= texels)."""
+    exact or when there would be at least as many blocks (6 B^2) as texels."""
     if exact:
         return 0
     blocks = max(math.ceil(0.5 * math.pi * math.sqrt(exponent) / BLOCK_LOBE_RATIO), min_blocks)
-    return 0 if 6 * blocks * blocks * point_texels >= texel_count else blocks
+    return 0 if 6 * blocks * blocks >= texel_count else blocks
 
 
 def point_cells(texel_count: int) -> int:
@@ -458,15 +462,23 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
                 coarsen = MIXTURE_BLOCK_COARSEN * min(max(1.0, math.sqrt(MIXTURE_COARSEN_SHARE / share)), 16.0)
                 if lp.size >= MIXTURE_LARGE_SIZE:
                     coarsen *= MIXTURE_LARGE_COARSEN
-                change["blocks"] = block_plan(
-                    count, lp.exponent / coarsen, exact, MIXTURE_MIN_BLOCKS, MIXTURE_POINT_BLOCK_TEXELS
-                )
+                change["blocks"] = block_plan(count, lp.exponent / coarsen, exact, MIXTURE_MIN_BLOCKS)
                 # point taps too: their own moments are zero, and their bright cells need them
                 change["moments"] = True
                 if share < MIXTURE_COARSEN_SHARE:
                     coarsened.add((len(levels), len(parts)))
             parts.append(dataclasses.replace(lp, **change))
         k += len(exponents)
+        # from the sharpest term down, a term whose blocks would hold few texels reads point
+        # taps while every sharper one does (it then joins their ladder lobe, _fuse_ladder)
+        sharper_points = True
+        for j in sorted(range(len(parts)), key=lambda j: -parts[j].exponent):
+            part = parts[j]
+            if part.wide or exact:
+                continue
+            if part.blocks > 0 and sharper_points and 6 * part.blocks**2 * MIXTURE_POINT_BLOCK_TEXELS >= count:
+                parts[j] = dataclasses.replace(part, blocks=0)
+            sharper_points = sharper_points and parts[j].blocks == 0
         levels.append(parts)
     # a coarsened term reads the next coarser set the others read, where there is one within
     # MIXTURE_SNAP: one set fewer to bin and to turn into taps
