@@ -36,7 +36,7 @@ How it is evaluated (the derivations are in :mod:`cubebake.kernels.prefilter`):
 * a GGX level (:class:`MixturePlan`, :func:`prefilter_mixture_chain`) is the positive sum of
   cosine powers of :func:`cubebake.lobes.ggx_cosine_powers`; each component is a level of its
   own exponent as above (cutoffs, the shared bright split; the sharp ones on the blocks of
-  e / MIXTURE_BLOCK_COARSEN, 1.5 times coarser from MIXTURE_LARGE_SIZE faces, or on point taps
+  e / MIXTURE_BLOCK_COARSEN, 1.3 times coarser from MIXTURE_LARGE_SIZE faces, or on point taps
   where those blocks would hold few texels), evaluated at every F-th texel and interpolated
   (bright taps at every texel) when it is MIXTURE_SAMPLES_PER_SIGMA samples wide, those samples
   taken once, at its largest level, and resampled for the smaller ones; its wide terms of
