@@ -309,6 +309,34 @@ def test_sharp_point_terms_are_ladder_lobes(exact):
         assert rel.max() < (GGX_LADDER_EXACT if exact else GGX_LADDER_FAST), (n, rel.max())
 
 
+def test_a_term_reads_point_taps_only_below_sharper_point_terms():
+    """From the sharpest term down, a term whose blocks would hold under MIXTURE_POINT_BLOCK_TEXELS
+    texels reads point taps while every sharper term of its level does; below a term on blocks it
+    keeps its own blocks (they cost fewer taps than its texels would)."""
+    from cubebake.prefilter import MIXTURE_POINT_BLOCK_TEXELS
+
+    texels = input_texels(EnvMap("latlong", sky(256, 512), "latlong", "synthetic", 512, 256))
+    count = 256 * 512
+    exponents = np.array([2.0**k + 1.0 for k in range(11, 15)])  # 2049 .. 16385
+    # 128 faces: blocks of e / 2.6 (MIXTURE_LARGE_COARSEN), 156, 110, 78 and 55 per side for e =
+    # 16385 .. 2049; under 6 texels a block (131072 texels) from 61 up. A sharpest term of a tiny
+    # share reads 16 times coarser blocks (39 per side): the others keep theirs
+    for sharpest_share, want_points in ((1.0, [True, True, True, False]), (1e-4, [False, False, False, False])):
+        coefficients = np.array([1.0, 1.0, 1.0, sharpest_share]) * (exponents + 1.0)  # energy shares
+        (level,) = plan_mixture_chain(texels, [(exponents, coefficients)], [128]).levels
+        parts = sorted(
+            [p for p in level.components if not p.wide], key=lambda p: -(p.sharpest if p.ladder else p.exponent)
+        )
+        points = []
+        for part in parts:
+            points += [part.points] * max(len(part.ladder), 1)
+        assert points == want_points
+        for part in parts:  # the blocks that stayed would hold enough texels, or a sharper term reads blocks
+            if not part.points:
+                holds = count / (6 * part.blocks**2)
+                assert holds >= MIXTURE_POINT_BLOCK_TEXELS or not want_points[0]
+
+
 # -- settings, bake, sidecar, shader --------------------------------------------------------------
 
 
