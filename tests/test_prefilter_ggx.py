@@ -25,6 +25,8 @@ from tests.test_prefilter import one_texel_sun, sky
 from tests.test_shader import glslang, sample_coeffs
 from tests.tolerances import (
     GGX_FIT,
+    GGX_LADDER_EXACT,
+    GGX_LADDER_FAST,
     GGX_POLYNOMIAL_EXACT,
     GGX_POLYNOMIAL_FAST,
     GGX_SMOOTH,
@@ -228,7 +230,7 @@ def test_interpolated_terms_are_evaluated_once_per_chain():
     first = {}
     for level in plan.levels:
         for part in level.components:
-            if part.poly:  # the wide terms: one polynomial lobe of the level's own coefficients
+            if part.poly or part.ladder:  # the wide terms, the sharpest: lobes of the level's own coefficients
                 continue
             if part.exponent not in first:
                 first[part.exponent] = part
@@ -276,6 +278,63 @@ def test_wide_integer_terms_are_one_polynomial_lobe(exact, rng):
         got = cubemap.luminance(level.reshape(-1, 3).astype(np.float64))
         rel = np.abs(got - want) / np.maximum(want, PREFILTER_FLOOR * want.max())
         assert rel.max() < (GGX_POLYNOMIAL_EXACT if exact else GGX_POLYNOMIAL_FAST), (n, rel.max())
+
+
+@pytest.mark.parametrize("exact", [False, True])
+def test_sharp_point_terms_are_ladder_lobes(exact):
+    """A mixture's sharp terms on point taps whose exponents double (e_(k+1) = 2 e_k - 1) are summed
+    as ladder lobes of at most LADDER_TERMS terms (one exponential per tap, the sharper powers by
+    squaring): every texel of every level is the brute force's, beside a 1e4 sun."""
+    from cubebake.kernels.prefilter import LADDER_TERMS
+
+    env = one_texel_sun(64, 128, np.array([0.3, 0.5, -0.8]), peak=1e4)
+    exponents = np.array([2.0**k + 1.0 for k in range(8, 15)])  # 257 .. 16385
+    coefficients = np.array([0.5, 2.0, 5.0, 9.0, 6.0, 3.0, 0.4])
+    sizes = [32, 16]
+    mixtures = [(exponents, coefficients)] * len(sizes)
+    plan = plan_mixture_chain(input_texels(env), mixtures, sizes, exact)
+    for level in plan.levels:
+        ladders = [part for part in level.components if part.ladder]
+        assert all(part.points for part in level.components)  # 8192 texels: too few for blocks
+        assert [len(part.ladder) for part in ladders] == [LADDER_TERMS, len(exponents) - LADDER_TERMS]
+        assert [part.exponent for part in ladders] == [257.0, 2.0**13 + 1.0]
+        assert ladders[0].ladder + ladders[1].ladder == tuple(coefficients) and level.weights == (1.0, 1.0)
+    chain = prefilter_mixture_chain(input_texels(env), mixtures, sizes, exact=exact)
+    for level in chain:
+        n = level.shape[1]
+        dirs = reference.cube_directions(n).reshape(-1, 3)
+        want = cubemap.luminance(mixture_by_hand(env, exponents, coefficients, dirs))
+        got = cubemap.luminance(level.reshape(-1, 3).astype(np.float64))
+        rel = np.abs(got - want) / np.maximum(want, PREFILTER_FLOOR * want.max())
+        assert rel.max() < (GGX_LADDER_EXACT if exact else GGX_LADDER_FAST), (n, rel.max())
+
+
+def test_a_term_reads_point_taps_only_below_sharper_point_terms():
+    """From the sharpest term down, a term whose blocks would hold under MIXTURE_POINT_BLOCK_TEXELS
+    texels reads point taps while every sharper term of its level does; below a term on blocks it
+    keeps its own blocks (they cost fewer taps than its texels would)."""
+    from cubebake.prefilter import MIXTURE_POINT_BLOCK_TEXELS
+
+    texels = input_texels(EnvMap("latlong", sky(256, 512), "latlong", "synthetic", 512, 256))
+    count = 256 * 512
+    exponents = np.array([2.0**k + 1.0 for k in range(11, 15)])  # 2049 .. 16385
+    # 128 faces: blocks of e / 2.6 (MIXTURE_LARGE_COARSEN), 156, 110, 78 and 55 per side for e =
+    # 16385 .. 2049; under 6 texels a block (131072 texels) from 61 up. A sharpest term of a tiny
+    # share reads 16 times coarser blocks (39 per side): the others keep theirs
+    for sharpest_share, want_points in ((1.0, [True, True, True, False]), (1e-4, [False, False, False, False])):
+        coefficients = np.array([1.0, 1.0, 1.0, sharpest_share]) * (exponents + 1.0)  # energy shares
+        (level,) = plan_mixture_chain(texels, [(exponents, coefficients)], [128]).levels
+        parts = sorted(
+            [p for p in level.components if not p.wide], key=lambda p: -(p.sharpest if p.ladder else p.exponent)
+        )
+        points = []
+        for part in parts:
+            points += [part.points] * max(len(part.ladder), 1)
+        assert points == want_points
+        for part in parts:  # the blocks that stayed would hold enough texels, or a sharper term reads blocks
+            if not part.points:
+                holds = count / (6 * part.blocks**2)
+                assert holds >= MIXTURE_POINT_BLOCK_TEXELS or not want_points[0]
 
 
 # -- settings, bake, sidecar, shader --------------------------------------------------------------
