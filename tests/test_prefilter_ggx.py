@@ -254,6 +254,19 @@ def mixture_by_hand(env: EnvMap, exponents, coefficients, directions: np.ndarray
     return np.einsum("qj,jc->qc", w, tx.radiance) / w.sum(axis=1)[:, None]
 
 
+def largest_error_by_hand(env: EnvMap, exponents, coefficients, chain) -> list:
+    """Per level of ``chain``, the largest relative luminance error of its texels against
+    mixture_by_hand (floor PREFILTER_FLOOR of the level's largest): (face size, error)."""
+    errors = []
+    for level in chain:
+        n = level.shape[1]
+        dirs = reference.cube_directions(n).reshape(-1, 3)
+        want = cubemap.luminance(mixture_by_hand(env, exponents, coefficients, dirs))
+        got = cubemap.luminance(level.reshape(-1, 3).astype(np.float64))
+        errors.append((n, float((np.abs(got - want) / np.maximum(want, PREFILTER_FLOOR * want.max())).max())))
+    return errors
+
+
 @pytest.mark.parametrize("exact", [False, True])
 def test_wide_integer_terms_are_one_polynomial_lobe(exact, rng):
     """A mixture's wide terms of integer exponent are summed as one polynomial lobe (its band form at
@@ -271,13 +284,8 @@ def test_wide_integer_terms_are_one_polynomial_lobe(exact, rng):
     chain = prefilter_mixture_chain(
         input_texels(env), [(np.array(exponents), np.array(coefficients))] * 3, sizes, exact=exact
     )
-    for level in chain:
-        n = level.shape[1]
-        dirs = reference.cube_directions(n).reshape(-1, 3)
-        want = cubemap.luminance(mixture_by_hand(env, exponents, coefficients, dirs))
-        got = cubemap.luminance(level.reshape(-1, 3).astype(np.float64))
-        rel = np.abs(got - want) / np.maximum(want, PREFILTER_FLOOR * want.max())
-        assert rel.max() < (GGX_POLYNOMIAL_EXACT if exact else GGX_POLYNOMIAL_FAST), (n, rel.max())
+    for n, error in largest_error_by_hand(env, exponents, coefficients, chain):
+        assert error < (GGX_POLYNOMIAL_EXACT if exact else GGX_POLYNOMIAL_FAST), (n, error)
 
 
 @pytest.mark.parametrize("exact", [False, True])
@@ -300,13 +308,8 @@ def test_sharp_point_terms_are_ladder_lobes(exact):
         assert [part.exponent for part in ladders] == [257.0, 2.0**13 + 1.0]
         assert ladders[0].ladder + ladders[1].ladder == tuple(coefficients) and level.weights == (1.0, 1.0)
     chain = prefilter_mixture_chain(input_texels(env), mixtures, sizes, exact=exact)
-    for level in chain:
-        n = level.shape[1]
-        dirs = reference.cube_directions(n).reshape(-1, 3)
-        want = cubemap.luminance(mixture_by_hand(env, exponents, coefficients, dirs))
-        got = cubemap.luminance(level.reshape(-1, 3).astype(np.float64))
-        rel = np.abs(got - want) / np.maximum(want, PREFILTER_FLOOR * want.max())
-        assert rel.max() < (GGX_LADDER_EXACT if exact else GGX_LADDER_FAST), (n, rel.max())
+    for n, error in largest_error_by_hand(env, exponents, coefficients, chain):
+        assert error < (GGX_LADDER_EXACT if exact else GGX_LADDER_FAST), (n, error)
 
 
 def test_a_term_reads_point_taps_only_below_sharper_point_terms():

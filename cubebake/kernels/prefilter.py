@@ -372,6 +372,58 @@ def _exp32(w):
     return p * p
 
 
+@njit(inline="always", **LANE_JIT)
+def _log_coefficients(z_scale):
+    """(k_w, k_1 .. k_6) of _log_w for a lobe of exponent e = 64 z_scale: k_w = -(e - 2) / 16 and
+    the short series' k_w / (k 2^(k+1)) (its factor folded in)."""
+    k_w = np.float32(-0.0625) * (np.float32(64.0) * z_scale - np.float32(2.0))
+    return (
+        k_w,
+        np.float32(0.25) * k_w,
+        np.float32(1.0 / 16.0) * k_w,
+        np.float32(1.0 / 48.0) * k_w,
+        np.float32(1.0 / 128.0) * k_w,
+        np.float32(1.0 / 320.0) * k_w,
+        np.float32(1.0 / 768.0) * k_w,
+    )
+
+
+@njit(inline="always", **LANE_JIT)
+def _log_w(h, ycut, hcut, ks, atanh_series):
+    """w = (e - 2) ln(x) / 32, x = 1 - h / 2 = 1 - y (ks from _log_coefficients): -ln(1 - y) =
+    2 atanh(u), u = y / (2 - y) <= 0.43, by its odd series (``atanh_series``, y held at ycut), or
+    the short series sum_k y^k / k = sum_k h^k / (k 2^k) (Estrin's scheme: the lanes are bound by
+    the latency of this chain, not by the count of operations), h held at the cutoff hcut = 2
+    ycut: beyond it the value is not used, and unbounded it could underflow the powers made from
+    it to zero, which is slow on some CPUs (15% of _ladder_lanes's loop). For h <= hcut both are
+    the value itself, bit for bit."""
+    k_w, k1, k2, k3, k4, k5, k6 = ks
+    one = np.float32(1.0)
+    if atanh_series:
+        yc = min(np.float32(0.5) * h, ycut)
+        u = yc / (np.float32(2.0) - yc)
+        u2 = u * u
+        return (
+            k_w
+            * u
+            * (
+                one
+                + u2
+                * (
+                    np.float32(1.0 / 3.0)
+                    + u2
+                    * (
+                        np.float32(0.2)
+                        + u2 * (np.float32(1.0 / 7.0) + u2 * (np.float32(1.0 / 9.0) + u2 * np.float32(1.0 / 11.0)))
+                    )
+                )
+            )
+        )
+    hs = min(h, hcut)
+    h2 = hs * hs
+    return hs * ((k1 + k2 * hs) + h2 * ((k3 + k4 * hs) + h2 * (k5 + k6 * hs)))
+
+
 @njit(**LANE_JIT)
 def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
     """Accumulate one tap into the LANES row accumulators (lobes with 1 - cos_cut <= 0.6).
@@ -387,16 +439,8 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
     energies, offsets, mx, my, mz, mu, spread_l, spread_a = _tap_record(taps, index)
     one = np.float32(1.0)
     half = np.float32(0.5)
-    # w = (e - 2) ln(x) / 32 = -(e - 2) / 32 (-ln(1 - y)), in terms of h = 2 y = |R - m|^2 + mu:
-    # the short series sum_k y^k / k = sum_k h^k / (k 2^k) with its factor folded in (Estrin's
-    # scheme: the lanes are bound by the latency of this chain, not by the count of operations)
-    k_w = np.float32(-0.0625) * (np.float32(64.0) * z_scale - np.float32(2.0))  # -(e - 2) / 16
-    k1 = np.float32(0.25) * k_w
-    k2 = np.float32(1.0 / 16.0) * k_w
-    k3 = np.float32(1.0 / 48.0) * k_w
-    k4 = np.float32(1.0 / 128.0) * k_w
-    k5 = np.float32(1.0 / 320.0) * k_w
-    k6 = np.float32(1.0 / 768.0) * k_w
+    # w = (e - 2) ln(x) / 32 = -(e - 2) / 32 (-ln(1 - y)), in terms of h = 2 y = |R - m|^2 + mu
+    ks = _log_coefficients(z_scale)
     hcut = np.float32(2.0) * ycut
     spread = np.float32(SPREAD_QUADRATIC) * c2
     for l in range(LANES):
@@ -407,29 +451,7 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
         dy = ry - my
         dz = rz - mz
         h = dx * dx + dy * dy + dz * dz + mu
-        if atanh_series:  # -ln(1 - y) = 2 atanh(u), u = y / (2 - y) <= 0.43
-            yc = min(half * h, ycut)
-            u = yc / (np.float32(2.0) - yc)
-            u2 = u * u
-            w = (
-                k_w
-                * u
-                * (
-                    one
-                    + u2
-                    * (
-                        np.float32(1.0 / 3.0)
-                        + u2
-                        * (
-                            np.float32(0.2)
-                            + u2 * (np.float32(1.0 / 7.0) + u2 * (np.float32(1.0 / 9.0) + u2 * np.float32(1.0 / 11.0)))
-                        )
-                    )
-                )
-            )
-        else:  # beyond the cutoff (h > hcut) the value is not used
-            h2 = h * h
-            w = h * ((k1 + k2 * h) + h2 * ((k3 + k4 * h) + h2 * (k5 + k6 * h)))
+        w = _log_w(h, ycut, hcut, ks, atanh_series)
         p = _exp32(w)
         x = one - half * h
         qv = _along(buf, l, spread_l)
@@ -655,37 +677,6 @@ underflow to zero took 2.5 times as long as a normal product on this VM's AMD EP
 weighs at least 1e-18 times a coefficient, against the cutoff's 1e-6 of the peak."""
 
 
-@njit(inline="always", **LANE_JIT)
-def _ladder_w(h, ycut, hcut, k_w, k1, k2, k3, k4, k5, k6, atanh_series):
-    """w = (e_0 - 2) ln(x) / 32 of _series_lanes (x = 1 - h / 2), h held at the cutoff: beyond it
-    the value is not used, and unbounded it would underflow the ladder's powers to zero, which
-    is slow on some CPUs (15% of the ladder's loop)."""
-    one = np.float32(1.0)
-    if atanh_series:
-        yc = min(np.float32(0.5) * h, ycut)
-        u = yc / (np.float32(2.0) - yc)
-        u2 = u * u
-        return (
-            k_w
-            * u
-            * (
-                one
-                + u2
-                * (
-                    np.float32(1.0 / 3.0)
-                    + u2
-                    * (
-                        np.float32(0.2)
-                        + u2 * (np.float32(1.0 / 7.0) + u2 * (np.float32(1.0 / 9.0) + u2 * np.float32(1.0 / 11.0)))
-                    )
-                )
-            )
-        )
-    hs = min(h, hcut)
-    h2 = hs * hs
-    return hs * ((k1 + k2 * hs) + h2 * ((k3 + k4 * hs) + h2 * (k5 + k6 * hs)))
-
-
 @njit(**LANE_JIT)
 def _ladder_lanes(buf, taps, index, ycut, z_scale, ladder, atanh_series, moments):
     """As _series_lanes for a ladder lobe w(x) = sum_k ladder[k] x^(e_k), e_0 = e (z_scale =
@@ -702,13 +693,7 @@ def _ladder_lanes(buf, taps, index, ycut, z_scale, ladder, atanh_series, moments
     half = np.float32(0.5)
     zero = np.float32(0.0)
     floor = np.float32(_LADDER_FLOOR)
-    k_w = np.float32(-0.0625) * (np.float32(64.0) * z_scale - np.float32(2.0))  # -(e - 2) / 16
-    k1 = np.float32(0.25) * k_w
-    k2 = np.float32(1.0 / 16.0) * k_w
-    k3 = np.float32(1.0 / 48.0) * k_w
-    k4 = np.float32(1.0 / 128.0) * k_w
-    k5 = np.float32(1.0 / 320.0) * k_w
-    k6 = np.float32(1.0 / 768.0) * k_w
+    ks = _log_coefficients(z_scale)
     hcut = np.float32(2.0) * ycut
     c0 = np.float32(ladder[0])  # LADDER_TERMS of them
     c1 = np.float32(ladder[1])
@@ -724,7 +709,7 @@ def _ladder_lanes(buf, taps, index, ycut, z_scale, ladder, atanh_series, moments
             dy = ry - my
             dz = rz - mz
             h = dx * dx + dy * dy + dz * dz + mu
-            p = _exp32(_ladder_w(h, ycut, hcut, k_w, k1, k2, k3, k4, k5, k6, atanh_series))
+            p = _exp32(_log_w(h, ycut, hcut, ks, atanh_series))
             x = one - half * h
             q0 = p * x  # x^(e_k - 1), each the square of the one before
             q1 = max(q0 * q0, floor)
@@ -749,7 +734,7 @@ def _ladder_lanes(buf, taps, index, ycut, z_scale, ladder, atanh_series, moments
         dy = ry - my
         dz = rz - mz
         h = dx * dx + dy * dy + dz * dz + mu
-        p = _exp32(_ladder_w(h, ycut, hcut, k_w, k1, k2, k3, k4, k5, k6, atanh_series))
+        p = _exp32(_log_w(h, ycut, hcut, ks, atanh_series))
         x = one - half * h
         inv_x = one / max(x, tiny)
         xx = x * x
