@@ -424,6 +424,22 @@ def _log_w(h, ycut, hcut, ks, atanh_series):
     return hs * ((k1 + k2 * hs) + h2 * ((k3 + k4 * hs) + h2 * (k5 + k6 * hs)))
 
 
+@njit(inline="always", **LANE_JIT)
+def _lane_power(buf, l, mx, my, mz, mu, ycut, hcut, ks, atanh_series):
+    """Lane l's direction R (rx, ry, rz), h = |R - m|^2 + mu = 2 (1 - R . m) for a tap of mean m,
+    x = 1 - h / 2 and p = x^(e - 2) by _log_w and _exp32 (ks from _log_coefficients)."""
+    rx = buf[_RX * LANES + l]
+    ry = buf[_RY * LANES + l]
+    rz = buf[_RZ * LANES + l]
+    dx = rx - mx
+    dy = ry - my
+    dz = rz - mz
+    h = dx * dx + dy * dy + dz * dz + mu
+    p = _exp32(_log_w(h, ycut, hcut, ks, atanh_series))
+    x = np.float32(1.0) - np.float32(0.5) * h
+    return rx, ry, rz, h, x, p
+
+
 @njit(**LANE_JIT)
 def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
     """Accumulate one tap into the LANES row accumulators (lobes with 1 - cos_cut <= 0.6).
@@ -438,22 +454,12 @@ def _series_lanes(buf, taps, index, ycut, z_scale, e32, c2, atanh_series):
     """
     energies, offsets, mx, my, mz, mu, spread_l, spread_a = _tap_record(taps, index)
     one = np.float32(1.0)
-    half = np.float32(0.5)
     # w = (e - 2) ln(x) / 32 = -(e - 2) / 32 (-ln(1 - y)), in terms of h = 2 y = |R - m|^2 + mu
     ks = _log_coefficients(z_scale)
     hcut = np.float32(2.0) * ycut
     spread = np.float32(SPREAD_QUADRATIC) * c2
     for l in range(LANES):
-        rx = buf[_RX * LANES + l]
-        ry = buf[_RY * LANES + l]
-        rz = buf[_RZ * LANES + l]
-        dx = rx - mx
-        dy = ry - my
-        dz = rz - mz
-        h = dx * dx + dy * dy + dz * dz + mu
-        w = _log_w(h, ycut, hcut, ks, atanh_series)
-        p = _exp32(w)
-        x = one - half * h
+        rx, ry, rz, h, x, p = _lane_power(buf, l, mx, my, mz, mu, ycut, hcut, ks, atanh_series)
         qv = _along(buf, l, spread_l)
         qa = _along(buf, l, spread_a)
         xx = x * x
@@ -695,22 +701,14 @@ def _ladder_lanes(buf, taps, index, ycut, z_scale, ladder, atanh_series, moments
     floor = np.float32(_LADDER_FLOOR)
     ks = _log_coefficients(z_scale)
     hcut = np.float32(2.0) * ycut
-    c0 = np.float32(ladder[0])  # LADDER_TERMS of them
-    c1 = np.float32(ladder[1])
-    c2 = np.float32(ladder[2])
-    c3 = np.float32(ladder[3])
-    c4 = np.float32(ladder[4])
     if not moments:
+        c0 = np.float32(ladder[0])  # LADDER_TERMS of them
+        c1 = np.float32(ladder[1])
+        c2 = np.float32(ladder[2])
+        c3 = np.float32(ladder[3])
+        c4 = np.float32(ladder[4])
         for l in range(LANES):
-            rx = buf[_RX * LANES + l]
-            ry = buf[_RY * LANES + l]
-            rz = buf[_RZ * LANES + l]
-            dx = rx - mx
-            dy = ry - my
-            dz = rz - mz
-            h = dx * dx + dy * dy + dz * dz + mu
-            p = _exp32(_log_w(h, ycut, hcut, ks, atanh_series))
-            x = one - half * h
+            _, _, _, h, x, p = _lane_power(buf, l, mx, my, mz, mu, ycut, hcut, ks, atanh_series)
             q0 = p * x  # x^(e_k - 1), each the square of the one before
             q1 = max(q0 * q0, floor)
             q2 = max(q1 * q1, floor)
@@ -727,15 +725,7 @@ def _ladder_lanes(buf, taps, index, ycut, z_scale, ladder, atanh_series, moments
     tiny = np.float32(1e-15)
     spread = np.float32(SPREAD_QUADRATIC)
     for l in range(LANES):
-        rx = buf[_RX * LANES + l]
-        ry = buf[_RY * LANES + l]
-        rz = buf[_RZ * LANES + l]
-        dx = rx - mx
-        dy = ry - my
-        dz = rz - mz
-        h = dx * dx + dy * dy + dz * dz + mu
-        p = _exp32(_log_w(h, ycut, hcut, ks, atanh_series))
-        x = one - half * h
+        rx, ry, rz, h, x, p = _lane_power(buf, l, mx, my, mz, mu, ycut, hcut, ks, atanh_series)
         inv_x = one / max(x, tiny)
         xx = x * x
         qv = _along(buf, l, spread_l)
