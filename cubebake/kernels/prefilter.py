@@ -425,16 +425,23 @@ def _log_w(h, ycut, hcut, ks, atanh_series):
 
 
 @njit(inline="always", **LANE_JIT)
-def _lane_power(buf, l, mx, my, mz, mu, ycut, hcut, ks, atanh_series):
-    """Lane l's direction R (rx, ry, rz), h = |R - m|^2 + mu = 2 (1 - R . m) for a tap of mean m,
-    x = 1 - h / 2 and p = x^(e - 2) by _log_w and _exp32 (ks from _log_coefficients)."""
+def _lane_h(buf, l, mx, my, mz, mu):
+    """Lane l's direction R (rx, ry, rz) and h = |R - m|^2 + mu = 2 (1 - R . m) for a tap of mean m
+    (mu = 1 - |m|^2: no cancellation near the peak, see the module docstring)."""
     rx = buf[_RX * LANES + l]
     ry = buf[_RY * LANES + l]
     rz = buf[_RZ * LANES + l]
     dx = rx - mx
     dy = ry - my
     dz = rz - mz
-    h = dx * dx + dy * dy + dz * dz + mu
+    return rx, ry, rz, dx * dx + dy * dy + dz * dz + mu
+
+
+@njit(inline="always", **LANE_JIT)
+def _lane_power(buf, l, mx, my, mz, mu, ycut, hcut, ks, atanh_series):
+    """_lane_h's R and h, x = 1 - h / 2 and p = x^(e - 2) by _log_w and _exp32 (ks from
+    _log_coefficients)."""
+    rx, ry, rz, h = _lane_h(buf, l, mx, my, mz, mu)
     p = _exp32(_log_w(h, ycut, hcut, ks, atanh_series))
     x = np.float32(1.0) - np.float32(0.5) * h
     return rx, ry, rz, h, x, p
@@ -542,13 +549,8 @@ def _wide_lanes(buf, taps, index, ycut, z_scale, e32, c2, band):
     k1_scale = z_scale + np.float32(1.0 / 64.0)  # (e + 1) / 64
     inv_e1 = one / (np.float32(64.0) * k1_scale)
     for l in range(LANES):
-        rx = buf[_RX * LANES + l]
-        ry = buf[_RY * LANES + l]
-        rz = buf[_RZ * LANES + l]
-        dx = rx - mx
-        dy = ry - my
-        dz = rz - mz
-        y = np.float32(0.5) * (dx * dx + dy * dy + dz * dz + mu)
+        rx, ry, rz, h = _lane_h(buf, l, mx, my, mz, mu)
+        y = np.float32(0.5) * h
         x = one - y
         xc = max(x, tiny)
         p = _pow_unit(xc, z_scale)
@@ -626,13 +628,8 @@ def _poly_lanes(buf, taps, index, poly, band):
     zero = np.float32(0.0)
     tiny = np.float32(1e-15)
     for l in range(LANES):
-        rx = buf[_RX * LANES + l]
-        ry = buf[_RY * LANES + l]
-        rz = buf[_RZ * LANES + l]
-        dx = rx - mx
-        dy = ry - my
-        dz = rz - mz
-        x = one - half * (dx * dx + dy * dy + dz * dz + mu)
+        rx, ry, rz, h = _lane_h(buf, l, mx, my, mz, mu)
+        x = one - half * h
         g = np.float32(poly[POLY_DEGREE])
         g1 = zero
         g2 = zero
