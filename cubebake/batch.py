@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import os
 import pathlib
+import sys
 import time
 import warnings
 from collections.abc import Callable, Iterable, Sequence
@@ -340,18 +341,60 @@ def _run_in_pool(
                 )
             report(results[index])
     except BaseException:
-        # stopped (an interrupt, or a worker's): stop the bakes under way too, then wait for the
-        # workers to clean up
-        for worker in set(multiprocessing.active_children()) - others:
-            worker.terminate()
-        pool.shutdown(wait=True, cancel_futures=True)
+        # stopped (an interrupt, or a worker's): stop the bakes under way too
+        _stop_workers(pool, set(multiprocessing.active_children()) - others)
         raise
     pool.shutdown(wait=True)
     return results
 
 
+STOP_GRACE = 20.0
+"""Seconds a stopping batch gives its workers to end their bakes (each removes its staging
+folder) before it kills the ones still running; the next bake removes a killed one's folder
+(:mod:`cubebake.io.staging`)."""
+
+
+def _stop_workers(pool, workers: set) -> None:
+    """Stop a pool's workers: a stop signal to each (a bake under way cleans up, then its worker
+    ends, run_in_worker; a worker between bakes ends at once, _idle), a wait until all have
+    ended, up to STOP_GRACE seconds, a kill for any left, then the pool's shutdown.
+
+    Every worker must end, none may go back for more work: a worker ended while it waited for
+    work may leave the lock of the pool's task queue held, and a worker waiting on that lock then
+    waits for ever, and so would the shutdown. ``workers``: the processes this batch started; the
+    pool's own list is added."""
+    from multiprocessing.connection import wait
+
+    workers = set(workers) | set(list((getattr(pool, "_processes", None) or {}).values()))
+    for worker in workers:
+        worker.terminate()
+    deadline = time.monotonic() + STOP_GRACE
+    alive = [w for w in workers if w.is_alive()]
+    while alive and deadline > time.monotonic():
+        wait([w.sentinel for w in alive], timeout=deadline - time.monotonic())
+        alive = [w for w in alive if w.is_alive()]
+    for worker in alive:
+        worker.kill()
+    pool.shutdown(wait=True, cancel_futures=True)
+
+
 def _exit_at_once(signum, frame) -> None:
-    os._exit(128 + signum)
+    _end_worker(128 + signum)
+
+
+def _end_worker(code: int) -> None:
+    """End this worker process now, with exit status ``code``, after multiprocessing's exit
+    finalizers: they release the named semaphore that numba's thread pool creates in each
+    process, which the resource tracker would otherwise report as leaked, on stderr."""
+    import multiprocessing.util
+
+    multiprocessing.util._run_finalizers(0)  # what a worker's normal exit runs (private, stable)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 def _idle() -> None:
@@ -369,10 +412,14 @@ def _idle() -> None:
 def run_in_worker(task: BakeTask) -> AssetResult:
     """:func:`run_task` in a worker process of :func:`run_tasks`: while it bakes, a stop signal
     ends the bake as the command line's would (Interrupted: its staging folder removed, nothing
-    half-published; errors.stop_on_signals), and between bakes the worker ends at once."""
+    half-published; errors.stop_on_signals) and then the worker (the batch sees a worker that
+    died: BrokenProcessPool); between bakes the worker ends at once."""
     stop_on_signals()
     try:
         return run_task(task)
+    except Interrupted as stop:
+        # not back to the pool's queue for more work: its lock may be held for ever (_stop_workers)
+        _end_worker(128 + stop.signum)
     finally:
         _idle()
 

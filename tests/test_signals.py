@@ -278,9 +278,51 @@ def test_a_signal_stops_a_parallel_batch_and_leaves_each_map_whole_or_absent(tmp
     _, stderr = bake.communicate(timeout=30)
     assert bake.returncode == 143, stderr
     assert "interrupted by SIGTERM" in stderr and "Traceback" not in stderr
+    assert "resource_tracker" not in stderr, stderr  # no semaphore left to report (batch._end_worker)
     folders = sorted(out.iterdir())
     assert 1 <= len(folders) < 8
     for folder in folders:
         assert _stages(folder) == [], folder
         side = json.loads((folder / f"{folder.name}.json").read_text())
         assert {e["path"] for e in side["outputs"]} | {f"{folder.name}.json"} == set(_snapshot(folder))
+
+
+@pytest.mark.slow
+def test_a_stopped_batch_ends_while_a_worker_waits_for_work(tmp_path):
+    """SIGTERM to a --jobs 2 batch of two maps once the quick one is in place: its worker waits
+    for work (holding the pool queue's lock) when it is stopped, the other is baking. The bake
+    under way cleans up and its worker ends instead of waiting on that lock for ever (as it did:
+    the batch never ended). Exit 143 at once, the slow map absent, one line on stderr."""
+    shutil.copy(SUN, tmp_path / "quick.hdr")
+    shutil.copy(SUN, tmp_path / "slow.hdr")
+    manifest = tmp_path / "maps.toml"
+    manifest.write_text(
+        '[[asset]]\ninput = "quick.hdr"\nsize = 16\n\n'
+        '[[asset]]\ninput = "slow.hdr"\nsize = 1024\nformats = ["exr", "dds", "ktx2"]\n'
+    )
+    out = tmp_path / "out"
+    bake = subprocess.Popen(
+        [sys.executable, "-m", "cubebake", "batch", str(manifest), "-o", str(out), "--jobs", "2", "-q"],
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, to end its workers too if it hangs
+    )
+    deadline = time.monotonic() + 120
+    while not (out / "quick" / "quick.json").exists() and time.monotonic() < deadline and bake.poll() is None:
+        time.sleep(0.02)
+    time.sleep(0.3)  # the quick map's worker is back waiting for work
+    bake.send_signal(signal.SIGTERM)
+    try:
+        _, stderr = bake.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        os.killpg(bake.pid, signal.SIGKILL)
+        bake.communicate()
+        pytest.fail("the stopped batch did not end within 30 s")
+    assert bake.returncode == 143, stderr
+    assert stderr.strip().splitlines() == [
+        "cubebake: error: interrupted by SIGTERM; outputs already in place were left as they were, and this "
+        "bake's staged files were removed"
+    ]
+    assert sorted(p.name for p in out.iterdir()) == ["quick"]
