@@ -201,25 +201,29 @@ def run_task(task: BakeTask, notify: Callable[[str], None] | None = None) -> Ass
     start = time.perf_counter()
     timings: dict = {}
     caught: list[str] = []
-    with warnings.catch_warnings(record=True) as seen:
-        warnings.simplefilter("always")
-        try:
-            result = _run(task, timings, notify)
-        except CubebakeError as err:
-            if stop_requested() is not None:  # the error is an interrupt's doing
-                raise Interrupted(stop_requested()) from None
-            result = _failed(task, str(err), err.exit_code)
-        except Exception as err:
-            if stop_requested() is not None:
-                raise Interrupted(stop_requested()) from None
-            text = " ".join(f"{type(err).__name__}: {err}".split())
-            result = _failed(task, f"{task.input}: unexpected error ({text}); please report it as a bug", 1)
-        finally:
-            for w in seen:
-                if issubclass(w.category, CubebakeWarning):
-                    caught.append(" ".join(str(w.message).split()))
-                else:  # other libraries' warnings, as Python shows them
-                    warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    seen: list = []
+    try:
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            try:
+                result = _run(task, timings, notify)
+            except CubebakeError as err:
+                if stop_requested() is not None:  # the error is an interrupt's doing
+                    raise Interrupted(stop_requested()) from None
+                result = _failed(task, str(err), err.exit_code)
+            except Exception as err:
+                if stop_requested() is not None:
+                    raise Interrupted(stop_requested()) from None
+                text = " ".join(f"{type(err).__name__}: {err}".split())
+                result = _failed(task, f"{task.input}: unexpected error ({text}); please report it as a bug", 1)
+    finally:
+        # outside the recording block: there, showing a warning would record it again, in the list
+        # being read (a bake that met another library's warning never ended)
+        for w in seen:
+            if issubclass(w.category, CubebakeWarning):
+                caught.append(" ".join(str(w.message).split()))
+            else:  # other libraries' warnings, as Python would: its filters decide (-W, PYTHONWARNINGS)
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     timings["total"] = time.perf_counter() - start
     return replace(result, warnings=tuple(caught) + result.warnings, timings=timings)
 
@@ -414,14 +418,23 @@ def run_in_worker(task: BakeTask) -> AssetResult:
     ends the bake as the command line's would (Interrupted: its staging folder removed, nothing
     half-published; errors.stop_on_signals) and then the worker (the batch sees a worker that
     died: BrokenProcessPool); between bakes the worker ends at once."""
-    stop_on_signals()
+    stopped = None
     try:
-        return run_task(task)
+        stop_on_signals()
+        result = run_task(task)
     except Interrupted as stop:
-        # not back to the pool's queue for more work: its lock may be held for ever (_stop_workers)
-        _end_worker(128 + stop.signum)
+        stopped = stop.signum
     finally:
-        _idle()
+        try:
+            _idle()
+        except Interrupted as stop:  # a signal between the end of the bake and _idle's handlers
+            stopped = stop.signum
+    stopped = stop_requested() or stopped  # also a signal that the bake's code swallowed
+    if stopped is not None:
+        # end, rather than go back to the pool's queue for more work: its lock may be held for
+        # ever (_stop_workers)
+        _end_worker(128 + stopped)
+    return result
 
 
 def bake_many(

@@ -127,7 +127,8 @@ class _SectionedCommand(click.Command):
 @contextlib.contextmanager
 def _reported_warnings():
     """Show cubebake's own warnings (e.g. replaced NaN texels) as one line each on stderr, also
-    when the command then fails; other libraries' warnings are shown as Python shows them."""
+    when the command then fails; other libraries' warnings are shown as Python shows them (by its
+    filters: a ResourceWarning, say, only when asked for)."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -139,8 +140,8 @@ def _reported_warnings():
                     click.echo(f"cubebake: warning: {w.message}", err=True)
                 else:
                     others.append(w)
-    for w in others:
-        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    for w in others:  # as Python would: its filters decide (-W, PYTHONWARNINGS; ResourceWarning is off)
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 @click.command("inspect", short_help="Show the format, levels and values of a DDS, KTX2 or EXR file.")
@@ -1322,6 +1323,8 @@ def run() -> None:
     elif not isinstance(code, int):  # sys.exit("message"): printed, exit status 1, as Python does
         print(code, file=sys.stderr)
         code = 1
+    if "multiprocessing.util" in sys.modules:  # a parallel batch: release its named semaphores,
+        sys.modules["multiprocessing.util"]._run_finalizers(0)  # or the resource tracker warns
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()

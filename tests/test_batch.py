@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import pickle
 import shutil
+import subprocess
+import sys
 
 import pytest
 from click.testing import CliRunner
@@ -11,10 +14,14 @@ from click.testing import CliRunner
 import cubebake
 from cubebake.batch import BakeTask, check_collisions, plan, run_task
 from cubebake.cli import main
-from tests.conftest import SAMPLES
+from tests.conftest import ROOT, SAMPLES
 
 SMALL = ["--size", "8", "--irradiance-size", "4"]
 SMALL_SETTINGS = cubebake.BakeSettings(size=8, irradiance_size=4)
+
+
+def _env() -> dict:
+    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
 
 
 @pytest.fixture
@@ -192,6 +199,40 @@ def test_a_terminal_gets_a_progress_bar_with_failures_and_errors_above_it(monkey
     text = screen.getvalue()
     assert "cubebake: error: b.hdr: broken\n" in text
     assert "2/2" in text and "failed=1" in text and "baked a.hdr" not in text
+
+
+def test_another_library_s_warning_is_shown_and_the_bake_ends(tmp_path):
+    """A warning of another library met while baking is shown on stderr as Python shows it, once
+    (and by Python's filters: a ResourceWarning, which a stop signal can cause, is not shown), and
+    the bake's own warnings reach its result. (Shown inside the recording block, each one
+    was recorded again into the list being read: the bake never ended. In a child process, so
+    that a regression fails here instead of hanging the suite.)"""
+    script = f"""
+import warnings
+import cubebake
+from cubebake import pipeline
+from cubebake.batch import BakeTask, run_task
+from cubebake.errors import CubebakeWarning
+
+real = pipeline.bake
+def bake(*args, **kwargs):
+    warnings.warn("from another library", RuntimeWarning)
+    warnings.warn("an unclosed file", ResourceWarning)
+    warnings.warn("from cubebake", CubebakeWarning)
+    return real(*args, **kwargs)
+pipeline.bake = bake
+task = BakeTask(input={str(SAMPLES / "sun_sky.hdr")!r}, output_dir={str(tmp_path / "o")!r}, name="sky",
+                settings=cubebake.BakeSettings(size=8, irradiance_size=4), force=True)
+result = run_task(task)
+print(result.status, result.warnings)
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=60, env=_env(), cwd=ROOT
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "baked ('from cubebake',)"
+    assert done.stderr.count("RuntimeWarning: from another library") == 1, done.stderr
+    assert "ResourceWarning" not in done.stderr, done.stderr
 
 
 def test_a_bug_met_while_baking_is_that_map_s_failure_in_one_line(monkeypatch, tmp_path):
