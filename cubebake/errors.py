@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 
 
 class CubebakeError(Exception):
@@ -139,6 +140,8 @@ def stop_on_signals() -> list:
     publishes its files (errors.stop_deferred), once they are all renamed; later signals are
     ignored while the command cleans up. The ``cubebake`` command installs them first thing
     (cli.run), and so does each worker process of a batch (cubebake.batch): nothing else does.
+    Once a stop is requested, errors Python cannot raise (sys.unraisablehook) go unreported
+    (:func:`_quiet_after_stop`).
     """
     import signal
 
@@ -153,7 +156,24 @@ def stop_on_signals() -> list:
 
     for s in wanted:
         signal.signal(s, stop)
+    if not getattr(sys.unraisablehook, "quiet_after_stop", False):
+        sys.unraisablehook = _quiet_after_stop(sys.unraisablehook)
     return wanted
+
+
+def _quiet_after_stop(report):
+    """An unraisable-exception hook (sys.unraisablehook) that stays silent once the process was
+    asked to stop and passes the others to ``report``. A stop signal that lands in a callback
+    from C (numba loading a kernel calls into Python from LLVM) raises there, where Python can
+    only print the exception, a traceback, and the objects it leaves half-built fail in their
+    destructors the same way; the stop itself is recorded and ends the command as any other."""
+
+    def hook(unraisable):
+        if stop_requested() is None:
+            report(unraisable)
+
+    hook.quiet_after_stop = True
+    return hook
 
 
 class CubebakeWarning(UserWarning):

@@ -326,3 +326,40 @@ def test_a_stopped_batch_ends_while_a_worker_waits_for_work(tmp_path):
         "bake's staged files were removed"
     ]
     assert sorted(p.name for p in out.iterdir()) == ["quick"]
+
+
+CALLBACK = """
+import ctypes, os, signal
+from cubebake import errors
+
+errors.stop_on_signals()
+compare_type = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int))
+
+def compare(a, b):  # called from C, as numba's LLVM calls Python when it loads a cached kernel
+    os.kill(os.getpid(), signal.SIGTERM)  # handled here, inside the callback
+    total = 0
+    for i in range(1000):
+        total += i
+    return a[0] - b[0]
+
+values = (ctypes.c_int * 3)(3, 1, 2)
+ctypes.CDLL(None).qsort(values, 3, ctypes.sizeof(ctypes.c_int), compare_type(compare))
+print("stopped", errors.stop_requested())
+"""
+
+
+def test_a_stop_inside_a_callback_from_c_prints_no_traceback(monkeypatch):
+    """A stop signal handled inside a callback from C raises where Python can only print the
+    exception: after a stop request, such unraisable errors are not reported (the stop is
+    recorded and ends the command); before one, they are."""
+    done = subprocess.run([sys.executable, "-c", CALLBACK], capture_output=True, text=True, env=_env(), timeout=60)
+    assert done.stdout.strip() == f"stopped {int(signal.SIGTERM)}" and done.stderr == "", done.stderr
+    from cubebake import errors
+
+    monkeypatch.setattr(errors, "_stop_signal", None)  # restored after the test
+    seen = []
+    hook = errors._quiet_after_stop(seen.append)
+    hook("before")
+    errors.request_stop(signal.SIGTERM)
+    hook("after")
+    assert seen == ["before"]
