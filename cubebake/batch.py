@@ -26,13 +26,20 @@ from __future__ import annotations
 
 import os
 import pathlib
-import sys
 import time
 import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
-from .errors import CubebakeError, CubebakeWarning, Interrupted, SettingsError, stop_on_signals, stop_requested
+from .errors import (
+    CubebakeError,
+    CubebakeWarning,
+    Interrupted,
+    SettingsError,
+    exit_now,
+    stop_on_signals,
+    stop_requested,
+)
 from .machine import cores
 from .settings import OUTPUT_LAYOUTS, BakeSettings
 
@@ -383,22 +390,7 @@ def _stop_workers(pool, workers: set) -> None:
 
 
 def _exit_at_once(signum, frame) -> None:
-    _end_worker(128 + signum)
-
-
-def _end_worker(code: int) -> None:
-    """End this worker process now, with exit status ``code``, after multiprocessing's exit
-    finalizers: they release the named semaphore that numba's thread pool creates in each
-    process, which the resource tracker would otherwise report as leaked, on stderr."""
-    import multiprocessing.util
-
-    multiprocessing.util._run_finalizers(0)  # what a worker's normal exit runs (private, stable)
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):
-            pass
-    os._exit(code)
+    exit_now(128 + signum)
 
 
 def _idle() -> None:
@@ -433,7 +425,7 @@ def run_in_worker(task: BakeTask) -> AssetResult:
     if stopped is not None:
         # end, rather than go back to the pool's queue for more work: its lock may be held for
         # ever (_stop_workers)
-        _end_worker(128 + stopped)
+        exit_now(128 + stopped)
     return result
 
 

@@ -16,7 +16,7 @@ import warnings
 import click
 
 from . import __version__, settings
-from .errors import CubebakeError, CubebakeWarning, Interrupted, stop_on_signals, stop_requested
+from .errors import CubebakeError, CubebakeWarning, Interrupted, exit_now, stop_on_signals, stop_requested
 from .settings import LAYOUTS, MAX_FACE_SIZE, OUT_LAYOUTS, OUTPUT_LAYOUTS
 
 
@@ -1299,7 +1299,6 @@ def run() -> None:
     still ends the interpreter normally, with its traceback.
     """
     import gc
-    import os
     import signal
 
     from .kernels import prefer_wide_vectors
@@ -1323,11 +1322,4 @@ def run() -> None:
     elif not isinstance(code, int):  # sys.exit("message"): printed, exit status 1, as Python does
         print(code, file=sys.stderr)
         code = 1
-    if "multiprocessing.util" in sys.modules:  # a parallel batch: release its named semaphores,
-        sys.modules["multiprocessing.util"]._run_finalizers(0)  # or the resource tracker warns
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):  # closed pipe or stream: nothing more can reach it
-            pass
-    os._exit(code)
+    exit_now(code)

@@ -125,6 +125,21 @@ def stop_is_deferred() -> bool:
     return _deferring > 0
 
 
+def exit_now(code: int) -> None:
+    """End this process now with exit status ``code``, without the interpreter's teardown (cli.run
+    says why), after multiprocessing's exit finalizers, where it was imported (they release named
+    semaphores: a batch's pool queues, numba's lock in each worker; left, the resource tracker
+    reports them as leaked on stderr), and with stdout and stderr flushed."""
+    if "multiprocessing.util" in sys.modules:
+        sys.modules["multiprocessing.util"]._run_finalizers(0)  # what a normal exit runs (private, stable)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # closed pipe or stream: nothing more can reach it
+            pass
+    os._exit(code)
+
+
 STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
 """Signals that the ``cubebake`` process ends like an interrupt (cli.run): the current
 command stops where it is, removes its staging folder and temporary files and ends with one line

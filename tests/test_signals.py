@@ -278,7 +278,7 @@ def test_a_signal_stops_a_parallel_batch_and_leaves_each_map_whole_or_absent(tmp
     _, stderr = bake.communicate(timeout=30)
     assert bake.returncode == 143, stderr
     assert "interrupted by SIGTERM" in stderr and "Traceback" not in stderr
-    assert "resource_tracker" not in stderr, stderr  # no semaphore left to report (batch._end_worker)
+    assert "resource_tracker" not in stderr, stderr  # no semaphore left to report (errors.exit_now)
     folders = sorted(out.iterdir())
     assert 1 <= len(folders) < 8
     for folder in folders:
