@@ -27,16 +27,15 @@ from __future__ import annotations
 import os
 import pathlib
 import time
-import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
 from .errors import (
     CubebakeError,
-    CubebakeWarning,
     Interrupted,
     SettingsError,
     exit_now,
+    reported_warnings,
     stop_on_signals,
     stop_requested,
 )
@@ -208,29 +207,18 @@ def run_task(task: BakeTask, notify: Callable[[str], None] | None = None) -> Ass
     start = time.perf_counter()
     timings: dict = {}
     caught: list[str] = []
-    seen: list = []
-    try:
-        with warnings.catch_warnings(record=True) as seen:
-            warnings.simplefilter("always")
-            try:
-                result = _run(task, timings, notify)
-            except CubebakeError as err:
-                if stop_requested() is not None:  # the error is an interrupt's doing
-                    raise Interrupted(stop_requested()) from None
-                result = _failed(task, str(err), err.exit_code)
-            except Exception as err:
-                if stop_requested() is not None:
-                    raise Interrupted(stop_requested()) from None
-                text = " ".join(f"{type(err).__name__}: {err}".split())
-                result = _failed(task, f"{task.input}: unexpected error ({text}); please report it as a bug", 1)
-    finally:
-        # outside the recording block: there, showing a warning would record it again, in the list
-        # being read (a bake that met another library's warning never ended)
-        for w in seen:
-            if issubclass(w.category, CubebakeWarning):
-                caught.append(" ".join(str(w.message).split()))
-            else:  # other libraries' warnings, as Python would: its filters decide (-W, PYTHONWARNINGS)
-                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    with reported_warnings(lambda message: caught.append(" ".join(str(message).split()))):
+        try:
+            result = _run(task, timings, notify)
+        except CubebakeError as err:
+            if stop_requested() is not None:  # the error is an interrupt's doing
+                raise Interrupted(stop_requested()) from None
+            result = _failed(task, str(err), err.exit_code)
+        except Exception as err:
+            if stop_requested() is not None:
+                raise Interrupted(stop_requested()) from None
+            text = " ".join(f"{type(err).__name__}: {err}".split())
+            result = _failed(task, f"{task.input}: unexpected error ({text}); please report it as a bug", 1)
     timings["total"] = time.perf_counter() - start
     return replace(result, warnings=tuple(caught) + result.warnings, timings=timings)
 

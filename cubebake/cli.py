@@ -7,16 +7,14 @@ exit 2. Heavy modules are imported inside the commands so that ``--help`` is ins
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import re
 import sys
-import warnings
 
 import click
 
 from . import __version__, settings
-from .errors import CubebakeError, CubebakeWarning, Interrupted, exit_now, stop_on_signals, stop_requested
+from .errors import CubebakeError, Interrupted, exit_now, reported_warnings, stop_on_signals, stop_requested
 from .settings import LAYOUTS, MAX_FACE_SIZE, OUT_LAYOUTS, OUTPUT_LAYOUTS
 
 
@@ -124,24 +122,11 @@ class _SectionedCommand(click.Command):
                 formatter.write_dl(rest)
 
 
-@contextlib.contextmanager
 def _reported_warnings():
     """Show cubebake's own warnings (e.g. replaced NaN texels) as one line each on stderr, also
-    when the command then fails; other libraries' warnings are shown as Python shows them (by its
-    filters: a ResourceWarning, say, only when asked for)."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            yield
-        finally:
-            others = []
-            for w in caught:
-                if issubclass(w.category, CubebakeWarning):
-                    click.echo(f"cubebake: warning: {w.message}", err=True)
-                else:
-                    others.append(w)
-    for w in others:  # as Python would: its filters decide (-W, PYTHONWARNINGS; ResourceWarning is off)
-        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    when the command then fails; other libraries' warnings as Python shows them
+    (errors.reported_warnings)."""
+    return reported_warnings(lambda message: click.echo(f"cubebake: warning: {message}", err=True))
 
 
 @click.command("inspect", short_help="Show the format, levels and values of a DDS, KTX2 or EXR file.")

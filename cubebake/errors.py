@@ -194,3 +194,25 @@ def _quiet_after_stop(report):
 class CubebakeWarning(UserWarning):
     """Base class of cubebake's warnings: something was repaired or is worth a look, but the
     result is usable (the CLI prints these as one line each)."""
+
+
+@contextlib.contextmanager
+def reported_warnings(own):
+    """Record the warnings of a block: each of cubebake's (:class:`CubebakeWarning`, every time
+    one is met) goes to ``own(message)``, also when the block fails; other libraries' are
+    warned again after it, so that Python's filters decide as they would have (-W,
+    PYTHONWARNINGS; a ResourceWarning is off by default). Not inside the recording block: a
+    warning shown there is recorded again, in the list being read, for ever."""
+    import warnings
+
+    seen: list = []
+    try:
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            yield
+    finally:
+        for w in seen:
+            if issubclass(w.category, CubebakeWarning):
+                own(w.message)
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
