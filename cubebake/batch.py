@@ -26,13 +26,19 @@ from __future__ import annotations
 
 import os
 import pathlib
-import sys
 import time
-import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
-from .errors import CubebakeError, CubebakeWarning, Interrupted, SettingsError, stop_on_signals, stop_requested
+from .errors import (
+    CubebakeError,
+    Interrupted,
+    SettingsError,
+    exit_now,
+    reported_warnings,
+    stop_on_signals,
+    stop_requested,
+)
 from .machine import cores
 from .settings import OUTPUT_LAYOUTS, BakeSettings
 
@@ -201,29 +207,18 @@ def run_task(task: BakeTask, notify: Callable[[str], None] | None = None) -> Ass
     start = time.perf_counter()
     timings: dict = {}
     caught: list[str] = []
-    seen: list = []
-    try:
-        with warnings.catch_warnings(record=True) as seen:
-            warnings.simplefilter("always")
-            try:
-                result = _run(task, timings, notify)
-            except CubebakeError as err:
-                if stop_requested() is not None:  # the error is an interrupt's doing
-                    raise Interrupted(stop_requested()) from None
-                result = _failed(task, str(err), err.exit_code)
-            except Exception as err:
-                if stop_requested() is not None:
-                    raise Interrupted(stop_requested()) from None
-                text = " ".join(f"{type(err).__name__}: {err}".split())
-                result = _failed(task, f"{task.input}: unexpected error ({text}); please report it as a bug", 1)
-    finally:
-        # outside the recording block: there, showing a warning would record it again, in the list
-        # being read (a bake that met another library's warning never ended)
-        for w in seen:
-            if issubclass(w.category, CubebakeWarning):
-                caught.append(" ".join(str(w.message).split()))
-            else:  # other libraries' warnings, as Python would: its filters decide (-W, PYTHONWARNINGS)
-                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    with reported_warnings(lambda message: caught.append(" ".join(str(message).split()))):
+        try:
+            result = _run(task, timings, notify)
+        except CubebakeError as err:
+            if stop_requested() is not None:  # the error is an interrupt's doing
+                raise Interrupted(stop_requested()) from None
+            result = _failed(task, str(err), err.exit_code)
+        except Exception as err:
+            if stop_requested() is not None:
+                raise Interrupted(stop_requested()) from None
+            text = " ".join(f"{type(err).__name__}: {err}".split())
+            result = _failed(task, f"{task.input}: unexpected error ({text}); please report it as a bug", 1)
     timings["total"] = time.perf_counter() - start
     return replace(result, warnings=tuple(caught) + result.warnings, timings=timings)
 
@@ -383,22 +378,7 @@ def _stop_workers(pool, workers: set) -> None:
 
 
 def _exit_at_once(signum, frame) -> None:
-    _end_worker(128 + signum)
-
-
-def _end_worker(code: int) -> None:
-    """End this worker process now, with exit status ``code``, after multiprocessing's exit
-    finalizers: they release the named semaphore that numba's thread pool creates in each
-    process, which the resource tracker would otherwise report as leaked, on stderr."""
-    import multiprocessing.util
-
-    multiprocessing.util._run_finalizers(0)  # what a worker's normal exit runs (private, stable)
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):
-            pass
-    os._exit(code)
+    exit_now(128 + signum)
 
 
 def _idle() -> None:
@@ -433,7 +413,7 @@ def run_in_worker(task: BakeTask) -> AssetResult:
     if stopped is not None:
         # end, rather than go back to the pool's queue for more work: its lock may be held for
         # ever (_stop_workers)
-        _end_worker(128 + stopped)
+        exit_now(128 + stopped)
     return result
 
 

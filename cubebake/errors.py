@@ -125,6 +125,21 @@ def stop_is_deferred() -> bool:
     return _deferring > 0
 
 
+def exit_now(code: int) -> None:
+    """End this process now with exit status ``code``, without the interpreter's teardown (cli.run
+    says why), after multiprocessing's exit finalizers, where it was imported (they release named
+    semaphores: a batch's pool queues, numba's lock in each worker; left, the resource tracker
+    reports them as leaked on stderr), and with stdout and stderr flushed."""
+    if "multiprocessing.util" in sys.modules:
+        sys.modules["multiprocessing.util"]._run_finalizers(0)  # what a normal exit runs (private, stable)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # closed pipe or stream: nothing more can reach it
+            pass
+    os._exit(code)
+
+
 STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
 """Signals that the ``cubebake`` process ends like an interrupt (cli.run): the current
 command stops where it is, removes its staging folder and temporary files and ends with one line
@@ -179,3 +194,25 @@ def _quiet_after_stop(report):
 class CubebakeWarning(UserWarning):
     """Base class of cubebake's warnings: something was repaired or is worth a look, but the
     result is usable (the CLI prints these as one line each)."""
+
+
+@contextlib.contextmanager
+def reported_warnings(own):
+    """Record the warnings of a block: each of cubebake's (:class:`CubebakeWarning`, every time
+    one is met) goes to ``own(message)``, also when the block fails; other libraries' are
+    warned again after it, so that Python's filters decide as they would have (-W,
+    PYTHONWARNINGS; a ResourceWarning is off by default). Not inside the recording block: a
+    warning shown there is recorded again, in the list being read, for ever."""
+    import warnings
+
+    seen: list = []
+    try:
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            yield
+    finally:
+        for w in seen:
+            if issubclass(w.category, CubebakeWarning):
+                own(w.message)
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
