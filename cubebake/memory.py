@@ -16,7 +16,9 @@ chain's texels, n_0 the face size, n_i the irradiance cube's:
     input     17 P + 4 K                         pixels float32 RGB 12, luminance float32 4, each
                                                  texel's face uint8 1; the located order int32 4 K
     blocks    sum over block sets 6 (2B)^2 32 8  the raw moment sums of every set's quarters
-                                                 (float64, 32 fields; B = 89 for e = 2048)
+                                                 (float64, 32 fields; B = 89 for e = 2048; a
+                                                 GGX chain's sets as its planner gives them,
+                                                 prefilter.mixture_block_sets)
     taps      152 K                              point taps (float32 x 32 = 128 B) and their cell
                                                  index and rank (int64), when a level is filtered
                                                  from the texels (--exact, or a coarse input)
@@ -162,15 +164,17 @@ def estimate(extent, settings, base: int | None = None) -> MemoryEstimate:
     sizes = level_sizes(settings.size, settings.mip_count)
     chain = sum(6 * n * n for n in sizes)
     n0 = sizes[0]
-    if settings.lobe == "ggx":  # every component of every GGX level (level 0 is the mirror)
+    if settings.lobe == "ggx":  # the GGX levels' components as the planner sets them (level 0 is the mirror)
         from .lobes import settings_ggx_levels
+        from .prefilter import mixture_block_sets
 
-        exponents = [float(e) for level in settings_ggx_levels(settings) for e in level[0]]
+        mixtures = [(exponents, coefficients) for exponents, coefficients, _ in settings_ggx_levels(settings)]
+        sets, points = mixture_block_sets(k, mixtures, sizes[1:], settings.exact)
     else:
         exponents = list(settings_exponents(settings))
         if settings.keep_base:
             exponents = exponents[1:]
-    sets, points = _block_sets(k, exponents, settings.exact)
+        sets, points = _block_sets(k, exponents, settings.exact)
 
     read = extent.image_texels * (4 * extent.channels + 16) + (12 * p if extent.layout in CUBE_LAYOUTS_SLICED else 0)
     terms = {

@@ -336,10 +336,22 @@ def bright_grid(texels: InputTexels) -> int:
 def plan_chain(texels: InputTexels, exponents, sizes, keep_base: bool = False, exact: bool = False) -> ChainPlan:
     """The :class:`ChainPlan` of a chain (see :func:`prefilter_chain` for the arguments): the
     bright split (none when exact) and every level's cutoffs, blocks and interpolation."""
-    from .kernels.prefilter import FAST_LOG_MAX_Y
-
     bright = None if exact else split_bright(texels)
     count = len(texels.located[1])
+    levels = _level_plans(count, exponents, sizes, bright, keep_base, exact)
+    used = [lp for lp in levels if not lp.copy]
+    block_sets = tuple(sorted({lp.blocks for lp in used if lp.blocks > 0}))
+    cells = point_cells(count) if any(lp.points for lp in used) else 0
+    return ChainPlan(
+        levels=tuple(levels), block_sets=block_sets, point_cells=cells, bright=bright, bright_grid=bright_grid(texels)
+    )
+
+
+def _level_plans(count: int, exponents, sizes, bright, keep_base: bool, exact: bool) -> list:
+    """plan_chain's LevelPlans for an input of ``count`` texels and its bright split ``bright``
+    (None: none, and the rest is cut at CUTOFF)."""
+    from .kernels.prefilter import FAST_LOG_MAX_Y
+
     bright_cutoff = EXACT_CUTOFF if exact else CUTOFF
     rest_cutoff = bright.cutoff if bright is not None else bright_cutoff
     levels = []
@@ -370,12 +382,7 @@ def plan_chain(texels: InputTexels, exponents, sizes, keep_base: bool = False, e
                 interpolate=interpolate,
             )
         )
-    used = [lp for lp in levels if not lp.copy]
-    block_sets = tuple(sorted({lp.blocks for lp in used if lp.blocks > 0}))
-    cells = point_cells(count) if any(lp.points for lp in used) else 0
-    return ChainPlan(
-        levels=tuple(levels), block_sets=block_sets, point_cells=cells, bright=bright, bright_grid=bright_grid(texels)
-    )
+    return levels
 
 
 @dataclass(frozen=True)
@@ -422,12 +429,36 @@ def plan_mixture_chain(texels: InputTexels, mixtures, sizes, exact: bool = False
     coefficients (K,)) per level (positive coefficients), sizes their face sizes. Each component
     is planned as a level of its own exponent (:func:`plan_chain`: blocks, cutoffs, one bright
     split for all), then given its interpolation factor (:func:`_mixture_factor`)."""
+    flat_e, flat_n = _flat_components(mixtures, sizes)
+    return _plan_mixture(
+        plan_chain(texels, flat_e, flat_n, exact=exact), len(texels.located[1]), mixtures, sizes, exact
+    )
+
+
+def mixture_block_sets(texel_count: int, mixtures, sizes, exact: bool = False) -> tuple[tuple, bool]:
+    """(the block sets B, whether point taps are read) of :func:`plan_mixture_chain` for an input
+    of ``texel_count`` texels, before its texels are read (cubebake.memory's estimate). Planned
+    as there without a bright split, which moves only the cutoffs and, among the widest terms,
+    the boundary between the wide lobes' sets (MIXTURE_MIN_BLOCKS_WIDE) and the others."""
+    flat_e, flat_n = _flat_components(mixtures, sizes)
+    levels = _level_plans(texel_count, flat_e, flat_n, None, False, exact)
+    base = ChainPlan(levels=tuple(levels), block_sets=(), point_cells=0, bright=None, bright_grid=0)
+    plan = _plan_mixture(base, texel_count, mixtures, sizes, exact)
+    return plan.block_sets, plan.point_cells > 0
+
+
+def _flat_components(mixtures, sizes) -> tuple[list, list]:
+    """Every mixture component's exponent and its level's face size, level by level."""
     flat_e, flat_n = [], []
     for (exponents, _), n in zip(mixtures, sizes):
         flat_e += [float(e) for e in exponents]
         flat_n += [int(n)] * len(exponents)
-    base = plan_chain(texels, flat_e, flat_n, exact=exact)
-    count = len(texels.located[1])
+    return flat_e, flat_n
+
+
+def _plan_mixture(base: ChainPlan, count: int, mixtures, sizes, exact: bool) -> ChainPlan:
+    """plan_mixture_chain from the plan of every component as a level of its own (``base``) and
+    the input's texel count."""
     rest_cutoff = EXACT_CUTOFF if exact else (base.bright.cutoff if base.bright is not None else CUTOFF)
     cutoffs, level_shares = [], []
     for exponents, coefficients in mixtures:

@@ -185,6 +185,42 @@ def test_the_estimate_stays_above_a_real_bake(tmp_path):
     shutil.rmtree(tmp_path, ignore_errors=True)
 
 
+@pytest.mark.slow  # two 256-face GGX bake processes
+@pytest.mark.parametrize("mapping", ["gltf", "filament"])
+def test_the_ggx_estimate_plans_the_bake_s_block_sets_and_stays_above_it(tmp_path, mapping):
+    """A GGX chain's block sets are those the planner gives its components (coarsened by their
+    share, point taps where blocks would hold few texels), not one set per exponent: the
+    estimate reads them from the planner itself and the 256-face bake of a 1k lat-long stays
+    within the calibration's band (measured 416 / 467 MiB, estimated 487 / 591 MiB when this was
+    written; one set per exponent estimated 1383 / 1459 MiB)."""
+    from cubebake.lobes import settings_ggx_levels
+    from cubebake.prefilter import plan_mixture_chain
+    from cubebake.texels import input_texels
+
+    rooitou = shared_envmap("polyhaven_rooitou_park_1k.hdr")
+    if sys.platform != "linux":
+        pytest.skip("ru_maxrss is in kilobytes on Linux only")
+    settings = BakeSettings(size=256, lobe="ggx", roughness_map=mapping)
+    mixtures = [(exponents, coefficients) for exponents, coefficients, _ in settings_ggx_levels(settings)]
+    sizes = level_sizes(256, settings.mip_count)[1:]
+    plan = plan_mixture_chain(input_texels(load_envmap(str(rooitou))), mixtures, sizes)
+    guess = memory.estimate(input_extent(str(rooitou)), settings, base=memory.BASE_BYTES)
+    assert guess.terms["blocks"] == sum(6 * (2 * b) ** 2 * 32 * 8 for b in plan.block_sets)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-m", "cubebake", "bake", str(rooitou), "-o", str(tmp_path), "--size", "256"]
+    proc = subprocess.Popen(
+        [*cmd, "--lobe", "ggx", "--roughness-map", mapping, "-q"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    _, status, usage = os.wait4(proc.pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0, proc.stderr.read()
+    measured = usage.ru_maxrss * 1024
+    assert measured <= memory.SAFETY * guess.peak, (measured / 2**20, guess.peak / 2**20)
+    assert guess.peak <= 1.5 * measured, (measured / 2**20, guess.peak / 2**20)
+
+
 def test_the_estimate_from_python():
     settings = BakeSettings(size=128, formats=("exr", "ktx2"), encoding="rgbm")
     got = cubebake.estimate_memory(str(SUN), settings)
