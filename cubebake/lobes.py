@@ -348,9 +348,13 @@ def _nnls(a: np.ndarray, b: np.ndarray) -> np.ndarray:
             if (z[passive] > 0.0).all():
                 x = z
                 break
-            negative = passive & (z <= 0.0)
-            step = np.min(x[negative] / (x[negative] - z[negative]))
-            x = x + step * (z - x)
+            negative = np.flatnonzero(passive & (z <= 0.0))
+            ratios = x[negative] / (x[negative] - z[negative])
+            first = int(np.argmin(ratios))  # the variable that reaches 0 first
+            x = x + ratios[first] * (z - x)
+            # it leaves exactly: rounding can leave it a hair above 0, and the steps then shrink
+            # towards it for ever (the gltf fit at alpha = 1 / 121, a 2048-face chain, did)
+            x[negative[first]] = 0.0
             passive &= x > 0.0
             x[~passive] = 0.0
     return x

@@ -7,6 +7,9 @@ from __future__ import annotations
 import functools
 import json
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -19,7 +22,7 @@ from cubebake.prefilter import filter_chain, plan_mixture_chain, prefilter_mixtu
 from cubebake.settings import BakeSettings, full_chain_length, level_sizes
 from cubebake.texels import bin_texels, input_texels
 from tests import reference
-from tests.conftest import shared_envmap
+from tests.conftest import ROOT, shared_envmap
 from tests.js import harness
 from tests.test_prefilter import one_texel_sun, sky
 from tests.test_shader import glslang, sample_coeffs
@@ -38,6 +41,10 @@ from tests.tolerances import (
 
 NEAR = 32  # output texels nearest the brightest input texel, per level
 RANDOM = 120  # random output texels per level (the brute force has no cutoff: a few hundred in all)
+
+
+def _env() -> dict:
+    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
 
 
 def ggx_weight_by_hand(x: np.ndarray, alpha: float) -> np.ndarray:
@@ -74,6 +81,33 @@ def test_the_cosine_power_fit_matches_the_ggx_weight():
     e, c, stated = lobes.ggx_cosine_powers(1.0)  # D = 1 / pi: the weight is x / pi exactly
     assert e.tolist() == [1.0] and c[0] == pytest.approx(1.0 / math.pi) and stated == 0.0
     np.testing.assert_allclose(lobes.ggx_weight(x, 0.3), ggx_weight_by_hand(x, 0.3), rtol=1e-12)
+
+
+FITS_OF_LONG_CHAINS = """
+from cubebake import lobes
+for count in range(11, 15):  # 1024- to 8192-face chains
+    for name in ("gltf", "filament"):
+        for a in lobes.ggx_alpha(lobes.ggx_roughness(count, name))[1:-1]:
+            print(float(a), lobes.ggx_cosine_powers(float(a))[2])
+"""
+
+
+def test_the_fits_of_long_chains_end_and_match_the_weight():
+    """The fits of the 11- to 14-level chains (1024 to 8192 faces) end, in a child process with a
+    timeout (the non-negative least squares once crept for ever towards a bound at alpha = 1 /
+    121, the gltf chain of 2048 faces: a bake that never started), and match the weight as
+    test_the_cosine_power_fit_matches_the_ggx_weight's do."""
+    done = subprocess.run(
+        [sys.executable, "-c", FITS_OF_LONG_CHAINS], capture_output=True, text=True, timeout=120, env=_env(), cwd=ROOT
+    )
+    assert done.returncode == 0, done.stderr
+    fits = [tuple(float(v) for v in line.split()) for line in done.stdout.splitlines()]
+    assert any(abs(alpha - 1.0 / 121.0) < 1e-12 for alpha, _ in fits)  # the fit that did not end
+    x = np.cos(np.linspace(0.0, 0.5 * math.pi * (1.0 - 1e-6), 40001))
+    for alpha, stated in fits:
+        e, c, _ = lobes.ggx_cosine_powers(alpha)
+        error = float(np.abs(np.power(x[:, None], e) @ c / ggx_weight_by_hand(x, alpha) - 1.0).max())
+        assert error <= GGX_FIT and stated <= GGX_FIT, f"alpha = {alpha}: {error:.2e}"
 
 
 def test_roughness_maps_and_their_inverse():
