@@ -166,6 +166,23 @@ def test_sizes_parse_as_documented():
     assert result.exit_code == 2 and "--max-memory must be a size such as 4GB" in result.stderr
 
 
+LAUNCHER = (
+    "import resource, subprocess, sys; code = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL).returncode; "
+    "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); sys.exit(code)"
+)
+
+
+def _peak_rss(args: list[str]) -> int:
+    """The peak resident memory (bytes) of a ``cubebake`` process with ``args``, started from a
+    small launcher: a child's ru_maxrss counts the image it was forked from, and this test
+    process may be larger than the bake (Linux: ru_maxrss in kilobytes)."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-c", LAUNCHER, sys.executable, "-m", "cubebake", *args]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    return int(done.stdout.split()[-1]) * 1024
+
+
 @pytest.mark.slow  # a 1024-face bake process
 def test_the_estimate_stays_above_a_real_bake(tmp_path):
     """The calibration, at one point where the chain dominates: a 1024-face bake of a 1k lat-long
@@ -173,12 +190,7 @@ def test_the_estimate_stays_above_a_real_bake(tmp_path):
     rooitou = shared_envmap("polyhaven_rooitou_park_1k.hdr")
     if sys.platform != "linux":
         pytest.skip("ru_maxrss is in kilobytes on Linux only")
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    cmd = [sys.executable, "-m", "cubebake", "bake", str(rooitou), "-o", str(tmp_path), "--size", "1024", "-q"]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    assert os.waitstatus_to_exitcode(status) == 0, proc.stderr.read()
-    measured = usage.ru_maxrss * 1024
+    measured = _peak_rss(["bake", str(rooitou), "-o", str(tmp_path), "--size", "1024", "-q"])
     guess = memory.estimate(input_extent(str(rooitou)), BakeSettings(size=1024), base=memory.BASE_BYTES).peak
     assert measured <= memory.SAFETY * guess, (measured / 2**20, guess / 2**20)
     assert guess <= 1.5 * measured, (measured / 2**20, guess / 2**20)
@@ -206,17 +218,9 @@ def test_the_ggx_estimate_plans_the_bake_s_block_sets_and_stays_above_it(tmp_pat
     plan = plan_mixture_chain(input_texels(load_envmap(str(rooitou))), mixtures, sizes)
     guess = memory.estimate(input_extent(str(rooitou)), settings, base=memory.BASE_BYTES)
     assert guess.terms["blocks"] == sum(6 * (2 * b) ** 2 * 32 * 8 for b in plan.block_sets)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    cmd = [sys.executable, "-m", "cubebake", "bake", str(rooitou), "-o", str(tmp_path), "--size", "256"]
-    proc = subprocess.Popen(
-        [*cmd, "--lobe", "ggx", "--roughness-map", mapping, "-q"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
+    measured = _peak_rss(
+        ["bake", str(rooitou), "-o", str(tmp_path), "--size", "256", "--lobe", "ggx", "--roughness-map", mapping, "-q"]
     )
-    _, status, usage = os.wait4(proc.pid, 0)
-    assert os.waitstatus_to_exitcode(status) == 0, proc.stderr.read()
-    measured = usage.ru_maxrss * 1024
     assert measured <= memory.SAFETY * guess.peak, (measured / 2**20, guess.peak / 2**20)
     assert guess.peak <= 1.5 * measured, (measured / 2**20, guess.peak / 2**20)
 
