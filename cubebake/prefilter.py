@@ -349,7 +349,7 @@ def plan_chain(texels: InputTexels, exponents, sizes, keep_base: bool = False, e
 
 def _level_plans(count: int, exponents, sizes, bright, keep_base: bool, exact: bool) -> list:
     """plan_chain's LevelPlans for an input of ``count`` texels and its bright split ``bright``
-    (None: none, and the rest is cut at CUTOFF)."""
+    (None: none; the rest is then cut at CUTOFF, or EXACT_CUTOFF when exact)."""
     from .kernels.prefilter import FAST_LOG_MAX_Y
 
     bright_cutoff = EXACT_CUTOFF if exact else CUTOFF
