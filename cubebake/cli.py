@@ -1061,7 +1061,8 @@ def validate(config, plots, json_path, quiet, **flags):
     and compare every level with the highlight the shading model gives for its alpha_p (phong:
     the normalized Phong lobe; blinn: the normalized Blinn-Phong BRDF times n.l, viewer in the
     mirror direction) or its roughness (ggx: the split-sum GGX lobe D(h) n.l, n = v = R): peak,
-    half-energy width and energy ratios against the tolerances of cubebake.validate. Exit code 1 when a level fails (docs/validate-preview.md)."""
+    half-energy width and energy ratios against the tolerances of cubebake.validate. Exit code 1
+    when a level fails (docs/validate-preview.md)."""
     import os
 
     try:

@@ -20,6 +20,12 @@ SHARED_ENVMAPS = ROOT.parent / "shared" / "envmaps"
 SAMPLES = ROOT / "sample_envmaps"
 
 
+def child_env() -> dict:
+    """os.environ with the project root first on PYTHONPATH: a child Python process imports this
+    checkout of cubebake."""
+    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+
+
 def shared_envmap(name: str) -> pathlib.Path:
     """Path of ``../shared/envmaps/<name>``; skips the test with the reason when it is absent."""
     path = SHARED_ENVMAPS / name

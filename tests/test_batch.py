@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import pickle
 import shutil
 import subprocess
@@ -14,14 +13,10 @@ from click.testing import CliRunner
 import cubebake
 from cubebake.batch import BakeTask, check_collisions, plan, run_task
 from cubebake.cli import main
-from tests.conftest import ROOT, SAMPLES
+from tests.conftest import ROOT, SAMPLES, child_env
 
 SMALL = ["--size", "8", "--irradiance-size", "4"]
 SMALL_SETTINGS = cubebake.BakeSettings(size=8, irradiance_size=4)
-
-
-def _env() -> dict:
-    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
 
 
 @pytest.fixture
@@ -227,7 +222,7 @@ result = run_task(task)
 print(result.status, result.warnings)
 """
     done = subprocess.run(
-        [sys.executable, "-c", script], capture_output=True, text=True, timeout=60, env=_env(), cwd=ROOT
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=60, env=child_env(), cwd=ROOT
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "baked ('from cubebake',)"

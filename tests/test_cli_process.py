@@ -4,17 +4,15 @@ once the command is done: exit codes, messages and files must be exactly those o
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 
-from tests.conftest import ROOT, SAMPLES
+from tests.conftest import SAMPLES, child_env
 
 
 def cubebake(*args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     return subprocess.run(
-        [sys.executable, "-m", "cubebake", *args], env=env, capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "cubebake", *args], env=child_env(), capture_output=True, text=True, timeout=300
     )
 
 

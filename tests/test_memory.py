@@ -4,7 +4,6 @@ same kind of line, with no partial output; the estimate stays above what a bake 
 
 from __future__ import annotations
 
-import os
 import pathlib
 import re
 import shutil
@@ -21,7 +20,7 @@ from cubebake.cli import main
 from cubebake.errors import MemoryLimitError, SettingsError
 from cubebake.layouts import envmap_extent, input_extent, load_envmap
 from cubebake.settings import BakeSettings, level_sizes, parse_memory
-from tests.conftest import ROOT, SAMPLES, shared_envmap
+from tests.conftest import SAMPLES, child_env, shared_envmap
 from tests.imagefiles import truncate, write_oiio
 
 SUN = SAMPLES / "sun_sky.hdr"
@@ -176,9 +175,8 @@ def _peak_rss(args: list[str]) -> int:
     """The peak resident memory (bytes) of a ``cubebake`` process with ``args``, started from a
     small launcher: a child's ru_maxrss counts the image it was forked from, and this test
     process may be larger than the bake (Linux: ru_maxrss in kilobytes)."""
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     cmd = [sys.executable, "-c", LAUNCHER, sys.executable, "-m", "cubebake", *args]
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    done = subprocess.run(cmd, env=child_env(), capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     return int(done.stdout.split()[-1]) * 1024
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 import functools
 import json
 import math
-import os
 import subprocess
 import sys
 
@@ -22,7 +21,7 @@ from cubebake.prefilter import filter_chain, plan_mixture_chain, prefilter_mixtu
 from cubebake.settings import BakeSettings, full_chain_length, level_sizes
 from cubebake.texels import bin_texels, input_texels
 from tests import reference
-from tests.conftest import ROOT, shared_envmap
+from tests.conftest import ROOT, child_env, shared_envmap
 from tests.js import harness
 from tests.test_prefilter import one_texel_sun, sky
 from tests.test_shader import glslang, sample_coeffs
@@ -41,10 +40,6 @@ from tests.tolerances import (
 
 NEAR = 32  # output texels nearest the brightest input texel, per level
 RANDOM = 120  # random output texels per level (the brute force has no cutoff: a few hundred in all)
-
-
-def _env() -> dict:
-    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
 
 
 def ggx_weight_by_hand(x: np.ndarray, alpha: float) -> np.ndarray:
@@ -98,7 +93,12 @@ def test_the_fits_of_long_chains_end_and_match_the_weight():
     121, the gltf chain of 2048 faces: a bake that never started), and match the weight as
     test_the_cosine_power_fit_matches_the_ggx_weight's do."""
     done = subprocess.run(
-        [sys.executable, "-c", FITS_OF_LONG_CHAINS], capture_output=True, text=True, timeout=120, env=_env(), cwd=ROOT
+        [sys.executable, "-c", FITS_OF_LONG_CHAINS],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=child_env(),
+        cwd=ROOT,
     )
     assert done.returncode == 0, done.stderr
     fits = [tuple(float(v) for v in line.split()) for line in done.stdout.splitlines()]

@@ -20,7 +20,7 @@ from click.testing import CliRunner
 
 from cubebake.cli import main
 from cubebake.io import staging
-from tests.conftest import ROOT, SAMPLES
+from tests.conftest import SAMPLES, child_env
 
 SUN = SAMPLES / "sun_sky.hdr"
 SLOW = ["--size", "256", "--format", "exr", "--format", "dds", "--format", "ktx2", "--encoding", "rgba8"]
@@ -28,10 +28,6 @@ SLOW = ["--size", "256", "--format", "exr", "--format", "dds", "--format", "ktx2
 KTX2 chains (about 0.4 s on 2 cores) before it publishes."""
 
 pytestmark = [pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="POSIX signals only")]
-
-
-def _env() -> dict:
-    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
 
 
 def _snapshot(folder: pathlib.Path) -> dict[str, bytes]:
@@ -71,7 +67,7 @@ def baked(tmp_path) -> pathlib.Path:
 def _start(out: pathlib.Path) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "cubebake", "bake", str(SUN), "-o", str(out), *SLOW, "-q"],
-        env=_env(),
+        env=child_env(),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -266,7 +262,7 @@ def test_a_signal_stops_a_parallel_batch_and_leaves_each_map_whole_or_absent(tmp
     out = tmp_path / "out"
     bake = subprocess.Popen(
         [sys.executable, "-m", "cubebake", "bake", *inputs, "-o", str(out), "--jobs", "2", *SLOW, "-q"],
-        env=_env(),
+        env=child_env(),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -303,7 +299,7 @@ def test_a_stopped_batch_ends_while_a_worker_waits_for_work(tmp_path):
     out = tmp_path / "out"
     bake = subprocess.Popen(
         [sys.executable, "-m", "cubebake", "batch", str(manifest), "-o", str(out), "--jobs", "2", "-q"],
-        env=_env(),
+        env=child_env(),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -352,7 +348,7 @@ def test_a_stop_inside_a_callback_from_c_prints_no_traceback(monkeypatch):
     """A stop signal handled inside a callback from C raises where Python can only print the
     exception: after a stop request, such unraisable errors are not reported (the stop is
     recorded and ends the command); before one, they are."""
-    done = subprocess.run([sys.executable, "-c", CALLBACK], capture_output=True, text=True, env=_env(), timeout=60)
+    done = subprocess.run([sys.executable, "-c", CALLBACK], capture_output=True, text=True, env=child_env(), timeout=60)
     assert done.stdout.strip() == f"stopped {int(signal.SIGTERM)}" and done.stderr == "", done.stderr
     from cubebake import errors
 
